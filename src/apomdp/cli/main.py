@@ -1,0 +1,407 @@
+"""``apomdp`` command line: argument parsing, dispatch and error handling.
+
+Every library error becomes one line on stderr and exit code 2; nothing prints a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from collections.abc import Sequence
+from typing import Any, NoReturn
+
+import numpy as np
+
+from apomdp import __version__
+from apomdp.cli import registry
+from apomdp.cli.progress import progress_bars
+from apomdp.errors import ApomdpError
+from apomdp.experiments.condition import Condition
+from apomdp.experiments.metrics import Summary
+from apomdp.experiments.paper import paper_row
+from apomdp.experiments.runner import ConditionResult, LocalRunner
+
+EXIT_USAGE = 2
+
+
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose errors are a single line (and exit code 2)."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(EXIT_USAGE, f"{self.prog}: error: {message}\n")
+
+
+def _int_at_least(lo: int) -> Any:
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be an integer >= {lo}, got {text!r}") from None
+        if value < lo:
+            raise argparse.ArgumentTypeError(f"must be an integer >= {lo}, got {value}")
+        return value
+
+    return parse
+
+
+def _float_in(lo: float, hi: float, lo_open: bool = False) -> Any:
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be a number, got {text!r}") from None
+        ok = np.isfinite(value) and (value > lo if lo_open else value >= lo) and value <= hi
+        if not ok:
+            lo_s = f"({lo}" if lo_open else f"[{lo}"
+            raise argparse.ArgumentTypeError(f"must be in {lo_s}, {hi}], got {text}")
+        return value
+
+    return parse
+
+
+# ---------------------------------------------------------------- formatting
+def fmt(s: Summary, digits: int = 3, suffix: str = "") -> str:
+    """``mean ± std`` with the paper's rounding."""
+    return f"{s.mean:.{digits}f}{suffix} ± {s.std:.{digits}f}"
+
+
+TABLE_HEADER = (
+    "Solver",
+    "Reward",
+    "n",
+    "t_c",
+    "Final R_c",
+    "t (s)",
+    "t_3",
+    "Final H(T)",
+    "True impact",
+)
+
+
+def result_row(res: ConditionResult) -> list[str]:
+    """One Table 1 row for a result."""
+    c = res.condition
+    s = res.summary()
+    return [
+        c.solver_name.upper(),
+        c.reward.name.upper(),
+        str(c.iterations),
+        c.schedule.describe().replace("every ", ""),
+        fmt(s["cumulative_reward"]),
+        fmt(s["trial_seconds"], 5),
+        fmt(s["top3_percent"], 3, "%"),
+        fmt(s["final_entropy"]),
+        fmt(s["true_impact"]),
+    ]
+
+
+def render_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
+    """A plain, aligned text table."""
+    widths = [max(len(str(r[i])) for r in [header, *rows]) for i in range(len(header))]
+    lines = ["  ".join(str(h).ljust(w) for h, w in zip(header, widths, strict=True))]
+    lines.append("  ".join("-" * w for w in widths))
+    lines.extend("  ".join(str(c).ljust(w) for c, w in zip(r, widths, strict=True)) for r in rows)
+    return "\n".join(lines)
+
+
+def result_json(res: ConditionResult) -> dict[str, Any]:
+    """The JSON object of one condition."""
+    c = res.condition
+    out: dict[str, Any] = {
+        "scenario": c.scenario.name,
+        "solver": c.solver_name,
+        "reward": c.reward.name,
+        "info_weight": c.reward.info_weight,
+        "replan": c.schedule.describe(),
+        "users": c.users.describe(),
+        "trials": c.trials,
+        "iterations": c.iterations,
+        "seed": c.seed,
+    }
+    out.update({k: v.as_list() for k, v in res.summary().items()})
+    out["wall_seconds"] = res.wall_seconds
+    return out
+
+
+# ------------------------------------------------------------------- commands
+def _condition_from_args(args: argparse.Namespace, reward: str, replan_every: int) -> Condition:
+    mdp = registry.mdp_solver(args.mdp_solver, args.vi_tolerance, args.vi_max_iterations)
+    return Condition(
+        scenario=registry.scenario(args.scenario),
+        reward=registry.reward_family(reward, args.info_weight),
+        planner=registry.planner(args.solver, mdp, warm_start=not args.cold_start),
+        schedule=registry.schedule(replan_every),
+        trials=args.trials,
+        iterations=args.iterations,
+        seed=args.seed,
+        users=registry.users(args.users, args.support, args.concentration),
+        discount=args.discount,
+        prior=args.prior,
+        solver_name=args.solver,
+    )
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    """Run one condition and print its Table 1 row (or JSON)."""
+    cond = _condition_from_args(args, args.reward, args.replan_every)
+    with LocalRunner(args.workers) as runner, progress_bars() as bars:
+        res = runner.run(cond, bars(cond.label))
+    if args.json:
+        print(json.dumps(result_json(res)))
+    else:
+        print(render_table(TABLE_HEADER, [result_row(res)]))
+        print(
+            f"\n{cond.trials} trials x {cond.iterations} iterations, "
+            f"scenario {cond.scenario.name}, "
+            f"seed {cond.seed}, wall {res.wall_seconds:.2f} s"
+        )
+    return 0
+
+
+def _paper_cells(solver: str, reward: str, t_c: int) -> list[str]:
+    row = paper_row(solver, reward, t_c)
+    if row is None:
+        return ["-"] * 4
+    return [
+        f"{row.cumulative_reward[0]:.3f} ± {row.cumulative_reward[1]:.3f}",
+        f"{row.trial_seconds[0]:.3f} ± {row.trial_seconds[1]:.3f}",
+        f"{row.top3_percent[0]:.3f}% ± {row.top3_percent[1]:.3f}",
+        f"{row.final_entropy[0]:.3f} ± {row.final_entropy[1]:.3f}",
+    ]
+
+
+def cmd_table1(args: argparse.Namespace) -> int:
+    """The paper's Table 1 (QMDP rows), ours beside the published ones."""
+    args.scenario = "reduced"
+    grid = [(reward, t_c) for reward in ("svr", "isvr", "msvr") for t_c in (1, 20)]
+    conds = [_condition_from_args(args, reward, t_c) for reward, t_c in grid]
+    t0 = time.perf_counter()
+    results = []
+    with LocalRunner(args.workers) as runner, progress_bars() as bars:
+        for c in conds:
+            results.append(runner.run(c, bars(c.label)))
+    wall = time.perf_counter() - t0
+    if args.json:
+        out = []
+        for (reward, t_c), r in zip(grid, results, strict=True):
+            item = result_json(r)
+            prow = paper_row(args.solver, reward, t_c)
+            if prow is not None:
+                item["paper"] = {
+                    "cumulative_reward": list(prow.cumulative_reward),
+                    "trial_seconds": list(prow.trial_seconds),
+                    "top3_percent": list(prow.top3_percent),
+                    "final_entropy": list(prow.final_entropy),
+                }
+            out.append(item)
+        print(json.dumps({"rows": out, "wall_seconds": wall}))
+        return 0
+    rows: list[list[str]] = []
+    for (reward, t_c), r in zip(grid, results, strict=True):
+        ours = result_row(r)
+        paper = _paper_cells(args.solver, reward, t_c)
+        s = r.summary()
+        prow = paper_row(args.solver, reward, t_c)
+        rows.append(["ours", *ours])
+        rows.append(["paper", *ours[:4], *paper, "-"])
+        if prow is not None:
+            rows.append(
+                [
+                    "diff",
+                    "",
+                    "",
+                    "",
+                    "",
+                    f"{s['cumulative_reward'].mean - prow.cumulative_reward[0]:+.3f}",
+                    "",
+                    f"{s['top3_percent'].mean - prow.top3_percent[0]:+.3f} pp",
+                    f"{s['final_entropy'].mean - prow.final_entropy[0]:+.3f}",
+                    "",
+                ]
+            )
+    print(render_table(("", *TABLE_HEADER), rows))
+    print(
+        f"\nTable 1, QMDP rows: {args.trials} trials x {args.iterations} iterations on 'reduced', "
+        f"seed {args.seed}; all six conditions in {wall:.2f} s wall "
+        f"(the paper's t is seconds per trial of the original Julia code)."
+    )
+    return 0
+
+
+def cmd_scenario(args: argparse.Namespace) -> int:
+    """Describe (and validate) a scenario."""
+    sc = registry.scenario(args.scenario)
+    info: dict[str, Any] = {
+        "name": sc.name,
+        "description": sc.description,
+        "variables": dict(zip(sc.space.variables, sc.space.levels, strict=True)),
+        "n_states": sc.n_states,
+        "actions": list(sc.actions.names),
+        "values": [v.label for v in sc.values] if sc.values else "random per trial (1..100)",
+        "weights": list(sc.weights),
+    }
+    if args.json:
+        print(json.dumps(info))
+    else:
+        for k, v in info.items():
+            print(f"{k:12s} {v}")
+    return 0
+
+
+def _add_condition_options(p: argparse.ArgumentParser, table1: bool = False) -> None:
+    if not table1:
+        p.add_argument(
+            "--scenario",
+            default="reduced",
+            help="reduced | full | real | path to a scenario .toml (default: reduced)",
+        )
+        p.add_argument(
+            "--reward",
+            default="isvr",
+            choices=registry.REWARDS,
+            help="reward scheme (default: isvr)",
+        )
+        p.add_argument(
+            "--replan-every",
+            type=_int_at_least(0),
+            default=1,
+            metavar="T_C",
+            help="re-solve every T_C steps; 0 = never (default: 1)",
+        )
+    p.add_argument("--solver", default="qmdp", choices=registry.SOLVERS, help="POMDP solver")
+    p.add_argument("--trials", type=_int_at_least(1), default=1000, help="trials (default: 1000)")
+    p.add_argument(
+        "--iterations",
+        type=_int_at_least(1),
+        default=100,
+        help="iterations per trial (default: 100)",
+    )
+    p.add_argument("--seed", type=_int_at_least(0), default=0, help="root seed (default: 0)")
+    p.add_argument(
+        "--workers",
+        type=_int_at_least(1),
+        default=None,
+        help="worker processes (default: all cores)",
+    )
+    p.add_argument(
+        "--info-weight",
+        type=_float_in(0.0, 1e6),
+        default=None,
+        help="weight of the entropy term for isvr/msvr (default: 1, the paper's)",
+    )
+    p.add_argument(
+        "--discount",
+        type=_float_in(0.0, 0.999999),
+        default=0.95,
+        help="discount factor in [0, 1) (default: 0.95)",
+    )
+    p.add_argument(
+        "--prior",
+        type=_float_in(0.0, 1e6, lo_open=True),
+        default=1e-3,
+        help="pseudo-count per transition cell (default: 0.001)",
+    )
+    p.add_argument(
+        "--users",
+        default="deterministic",
+        choices=registry.USERS,
+        help="simulated users: the paper's deterministic ones, or stochastic",
+    )
+    p.add_argument(
+        "--support",
+        type=_int_at_least(1),
+        default=None,
+        help="stochastic users: next states per (s, a) (default: all)",
+    )
+    p.add_argument(
+        "--concentration",
+        type=_float_in(0.0, 1e6, lo_open=True),
+        default=1.0,
+        help="stochastic users: Dirichlet concentration (default: 1)",
+    )
+    p.add_argument(
+        "--mdp-solver",
+        default="auto",
+        choices=registry.MDP_SOLVERS,
+        help="how QMDP solves the MDP: auto (exact policy iteration up to 128 states, "
+        "else value iteration), vi, pi (default: auto)",
+    )
+    p.add_argument(
+        "--vi-tolerance",
+        type=_float_in(0.0, 1e6, lo_open=True),
+        default=1e-3,
+        help="value iteration tolerance (default: 0.001, the paper's)",
+    )
+    p.add_argument(
+        "--vi-max-iterations",
+        type=_int_at_least(1),
+        default=100,
+        help="value iteration sweep cap (default: 100, the paper's)",
+    )
+    p.add_argument(
+        "--cold-start",
+        action="store_true",
+        help="solve every re-plan from scratch instead of warm-starting",
+    )
+    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The full argument parser."""
+    parser = _Parser(
+        prog="apomdp",
+        description="αPOMDP: user-adaptive decision-making for social robots.",
+    )
+    parser.add_argument("--version", action="version", version=f"apomdp {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    sub.required = True
+
+    p = sub.add_parser(
+        "simulate",
+        help="run one condition against simulated users",
+        description="Run n trials x n iterations of the αPOMDP loop for one "
+        "condition and print its Table 1 row (mu ± sigma).",
+    )
+    _add_condition_options(p)
+    p.set_defaults(func=cmd_simulate)
+
+    p = sub.add_parser(
+        "table1",
+        help="reproduce the QMDP rows of the paper's Table 1",
+        description="Run the six QMDP conditions of Table 1 (SVR/ISVR/MSVR x "
+        "t_c 1/20, reduced scenario) and print them beside the "
+        "published rows.",
+    )
+    _add_condition_options(p, table1=True)
+    p.set_defaults(func=cmd_table1)
+
+    p = sub.add_parser(
+        "scenario",
+        help="describe and validate a scenario",
+        description="Print a built-in scenario or check a scenario .toml file.",
+    )
+    p.add_argument("scenario", help="reduced | full | real | path to a .toml file")
+    p.add_argument("--json", action="store_true", help="print JSON")
+    p.set_defaults(func=cmd_scenario)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``apomdp`` console script."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        code = int(args.func(args))
+    except ApomdpError as e:
+        print(f"apomdp {args.command}: error: {e}", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print(f"apomdp {args.command}: interrupted", file=sys.stderr)
+        return 130
+    return code
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,365 @@
+"""Transition learning from samples (paper Eq. 12-13).
+
+Each sample ``(s, a, s')`` adds one to a count ``N[a, s, s']``. Every cell starts at a prior
+pseudo-count (``1e-3`` in the original code), so
+
+``P(s' | s, a) = (prior + N[a, s, s']) / (S * prior + sum_s'' N[a, s, s''])``.
+
+The count tensor is stored the way it is used: dense per-row totals and entropies, and the
+observed cells as a sorted sparse list. Expectations therefore cost ``O(S*A + observed cells)``
+instead of ``O(A*S**2)``, and recording a sample updates the row's entropy in ``O(1)``.
+
+A leading batch of independent learners (one per simulated user) is supported; all public
+arrays then carry that leading axis.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from apomdp.errors import ValidationError
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+#: The original code's pseudo-count per cell.
+DEFAULT_PRIOR = 1e-3
+
+
+@dataclass(frozen=True)
+class _Cells:
+    """Observed cells: flat row into ``(B, S, A)``, flat column into ``(B, S)``, and parts."""
+
+    rows: IntArray
+    cols: IntArray
+    trial: IntArray
+    state: IntArray
+    action: IntArray
+    next_state: IntArray
+
+
+def _xlog2x(x: FloatArray) -> FloatArray:
+    """``x * log2(x)`` elementwise (all inputs here are strictly positive)."""
+    return np.asarray(x * np.log2(x), dtype=np.float64)
+
+
+class TransitionCounts:
+    """Learned transition model ``N[a, s, s']`` with a uniform prior pseudo-count.
+
+    Parameters
+    ----------
+    n_states
+        Number of states ``S``.
+    n_actions
+        Number of actions ``A``.
+    prior
+        Pseudo-count of every cell (``> 0``); the default is the original's ``1e-3``.
+    batch
+        ``None`` for one learner (arrays without batch axis) or ``B`` for ``B`` independent
+        learners (arrays with a leading axis of length ``B``).
+
+    Notes
+    -----
+    This object is deliberately mutable (it *is* the learning state); take a :meth:`copy` to
+    freeze a snapshot, e.g. for a background re-plan.
+    """
+
+    def __init__(
+        self,
+        n_states: int,
+        n_actions: int,
+        prior: float = DEFAULT_PRIOR,
+        batch: int | None = None,
+    ) -> None:
+        if n_states < 1:
+            raise ValidationError("n_states", f"must be >= 1, got {n_states}")
+        if n_actions < 1:
+            raise ValidationError("n_actions", f"must be >= 1, got {n_actions}")
+        if not (np.isfinite(prior) and prior > 0):
+            raise ValidationError("prior", f"must be a finite number > 0, got {prior!r}")
+        if batch is not None and batch < 1:
+            raise ValidationError("batch", f"must be >= 1, got {batch}")
+        self._S = int(n_states)
+        self._A = int(n_actions)
+        self._prior = float(prior)
+        self._batched = batch is not None
+        self._B = int(batch) if batch is not None else 1
+        shape = (self._B, self._S, self._A)
+        self._tot = np.full(shape, self._S * self._prior)
+        self._xlogx = np.full(shape, self._S * float(_xlog2x(np.array(self._prior))))
+        self._keys: IntArray = np.zeros(0, dtype=np.int64)
+        self._counts: FloatArray = np.zeros(0, dtype=np.float64)
+        self._samples = np.zeros(self._B, dtype=np.float64)
+        self._derived: _Cells | None = None
+
+    # ------------------------------------------------------------------ shape
+    @property
+    def n_states(self) -> int:
+        """Number of states ``S``."""
+        return self._S
+
+    @property
+    def n_actions(self) -> int:
+        """Number of actions ``A``."""
+        return self._A
+
+    @property
+    def prior(self) -> float:
+        """Pseudo-count per cell."""
+        return self._prior
+
+    @property
+    def batch_shape(self) -> tuple[int, ...]:
+        """``()`` for a single learner, ``(B,)`` for a batch."""
+        return (self._B,) if self._batched else ()
+
+    def _out(self, arr: NDArray[Any]) -> NDArray[Any]:
+        return arr if self._batched else arr[0]
+
+    def _inp(self, arr: ArrayLike, name: str, trailing: tuple[int, ...]) -> FloatArray:
+        a = np.asarray(arr, dtype=np.float64)
+        want = (*self.batch_shape, *trailing)
+        if a.shape != want:
+            raise ValidationError(name, f"must have shape {want}, got {a.shape}")
+        return a.reshape(self._B, *trailing)
+
+    # --------------------------------------------------------------- learning
+    def record(
+        self,
+        state: ArrayLike,
+        action: ArrayLike,
+        next_state: ArrayLike,
+        weight: ArrayLike = 1.0,
+        trial: ArrayLike | None = None,
+    ) -> None:
+        """Integrate samples ``(s, a, s')`` (Eq. 12): ``N[a, s, s'] += weight``.
+
+        Parameters
+        ----------
+        state, action, next_state
+            Flat indices. For a single learner, scalars or 1-D arrays of samples; for a batch
+            without ``trial``, one sample per learner (shape ``(B,)``).
+        weight
+            Count added per sample (``>= 0``; fractional weights give expected counts).
+        trial
+            For a batch: the learner of each sample (then any number of samples may be given,
+            several per learner allowed).
+
+        Raises
+        ------
+        ValidationError
+            On an out-of-range index or a negative weight; nothing is recorded then.
+        """
+        s = np.atleast_1d(np.asarray(state, dtype=np.int64))
+        a = np.atleast_1d(np.asarray(action, dtype=np.int64))
+        s2 = np.atleast_1d(np.asarray(next_state, dtype=np.int64))
+        if trial is None:
+            b = np.arange(self._B, dtype=np.int64) if self._batched else np.zeros_like(s)
+        else:
+            b = np.atleast_1d(np.asarray(trial, dtype=np.int64))
+        try:
+            b, s, a, s2 = np.broadcast_arrays(b, s, a, s2)
+        except ValueError:
+            raise ValidationError("record", "state, action and next_state lengths differ") from None
+        w = np.broadcast_to(np.asarray(weight, dtype=np.float64), s.shape)
+        for name, arr, hi in (
+            ("trial", b, self._B),
+            ("state", s, self._S),
+            ("action", a, self._A),
+            ("next_state", s2, self._S),
+        ):
+            if arr.size and (arr.min() < 0 or arr.max() >= hi):
+                raise ValidationError(name, f"must be in 0..{hi - 1}")
+        if not np.all(np.isfinite(w)) or np.any(w < 0):
+            raise ValidationError("weight", "must be finite and >= 0")
+        keep = w > 0
+        if not np.all(keep):
+            b, s, a, s2, w = b[keep], s[keep], a[keep], s2[keep], w[keep]
+        if b.size == 0:
+            return
+        rows = (b * self._S + s) * self._A + a
+        keys = rows * self._S + s2
+        ukeys, inverse = np.unique(keys, return_inverse=True)
+        uw = np.bincount(inverse, weights=w, minlength=ukeys.size)
+        pos = np.asarray(np.searchsorted(self._keys, ukeys), dtype=np.int64)
+        found = np.zeros(ukeys.size, dtype=bool)
+        inside = pos < self._keys.size
+        found[inside] = self._keys[pos[inside]] == ukeys[inside]
+        old = np.zeros(ukeys.size)
+        old[found] = self._counts[pos[found]]
+        new = np.asarray(old + uw, dtype=np.float64)
+        urows = ukeys // self._S
+        c = self._prior
+        flat_x = self._xlogx.reshape(-1)
+        flat_t = self._tot.reshape(-1)
+        np.add.at(flat_x, urows, _xlog2x(c + new) - _xlog2x(c + old))
+        np.add.at(flat_t, urows, uw)
+        self._counts[pos[found]] = new[found]
+        if not np.all(found):
+            ins = pos[~found]
+            self._keys = np.insert(self._keys, ins, ukeys[~found])
+            self._counts = np.insert(self._counts, ins, new[~found])
+        np.add.at(self._samples, b, w)
+        self._derived = None
+
+    def _cells(self) -> _Cells:
+        """The observed cells, decomposed (cached until the next :meth:`record`)."""
+        if self._derived is None:
+            rows = self._keys // self._S
+            b, rem = np.divmod(rows, self._S * self._A)
+            s, a = np.divmod(rem, self._A)
+            s2 = self._keys % self._S
+            self._derived = _Cells(rows, b * self._S + s2, b, s, a, s2)
+        return self._derived
+
+    # ------------------------------------------------------------ inspection
+    @property
+    def n_samples(self) -> NDArray[np.float64] | float:
+        """Total count recorded (per learner for a batch)."""
+        return self._samples.copy() if self._batched else float(self._samples[0])
+
+    @property
+    def n_observed_cells(self) -> int:
+        """Number of cells with a non-zero count (over the whole batch)."""
+        return int(self._keys.size)
+
+    def row_totals(self) -> FloatArray:
+        """``S * prior + sum_s' N[a, s, s']``, shape ``batch + (S, A)``."""
+        return np.array(self._out(self._tot))
+
+    def counts(self) -> FloatArray:
+        """Dense ``N[a, s, s']`` without the prior, shape ``batch + (A, S, S)``."""
+        out = np.zeros((self._B, self._S, self._A, self._S))
+        out.reshape(-1)[self._keys] = self._counts
+        return np.ascontiguousarray(self._out(np.swapaxes(out, 1, 2)))
+
+    def probabilities(self) -> FloatArray:
+        """Dense ``T[a, s, s'] = P(s' | s, a)`` (Eq. 13 with the prior), ``batch + (A, S, S)``."""
+        n = self.counts()
+        tot = np.swapaxes(self._out(self._tot), -1, -2)[..., None]
+        return np.asarray((n + self._prior) / tot, dtype=np.float64)
+
+    def dense(self) -> FloatArray:
+        """Same as :meth:`probabilities` (the :class:`TransitionOperator` interface)."""
+        return self.probabilities()
+
+    def _entropy(self) -> FloatArray:
+        # H = log2(tot) - sum_j (c + n_j) log2(c + n_j) / tot; clipped at 0 against rounding.
+        h = np.maximum(np.log2(self._tot) - self._xlogx / self._tot, 0.0)
+        return np.asarray(h, dtype=np.float64)
+
+    def entropy(self) -> FloatArray:
+        """Entropy in bits of every row ``P(. | s, a)`` (Eq. 9), shape ``batch + (S, A)``."""
+        return np.asarray(self._out(self._entropy()), dtype=np.float64)
+
+    def mean_entropy(self) -> FloatArray | float:
+        """Mean row entropy ``H(T)`` over all ``(s, a)`` (Eq. 16)."""
+        h = self._entropy().reshape(self._B, -1).mean(axis=1)
+        return h if self._batched else float(h[0])
+
+    # -------------------------------------------------------------- operator
+    def expectation(self, values: ArrayLike) -> FloatArray:
+        """``E[X(s') | s, a]`` under the learned model.
+
+        Parameters
+        ----------
+        values
+            ``X`` with shape ``batch + (S,)``.
+
+        Returns
+        -------
+        numpy.ndarray
+            Shape ``batch + (S, A)``.
+        """
+        x = self._inp(values, "values", (self._S,))
+        c = self._cells()
+        num = np.bincount(
+            c.rows,
+            weights=self._counts * x.reshape(-1)[c.cols],
+            minlength=self._B * self._S * self._A,
+        ).reshape(self._B, self._S, self._A)
+        ev = (self._prior * x.sum(axis=1)[:, None, None] + num) / self._tot
+        return np.asarray(self._out(ev), dtype=np.float64)
+
+    def policy_matrix(self, policy: ArrayLike) -> FloatArray:
+        """``P_pi[s, s'] = P(s' | s, pi(s))``, shape ``batch + (S, S)``."""
+        pi = np.asarray(policy, dtype=np.int64).reshape(self._B, self._S)
+        if pi.size and (pi.min() < 0 or pi.max() >= self._A):
+            raise ValidationError("policy", f"actions must be in 0..{self._A - 1}")
+        bi = np.arange(self._B)[:, None]
+        si = np.arange(self._S)[None, :]
+        tot_pi = self._tot[bi, si, pi]  # (B, S)
+        out = np.repeat((self._prior / tot_pi)[:, :, None], self._S, axis=2)
+        c = self._cells()
+        if c.rows.size:
+            sel = np.flatnonzero(c.action == pi[c.trial, c.state])
+            b, s = c.trial[sel], c.state[sel]
+            out.reshape(-1)[(b * self._S + s) * self._S + c.next_state[sel]] += (
+                self._counts[sel] / tot_pi[b, s]
+            )
+        return np.asarray(self._out(out), dtype=np.float64)
+
+    def predict(self, belief: ArrayLike, action: ArrayLike) -> FloatArray:
+        """``sum_s b(s) P(s' | s, a)`` for ``belief`` of shape ``batch + (S,)``."""
+        bel = self._inp(belief, "belief", (self._S,))
+        act = np.asarray(action, dtype=np.int64).reshape(self._B)
+        if act.min() < 0 or act.max() >= self._A:
+            raise ValidationError("action", f"must be in 0..{self._A - 1}")
+        bi = np.arange(self._B)
+        w = bel / self._tot[bi, :, act]  # b(s) / tot(s, a), (B, S)
+        out = np.repeat((self._prior * w.sum(axis=1))[:, None], self._S, axis=1)
+        c = self._cells()
+        if c.rows.size:
+            sel = np.flatnonzero(c.action == act[c.trial])
+            out += np.bincount(
+                c.cols[sel],
+                weights=self._counts[sel] * w[c.trial[sel], c.state[sel]],
+                minlength=self._B * self._S,
+            ).reshape(self._B, self._S)
+        return np.asarray(self._out(out), dtype=np.float64)
+
+    # ------------------------------------------------------------------ misc
+    def copy(self) -> TransitionCounts:
+        """An independent snapshot of the learning state."""
+        new = TransitionCounts.__new__(TransitionCounts)
+        new.__dict__.update(self.__dict__)
+        for name in ("_tot", "_xlogx", "_keys", "_counts", "_samples"):
+            setattr(new, name, getattr(self, name).copy())
+        new._derived = None
+        return new
+
+    def subset(self, trials: ArrayLike) -> TransitionCounts:
+        """A batched copy holding only the learners ``trials`` (in that order).
+
+        Used by solvers to keep iterating on the models that have not converged yet; the
+        arithmetic per learner is unchanged, so results do not depend on the subset.
+        """
+        idx = np.asarray(trials, dtype=np.int64).reshape(-1)
+        if idx.size and (idx.min() < 0 or idx.max() >= self._B):
+            raise ValidationError("trials", f"must be in 0..{self._B - 1}")
+        block = self._S * self._A * self._S
+        ptr = np.searchsorted(self._keys, np.arange(self._B + 1, dtype=np.int64) * block)
+        lengths = ptr[idx + 1] - ptr[idx]
+        starts = np.repeat(ptr[idx] - np.concatenate(([0], np.cumsum(lengths)[:-1])), lengths)
+        take = starts + np.arange(int(lengths.sum()), dtype=np.int64)
+        new_b = np.repeat(np.arange(idx.size, dtype=np.int64), lengths)
+        new = TransitionCounts.__new__(TransitionCounts)
+        new.__dict__.update(self.__dict__)
+        new._batched = True
+        new._B = int(idx.size)
+        new._tot = self._tot[idx]
+        new._xlogx = self._xlogx[idx]
+        new._samples = self._samples[idx]
+        new._keys = self._keys[take] % block + new_b * block
+        new._counts = self._counts[take]
+        new._derived = None
+        return new
+
+    def cells(self) -> tuple[IntArray, IntArray, IntArray, IntArray, FloatArray]:
+        """Observed cells as ``(trial, action, state, next_state, count)`` arrays."""
+        c = self._cells()
+        return c.trial, c.action, c.state, c.next_state, self._counts.copy()

@@ -1,0 +1,98 @@
+"""The one policy type: a set of alpha vectors (paper Eq. 2).
+
+Every offline solver returns an :class:`AlphaVectorPolicy`; agents, the server and plots never
+branch on the solver that produced it. A QMDP policy has one vector per action (the columns of
+``Q``); SARSOP's has many.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from apomdp.errors import ValidationError
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+
+@dataclass(frozen=True, eq=False)
+class AlphaVectorPolicy:
+    """A piecewise-linear convex value function ``V(b) = max_k alpha_k . b``.
+
+    Parameters
+    ----------
+    alphas
+        Vectors with shape ``batch + (K, S)``.
+    actions
+        The action of each vector, shape ``batch + (K,)``.
+
+    Notes
+    -----
+    Ties between vectors are broken towards the lowest vector index; solvers order vectors so
+    that this is the lowest action index (QMDP's vector ``k`` is action ``k``). A batch of
+    policies whose sets differ in size is padded by repeating a vector, which never changes
+    the maximum or the tie-break.
+    """
+
+    alphas: FloatArray
+    actions: IntArray
+
+    def __post_init__(self) -> None:
+        al = np.array(self.alphas, dtype=np.float64)
+        ac = np.array(self.actions, dtype=np.int64)
+        if al.ndim < 2 or al.shape[-2] == 0:
+            raise ValidationError(
+                "alphas", f"must have shape (..., K, S) with K >= 1, got {al.shape}"
+            )
+        if ac.shape != al.shape[:-1]:
+            raise ValidationError("actions", f"must have shape {al.shape[:-1]}, got {ac.shape}")
+        if np.any(np.isnan(al)):
+            raise ValidationError("alphas", "contains NaN")
+        if np.any(ac < 0):
+            raise ValidationError("actions", "must be >= 0")
+        al.setflags(write=False)
+        ac.setflags(write=False)
+        object.__setattr__(self, "alphas", al)
+        object.__setattr__(self, "actions", ac)
+
+    @classmethod
+    def from_q(cls, q: ArrayLike) -> AlphaVectorPolicy:
+        """QMDP-style policy from ``Q[..., s, a]``: vector ``a`` is column ``a`` of ``Q``."""
+        qa = np.asarray(q, dtype=np.float64)
+        alphas = np.swapaxes(qa, -1, -2)
+        acts = np.broadcast_to(np.arange(qa.shape[-1], dtype=np.int64), alphas.shape[:-1])
+        return cls(np.ascontiguousarray(alphas), np.array(acts))
+
+    @property
+    def n_states(self) -> int:
+        """Length ``S`` of each vector."""
+        return int(self.alphas.shape[-1])
+
+    @property
+    def n_vectors(self) -> int:
+        """Number ``K`` of vectors (per policy in a batch)."""
+        return int(self.alphas.shape[-2])
+
+    def _scores(self, belief: ArrayLike) -> FloatArray:
+        b = np.asarray(belief, dtype=np.float64)
+        if b.shape[-1] != self.n_states:
+            raise ValidationError("belief", f"must have {self.n_states} entries, got {b.shape[-1]}")
+        # Elementwise product and a last-axis sum (not BLAS) so that every policy of a batch
+        # gets bit-identical scores whatever the batch size.
+        return np.asarray((self.alphas * b[..., None, :]).sum(axis=-1), dtype=np.float64)
+
+    def best_vector(self, belief: ArrayLike) -> IntArray:
+        """Index of the maximising vector at ``belief`` (lowest index on ties)."""
+        return np.asarray(np.argmax(self._scores(belief), axis=-1), dtype=np.int64)
+
+    def action(self, belief: ArrayLike) -> IntArray:
+        """Action of the maximising vector at ``belief`` (``batch + ()``)."""
+        k = self.best_vector(belief)
+        return np.asarray(np.take_along_axis(self.actions, k[..., None], axis=-1)[..., 0])
+
+    def value(self, belief: ArrayLike) -> FloatArray:
+        """``max_k alpha_k . b``."""
+        return np.asarray(self._scores(belief).max(axis=-1), dtype=np.float64)

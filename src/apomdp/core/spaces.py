@@ -1,0 +1,238 @@
+"""Factored state spaces and named action spaces.
+
+A user state is a tuple of discrete variables with 1-based levels, as in the paper
+(``satisfaction`` in 1..3, ...). :class:`StateSpace` is the only place where the mapping between
+such tuples and flat indices ``0..S-1`` lives. The ordering is row-major: the *last* variable
+varies fastest, so lexicographic order of tuples equals the order of flat indices.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Iterator, Mapping, Sequence
+from dataclasses import dataclass, field
+from itertools import product
+
+import numpy as np
+from numpy.typing import NDArray
+
+from apomdp.errors import ValidationError
+
+_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+
+IntArray = NDArray[np.int64]
+
+
+def _check_names(names: Sequence[str], what: str) -> tuple[str, ...]:
+    if len(names) == 0:
+        raise ValidationError(what, "at least one name is required")
+    out = tuple(names)
+    for n in out:
+        if not isinstance(n, str) or not _NAME.match(n):
+            raise ValidationError(
+                what,
+                f"{n!r} is not a valid name (letters, digits and '_', not starting with a digit)",
+            )
+    seen: set[str] = set()
+    for n in out:
+        if n in seen:
+            raise ValidationError(what, f"duplicate name {n!r}")
+        seen.add(n)
+    return out
+
+
+@dataclass(frozen=True)
+class StateSpace:
+    """A factored state space: named discrete variables, each with a number of levels.
+
+    Parameters
+    ----------
+    variables
+        Variable names, in order.
+    levels
+        Number of levels of each variable (``>= 1``); a variable with ``n`` levels takes the
+        values ``1..n``.
+
+    Examples
+    --------
+    >>> space = StateSpace.from_mapping({"satisfaction": 3, "volume": 3})
+    >>> space.n_states
+    9
+    >>> space.index((2, 3))
+    5
+    >>> space.state(5)
+    (2, 3)
+    """
+
+    variables: tuple[str, ...]
+    levels: tuple[int, ...]
+    _strides: tuple[int, ...] = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        names = _check_names(list(self.variables), "variables")
+        lv = tuple(self.levels)
+        if len(lv) != len(names):
+            raise ValidationError(
+                "levels", f"{len(lv)} level counts given for {len(names)} variables"
+            )
+        for name, n in zip(names, lv, strict=True):
+            if isinstance(n, bool) or not isinstance(n, int | np.integer) or n < 1:
+                raise ValidationError(f"levels.{name}", f"must be an integer >= 1, got {n!r}")
+        total = 1
+        for n in lv:
+            total *= int(n)
+        if total > 10_000_000:
+            raise ValidationError("levels", f"the state space has {total} states (max 10,000,000)")
+        strides = []
+        acc = 1
+        for n in reversed(lv):
+            strides.append(acc)
+            acc *= int(n)
+        object.__setattr__(self, "variables", names)
+        object.__setattr__(self, "levels", tuple(int(n) for n in lv))
+        object.__setattr__(self, "_strides", tuple(reversed(strides)))
+
+    @classmethod
+    def from_mapping(cls, variables: Mapping[str, int]) -> StateSpace:
+        """Build a space from ``{name: n_levels}`` (insertion order is the variable order)."""
+        return cls(tuple(variables.keys()), tuple(variables.values()))
+
+    @property
+    def n_variables(self) -> int:
+        """Number of state variables."""
+        return len(self.variables)
+
+    @property
+    def n_states(self) -> int:
+        """Number of flat states ``S`` (product of the level counts)."""
+        total = 1
+        for n in self.levels:
+            total *= n
+        return total
+
+    def variable_index(self, name: str) -> int:
+        """Position of the variable called ``name``."""
+        try:
+            return self.variables.index(name)
+        except ValueError:
+            raise ValidationError(
+                "variable", f"unknown variable {name!r} (known: {', '.join(self.variables)})"
+            ) from None
+
+    def validate_state(self, state: Sequence[int], field_name: str = "state") -> tuple[int, ...]:
+        """Check a factored state and return it as a tuple of ints.
+
+        Raises
+        ------
+        ValidationError
+            If the length is wrong, a level is not an integer or is out of range.
+        """
+        if isinstance(state, str | bytes) or not isinstance(state, Sequence | np.ndarray):
+            raise ValidationError(field_name, f"must be a list of {self.n_variables} integers")
+        if len(state) != self.n_variables:
+            raise ValidationError(
+                field_name,
+                f"expected {self.n_variables} levels ({', '.join(self.variables)}), "
+                f"got {len(state)}",
+            )
+        out = []
+        for name, n, v in zip(self.variables, self.levels, state, strict=True):
+            if isinstance(v, bool) or not isinstance(v, int | np.integer):
+                raise ValidationError(f"{field_name}.{name}", f"must be an integer, got {v!r}")
+            if not 1 <= int(v) <= n:
+                raise ValidationError(f"{field_name}.{name}", f"must be in 1..{n}, got {int(v)}")
+            out.append(int(v))
+        return tuple(out)
+
+    def index(self, state: Sequence[int]) -> int:
+        """Flat index of a factored state (1-based levels)."""
+        s = self.validate_state(state)
+        return sum((v - 1) * st for v, st in zip(s, self._strides, strict=True))
+
+    def state(self, index: int) -> tuple[int, ...]:
+        """Factored state (1-based levels) of a flat index."""
+        if isinstance(index, bool) or not isinstance(index, int | np.integer):
+            raise ValidationError("index", f"must be an integer, got {index!r}")
+        if not 0 <= int(index) < self.n_states:
+            raise ValidationError("index", f"must be in 0..{self.n_states - 1}, got {int(index)}")
+        rem = int(index)
+        out = []
+        for st, n in zip(self._strides, self.levels, strict=True):
+            q, rem = divmod(rem, st)
+            out.append(q % n + 1)
+        return tuple(out)
+
+    def indices(self, states: NDArray[np.integer]) -> IntArray:
+        """Vectorised :meth:`index`: ``states`` has shape ``(..., n_variables)``, 1-based."""
+        arr = np.asarray(states, dtype=np.int64)
+        if arr.shape[-1:] != (self.n_variables,):
+            raise ValidationError("states", f"last axis must have length {self.n_variables}")
+        lv = np.asarray(self.levels)
+        if np.any(arr < 1) or np.any(arr > lv):
+            raise ValidationError("states", "a level is out of range")
+        return np.asarray(((arr - 1) * np.asarray(self._strides)).sum(axis=-1), dtype=np.int64)
+
+    def levels_of(self, indices: NDArray[np.integer]) -> IntArray:
+        """Vectorised :meth:`state`: returns shape ``indices.shape + (n_variables,)``, 1-based."""
+        idx = np.asarray(indices, dtype=np.int64)
+        if np.any(idx < 0) or np.any(idx >= self.n_states):
+            raise ValidationError("indices", f"must be in 0..{self.n_states - 1}")
+        st = np.asarray(self._strides)
+        lv = np.asarray(self.levels)
+        return np.asarray((idx[..., None] // st) % lv + 1, dtype=np.int64)
+
+    def grid(self) -> IntArray:
+        """All states as an ``(S, n_variables)`` array of 1-based levels, in index order."""
+        return self.levels_of(np.arange(self.n_states))
+
+    def __iter__(self) -> Iterator[tuple[int, ...]]:
+        return iter(product(*(range(1, n + 1) for n in self.levels)))
+
+    def __len__(self) -> int:
+        return self.n_states
+
+
+@dataclass(frozen=True)
+class ActionSpace:
+    """A finite set of named actions; action ``i`` is ``names[i]``.
+
+    Parameters
+    ----------
+    names
+        Action names, in index order.
+    """
+
+    names: tuple[str, ...]
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "names", _check_names(list(self.names), "actions"))
+
+    @classmethod
+    def of_size(cls, n: int) -> ActionSpace:
+        """Anonymous actions ``a0, a1, ...``."""
+        if n < 1:
+            raise ValidationError("actions", f"must be >= 1, got {n}")
+        return cls(tuple(f"a{i}" for i in range(n)))
+
+    @property
+    def n_actions(self) -> int:
+        """Number of actions ``A``."""
+        return len(self.names)
+
+    def index(self, name: str) -> int:
+        """Index of the action called ``name``."""
+        try:
+            return self.names.index(name)
+        except ValueError:
+            raise ValidationError(
+                "action", f"unknown action {name!r} (known: {', '.join(self.names)})"
+            ) from None
+
+    def name(self, index: int) -> str:
+        """Name of action ``index``."""
+        if not 0 <= int(index) < self.n_actions:
+            raise ValidationError("action", f"must be in 0..{self.n_actions - 1}, got {index}")
+        return self.names[int(index)]
+
+    def __len__(self) -> int:
+        return self.n_actions

@@ -1,0 +1,207 @@
+"""State-value functions ``V(s)`` (paper Sec. 3.2).
+
+A :class:`ValueFunction` is a vector over flat states. It can be built from an array, from a
+mapping ``{state tuple: value}``, or from a per-variable linear form such as
+``"10*satisfaction + 5*health"`` which is parsed by a small tokenizer (never ``eval``).
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from apomdp.core.spaces import StateSpace
+from apomdp.errors import ParseError, ValidationError
+
+FloatArray = NDArray[np.float64]
+
+_TOKEN = re.compile(
+    r"\s*(?:(?P<num>\d+(?:\.\d*)?(?:[eE][+-]?\d+)?|\.\d+(?:[eE][+-]?\d+)?)"
+    r"|(?P<name>[A-Za-z_][A-Za-z0-9_]*)|(?P<op>[-+*]))"
+)
+
+
+def _tokenize(expr: str, field: str) -> list[tuple[str, str, int]]:
+    tokens: list[tuple[str, str, int]] = []
+    pos = 0
+    text = expr.rstrip()
+    while pos < len(text):
+        m = _TOKEN.match(text, pos)
+        if m is None or m.end() == pos:
+            raise ParseError(
+                field, f"unexpected character {text[pos:].lstrip()[:1]!r} at {pos + 1}"
+            )
+        kind = m.lastgroup or ""
+        tokens.append((kind, m.group(kind), m.start(kind) + 1))
+        pos = m.end()
+    return tokens
+
+
+def parse_linear_form(
+    expr: str, variables: Sequence[str], field: str = "values"
+) -> tuple[float, dict[str, float]]:
+    """Parse ``c0 + c1*x1 + ...`` into a constant and per-variable coefficients.
+
+    Accepted terms: ``number``, ``name``, ``number*name`` and ``name*number``, joined by ``+``
+    or ``-`` (a leading sign is allowed). Repeated variables add up.
+
+    Parameters
+    ----------
+    expr
+        The expression, e.g. ``"10*satisfaction + 5*health - 3"``.
+    variables
+        Allowed variable names.
+    field
+        Name used in error messages.
+
+    Returns
+    -------
+    (float, dict)
+        The constant term and ``{variable: coefficient}``.
+
+    Raises
+    ------
+    ParseError
+        On a syntax error or an unknown variable.
+    """
+    if not isinstance(expr, str) or not expr.strip():
+        raise ParseError(field, "expression is empty")
+    tokens = _tokenize(expr, field)
+    known = set(variables)
+    const = 0.0
+    coefs: dict[str, float] = {}
+    i = 0
+    sign = 1.0
+    expect_term = True
+    while i < len(tokens):
+        kind, text, col = tokens[i]
+        if expect_term:
+            if kind == "op" and text in "+-":
+                sign = -sign if text == "-" else sign
+                i += 1
+                continue
+            factors: list[tuple[str, str, int]] = [tokens[i]]
+            while i + 1 < len(tokens) and tokens[i + 1][1] == "*":
+                if i + 2 >= len(tokens):
+                    raise ParseError(field, f"expression ends after '*' at {tokens[i + 1][2]}")
+                factors.append(tokens[i + 2])
+                i += 2
+            coef = sign
+            name: str | None = None
+            for fk, ft, fc in factors:
+                if fk == "num":
+                    coef *= float(ft)
+                elif fk == "name":
+                    if ft not in known:
+                        raise ParseError(
+                            field,
+                            f"unknown variable {ft!r} at {fc} (known: {', '.join(variables)})",
+                        )
+                    if name is not None:
+                        raise ParseError(
+                            field, f"product of two variables at {fc}: only linear forms allowed"
+                        )
+                    name = ft
+                else:
+                    raise ParseError(field, f"unexpected {ft!r} at {fc}")
+            if name is None:
+                const += coef
+            else:
+                coefs[name] = coefs.get(name, 0.0) + coef
+            sign = 1.0
+            expect_term = False
+            i += 1
+        else:
+            if kind == "op" and text in "+-":
+                sign = -1.0 if text == "-" else 1.0
+                expect_term = True
+                i += 1
+                continue
+            raise ParseError(field, f"expected '+' or '-' before {text!r} at {col}")
+    if expect_term:
+        raise ParseError(field, "expression ends with an operator")
+    return const, coefs
+
+
+@dataclass(frozen=True, eq=False)
+class ValueFunction:
+    """A state-value function ``V(s)`` over the flat states of a space.
+
+    Parameters
+    ----------
+    values
+        Array of shape ``(S,)`` (finite floats), read-only once built.
+    label
+        Human-readable description (the expression it came from, say).
+    """
+
+    values: FloatArray
+    label: str = "V"
+
+    def __post_init__(self) -> None:
+        v = np.array(self.values, dtype=np.float64)
+        if v.ndim != 1 or v.size == 0:
+            raise ValidationError("values", f"must be a non-empty 1-D array, got shape {v.shape}")
+        if not np.all(np.isfinite(v)):
+            raise ValidationError("values", "must be finite numbers")
+        v.setflags(write=False)
+        object.__setattr__(self, "values", v)
+
+    @property
+    def n_states(self) -> int:
+        """Number of states it is defined on."""
+        return int(self.values.size)
+
+    @classmethod
+    def from_array(cls, space: StateSpace, values: ArrayLike, label: str = "V") -> ValueFunction:
+        """From a flat vector of length ``S`` or an array shaped like the level grid."""
+        v = np.asarray(values, dtype=np.float64)
+        if v.shape == space.levels:
+            v = v.reshape(-1)
+        if v.shape != (space.n_states,):
+            raise ValidationError(
+                "values",
+                f"must have {space.n_states} entries (or shape {space.levels}), got {v.shape}",
+            )
+        return cls(v, label)
+
+    @classmethod
+    def from_mapping(
+        cls,
+        space: StateSpace,
+        mapping: Mapping[tuple[int, ...], float],
+        default: float | None = None,
+        label: str = "V",
+    ) -> ValueFunction:
+        """From ``{(level, ...): value}``; states not listed get ``default`` (required if any)."""
+        v = np.full(space.n_states, np.nan if default is None else float(default))
+        for state, value in mapping.items():
+            v[space.index(state)] = float(value)
+        if np.any(np.isnan(v)):
+            missing = space.state(int(np.flatnonzero(np.isnan(v))[0]))
+            raise ValidationError("values", f"no value for state {missing} and no default given")
+        return cls(v, label)
+
+    @classmethod
+    def from_expression(cls, space: StateSpace, expr: str, field: str = "values") -> ValueFunction:
+        """From a linear form in the variables' levels, e.g. ``"10*satisfaction + 5*health"``."""
+        const, coefs = parse_linear_form(expr, space.variables, field)
+        grid = space.grid().astype(np.float64)
+        v = np.full(space.n_states, const)
+        for name, c in coefs.items():
+            v += c * grid[:, space.variable_index(name)]
+        return cls(v, expr.strip())
+
+
+def normalized_weights(weights: ArrayLike, field: str = "weights") -> FloatArray:
+    """Validate non-negative weights and scale them to sum to one (as the original MSVR)."""
+    w = np.asarray(weights, dtype=np.float64)
+    if w.ndim != 1 or w.size == 0:
+        raise ValidationError(field, "must be a non-empty list of numbers")
+    if not np.all(np.isfinite(w)) or np.any(w < 0) or w.sum() <= 0:
+        raise ValidationError(field, "must be finite, >= 0 and not all zero")
+    return np.asarray(w / w.sum(), dtype=np.float64)

@@ -1,0 +1,48 @@
+"""Typed errors raised by the library.
+
+Every error carries a one-line, human-readable message that names the offending field and,
+where there is one, the allowed range. The CLI turns them into ``exit code 2`` plus that line;
+the server turns them into an HTTP 4xx. The library itself never prints.
+"""
+
+from __future__ import annotations
+
+
+class ApomdpError(Exception):
+    """Base class of every error the library raises on purpose."""
+
+
+class ValidationError(ApomdpError, ValueError):
+    """A value is outside its allowed domain (wrong shape, range, sum, name, ...).
+
+    Parameters
+    ----------
+    field
+        Dotted name of the offending field, e.g. ``"scenario.variables.satisfaction"``.
+    message
+        What is wrong and what is allowed.
+    """
+
+    def __init__(self, field: str, message: str) -> None:
+        self.field = field
+        self.message = message
+        super().__init__(f"{field}: {message}" if field else message)
+
+
+class ParseError(ValidationError):
+    """A textual input (expression, TOML file, model file) could not be parsed.
+
+    Parameters
+    ----------
+    field
+        What was being parsed (file name, option or key).
+    message
+        What was expected.
+    line
+        1-based line number, when the input is a file.
+    """
+
+    def __init__(self, field: str, message: str, line: int | None = None) -> None:
+        self.line = line
+        where = f"{field}:{line}" if line is not None else field
+        super().__init__(where, message)

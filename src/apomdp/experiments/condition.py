@@ -1,0 +1,74 @@
+"""An experimental condition: everything that defines one row of the paper's Table 1."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from apomdp.agent.agent import Planner
+from apomdp.agent.schedule import Every, ReplanSchedule
+from apomdp.core.belief import PointBeliefSmoothing
+from apomdp.core.learning import DEFAULT_PRIOR
+from apomdp.core.rewards import StateValueFamily
+from apomdp.errors import ValidationError
+from apomdp.simulation.scenarios import Scenario
+from apomdp.simulation.users import DeterministicUsers, UserModel
+from apomdp.solvers.qmdp import QMDPSolver
+
+
+@dataclass(frozen=True)
+class Condition:
+    """One experimental condition (solver, reward, ``t_c``, scenario, sizes, seed).
+
+    Parameters
+    ----------
+    scenario
+        Spaces and value functions.
+    reward
+        The reward family (SVR / ISVR / MSVR).
+    planner
+        The solver (default QMDP).
+    schedule
+        Re-plan schedule (default every step).
+    trials, iterations
+        Trial count and steps per trial (paper: 1000 x 100).
+    seed
+        Root seed; trial ``i`` uses ``SeedSequence(seed, spawn_key=(i,))``, so the same seed gives
+        the same users and value functions in every condition (paired comparisons).
+    users
+        Simulated-user model (default: the paper's deterministic users).
+    discount, prior, smoothing
+        Model parameters (paper defaults).
+    solver_name
+        Label of the solver for tables.
+    """
+
+    scenario: Scenario
+    reward: StateValueFamily
+    planner: Planner = field(default_factory=QMDPSolver)
+    schedule: ReplanSchedule = field(default_factory=Every)
+    trials: int = 1000
+    iterations: int = 100
+    seed: int = 0
+    users: UserModel = field(default_factory=DeterministicUsers)
+    discount: float = 0.95
+    prior: float = DEFAULT_PRIOR
+    smoothing: PointBeliefSmoothing = field(default_factory=PointBeliefSmoothing)
+    solver_name: str = "qmdp"
+
+    def __post_init__(self) -> None:
+        if isinstance(self.trials, bool) or self.trials < 1:
+            raise ValidationError("trials", f"must be an integer >= 1, got {self.trials}")
+        if isinstance(self.iterations, bool) or self.iterations < 1:
+            raise ValidationError("iterations", f"must be an integer >= 1, got {self.iterations}")
+        if isinstance(self.seed, bool) or self.seed < 0:
+            raise ValidationError("seed", f"must be an integer >= 0, got {self.seed}")
+        if not 0.0 <= self.discount < 1.0:
+            raise ValidationError("discount", f"must be in [0, 1), got {self.discount}")
+
+    @property
+    def label(self) -> str:
+        """E.g. ``"reduced QMDP ISVR t_c=every 1"``."""
+        return (
+            f"{self.scenario.name} {self.solver_name.upper()} {self.reward.name.upper()} "
+            f"t_c={self.schedule.describe()}"
+        )

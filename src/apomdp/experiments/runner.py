@@ -1,0 +1,208 @@
+"""Run a condition's trials in batches, in this process or over local worker processes.
+
+Trials are cut into contiguous chunks; each chunk is one vectorised batch. Because every
+trial draws from its own seed and batches never couple trials, the merged results are
+identical for any chunking and any number of workers.
+"""
+
+from __future__ import annotations
+
+import itertools
+import multiprocessing as mp
+import os
+import time
+from collections.abc import Callable, Sequence
+from concurrent.futures import Executor, ProcessPoolExecutor
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from apomdp.errors import ValidationError
+from apomdp.experiments.condition import Condition
+from apomdp.experiments.metrics import Summary, summarize, trial_metrics
+from apomdp.simulation.episode import EpisodeBatch, run_episodes
+
+FloatArray = NDArray[np.float64]
+
+#: Default upper bound on trials per vectorised batch.
+MAX_CHUNK = 500
+
+_progress_counter: Any = None
+
+
+def trial_seeds(seed: int, start: int, stop: int) -> list[np.random.SeedSequence]:
+    """Seed sequences of trials ``start..stop-1`` of a condition with root ``seed``."""
+    return [np.random.SeedSequence(seed, spawn_key=(i,)) for i in range(start, stop)]
+
+
+def chunks(n_trials: int, workers: int, max_chunk: int = MAX_CHUNK) -> list[tuple[int, int]]:
+    """Contiguous ``[start, stop)`` ranges: at least one per worker, at most ``max_chunk`` each."""
+    n_chunks = max(workers, -(-n_trials // max_chunk))
+    n_chunks = min(n_chunks, n_trials)
+    bounds = np.linspace(0, n_trials, n_chunks + 1).round().astype(int)
+    return [(int(a), int(b)) for a, b in itertools.pairwise(bounds) if b > a]
+
+
+def _init_worker(counter: Any) -> None:
+    global _progress_counter
+    _progress_counter = counter
+
+
+def _tick(n: int) -> None:
+    if _progress_counter is not None:
+        with _progress_counter.get_lock():
+            _progress_counter.value += n
+
+
+def run_chunk(
+    condition: Condition, start: int, stop: int, on_step: Callable[[int], None] = _tick
+) -> EpisodeBatch:
+    """Run trials ``start..stop-1`` of ``condition`` as one batch."""
+    return run_episodes(
+        condition.scenario,
+        condition.reward,
+        condition.planner,
+        condition.schedule,
+        condition.iterations,
+        trial_seeds(condition.seed, start, stop),
+        users=condition.users,
+        discount=condition.discount,
+        prior=condition.prior,
+        smoothing=condition.smoothing,
+        on_step=on_step,
+    )
+
+
+@dataclass(frozen=True, eq=False)
+class ConditionResult:
+    """All trials of one condition.
+
+    Attributes
+    ----------
+    condition
+        What was run.
+    metrics
+        Per-trial metric arrays (trial order).
+    states, actions, rewards, entropy
+        Time series ``(trials, n [+1])``.
+    values, weights
+        Per-trial value functions.
+    wall_seconds
+        Wall time of the whole condition.
+    """
+
+    condition: Condition
+    metrics: dict[str, FloatArray]
+    states: NDArray[np.int64]
+    actions: NDArray[np.int64]
+    rewards: FloatArray
+    entropy: FloatArray
+    values: FloatArray
+    weights: FloatArray
+    wall_seconds: float
+
+    def summary(self) -> dict[str, Summary]:
+        """``mu`` and ``sigma`` of every metric."""
+        return summarize(self.metrics)
+
+
+def merge(condition: Condition, batches: Sequence[EpisodeBatch], wall: float) -> ConditionResult:
+    """Concatenate chunk results (in trial order) and compute the metrics."""
+    per = [trial_metrics(b) for b in batches]
+    metrics = {k: np.concatenate([m[k] for m in per]) for k in per[0]}
+
+    def cat(name: str) -> Any:
+        return np.concatenate([getattr(b, name) for b in batches])
+
+    return ConditionResult(
+        condition,
+        metrics,
+        cat("states"),
+        cat("actions"),
+        cat("rewards"),
+        cat("entropy"),
+        cat("values"),
+        cat("weights"),
+        wall,
+    )
+
+
+class LocalRunner:
+    """Runs conditions on local worker processes (or in-process with ``workers=1``).
+
+    Parameters
+    ----------
+    workers
+        Number of processes; default: all cores.
+    max_chunk
+        Upper bound on trials per batch.
+
+    Use as a context manager so the worker pool is created once and shut down afterwards.
+    """
+
+    def __init__(self, workers: int | None = None, max_chunk: int = MAX_CHUNK) -> None:
+        w = (os.cpu_count() or 1) if workers is None else workers
+        if isinstance(w, bool) or w < 1:
+            raise ValidationError("workers", f"must be >= 1, got {workers}")
+        if max_chunk < 1:
+            raise ValidationError("max_chunk", f"must be >= 1, got {max_chunk}")
+        self.workers = int(w)
+        self.max_chunk = int(max_chunk)
+        self._counter: Any = None
+        self._pool: Executor | None = None
+
+    def __enter__(self) -> LocalRunner:
+        if self.workers > 1:
+            ctx = mp.get_context("spawn")
+            self._counter = ctx.Value("q", 0)
+            self._pool = ProcessPoolExecutor(
+                self.workers, mp_context=ctx, initializer=_init_worker, initargs=(self._counter,)
+            )
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(cancel_futures=True)
+            self._pool = None
+
+    def run(
+        self,
+        condition: Condition,
+        progress: Callable[[int, int], None] | None = None,
+    ) -> ConditionResult:
+        """Run every trial of ``condition``.
+
+        Parameters
+        ----------
+        condition
+            The condition.
+        progress
+            Optional ``f(done_trial_steps, total_trial_steps)``, called now and then.
+        """
+        t0 = time.perf_counter()
+        total = condition.trials * condition.iterations
+        parts = chunks(condition.trials, self.workers, self.max_chunk)
+        if self._pool is None:
+            done = 0
+
+            def local_tick(n: int) -> None:
+                nonlocal done
+                done += n
+                if progress is not None:
+                    progress(done, total)
+
+            batches = [run_chunk(condition, a, b, local_tick) for a, b in parts]
+            return merge(condition, batches, time.perf_counter() - t0)
+        with self._counter.get_lock():
+            self._counter.value = 0
+        futures = [self._pool.submit(run_chunk, condition, a, b) for a, b in parts]
+        while not all(f.done() for f in futures):
+            time.sleep(0.05)
+            if progress is not None:
+                progress(int(self._counter.value), total)
+        batches = [f.result() for f in futures]
+        if progress is not None:
+            progress(total, total)
+        return merge(condition, batches, time.perf_counter() - t0)

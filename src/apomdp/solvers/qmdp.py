@@ -1,0 +1,87 @@
+"""QMDP (Littman, Cassandra & Kaelbling 1995): alpha vectors from the underlying MDP's ``Q``.
+
+``V(b) = max_a sum_s b(s) Q(s, a)``: each column of the MDP's ``Q`` is one alpha vector. It
+ignores the value of information about the state, so it upper-bounds the POMDP's optimal value.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+from numpy.typing import ArrayLike
+
+from apomdp.core.model import TabularPOMDP
+from apomdp.core.policy import AlphaVectorPolicy
+from apomdp.core.transitions import TransitionOperator
+from apomdp.solvers.mdp import MDPSolution, MDPSolver, default_mdp_solver
+
+
+@dataclass(frozen=True, eq=False)
+class QMDPResult:
+    """A QMDP policy with its diagnostics.
+
+    Attributes
+    ----------
+    policy
+        The alpha-vector policy (vector ``a`` belongs to action ``a``).
+    mdp
+        The underlying MDP solution (reusable as a warm start).
+    seconds
+        Wall time of the solve.
+    """
+
+    policy: AlphaVectorPolicy
+    mdp: MDPSolution
+    seconds: float
+
+
+@dataclass(frozen=True)
+class QMDPSolver:
+    """QMDP on top of an MDP solver.
+
+    Parameters
+    ----------
+    mdp_solver
+        How the underlying MDP is solved. ``None`` chooses automatically: exact policy
+        iteration up to 128 states, otherwise value iteration with the paper's tolerance
+        (``1e-3``) and sweep cap (100). Pass ``ValueIteration()`` for the original's behaviour.
+    warm_start
+        Start from the previous solution when one is given (the αPOMDP loop re-solves a model
+        that changed by one sample).
+    """
+
+    mdp_solver: MDPSolver | None = None
+    warm_start: bool = True
+
+    def _mdp(self, n_states: int) -> MDPSolver:
+        return self.mdp_solver if self.mdp_solver is not None else default_mdp_solver(n_states)
+
+    def plan(
+        self,
+        transitions: TransitionOperator,
+        rewards: ArrayLike,
+        discount: float,
+        previous: QMDPResult | None = None,
+    ) -> QMDPResult:
+        """Solve for a (batch of) transition model(s) and reward matrices.
+
+        Parameters
+        ----------
+        transitions
+            Any transition operator, batched or not.
+        rewards
+            ``R[..., s, a]`` matching the operator's batch shape.
+        discount
+            ``gamma < 1``.
+        previous
+            A previous result to warm-start from (ignored if ``warm_start`` is false).
+        """
+        t0 = time.perf_counter()
+        warm = previous.mdp if (previous is not None and self.warm_start) else None
+        sol = self._mdp(transitions.n_states).solve(transitions, rewards, discount, warm)
+        return QMDPResult(AlphaVectorPolicy.from_q(sol.q), sol, time.perf_counter() - t0)
+
+    def solve(self, model: TabularPOMDP, previous: QMDPResult | None = None) -> QMDPResult:
+        """Solve a :class:`~apomdp.core.model.TabularPOMDP` (its observations are ignored)."""
+        return self.plan(model.operator, model.rewards, model.discount, previous)
