@@ -1,0 +1,124 @@
+import json
+import shutil
+import subprocess
+import sys
+
+import pytest
+
+from apomdp.cli.main import main
+
+FAST = ["--trials", "20", "--iterations", "15", "--workers", "1"]
+
+
+def run(capsys, *argv):
+    code = main(list(argv))
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def test_simulate_json_keys(capsys):
+    code, out, _ = run(capsys, "simulate", "--reward", "msvr", "--json", *FAST)
+    assert code == 0
+    data = json.loads(out)
+    for key in (
+        "cumulative_reward",
+        "top3_percent",
+        "final_entropy",
+        "true_impact",
+        "trial_seconds",
+    ):
+        assert len(data[key]) == 2
+    assert data["wall_seconds"] > 0
+    assert data["trials"] == 20 and data["reward"] == "msvr"
+
+
+def test_simulate_table_and_same_seed_same_numbers(capsys):
+    code, out, _ = run(capsys, "simulate", *FAST)
+    assert code == 0 and "ISVR" in out and "±" in out
+    _, out_json1, _ = run(capsys, "simulate", "--json", *FAST)
+    _, out_json2, _ = run(capsys, "simulate", "--json", *FAST, "--workers", "2")
+    a, b = json.loads(out_json1), json.loads(out_json2)
+    assert a["top3_percent"] == b["top3_percent"]
+    assert a["cumulative_reward"] == b["cumulative_reward"]
+
+
+def test_table1_small(capsys):
+    code, out, _ = run(capsys, "table1", "--trials", "10", "--iterations", "10", "--workers", "1")
+    assert code == 0
+    assert out.count("paper") >= 6 and "71.069%" in out
+
+
+@pytest.mark.parametrize(
+    ("argv", "needle"),
+    [
+        (["simulate", "--trials", "-5"], "--trials: must be an integer >= 1, got -5"),
+        (["simulate", "--reward", "bogus"], "invalid choice: 'bogus'"),
+        (["simulate", "--replan-every", "x"], "--replan-every"),
+        (["simulate", "--discount", "1"], "--discount: must be in [0.0, 0.999999]"),
+        (["simulate", "--scenario", "nowhere.toml"], "file not found: nowhere.toml"),
+        (["simulate", "--scenario", "galaxy"], "unknown scenario 'galaxy'"),
+        (["simulate", "--reward", "svr", "--info-weight", "2"], "svr has no information term"),
+        (["frobnicate"], "invalid choice"),
+    ],
+)
+def test_bad_input_exits_2_with_one_line(capsys, argv, needle):
+    try:
+        code = main(argv)
+    except SystemExit as e:  # argparse-level errors
+        code = e.code
+    assert code == 2
+    err = capsys.readouterr().err
+    assert needle in err
+    assert len(err.strip().splitlines()) == 1, err
+
+
+@pytest.mark.parametrize(
+    ("content", "needle"),
+    [
+        ("variables = {mood = 3\n", "invalid TOML"),
+        (
+            'actions = ["a"]\n[variables]\nmood = 3\n[[values]]\nexpression = "2*happiness"\n',
+            "bad.toml.values[0].expression: unknown variable 'happiness'",
+        ),
+        ('actions = ["a"]\n[variables]\nmood = -1\n', "bad.toml.variables.mood"),
+    ],
+)
+def test_bad_scenario_files(tmp_path, capsys, content, needle):
+    path = tmp_path / "bad.toml"
+    path.write_text(content)
+    code, out, err = run(capsys, "simulate", "--scenario", str(path), *FAST)
+    assert code == 2 and out == ""
+    assert needle in err and len(err.strip().splitlines()) == 1 and "Traceback" not in err
+
+
+def test_custom_scenario_file_runs(tmp_path, capsys):
+    path = tmp_path / "robot.toml"
+    path.write_text(
+        'name = "robot"\nactions = ["joke", "wait", "ask"]\n[variables]\nmood = 3\nenergy = 2\n'
+        '[[values]]\nexpression = "10*mood + 2*energy"\n'
+    )
+    code, out, _ = run(capsys, "scenario", str(path), "--json")
+    assert code == 0 and json.loads(out)["n_states"] == 6
+    code, out, _ = run(capsys, "simulate", "--scenario", str(path), "--json", *FAST)
+    assert code == 0 and json.loads(out)["scenario"] == "robot"
+
+
+@pytest.mark.parametrize("verb", ["simulate", "table1", "scenario"])
+def test_help(verb, capsys):
+    with pytest.raises(SystemExit) as e:
+        main([verb, "--help"])
+    assert e.value.code == 0
+    assert "usage: apomdp" in capsys.readouterr().out
+
+
+def test_console_script_entry_point():
+    exe = shutil.which("apomdp") or f"{sys.prefix}/bin/apomdp"
+    proc = subprocess.run(
+        [exe, "simulate", "--json", *FAST], capture_output=True, text=True, timeout=120
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert json.loads(proc.stdout)["iterations"] == 15
+    bad = subprocess.run(
+        [exe, "simulate", "--trials", "0"], capture_output=True, text=True, timeout=60
+    )
+    assert bad.returncode == 2 and "Traceback" not in bad.stderr

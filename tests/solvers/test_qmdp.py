@@ -1,0 +1,50 @@
+import numpy as np
+import pytest
+
+from apomdp.core.model import TabularPOMDP
+from apomdp.solvers.mdp import PolicyIteration, ValueIteration
+from apomdp.solvers.qmdp import QMDPSolver
+from tests.core.test_model_belief_policy import tiger
+
+
+def test_qmdp_on_tiger_hand_computed():
+    # Knowing the state, open the other door every step: V*(s) = 10 / (1 - 0.95) = 200.
+    # Q(s, listen) = -1 + 0.95 * 200 = 189; Q(tiger-left, open-left) = -100 + 190 = 90.
+    res = QMDPSolver(PolicyIteration()).solve(tiger())
+    q = res.policy.alphas.T
+    np.testing.assert_allclose(q, [[189, 90, 200], [189, 200, 90]], atol=1e-9)
+    assert float(res.policy.value([0.5, 0.5])) == pytest.approx(189.0)
+    assert int(res.policy.action([0.5, 0.5])) == 0  # listen
+    assert int(res.policy.action([0.02, 0.98])) == 1
+
+
+def test_qmdp_equals_value_iteration_on_fully_observable_models():
+    rng = np.random.default_rng(11)
+    n_s, n_a = 7, 3
+    t = rng.dirichlet(np.ones(n_s), size=(n_a, n_s))
+    r = rng.normal(size=(n_s, n_a))
+    model = TabularPOMDP(t, r, discount=0.9)
+    exact = QMDPSolver(ValueIteration(1e-12, 10_000)).solve(model)
+    auto = QMDPSolver().solve(model)  # exact policy iteration at this size
+    np.testing.assert_allclose(auto.policy.alphas, exact.policy.alphas, atol=1e-9)
+    for s in range(n_s):
+        point = np.eye(n_s)[s]
+        assert float(auto.policy.value(point)) == pytest.approx(
+            float(exact.mdp.values[s]), abs=1e-9
+        )
+    # the paper's QMDP: value iteration from zero until the residual is below 1e-3;
+    # then |Q - Q*| <= gamma / (1 - gamma) * residual.
+    paper = QMDPSolver(ValueIteration(), warm_start=False).solve(model)
+    assert paper.mdp.residual < 1e-3
+    bound = 0.9 / (1 - 0.9) * float(paper.mdp.residual)
+    assert 0 < np.abs(paper.policy.alphas - exact.policy.alphas).max() <= bound
+
+
+def test_warm_start_is_used_only_when_enabled():
+    model = tiger()
+    vi = ValueIteration(1e-6, 10_000)
+    first = QMDPSolver(vi).solve(model)
+    warm = QMDPSolver(vi).solve(model, previous=first)
+    cold = QMDPSolver(vi, warm_start=False).solve(model, previous=first)
+    assert warm.mdp.iterations == 1
+    assert cold.mdp.iterations == first.mdp.iterations
