@@ -196,9 +196,28 @@ class AlphaPOMDPAgent:
             return True
         return False
 
+    def replan_due(self) -> bool:
+        """Whether the schedule asks for a re-plan after the samples integrated so far."""
+        return self.steps > 0 and self.schedule.due(self.steps)
+
+    def snapshot(self) -> tuple[TransitionCounts, FloatArray, PlanResult]:
+        """A consistent copy of what planning needs (counts, rewards, current plan).
+
+        Plan from it elsewhere (e.g. a background thread) with :meth:`plan_from` and hand the
+        result to :meth:`install`; the live agent keeps learning meanwhile.
+        """
+        return self.counts.copy(), self.rewards.copy(), self.plan_result
+
+    def plan_from(self, snapshot: tuple[TransitionCounts, FloatArray, PlanResult]) -> PlanResult:
+        """Solve a snapshot taken by :meth:`snapshot` (does not touch the agent)."""
+        counts, rewards, previous = snapshot
+        return self.planner.plan(counts, rewards, self.discount, previous)
+
+    def install(self, result: PlanResult) -> None:
+        """Make ``result`` the acting policy (an atomic reference swap) and bump the version."""
+        self.plan_result = result
+        self.policy_version += 1
+
     def replan(self) -> None:
         """Re-solve the current model now (warm-started from the current solution)."""
-        self.plan_result = self.planner.plan(
-            self.counts, self.rewards, self.discount, self.plan_result
-        )
-        self.policy_version += 1
+        self.install(self.planner.plan(self.counts, self.rewards, self.discount, self.plan_result))

@@ -15,8 +15,8 @@ from typing import Any, NoReturn
 import numpy as np
 
 from apomdp import __version__
-from apomdp.cli import registry
 from apomdp.cli.progress import progress_bars
+from apomdp.config import registry
 from apomdp.errors import ApomdpError
 from apomdp.experiments.condition import Condition
 from apomdp.experiments.metrics import Summary
