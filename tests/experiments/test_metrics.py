@@ -1,7 +1,8 @@
 import numpy as np
 import pytest
 
-from apomdp.experiments.metrics import state_ranks, summarize, top_k_mask, trial_metrics
+from apomdp.core.values import state_ranks, top_k_mask
+from apomdp.experiments.metrics import summarize, trial_metrics
 from apomdp.simulation.episode import EpisodeBatch
 
 
@@ -13,12 +14,18 @@ def test_top_k_ties_go_to_the_higher_index():
 
 def test_trial_metrics_hand_computed():
     # one trial, 4 steps over 4 states; V1 = [1, 2, 3, 4], V2 = [4, 0, 0, 0], weights (0.5, 0.5)
+    # ranking by V1 + V2 = [5, 2, 3, 4]: ranks [0, 3, 2, 1]; objective = [2.5, 1, 1.5, 2]
     values = np.array([[[1.0, 2.0, 3.0, 4.0], [4.0, 0.0, 0.0, 0.0]]])
+    states = np.array([[0, 1, 3, 3, 2]])
+    objective = np.array([2.5, 1.0, 1.5, 2.0])
     batch = EpisodeBatch(
-        states=np.array([[0, 1, 3, 3, 2]]),
+        states=states,
         actions=np.zeros((1, 4), dtype=np.int64),
         rewards=np.array([[1.0, -2.0, 0.5, 3.0]]),
         entropy=np.array([[2.0, 1.5, 1.0, 0.75]]),
+        ranks=np.array([[0, 3, 1, 1]]),
+        true_values=objective[states[:, :4]],
+        impacts=objective[states[:, 1:]] - objective[states[:, :4]],
         values=values,
         weights=np.array([[0.5, 0.5]]),
         replans=4,

@@ -88,3 +88,29 @@ def test_isvr_reproduces_the_paper_within_sampling_error():
         svr = r.run(cond(trials=400, iterations=100, seed=7, reward=StateValueFamily("svr")))
     assert svr.summary()["top3_percent"].mean < s["top3_percent"].mean - 5
     assert svr.summary()["final_entropy"].mean > 2.0
+
+
+def test_per_step_series_match_an_independent_computation():
+    with LocalRunner(workers=1) as r:
+        res = r.run(cond(reward=MSVR, trials=10))
+    rows = np.arange(10)[:, None]
+    n = res.actions.shape[1]
+    rank_sum = res.values.sum(axis=1)
+    objective = (res.weights[:, :, None] * res.values).sum(axis=1)
+    for b in range(10):
+        order = sorted(range(9), key=lambda s: (rank_sum[b, s], s), reverse=True)
+        np.testing.assert_array_equal(res.ranks[b], [order.index(s) for s in res.states[b, :n]])
+    v_path = objective[rows, res.states]
+    np.testing.assert_allclose(res.true_values, v_path[:, :n])
+    np.testing.assert_allclose(res.metrics["true_impact"], v_path[:, -1] - v_path[:, 0], atol=1e-9)
+
+
+def test_value_period_redraws_the_value_functions():
+    with LocalRunner(workers=1) as r:
+        fixed = r.run(cond(trials=10))
+        moving = r.run(cond(trials=10, value_period=10))
+    # identical until the first redraw, then the objective of a state changes
+    np.testing.assert_array_equal(fixed.actions[:, :10], moving.actions[:, :10])
+    assert not np.array_equal(fixed.true_values[:, 10:], moving.true_values[:, 10:])
+    with pytest.raises(Exception, match="value_period"):
+        cond(value_period=-1)

@@ -196,6 +196,14 @@ class AlphaPOMDPAgent:
             return True
         return False
 
+    def set_reward(self, reward: RewardScheme) -> None:
+        """Replace the reward scheme (e.g. new value functions) and refresh the rewards.
+
+        The policy is not re-solved here; the next scheduled re-plan uses the new rewards.
+        """
+        self.reward = reward
+        self.rewards = self._reward_matrix()
+
     def replan_due(self) -> bool:
         """Whether the schedule asks for a re-plan after the samples integrated so far."""
         return self.steps > 0 and self.schedule.due(self.steps)

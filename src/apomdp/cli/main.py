@@ -115,6 +115,7 @@ def result_json(res: ConditionResult) -> dict[str, Any]:
         "reward": c.reward.name,
         "info_weight": c.reward.info_weight,
         "replan": c.schedule.describe(),
+        "value_period": c.value_period,
         "users": c.users.describe(),
         "trials": c.trials,
         "iterations": c.iterations,
@@ -139,6 +140,7 @@ def _condition_from_args(args: argparse.Namespace, reward: str, replan_every: in
         users=registry.users(args.users, args.support, args.concentration),
         discount=args.discount,
         prior=args.prior,
+        value_period=args.value_period,
         solver_name=args.solver,
     )
 

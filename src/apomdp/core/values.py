@@ -205,3 +205,34 @@ def normalized_weights(weights: ArrayLike, field: str = "weights") -> FloatArray
     if not np.all(np.isfinite(w)) or np.any(w < 0) or w.sum() <= 0:
         raise ValidationError(field, "must be finite, >= 0 and not all zero")
     return np.asarray(w / w.sum(), dtype=np.float64)
+
+
+def top_k_mask(rank_values: NDArray[np.floating], k: int = 3) -> NDArray[np.bool_]:
+    """Mark each row's ``k`` highest-valued states (ties: higher index first).
+
+    Parameters
+    ----------
+    rank_values
+        ``(B, S)`` values to rank by.
+    k
+        How many states to mark.
+    """
+    v = np.asarray(rank_values, dtype=np.float64)
+    b, s = v.shape
+    k = min(k, s)
+    idx = np.broadcast_to(np.arange(s), (b, s))
+    order = np.lexsort((-idx, -v), axis=1)[:, :k]
+    mask = np.zeros((b, s), dtype=bool)
+    np.put_along_axis(mask, order, True, axis=1)
+    return mask
+
+
+def state_ranks(rank_values: NDArray[np.floating]) -> NDArray[np.int64]:
+    """Rank (0 = most valuable) of every state, same tie rule as :func:`top_k_mask`."""
+    v = np.asarray(rank_values, dtype=np.float64)
+    b, s = v.shape
+    idx = np.broadcast_to(np.arange(s), (b, s))
+    order = np.lexsort((-idx, -v), axis=1)
+    ranks = np.empty((b, s), dtype=np.int64)
+    np.put_along_axis(ranks, order, np.broadcast_to(np.arange(s), (b, s)), axis=1)
+    return ranks

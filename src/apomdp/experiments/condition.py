@@ -38,6 +38,11 @@ class Condition:
         Simulated-user model (default: the paper's deterministic users).
     discount, prior, smoothing
         Model parameters (paper defaults).
+    value_period
+        The paper's ``t_V(s)``: redraw the random value functions every that many steps
+        (0: never).
+    observation_accuracy
+        Probability that each state variable is observed correctly (1: fully observable).
     solver_name
         Label of the solver for tables.
     """
@@ -53,6 +58,8 @@ class Condition:
     discount: float = 0.95
     prior: float = DEFAULT_PRIOR
     smoothing: PointBeliefSmoothing = field(default_factory=PointBeliefSmoothing)
+    value_period: int = 0
+    observation_accuracy: float = 1.0
     solver_name: str = "qmdp"
 
     def __post_init__(self) -> None:
@@ -64,6 +71,14 @@ class Condition:
             raise ValidationError("seed", f"must be an integer >= 0, got {self.seed}")
         if not 0.0 <= self.discount < 1.0:
             raise ValidationError("discount", f"must be in [0, 1), got {self.discount}")
+        if isinstance(self.value_period, bool) or self.value_period < 0:
+            raise ValidationError(
+                "value_period", f"must be an integer >= 0, got {self.value_period}"
+            )
+        if not 0.0 < self.observation_accuracy <= 1.0:
+            raise ValidationError(
+                "observation_accuracy", f"must be in (0, 1], got {self.observation_accuracy}"
+            )
 
     @property
     def label(self) -> str:

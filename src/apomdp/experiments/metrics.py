@@ -5,8 +5,9 @@ Definitions (DESIGN.md §4):
 - ``R_c`` (Eq. 14): sum over iterations of the model reward ``R(s, a)`` at the time of acting,
   bonus included;
 - ``t_3`` (Eq. 15): share of the ``n`` visited states (the state before each action) that are
-  among the 3 highest-valued states, in percent. States are ranked by the sum of the ``V_k``;
-  ties are broken towards the higher flat index, as the original plotter's reverse sort did;
+  among the 3 highest-valued states, in percent. States are ranked by the sum of the ``V_k`` in
+  effect at that step; ties are broken towards the higher flat index, as the original plotter's
+  reverse sort did;
 - final ``H(T)`` (Eq. 16): mean row entropy before the last sample is integrated;
 - true impact: ``sum_i V(s_{i+1}) - V(s_i)`` under the weighted value the agent optimises,
   without any bonus;
@@ -36,51 +37,14 @@ METRICS = (
 )
 
 
-def top_k_mask(rank_values: NDArray[np.floating], k: int = 3) -> NDArray[np.bool_]:
-    """Mark each row's ``k`` highest-valued states (ties: higher index first).
-
-    Parameters
-    ----------
-    rank_values
-        ``(B, S)`` values to rank by.
-    k
-        How many states to mark.
-    """
-    v = np.asarray(rank_values, dtype=np.float64)
-    b, s = v.shape
-    k = min(k, s)
-    idx = np.broadcast_to(np.arange(s), (b, s))
-    order = np.lexsort((-idx, -v), axis=1)[:, :k]
-    mask = np.zeros((b, s), dtype=bool)
-    np.put_along_axis(mask, order, True, axis=1)
-    return mask
-
-
-def state_ranks(rank_values: NDArray[np.floating]) -> NDArray[np.int64]:
-    """Rank (0 = most valuable) of every state, same tie rule as :func:`top_k_mask`."""
-    v = np.asarray(rank_values, dtype=np.float64)
-    b, s = v.shape
-    idx = np.broadcast_to(np.arange(s), (b, s))
-    order = np.lexsort((-idx, -v), axis=1)
-    ranks = np.empty((b, s), dtype=np.int64)
-    np.put_along_axis(ranks, order, np.broadcast_to(np.arange(s), (b, s)), axis=1)
-    return ranks
-
-
 def trial_metrics(batch: EpisodeBatch) -> dict[str, FloatArray]:
     """Per-trial metrics of a batch, each an array of shape ``(B,)``."""
-    n = batch.n_iterations
-    rows = np.arange(batch.n_trials)[:, None]
-    visited = batch.states[:, :n]
-    top3 = top_k_mask(batch.values.sum(axis=1), 3)
-    objective = (batch.weights[:, :, None] * batch.values).sum(axis=1)  # (B, S)
-    v_path = objective[rows, batch.states]
     return {
         "cumulative_reward": batch.rewards.sum(axis=1),
-        "top3_percent": 100.0 * top3[rows, visited].mean(axis=1),
+        "top3_percent": 100.0 * (batch.ranks < 3).mean(axis=1),
         "final_entropy": batch.entropy[:, -1].copy(),
-        "true_impact": v_path[:, -1] - v_path[:, 0],
-        "mean_value": v_path[:, :n].mean(axis=1),
+        "true_impact": batch.impacts.sum(axis=1),
+        "mean_value": batch.true_values.mean(axis=1),
         "trial_seconds": np.full(batch.n_trials, batch.seconds / batch.n_trials),
     }
 

@@ -71,6 +71,7 @@ def run_chunk(
         discount=condition.discount,
         prior=condition.prior,
         smoothing=condition.smoothing,
+        value_period=condition.value_period,
         on_step=on_step,
     )
 
@@ -85,8 +86,8 @@ class ConditionResult:
         What was run.
     metrics
         Per-trial metric arrays (trial order).
-    states, actions, rewards, entropy
-        Time series ``(trials, n [+1])``.
+    states, actions, rewards, entropy, ranks, true_values, impacts
+        Time series ``(trials, n [+1])`` (see :class:`~apomdp.simulation.episode.EpisodeBatch`).
     values, weights
         Per-trial value functions.
     wall_seconds
@@ -99,6 +100,9 @@ class ConditionResult:
     actions: NDArray[np.int64]
     rewards: FloatArray
     entropy: FloatArray
+    ranks: NDArray[np.int64]
+    true_values: FloatArray
+    impacts: FloatArray
     values: FloatArray
     weights: FloatArray
     wall_seconds: float
@@ -123,6 +127,9 @@ def merge(condition: Condition, batches: Sequence[EpisodeBatch], wall: float) ->
         cat("actions"),
         cat("rewards"),
         cat("entropy"),
+        cat("ranks"),
+        cat("true_values"),
+        cat("impacts"),
         cat("values"),
         cat("weights"),
         wall,

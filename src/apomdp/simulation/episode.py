@@ -20,6 +20,7 @@ from apomdp.agent.schedule import ReplanSchedule
 from apomdp.core.belief import PointBeliefSmoothing
 from apomdp.core.learning import DEFAULT_PRIOR
 from apomdp.core.rewards import StateValueFamily
+from apomdp.core.values import state_ranks
 from apomdp.errors import ValidationError
 from apomdp.simulation.scenarios import Scenario
 from apomdp.simulation.users import DeterministicUsers, UserModel
@@ -45,8 +46,15 @@ class EpisodeBatch:
         Model reward ``R(s_i, a_i)`` at the time of acting (includes any bonus): ``(B, n)``.
     entropy
         Mean transition entropy ``H(T)`` before integrating sample ``i``: ``(B, n)``.
+    ranks
+        Rank (0 = most valuable) of ``s_i`` under the value functions in effect at step ``i``,
+        ranked by the sum of the ``V_k`` (ties towards the higher index): ``(B, n)``.
+    true_values
+        ``V_w(s_i) = sum_k w_k V_k(s_i)`` under the functions in effect at step ``i``: ``(B, n)``.
+    impacts
+        ``V_w(s_{i+1}) - V_w(s_i)`` under the functions in effect at step ``i``: ``(B, n)``.
     values
-        The trial's value functions ``V_k``: ``(B, K, S)``.
+        The trial's initial value functions ``V_k``: ``(B, K, S)``.
     weights
         Their weights: ``(B, K)``.
     replans
@@ -59,6 +67,9 @@ class EpisodeBatch:
     actions: IntArray
     rewards: FloatArray
     entropy: FloatArray
+    ranks: IntArray
+    true_values: FloatArray
+    impacts: FloatArray
     values: FloatArray
     weights: FloatArray
     replans: int
@@ -75,6 +86,16 @@ class EpisodeBatch:
         return int(self.actions.shape[1])
 
 
+def draw_random_functions(
+    generators: Sequence[np.random.Generator], n_functions: int, n_states: int
+) -> FloatArray:
+    """``K`` random integer value functions per trial, ``(B, K, S)``, in ``RANDOM_VALUE_RANGE``."""
+    lo, hi = RANDOM_VALUE_RANGE
+    return np.stack(
+        [g.integers(lo, hi + 1, size=(n_functions, n_states)) for g in generators]
+    ).astype(np.float64)
+
+
 def draw_values(
     generators: Sequence[np.random.Generator], scenario: Scenario, n_functions: int
 ) -> tuple[FloatArray, FloatArray]:
@@ -88,10 +109,7 @@ def draw_values(
         v = np.broadcast_to(scenario.value_array(), (b, *scenario.value_array().shape)).copy()
         w = np.broadcast_to(np.asarray(scenario.weights), (b, len(scenario.weights))).copy()
         return v.astype(np.float64), w.astype(np.float64)
-    lo, hi = RANDOM_VALUE_RANGE
-    vals = np.stack(
-        [g.integers(lo, hi + 1, size=(n_functions, scenario.n_states)) for g in generators]
-    ).astype(np.float64)
+    vals = draw_random_functions(generators, n_functions, scenario.n_states)
     if n_functions == 1:
         w = np.ones((b, 1))
     else:
@@ -111,6 +129,7 @@ def run_episodes(
     discount: float = 0.95,
     prior: float = DEFAULT_PRIOR,
     smoothing: PointBeliefSmoothing | None = None,
+    value_period: int = 0,
     on_step: Callable[[int], None] | None = None,
 ) -> EpisodeBatch:
     """Run ``len(seeds)`` independent trials of ``iterations`` steps, vectorised.
@@ -133,6 +152,9 @@ def run_episodes(
         How simulated users are drawn (default: the paper's deterministic users).
     discount, prior, smoothing
         Model parameters (paper defaults).
+    value_period
+        The paper's ``t_V(s)``: every that many steps each trial draws new random value
+        functions (same weights); 0 keeps them. Only for scenarios with random values.
     on_step
         Optional callable ``f(n_trials)`` invoked after every step (progress reporting).
 
@@ -145,6 +167,12 @@ def run_episodes(
         raise ValidationError("iterations", f"must be >= 1, got {iterations}")
     if len(seeds) < 1:
         raise ValidationError("trials", "must be >= 1")
+    if value_period < 0:
+        raise ValidationError("value_period", f"must be >= 0, got {value_period}")
+    if value_period and not scenario.random_values:
+        raise ValidationError(
+            "value_period", f"scenario {scenario.name!r} has fixed value functions to keep"
+        )
     t0 = time.perf_counter()
     gens = [np.random.Generator(np.random.PCG64(ss)) for ss in seeds]
     n_s, n_a = scenario.n_states, scenario.n_actions
@@ -167,6 +195,13 @@ def run_episodes(
     actions = np.zeros((b, iterations), dtype=np.int64)
     rewards = np.zeros((b, iterations))
     entropy = np.zeros((b, iterations))
+    ranks = np.zeros((b, iterations), dtype=np.int64)
+    true_values = np.zeros((b, iterations))
+    impacts = np.zeros((b, iterations))
+    rows = np.arange(b)
+    current = values
+    rank_of = state_ranks(current.sum(axis=1))
+    objective = (weights[:, :, None] * current).sum(axis=1)
     for i in range(iterations):
         states[:, i] = state
         action = agent.select(state)
@@ -174,8 +209,16 @@ def run_episodes(
         rewards[:, i] = agent.reward_of(state, action)
         entropy[:, i] = agent.counts.mean_entropy()
         nxt = user.step(state, action)
+        ranks[:, i] = rank_of[rows, state]
+        true_values[:, i] = objective[rows, state]
+        impacts[:, i] = objective[rows, nxt] - objective[rows, state]
         agent.integrate(state, action, nxt, replan=i + 1 < iterations)
         state = nxt
+        if value_period and (i + 1) % value_period == 0 and i + 1 < iterations:
+            current = draw_random_functions(gens, reward.n_functions, n_s)
+            rank_of = state_ranks(current.sum(axis=1))
+            objective = (weights[:, :, None] * current).sum(axis=1)
+            agent.set_reward(reward.build(current, weights))
         if on_step is not None:
             on_step(b)
     states[:, iterations] = state
@@ -184,6 +227,9 @@ def run_episodes(
         actions,
         rewards,
         entropy,
+        ranks,
+        true_values,
+        impacts,
         values,
         weights,
         agent.policy_version - 1,
