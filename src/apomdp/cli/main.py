@@ -306,6 +306,13 @@ def _add_condition_options(p: argparse.ArgumentParser, table1: bool = False) -> 
         help="pseudo-count per transition cell (default: 0.001)",
     )
     p.add_argument(
+        "--value-period",
+        type=_int_at_least(0),
+        default=0,
+        metavar="T_V",
+        help="redraw the random V(s) every T_V steps, the paper's t_V(s); 0 = never (default: 0)",
+    )
+    p.add_argument(
         "--users",
         default="deterministic",
         choices=registry.USERS,
