@@ -46,8 +46,14 @@ class Planner(Protocol):
         rewards: ArrayLike,
         discount: float,
         previous: Any = None,
+        observations: FloatArray | None = None,
+        belief: FloatArray | None = None,
     ) -> PlanResult:
-        """Solve the current model, optionally warm-started from the previous result."""
+        """Solve the current model, optionally warm-started from the previous result.
+
+        ``observations`` is ``Z[s', o]`` (``None``: the state is observed exactly) and
+        ``belief`` the current belief(s), which belief-tree solvers use as their root.
+        """
         ...
 
 
@@ -70,9 +76,16 @@ class AlphaPOMDPAgent:
     prior
         Pseudo-count per transition cell (paper: 1e-3).
     smoothing
-        How an observed state becomes the belief handed to the policy.
+        How an observed state becomes the belief handed to the policy (fully observable case).
     batch
         ``None`` for one user, ``B`` for a batch.
+    observations
+        ``Z[s', o]`` (shape ``(S, O)``) when the user's state is only observed through noise;
+        the agent then keeps an exact belief (Eq. 1) and learns from expected counts (see
+        :meth:`observe`). ``None``: states are observed exactly (the paper's setting).
+    min_weight
+        Expected counts below this (per step, out of 1) are dropped and the rest renormalised,
+        which keeps the learned model sparse.
 
     Notes
     -----
@@ -90,9 +103,24 @@ class AlphaPOMDPAgent:
         prior: float = DEFAULT_PRIOR,
         smoothing: PointBeliefSmoothing | None = None,
         batch: int | None = None,
+        observations: ArrayLike | None = None,
+        min_weight: float = 1e-3,
     ) -> None:
         if not 0.0 <= discount < 1.0:
             raise ValidationError("discount", f"must be in [0, 1), got {discount}")
+        if observations is None:
+            self.observations: FloatArray | None = None
+        else:
+            z = np.array(observations, dtype=np.float64)
+            if z.ndim != 2 or z.shape[0] != n_states:
+                raise ValidationError("observations", f"must have shape ({n_states}, O)")
+            if np.any(z < 0) or np.any(np.abs(z.sum(axis=1) - 1) > 1e-9):
+                raise ValidationError("observations", "rows must be distributions")
+            z.setflags(write=False)
+            self.observations = z
+        if not 0.0 <= min_weight < 1.0:
+            raise ValidationError("min_weight", f"must be in [0, 1), got {min_weight}")
+        self.min_weight = float(min_weight)
         self.counts = TransitionCounts(n_states, n_actions, prior=prior, batch=batch)
         self.reward = reward
         self.planner = planner
@@ -102,7 +130,9 @@ class AlphaPOMDPAgent:
         self.steps = 0
         self.policy_version = 1
         self.rewards = self._reward_matrix()
-        self.plan_result: PlanResult = self.planner.plan(self.counts, self.rewards, self.discount)
+        shape = (*self.counts.batch_shape, n_states)
+        self.belief: FloatArray = np.full(shape, 1.0 / n_states)
+        self.plan_result: PlanResult = self._plan(self.counts, self.rewards, None)
 
     # -------------------------------------------------------------- properties
     @property
@@ -219,7 +249,16 @@ class AlphaPOMDPAgent:
     def plan_from(self, snapshot: tuple[TransitionCounts, FloatArray, PlanResult]) -> PlanResult:
         """Solve a snapshot taken by :meth:`snapshot` (does not touch the agent)."""
         counts, rewards, previous = snapshot
-        return self.planner.plan(counts, rewards, self.discount, previous)
+        return self._plan(counts, rewards, previous)
+
+    def _plan(
+        self, counts: TransitionCounts, rewards: FloatArray, previous: PlanResult | None
+    ) -> PlanResult:
+        if self.observations is None:
+            return self.planner.plan(counts, rewards, self.discount, previous)
+        return self.planner.plan(
+            counts, rewards, self.discount, previous, self.observations, self.belief
+        )
 
     def install(self, result: PlanResult) -> None:
         """Make ``result`` the acting policy (an atomic reference swap) and bump the version."""
@@ -228,4 +267,75 @@ class AlphaPOMDPAgent:
 
     def replan(self) -> None:
         """Re-solve the current model now (warm-started from the current solution)."""
-        self.install(self.planner.plan(self.counts, self.rewards, self.discount, self.plan_result))
+        self.install(self._plan(self.counts, self.rewards, self.plan_result))
+
+    # ---------------------------------------------------- partial observability
+    def _z_column(self, observation: ArrayLike) -> FloatArray:
+        z = self.observations
+        if z is None:
+            raise ValidationError("observations", "this agent observes states exactly")
+        o = np.asarray(observation, dtype=np.int64)
+        if o.shape != self.batch_shape or (o.size and (o.min() < 0 or o.max() >= z.shape[1])):
+            raise ValidationError("observation", f"must be in 0..{z.shape[1] - 1}")
+        return np.asarray(np.moveaxis(z[:, o], 0, -1), dtype=np.float64)  # batch + (S,)
+
+    def start(self, observation: ArrayLike) -> None:
+        """Set the belief from a first observation (uniform prior over states)."""
+        lik = self._z_column(observation)
+        norm = lik.sum(axis=-1, keepdims=True)
+        self.belief = np.asarray(lik / norm, dtype=np.float64)
+
+    def act(self) -> IntArray:
+        """Action(s) for the current belief(s)."""
+        return self.policy.action(self.belief)
+
+    def expected_reward(self, action: ArrayLike) -> FloatArray:
+        """``sum_s b(s) R(s, a)`` under the current belief."""
+        a = np.asarray(action, dtype=np.int64)
+        r_a = np.take_along_axis(self.rewards, a[..., None, None], axis=-1)[..., 0]
+        return np.asarray((self.belief * r_a).sum(axis=-1), dtype=np.float64)
+
+    def observe(self, action: ArrayLike, observation: ArrayLike, replan: bool = True) -> bool:
+        """Bayes update after ``action`` and ``observation``, learning from expected counts.
+
+        The pair posterior ``P(s, s' | b, a, o) ∝ b(s) T(s'|s,a) Z(s', o)`` (under the current
+        learned ``T``) is added to the counts as fractional samples instead of pretending the
+        most likely state is the true one; its marginal over ``s'`` is the new belief (Eq. 1).
+
+        Returns
+        -------
+        bool
+            Whether a re-plan happened.
+        """
+        a = np.asarray(action, dtype=np.int64)
+        if a.shape != self.batch_shape or (a.size and (a.min() < 0 or a.max() >= self.n_actions)):
+            raise ValidationError("action", f"must be in 0..{self.n_actions - 1}")
+        lik = self._z_column(observation)
+        n = self.n_states
+        rows = self.counts.policy_matrix(np.broadcast_to(a[..., None], (*self.batch_shape, n)))
+        joint = self.belief[..., :, None] * rows * lik[..., None, :]
+        norm = joint.sum(axis=(-1, -2))
+        if np.any(norm <= 0):
+            raise ValidationError("observation", "has probability zero under the current belief")
+        joint = joint / norm[..., None, None]
+        flat = joint.reshape(-1, n * n)
+        keep = flat >= self.min_weight
+        keep[np.arange(flat.shape[0]), flat.argmax(axis=1)] = True
+        kept = np.where(keep, flat, 0.0)
+        kept /= kept.sum(axis=1, keepdims=True)
+        trial, cell = np.nonzero(keep)
+        acts = np.broadcast_to(a, self.batch_shape).reshape(-1)[trial]
+        self.counts.record(
+            cell // n,
+            acts,
+            cell % n,
+            weight=kept[trial, cell],
+            trial=trial if self.batch_shape else None,
+        )
+        self.belief = np.asarray(joint.sum(axis=-2), dtype=np.float64)
+        self.steps += 1
+        self.rewards = self._reward_matrix()
+        if replan and self.schedule.due(self.steps):
+            self.replan()
+            return True
+        return False

@@ -117,6 +117,7 @@ def result_json(res: ConditionResult) -> dict[str, Any]:
         "info_weight": c.reward.info_weight,
         "replan": c.schedule.describe(),
         "value_period": c.value_period,
+        "observation_accuracy": c.observation_accuracy,
         "users": c.users.describe(),
         "trials": c.trials,
         "iterations": c.iterations,
@@ -142,6 +143,7 @@ def _condition_from_args(args: argparse.Namespace, reward: str, replan_every: in
         discount=args.discount,
         prior=args.prior,
         value_period=args.value_period,
+        observation_accuracy=args.observation_accuracy,
         solver_name=args.solver,
     )
 
@@ -305,6 +307,14 @@ def _add_condition_options(p: argparse.ArgumentParser, table1: bool = False) -> 
         type=_float_in(0.0, 1e6, lo_open=True),
         default=1e-3,
         help="pseudo-count per transition cell (default: 0.001)",
+    )
+    p.add_argument(
+        "--observation-accuracy",
+        type=_float_in(0.0, 1.0, lo_open=True),
+        default=1.0,
+        metavar="P",
+        help="each state variable is observed correctly with probability P, else as another "
+        "level; below 1 the agent keeps an exact belief (default: 1, fully observable)",
     )
     p.add_argument(
         "--value-period",

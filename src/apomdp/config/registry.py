@@ -12,9 +12,10 @@ from apomdp.simulation.scenarios import BUILTIN, Scenario, builtin, scenario_fro
 from apomdp.simulation.users import DeterministicUsers, StochasticUsers, UserModel
 from apomdp.solvers.mdp import MDPSolver, PolicyIteration, ValueIteration
 from apomdp.solvers.qmdp import QMDPSolver
+from apomdp.solvers.sarsop import SARSOPSolver
 
 REWARDS = ("svr", "isvr", "msvr")
-SOLVERS = ("qmdp",)
+SOLVERS = ("qmdp", "sarsop")
 MDP_SOLVERS = ("auto", "vi", "pi")
 USERS = ("deterministic", "stochastic")
 
@@ -42,10 +43,18 @@ def mdp_solver(name: str, tolerance: float, max_iterations: int) -> MDPSolver | 
     raise ValidationError("mdp-solver", f"unknown {name!r} (choose from {', '.join(MDP_SOLVERS)})")
 
 
-def planner(name: str, mdp: MDPSolver | None = None, warm_start: bool = True) -> QMDPSolver:
-    """The POMDP solver called ``name``."""
+def planner(
+    name: str,
+    mdp: MDPSolver | None = None,
+    warm_start: bool = True,
+    precision: float = 1e-3,
+    timeout: float | None = None,
+) -> QMDPSolver | SARSOPSolver:
+    """The POMDP solver called ``name`` (``qmdp`` or ``sarsop``)."""
     if name == "qmdp":
         return QMDPSolver(mdp, warm_start)
+    if name == "sarsop":
+        return SARSOPSolver(precision=precision, timeout=timeout)
     raise ValidationError("solver", f"unknown solver {name!r} (choose from {', '.join(SOLVERS)})")
 
 

@@ -72,6 +72,7 @@ def run_chunk(
         prior=condition.prior,
         smoothing=condition.smoothing,
         value_period=condition.value_period,
+        observation_accuracy=condition.observation_accuracy,
         on_step=on_step,
     )
 

@@ -19,6 +19,7 @@ from apomdp.agent.agent import AlphaPOMDPAgent, Planner
 from apomdp.agent.schedule import ReplanSchedule
 from apomdp.core.belief import PointBeliefSmoothing
 from apomdp.core.learning import DEFAULT_PRIOR
+from apomdp.core.observation import FactoredObservationModel
 from apomdp.core.rewards import StateValueFamily
 from apomdp.core.values import state_ranks
 from apomdp.errors import ValidationError
@@ -130,6 +131,7 @@ def run_episodes(
     prior: float = DEFAULT_PRIOR,
     smoothing: PointBeliefSmoothing | None = None,
     value_period: int = 0,
+    observation_accuracy: float = 1.0,
     on_step: Callable[[int], None] | None = None,
 ) -> EpisodeBatch:
     """Run ``len(seeds)`` independent trials of ``iterations`` steps, vectorised.
@@ -155,6 +157,10 @@ def run_episodes(
     value_period
         The paper's ``t_V(s)``: every that many steps each trial draws new random value
         functions (same weights); 0 keeps them. Only for scenarios with random values.
+    observation_accuracy
+        Below 1, the agent only sees each state variable correctly with this probability
+        (:class:`~apomdp.core.observation.FactoredObservationModel`); it then acts on an exact
+        belief and learns from expected counts. ``R_c`` accumulates ``sum_s b(s) R(s, a)``.
     on_step
         Optional callable ``f(n_trials)`` invoked after every step (progress reporting).
 
@@ -180,6 +186,9 @@ def run_episodes(
     state = np.array([g.integers(0, n_s) for g in gens], dtype=np.int64)
     values, weights = draw_values(gens, scenario, reward.n_functions)
     b = len(gens)
+    noisy = observation_accuracy < 1.0
+    sensor = FactoredObservationModel.from_accuracy(scenario.space, observation_accuracy)
+    obs_uniforms = np.stack([g.random(iterations + 1) for g in gens]) if noisy else None
     agent = AlphaPOMDPAgent(
         n_s,
         n_a,
@@ -190,7 +199,10 @@ def run_episodes(
         prior=prior,
         smoothing=smoothing,
         batch=b,
+        observations=sensor.matrix() if noisy else None,
     )
+    if obs_uniforms is not None:
+        agent.start(sensor.sample(state, obs_uniforms[:, 0]))
     states = np.zeros((b, iterations + 1), dtype=np.int64)
     actions = np.zeros((b, iterations), dtype=np.int64)
     rewards = np.zeros((b, iterations))
@@ -204,15 +216,23 @@ def run_episodes(
     objective = (weights[:, :, None] * current).sum(axis=1)
     for i in range(iterations):
         states[:, i] = state
-        action = agent.select(state)
+        if obs_uniforms is None:
+            action = agent.select(state)
+            rewards[:, i] = agent.reward_of(state, action)
+        else:
+            action = agent.act()
+            rewards[:, i] = agent.expected_reward(action)
         actions[:, i] = action
-        rewards[:, i] = agent.reward_of(state, action)
         entropy[:, i] = agent.counts.mean_entropy()
         nxt = user.step(state, action)
         ranks[:, i] = rank_of[rows, state]
         true_values[:, i] = objective[rows, state]
         impacts[:, i] = objective[rows, nxt] - objective[rows, state]
-        agent.integrate(state, action, nxt, replan=i + 1 < iterations)
+        if obs_uniforms is None:
+            agent.integrate(state, action, nxt, replan=i + 1 < iterations)
+        else:
+            seen = sensor.sample(nxt, obs_uniforms[:, i + 1])
+            agent.observe(action, seen, replan=i + 1 < iterations)
         state = nxt
         if value_period and (i + 1) % value_period == 0 and i + 1 < iterations:
             current = draw_random_functions(gens, reward.n_functions, n_s)

@@ -9,7 +9,8 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 
-from numpy.typing import ArrayLike
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from apomdp.core.model import TabularPOMDP
 from apomdp.core.policy import AlphaVectorPolicy
@@ -63,6 +64,8 @@ class QMDPSolver:
         rewards: ArrayLike,
         discount: float,
         previous: QMDPResult | None = None,
+        observations: NDArray[np.float64] | None = None,
+        belief: NDArray[np.float64] | None = None,
     ) -> QMDPResult:
         """Solve for a (batch of) transition model(s) and reward matrices.
 
@@ -76,6 +79,8 @@ class QMDPSolver:
             ``gamma < 1``.
         previous
             A previous result to warm-start from (ignored if ``warm_start`` is false).
+        observations, belief
+            Ignored: QMDP plans as if the state were observed next step.
         """
         t0 = time.perf_counter()
         warm = previous.mdp if (previous is not None and self.warm_start) else None
