@@ -111,6 +111,37 @@ class TabularPOMDP:
         )
         object.__setattr__(self, "_operator", DenseTransitions(t))
 
+    @classmethod
+    def trusted(
+        cls,
+        transitions: FloatArray,
+        rewards: FloatArray,
+        observations: FloatArray,
+        discount: float,
+        initial_belief: FloatArray | None = None,
+    ) -> TabularPOMDP:
+        """Build without re-validating arrays that are stochastic by construction.
+
+        For solvers that build many models from an already validated learner (the αPOMDP loop
+        re-plans every step); the arrays are used as given (and should not be modified).
+        """
+        new = object.__new__(cls)
+        n_s = int(transitions.shape[1])
+        b0 = np.full(n_s, 1.0 / n_s) if initial_belief is None else initial_belief
+        for name, value in (
+            ("transitions", transitions),
+            ("rewards", rewards),
+            ("observations", observations),
+            ("discount", float(discount)),
+            ("initial_belief", b0),
+            ("state_names", None),
+            ("action_names", None),
+            ("observation_names", None),
+            ("_operator", DenseTransitions.trusted(transitions)),
+        ):
+            object.__setattr__(new, name, value)
+        return new
+
     @property
     def n_states(self) -> int:
         """Number of states ``S``."""

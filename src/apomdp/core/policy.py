@@ -91,6 +91,8 @@ class AlphaVectorPolicy:
     def action(self, belief: ArrayLike) -> IntArray:
         """Action of the maximising vector at ``belief`` (``batch + ()``)."""
         k = self.best_vector(belief)
+        if self.actions.ndim == 1:  # one policy, any number of beliefs
+            return np.asarray(self.actions[k], dtype=np.int64)
         return np.asarray(np.take_along_axis(self.actions, k[..., None], axis=-1)[..., 0])
 
     def value(self, belief: ArrayLike) -> FloatArray:

@@ -130,6 +130,13 @@ class DenseTransitions:
         t.setflags(write=False)
         object.__setattr__(self, "tensor", t)
 
+    @classmethod
+    def trusted(cls, tensor: FloatArray) -> DenseTransitions:
+        """Wrap a tensor that is stochastic by construction, without re-checking it."""
+        new = object.__new__(cls)
+        object.__setattr__(new, "tensor", tensor)
+        return new
+
     @property
     def n_states(self) -> int:
         """Number of states ``S``."""

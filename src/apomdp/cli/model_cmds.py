@@ -1,0 +1,252 @@
+"""``apomdp solve``, ``apomdp convert`` and ``apomdp info``: the general POMDP tool."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from apomdp.core.model import TabularPOMDP
+from apomdp.formats.policy_file import write_policy
+from apomdp.formats.pomdp_file import PomdpFile, read_pomdp, write_pomdp
+from apomdp.simulation.pomdp_rollout import evaluate_policy
+from apomdp.solvers.pbvi import PBVISolver
+from apomdp.solvers.qmdp import QMDPSolver
+from apomdp.solvers.sarsop import BoundsRecord, SARSOPResult, SARSOPSolver
+
+SOLVE_SOLVERS = ("sarsop", "qmdp", "pbvi")
+
+
+class _ProgressLine:
+    """Root bounds on stderr: one rewritten line on a terminal, a line a second otherwise."""
+
+    def __init__(self, quiet: bool) -> None:
+        self.quiet = quiet
+        self.tty = sys.stderr.isatty()
+        self.last = -1.0
+
+    def __call__(self, rec: BoundsRecord) -> None:
+        if self.quiet:
+            return
+        text = (
+            f"t={rec.seconds:7.2f}s  lower={rec.lower:.6f}  upper={rec.upper:.6f}  "
+            f"gap={rec.upper - rec.lower:.3g}  alphas={rec.alpha_vectors}  beliefs={rec.beliefs}"
+        )
+        if self.tty:
+            sys.stderr.write("\r" + text)
+            sys.stderr.flush()
+        elif rec.seconds - self.last >= 1.0:
+            self.last = rec.seconds
+            sys.stderr.write(text + "\n")
+
+    def close(self) -> None:
+        if self.tty and not self.quiet:
+            sys.stderr.write("\n")
+
+
+def _qmdp(model: TabularPOMDP) -> SARSOPResult:
+    """QMDP as a bounds result: its value at b0 is an upper bound; the blind bound is below."""
+    t0 = time.perf_counter()
+    res = QMDPSolver().solve(model)
+    upper = float(res.policy.value(model.b0))
+    # blind policy (always one action) values: a valid lower bound
+    r = model.rewards.T
+    blind = np.stack(
+        [
+            np.linalg.solve(np.eye(model.n_states) - model.discount * model.transitions[a], r[a])
+            for a in range(model.n_actions)
+        ]
+    )
+    lower = float((blind @ model.b0).max())
+    secs = time.perf_counter() - t0
+    rec = BoundsRecord(secs, lower, upper, res.policy.n_vectors, 1, int(res.mdp.iterations))
+    return SARSOPResult(
+        res.policy, lower, upper, secs, rec.iterations, 0, (rec,), model.b0[None, :],
+        np.asarray(res.mdp.q), False,
+    )  # fmt: skip
+
+
+def cmd_solve(args: argparse.Namespace) -> int:
+    """Solve a ``.pomdp`` file and print the bounds (and optionally simulate the policy)."""
+    pf = read_pomdp(args.file)
+    model = pf.model
+    line = _ProgressLine(args.quiet or (args.json and not sys.stderr.isatty()))
+    if args.solver == "sarsop":
+        sarsop = SARSOPSolver(precision=args.precision, timeout=args.timeout)
+        res = sarsop.solve(model, progress=line)
+    elif args.solver == "pbvi":
+        pbvi = PBVISolver(precision=args.precision, timeout=args.timeout)
+        res = pbvi.solve(model, progress=line)
+    else:
+        if model.discount >= 1.0:
+            SARSOPSolver().solve(model)  # raises the discount error
+        res = _qmdp(model)
+    line.close()
+    out: dict[str, Any] = {
+        "file": str(args.file),
+        "solver": args.solver,
+        "states": model.n_states,
+        "actions": model.n_actions,
+        "observations": model.n_observations,
+        "discount": model.discount,
+        "lower": res.lower,
+        "upper": res.upper,
+        "gap": res.upper - res.lower,
+        "precision": args.precision,
+        "converged": bool(res.upper - res.lower <= args.precision),
+        "seconds": res.seconds,
+        "alpha_vectors": res.policy.n_vectors,
+        "beliefs": int(res.beliefs.shape[0]),
+        "iterations": res.iterations,
+        "backups": res.backups,
+    }
+    if args.simulate:
+        ev = evaluate_policy(model, res.policy, args.simulate, seed=args.seed)
+        out["simulated_return"] = [ev.mean, ev.ci95]
+        out["simulation_horizon"] = ev.horizon
+    if args.policy_out:
+        write_policy(res.policy, args.policy_out)
+        out["policy_out"] = str(args.policy_out)
+    if args.json:
+        print(json.dumps(out))
+        return 0
+    print(
+        f"{Path(args.file).name}: {model.n_states} states, {model.n_actions} actions, "
+        f"{model.n_observations} observations, discount {model.discount:g}"
+    )
+    print(f"solver     {args.solver}")
+    print(f"lower      {res.lower:.6f}")
+    print(f"upper      {res.upper:.6f}")
+    print(
+        f"gap        {res.upper - res.lower:.6g} (target {args.precision:g}; "
+        f"{'reached' if out['converged'] else 'not reached'})"
+    )
+    print(f"time       {res.seconds:.3f} s, {res.iterations} iterations, {res.backups} backups")
+    print(f"policy     {res.policy.n_vectors} alpha vectors, {res.beliefs.shape[0]} beliefs")
+    if args.simulate:
+        print(
+            f"simulated  {out['simulated_return'][0]:.4f} ± {out['simulated_return'][1]:.4f} "
+            f"(95% CI, {args.simulate} runs, horizon {out['simulation_horizon']})"
+        )
+    if args.policy_out:
+        print(f"written    {args.policy_out}")
+    return 0
+
+
+def cmd_convert(args: argparse.Namespace) -> int:
+    """Read a ``.pomdp`` file, validate it and write it in canonical form."""
+    pf = read_pomdp(args.input)
+    text = write_pomdp(pf.model)
+    Path(args.output).write_text(text, encoding="utf-8")
+    print(
+        f"{args.input} -> {args.output}: {pf.model.n_states} states, "
+        f"{pf.model.n_actions} actions, {pf.model.n_observations} observations"
+    )
+    return 0
+
+
+def model_info(pf: PomdpFile) -> dict[str, Any]:
+    """Sizes, discount and checks of a parsed file."""
+    m = pf.model
+    t = m.transitions
+    absorbing = int(sum(
+        1 for s in range(m.n_states) if np.all(t[:, s, s] == 1.0)
+    ))  # fmt: skip
+    return {
+        "states": m.n_states,
+        "actions": m.n_actions,
+        "observations": m.n_observations,
+        "discount": m.discount,
+        "values": pf.values_kind,
+        "named": {
+            "states": m.state_names is not None,
+            "actions": m.action_names is not None,
+            "observations": m.observation_names is not None,
+        },
+        "start_support": int(np.count_nonzero(m.b0)),
+        "reward_range": [float(m.rewards.min()), float(m.rewards.max())],
+        "transition_density": float(np.count_nonzero(t) / t.size),
+        "observation_density": float(np.count_nonzero(m.Z) / m.Z.size),
+        "absorbing_states": absorbing,
+        "discounted": m.discount < 1.0,
+        "warnings": list(pf.warnings),
+        "checks": "ok"
+        if m.discount < 1.0
+        else "discount 1: needs a finite horizon, discounted solvers refuse it",
+    }
+
+
+def cmd_info(args: argparse.Namespace) -> int:
+    """Print what a ``.pomdp`` file holds."""
+    info = model_info(read_pomdp(args.file))
+    if args.json:
+        print(json.dumps(info))
+    else:
+        for k, v in info.items():
+            print(f"{k:20s} {v}")
+    return 0
+
+
+def register(sub: Any, float_in: Any, int_at_least: Any) -> None:
+    """Add the ``solve``, ``convert`` and ``info`` verbs to a subparsers object."""
+    p = sub.add_parser(
+        "solve",
+        help="solve a .pomdp file (SARSOP, QMDP or PBVI)",
+        description="Solve a POMDP in Cassandra's .pomdp format, printing the bounds on the "
+        "optimal value at the initial belief as they tighten.",
+    )
+    p.add_argument("file", help="the .pomdp file")
+    p.add_argument("--solver", default="sarsop", choices=SOLVE_SOLVERS, help="(default: sarsop)")
+    p.add_argument(
+        "--precision",
+        type=float_in(0.0, 1e12, lo_open=True),
+        default=1e-3,
+        help="target gap at the initial belief (default: 0.001)",
+    )
+    p.add_argument(
+        "--timeout",
+        type=float_in(0.0, 1e7, lo_open=True),
+        default=None,
+        help="wall-time limit in seconds (default: none)",
+    )
+    p.add_argument(
+        "--simulate",
+        type=int_at_least(2),
+        default=None,
+        metavar="N",
+        help="evaluate the policy by N simulated runs (mean ± 95%% CI)",
+    )
+    p.add_argument("--seed", type=int_at_least(0), default=0, help="simulation seed (default: 0)")
+    p.add_argument(
+        "--policy-out",
+        default=None,
+        metavar="P",
+        help="write the policy (.policy: APPL XML; otherwise JSON)",
+    )
+    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    p.add_argument("--quiet", action="store_true", help="no progress line")
+    p.set_defaults(func=cmd_solve)
+
+    p = sub.add_parser(
+        "convert",
+        help="read, validate and rewrite a .pomdp file canonically",
+        description="Read a .pomdp file, validate it and write it in canonical form (converting "
+        "the output again gives the same bytes).",
+    )
+    p.add_argument("input", help="the .pomdp file to read")
+    p.add_argument("output", help="where to write the canonical .pomdp file")
+    p.set_defaults(func=cmd_convert)
+
+    p = sub.add_parser(
+        "info",
+        help="sizes, discount and checks of a .pomdp file",
+        description="Print the sizes, discount and checks of a .pomdp file.",
+    )
+    p.add_argument("file", help="the .pomdp file")
+    p.add_argument("--json", action="store_true", help="print JSON")
+    p.set_defaults(func=cmd_info)

@@ -1,0 +1,147 @@
+"""Point-based value iteration (Pineau, Gordon & Thrun 2003), a baseline sharing SARSOP's code.
+
+The belief set starts at ``b0``; each round backs up every belief (newest first) a few times
+and then expands the set: for every belief and action one successor is sampled and the one
+farthest (L1) from the set is added. The same compiled backup as SARSOP's maintains both bounds,
+so PBVI reports a valid upper bound too.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from apomdp.core.model import TabularPOMDP
+from apomdp.core.policy import AlphaVectorPolicy
+from apomdp.errors import ValidationError
+from apomdp.solvers.sarsop import (
+    BoundsRecord,
+    SARSOPResult,
+    SARSOPSolver,
+    _Workspace,
+    compile_kernels,
+)
+
+
+@dataclass(frozen=True)
+class PBVISolver:
+    """PBVI configuration.
+
+    Parameters
+    ----------
+    precision
+        Stop when the gap at ``b0`` is at most this.
+    timeout
+        Wall-time limit in seconds.
+    max_beliefs
+        Stop expanding the belief set beyond this many points.
+    sweeps
+        Backup sweeps over the set per round.
+    seed
+        Seed of the expansion's sampling.
+    """
+
+    precision: float = 1e-3
+    timeout: float | None = None
+    max_beliefs: int = 5000
+    sweeps: int = 2
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if not self.precision > 0:
+            raise ValidationError("precision", f"must be > 0, got {self.precision}")
+        if self.timeout is not None and not self.timeout > 0:
+            raise ValidationError("timeout", f"must be > 0 seconds, got {self.timeout}")
+        if self.max_beliefs < 1:
+            raise ValidationError("max_beliefs", f"must be >= 1, got {self.max_beliefs}")
+
+    def solve(
+        self,
+        model: TabularPOMDP,
+        progress: Callable[[BoundsRecord], None] | None = None,
+    ) -> SARSOPResult:
+        """Solve ``model``; the result has the same type as SARSOP's."""
+        if not 0.0 <= model.discount < 1.0:
+            raise ValidationError("discount", f"is {model.discount}; PBVI needs 0 <= discount < 1")
+        compile_kernels()
+        t0 = time.perf_counter()
+        deadline = None if self.timeout is None else t0 + self.timeout
+        ws = _Workspace(model)
+        helper = SARSOPSolver(timeout=self.timeout)
+        blind = helper._blind(ws)
+        for a in range(ws.n_a):
+            ws.add_vector(blind[a], a)
+        fib_deadline = None if self.timeout is None else t0 + 0.2 * self.timeout
+        fib = helper._initial_upper(ws, None, fib_deadline)
+        ws.corner[:] = fib.max(axis=1)
+        ws.add_node(np.asarray(model.b0, dtype=np.float64), 0)
+        rng = np.random.default_rng(self.seed)
+        history: list[BoundsRecord] = []
+        rounds = 0
+
+        def record() -> BoundsRecord:
+            lo, hi = ws.root_bounds()
+            rec = BoundsRecord(
+                time.perf_counter() - t0, lo, hi, int(ws.cnt[1]), int(ws.cnt[0]), rounds
+            )
+            history.append(rec)
+            if progress is not None:
+                progress(rec)
+            return rec
+
+        rec = record()
+        while rec.upper - rec.lower > self.precision:
+            if deadline is not None and time.perf_counter() >= deadline:
+                break
+            n = int(ws.cnt[0])
+            for _ in range(self.sweeps):
+                for i in range(n - 1, -1, -1):
+                    ws.backup(i)
+                    if deadline is not None and time.perf_counter() >= deadline:
+                        break
+            ws.cnt[6] = min(int(ws.cnt[6]), int(ws.cnt[1]))
+            if ws.cnt[1] > 1.1 * max(1, int(ws.cnt[6])):
+                ws.prune()
+            rounds += 1
+            if n < self.max_beliefs:
+                self._expand(ws, n, rng)
+            rec = record()
+        ws.prune(with_children=True)
+        final = record()
+        k = int(ws.cnt[1])
+        return SARSOPResult(
+            policy=AlphaVectorPolicy(ws.G[:k].copy(), ws.G_act[:k].copy()),
+            lower=final.lower,
+            upper=final.upper,
+            seconds=time.perf_counter() - t0,
+            iterations=rounds,
+            backups=int(ws.cnt[4]),
+            history=tuple(history),
+            beliefs=ws.B[: int(ws.cnt[0])].copy(),
+            fib=fib,
+            converged=final.upper - final.lower <= self.precision,
+        )
+
+    def _expand(self, ws: _Workspace, n: int, rng: np.random.Generator) -> None:
+        """Add, for every belief, its farthest sampled successor (PBVI's expansion)."""
+        beliefs = ws.B[:n]
+        for i in range(n):
+            if ws.cnt[0] >= self.max_beliefs:
+                return
+            ws.refresh(i)
+            best, best_d = None, 0.0
+            for a in range(ws.n_a):
+                p = ws.poba[i, a]
+                if p.sum() <= 0:
+                    continue
+                o = int(rng.choice(ws.n_o, p=p / p.sum()))
+                child = ws.joint[a, o] / p[o]
+                d = float(np.abs(beliefs - child).sum(axis=1).min())
+                if d > best_d + 1e-9:
+                    best, best_d = child.copy(), d
+            if best is not None:
+                ws.add_node(best, 0)
+                beliefs = ws.B[: int(ws.cnt[0])]

@@ -1,0 +1,202 @@
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from apomdp.core.model import TabularPOMDP, identity_observations
+from apomdp.errors import ValidationError
+from apomdp.formats.pomdp_file import read_pomdp
+from apomdp.solvers.pbvi import PBVISolver
+from apomdp.solvers.qmdp import QMDPSolver
+from apomdp.solvers.sarsop import SARSOPSolver
+from tests.core.test_model_belief_policy import tiger
+
+BENCH = Path(__file__).resolve().parents[3] / "shared" / "benchmarks"
+REFS = json.loads((BENCH / "references.json").read_text()) if BENCH.exists() else {}
+
+
+# ---------------------------------------------------------------- exact 2-state values
+def _envelope(vecs: np.ndarray) -> np.ndarray:
+    """Upper envelope on [0, 1] of lines v(p) = a0 (1 - p) + a1 p (exact pruning in 1-D)."""
+    slope = vecs[:, 1] - vecs[:, 0]
+    order = np.lexsort((vecs[:, 0], slope))
+    hull: list[np.ndarray] = []
+    for v in vecs[order]:
+        if hull and abs((hull[-1][1] - hull[-1][0]) - (v[1] - v[0])) < 1e-12:
+            hull.pop()  # same slope, v has the larger intercept (sorted)
+        while len(hull) >= 2:
+            a, b = hull[-2], hull[-1]
+            # b is useless if v overtakes a no later than b does
+            x_ab = (a[0] - b[0]) / ((b[1] - b[0]) - (a[1] - a[0]))
+            x_av = (a[0] - v[0]) / ((v[1] - v[0]) - (a[1] - a[0]))
+            if x_av <= x_ab:
+                hull.pop()
+            else:
+                break
+        hull.append(v)
+    lines = np.array(hull)
+    # line k is the maximum on [x_{k-1}, x_k]; keep those meeting [0, 1]
+    keep = []
+    for k in range(len(lines)):
+        lo = -np.inf if k == 0 else _cross(lines[k - 1], lines[k])
+        hi = np.inf if k == len(lines) - 1 else _cross(lines[k], lines[k + 1])
+        if hi >= 0.0 and lo <= 1.0 and hi > lo:
+            keep.append(k)
+    return lines[keep]
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> float:
+    return float((a[0] - b[0]) / ((b[1] - b[0]) - (a[1] - a[0])))
+
+
+def exact_value_2states(m: TabularPOMDP, horizon: int) -> np.ndarray:
+    """Exact finite-horizon value vectors of a 2-state POMDP (Monahan's backup, exact pruning)."""
+    g = m.discount
+    gamma_set = np.zeros((1, 2))
+    for _ in range(horizon):
+        candidates = []
+        for a in range(m.n_actions):
+            acc = m.rewards[:, a][None, :]
+            for o in range(m.n_observations):
+                proj = (m.transitions[a] * m.Z[a][:, o][None, :]) @ gamma_set.T  # (2, K)
+                proj = g * proj.T  # (K, 2)
+                acc = _envelope((acc[:, None, :] + proj[None, :, :]).reshape(-1, 2))
+            candidates.append(acc)
+        gamma_set = _envelope(np.concatenate(candidates))
+    return gamma_set
+
+
+def random_pomdp(seed: int, n_a: int = 2, n_o: int = 2, gamma: float = 0.8) -> TabularPOMDP:
+    """Tiger-like random POMDPs: a costly informative action and risky state-dependent ones."""
+    rng = np.random.default_rng(seed)
+    t = rng.dirichlet(np.ones(2), size=(n_a, 2))
+    t[0] = np.eye(2) * 0.9 + 0.05
+    z = rng.dirichlet(np.ones(n_o) * 0.7, size=(n_a, 2))
+    r = rng.normal(size=(2, n_a)) * 5
+    r[:, 0] = -1.0
+    r[:, 1:] = np.where(rng.random((2, n_a - 1)) < 0.5, 10.0, -20.0) * rng.random((2, n_a - 1))
+    b0 = rng.dirichlet(np.ones(2))
+    return TabularPOMDP(t, r, z, gamma, b0)
+
+
+def tail(m: TabularPOMDP, horizon: int) -> float:
+    """Bound on |V* - V_H| for the H-step value with zero terminal value."""
+    return float(m.discount**horizon * np.abs(m.rewards).max() / (1 - m.discount))
+
+
+# (actions, observations, seed): random problems whose exact value functions have 1 to ~260
+# vectors at horizon 20 (found by a scan; the exact computation explodes on some others)
+EXACT_CASES = [(2, 2, 0), (2, 2, 3), (2, 2, 5), (2, 2, 7), (3, 2, 0), (3, 2, 3), (2, 3, 0)]
+
+
+@pytest.mark.parametrize(("n_a", "n_o", "seed"), EXACT_CASES)
+def test_bounds_bracket_the_exact_value(n_a, n_o, seed):
+    m = random_pomdp(seed, n_a, n_o, gamma=0.5)
+    h = 20
+    exact = float((exact_value_2states(m, h) @ m.b0).max())
+    eps = tail(m, h)
+    res = SARSOPSolver(precision=1e-4, timeout=20).solve(m)
+    assert res.lower <= exact + eps + 1e-9
+    assert res.upper >= exact - eps - 1e-9
+    assert res.converged and res.gap <= 1e-4
+    qmdp = float(QMDPSolver().solve(m).policy.value(m.b0))
+    assert res.lower <= qmdp + 1e-9  # QMDP is an upper bound on the optimum
+
+
+def test_tiger_value_and_policy():
+    res = SARSOPSolver(precision=1e-3).solve(tiger())
+    assert res.converged
+    assert 19.36 <= res.lower <= 19.3714 <= res.upper <= 19.38
+    assert int(res.policy.action([0.5, 0.5])) == 0  # listen when unsure
+    assert int(res.policy.action([0.97, 0.03])) == 2  # open the right door
+    assert res.history[0].upper > res.history[-1].upper  # diagnostics as data
+    assert res.history[-1].alpha_vectors == res.policy.n_vectors
+
+
+def test_time_and_iteration_limits_and_validation():
+    m = read_pomdp(BENCH / "Hallway.pomdp").model if BENCH.exists() else tiger()
+    res = SARSOPSolver(precision=1e-9, timeout=0.5).solve(m)
+    assert not res.converged and res.seconds < 2.0
+    capped = SARSOPSolver(precision=1e-9, max_iterations=3).solve(tiger())
+    assert capped.iterations == 3
+    with pytest.raises(ValidationError, match="discount"):
+        SARSOPSolver().solve(TabularPOMDP(np.ones((1, 1, 1)), np.zeros((1, 1)), discount=1.0))
+    with pytest.raises(ValidationError, match="precision"):
+        SARSOPSolver(precision=0)
+
+
+def test_fully_observable_model_equals_the_mdp():
+    rng = np.random.default_rng(4)
+    n_s, n_a = 9, 3
+    t = rng.dirichlet(np.ones(n_s) * 0.3, size=(n_a, n_s))
+    r = rng.normal(size=(n_s, n_a))
+    m = TabularPOMDP(t, r, identity_observations(n_s, n_a), 0.95)
+    res = SARSOPSolver().solve(m)
+    q = QMDPSolver().solve(m).policy.alphas  # (A, S) = Q^T
+    # value at b0: max_a b0 . Q[:, a] (the first action is chosen before seeing the state)
+    assert res.lower == pytest.approx(float((q @ m.b0).max()), abs=1e-6)
+    assert res.converged
+    for s in range(n_s):
+        assert int(res.policy.action(np.eye(n_s)[s])) == int(q[:, s].argmax())
+
+
+def test_warm_start_keeps_bounds_valid():
+    m = read_pomdp(BENCH / "4x3.95.POMDP").model if BENCH.exists() else tiger()
+    solver = SARSOPSolver(precision=1e-2)
+    cold = solver.solve(m)
+    # a nearby model (rewards scaled up, so the old upper bound is no longer valid as is)
+    m2 = m.with_rewards(m.rewards * 1.01 + 0.01)
+    warm = solver.solve(m2, warm_start=cold)
+    cold2 = solver.solve(m2)
+    assert warm.converged and cold2.converged
+    assert warm.lower <= cold2.upper + 1e-9 and warm.upper >= cold2.lower - 1e-9
+    assert np.all(warm.fib >= cold2.fib - 1e-9)  # the revalidated bound is still an upper bound
+
+
+def test_pbvi_baseline_shares_the_backups():
+    res = PBVISolver(precision=1e-2, timeout=2).solve(tiger())
+    assert res.lower == pytest.approx(19.37, abs=0.05)
+    assert res.lower <= 19.3714
+
+
+# ------------------------------------------------------------- benchmark references
+SOLVED = [k for k, v in REFS.items() if v.get("gap_1e-3_reached")]
+UNSOLVED = [k for k, v in REFS.items() if "final" in v and not v.get("gap_1e-3_reached")]
+SLOW_SOLVED = {"4x3.95.POMDP", "4x5x2.95.POMDP"}
+
+
+def _check_bracket(name: str, lower: float, upper: float) -> None:
+    ref = REFS[name]["final"]
+    assert lower <= ref["upper"] + 1e-3, (lower, ref)
+    assert upper >= ref["lower"] - 1e-3, (upper, ref)
+
+
+@pytest.mark.skipif(not BENCH.exists(), reason="benchmark problems not available")
+@pytest.mark.parametrize(
+    "name",
+    [pytest.param(n, marks=pytest.mark.slow) if n in SLOW_SOLVED else n for n in SOLVED],
+)
+def test_problems_the_reference_solved_are_solved(name):
+    model = read_pomdp(BENCH / name).model
+    res = SARSOPSolver(precision=1e-3, timeout=60).solve(model)
+    assert res.converged, (res.lower, res.upper, res.seconds)
+    _check_bracket(name, res.lower, res.upper)
+
+
+@pytest.mark.skipif(not BENCH.exists(), reason="benchmark problems not available")
+@pytest.mark.parametrize("name", UNSOLVED)
+def test_bounds_overlap_the_reference_on_hard_problems(name):
+    model = read_pomdp(BENCH / name).model
+    res = SARSOPSolver(precision=1e-3, timeout=3).solve(model)
+    _check_bracket(name, res.lower, res.upper)
+    assert res.lower <= float(QMDPSolver().solve(model).policy.value(model.b0)) + 1e-9
+
+
+@pytest.mark.skipif(not BENCH.exists(), reason="benchmark problems not available")
+def test_renormalised_4x4_matches_the_reference():
+    model = read_pomdp(BENCH / "4x4.95.POMDP").model
+    res = SARSOPSolver(precision=1e-3, timeout=60).solve(model)
+    ref = REFS["4x4.95.POMDP"]["renormalised"]
+    assert res.converged
+    assert res.lower <= ref["upper"] + 1e-3 and res.upper >= ref["lower"] - 1e-3
