@@ -1,0 +1,216 @@
+"""Load benchmark of the policy service on loopback (issue 5).
+
+Starts ``python -m apomdp.server`` on a free port with a fresh SQLite store (or uses
+``--url``), creates one session per client (``full`` scenario, 243 states x 8 actions, ISVR,
+t_c = 1, background re-planning by default) and lets every client step its session as fast as
+the server answers, with random observations. Prints throughput and step latency percentiles
+measured at the clients, and how many background re-plans ran meanwhile.
+
+The load generator is a lean asyncio HTTP/1.1 client (keep-alive, one connection per client)
+so that it costs little CPU next to the server on a small machine; ``--client httpx`` uses
+threads with :class:`apomdp.client.Client` instead.
+
+Run:  python benchmarks/bench_server.py [--quick] [--clients 16] [--steps 2000]
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import os
+import platform
+import re
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+from urllib.parse import urlsplit
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def start_server(db: Path, extra: list[str]) -> tuple[subprocess.Popen[str], str]:
+    cmd = [sys.executable, "-m", "apomdp.server", "--port", "0", "--db", str(db), *extra]
+    proc = subprocess.Popen(
+        cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True
+    )
+    assert proc.stderr is not None
+    line = proc.stderr.readline()
+    m = re.search(r"listening on (http://\S+) ", line)
+    if not m:
+        proc.kill()
+        raise SystemExit(f"server did not start: {line}{proc.stderr.read()}")
+    threading.Thread(target=proc.stderr.read, daemon=True).start()
+    return proc, m.group(1)
+
+
+class Connection:
+    """One keep-alive HTTP/1.1 connection (enough for this server's JSON replies)."""
+
+    def __init__(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter, host: str):
+        self.reader, self.writer, self.host = reader, writer, host
+
+    @classmethod
+    async def open(cls, url: str) -> Connection:
+        u = urlsplit(url)
+        reader, writer = await asyncio.open_connection(u.hostname, u.port)
+        return cls(reader, writer, f"{u.hostname}:{u.port}")
+
+    async def request(self, method: str, path: str, body: object = None) -> tuple[int, object]:
+        data = b"" if body is None else json.dumps(body).encode()
+        head = (
+            f"{method} {path} HTTP/1.1\r\nHost: {self.host}\r\n"
+            f"Content-Type: application/json\r\nContent-Length: {len(data)}\r\n\r\n"
+        )
+        self.writer.write(head.encode() + data)
+        status_line = await self.reader.readline()
+        status = int(status_line.split()[1])
+        length = 0
+        while True:
+            line = await self.reader.readline()
+            if line in (b"\r\n", b""):
+                break
+            name, _, value = line.partition(b":")
+            if name.strip().lower() == b"content-length":
+                length = int(value)
+        payload = await self.reader.readexactly(length) if length else b""
+        return status, (json.loads(payload) if payload else None)
+
+    def close(self) -> None:
+        self.writer.close()
+
+
+async def run_async(url: str, config: dict[str, object], clients: int, steps: int) -> dict:
+    async def client(i: int) -> tuple[str, list[float]]:
+        conn = await Connection.open(url)
+        status, created = await conn.request("POST", "/v1/sessions", config)
+        assert status == 201, created
+        sid = created["id"]  # type: ignore[index]
+        _, info = await conn.request("GET", f"/v1/sessions/{sid}")
+        levels = list(info["variables"].values())  # type: ignore[index]
+        rng = np.random.default_rng(i)
+        obs = rng.integers(1, np.array(levels) + 1, size=(steps, len(levels))).tolist()
+        lat = []
+        for o in obs:
+            t0 = time.perf_counter()
+            status, reply = await conn.request(
+                "POST", f"/v1/sessions/{sid}/step", {"observation": o}
+            )
+            lat.append(time.perf_counter() - t0)
+            assert status == 200, reply
+        conn.close()
+        return sid, lat
+
+    t0 = time.perf_counter()
+    results = await asyncio.gather(*(client(i) for i in range(clients)))
+    wall = time.perf_counter() - t0
+    return {"wall": wall, "sessions": [r[0] for r in results], "lat": [r[1] for r in results]}
+
+
+def run_httpx(url: str, config: dict[str, object], clients: int, steps: int) -> dict:
+    from apomdp.client import Client
+
+    out: list[tuple[str, list[float]]] = [("", [])] * clients
+
+    def client(i: int) -> None:
+        with Client(url) as c:
+            sid = c.create_session(**config)
+            levels = list(c.get(sid)["variables"].values())
+            rng = np.random.default_rng(i)
+            obs = rng.integers(1, np.array(levels) + 1, size=(steps, len(levels))).tolist()
+            lat = []
+            for o in obs:
+                t0 = time.perf_counter()
+                c.step(sid, o)
+                lat.append(time.perf_counter() - t0)
+            out[i] = (sid, lat)
+
+    threads = [threading.Thread(target=client, args=(i,)) for i in range(clients)]
+    t0 = time.perf_counter()
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    wall = time.perf_counter() - t0
+    return {"wall": wall, "sessions": [o[0] for o in out], "lat": [o[1] for o in out]}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    ap.add_argument("--clients", type=int, default=16, help="concurrent clients (default 16)")
+    ap.add_argument("--steps", type=int, default=2000, help="steps per client (default 2000)")
+    ap.add_argument("--quick", action="store_true", help="4 clients x 200 steps")
+    ap.add_argument("--scenario", default="full", help="scenario (default full)")
+    ap.add_argument("--replan-every", type=int, default=1, help="t_c (default 1)")
+    ap.add_argument("--sync", action="store_true", help="sync re-planning instead of background")
+    ap.add_argument("--client", choices=("asyncio", "httpx"), default="asyncio")
+    ap.add_argument("--url", default=None, help="use a running server instead of starting one")
+    ap.add_argument("--server-arg", action="append", default=[], help="extra server option")
+    args = ap.parse_args()
+    if args.quick:
+        args.clients, args.steps = 4, 200
+    config: dict[str, object] = {
+        "scenario": args.scenario,
+        "reward": "isvr",
+        "replan_every": args.replan_every,
+        "replan": "sync" if args.sync else "background",
+        "seed": 0,
+    }
+    try:
+        import httptools  # noqa: F401
+
+        parser = "httptools"
+    except ImportError:
+        parser = "h11"
+    print(
+        f"machine: {platform.machine()}, nproc {os.cpu_count()}, Python "
+        f"{platform.python_version()}, uvicorn HTTP parser {parser}, load average "
+        f"{os.getloadavg()[0]:.2f}"
+    )
+    print(
+        f"{args.clients} clients x {args.steps} steps, scenario {args.scenario}, ISVR, "
+        f"t_c = {args.replan_every}, {config['replan']} re-planning, {args.client} client"
+    )
+    tmp = tempfile.TemporaryDirectory()
+    proc = None
+    url = args.url
+    if url is None:
+        proc, url = start_server(Path(tmp.name) / "bench.sqlite3", args.server_arg)
+    try:
+        if args.client == "asyncio":
+            res = asyncio.run(run_async(url, config, args.clients, args.steps))
+        else:
+            res = run_httpx(url, config, args.clients, args.steps)
+        from apomdp.client import Client
+
+        with Client(url) as c:
+            versions = [c.get(sid)["policy_version"] for sid in res["sessions"]]
+            for sid in res["sessions"]:
+                c.delete(sid)
+    finally:
+        if proc is not None:
+            proc.terminate()
+            proc.wait(30)
+        tmp.cleanup()
+    lat = np.concatenate([np.asarray(x) for x in res["lat"]]) * 1e3
+    total = lat.size
+    p50, p90, p99 = np.percentile(lat, [50, 90, 99])
+    replans = sum(v - 1 for v in versions)
+    print(
+        f"steps {total} in {res['wall']:.2f} s: {total / res['wall']:.0f} steps/s; latency ms "
+        f"p50 {p50:.2f}  p90 {p90:.2f}  p99 {p99:.2f}  max {lat.max():.2f}"
+    )
+    print(
+        f"background re-plans installed: {replans} ({replans / total:.2f} per step; "
+        "coalesced when steps arrive faster than solves)"
+    )
+    print(f"target p99 < 20 ms: {'met' if p99 < 20 else 'NOT met'}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,330 @@
+"""The robot-side verbs: ``apomdp serve``, ``apomdp conduct`` and ``apomdp interact``.
+
+:func:`register` adds them to the main parser; ``python -m apomdp.server`` runs
+:func:`serve_main` (the ``serve`` verb on its own). Every command raises library errors, which
+the caller turns into one line on stderr and exit code 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import tomllib
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any, NoReturn
+
+from apomdp.config import registry
+from apomdp.errors import ApomdpError
+from apomdp.simulation.scenarios import BUILTIN
+
+#: Environment variable holding the bearer token (when ``--token`` is not given).
+TOKEN_ENV = "APOMDP_TOKEN"
+
+EXIT_USAGE = 2
+
+
+def _port(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer in 0..65535, got {text!r}") from None
+    if not 0 <= value <= 65535:
+        raise argparse.ArgumentTypeError(f"must be an integer in 0..65535, got {value}")
+    return value
+
+
+def _int_at_least(lo: int) -> Callable[[str], int]:
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be an integer >= {lo}, got {text!r}") from None
+        if value < lo:
+            raise argparse.ArgumentTypeError(f"must be an integer >= {lo}, got {value}")
+        return value
+
+    return parse
+
+
+_positive = _int_at_least(1)
+
+
+def _token(args: argparse.Namespace) -> str | None:
+    return args.token or os.environ.get(TOKEN_ENV) or None
+
+
+def scenario_spec(text: str) -> str | dict[str, Any]:
+    """What a session is created with: a built-in name, or a TOML file's parsed content."""
+    registry.scenario(text)  # validates (one-line errors naming the problem)
+    if text in BUILTIN:
+        return text
+    return tomllib.loads(Path(text).read_text(encoding="utf-8"))
+
+
+# ----------------------------------------------------------------------- serve
+def add_serve_options(p: argparse.ArgumentParser) -> None:
+    """Options of ``serve``."""
+    p.add_argument("--host", default="127.0.0.1", help="address to bind (default: 127.0.0.1)")
+    p.add_argument(
+        "--port", type=_port, default=8000, help="TCP port; 0 picks a free one (default: 8000)"
+    )
+    p.add_argument(
+        "--db",
+        default=None,
+        metavar="PATH",
+        help="SQLite session store (default: sessions.sqlite3 in the user data directory)",
+    )
+    p.add_argument(
+        "--token",
+        default=None,
+        help=f"require 'Authorization: Bearer TOKEN' on every request (default: ${TOKEN_ENV}); "
+        "mandatory on a non-loopback host",
+    )
+    p.add_argument(
+        "--max-body",
+        type=_positive,
+        default=1 << 20,
+        metavar="BYTES",
+        help="largest request body (default: 1048576)",
+    )
+    p.add_argument(
+        "--planner-threads",
+        type=_positive,
+        default=None,
+        metavar="N",
+        help="threads for background re-planning (default: min(4, cores))",
+    )
+    p.add_argument(
+        "--durable",
+        action="store_true",
+        help="fsync every commit (survives OS crashes too; default survives process crashes)",
+    )
+    p.add_argument(
+        "--log-level",
+        default="warning",
+        choices=("critical", "error", "warning", "info", "debug"),
+        help="server log level (default: warning)",
+    )
+
+
+def cmd_serve(args: argparse.Namespace) -> int:
+    """Run the policy service until interrupted."""
+    from apomdp.server.app import bind, check_exposure, create_app, serve
+    from apomdp.server.sessions import SessionService
+    from apomdp.server.store import Store, default_db_path
+
+    token = _token(args)
+    check_exposure(args.host, token)
+    db = Path(args.db) if args.db else default_db_path()
+    sock = bind(args.host, args.port)
+    store = Store(db, durable=args.durable)
+    service = SessionService(store, planner_threads=args.planner_threads)
+    try:
+        restored = service.restore()
+        for sid, why in service.restore_errors.items():
+            print(f"apomdp serve: warning: session {sid} not restored: {why}", file=sys.stderr)
+        host, port = sock.getsockname()[:2]
+        shown = f"[{host}]" if ":" in host else host
+        print(
+            f"apomdp serve: listening on http://{shown}:{port} (db {db}; {restored} sessions "
+            f"restored{'; token required' if token else ''}); Ctrl-C stops",
+            file=sys.stderr,
+            flush=True,
+        )
+        serve(create_app(service, token, args.max_body), sock, args.log_level)
+    finally:
+        sock.close()
+        service.close()
+    return 0
+
+
+# --------------------------------------------------------------------- conduct
+def cmd_conduct(args: argparse.Namespace) -> int:
+    """Play simulated users against a server and print the Table 1 row (or JSON)."""
+    from apomdp.cli import main as cli
+    from apomdp.cli.progress import progress_bars
+    from apomdp.client import Client
+    from apomdp.server.conductor import conduct, replan_period
+
+    cond = cli._condition_from_args(args, args.reward, args.replan_every)
+    replan_period(cond)
+    spec = scenario_spec(args.scenario)
+    workers = args.workers or (os.cpu_count() or 1)
+    with Client(args.url, _token(args), max_connections=workers) as client:
+        client.health()
+        with progress_bars() as bars:
+            res = conduct(
+                client,
+                cond,
+                spec,
+                background=args.background,
+                workers=workers,
+                keep=args.keep,
+                progress=bars(f"{cond.label} via {args.url}"),
+            )
+    if args.json:
+        print(json.dumps(cli.result_json(res)))
+    else:
+        print(cli.render_table(cli.TABLE_HEADER, [cli.result_row(res)]))
+        mode = "background" if args.background else "sync"
+        print(
+            f"\n{cond.trials} trials x {cond.iterations} iterations, scenario "
+            f"{cond.scenario.name}, seed {cond.seed}, wall {res.wall_seconds:.2f} s, "
+            f"via {args.url} ({mode} re-planning, {workers} sessions at a time)"
+        )
+    return 0
+
+
+# -------------------------------------------------------------------- interact
+def cmd_interact(args: argparse.Namespace) -> int:
+    """Play the user at the terminal."""
+    from apomdp.server import interact
+    from apomdp.server.sessions import NotFound, SessionService
+    from apomdp.server.store import Store, StoreError, default_db_path
+
+    db = Path(args.db) if args.db else default_db_path()
+    service = SessionService(Store(db), planner_threads=1)
+    try:
+        if args.session:
+            service.restore([args.session])
+            if args.session in service.restore_errors:
+                raise StoreError(service.restore_errors[args.session])
+            try:
+                service.get(args.session)
+            except NotFound:
+                raise NotFound("session", f"no session {args.session!r} in {db}") from None
+            sid = args.session
+        else:
+            config: dict[str, Any] = {
+                "scenario": scenario_spec(args.scenario),
+                "reward": args.reward,
+                "replan_every": args.replan_every,
+                "replan": "background" if args.background else "sync",
+            }
+            for key in ("values", "seed", "info_weight"):
+                if getattr(args, key) is not None:
+                    config[key] = getattr(args, key)
+            sid = service.create(config)
+        interact.run(service, sid, args.iterations)
+    finally:
+        service.close()
+    return 0
+
+
+def add_interact_options(p: argparse.ArgumentParser) -> None:
+    """Options of ``interact``."""
+    p.add_argument(
+        "--scenario",
+        default="real",
+        help="real | reduced | full | path to a scenario .toml (default: real)",
+    )
+    p.add_argument("--reward", default="isvr", choices=registry.REWARDS, help="default: isvr")
+    p.add_argument(
+        "--replan-every",
+        type=_int_at_least(0),
+        default=1,
+        metavar="T_C",
+        help="re-solve every T_C steps; 0 = never (default: 1)",
+    )
+    p.add_argument("--values", default=None, metavar="EXPR", help="V(s), e.g. '10*satisfaction'")
+    p.add_argument("--seed", type=int, default=None, help="seed of random V(s)")
+    p.add_argument("--info-weight", type=float, default=None, help="entropy weight (default 1)")
+    p.add_argument(
+        "--background", action="store_true", help="re-plan in the background (default: sync)"
+    )
+    p.add_argument("--db", default=None, metavar="PATH", help="SQLite session store")
+    p.add_argument("--session", default=None, metavar="ID", help="resume this stored session")
+    p.add_argument(
+        "--iterations",
+        type=_positive,
+        default=None,
+        help="stop after N robot actions (default: until q)",
+    )
+
+
+# -------------------------------------------------------------------- register
+def register(
+    subparsers: Any, add_condition_options: Callable[[argparse.ArgumentParser], None]
+) -> None:
+    """Add ``serve``, ``conduct`` and ``interact`` to the main parser's subcommands.
+
+    Parameters
+    ----------
+    subparsers
+        What ``ArgumentParser.add_subparsers`` returned.
+    add_condition_options
+        The function adding ``simulate``'s options (``apomdp.cli.main._add_condition_options``).
+    """
+    p = subparsers.add_parser(
+        "serve",
+        help="run the policy service for robots (HTTP/JSON)",
+        description="Serve αPOMDP sessions over HTTP/JSON: a robot reports its user's state "
+        "and gets the next action; every step is stored in SQLite before the reply and "
+        "sessions resume after a restart. OpenAPI docs at /docs.",
+    )
+    add_serve_options(p)
+    p.set_defaults(func=cmd_serve)
+
+    p = subparsers.add_parser(
+        "conduct",
+        help="play simulated users against a running server",
+        description="Run one condition like 'simulate', but each trial is a session on the "
+        "server at --url, driven over HTTP; prints the same row (or JSON). Sync re-planning "
+        "reproduces 'simulate' exactly for the same seed. --workers is the number of "
+        "sessions run at a time.",
+    )
+    add_condition_options(p)
+    p.add_argument("--url", required=True, help="server base URL, e.g. http://127.0.0.1:8000")
+    p.add_argument("--token", default=None, help=f"bearer token (default: ${TOKEN_ENV})")
+    p.add_argument(
+        "--background",
+        action="store_true",
+        help="background re-planning (default: sync, which reproduces 'simulate')",
+    )
+    p.add_argument("--keep", action="store_true", help="keep the sessions on the server")
+    p.set_defaults(func=cmd_conduct)
+
+    p = subparsers.add_parser(
+        "interact",
+        help="be the user at the terminal",
+        description="The real-user trial at a terminal: the program names the robot's "
+        "action, asks for the user's state variable by variable and learns; q quits. "
+        "Sessions are stored like server sessions and can be resumed with --session.",
+    )
+    add_interact_options(p)
+    p.set_defaults(func=cmd_interact)
+
+
+# ------------------------------------------------------------------ standalone
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> NoReturn:
+        self.exit(EXIT_USAGE, f"{self.prog}: error: {message}\n")
+
+
+def serve_main(argv: Sequence[str] | None = None) -> int:
+    """``python -m apomdp.server [serve options]``."""
+    parser = _Parser(prog="python -m apomdp.server", description="Run the apomdp policy service.")
+    add_serve_options(parser)
+    args = parser.parse_args(argv)
+    try:
+        return cmd_serve(args)
+    except ApomdpError as e:
+        print(f"apomdp serve: error: {e}", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        return 130
+
+
+__all__ = [
+    "add_interact_options",
+    "add_serve_options",
+    "cmd_conduct",
+    "cmd_interact",
+    "cmd_serve",
+    "register",
+    "scenario_spec",
+    "serve_main",
+]

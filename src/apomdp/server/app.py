@@ -1,0 +1,566 @@
+"""HTTP/JSON adapter (FastAPI) over the session service.
+
+The app is thin: it validates request bodies against the pydantic models below (which are also
+the OpenAPI schema at ``/openapi.json``, browsable at ``/docs``), calls
+:class:`~apomdp.server.sessions.SessionService`, and maps errors to ``4xx`` JSON
+``{"detail": "<field>: <message>"}``:
+
+- malformed JSON 400; unknown field, wrong type, out-of-range value 422; unknown session 404;
+  missing or wrong bearer token 401; body over the size limit 413; too many sessions 429;
+  storage failure or shutdown 503.
+
+Endpoints run on the server's thread pool, so requests on different sessions run in parallel
+while the service's per-session lock serialises steps on one session. The one exception is the
+step of a *background* session: it never solves (its re-plans run on the planner threads), so
+it is answered directly on the event loop, which saves two thread hand-offs per step.
+"""
+
+from __future__ import annotations
+
+import hmac
+import ipaddress
+import json
+import logging
+import signal
+import socket
+import threading
+from collections.abc import Awaitable, Callable, MutableMapping
+from typing import Any
+
+from fastapi import FastAPI, Request
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import JSONResponse, Response
+from pydantic import BaseModel, ConfigDict, Field
+from starlette.concurrency import run_in_threadpool
+from starlette.exceptions import HTTPException
+
+from apomdp import __version__
+from apomdp.config import registry
+from apomdp.errors import ApomdpError, ValidationError
+from apomdp.server.sessions import (
+    MAX_SEED,
+    REPLAN_MODES,
+    LimitExceeded,
+    NotFound,
+    SessionService,
+    SessionStatus,
+    Unavailable,
+)
+from apomdp.server.store import StoreError
+
+logger = logging.getLogger(__name__)
+
+#: Largest accepted request body (bytes).
+DEFAULT_MAX_BODY = 1 << 20
+
+Scope = MutableMapping[str, Any]
+Message = MutableMapping[str, Any]
+Receive = Callable[[], Awaitable[Message]]
+Send = Callable[[Message], Awaitable[None]]
+ASGIApp = Callable[[Scope, Receive, Send], Awaitable[None]]
+
+
+# ---------------------------------------------------------------------- models
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", strict=True)
+
+
+class ValueTablesModel(_Strict):
+    """Several value functions and their weights (used as given, not normalised)."""
+
+    functions: list[list[float]] = Field(description="K lists of S numbers: V_k(s) per state")
+    weights: list[float] = Field(description="K weights w_k >= 0, not all zero")
+
+
+class CreateSessionRequest(_Strict):
+    """A new session: one user's model."""
+
+    scenario: str | dict[str, Any] = Field(
+        description="'real', 'reduced', 'full', or a scenario object (the TOML format as "
+        "JSON: name, actions, variables, values)",
+        examples=["real"],
+    )
+    reward: str = Field("isvr", description=f"one of {', '.join(registry.REWARDS)}")
+    solver: str = Field("qmdp", description=f"one of {', '.join(registry.SOLVERS)}")
+    replan_every: int = Field(1, ge=0, description="t_c: re-plan every t_c samples; 0 = never")
+    values: str | list[float] | ValueTablesModel | None = Field(
+        None,
+        description="overrides the scenario's V(s): a linear expression such as "
+        "'10*satisfaction - 2*volume', S numbers, or {functions, weights}. Without values, "
+        "a scenario with random V(s) draws them from the seed",
+    )
+    replan: str = Field(
+        "background",
+        description=f"one of {', '.join(REPLAN_MODES)}: background never delays a reply; "
+        "sync re-plans before replying (exactly reproducible)",
+    )
+    seed: int | None = Field(
+        None, ge=0, le=MAX_SEED, description="seed of random V(s) (drawn and recorded if absent)"
+    )
+    info_weight: float | None = Field(None, description="entropy weight (default 1; svr: 0)")
+    discount: float | None = Field(None, description="gamma in [0, 1) (default 0.95)")
+    prior: float | None = Field(None, description="pseudo-count per cell > 0 (default 0.001)")
+
+
+class CreatedResponse(BaseModel):
+    """The new session's id."""
+
+    id: str
+
+
+class StepRequest(_Strict):
+    """The user's observed state."""
+
+    observation: list[int] = Field(
+        description="one 1-based level per state variable, in the scenario's order",
+        examples=[[2, 1, 3]],
+    )
+
+
+class StepResponse(BaseModel):
+    """The robot's next action."""
+
+    action: int = Field(description="action index")
+    action_name: str
+    step: int = Field(description="accepted steps so far, this one included")
+    policy_version: int = Field(description="version of the policy that chose the action")
+    reward: float = Field(description="model reward R(s, a) of the action, at acting time")
+    mean_entropy: float = Field(description="mean transition entropy H(T), at acting time")
+
+
+class SessionSummary(BaseModel):
+    """One line of the session list."""
+
+    id: str
+    created: float
+    scenario: str
+    steps: int
+    policy_version: int
+
+
+class SessionResponse(SessionSummary):
+    """A session's configuration and progress."""
+
+    config: dict[str, Any]
+    variables: dict[str, int]
+    actions: list[str]
+    n_states: int
+    samples: int = Field(description="transitions integrated (steps - 1, or 0)")
+    mean_entropy: float
+    top3_share: float | None = Field(
+        description="share of steps whose observed state is among the 3 highest-valued"
+    )
+    policy_digest: str = Field(description="hash of the acting policy's alpha vectors")
+    replanning: bool = Field(description="a background re-plan is running")
+    last_observation: list[int] | None
+    last_action: int | None
+    replay_mismatches: int = Field(description="restored actions that differ from the log")
+    values: ValueTablesModel = Field(description="the effective value functions")
+
+
+class SessionListResponse(BaseModel):
+    """All live sessions, oldest first."""
+
+    sessions: list[SessionSummary]
+
+
+class ModelResponse(BaseModel):
+    """The learned transition counts."""
+
+    n_states: int
+    n_actions: int
+    prior: float
+    samples: int
+    cells: list[tuple[int, int, int, int]] = Field(
+        description="observed cells [action, state, next_state, count]"
+    )
+
+
+class ErrorResponse(BaseModel):
+    """Every error: one line naming the field."""
+
+    detail: str
+
+
+_ERRORS: dict[int | str, dict[str, Any]] = {
+    code: {"model": ErrorResponse} for code in (400, 401, 404, 413, 422, 429, 503)
+}
+
+_UNIONS = {
+    "scenario": "must be a scenario name or a scenario object",
+    "values": 'must be an expression, a list of numbers, or {"functions": [[...]], '
+    '"weights": [...]}',
+}
+
+
+# ------------------------------------------------------------- error messages
+def _json_repr(value: Any) -> str:
+    try:
+        text = json.dumps(value)
+    except (TypeError, ValueError):
+        text = repr(value)
+    return text if len(text) <= 40 else text[:37] + "..."
+
+
+def _path(loc: tuple[Any, ...]) -> str:
+    out = ""
+    for part in loc:
+        if isinstance(part, int):
+            out += f"[{part}]"
+        else:
+            out += f".{part}" if out else str(part)
+    return out or "body"
+
+
+def _message(err: dict[str, Any]) -> str:
+    kind = err.get("type", "")
+    got = f", got {_json_repr(err.get('input'))}" if "input" in err else ""
+    ctx = err.get("ctx") or {}
+    if kind == "missing":
+        return "required field missing"
+    if kind == "extra_forbidden":
+        return "unknown field"
+    if kind in ("int_type", "int_parsing", "int_from_float"):
+        return f"must be an integer{got}"
+    if kind in ("float_type", "float_parsing"):
+        return f"must be a number{got}"
+    if kind == "string_type":
+        return f"must be a string{got}"
+    if kind == "list_type":
+        return f"must be a list{got}"
+    if kind in ("dict_type", "model_type", "model_attributes_type"):
+        return f"must be a JSON object{got}"
+    if kind == "greater_than_equal":
+        return f"must be >= {ctx.get('ge')}{got}"
+    if kind == "less_than_equal":
+        return f"must be <= {ctx.get('le')}{got}"
+    msg = str(err.get("msg", "invalid"))
+    return msg[:1].lower() + msg[1:] + got
+
+
+def describe_validation(errors: list[dict[str, Any]]) -> tuple[int, str]:
+    """One line (and a status code) for pydantic/FastAPI request validation errors."""
+    if not errors:
+        return 422, "body: invalid request"
+    # An unknown field is named first: it is usually the misspelling of a missing one.
+    errors = sorted(errors, key=lambda e: e.get("type") != "extra_forbidden")
+    first = errors[0]
+    loc = tuple(first.get("loc", ()))
+    if first.get("type") == "json_invalid":
+        err = (first.get("ctx") or {}).get("error", "decode error")
+        where = f" at position {loc[1]}" if len(loc) > 1 else ""
+        return 400, f"body: malformed JSON ({err}{where})"
+    if loc[:1] != ("body",):
+        return 422, f"{_path(loc)}: {_message(first)}"
+    loc = loc[1:]
+    if loc and loc[0] in _UNIONS:
+        top = loc[0]
+        mine = [e for e in errors if tuple(e.get("loc", ()))[1:2] == (top,)]
+        deep = [e for e in mine if len(e.get("loc", ())) > 3]
+        if not deep:
+            return 422, f"{top}: {_UNIONS[str(top)]}"
+        first = deep[0]
+        loc = (top, *tuple(first["loc"])[3:])
+    return 422, f"{_path(loc)}: {_message(first)}"
+
+
+# ------------------------------------------------------------------ middleware
+class RequestGuard:
+    """ASGI middleware: bearer-token check and request-body size limit.
+
+    Parameters
+    ----------
+    app
+        The wrapped application.
+    token
+        Required bearer token, or ``None`` for no authentication.
+    max_body
+        Largest accepted request body in bytes (413 beyond it).
+    """
+
+    def __init__(self, app: ASGIApp, token: str | None, max_body: int) -> None:
+        self.app = app
+        self.token = token.encode() if token else None
+        self.max_body = int(max_body)
+
+    async def _reject(self, send: Send, status: int, detail: str, auth: bool = False) -> None:
+        body = json.dumps({"detail": detail}, separators=(",", ":")).encode()
+        headers = [(b"content-type", b"application/json"), (b"content-length", b"%d" % len(body))]
+        if auth:
+            headers.append((b"www-authenticate", b"Bearer"))
+        await send({"type": "http.response.start", "status": status, "headers": headers})
+        await send({"type": "http.response.body", "body": body})
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+        auth = b""
+        length = None
+        for name, value in scope.get("headers", ()):
+            if name == b"authorization":
+                auth = value
+            elif name == b"content-length":
+                length = value
+        if self.token is not None:
+            scheme, _, given = auth.partition(b" ")
+            if scheme.lower() != b"bearer" or not hmac.compare_digest(given.strip(), self.token):
+                await self._reject(
+                    send, 401, "authorization: missing or invalid bearer token", auth=True
+                )
+                return
+        too_large = f"body: larger than the limit of {self.max_body} bytes"
+        if length is not None:
+            try:
+                n = int(length)
+            except ValueError:
+                await self._reject(send, 400, "content-length: not an integer")
+                return
+            if n > self.max_body:
+                await self._reject(send, 413, too_large)
+                return
+        seen = 0
+
+        async def limited() -> Message:
+            nonlocal seen
+            message = await receive()
+            if message.get("type") == "http.request":
+                seen += len(message.get("body", b""))
+                if seen > self.max_body:
+                    raise HTTPException(413, too_large)
+            return message
+
+        await self.app(scope, limited, send)
+
+
+# ------------------------------------------------------------------------- app
+def _status_response(s: SessionStatus) -> SessionResponse:
+    return SessionResponse(
+        id=s.id,
+        created=s.created,
+        scenario=s.scenario,
+        steps=s.steps,
+        policy_version=s.policy_version,
+        config=s.config,
+        variables=s.variables,
+        actions=list(s.actions),
+        n_states=s.n_states,
+        samples=s.samples,
+        mean_entropy=s.mean_entropy,
+        top3_share=s.top3_share,
+        policy_digest=s.policy_digest,
+        replanning=s.replanning,
+        last_observation=None if s.last_observation is None else list(s.last_observation),
+        last_action=s.last_action,
+        replay_mismatches=s.replay_mismatches,
+        values=ValueTablesModel.model_validate(s.values),
+    )
+
+
+def _error(status: int, detail: str) -> JSONResponse:
+    return JSONResponse({"detail": detail}, status_code=status)
+
+
+def _install_handlers(app: FastAPI) -> None:
+    async def on_request_validation(request: Request, exc: Exception) -> Response:
+        assert isinstance(exc, RequestValidationError)
+        status, detail = describe_validation(list(exc.errors()))
+        return _error(status, detail)
+
+    async def on_http(request: Request, exc: Exception) -> Response:
+        assert isinstance(exc, HTTPException)
+        return JSONResponse(
+            {"detail": exc.detail}, status_code=exc.status_code, headers=exc.headers
+        )
+
+    async def on_apomdp(request: Request, exc: Exception) -> Response:
+        if isinstance(exc, NotFound):
+            return _error(404, str(exc))
+        if isinstance(exc, ValidationError):
+            return _error(422, str(exc))
+        if isinstance(exc, LimitExceeded):
+            return _error(429, str(exc))
+        if isinstance(exc, StoreError | Unavailable):
+            logger.error("%s %s: %s", request.method, request.url.path, exc)
+            return _error(503, str(exc))
+        return _error(400, str(exc))
+
+    async def on_other(request: Request, exc: Exception) -> Response:
+        logger.exception("%s %s failed", request.method, request.url.path, exc_info=exc)
+        return _error(500, "server: internal error")
+
+    app.add_exception_handler(RequestValidationError, on_request_validation)
+    app.add_exception_handler(HTTPException, on_http)
+    app.add_exception_handler(ApomdpError, on_apomdp)
+    app.add_exception_handler(Exception, on_other)
+
+
+def create_app(
+    service: SessionService, token: str | None = None, max_body: int = DEFAULT_MAX_BODY
+) -> FastAPI:
+    """The FastAPI application serving ``service``.
+
+    Parameters
+    ----------
+    service
+        The session service (owned by the caller, who closes it).
+    token
+        If given, every request needs ``Authorization: Bearer <token>``.
+    max_body
+        Request-body limit in bytes.
+    """
+    app = FastAPI(
+        title="apomdp policy service",
+        version=__version__,
+        description="αPOMDP sessions for robots: report the user's observed state, get the "
+        "next action; the model learns every transition and re-plans in the background.",
+    )
+    app.add_middleware(RequestGuard, token=token, max_body=max_body)
+    _install_handlers(app)
+
+    @app.post("/v1/sessions", status_code=201, response_model=CreatedResponse, responses=_ERRORS)
+    def create_session(body: CreateSessionRequest) -> CreatedResponse:
+        """Start a session (one user's model)."""
+        return CreatedResponse(id=service.create(body.model_dump(exclude_unset=True)))
+
+    @app.get("/v1/sessions", response_model=SessionListResponse, responses=_ERRORS)
+    def list_sessions() -> SessionListResponse:
+        """All live sessions."""
+        return SessionListResponse(
+            sessions=[
+                SessionSummary(
+                    id=s.id,
+                    created=s.created,
+                    scenario=s.scenario,
+                    steps=s.steps,
+                    policy_version=s.policy_version,
+                )
+                for s in service.list()
+            ]
+        )
+
+    @app.post("/v1/sessions/{session_id}/step", response_model=StepResponse, responses=_ERRORS)
+    async def step(session_id: str, body: StepRequest) -> Response:
+        """Report the observed state, learn the last transition, get the next action."""
+        if service.solves_in_step(session_id):
+            r = await run_in_threadpool(service.step, session_id, body.observation)
+        else:  # a background session never solves in a step: answer on the event loop
+            r = service.step(session_id, body.observation)
+        payload = {
+            "action": r.action,
+            "action_name": r.action_name,
+            "step": r.step,
+            "policy_version": r.policy_version,
+            "reward": r.reward,
+            "mean_entropy": r.mean_entropy,
+        }
+        return Response(json.dumps(payload, separators=(",", ":")), media_type="application/json")
+
+    @app.get("/v1/sessions/{session_id}", response_model=SessionResponse, responses=_ERRORS)
+    def get_session(session_id: str) -> SessionResponse:
+        """A session's configuration and progress."""
+        return _status_response(service.get(session_id))
+
+    @app.get("/v1/sessions/{session_id}/model", response_model=ModelResponse, responses=_ERRORS)
+    def get_model(session_id: str) -> ModelResponse:
+        """The learned transition counts."""
+        m = service.model(session_id)
+        return ModelResponse(
+            n_states=m.n_states,
+            n_actions=m.n_actions,
+            prior=m.prior,
+            samples=m.samples,
+            cells=list(m.cells),
+        )
+
+    @app.delete("/v1/sessions/{session_id}", status_code=204, responses=_ERRORS)
+    def delete_session(session_id: str) -> Response:
+        """End a session (deleted from the store too)."""
+        service.delete(session_id)
+        return Response(status_code=204)
+
+    @app.get("/v1/health")
+    def health() -> dict[str, str]:
+        """Liveness probe."""
+        return {"status": "ok"}
+
+    return app
+
+
+# ---------------------------------------------------------------------- serving
+def is_loopback(host: str) -> bool:
+    """Whether ``host`` is a loopback address (``localhost``, ``127.0.0.0/8``, ``::1``)."""
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
+
+
+def check_exposure(host: str, token: str | None) -> None:
+    """Refuse to serve on a non-loopback address without a token.
+
+    Raises
+    ------
+    ValidationError
+        Naming ``host``.
+    """
+    if not token and not is_loopback(host):
+        raise ValidationError(
+            "host",
+            f"refusing to serve on {host} (not a loopback address) without a token; "
+            "pass --token or set APOMDP_TOKEN",
+        )
+
+
+def bind(host: str, port: int) -> socket.socket:
+    """A listening TCP socket on ``host:port`` (``port`` 0 picks a free one).
+
+    Raises
+    ------
+    ValidationError
+        If the address cannot be bound.
+    """
+    family = socket.AF_INET6 if ":" in host else socket.AF_INET
+    # proto=IPPROTO_TCP matters: asyncio only sets TCP_NODELAY on accepted sockets whose proto
+    # says TCP, and without it Nagle's algorithm adds ~40 ms to every reply.
+    sock = socket.socket(family, socket.SOCK_STREAM, socket.IPPROTO_TCP)
+    try:
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        sock.bind((host, port))
+        sock.listen(512)
+    except OSError as e:
+        sock.close()
+        raise ValidationError(
+            "port", f"cannot listen on {host}:{port}: {e.strerror or e}"
+        ) from None
+    return sock
+
+
+def serve(app: FastAPI, sock: socket.socket, log_level: str = "warning") -> None:
+    """Run ``app`` with uvicorn on a bound socket until SIGINT/SIGTERM, then return.
+
+    uvicorn re-raises the signal that stopped it once it has shut down; a no-op handler is
+    installed meanwhile so that this returns normally and the caller can close the service
+    (drain background re-plans, checkpoint the store) and exit with status 0.
+    """
+    import uvicorn
+
+    config = uvicorn.Config(
+        app, log_level=log_level, access_log=False, lifespan="off", timeout_graceful_shutdown=10
+    )
+    server = uvicorn.Server(config)
+    if threading.current_thread() is not threading.main_thread():
+        server.run(sockets=[sock])
+        return
+    saved = {sig: signal.signal(sig, _ignore) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        server.run(sockets=[sock])
+    finally:
+        for sig, handler in saved.items():
+            signal.signal(sig, handler)
+
+
+def _ignore(signum: int, frame: object) -> None:
+    """A signal handler that does nothing (see :func:`serve`)."""

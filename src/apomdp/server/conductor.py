@@ -1,0 +1,223 @@
+"""Play simulated users against a running policy service, one session per trial.
+
+The conductor is the HTTP twin of :func:`apomdp.simulation.episode.run_episodes`: trial ``i``
+draws from ``Generator(PCG64(SeedSequence(seed, spawn_key=(i,))))`` in the same order (user
+profile, start state, value functions), creates a session with exactly those value functions
+and weights, and then, for each iteration, reports the user's state, receives the action and
+lets the simulated user react. What it observes becomes an
+:class:`~apomdp.simulation.episode.EpisodeBatch` per trial, merged into the same
+:class:`~apomdp.experiments.runner.ConditionResult` as an offline run.
+
+Because the agent's arithmetic does not depend on the batch size, a ``sync`` session (a batch
+of one, re-planned before every reply) reproduces the offline run bit for bit: same actions,
+``R_c``, ``t_3`` and ``H(T)``. With background re-planning the actions may use a policy that is
+a few samples old, so the numbers are close but not identical.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import threading
+import time
+from collections.abc import Callable, Mapping
+from concurrent.futures import FIRST_EXCEPTION, ThreadPoolExecutor, wait
+from typing import Any
+
+import numpy as np
+
+from apomdp.agent.schedule import Every, Never
+from apomdp.client import Client, ClientError
+from apomdp.config import registry
+from apomdp.core.belief import PointBeliefSmoothing
+from apomdp.core.values import state_ranks
+from apomdp.errors import ValidationError
+from apomdp.experiments.condition import Condition
+from apomdp.experiments.runner import ConditionResult, merge
+from apomdp.simulation.episode import EpisodeBatch, draw_values
+
+
+def replan_period(condition: Condition) -> int:
+    """The condition's ``t_c`` as the service's ``replan_every`` (0 = never).
+
+    Raises
+    ------
+    ValidationError
+        For schedules the service does not offer, and other options it cannot reproduce.
+    """
+    sched = condition.schedule
+    if isinstance(sched, Never):
+        period = 0
+    elif isinstance(sched, Every):
+        period = sched.period
+    else:
+        raise ValidationError("replan-every", f"{sched.describe()} is not offered by the service")
+    if condition.value_period:
+        raise ValidationError("value-period", "changing V(s) during a session is not supported")
+    if condition.observation_accuracy != 1.0:
+        raise ValidationError("observation_accuracy", "the service observes states exactly")
+    if condition.smoothing != PointBeliefSmoothing():
+        raise ValidationError("smoothing", "the service uses the default belief smoothing")
+    if condition.planner != registry.planner(condition.solver_name):
+        raise ValidationError(
+            "mdp-solver",
+            "the service uses the solver's default settings (no --mdp-solver, "
+            "--vi-* or --cold-start)",
+        )
+    return period
+
+
+def session_config(
+    condition: Condition,
+    scenario: str | Mapping[str, Any],
+    values: np.ndarray[Any, np.dtype[np.float64]],
+    weights: np.ndarray[Any, np.dtype[np.float64]],
+    background: bool,
+) -> dict[str, Any]:
+    """The session request body for one trial (value functions ``(K, S)``, weights ``(K,)``)."""
+    return {
+        "scenario": scenario if isinstance(scenario, str) else dict(scenario),
+        "reward": condition.reward.name,
+        "solver": condition.solver_name,
+        "replan_every": replan_period(condition),
+        "values": {"functions": values.tolist(), "weights": weights.tolist()},
+        "replan": "background" if background else "sync",
+        "info_weight": condition.reward.info_weight,
+        "discount": condition.discount,
+        "prior": condition.prior,
+    }
+
+
+def run_trial(
+    client: Client,
+    condition: Condition,
+    scenario: str | Mapping[str, Any],
+    trial: int,
+    background: bool = False,
+    keep: bool = False,
+    on_step: Callable[[int], None] | None = None,
+) -> EpisodeBatch:
+    """Play trial ``trial`` of ``condition`` against the server as one session.
+
+    Parameters
+    ----------
+    client
+        Connected client.
+    condition
+        What to run (its scenario object must be the one ``scenario`` names).
+    scenario
+        What to send as the session's scenario: a built-in name or the scenario mapping.
+    trial
+        Trial index ``i`` (its seed is ``SeedSequence(condition.seed, spawn_key=(i,))``).
+    background
+        Ask for background re-planning instead of ``sync``.
+    keep
+        Keep the session on the server afterwards (default: delete it).
+    on_step
+        Called with 1 after every step (progress).
+    """
+    t0 = time.perf_counter()
+    sc = condition.scenario
+    n_s, n = sc.n_states, condition.iterations
+    gens = [
+        np.random.Generator(
+            np.random.PCG64(np.random.SeedSequence(condition.seed, spawn_key=(trial,)))
+        )
+    ]
+    user = condition.users.build(gens, n_s, sc.n_actions, n)
+    state = np.array([g.integers(0, n_s) for g in gens], dtype=np.int64)
+    values, weights = draw_values(gens, sc, condition.reward.n_functions)
+    rank_of = state_ranks(values.sum(axis=1))[0]
+    objective = (weights[:, :, None] * values).sum(axis=1)[0]
+    sid = client.create_session(
+        **session_config(condition, scenario, values[0], weights[0], background)
+    )
+    states = np.zeros((1, n + 1), dtype=np.int64)
+    actions = np.zeros((1, n), dtype=np.int64)
+    rewards = np.zeros((1, n))
+    entropy = np.zeros((1, n))
+    ranks = np.zeros((1, n), dtype=np.int64)
+    true_values = np.zeros((1, n))
+    impacts = np.zeros((1, n))
+    version = 1
+    try:
+        for i in range(n):
+            s = int(state[0])
+            states[0, i] = s
+            reply = client.step(sid, sc.space.state(s))
+            actions[0, i] = reply.action
+            rewards[0, i] = reply.reward
+            entropy[0, i] = reply.mean_entropy
+            version = reply.policy_version
+            nxt = user.step(state, actions[:, i])
+            ranks[0, i] = rank_of[s]
+            true_values[0, i] = objective[s]
+            impacts[0, i] = objective[int(nxt[0])] - objective[s]
+            state = nxt
+            if on_step is not None:
+                on_step(1)
+    finally:
+        if not keep:
+            with contextlib.suppress(ClientError):
+                client.delete(sid)
+    states[0, n] = state[0]
+    return EpisodeBatch(
+        states,
+        actions,
+        rewards,
+        entropy,
+        ranks,
+        true_values,
+        impacts,
+        values,
+        weights,
+        version - 1,
+        time.perf_counter() - t0,
+    )
+
+
+def conduct(
+    client: Client,
+    condition: Condition,
+    scenario: str | Mapping[str, Any],
+    background: bool = False,
+    workers: int = 4,
+    keep: bool = False,
+    progress: Callable[[int, int], None] | None = None,
+) -> ConditionResult:
+    """Run every trial of ``condition`` against the server, ``workers`` sessions at a time.
+
+    Returns
+    -------
+    ConditionResult
+        The same result object an offline run produces (``trial_seconds`` is HTTP wall time).
+    """
+    if isinstance(workers, bool) or workers < 1:
+        raise ValidationError("workers", f"must be >= 1, got {workers}")
+    replan_period(condition)  # fail before creating anything
+    t0 = time.perf_counter()
+    total = condition.trials * condition.iterations
+    done = 0
+    lock = threading.Lock()
+
+    def tick(k: int) -> None:
+        nonlocal done
+        with lock:
+            done += k
+            now = done
+        if progress is not None:
+            progress(now, total)
+
+    with ThreadPoolExecutor(min(workers, condition.trials)) as pool:
+        futures = [
+            pool.submit(run_trial, client, condition, scenario, i, background, keep, tick)
+            for i in range(condition.trials)
+        ]
+        finished, _ = wait(futures, return_when=FIRST_EXCEPTION)
+        for f in finished:
+            exc = f.exception()
+            if exc is not None:
+                for g in futures:
+                    g.cancel()
+                raise exc
+        batches = [f.result() for f in futures]
+    return merge(condition, batches, time.perf_counter() - t0)

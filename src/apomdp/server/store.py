@@ -1,0 +1,260 @@
+"""SQLite store of robot sessions: a write-ahead log that a restarted service replays.
+
+What is stored per session is the minimum that reproduces it exactly:
+
+- ``sessions``: the id, the configuration (JSON, as validated) and the effective value
+  functions (JSON), so a restart never re-draws random values;
+- ``steps``: one row per accepted step, ``(step, state, action, at)`` — the observed flat state
+  and the action the robot was told to take. Consecutive rows are the transitions
+  ``(s_{k-1}, a_{k-1}, s_k)`` the model learned from, so they are the source of truth;
+- ``plans``: for background re-planning, one row per *installed* plan: the step after which
+  its snapshot was taken and the step after which it replaced the acting policy. A replay
+  re-plans at the same snapshots and installs at the same points, so it reproduces the same
+  policies and actions bit for bit.
+
+Durability: the database runs in WAL mode. Each step is one ``INSERT`` in autocommit mode, i.e.
+one committed transaction, before the service replies. With ``synchronous=NORMAL`` (the
+default here) a committed transaction survives a crash or ``kill -9`` of the *process*; only an
+operating-system crash or power loss can lose the last transactions. ``durable=True`` selects
+``synchronous=FULL`` (an fsync per commit) for that case too, at a cost in latency.
+"""
+
+from __future__ import annotations
+
+import json
+import sqlite3
+import threading
+from collections.abc import Iterator
+from contextlib import contextmanager, suppress
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from apomdp.errors import ApomdpError
+
+#: Version of the schema below (``PRAGMA user_version``).
+SCHEMA_VERSION = 1
+
+#: File name of the default database inside the user data directory.
+DEFAULT_DB_NAME = "sessions.sqlite3"
+
+_SCHEMA = """
+CREATE TABLE IF NOT EXISTS sessions (
+    id      TEXT PRIMARY KEY,
+    config  TEXT NOT NULL,
+    vals    TEXT NOT NULL,
+    created REAL NOT NULL
+);
+CREATE TABLE IF NOT EXISTS steps (
+    session TEXT NOT NULL REFERENCES sessions(id) ON DELETE CASCADE,
+    step    INTEGER NOT NULL,
+    state   INTEGER NOT NULL,
+    action  INTEGER NOT NULL,
+    at      REAL NOT NULL,
+    PRIMARY KEY (session, step)
+) WITHOUT ROWID;
+CREATE TABLE IF NOT EXISTS plans (
+    session   TEXT NOT NULL REFERENCES sessions(id) ON DELETE CASCADE,
+    seq       INTEGER NOT NULL,
+    snapshot  INTEGER NOT NULL,
+    installed INTEGER NOT NULL,
+    PRIMARY KEY (session, seq)
+) WITHOUT ROWID;
+"""
+
+
+class StoreError(ApomdpError):
+    """The database could not be opened, read or written (the operation did not happen)."""
+
+
+def default_db_path() -> Path:
+    """``<user data dir>/apomdp/sessions.sqlite3`` (via :func:`platformdirs.user_data_dir`)."""
+    import platformdirs
+
+    return Path(platformdirs.user_data_dir("apomdp")) / DEFAULT_DB_NAME
+
+
+@dataclass(frozen=True)
+class StepRow:
+    """One accepted step: observed flat ``state``, the ``action`` taken, wall time ``at``."""
+
+    step: int
+    state: int
+    action: int
+    at: float
+
+
+@dataclass(frozen=True)
+class PlanRow:
+    """An installed background plan: snapshot taken after step ``snapshot``, installed after
+    step ``installed`` (``snapshot <= installed``); ``seq`` orders the plans of a session."""
+
+    seq: int
+    snapshot: int
+    installed: int
+
+
+@dataclass(frozen=True)
+class StoredSession:
+    """Everything stored about one session, steps and plans in order."""
+
+    id: str
+    config: dict[str, Any]
+    values: dict[str, Any]
+    created: float
+    steps: tuple[StepRow, ...]
+    plans: tuple[PlanRow, ...]
+
+
+class Store:
+    """The session database (thread-safe; one connection guarded by a lock).
+
+    Parameters
+    ----------
+    path
+        Database file (created with its parent directory if missing), or ``":memory:"``.
+    durable
+        ``synchronous=FULL`` instead of ``NORMAL`` (survive OS crashes, not only process
+        crashes).
+    timeout
+        Seconds to wait for a lock held by another process.
+
+    Raises
+    ------
+    StoreError
+        If the file cannot be opened or has a newer schema.
+    """
+
+    def __init__(self, path: str | Path, durable: bool = False, timeout: float = 5.0) -> None:
+        self.path = str(path)
+        self._lock = threading.Lock()
+        try:
+            if self.path != ":memory:":
+                Path(self.path).parent.mkdir(parents=True, exist_ok=True)
+            self._db = sqlite3.connect(
+                self.path, timeout=timeout, isolation_level=None, check_same_thread=False
+            )
+        except (OSError, sqlite3.Error) as e:
+            raise StoreError(f"db: cannot open {self.path}: {e}") from None
+        try:
+            version = int(self._db.execute("PRAGMA user_version").fetchone()[0])
+            if version > SCHEMA_VERSION:
+                raise StoreError(
+                    f"db: {self.path} has schema version {version}; this apomdp reads "
+                    f"up to {SCHEMA_VERSION}"
+                )
+            self._db.execute("PRAGMA journal_mode=WAL")
+            self._db.execute(f"PRAGMA synchronous={'FULL' if durable else 'NORMAL'}")
+            self._db.execute("PRAGMA foreign_keys=ON")
+            self._db.executescript(_SCHEMA)
+            self._db.execute(f"PRAGMA user_version={SCHEMA_VERSION}")
+        except sqlite3.Error as e:
+            self._db.close()
+            raise StoreError(f"db: {self.path} is not a usable session database: {e}") from None
+        except StoreError:
+            self._db.close()
+            raise
+
+    # ------------------------------------------------------------------ helpers
+    @contextmanager
+    def _guard(self, what: str) -> Iterator[sqlite3.Connection]:
+        with self._lock:
+            try:
+                yield self._db
+            except sqlite3.Error as e:
+                if self._db.in_transaction:
+                    self._db.rollback()
+                raise StoreError(f"db: cannot {what}: {e}") from None
+
+    @property
+    def journal_mode(self) -> str:
+        """The active journal mode (``"wal"`` unless the file system does not support it)."""
+        with self._guard("read the journal mode") as db:
+            return str(db.execute("PRAGMA journal_mode").fetchone()[0])
+
+    # ------------------------------------------------------------------ writes
+    def create_session(
+        self, session_id: str, config: dict[str, Any], values: dict[str, Any], created: float
+    ) -> None:
+        """Record a new session (one committed transaction)."""
+        with self._guard("create the session") as db:
+            db.execute(
+                "INSERT INTO sessions (id, config, vals, created) VALUES (?, ?, ?, ?)",
+                (session_id, json.dumps(config), json.dumps(values), created),
+            )
+
+    def append_step(self, session_id: str, step: int, state: int, action: int, at: float) -> None:
+        """Append one accepted step; committed when this returns."""
+        with self._guard("record the step") as db:
+            db.execute(
+                "INSERT INTO steps (session, step, state, action, at) VALUES (?, ?, ?, ?, ?)",
+                (session_id, step, state, action, at),
+            )
+
+    def log_plan(self, session_id: str, seq: int, snapshot: int, installed: int) -> None:
+        """Record an installed background plan; committed when this returns."""
+        with self._guard("record the plan") as db:
+            db.execute(
+                "INSERT INTO plans (session, seq, snapshot, installed) VALUES (?, ?, ?, ?)",
+                (session_id, seq, snapshot, installed),
+            )
+
+    def delete_session(self, session_id: str) -> bool:
+        """Delete a session with its steps and plans; whether it existed."""
+        with self._guard("delete the session") as db:
+            db.execute("BEGIN IMMEDIATE")
+            db.execute("DELETE FROM steps WHERE session = ?", (session_id,))
+            db.execute("DELETE FROM plans WHERE session = ?", (session_id,))
+            gone = db.execute("DELETE FROM sessions WHERE id = ?", (session_id,)).rowcount
+            db.execute("COMMIT")
+            return bool(gone)
+
+    # ------------------------------------------------------------------- reads
+    def session_ids(self) -> list[str]:
+        """Ids of all stored sessions, oldest first."""
+        with self._guard("list the sessions") as db:
+            return [r[0] for r in db.execute("SELECT id FROM sessions ORDER BY created, id")]
+
+    def load(self, session_id: str) -> StoredSession | None:
+        """One session with its steps and plans, or ``None`` if it is not stored."""
+        with self._guard("load the session") as db:
+            row = db.execute(
+                "SELECT id, config, vals, created FROM sessions WHERE id = ?", (session_id,)
+            ).fetchone()
+            if row is None:
+                return None
+            steps = tuple(
+                StepRow(int(k), int(s), int(a), float(t))
+                for k, s, a, t in db.execute(
+                    "SELECT step, state, action, at FROM steps WHERE session = ? ORDER BY step",
+                    (session_id,),
+                )
+            )
+            plans = tuple(
+                PlanRow(int(q), int(s), int(i))
+                for q, s, i in db.execute(
+                    "SELECT seq, snapshot, installed FROM plans WHERE session = ? ORDER BY seq",
+                    (session_id,),
+                )
+            )
+        try:
+            config, values = json.loads(row[1]), json.loads(row[2])
+        except json.JSONDecodeError as e:
+            raise StoreError(f"db: session {session_id} has a corrupt record: {e}") from None
+        return StoredSession(row[0], config, values, float(row[3]), steps, plans)
+
+    def load_all(self) -> list[StoredSession]:
+        """Every stored session, oldest first."""
+        out = []
+        for sid in self.session_ids():
+            s = self.load(sid)
+            if s is not None:
+                out.append(s)
+        return out
+
+    def close(self) -> None:
+        """Checkpoint the WAL and close the connection (idempotent)."""
+        with self._lock:
+            with suppress(sqlite3.Error):
+                self._db.execute("PRAGMA wal_checkpoint(TRUNCATE)")
+            self._db.close()

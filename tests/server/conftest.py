@@ -1,0 +1,89 @@
+"""Fixtures: real server processes (``python -m apomdp.server``) on free loopback ports."""
+
+from __future__ import annotations
+
+import os
+import re
+import signal
+import subprocess
+import sys
+import threading
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+_LISTENING = re.compile(r"listening on (http://\S+) ")
+
+
+@dataclass
+class ServerProcess:
+    """A running ``python -m apomdp.server`` with its URL and collected stderr."""
+
+    proc: subprocess.Popen[str]
+    url: str
+    db: Path
+    token: str | None
+    stderr: list[str] = field(default_factory=list)
+
+    def stop(self, sig: int = signal.SIGTERM, timeout: float = 20.0) -> int:
+        if self.proc.poll() is None:
+            self.proc.send_signal(sig)
+        return self.proc.wait(timeout)
+
+
+def start_server(
+    db: Path, token: str | None = None, extra: tuple[str, ...] = (), timeout: float = 30.0
+) -> ServerProcess:
+    """Start a server on a free port and wait for its "listening" line."""
+    cmd = [sys.executable, "-m", "apomdp.server", "--port", "0", "--db", str(db), *extra]
+    if token:
+        cmd += ["--token", token]
+    env = {k: v for k, v in os.environ.items() if k != "APOMDP_TOKEN"}
+    proc = subprocess.Popen(
+        cmd, cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True
+    )
+    lines: list[str] = []
+    found: list[str] = []
+    ready = threading.Event()
+
+    def drain() -> None:
+        assert proc.stderr is not None
+        for line in proc.stderr:
+            lines.append(line)
+            m = _LISTENING.search(line)
+            if m and not found:
+                found.append(m.group(1))
+                ready.set()
+        ready.set()
+
+    threading.Thread(target=drain, daemon=True).start()
+    if not ready.wait(timeout) or not found:
+        proc.kill()
+        raise RuntimeError("server did not start:\n" + "".join(lines))
+    return ServerProcess(proc, found[0], db, token, lines)
+
+
+@pytest.fixture
+def servers() -> Iterator[list[ServerProcess]]:
+    """A list to register started servers in; all are killed at teardown."""
+    started: list[ServerProcess] = []
+    yield started
+    for s in started:
+        if s.proc.poll() is None:
+            s.proc.kill()
+            s.proc.wait(10)
+
+
+@pytest.fixture
+def launch(servers: list[ServerProcess]):  # type: ignore[no-untyped-def]
+    """``launch(db, token=None, extra=())`` starts a server that is cleaned up afterwards."""
+
+    def go(db: Path, token: str | None = None, extra: tuple[str, ...] = ()) -> ServerProcess:
+        s = start_server(db, token, extra)
+        servers.append(s)
+        return s
+
+    return go

@@ -1,0 +1,247 @@
+"""End to end: real ``python -m apomdp.server`` processes, the HTTP client and the conductor."""
+
+import itertools
+import json
+import signal
+import sqlite3
+import threading
+import time
+from collections import Counter
+
+import numpy as np
+import pytest
+
+from apomdp.client import (
+    Client,
+    ConnectionFailed,
+    RequestRejected,
+    SessionNotFound,
+    Unauthorized,
+)
+from apomdp.config import registry
+from apomdp.experiments.condition import Condition
+from apomdp.experiments.runner import LocalRunner
+from apomdp.server.conductor import conduct
+from apomdp.server.sessions import SessionService
+from apomdp.server.store import Store
+from apomdp.simulation.scenarios import reduced
+
+from . import cli_harness
+from .conftest import start_server
+
+TOKEN = "t0ken"
+
+
+@pytest.fixture(scope="module")
+def server(tmp_path_factory):
+    s = start_server(tmp_path_factory.mktemp("srv") / "s.db")
+    yield s
+    s.stop()
+
+
+def isvr_condition(trials=20, iterations=100, seed=0):
+    return Condition(
+        reduced(), registry.reward_family("isvr"), trials=trials, iterations=iterations, seed=seed
+    )
+
+
+@pytest.mark.slow
+def test_conduct_reproduces_the_offline_simulation_exactly(server):
+    cond = isvr_condition()
+    with LocalRunner(workers=1) as runner:
+        offline = runner.run(cond)
+    with Client(server.url) as client:
+        sync = conduct(client, cond, "reduced", workers=4)
+        background = conduct(client, cond, "reduced", background=True, workers=4)
+        assert client.list() == []  # the conductor deletes its sessions
+    for key in ("top3_percent", "cumulative_reward", "final_entropy", "true_impact"):
+        assert np.array_equal(sync.metrics[key], offline.metrics[key]), key
+    assert np.array_equal(sync.actions, offline.actions)
+    assert sync.summary()["top3_percent"].mean == offline.summary()["top3_percent"].mean
+    t3_bg = background.summary()["top3_percent"].mean
+    assert abs(t3_bg - offline.summary()["top3_percent"].mean) < 5.0
+
+
+@pytest.mark.parametrize(
+    "options", [["--reward", "msvr"], ["--users", "stochastic", "--support", "2", "--seed", "9"]]
+)
+def test_conduct_command_prints_what_simulate_prints(server, capsys, options):
+    small = ["--trials", "6", "--iterations", "25", "--seed", "4", *options]
+    assert cli_harness.main(["simulate", *small, "--workers", "1", "--json"]) == 0
+    offline = json.loads(capsys.readouterr().out)
+    assert (
+        cli_harness.main(["conduct", "--url", server.url, *small, "--workers", "3", "--json"]) == 0
+    )
+    online = json.loads(capsys.readouterr().out)
+    assert set(online) == set(offline)
+    for key in ("top3_percent", "cumulative_reward", "final_entropy", "true_impact", "mean_value"):
+        assert online[key] == offline[key], key
+    assert cli_harness.main(["conduct", "--url", server.url, *small]) == 0
+    out = capsys.readouterr().out
+    assert "QMDP" in out and "±" in out and "sync re-planning" in out
+
+
+@pytest.mark.parametrize(
+    ("extra", "needle"),
+    [
+        (["--url", "http://127.0.0.1:9"], "server: cannot reach http://127.0.0.1:9"),
+        (["--value-period", "5"], "value-period: changing V(s) during a session"),
+        (["--mdp-solver", "vi"], "mdp-solver: the service uses the solver's default"),
+    ],
+)
+def test_conduct_errors_are_one_line(server, capsys, extra, needle):
+    argv = ["conduct", "--url", server.url, "--trials", "2", "--iterations", "3", *extra]
+    assert cli_harness.main(argv) == 2
+    err = capsys.readouterr().err
+    assert needle in err and err.count("\n") == 1
+
+
+def test_client_raises_typed_errors_with_the_server_message(launch, tmp_path):
+    srv = launch(tmp_path / "auth.db", token=TOKEN)
+    with Client(srv.url) as anonymous, pytest.raises(Unauthorized) as e:
+        anonymous.list()
+    assert e.value.status == 401 and "bearer token" in e.value.message
+    with Client(srv.url, token=TOKEN) as c:
+        sid = c.create_session("real", replan="sync")
+        assert c.step(sid, [1, 2, 3]).step == 1
+        with pytest.raises(RequestRejected) as e:
+            c.step(sid, [1, 2, 9])
+        assert e.value.status == 422 and e.value.message == (
+            "observation.distance: must be in 1..3, got 9"
+        )
+        with pytest.raises(RequestRejected, match="reward: unknown reward"):
+            c.create_session("real", reward="great")
+        with pytest.raises(SessionNotFound):
+            c.get("missing")
+        assert c.get(sid)["steps"] == 1 and c.model(sid)["samples"] == 0
+        c.delete(sid)
+        with pytest.raises(SessionNotFound):
+            c.step(sid, [1, 1, 1])
+    with Client("http://127.0.0.1:9", timeout=2) as c, pytest.raises(ConnectionFailed):
+        c.list()
+
+
+def _expected_counts(acked, inflight):
+    """Transitions implied by the acknowledged steps (plus the one in flight, if stored)."""
+    cells = Counter()
+    for (o1, a1), (o2, _) in itertools.pairwise(acked):
+        cells[(a1, o1, o2)] += 1
+    with_inflight = cells.copy()
+    if acked and inflight is not None:
+        with_inflight[(acked[-1][1], acked[-1][0], inflight)] += 1
+    return cells, with_inflight
+
+
+@pytest.mark.slow
+def test_kill_9_loses_no_acknowledged_step(launch, tmp_path):
+    db = tmp_path / "crash.db"
+    srv = launch(db)
+    levels = (3, 3, 3)
+    space_index = np.ravel_multi_index  # flat index with the last variable fastest
+    with Client(srv.url, timeout=10) as c:
+        sids = [c.create_session("real", replan=m) for m in ("sync", "background") * 3]
+    acked = {sid: [] for sid in sids}
+    inflight = dict.fromkeys(sids)
+    stop = threading.Event()
+
+    def drive(sid, seed):
+        rng = np.random.default_rng(seed)
+        with Client(srv.url, timeout=10) as c:
+            while not stop.is_set():
+                obs = [int(x) for x in rng.integers(1, 4, size=3)]
+                flat = int(space_index(tuple(o - 1 for o in obs), levels))
+                inflight[sid] = flat
+                try:
+                    reply = c.step(sid, obs)
+                except ConnectionFailed:
+                    return
+                acked[sid].append((flat, reply.action))
+                inflight[sid] = None
+
+    threads = [threading.Thread(target=drive, args=(s, i)) for i, s in enumerate(sids)]
+    for t in threads:
+        t.start()
+    deadline = time.monotonic() + 20
+    while min(len(v) for v in acked.values()) < 40 and time.monotonic() < deadline:
+        time.sleep(0.05)
+    srv.proc.send_signal(signal.SIGKILL)
+    srv.proc.wait(10)
+    stop.set()
+    for t in threads:
+        t.join(15)
+    assert min(len(v) for v in acked.values()) >= 40
+
+    again = launch(db)
+    logged = sqlite3.connect(db)
+    with Client(again.url) as c:
+        for sid in sids:
+            info, model = c.get(sid), c.model(sid)
+            n = len(acked[sid])
+            assert info["steps"] in (n, n + 1), (info["steps"], n)
+            assert info["replay_mismatches"] == 0
+            got = Counter({(a, s, s2): k for a, s, s2, k in model["cells"]})
+            without, with_inflight = _expected_counts(acked[sid], inflight[sid])
+            assert got == (without if info["steps"] == n else with_inflight)
+            rows = logged.execute(
+                "SELECT state, action FROM steps WHERE session=? ORDER BY step", (sid,)
+            ).fetchall()
+            assert [tuple(r) for r in rows[:n]] == acked[sid]
+    logged.close()
+
+
+def _wait_idle(client, sid, timeout=10.0):
+    deadline = time.monotonic() + timeout
+    while client.get(sid)["replanning"]:
+        assert time.monotonic() < deadline
+        time.sleep(0.02)
+
+
+@pytest.mark.slow
+def test_clean_restart_restores_counts_policy_and_next_action(launch, tmp_path):
+    db = tmp_path / "restart.db"
+    srv = launch(db)
+    rng = np.random.default_rng(7)
+    observations = [[int(x) for x in rng.integers(1, 4, size=3)] for _ in range(60)]
+    with Client(srv.url) as c:
+        sync = c.create_session("real", replan="sync", replan_every=2)
+        bg = c.create_session("real", replan="background")
+        gone = c.create_session("real")
+        for o in observations:
+            c.step(sync, o)
+            c.step(bg, o)
+        c.delete(gone)
+        _wait_idle(c, bg)
+        before = {sid: (c.get(sid), c.model(sid)) for sid in (sync, bg)}
+    assert srv.stop(signal.SIGTERM) == 0
+
+    # The next action the sync session must give: an in-process twin fed the same states.
+    ref = SessionService(Store(tmp_path / "ref.db"))
+    twin = ref.create({"scenario": "real", "replan": "sync", "replan_every": 2})
+    for o in observations:
+        ref.step(twin, o)
+    expected_sync = ref.step(twin, [2, 3, 1])
+    ref.close()
+
+    again = launch(db)
+    with Client(again.url) as c:
+        for sid, (info, model) in before.items():
+            now = c.get(sid)
+            for key in ("steps", "samples", "policy_version", "policy_digest", "top3_share"):
+                assert now[key] == info[key], key
+            assert c.model(sid) == model
+        with pytest.raises(SessionNotFound):
+            c.get(gone)
+        reply = c.step(sync, [2, 3, 1])
+        assert (reply.action, reply.reward, reply.policy_version) == (
+            expected_sync.action,
+            expected_sync.reward,
+            expected_sync.policy_version,
+        )
+        # Background: same policy digest (above) means the same next action; check it
+        # against a second, in-process restore of the same store.
+        assert again.stop(signal.SIGTERM) == 0
+    other = SessionService(Store(db))
+    other.restore()
+    expected_bg = other.step(bg, [3, 3, 3])
+    other.close()
+    assert expected_bg.step == 61 and expected_bg.policy_version == before[bg][0]["policy_version"]
