@@ -1,0 +1,232 @@
+"""``apomdp run``, ``apomdp reproduce`` and ``apomdp plot``: experiment grids end to end.
+
+- ``run SPEC.toml --out DIR``: expand a spec into conditions, run those not yet stored in DIR
+  (resumable), then write the report (tables, figures, ``index.html``) into DIR;
+- ``reproduce [--out DIR]``: the same for the paper's grid shipped with the package;
+- ``plot DIR``: rebuild the report from the stored results only.
+
+:func:`register` adds the verbs to the main parser's sub-commands. Helpers of
+:mod:`apomdp.cli.main` are imported inside functions, because ``main`` imports this module.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from apomdp.cli.progress import progress_bars
+from apomdp.config.spec import ExperimentSpec, load_spec, paper_spec
+from apomdp.errors import ValidationError
+from apomdp.experiments.grid import Outcome, run_grid
+
+DEFAULT_OUT = "apomdp-results"
+
+
+def _positive(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {value}")
+    return value
+
+
+def _make_runner(args: argparse.Namespace) -> Any:
+    if args.backend == "ray":
+        from apomdp.experiments.ray_runner import RayRunner
+
+        return RayRunner(address=args.address, workers=args.workers)
+    if args.address is not None:
+        raise ValidationError("--address", "only applies with --backend ray")
+    from apomdp.experiments.runner import LocalRunner
+
+    return LocalRunner(args.workers)
+
+
+def _workers_of(runner: Any) -> int:
+    value: Any = getattr(runner, "workers", None) or getattr(runner, "parallelism", 1)
+    return int(value)
+
+
+def execute(spec: ExperimentSpec, args: argparse.Namespace, command: str) -> int:
+    """Run a spec into ``args.out`` (resumable), write the report, print a summary."""
+    from apomdp.cli.main import render_table
+    from apomdp.report import build_report
+    from apomdp.storage.results import ResultStore
+
+    if args.trials is not None:
+        spec = spec.with_trials(args.trials)
+    if args.solver:
+        spec = spec.select_solvers(args.solver)
+    out = Path(args.out)
+    t0 = time.perf_counter()
+    outcomes: list[Outcome] = []
+    with _make_runner(args) as runner:
+        run_info = {
+            "spec": spec.info(),
+            "run": {
+                "command": command,
+                "backend": args.backend,
+                "address": args.address,
+                "workers": _workers_of(runner),
+                "trials_override": args.trials,
+                "solvers": args.solver,
+            },
+        }
+        with ResultStore(out, run_info) as store, progress_bars() as bars:
+            try:
+                outcomes = run_grid(spec.entries, runner, store, bars, outcomes.append)
+            except KeyboardInterrupt:
+                done = sum(o.kind in ("computed", "stored") for o in outcomes)
+                print(
+                    f"apomdp {command}: interrupted; {done} of {len(spec.entries)} conditions are "
+                    f"stored in {out} — run the same command again to resume",
+                    file=sys.stderr,
+                )
+                raise
+    run_seconds = time.perf_counter() - t0
+    report = build_report(out)
+    rows = []
+    for r in report.rows:
+        o = r.ours
+        rows.append(
+            [
+                r.condition.label,
+                f"{o['cumulative_reward'].mean:.3f}" if o else "-",
+                f"{o['top3_percent'].mean:.3f}" if o else "-",
+                f"{o['final_entropy'].mean:.3f}" if o else "-",
+                r.verdict,
+            ]
+        )
+    print(render_table(("Condition", "R_c", "t_3 %", "H(T)", "vs paper"), rows))
+    kinds = [o.kind for o in outcomes]
+    print(
+        f"\n{kinds.count('computed')} computed, {kinds.count('stored')} already stored, "
+        f"{kinds.count('unavailable')} unavailable, {kinds.count('skipped')} skipped; "
+        f"run {run_seconds:.1f} s, "
+        f"report {time.perf_counter() - t0 - run_seconds:.1f} s"
+    )
+    _print_written(report)
+    return 0
+
+
+def _print_written(report: Any) -> None:
+    print(
+        f"wrote {report.index_html}, {report.table1_md.name}, {report.table1_csv.name}, "
+        f"{report.timings_md.name}, {report.timings_csv.name} and {len(report.figures)} figures "
+        f"in {report.index_html.parent / 'figures'}"
+    )
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    """``apomdp run SPEC.toml --out DIR``."""
+    return execute(load_spec(args.spec), args, "run")
+
+
+def cmd_reproduce(args: argparse.Namespace) -> int:
+    """``apomdp reproduce``: the paper's grid (Table 1 and Fig. 7)."""
+    return execute(paper_spec(), args, "reproduce")
+
+
+def cmd_plot(args: argparse.Namespace) -> int:
+    """``apomdp plot DIR``: rebuild tables, figures and index.html from stored results."""
+    from apomdp.report import build_report
+
+    if not os.path.isdir(args.dir):
+        raise ValidationError("DIR", f"not a directory: {args.dir}")
+    report = build_report(args.dir)
+    n_done = sum(c.complete for c in report.run.conditions)
+    print(f"{n_done} of {len(report.run.conditions)} conditions have results")
+    _print_written(report)
+    return 0
+
+
+def _add_run_options(p: argparse.ArgumentParser, out_default: str | None) -> None:
+    if out_default is None:
+        p.add_argument("--out", required=True, metavar="DIR", help="results directory")
+    else:
+        p.add_argument(
+            "--out",
+            default=out_default,
+            metavar="DIR",
+            help=f"results directory (default: ./{out_default})",
+        )
+    p.add_argument(
+        "--backend",
+        choices=("local", "ray"),
+        default="local",
+        help="local processes, or Ray tasks (needs apomdp[ray]) (default: local)",
+    )
+    p.add_argument(
+        "--workers",
+        type=_positive,
+        default=None,
+        metavar="N",
+        help="worker processes, or CPUs of the local Ray cluster (default: all cores)",
+    )
+    p.add_argument(
+        "--address",
+        default=None,
+        metavar="ADDR",
+        help="address of a running Ray cluster, e.g. auto (default: start a local one)",
+    )
+    p.add_argument(
+        "--trials",
+        type=_positive,
+        default=None,
+        metavar="N",
+        help="override the number of trials of every condition",
+    )
+    p.add_argument(
+        "--solver",
+        action="append",
+        default=None,
+        metavar="NAME",
+        help="run only the conditions of this solver (repeatable); the others are listed as "
+        "skipped (default: all)",
+    )
+
+
+def register(subparsers: Any) -> None:
+    """Add ``run``, ``reproduce`` and ``plot`` to the sub-commands of the ``apomdp`` parser.
+
+    Parameters
+    ----------
+    subparsers
+        The object returned by ``parser.add_subparsers(...)``.
+    """
+    p = subparsers.add_parser(
+        "run",
+        help="run an experiment spec (TOML grid) into a results directory",
+        description="Expand the grids of SPEC.toml into conditions, run every condition that is "
+        "not already stored in DIR (an interrupted run resumes), then write table1.md/.csv, "
+        "timings, figures and index.html into DIR.",
+    )
+    p.add_argument("spec", metavar="SPEC.toml", help="the experiment spec")
+    _add_run_options(p, None)
+    p.set_defaults(func=cmd_run)
+
+    p = subparsers.add_parser(
+        "reproduce",
+        help="reproduce the paper's simulations: Table 1 and Fig. 7",
+        description="Run the paper's grid shipped with apomdp (reduced scenario: QMDP and "
+        "SARSOP x SVR/ISVR/MSVR x t_c 1/20, 1000 trials x 100 iterations; full scenario: QMDP "
+        "ISVR, t_c 200 and 1, 100 trials x 1000 iterations) and write the report into DIR. "
+        "Conditions whose solver is not available are listed as unavailable.",
+    )
+    _add_run_options(p, DEFAULT_OUT)
+    p.set_defaults(func=cmd_reproduce)
+
+    p = subparsers.add_parser(
+        "plot",
+        help="rebuild tables, figures and index.html from stored results",
+        description="Rebuild table1.md/.csv, timings, figures and index.html of a results "
+        "directory from its stored Parquet files (nothing is recomputed).",
+    )
+    p.add_argument("dir", metavar="DIR", help="a results directory written by run/reproduce")
+    p.set_defaults(func=cmd_plot)

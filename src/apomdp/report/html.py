@@ -1,0 +1,178 @@
+"""``index.html``: the whole evaluation on one self-contained page.
+
+Tables, figures (embedded as base64 ``data:`` URIs), the spec, the seed, package versions and
+the machine — no external assets, so the file can be mailed or archived on its own.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import time
+from collections.abc import Sequence
+from typing import Any
+
+from apomdp.report.figures import FigureFile
+from apomdp.report.tables import (
+    TABLE1_COLUMNS,
+    TIMING_COLUMNS,
+    TOLERANCE_NOTE,
+    Table1Row,
+    TimingRow,
+    summary_line,
+    table1_cells,
+    timing_cells,
+)
+from apomdp.storage.results import StoredRun
+
+_CSS = """
+body { font-family: system-ui, -apple-system, 'Segoe UI', sans-serif; margin: 2rem auto;
+       max-width: 1400px; padding: 0 1rem; color: #1b1b1b; line-height: 1.45; }
+h1 { font-size: 1.6rem; } h2 { margin-top: 2.2rem; border-bottom: 1px solid #ddd; }
+table { border-collapse: collapse; font-size: 0.82rem; margin: 0.8rem 0; }
+th, td { border: 1px solid #d6d6d6; padding: 0.25rem 0.45rem; text-align: right;
+         white-space: nowrap; }
+th { background: #f2f4f8; } td.l, th.l { text-align: left; }
+tr.match td.verdict { background: #e3f6e5; } tr.differ td.verdict { background: #fde8e8; }
+tr.unavailable td { color: #777; background: #fafafa; }
+figure { display: inline-block; margin: 0.6rem; vertical-align: top; max-width: 640px; }
+figure img { max-width: 100%; border: 1px solid #e4e4e4; }
+figcaption { font-size: 0.82rem; color: #444; }
+pre { background: #f6f8fa; padding: 0.8rem; overflow-x: auto; font-size: 0.8rem; }
+.note { font-size: 0.88rem; color: #333; max-width: 1000px; }
+dl { display: grid; grid-template-columns: max-content auto; gap: 0.2rem 1rem; }
+dt { font-weight: 600; }
+"""
+
+
+def _e(x: object) -> str:
+    return html.escape(str(x), quote=True)
+
+
+def _table(
+    header: Sequence[str],
+    rows: Sequence[Sequence[str]],
+    classes: Sequence[str] | None = None,
+    left: int = 0,
+) -> str:
+    out = ["<table><thead><tr>"]
+    out += [f'<th class="{"l" if i < left else ""}">{_e(h)}</th>' for i, h in enumerate(header)]
+    out.append("</tr></thead><tbody>")
+    for k, row in enumerate(rows):
+        cls = classes[k] if classes else ""
+        out.append(f'<tr class="{cls}">')
+        for i, cell in enumerate(row):
+            c = "l" if i < left else ""
+            if i == len(row) - 1 and header[-1] == "vs paper":
+                c = "l verdict"
+            out.append(f'<td class="{c}">{_e(cell)}</td>')
+        out.append("</tr>")
+    out.append("</tbody></table>")
+    return "".join(out)
+
+
+def _row_class(r: Table1Row) -> str:
+    if r.condition.status.startswith(("unavailable", "skipped")):
+        return "unavailable"
+    if r.matches is True:
+        return "match"
+    if r.matches is False:
+        return "differ"
+    return ""
+
+
+def _figure(f: FigureFile) -> str:
+    data = base64.b64encode(f.path.read_bytes()).decode("ascii")
+    return (
+        f'<figure><img alt="{_e(f.title)}" src="data:image/png;base64,{data}">'
+        f"<figcaption>{_e(f.caption)}</figcaption></figure>"
+    )
+
+
+def _dl(items: dict[str, Any]) -> str:
+    return "<dl>" + "".join(f"<dt>{_e(k)}</dt><dd>{_e(v)}</dd>" for k, v in items.items()) + "</dl>"
+
+
+def render_index(
+    run: StoredRun,
+    table_rows: Sequence[Table1Row],
+    timings: Sequence[TimingRow],
+    figures: Sequence[FigureFile],
+    report_versions: dict[str, str] | None = None,
+) -> str:
+    """The HTML page (a string) for a run, its tables and its written figures."""
+    m = run.manifest
+    spec = m.get("spec", {})
+    runinfo = m.get("run", {})
+    title = f"apomdp — {spec.get('name', 'results')}"
+    by_grid: dict[str, list[FigureFile]] = {}
+    labels = {c.id: c for c in run.conditions}
+    for f in figures:
+        if f.kind == "condition":
+            by_grid.setdefault(labels[f.ids[0]].grid or "conditions", []).append(f)
+    compare = [f for f in figures if f.kind != "condition"]
+    parts = [
+        "<!DOCTYPE html>",
+        '<html lang="en"><head><meta charset="utf-8">',
+        '<meta name="viewport" content="width=device-width, initial-scale=1">',
+        f"<title>{_e(title)}</title><style>{_CSS}</style></head><body>",
+        f"<h1>{_e(title)}</h1>",
+        f'<p class="note">{_e(spec.get("description", ""))}</p>',
+        f'<p class="note">{_e(summary_line(run).replace("`", ""))}</p>',
+        "<h2>Table 1: ours beside the paper's</h2>",
+        '<p class="note">μ ± σ over trials; t_3 in percent, H(T) in bits; Δ = ours − paper '
+        "with its size in standard errors of the difference.</p>",
+        _table(
+            TABLE1_COLUMNS,
+            [table1_cells(r) for r in table_rows],
+            [_row_class(r) for r in table_rows],
+            left=3,
+        ),
+        f'<p class="note">{_e(TOLERANCE_NOTE)}</p>',
+    ]
+    parts += [
+        "<h2>Timings</h2>",
+        '<p class="note">Ours: seconds per trial amortised over a vectorised batch; the '
+        "paper's: seconds per trial of the original implementation.</p>",
+        _table(TIMING_COLUMNS, [timing_cells(t) for t in timings], left=1),
+    ]
+    for grid, figs in by_grid.items():
+        parts.append(f"<h2>Figures: {_e(grid)}</h2>")
+        parts += [_figure(f) for f in figs]
+    if compare:
+        parts.append("<h2>Comparisons</h2>")
+        parts += [_figure(f) for f in compare]
+    versions = dict(m.get("versions", {}))
+    for k, v in (report_versions or {}).items():
+        if versions.get(k) != v:
+            versions[f"{k} (report)"] = v
+    machine = m.get("machine", {})
+    parts += [
+        "<h2>Run</h2>",
+        _dl(
+            {
+                "spec": f"{spec.get('name', '?')} ({spec.get('source', '?')})",
+                "seed": spec.get("seed", "?"),
+                "backend": runinfo.get("backend", "?"),
+                "workers": runinfo.get("workers", "?"),
+                "started": runinfo.get("started", "?"),
+                "last update": runinfo.get("updated", "?"),
+                "complete": runinfo.get("complete", "?"),
+                "report generated": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+            }
+        ),
+        "<h3>Versions</h3>",
+        _dl(versions),
+        "<h3>Machine</h3>",
+        _dl(machine),
+        "<h3>Conditions</h3>",
+        _table(
+            ("id", "grid", "label", "status"),
+            [(c.id, c.grid, c.label, c.status) for c in run.conditions],
+            left=4,
+        ),
+        "<h3>Spec</h3>",
+        f"<pre>{_e(spec.get('text', ''))}</pre>",
+        "</body></html>",
+    ]
+    return "\n".join(parts) + "\n"

@@ -1,0 +1,573 @@
+"""Experiment results on disk: per-condition Parquet files and a JSON manifest.
+
+Layout of a results directory::
+
+    manifest.json                     spec, seed, versions, machine, every condition + status
+    data/steps/<id>.parquet           one row per trial-iteration of condition <id>
+    data/trials/<id>.parquet          one row per trial: every metric of METRICS
+    data/conditions/<id>.json         what <id> is, file sizes and SHA-256 (written last)
+
+``<id>`` is :func:`condition_id`, a hash of :func:`~apomdp.experiments.grid.condition_params`,
+so the same condition always maps to the same files. Each file is written to a temporary name
+and renamed into place, and the per-condition JSON is written after both Parquet files: a
+condition is complete exactly when its JSON exists and the files it lists have the recorded
+sizes and hashes. An interrupted run therefore leaves only complete conditions behind, and a
+rerun skips them.
+
+Step rows (``data/steps``): ``condition_id`` (string), ``trial``, ``iteration`` (0-based,
+int32), ``state`` (flat index before the action, int32), ``state_<variable>`` (its 1-based
+level, int16, one column per scenario variable), ``action`` (int16), ``next_state`` (int32),
+``reward`` (model reward at the time of acting, bonus included), ``true_impact``
+(``V_w(s') - V_w(s)``), ``true_value`` (``V_w(s)``), ``entropy`` (mean ``H(T)`` before the
+sample is integrated; all float64) and ``rank`` (0 = most valuable state, int32). Rows are
+ordered by trial, then iteration. Trial rows (``data/trials``): ``condition_id``, ``trial`` and
+one float64 column per metric of :data:`~apomdp.experiments.metrics.METRICS`; all trial files
+share one schema, so ``pandas.read_parquet("DIR/data/trials")`` reads every condition at once
+(the manifest says which ids belong to the current spec).
+
+Needs the optional extra ``apomdp[report]`` (pyarrow); importing this module does not.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import importlib.metadata
+import json
+import os
+import platform
+import time
+from collections.abc import Iterator, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from apomdp.errors import ValidationError
+from apomdp.experiments.condition import Condition
+from apomdp.experiments.grid import (
+    DONE,
+    EntryStatus,
+    GridEntry,
+    MissingExtraError,
+    canonical_json,
+    condition_params,
+)
+from apomdp.experiments.metrics import METRICS
+from apomdp.experiments.runner import ConditionResult
+
+FloatArray = NDArray[np.float64]
+
+#: Version tag of the on-disk layout.
+FORMAT = "apomdp-results/1"
+MANIFEST = "manifest.json"
+STEPS_DIR = "data/steps"
+TRIALS_DIR = "data/trials"
+META_DIR = "data/conditions"
+LOCK = ".lock"
+
+#: Fixed step columns (the ``state_<variable>`` columns follow ``state``).
+STEP_COLUMNS = (
+    "condition_id",
+    "trial",
+    "iteration",
+    "state",
+    "action",
+    "next_state",
+    "reward",
+    "true_impact",
+    "true_value",
+    "entropy",
+    "rank",
+)
+
+
+def _arrow() -> tuple[Any, Any]:
+    try:
+        import pyarrow as pa  # type: ignore[import-untyped,unused-ignore]
+        import pyarrow.parquet as pq  # type: ignore[import-untyped,unused-ignore]
+    except ImportError:  # pragma: no cover - exercised only without the extra
+        raise MissingExtraError("pyarrow", "report", "storing results as Parquet") from None
+    return pa, pq
+
+
+def condition_id(condition: Condition) -> str:
+    """Stable 12-hex-digit id of a condition: SHA-256 of its canonical parameter JSON."""
+    return params_id(condition_params(condition))
+
+
+def params_id(params: Mapping[str, Any]) -> str:
+    """The id of a parameter mapping (see :func:`condition_id`)."""
+    return hashlib.sha256(canonical_json(dict(params)).encode("utf-8")).hexdigest()[:12]
+
+
+def versions() -> dict[str, str]:
+    """apomdp, Python and numpy versions, and those of scipy, numba, pyarrow, matplotlib, ray."""
+    from apomdp import __version__
+
+    out = {
+        "apomdp": __version__,
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+    }
+    for dist in ("scipy", "numba", "pyarrow", "matplotlib", "ray"):
+        with contextlib.suppress(importlib.metadata.PackageNotFoundError):
+            out[dist] = importlib.metadata.version(dist)
+    return out
+
+
+def machine() -> dict[str, Any]:
+    """Cores, platform string, architecture and processor of this machine."""
+    return {
+        "cores": os.cpu_count() or 1,
+        "platform": platform.platform(),
+        "machine": platform.machine(),
+        "processor": platform.processor() or platform.machine(),
+    }
+
+
+def _now() -> str:
+    return time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
+
+
+def atomic_write_bytes(path: Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` via a temporary file in the same folder and a rename."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    try:
+        with open(tmp, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    finally:
+        with contextlib.suppress(FileNotFoundError):
+            tmp.unlink()
+
+
+def atomic_write_json(path: Path, obj: Any) -> None:
+    """Atomically write ``obj`` as indented JSON."""
+    atomic_write_bytes(path, (json.dumps(obj, indent=2) + "\n").encode("utf-8"))
+
+
+def _sha256(data: bytes) -> str:
+    return hashlib.sha256(data).hexdigest()
+
+
+def _file_sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def scenario_info(condition: Condition) -> dict[str, Any]:
+    """Variables (name -> levels), actions and state count of a condition's scenario."""
+    sc = condition.scenario
+    return {
+        "name": sc.name,
+        "variables": dict(zip(sc.space.variables, (int(n) for n in sc.space.levels), strict=True)),
+        "actions": list(sc.actions.names),
+        "n_states": int(sc.n_states),
+    }
+
+
+def steps_table(cid: str, condition: Condition, result: ConditionResult) -> Any:
+    """The per-trial-iteration ``pyarrow.Table`` of a result (schema in the module docstring)."""
+    pa, _ = _arrow()
+    n_trials, n_iter = result.actions.shape
+    rows = n_trials * n_iter
+    state = np.ascontiguousarray(result.states[:, :-1]).reshape(-1)
+    levels = condition.scenario.space.levels_of(state)
+    cols: dict[str, Any] = {
+        "condition_id": pa.repeat(pa.scalar(cid, pa.string()), rows),
+        "trial": pa.array(np.repeat(np.arange(n_trials, dtype=np.int32), n_iter)),
+        "iteration": pa.array(np.tile(np.arange(n_iter, dtype=np.int32), n_trials)),
+        "state": pa.array(state.astype(np.int32)),
+    }
+    for k, var in enumerate(condition.scenario.space.variables):
+        cols[f"state_{var}"] = pa.array(levels[:, k].astype(np.int16))
+    cols["action"] = pa.array(result.actions.reshape(-1).astype(np.int16))
+    cols["next_state"] = pa.array(
+        np.ascontiguousarray(result.states[:, 1:]).reshape(-1).astype(np.int32)
+    )
+    cols["reward"] = pa.array(result.rewards.reshape(-1).astype(np.float64))
+    cols["true_impact"] = pa.array(result.impacts.reshape(-1).astype(np.float64))
+    cols["true_value"] = pa.array(result.true_values.reshape(-1).astype(np.float64))
+    cols["entropy"] = pa.array(result.entropy.reshape(-1).astype(np.float64))
+    cols["rank"] = pa.array(result.ranks.reshape(-1).astype(np.int32))
+    meta = {b"apomdp.condition_id": cid.encode(), b"apomdp.format": FORMAT.encode()}
+    return pa.table(cols).replace_schema_metadata(meta)
+
+
+def trials_table(cid: str, result: ConditionResult) -> Any:
+    """The per-trial ``pyarrow.Table``: ``condition_id``, ``trial`` and every metric."""
+    pa, _ = _arrow()
+    n = int(result.actions.shape[0])
+    cols: dict[str, Any] = {
+        "condition_id": pa.repeat(pa.scalar(cid, pa.string()), n),
+        "trial": pa.array(np.arange(n, dtype=np.int32)),
+    }
+    for m in METRICS:
+        cols[m] = pa.array(np.asarray(result.metrics[m], dtype=np.float64))
+    return pa.table(cols)
+
+
+def _parquet_bytes(table: Any) -> bytes:
+    pa, pq = _arrow()
+    sink = pa.BufferOutputStream()
+    pq.write_table(table, sink, compression="zstd")
+    return bytes(sink.getvalue().to_pybytes())
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # pragma: no cover - someone else's process
+        return True
+    return True
+
+
+class ResultStore:
+    """A results directory (see the module docstring), implementing the grid's result sink.
+
+    Parameters
+    ----------
+    root
+        The directory (created if needed).
+    run_info
+        Extra manifest content: ``spec`` (name, source, text, seed), ``backend``, ``workers``,
+        ... (JSON-ready).
+
+    Use as a context manager to hold the directory's lock file for the duration of a run
+    (a second run into the same directory then fails with a clear message).
+    """
+
+    def __init__(self, root: str | os.PathLike[str], run_info: Mapping[str, Any] | None = None):
+        self.root = Path(root)
+        self.run_info = dict(run_info or {})
+        self._started = _now()
+        self._locked = False
+
+    # ---------------------------------------------------------------- layout
+    def steps_path(self, cid: str) -> Path:
+        """``data/steps/<id>.parquet``."""
+        return self.root / STEPS_DIR / f"{cid}.parquet"
+
+    def trials_path(self, cid: str) -> Path:
+        """``data/trials/<id>.parquet``."""
+        return self.root / TRIALS_DIR / f"{cid}.parquet"
+
+    def meta_path(self, cid: str) -> Path:
+        """``data/conditions/<id>.json``."""
+        return self.root / META_DIR / f"{cid}.json"
+
+    # ------------------------------------------------------------------ lock
+    def __enter__(self) -> ResultStore:
+        self.root.mkdir(parents=True, exist_ok=True)
+        lock = self.root / LOCK
+        for _ in range(2):
+            try:
+                fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+            except FileExistsError:
+                try:
+                    pid = int(lock.read_text().strip() or "0")
+                except (OSError, ValueError):
+                    pid = 0
+                if pid and pid != os.getpid() and _pid_alive(pid):
+                    raise ValidationError(
+                        "out", f"{self.root} is in use by another run (pid {pid})"
+                    ) from None
+                with contextlib.suppress(FileNotFoundError):
+                    lock.unlink()
+                continue
+            with os.fdopen(fd, "w") as f:
+                f.write(str(os.getpid()))
+            self._locked = True
+            self._clean_temporaries()
+            return self
+        raise ValidationError("out", f"cannot lock {self.root}")  # pragma: no cover
+
+    def __exit__(self, *exc: object) -> None:
+        if self._locked:
+            with contextlib.suppress(FileNotFoundError):
+                (self.root / LOCK).unlink()
+            self._locked = False
+
+    def _clean_temporaries(self) -> None:
+        for sub in (STEPS_DIR, TRIALS_DIR, META_DIR, "."):
+            d = self.root / sub
+            if d.is_dir():
+                for p in d.glob(".*.tmp-*"):
+                    with contextlib.suppress(OSError):
+                        p.unlink()
+
+    # ------------------------------------------------------------ grid sink
+    def is_complete(self, entry: GridEntry) -> bool:
+        """True if the entry's JSON exists, its parameters match and its files are intact."""
+        params = condition_params(entry.condition)
+        cid = params_id(params)
+        try:
+            meta = json.loads(self.meta_path(cid).read_text(encoding="utf-8"))
+        except (OSError, ValueError):
+            return False
+        if not isinstance(meta, dict) or meta.get("format") != FORMAT:
+            return False
+        if meta.get("params") != json.loads(canonical_json(params)):
+            return False
+        files = meta.get("files")
+        if not isinstance(files, dict):
+            return False
+        for kind in ("steps", "trials"):
+            info = files.get(kind)
+            if not isinstance(info, dict):
+                return False
+            path = self.root / str(info.get("path", ""))
+            try:
+                if path.stat().st_size != info.get("bytes"):
+                    return False
+            except OSError:
+                return False
+            if _file_sha256(path) != info.get("sha256"):
+                return False
+        return True
+
+    def save(self, entry: GridEntry, result: ConditionResult) -> None:
+        """Write the entry's step and trial Parquet files, then its JSON (each atomically)."""
+        cond = entry.condition
+        params = condition_params(cond)
+        cid = params_id(params)
+        files: dict[str, Any] = {}
+        for kind, table, path in (
+            ("steps", steps_table(cid, cond, result), self.steps_path(cid)),
+            ("trials", trials_table(cid, result), self.trials_path(cid)),
+        ):
+            data = _parquet_bytes(table)
+            atomic_write_bytes(path, data)
+            files[kind] = {
+                "path": path.relative_to(self.root).as_posix(),
+                "rows": int(table.num_rows),
+                "bytes": len(data),
+                "sha256": _sha256(data),
+            }
+        meta = {
+            "format": FORMAT,
+            "id": cid,
+            "label": entry.label,
+            "grid": entry.grid,
+            "params": params,
+            "scenario": scenario_info(cond),
+            "wall_seconds": float(result.wall_seconds),
+            "files": files,
+            "run": dict(self.run_info.get("run", {})),
+            "versions": versions(),
+            "written": _now(),
+        }
+        atomic_write_json(self.meta_path(cid), meta)
+
+    def record(self, statuses: Sequence[EntryStatus], complete: bool) -> None:
+        """(Re)write ``manifest.json`` with the status of every entry."""
+        conditions = []
+        for st in statuses:
+            cond = st.entry.condition
+            params = condition_params(cond)
+            cid = params_id(params)
+            conditions.append(
+                {
+                    "id": cid,
+                    "label": st.entry.label,
+                    "grid": st.entry.grid,
+                    "status": st.status,
+                    "params": params,
+                    "scenario": scenario_info(cond),
+                    "files": {
+                        "steps": self.steps_path(cid).relative_to(self.root).as_posix(),
+                        "trials": self.trials_path(cid).relative_to(self.root).as_posix(),
+                        "meta": self.meta_path(cid).relative_to(self.root).as_posix(),
+                    },
+                }
+            )
+        manifest: dict[str, Any] = {"format": FORMAT}
+        manifest.update(self.run_info)
+        manifest["run"] = {
+            **dict(self.run_info.get("run", {})),
+            "started": self._started,
+            "updated": _now(),
+            "complete": bool(complete),
+        }
+        manifest["versions"] = versions()
+        manifest["machine"] = machine()
+        manifest["conditions"] = conditions
+        atomic_write_json(self.root / MANIFEST, manifest)
+
+
+# ---------------------------------------------------------------- reading
+def read_manifest(root: str | os.PathLike[str]) -> dict[str, Any]:
+    """The manifest of a results directory.
+
+    Raises
+    ------
+    ValidationError
+        If the directory has no (readable) manifest.
+    """
+    path = Path(root) / MANIFEST
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ValidationError(
+            "results", f"{root} has no {MANIFEST}: not a results directory (run 'apomdp run')"
+        ) from None
+    except (OSError, ValueError) as e:
+        raise ValidationError("results", f"cannot read {path}: {e}") from None
+    if not isinstance(data, dict) or data.get("format") != FORMAT:
+        raise ValidationError("results", f"{path} is not an {FORMAT} manifest")
+    return data
+
+
+def _read_table(path: Path, columns: Sequence[str] | None = None) -> Any:
+    _, pq = _arrow()
+    try:
+        return pq.read_table(path, columns=list(columns) if columns is not None else None)
+    except FileNotFoundError:
+        raise ValidationError("results", f"missing file {path}") from None
+    except OSError as e:
+        raise ValidationError("results", f"cannot read {path}: {e}") from None
+
+
+@dataclass(frozen=True)
+class StepSeries:
+    """Per-iteration series of one condition, each ``(trials, iterations)``.
+
+    Attributes
+    ----------
+    rewards
+        Model reward at each step.
+    entropy
+        Mean ``H(T)`` before each sample is integrated.
+    ranks
+        Rank (0 = most valuable) of the state before each action.
+    """
+
+    rewards: FloatArray
+    entropy: FloatArray
+    ranks: NDArray[np.int64]
+
+
+@dataclass(frozen=True)
+class StoredCondition:
+    """One condition of a results directory, as the manifest and its JSON describe it.
+
+    Attributes
+    ----------
+    root
+        The results directory.
+    id, label, grid, status, params, scenario
+        From the manifest.
+    meta
+        The per-condition JSON (``None`` unless the condition is complete).
+    """
+
+    root: Path
+    id: str
+    label: str
+    grid: str
+    status: str
+    params: dict[str, Any]
+    scenario: dict[str, Any]
+    meta: dict[str, Any] | None = field(default=None, compare=False)
+
+    @property
+    def complete(self) -> bool:
+        """True if results are stored."""
+        return self.status == DONE and self.meta is not None
+
+    @property
+    def wall_seconds(self) -> float | None:
+        """Wall time of the run that produced the results."""
+        return None if self.meta is None else float(self.meta["wall_seconds"])
+
+    def trials_path(self) -> Path:
+        """Path of the per-trial Parquet file."""
+        return self.root / TRIALS_DIR / f"{self.id}.parquet"
+
+    def steps_path(self) -> Path:
+        """Path of the per-step Parquet file."""
+        return self.root / STEPS_DIR / f"{self.id}.parquet"
+
+    def metrics(self) -> dict[str, FloatArray]:
+        """Per-trial metric arrays (trial order), read from ``data/trials``."""
+        table = _read_table(self.trials_path(), ["trial", *METRICS])
+        order = np.argsort(table.column("trial").to_numpy(), kind="stable")
+        return {m: np.asarray(table.column(m).to_numpy(), dtype=np.float64)[order] for m in METRICS}
+
+    def series(self) -> StepSeries:
+        """Reward, entropy and rank series, read from ``data/steps``."""
+        table = _read_table(self.steps_path(), ["trial", "iteration", "reward", "entropy", "rank"])
+        n = int(self.params["iterations"])
+        trials = int(self.params["trials"])
+        if table.num_rows != n * trials:
+            raise ValidationError(
+                "results",
+                f"{self.steps_path()} has {table.num_rows} rows, expected {trials} x {n}",
+            )
+        trial = table.column("trial").to_numpy().astype(np.int64)
+        it = table.column("iteration").to_numpy().astype(np.int64)
+        order = np.argsort(trial * n + it, kind="stable")
+
+        def grid(name: str, dtype: Any) -> Any:
+            arr = np.asarray(table.column(name).to_numpy(), dtype=dtype)[order]
+            return arr.reshape(trials, n)
+
+        return StepSeries(
+            grid("reward", np.float64), grid("entropy", np.float64), grid("rank", np.int64)
+        )
+
+
+@dataclass(frozen=True)
+class StoredRun:
+    """A results directory: its manifest and its conditions (in spec order)."""
+
+    root: Path
+    manifest: dict[str, Any]
+    conditions: tuple[StoredCondition, ...]
+
+    def __iter__(self) -> Iterator[StoredCondition]:
+        return iter(self.conditions)
+
+
+def load_run(root: str | os.PathLike[str]) -> StoredRun:
+    """Read a results directory's manifest and per-condition JSON files (no Parquet yet).
+
+    A condition recorded as done whose JSON is missing gets the status
+    ``"missing: <file>"``.
+    """
+    base = Path(root)
+    manifest = read_manifest(base)
+    out = []
+    for c in manifest.get("conditions", []):
+        status = str(c["status"])
+        meta: dict[str, Any] | None = None
+        if status == DONE:
+            mpath = base / META_DIR / f"{c['id']}.json"
+            try:
+                meta = json.loads(mpath.read_text(encoding="utf-8"))
+            except (OSError, ValueError):
+                status = f"missing: {mpath.relative_to(base).as_posix()}"
+        out.append(
+            StoredCondition(
+                base,
+                str(c["id"]),
+                str(c["label"]),
+                str(c.get("grid", "")),
+                status,
+                dict(c["params"]),
+                dict(c.get("scenario", {})),
+                meta,
+            )
+        )
+    return StoredRun(base, manifest, tuple(out))
