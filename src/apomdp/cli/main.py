@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import os
 import sys
 import time
@@ -16,6 +17,7 @@ from typing import Any, NoReturn
 import numpy as np
 
 from apomdp import __version__
+from apomdp.cli import experiment_cmds, model_cmds, server_cmds
 from apomdp.cli.progress import progress_bars
 from apomdp.config import registry
 from apomdp.errors import ApomdpError
@@ -405,6 +407,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("scenario", help="reduced | full | real | path to a .toml file")
     p.add_argument("--json", action="store_true", help="print JSON")
     p.set_defaults(func=cmd_scenario)
+
+    model_cmds.register(sub, _float_in, _int_at_least)
+    experiment_cmds.register(sub)
+    server_cmds.register(sub, _add_condition_options)
     return parser
 
 
@@ -412,6 +418,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``apomdp`` console script."""
     parser = build_parser()
     args = parser.parse_args(argv)
+    if not logging.getLogger().handlers:
+        logging.basicConfig(level=logging.WARNING, format="apomdp: warning: %(message)s")
     try:
         code = int(args.func(args))
     except ApomdpError as e:
