@@ -1,0 +1,76 @@
+"""SARSOP against the C++ reference (APPL SARSOP) on the standard problems.
+
+For every problem in ``../shared/benchmarks/references.json`` this prints the bounds APPL reached
+after 1, 10 and 60 CPU-seconds and the time our solver needs to reach bounds at least as tight
+(lower >= APPL's lower and gap <= APPL's gap; for problems APPL solved, the time to close the
+gap to 1e-3 against APPL's), with the ratio. The kernels are compiled (or
+loaded from numba's cache) before the clock starts ("warm process").
+
+Run:  python benchmarks/bench_sarsop.py [--budget SECONDS] [--only NAME ...]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+from pathlib import Path
+
+from apomdp.formats.pomdp_file import read_pomdp
+from apomdp.solvers.sarsop import BoundsRecord, SARSOPSolver, compile_kernels
+
+BENCH = Path(__file__).resolve().parents[2] / "shared" / "benchmarks"
+MID_SIZE = {"Hallway.pomdp", "Hallway2.pomdp", "tiger-grid.POMDP", "RockSample_4_4.pomdp",
+            "RockSample_5_5.pomdp"}  # fmt: skip
+
+
+def first_time(
+    history: list[BoundsRecord], lower: float | None, gap: float
+) -> float | None:
+    """Seconds until the gap was at most ``gap`` (and, if given, the lower bound at least
+    ``lower``, to the 4 decimals the reference is printed with)."""
+    for rec in history:
+        ok_lower = lower is None or rec.lower >= lower - 5e-5 * max(1.0, abs(lower))
+        if ok_lower and rec.upper - rec.lower <= gap + 1e-9:
+            return rec.seconds
+    return None
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--budget", type=float, default=120.0, help="our time limit per problem")
+    ap.add_argument("--only", nargs="*", default=None, help="problem files to run")
+    args = ap.parse_args()
+    refs = json.loads((BENCH / "references.json").read_text())
+    compile_kernels()
+    print(f"machine: {platform.machine()}, {os.cpu_count()} cores, Python "
+          f"{platform.python_version()}; our budget {args.budget:g} s per problem")
+    print(f"{'problem':26s} {'at':>4s} {'APPL lower':>11s} {'APPL upper':>11s} "
+          f"{'ours (s)':>9s} {'ratio':>6s}   our final [lower, upper] after")
+    for name, ref in refs.items():
+        if "final" not in ref or (args.only and name not in args.only):
+            continue
+        model = read_pomdp(BENCH / name).model
+        history: list[BoundsRecord] = []
+        solver = SARSOPSolver(precision=1e-3, timeout=args.budget)
+        res = solver.solve(model, progress=history.append)
+        tag = " (mid-size)" if name in MID_SIZE else ""
+        solved = bool(ref["gap_1e-3_reached"])
+        for at in ("at_1s", "at_10s", "at_60s"):
+            r = ref[at]
+            budget = float(at[3:-1])
+            if solved:  # the reference closed the gap: compare the times to close it
+                t = first_time(history, None, 1e-3)
+                appl_t = ref["final"]["cpu_seconds"]
+            else:
+                t = first_time(history, r["lower"], r["upper"] - r["lower"])
+                appl_t = budget
+            ours = "-" if t is None else f"{t:9.3f}"
+            ratio = "-" if t is None else f"{t / max(appl_t, 0.01):6.2f}"
+            print(f"{name:26s} {at[3:]:>4s} {r['lower']:11.4f} {r['upper']:11.4f} {ours:>9s} "
+                  f"{ratio:>6s}   [{res.lower:.4f}, {res.upper:.4f}] {res.seconds:.1f}s{tag}")
+
+
+if __name__ == "__main__":
+    main()
