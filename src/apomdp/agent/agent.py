@@ -11,6 +11,7 @@ batch of one. Every user's trajectory is independent of the others in its batch,
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any, Protocol
 
 import numpy as np
@@ -18,7 +19,8 @@ from numpy.typing import ArrayLike, NDArray
 
 from apomdp.agent.schedule import Every, ReplanSchedule
 from apomdp.core.belief import PointBeliefSmoothing
-from apomdp.core.learning import DEFAULT_PRIOR, TransitionCounts
+from apomdp.core.exploration import ActionRule, BatchRandom, ModelShaping
+from apomdp.core.learning import DEFAULT_PRIOR, TransitionCounts, TransitionLearner
 from apomdp.core.policy import AlphaVectorPolicy
 from apomdp.core.rewards import RewardScheme
 from apomdp.core.transitions import TransitionOperator
@@ -86,10 +88,26 @@ class AlphaPOMDPAgent:
     min_weight
         Expected counts below this (per step, out of 1) are dropped and the rest renormalised,
         which keeps the learned model sparse.
+    learner
+        The transition learner to use (e.g. built by :class:`~apomdp.core.learning.Learning`:
+        forgetting, a window, a factored model); ``None``: flat counts with ``prior``.
+    action_rule
+        Overrides the policy's action (e.g. :class:`~apomdp.core.exploration.EpsilonGreedy`);
+        ``None``: act greedily.
+    rng
+        Random streams, one generator per user (or one :class:`BatchRandom`), for action rules
+        and reward schemes that draw (posterior sampling). User ``b`` only ever draws from its
+        own stream, so batching never changes a trajectory.
 
     Notes
     -----
     The initial policy is solved on construction, from the prior model, as the original did.
+
+    A reward scheme that implements :class:`~apomdp.core.exploration.ModelShaping` is planned
+    (and its rewards computed) on its own model instead of the learned one: R-MAX's optimistic
+    model and the oracle's true model are refreshed after every sample, a posterior sample
+    only at re-plans. A scheme with ``cold_start`` is re-solved from scratch and its re-plans
+    are skipped while neither its model nor its rewards changed.
     """
 
     def __init__(
@@ -105,6 +123,9 @@ class AlphaPOMDPAgent:
         batch: int | None = None,
         observations: ArrayLike | None = None,
         min_weight: float = 1e-3,
+        learner: TransitionLearner | None = None,
+        action_rule: ActionRule | None = None,
+        rng: Sequence[np.random.Generator] | BatchRandom | None = None,
     ) -> None:
         if not 0.0 <= discount < 1.0:
             raise ValidationError("discount", f"must be in [0, 1), got {discount}")
@@ -121,7 +142,33 @@ class AlphaPOMDPAgent:
         if not 0.0 <= min_weight < 1.0:
             raise ValidationError("min_weight", f"must be in [0, 1), got {min_weight}")
         self.min_weight = float(min_weight)
-        self.counts = TransitionCounts(n_states, n_actions, prior=prior, batch=batch)
+        if learner is None:
+            self.counts: TransitionLearner = TransitionCounts(
+                n_states, n_actions, prior=prior, batch=batch
+            )
+        else:
+            want = (batch,) if batch is not None else ()
+            if (learner.n_states, learner.n_actions, learner.batch_shape) != (
+                n_states,
+                n_actions,
+                want,
+            ):
+                raise ValidationError(
+                    "learner",
+                    f"has {learner.n_states} states, {learner.n_actions} actions and batch "
+                    f"{learner.batch_shape}; expected {n_states}, {n_actions} and {want}",
+                )
+            self.counts = learner
+        n_users = batch if batch is not None else 1
+        if rng is None or isinstance(rng, BatchRandom):
+            self.rng = rng
+        else:
+            self.rng = BatchRandom(rng)
+        if self.rng is not None and self.rng.size != n_users:
+            raise ValidationError("rng", f"needs {n_users} generators, got {self.rng.size}")
+        if action_rule is not None and self.rng is None:
+            raise ValidationError("rng", "an action rule needs random generators (one per user)")
+        self.action_rule = action_rule
         self.reward = reward
         self.planner = planner
         self.schedule: ReplanSchedule = schedule if schedule is not None else Every(1)
@@ -129,10 +176,15 @@ class AlphaPOMDPAgent:
         self.smoothing = smoothing if smoothing is not None else PointBeliefSmoothing()
         self.steps = 0
         self.policy_version = 1
-        self.rewards = self._reward_matrix()
+        self._model: TransitionOperator = self.counts
+        self._refreshed_for: tuple[TransitionLearner, Any] | None = None
+        self._reward_version = 0
+        self._planned: tuple[TransitionOperator, int] | None = None
+        self._refresh(resample=True)
         shape = (*self.counts.batch_shape, n_states)
         self.belief: FloatArray = np.full(shape, 1.0 / n_states)
-        self.plan_result: PlanResult = self._plan(self.counts, self.rewards, None)
+        self.plan_result: PlanResult = self._plan(self.model, self.rewards, None)
+        self._planned = (self.model, self._reward_version)
 
     # -------------------------------------------------------------- properties
     @property
@@ -156,12 +208,48 @@ class AlphaPOMDPAgent:
         return self.plan_result.policy
 
     # ------------------------------------------------------------------ loop
-    def _reward_matrix(self) -> FloatArray:
-        r = self.reward.matrix(self.counts)
+    @property
+    def _shaping(self) -> ModelShaping | None:
+        return self.reward if isinstance(self.reward, ModelShaping) else None
+
+    def _reward_matrix(self, model: TransitionOperator | None = None) -> FloatArray:
+        r = self.reward.matrix(self.counts if model is None else model)
         want = (*self.batch_shape, self.n_states, self.n_actions)
         if r.shape != want:
             raise ValidationError("reward", f"produced shape {r.shape}, expected {want}")
         return r
+
+    @property
+    def model(self) -> TransitionOperator:
+        """The model the agent plans on: the learned one, or the reward scheme's own."""
+        return self._model if self._shaping is not None else self.counts
+
+    def _model_for(self, counts: TransitionLearner, resample: bool) -> TransitionOperator:
+        shaping = self._shaping
+        if shaping is None:
+            return counts
+        if shaping.stochastic and not resample:
+            return self._model
+        return shaping.planning_model(counts, self.discount, self.rng)
+
+    def _stale(self) -> bool:
+        """Whether the counts changed (or were replaced) since the planning model was built."""
+        seen = self._refreshed_for
+        return (
+            seen is None
+            or seen[0] is not self.counts
+            or not np.array_equal(seen[1], self.counts.n_samples)
+        )
+
+    def _refresh(self, resample: bool) -> None:
+        """Recompute the planning model (a posterior sample only if ``resample``) and rewards."""
+        if self._shaping is None:
+            self._model = self.counts
+            self.rewards = self._reward_matrix()
+            return
+        self._model = self._model_for(self.counts, resample)
+        self.rewards = self._reward_matrix(self._model)
+        self._refreshed_for = (self.counts, self.counts.n_samples)
 
     def _check_states(self, state: ArrayLike, name: str) -> IntArray:
         s = np.asarray(state, dtype=np.int64)
@@ -176,13 +264,22 @@ class AlphaPOMDPAgent:
         s = self._check_states(state, "state")
         return self.smoothing.belief(s, self.n_states)
 
+    def _act(self, greedy: IntArray) -> IntArray:
+        if self.action_rule is None:
+            return greedy
+        assert self.rng is not None
+        return self.action_rule.choose(greedy, self.n_actions, self.rng)
+
     def select(self, state: ArrayLike) -> IntArray:
-        """Action(s) for observed flat state(s) (no learning happens here)."""
-        return self.policy.action(self.belief_for(state))
+        """Action(s) for observed flat state(s) (no learning happens here).
+
+        With an action rule, each call consumes the users' random streams.
+        """
+        return self._act(self.policy.action(self.belief_for(state)))
 
     def select_for_belief(self, belief: ArrayLike) -> IntArray:
         """Action(s) for an explicit belief ``batch + (S,)``."""
-        return self.policy.action(belief)
+        return self._act(self.policy.action(belief))
 
     def reward_of(self, state: ArrayLike, action: ArrayLike) -> FloatArray:
         """Current model reward ``R(s, a)`` (what the paper's ``R_c`` accumulates)."""
@@ -220,25 +317,39 @@ class AlphaPOMDPAgent:
             raise ValidationError("action", f"must be in 0..{self.n_actions - 1}")
         self.counts.record(s, a, s2)
         self.steps += 1
-        self.rewards = self._reward_matrix()
+        self._after_sample()
         if replan and self.schedule.due(self.steps):
             self.replan()
             return True
         return False
 
+    def _after_sample(self) -> None:
+        shaping = self._shaping
+        if shaping is None:
+            self.rewards = self._reward_matrix()
+        elif not shaping.stochastic:
+            self._refresh(resample=False)
+
     def set_reward(self, reward: RewardScheme) -> None:
         """Replace the reward scheme (e.g. new value functions) and refresh the rewards.
 
-        The policy is not re-solved here; the next scheduled re-plan uses the new rewards.
+        The policy is not re-solved here; the next scheduled re-plan uses the new rewards
+        (a posterior-sampling scheme keeps its current sample until then).
         """
+        had_sample = self._shaping is not None and self._model is not self.counts
         self.reward = reward
-        self.rewards = self._reward_matrix()
+        self._reward_version += 1
+        shaping = self._shaping
+        if shaping is not None and shaping.stochastic and had_sample:
+            self.rewards = self._reward_matrix(self._model)
+        else:
+            self._refresh(resample=True)
 
     def replan_due(self) -> bool:
         """Whether the schedule asks for a re-plan after the samples integrated so far."""
         return self.steps > 0 and self.schedule.due(self.steps)
 
-    def snapshot(self) -> tuple[TransitionCounts, FloatArray, PlanResult]:
+    def snapshot(self) -> tuple[TransitionLearner, FloatArray, PlanResult]:
         """A consistent copy of what planning needs (counts, rewards, current plan).
 
         Plan from it elsewhere (e.g. a background thread) with :meth:`plan_from` and hand the
@@ -246,18 +357,24 @@ class AlphaPOMDPAgent:
         """
         return self.counts.copy(), self.rewards.copy(), self.plan_result
 
-    def plan_from(self, snapshot: tuple[TransitionCounts, FloatArray, PlanResult]) -> PlanResult:
+    def plan_from(self, snapshot: tuple[TransitionLearner, FloatArray, PlanResult]) -> PlanResult:
         """Solve a snapshot taken by :meth:`snapshot` (does not touch the agent)."""
         counts, rewards, previous = snapshot
-        return self._plan(counts, rewards, previous)
+        if self._shaping is None:
+            return self._plan(counts, rewards, previous)
+        model = self._model_for(counts, resample=True)
+        return self._plan(model, self._reward_matrix(model), previous)
 
     def _plan(
-        self, counts: TransitionCounts, rewards: FloatArray, previous: PlanResult | None
+        self, model: TransitionOperator, rewards: FloatArray, previous: PlanResult | None
     ) -> PlanResult:
+        shaping = self._shaping
+        if shaping is not None and shaping.cold_start:
+            previous = None
         if self.observations is None:
-            return self.planner.plan(counts, rewards, self.discount, previous)
+            return self.planner.plan(model, rewards, self.discount, previous)
         return self.planner.plan(
-            counts, rewards, self.discount, previous, self.observations, self.belief
+            model, rewards, self.discount, previous, self.observations, self.belief
         )
 
     def install(self, result: PlanResult) -> None:
@@ -266,8 +383,25 @@ class AlphaPOMDPAgent:
         self.policy_version += 1
 
     def replan(self) -> None:
-        """Re-solve the current model now (warm-started from the current solution)."""
-        self.install(self._plan(self.counts, self.rewards, self.plan_result))
+        """Re-solve the current model now (warm-started from the current solution).
+
+        A stochastic planning model (posterior sampling) is re-drawn first; a cold-start
+        scheme whose model and rewards did not change since its last plan is not re-solved.
+        """
+        shaping = self._shaping
+        if shaping is not None and (shaping.stochastic or self._stale()):
+            self._refresh(resample=True)  # re-draw a sample, or rebuild from the counts
+        key = (self.model, self._reward_version)
+        if (
+            shaping is not None
+            and shaping.cold_start
+            and self._planned is not None
+            and self._planned[0] is key[0]
+            and self._planned[1] == key[1]
+        ):
+            return
+        self.install(self._plan(self.model, self.rewards, self.plan_result))
+        self._planned = key
 
     # ---------------------------------------------------- partial observability
     def _z_column(self, observation: ArrayLike) -> FloatArray:
@@ -287,7 +421,7 @@ class AlphaPOMDPAgent:
 
     def act(self) -> IntArray:
         """Action(s) for the current belief(s)."""
-        return self.policy.action(self.belief)
+        return self._act(self.policy.action(self.belief))
 
     def expected_reward(self, action: ArrayLike) -> FloatArray:
         """``sum_s b(s) R(s, a)`` under the current belief."""
@@ -334,7 +468,7 @@ class AlphaPOMDPAgent:
         )
         self.belief = np.asarray(joint.sum(axis=-2), dtype=np.float64)
         self.steps += 1
-        self.rewards = self._reward_matrix()
+        self._after_sample()
         if replan and self.schedule.due(self.steps):
             self.replan()
             return True

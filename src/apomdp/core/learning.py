@@ -15,12 +15,16 @@ arrays then carry that leading axis.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from scipy.special import digamma
 
+from apomdp.core.spaces import StateSpace
+from apomdp.core.transitions import DenseTransitions, TransitionOperator
 from apomdp.errors import ValidationError
 
 FloatArray = NDArray[np.float64]
@@ -40,6 +44,62 @@ class _Cells:
     state: IntArray
     action: IntArray
     next_state: IntArray
+
+
+def dirichlet_information_gain(alpha: ArrayLike) -> FloatArray:
+    """Expected information gain (bits) of one observation under ``Dir(alpha)`` (last axis).
+
+    With ``alpha_0 = sum_i alpha_i`` the gain is the mutual information between the next
+    outcome ``x`` and the parameters ``theta``:
+    ``I(x; theta) = H[E theta] - E[H(theta)]`` with
+    ``E[H(theta)] = psi(alpha_0 + 1) - sum_i (alpha_i / alpha_0) psi(alpha_i + 1)`` (nats).
+
+    Parameters
+    ----------
+    alpha
+        Concentrations ``> 0``, the distribution along the last axis.
+
+    Returns
+    -------
+    numpy.ndarray
+        Gains in bits, with the last axis removed (never negative).
+    """
+    a = np.asarray(alpha, dtype=np.float64)
+    if a.ndim < 1 or not np.all(np.isfinite(a)) or np.any(a <= 0):
+        raise ValidationError("alpha", "must be finite concentrations > 0")
+    a0 = a.sum(axis=-1)
+    h_pred = np.log(a0) - (a * np.log(a)).sum(axis=-1) / a0
+    e_h = digamma(a0 + 1.0) - (a * digamma(a + 1.0)).sum(axis=-1) / a0
+    return np.asarray(np.maximum(h_pred - e_h, 0.0) / np.log(2.0), dtype=np.float64)
+
+
+def _sample_dirichlet_rows(
+    counts: FloatArray,
+    pseudo_count: float,
+    generators: Sequence[np.random.Generator],
+    batch: int,
+) -> FloatArray:
+    """Rows ``~ Dir(pseudo_count + counts)`` along the last axis of ``counts`` ``(B, ..., K)``.
+
+    Uses ``Gamma(a) = Gamma(a + 1) * U**(1/a)`` in log space, so that tiny concentrations
+    (``1e-3``) never underflow to an all-zero row. Learner ``b`` draws exactly two variates
+    per cell from ``generators[b]``.
+    """
+    if not (np.isfinite(pseudo_count) and pseudo_count > 0):
+        raise ValidationError("pseudo_count", f"must be a finite number > 0, got {pseudo_count!r}")
+    if len(generators) != batch:
+        raise ValidationError(
+            "generators", f"need one per learner ({batch}), got {len(generators)}"
+        )
+    alpha = counts + pseudo_count
+    out = np.empty_like(alpha)
+    for b, g in enumerate(generators):
+        a = alpha[b]
+        log_g = np.log(g.standard_gamma(a + 1.0)) + np.log1p(-g.random(a.shape)) / a
+        log_g -= log_g.max(axis=-1, keepdims=True)
+        w = np.exp(log_g)
+        out[b] = w / w.sum(axis=-1, keepdims=True)
+    return out
 
 
 def _xlog2x(x: FloatArray) -> FloatArray:
@@ -68,6 +128,13 @@ class TransitionCounts:
     freeze a snapshot, e.g. for a background re-plan.
     """
 
+    _STATE_KEYS = frozenset(
+        (
+            *("_S", "_A", "_prior", "_batched", "_B", "_tot", "_xlogx", "_keys", "_counts"),
+            *("_samples", "_visits", "_derived"),
+        )
+    )
+
     def __init__(
         self,
         n_states: int,
@@ -94,6 +161,7 @@ class TransitionCounts:
         self._keys: IntArray = np.zeros(0, dtype=np.int64)
         self._counts: FloatArray = np.zeros(0, dtype=np.float64)
         self._samples = np.zeros(self._B, dtype=np.float64)
+        self._visits = np.zeros(shape)
         self._derived: _Cells | None = None
 
     # ------------------------------------------------------------------ shape
@@ -181,6 +249,20 @@ class TransitionCounts:
             b, s, a, s2, w = b[keep], s[keep], a[keep], s2[keep], w[keep]
         if b.size == 0:
             return
+        self._before_record(b, s, a)
+        self._apply(b, s, a, s2, w)
+        self._after_record(b, s, a, s2, w)
+
+    def _before_record(self, b: IntArray, s: IntArray, a: IntArray) -> None:
+        """Hook for subclasses, called with validated samples before they are added."""
+
+    def _after_record(
+        self, b: IntArray, s: IntArray, a: IntArray, s2: IntArray, w: FloatArray
+    ) -> None:
+        """Hook for subclasses, called after the samples were added."""
+
+    def _apply(self, b: IntArray, s: IntArray, a: IntArray, s2: IntArray, w: FloatArray) -> None:
+        """``N[a, s, s'] += w`` for validated samples (``w`` may be negative: removal)."""
         rows = (b * self._S + s) * self._A + a
         keys = rows * self._S + s2
         ukeys, inverse = np.unique(keys, return_inverse=True)
@@ -198,12 +280,48 @@ class TransitionCounts:
         flat_t = self._tot.reshape(-1)
         np.add.at(flat_x, urows, _xlog2x(c + new) - _xlog2x(c + old))
         np.add.at(flat_t, urows, uw)
+        np.add.at(self._visits.reshape(-1), urows, uw)
         self._counts[pos[found]] = new[found]
         if not np.all(found):
             ins = pos[~found]
             self._keys = np.insert(self._keys, ins, ukeys[~found])
             self._counts = np.insert(self._counts, ins, new[~found])
         np.add.at(self._samples, b, w)
+        if np.any(w < 0):
+            self._drop_empty_cells()
+        self._derived = None
+
+    def _drop_empty_cells(self) -> None:
+        """Remove cells whose count fell to (about) zero after a removal."""
+        empty = self._counts <= 1e-12
+        if np.any(empty):
+            self._keys = self._keys[~empty]
+            self._counts = self._counts[~empty]
+
+    def _rescale(self, trials: IntArray, rows: IntArray | None, factor: float) -> None:
+        """Multiply the counts of ``rows`` (flat ``(B, S, A)`` indices; ``None``: every row of
+        ``trials``) by ``factor``, recomputing their totals and entropy sums from the cells."""
+        block = self._S * self._A
+        if rows is None:
+            rows = (trials[:, None] * block + np.arange(block, dtype=np.int64)[None, :]).reshape(-1)
+        rows = np.unique(rows)
+        starts = np.searchsorted(self._keys, rows * self._S)
+        ends = np.searchsorted(self._keys, (rows + 1) * self._S)
+        lengths = ends - starts
+        total = int(lengths.sum())
+        seg = np.repeat(np.arange(rows.size), lengths)
+        idx = np.repeat(starts - np.concatenate(([0], np.cumsum(lengths)[:-1])), lengths)
+        idx = idx + np.arange(total, dtype=np.int64)
+        self._counts[idx] *= factor
+        c = self._prior
+        n = self._counts[idx]
+        sums = np.bincount(seg, weights=n, minlength=rows.size)
+        xl = np.bincount(seg, weights=_xlog2x(c + n), minlength=rows.size)
+        unseen = self._S - lengths
+        self._tot.reshape(-1)[rows] = self._S * c + sums
+        self._xlogx.reshape(-1)[rows] = xl + unseen * float(_xlog2x(np.array(c)))
+        self._visits.reshape(-1)[rows] *= factor
+        self._samples[:] = self._visits.reshape(self._B, -1).sum(axis=1)
         self._derived = None
 
     def _cells(self) -> _Cells:
@@ -260,6 +378,70 @@ class TransitionCounts:
         """Mean row entropy ``H(T)`` over all ``(s, a)`` (Eq. 16)."""
         h = self._entropy().reshape(self._B, -1).mean(axis=1)
         return h if self._batched else float(h[0])
+
+    def visits(self) -> FloatArray:
+        """Visit count ``n(s, a) = sum_s' N[a, s, s']`` of every row, ``batch + (S, A)``.
+
+        This is ``row_totals() - S * prior``, but accumulated separately so that whole numbers
+        of samples stay exact (count bonuses and R-MAX compare it with thresholds).
+        """
+        return np.array(self._out(self._visits))
+
+    def information_gain(self) -> FloatArray:
+        """Expected information gain of one more sample of every row, in bits, ``batch + (S, A)``.
+
+        Row ``(s, a)`` has the Dirichlet posterior ``Dir(alpha)``, ``alpha = prior + N[a, s, .]``.
+        The gain is the mutual information between the next outcome and the row's parameters
+        (see :func:`dirichlet_information_gain`); unlike the entropy of the mean row it vanishes
+        as the row is sampled, whether the user is deterministic or not.
+        """
+        c = self._cells()
+        n_rows = self._B * self._S * self._A
+        alpha = self._prior + self._counts
+        m = np.asarray(np.bincount(c.rows, minlength=n_rows), dtype=np.float64)
+        a_ln_a: FloatArray = np.asarray(
+            np.bincount(c.rows, weights=alpha * np.log(alpha), minlength=n_rows), dtype=np.float64
+        )
+        a_psi: FloatArray = np.asarray(
+            np.bincount(c.rows, weights=alpha * digamma(alpha + 1.0), minlength=n_rows),
+            dtype=np.float64,
+        )
+        unseen = np.asarray(self._S - m, dtype=np.float64)
+        prior = self._prior
+        a_ln_a = a_ln_a + unseen * prior * np.log(prior)
+        a_psi = a_psi + unseen * prior * float(digamma(prior + 1.0))
+        a0 = self._tot.reshape(-1)
+        h_pred = np.log(a0) - a_ln_a / a0
+        e_h = digamma(a0 + 1.0) - a_psi / a0
+        ig = np.maximum(h_pred - e_h, 0.0) / np.log(2.0)
+        return np.asarray(self._out(ig.reshape(self._B, self._S, self._A)), dtype=np.float64)
+
+    def posterior_sample(
+        self, pseudo_count: float, generators: Sequence[np.random.Generator]
+    ) -> DenseTransitions:
+        """Draw ``T`` from the posterior ``Dir(pseudo_count + N[a, s, .])`` of every row.
+
+        Parameters
+        ----------
+        pseudo_count
+            Prior pseudo-count per cell of the sampling posterior (``> 0``; it may differ from
+            the model's own ``prior``).
+        generators
+            One generator per learner of the batch (one for a single learner); learner ``b``
+            draws only from ``generators[b]``, always the same number of variates.
+
+        Returns
+        -------
+        DenseTransitions
+            Sampled models ``batch + (A, S, S)``.
+        """
+        sample = _sample_dirichlet_rows(
+            self.counts().reshape(self._B, self._A, self._S, self._S),
+            pseudo_count,
+            generators,
+            self._B,
+        )
+        return DenseTransitions.trusted(self._out(sample))
 
     # -------------------------------------------------------------- operator
     def expectation(self, values: ArrayLike) -> FloatArray:
@@ -325,12 +507,16 @@ class TransitionCounts:
     # ------------------------------------------------------------------ misc
     def copy(self) -> TransitionCounts:
         """An independent snapshot of the learning state."""
-        new = TransitionCounts.__new__(TransitionCounts)
+        new = type(self).__new__(type(self))
         new.__dict__.update(self.__dict__)
-        for name in ("_tot", "_xlogx", "_keys", "_counts", "_samples"):
+        for name in ("_tot", "_xlogx", "_keys", "_counts", "_samples", "_visits"):
             setattr(new, name, getattr(self, name).copy())
         new._derived = None
+        self._copy_extra(new)
         return new
+
+    def _copy_extra(self, new: TransitionCounts) -> None:
+        """Hook: subclasses copy their own mutable state into ``new``."""
 
     def subset(self, trials: ArrayLike) -> TransitionCounts:
         """A batched copy holding only the learners ``trials`` (in that order).
@@ -348,12 +534,15 @@ class TransitionCounts:
         take = starts + np.arange(int(lengths.sum()), dtype=np.int64)
         new_b = np.repeat(np.arange(idx.size, dtype=np.int64), lengths)
         new = TransitionCounts.__new__(TransitionCounts)
-        new.__dict__.update(self.__dict__)
+        new.__dict__.update(
+            {k: v for k, v in self.__dict__.items() if k in TransitionCounts._STATE_KEYS}
+        )
         new._batched = True
         new._B = int(idx.size)
         new._tot = self._tot[idx]
         new._xlogx = self._xlogx[idx]
         new._samples = self._samples[idx]
+        new._visits = self._visits[idx]
         new._keys = self._keys[take] % block + new_b * block
         new._counts = self._counts[take]
         new._derived = None
@@ -363,3 +552,264 @@ class TransitionCounts:
         """Observed cells as ``(trial, action, state, next_state, count)`` arrays."""
         c = self._cells()
         return c.trial, c.action, c.state, c.next_state, self._counts.copy()
+
+
+#: How forgetting applies: ``"pair"`` decays a row when it receives a sample, ``"global"``
+#: decays every row of a learner at each of its samples.
+FORGETTING_MODES = ("pair", "global")
+
+
+class DecayingCounts(TransitionCounts):
+    """Transition counts with exponential forgetting (for users whose dynamics change).
+
+    Before a learner integrates the samples of one :meth:`record` call, its counts are
+    multiplied by ``decay``: with ``mode="pair"`` only the rows ``(s, a)`` being updated
+    decay (a row's old outcomes fade as it is revisited), with ``mode="global"`` every row of
+    that learner decays (rows not visited for a long time become uncertain again, so count
+    bonuses re-explore them). The prior pseudo-count never decays.
+
+    Parameters
+    ----------
+    n_states, n_actions, prior, batch
+        As :class:`TransitionCounts`.
+    decay
+        ``lambda`` in ``(0, 1]``; ``1`` is exactly no forgetting (the decay step is skipped).
+    mode
+        ``"pair"`` or ``"global"``.
+    """
+
+    def __init__(
+        self,
+        n_states: int,
+        n_actions: int,
+        decay: float,
+        mode: str = "pair",
+        prior: float = DEFAULT_PRIOR,
+        batch: int | None = None,
+    ) -> None:
+        if not (np.isfinite(decay) and 0.0 < decay <= 1.0):
+            raise ValidationError("forgetting", f"must be in (0, 1], got {decay!r}")
+        if mode not in FORGETTING_MODES:
+            raise ValidationError(
+                "forgetting_mode", f"must be one of {', '.join(FORGETTING_MODES)}, got {mode!r}"
+            )
+        super().__init__(n_states, n_actions, prior, batch)
+        self.decay = float(decay)
+        self.mode = mode
+
+    def _before_record(self, b: IntArray, s: IntArray, a: IntArray) -> None:
+        if self.decay == 1.0:
+            return
+        if self.mode == "pair":
+            self._rescale(b, (b * self._S + s) * self._A + a, self.decay)
+        else:
+            self._rescale(np.unique(b), None, self.decay)
+
+
+class WindowedCounts(TransitionCounts):
+    """Transition counts over a sliding window: only the last ``window`` steps of a learner.
+
+    A step is one :meth:`record` call that includes samples of the learner; when a learner
+    integrates its step ``t``, the samples of its step ``t - window`` are removed again.
+
+    Parameters
+    ----------
+    n_states, n_actions, prior, batch
+        As :class:`TransitionCounts`.
+    window
+        ``W >= 1`` steps kept.
+    """
+
+    def __init__(
+        self,
+        n_states: int,
+        n_actions: int,
+        window: int,
+        prior: float = DEFAULT_PRIOR,
+        batch: int | None = None,
+    ) -> None:
+        if isinstance(window, bool) or not isinstance(window, int | np.integer) or window < 1:
+            raise ValidationError("window", f"must be an integer >= 1, got {window!r}")
+        super().__init__(n_states, n_actions, prior, batch)
+        self.window = int(window)
+        self._step = np.zeros(self._B, dtype=np.int64)
+        self._hist: tuple[IntArray, IntArray, IntArray, IntArray, FloatArray, IntArray] = (
+            *(np.zeros(0, dtype=np.int64) for _ in range(4)),
+            np.zeros(0),
+            np.zeros(0, dtype=np.int64),
+        )  # type: ignore[assignment]
+
+    def _before_record(self, b: IntArray, s: IntArray, a: IntArray) -> None:
+        self._step[np.unique(b)] += 1
+        hb, hs, ha, hs2, hw, hstep = self._hist
+        expired = hstep <= self._step[hb] - self.window
+        if np.any(expired):
+            self._apply(hb[expired], hs[expired], ha[expired], hs2[expired], -hw[expired])
+            keep = ~expired
+            self._hist = (hb[keep], hs[keep], ha[keep], hs2[keep], hw[keep], hstep[keep])
+
+    def _after_record(
+        self, b: IntArray, s: IntArray, a: IntArray, s2: IntArray, w: FloatArray
+    ) -> None:
+        hb, hs, ha, hs2, hw, hstep = self._hist
+        self._hist = (
+            np.concatenate((hb, b)),
+            np.concatenate((hs, s)),
+            np.concatenate((ha, a)),
+            np.concatenate((hs2, s2)),
+            np.concatenate((hw, np.asarray(w, dtype=np.float64))),
+            np.concatenate((hstep, self._step[b])),
+        )
+
+    def _copy_extra(self, new: TransitionCounts) -> None:
+        assert isinstance(new, WindowedCounts)
+        new._step = self._step.copy()
+        new._hist = self._hist  # arrays are replaced, never modified in place
+
+
+class TransitionLearner(TransitionOperator, Protocol):
+    """A learned transition model the agent can update: counts, flat or factored."""
+
+    @property
+    def prior(self) -> float:
+        """Pseudo-count per cell."""
+        ...
+
+    @property
+    def n_samples(self) -> FloatArray | float:
+        """Total count recorded (per learner for a batch)."""
+        ...
+
+    def record(
+        self,
+        state: ArrayLike,
+        action: ArrayLike,
+        next_state: ArrayLike,
+        weight: ArrayLike = 1.0,
+        trial: ArrayLike | None = None,
+    ) -> None:
+        """Integrate samples ``(s, a, s')``."""
+        ...
+
+    def mean_entropy(self) -> FloatArray | float:
+        """Mean row entropy ``H(T)`` (Eq. 16), per learner for a batch."""
+        ...
+
+    def visits(self) -> FloatArray:
+        """Samples per row ``n(s, a)``, ``batch + (S, A)``."""
+        ...
+
+    def information_gain(self) -> FloatArray:
+        """Expected information gain of one more sample per row (bits), ``batch + (S, A)``."""
+        ...
+
+    def posterior_sample(
+        self, pseudo_count: float, generators: Sequence[np.random.Generator]
+    ) -> TransitionOperator:
+        """A model drawn from the posterior (one generator per learner)."""
+        ...
+
+    def copy(self) -> TransitionLearner:
+        """An independent snapshot."""
+        ...
+
+
+@dataclass(frozen=True)
+class Learning:
+    """How the agent learns ``P(s' | s, a)``: the prior, forgetting or a window, flat or factored.
+
+    Parameters
+    ----------
+    prior
+        Pseudo-count per cell (paper: ``1e-3``).
+    forgetting
+        Decay ``lambda`` in ``(0, 1]`` of the counts (1: no forgetting, the paper's).
+    forgetting_mode
+        ``"pair"`` or ``"global"`` (see :class:`DecayingCounts`).
+    window
+        Keep only the last ``window`` steps (``None``: all). Exclusive with ``forgetting < 1``.
+    factored
+        Learn one factor per state variable (see :class:`~apomdp.core.factored.FactoredCounts`)
+        instead of one distribution over all next states.
+    parents
+        For a factored model: the parents of each variable as variable indices (``None``: each
+        variable depends on itself only).
+    """
+
+    prior: float = DEFAULT_PRIOR
+    forgetting: float = 1.0
+    forgetting_mode: str = "pair"
+    window: int | None = None
+    factored: bool = False
+    parents: tuple[tuple[int, ...], ...] | None = None
+
+    def __post_init__(self) -> None:
+        if not (np.isfinite(self.prior) and self.prior > 0):
+            raise ValidationError("prior", f"must be a finite number > 0, got {self.prior!r}")
+        if not (np.isfinite(self.forgetting) and 0.0 < self.forgetting <= 1.0):
+            raise ValidationError("forgetting", f"must be in (0, 1], got {self.forgetting!r}")
+        if self.forgetting_mode not in FORGETTING_MODES:
+            raise ValidationError(
+                "forgetting_mode",
+                f"must be one of {', '.join(FORGETTING_MODES)}, got {self.forgetting_mode!r}",
+            )
+        if self.window is not None and (
+            isinstance(self.window, bool) or not isinstance(self.window, int) or self.window < 1
+        ):
+            raise ValidationError("window", f"must be an integer >= 1, got {self.window!r}")
+        if self.window is not None and self.forgetting < 1.0:
+            raise ValidationError("window", "a window and forgetting < 1 exclude each other")
+        if self.parents is not None and not self.factored:
+            raise ValidationError("parents", "only apply to a factored model")
+
+    @property
+    def is_default(self) -> bool:
+        """True for the paper's learner (flat counts, no forgetting, no window)."""
+        return self.forgetting == 1.0 and self.window is None and not self.factored
+
+    def describe(self) -> dict[str, Any]:
+        """The non-default options as plain data (empty for the paper's learner)."""
+        out: dict[str, Any] = {}
+        if self.forgetting != 1.0:
+            out["forgetting"] = float(self.forgetting)
+            out["forgetting_mode"] = self.forgetting_mode
+        if self.window is not None:
+            out["window"] = int(self.window)
+        if self.factored:
+            out["factored"] = True
+            if self.parents is not None:
+                out["parents"] = [list(p) for p in self.parents]
+        return out
+
+    def build(
+        self,
+        n_states: int,
+        n_actions: int,
+        batch: int | None = None,
+        space: StateSpace | None = None,
+    ) -> TransitionLearner:
+        """A fresh learner for ``batch`` users (``space`` is needed for a factored model)."""
+        if self.factored:
+            from apomdp.core.factored import FactoredCounts
+
+            if space is None:
+                raise ValidationError("factored", "a factored model needs the state space")
+            if space.n_states != n_states:
+                raise ValidationError("space", f"has {space.n_states} states, expected {n_states}")
+            return FactoredCounts(
+                space,
+                n_actions,
+                parents=self.parents,
+                prior=self.prior,
+                batch=batch,
+                forgetting=self.forgetting,
+                forgetting_mode=self.forgetting_mode,
+                window=self.window,
+            )
+        if self.window is not None:
+            return WindowedCounts(n_states, n_actions, self.window, self.prior, batch)
+        if self.forgetting != 1.0:
+            return DecayingCounts(
+                n_states, n_actions, self.forgetting, self.forgetting_mode, self.prior, batch
+            )
+        return TransitionCounts(n_states, n_actions, self.prior, batch)

@@ -155,7 +155,7 @@ class DenseTransitions:
     def expectation(self, values: FloatArray) -> FloatArray:
         """``E[X(s') | s, a]``, shape ``batch + (S, A)``."""
         v = np.asarray(values, dtype=np.float64)
-        ev = (self.tensor * v[..., None, None, :]).sum(axis=-1)  # batch, A, S
+        ev = np.matmul(self.tensor, v[..., None, :, None])[..., 0]  # batch, A, S (BLAS)
         return np.ascontiguousarray(np.swapaxes(ev, -1, -2))
 
     def entropy(self) -> FloatArray:
@@ -187,4 +187,127 @@ class DenseTransitions:
         t = self.tensor[np.asarray(trials, dtype=np.int64)]
         t.setflags(write=False)
         object.__setattr__(new, "tensor", t)
+        return new
+
+
+@dataclass(frozen=True, eq=False)
+class SparseTransitions:
+    """A transition model with at most ``K`` possible next states per row.
+
+    Row ``(s, a)`` of model ``b`` moves to ``next_states[b, s, a, k]`` with probability
+    ``probabilities[b, s, a, k]``. Deterministic users are ``K = 1``; users with a small
+    support are ``K = support``. Every product costs ``O(S * A * K)`` instead of ``O(A * S**2)``.
+
+    Parameters
+    ----------
+    next_states
+        Flat next states, shape ``(B, S, A, K)`` (the batch axis is required).
+    probabilities
+        Their probabilities, same shape; each row must sum to one. Repeated next states in a
+        row are allowed (their probabilities add up).
+    """
+
+    next_states: IntArray
+    probabilities: FloatArray
+
+    def __post_init__(self) -> None:
+        nxt = np.array(self.next_states, dtype=np.int64)
+        p = np.array(self.probabilities, dtype=np.float64)
+        if nxt.ndim != 4 or p.shape != nxt.shape:
+            raise ValidationError(
+                "next_states",
+                f"must have shape (B, S, A, K) like the probabilities, got {nxt.shape}",
+            )
+        if nxt.size and (nxt.min() < 0 or nxt.max() >= nxt.shape[1]):
+            raise ValidationError("next_states", f"must be in 0..{nxt.shape[1] - 1}")
+        check_stochastic(p, "probabilities")
+        for arr in (nxt, p):
+            arr.setflags(write=False)
+        object.__setattr__(self, "next_states", nxt)
+        object.__setattr__(self, "probabilities", p)
+
+    @classmethod
+    def deterministic(cls, table: IntArray) -> SparseTransitions:
+        """One-hot rows from a destination table ``Gamma[b, s, a]`` (shape ``(B, S, A)``)."""
+        t = np.asarray(table, dtype=np.int64)[..., None]
+        return cls(t, np.ones(t.shape))
+
+    @property
+    def n_states(self) -> int:
+        """Number of states ``S``."""
+        return int(self.next_states.shape[1])
+
+    @property
+    def n_actions(self) -> int:
+        """Number of actions ``A``."""
+        return int(self.next_states.shape[2])
+
+    @property
+    def batch_shape(self) -> tuple[int, ...]:
+        """``(B,)``."""
+        return (int(self.next_states.shape[0]),)
+
+    def _flat(self) -> IntArray:
+        b = self.next_states.shape[0]
+        offset = (np.arange(b, dtype=np.int64) * self.n_states)[:, None, None, None]
+        return np.asarray(self.next_states + offset, dtype=np.int64)
+
+    def expectation(self, values: FloatArray) -> FloatArray:
+        """``E[X(s') | s, a]``, shape ``(B, S, A)``."""
+        v = np.asarray(values, dtype=np.float64)
+        if v.shape != (*self.batch_shape, self.n_states):
+            raise ValidationError(
+                "values", f"must have shape {(*self.batch_shape, self.n_states)}, got {v.shape}"
+            )
+        return np.asarray((self.probabilities * v.reshape(-1)[self._flat()]).sum(axis=-1))
+
+    def entropy(self) -> FloatArray:
+        """Row entropies in bits, shape ``(B, S, A)`` (repeated next states merged)."""
+        return entropy_bits(self._dense_rows(), axis=-1)
+
+    def _dense_rows(self) -> FloatArray:
+        b, s, a = self.next_states.shape[:3]
+        out = np.zeros((b, s, a, s))
+        bi = np.arange(b)[:, None, None, None]
+        si = np.arange(s)[None, :, None, None]
+        ai = np.arange(a)[None, None, :, None]
+        np.add.at(out, (bi, si, ai, self.next_states), self.probabilities)
+        return out
+
+    def policy_matrix(self, policy: IntArray) -> FloatArray:
+        """``P_pi[s, s'] = P(s' | s, pi(s))``, shape ``(B, S, S)``."""
+        pi = np.asarray(policy, dtype=np.int64).reshape(*self.batch_shape, self.n_states)
+        if pi.size and (pi.min() < 0 or pi.max() >= self.n_actions):
+            raise ValidationError("policy", f"actions must be in 0..{self.n_actions - 1}")
+        nxt = np.take_along_axis(self.next_states, pi[..., None, None], axis=2)[:, :, 0]
+        prob = np.take_along_axis(self.probabilities, pi[..., None, None], axis=2)[:, :, 0]
+        b, s = pi.shape
+        out = np.zeros((b, s, s))
+        bi = np.arange(b)[:, None, None]
+        si = np.arange(s)[None, :, None]
+        np.add.at(out, (bi, si, nxt), prob)
+        return out
+
+    def predict(self, belief: FloatArray, action: IntArray) -> FloatArray:
+        """``sum_s b(s) P(s' | s, a)`` for ``belief`` ``(B, S)`` and actions ``(B,)``."""
+        bel = np.asarray(belief, dtype=np.float64).reshape(*self.batch_shape, self.n_states)
+        act = np.asarray(action, dtype=np.int64).reshape(self.batch_shape)
+        if act.min() < 0 or act.max() >= self.n_actions:
+            raise ValidationError("action", f"must be in 0..{self.n_actions - 1}")
+        pol = np.broadcast_to(act[:, None], bel.shape)
+        return np.asarray((bel[..., :, None] * self.policy_matrix(pol)).sum(axis=-2))
+
+    def dense(self) -> FloatArray:
+        """The full tensor ``T[b, a, s, s']``."""
+        return np.ascontiguousarray(np.swapaxes(self._dense_rows(), 1, 2))
+
+    def subset(self, trials: IntArray) -> SparseTransitions:
+        """The models ``trials`` of the batch."""
+        idx = np.asarray(trials, dtype=np.int64).reshape(-1)
+        new = object.__new__(SparseTransitions)
+        nxt, p = self.next_states[idx], self.probabilities[idx]
+        nxt.setflags(write=False)
+        p.setflags(write=False)
+        object.__setattr__(new, "next_states", nxt)
+        object.__setattr__(new, "probabilities", p)
         return new
