@@ -8,6 +8,11 @@ The built-ins follow the paper's Sec. 4.1: five user/robot/world variables with 
 - ``full``: S1-S5 and A1-A8 (243 states, 8 actions); random ``V(s)`` per trial (Fig. 7).
 - ``real``: S1-S3 and A1-A5 with ``V(s) = 10 * satisfaction`` (the real-user trials, Fig. 8).
 
+Standard exploration benchmarks are scenarios too (:func:`riverswim`, :func:`sixarms`,
+:func:`chain`). They are MDPs with a known reward ``R(s, a)`` and fixed, unknown dynamics
+``T``: the agent is given ``R`` and learns ``T``; evaluation uses the true expected reward per
+step, and the oracle plans on the true ``T``.
+
 User-defined scenarios come from a mapping (the content of a TOML file, see
 :func:`scenario_from_mapping`).
 """
@@ -22,6 +27,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from apomdp.core.spaces import ActionSpace, StateSpace
+from apomdp.core.transitions import check_stochastic
 from apomdp.core.values import ValueFunction
 from apomdp.errors import ParseError, ValidationError
 
@@ -59,6 +65,16 @@ class Scenario:
         Weights ``w_k`` of the fixed value functions (same length as ``values``).
     description
         Free text.
+    rewards
+        For a benchmark MDP: the known expected reward ``R[s, a]`` (then ``values`` must be
+        empty and ``dynamics`` given).
+    dynamics
+        For a benchmark MDP: the fixed true dynamics ``T[a, s, s']`` of its simulated user.
+    start
+        Start-state distribution (``None``: uniform, the paper's).
+    parents
+        For a factored model: the parent variable indices of every variable (``None``: each
+        variable depends on itself only).
     """
 
     name: str
@@ -67,8 +83,45 @@ class Scenario:
     values: tuple[ValueFunction, ...] = ()
     weights: tuple[float, ...] = ()
     description: str = ""
+    rewards: FloatArray | None = None
+    dynamics: FloatArray | None = None
+    start: FloatArray | None = None
+    parents: tuple[tuple[int, ...], ...] | None = None
 
     def __post_init__(self) -> None:
+        s, a = self.space.n_states, self.actions.n_actions
+        if (self.rewards is None) != (self.dynamics is None):
+            raise ValidationError("rewards", "a benchmark MDP needs both rewards and dynamics")
+        if self.rewards is not None:
+            r = np.array(self.rewards, dtype=np.float64)
+            if r.shape != (s, a) or not np.all(np.isfinite(r)):
+                raise ValidationError("rewards", f"must be a finite array of shape {(s, a)}")
+            if self.values:
+                raise ValidationError("values", "a benchmark MDP has rewards, not value functions")
+            t = np.array(self.dynamics, dtype=np.float64)
+            if t.shape != (a, s, s):
+                raise ValidationError("dynamics", f"must have shape {(a, s, s)}, got {t.shape}")
+            check_stochastic(t, "dynamics")
+            for arr in (r, t):
+                arr.setflags(write=False)
+            object.__setattr__(self, "rewards", r)
+            object.__setattr__(self, "dynamics", t)
+        if self.start is not None:
+            p = np.array(self.start, dtype=np.float64)
+            if p.shape != (s,):
+                raise ValidationError("start", f"must have {s} probabilities")
+            check_stochastic(p, "start")
+            p.setflags(write=False)
+            object.__setattr__(self, "start", p)
+        if self.parents is not None:
+            n = self.space.n_variables
+            if len(self.parents) != n or any(
+                not 0 <= int(q) < n for ps in self.parents for q in ps
+            ):
+                raise ValidationError("parents", f"need parent indices in 0..{n - 1} per variable")
+            object.__setattr__(
+                self, "parents", tuple(tuple(sorted({int(q) for q in ps})) for ps in self.parents)
+            )
         if len(self.weights) != len(self.values):
             raise ValidationError(
                 "weights", f"{len(self.weights)} weights for {len(self.values)} functions"
@@ -85,7 +138,12 @@ class Scenario:
     @property
     def random_values(self) -> bool:
         """True when ``V(s)`` is drawn per trial."""
-        return not self.values
+        return not self.values and self.rewards is None
+
+    @property
+    def is_mdp(self) -> bool:
+        """True for a benchmark MDP (known ``R(s, a)``, fixed dynamics)."""
+        return self.rewards is not None
 
     @property
     def n_states(self) -> int:
@@ -136,7 +194,126 @@ def real() -> Scenario:
     )
 
 
-BUILTIN = {"reduced": reduced, "full": full, "real": real}
+def riverswim() -> Scenario:
+    """RiverSwim (Strehl & Littman 2008), as parameterised by Osband, Russo & Van Roy (2013).
+
+    Six states in a row (the agent starts at the left end), two actions. *left* swims with
+    the current and always moves one state left (staying at the left end). *right* swims
+    against it: from an inner state it moves right with probability 0.35, stays with 0.6 and
+    drifts left with 0.05; at the left end it moves right with 0.6 and stays with 0.4; at the
+    right end it stays with 0.6 and drifts left with 0.4. Rewards: ``R(s_1, left) = 5/1000``
+    and ``R(s_6, right) = 1``, zero elsewhere. (Strehl & Littman's own numbers are 0.3 / 0.6 /
+    0.1, 0.7 / 0.3 at the ends, rewards 5 and 10,000 and a start in ``s_1`` or ``s_2``; the
+    normalised variant above is the one used by the posterior-sampling literature.)
+    """
+    n = 6
+    t = np.zeros((2, n, n))
+    for s in range(n):
+        t[0, s, max(s - 1, 0)] = 1.0
+    t[1, 0, 0], t[1, 0, 1] = 0.4, 0.6
+    for s in range(1, n - 1):
+        t[1, s, s - 1], t[1, s, s], t[1, s, s + 1] = 0.05, 0.6, 0.35
+    t[1, n - 1, n - 2], t[1, n - 1, n - 1] = 0.4, 0.6
+    r = np.zeros((n, 2))
+    r[0, 0] = 5.0 / 1000.0
+    r[n - 1, 1] = 1.0
+    return Scenario(
+        "riverswim",
+        StateSpace(("position",), (n,)),
+        ActionSpace(("left", "right")),
+        description="RiverSwim (Strehl & Littman 2008; Osband et al. 2013 parameters)",
+        rewards=r,
+        dynamics=t,
+        start=np.eye(n)[0],
+    )
+
+
+#: SixArms: probability of entering room ``i`` from the hub with arm ``i``, and the reward in it.
+SIXARMS_ENTRY = (1.0, 0.15, 0.10, 0.05, 0.03, 0.01)
+SIXARMS_REWARD = (50.0, 133.0, 300.0, 800.0, 1660.0, 6000.0)
+
+
+def sixarms() -> Scenario:
+    """SixArms (Strehl & Littman 2008): a hub and six rooms, six actions.
+
+    From the hub (the start), arm ``i`` enters room ``i`` with probability
+    ``p = (1, 0.15, 0.10, 0.05, 0.03, 0.01)[i]`` and otherwise stays in the hub (reward 0).
+    In room ``i >= 2`` arm ``i`` keeps the agent there with reward
+    ``(133, 300, 800, 1660, 6000)[i - 2]`` and every other arm returns it to the hub (reward
+    0); room 1 keeps the agent with reward 50 under every arm but the fifth, which returns it
+    to the hub. The rich rooms are the hardest to enter.
+    """
+    n, arms = 7, 6
+    t = np.zeros((arms, n, n))
+    r = np.zeros((n, arms))
+    for i, p in enumerate(SIXARMS_ENTRY):
+        t[i, 0, i + 1] += p
+        t[i, 0, 0] += 1.0 - p
+    for a in range(arms):
+        if a == 4:
+            t[a, 1, 0] = 1.0
+        else:
+            t[a, 1, 1] = 1.0
+            r[1, a] = SIXARMS_REWARD[0]
+        for room in range(2, n):
+            if a == room - 1:
+                t[a, room, room] = 1.0
+                r[room, a] = SIXARMS_REWARD[room - 1]
+            else:
+                t[a, room, 0] = 1.0
+    return Scenario(
+        "sixarms",
+        StateSpace(("room",), (n,)),
+        ActionSpace(tuple(f"arm{i + 1}" for i in range(arms))),
+        description="SixArms (Strehl & Littman 2008)",
+        rewards=r,
+        dynamics=t,
+        start=np.eye(n)[0],
+    )
+
+
+def chain(slip: float = 0.2) -> Scenario:
+    """Chain (Dearden, Friedman & Russell 1998): five states, actions *a* and *b*.
+
+    *a* moves one state forward with reward 0, and at the last state stays there with reward
+    10; *b* returns to the first state with reward 2. With probability ``slip`` (0.2) the
+    agent slips and the other action happens (with its reward). The agent starts in the
+    first state. The rewards given to the agent are the expected ones:
+    ``R(s, a) = 0.8 r(s, a) + 0.2 r(s, b)`` and vice versa.
+    """
+    n = 5
+    t = np.zeros((2, n, n))
+    reward_a = np.array([0.0, 0.0, 0.0, 0.0, 10.0])
+    reward_b = np.full(n, 2.0)
+    forward = np.minimum(np.arange(n) + 1, n - 1)
+    effect = np.zeros((2, n, n))
+    effect[0, np.arange(n), forward] = 1.0
+    effect[1, :, 0] = 1.0
+    t[0] = (1 - slip) * effect[0] + slip * effect[1]
+    t[1] = (1 - slip) * effect[1] + slip * effect[0]
+    r = np.stack(
+        [(1 - slip) * reward_a + slip * reward_b, (1 - slip) * reward_b + slip * reward_a],
+        axis=1,
+    )
+    return Scenario(
+        "chain",
+        StateSpace(("position",), (n,)),
+        ActionSpace(("a", "b")),
+        description="Chain (Dearden, Friedman & Russell 1998), slip 0.2",
+        rewards=r,
+        dynamics=t,
+        start=np.eye(n)[0],
+    )
+
+
+BUILTIN = {
+    "reduced": reduced,
+    "full": full,
+    "real": real,
+    "riverswim": riverswim,
+    "sixarms": sixarms,
+    "chain": chain,
+}
 
 
 def builtin(name: str) -> Scenario:
@@ -150,7 +327,7 @@ def builtin(name: str) -> Scenario:
         ) from None
 
 
-_TOP_KEYS = {"name", "description", "variables", "actions", "values"}
+_TOP_KEYS = {"name", "description", "variables", "actions", "values", "parents"}
 _VALUE_KEYS = {"expression", "table", "weight"}
 
 
@@ -178,6 +355,10 @@ def scenario_from_mapping(data: Mapping[str, Any], source: str = "scenario") -> 
 
         [[values]]                              # a second function: MSVR combines them
         table = [1, 2, 3, 4, 5, 6]              # or one number per state, in index order
+
+        [parents]                               # optional, for a factored model (--factored):
+        satisfaction = ["satisfaction", "energy"]  # next satisfaction depends on both; others
+                                                # depend on themselves only
 
     Raises
     ------
@@ -279,4 +460,28 @@ def scenario_from_mapping(data: Mapping[str, Any], source: str = "scenario") -> 
         weights.append(float(w))
     if functions:
         _require(sum(weights) > 0, f"{source}.values", "weights must not all be zero")
-    return Scenario(name, space, action_space, tuple(functions), tuple(weights), desc)
+    parents = None
+    raw_parents = data.get("parents")
+    if raw_parents is not None:
+        _require(
+            isinstance(raw_parents, Mapping),
+            f"{source}.parents",
+            "must be a table of variable = [parent variables]",
+        )
+        assert isinstance(raw_parents, Mapping)
+        found: dict[str, tuple[int, ...]] = {}
+        for var, plist in raw_parents.items():
+            where = f"{source}.parents.{var}"
+            _require(var in space.variables, where, f"unknown variable {var!r}")
+            _require(
+                isinstance(plist, list) and all(isinstance(x, str) for x in plist),
+                where,
+                "must be a list of variable names",
+            )
+            for x in plist:
+                _require(x in space.variables, where, f"unknown parent variable {x!r}")
+            found[var] = tuple(space.variable_index(x) for x in plist)
+        parents = tuple(found.get(v, (i,)) for i, v in enumerate(space.variables))
+    return Scenario(
+        name, space, action_space, tuple(functions), tuple(weights), desc, parents=parents
+    )

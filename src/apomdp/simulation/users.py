@@ -13,6 +13,7 @@ from typing import Protocol
 import numpy as np
 from numpy.typing import NDArray
 
+from apomdp.core.transitions import SparseTransitions, TransitionOperator, check_stochastic
 from apomdp.errors import ValidationError
 
 FloatArray = NDArray[np.float64]
@@ -33,6 +34,13 @@ class SimulatedUser(Protocol):
 
     def transition_tensor(self) -> FloatArray:
         """The true ``T[b, a, s, s']`` (for oracles and checks)."""
+        ...
+
+    def true_model(self) -> TransitionOperator:
+        """The true dynamics of the next reaction as an operator (for the oracle).
+
+        The same object is returned until the dynamics change.
+        """
         ...
 
 
@@ -82,6 +90,14 @@ class DeterministicUser:
         bi, si, ai = np.meshgrid(np.arange(b), np.arange(s), np.arange(a), indexing="ij")
         out[bi, ai, si, self.table] = 1.0
         return out
+
+    def true_model(self) -> SparseTransitions:
+        """One-hot rows as a :class:`~apomdp.core.transitions.SparseTransitions` (cached)."""
+        cached: SparseTransitions | None = self.__dict__.get("_model")
+        if cached is None:
+            cached = SparseTransitions.deterministic(self.table)
+            object.__setattr__(self, "_model", cached)
+        return cached
 
 
 @dataclass(eq=False)
@@ -173,6 +189,15 @@ class StochasticUser:
         """``T[b, a, s, s']``."""
         return np.ascontiguousarray(np.swapaxes(np.asarray(self.probabilities), 1, 2))
 
+    def true_model(self) -> SparseTransitions:
+        """The distributions as a :class:`~apomdp.core.transitions.SparseTransitions` over
+        each row's support (cached)."""
+        cached: SparseTransitions | None = self.__dict__.get("_model")
+        if cached is None:
+            cached = _sparse_rows(np.asarray(self.probabilities, dtype=np.float64))
+            self._model = cached
+        return cached
+
 
 class UserModel(Protocol):
     """A recipe for drawing a batch of simulated users, one per random generator."""
@@ -234,3 +259,288 @@ class StochasticUsers:
         """``"stochastic"`` plus parameters."""
         sup = "all" if self.support is None else str(self.support)
         return f"stochastic(support={sup}, concentration={self.concentration:g})"
+
+
+def _sparse_rows(p: FloatArray) -> SparseTransitions:
+    """``P[b, s, a, s']`` as sparse rows over the support (``K`` = the widest row)."""
+    k = max(int((p > 0).sum(axis=-1).max()), 1)
+    order = np.argsort((p <= 0).astype(np.int8), axis=-1, kind="stable")[..., :k]
+    probs = np.take_along_axis(p, order, axis=-1)
+    return SparseTransitions(order, probs / probs.sum(axis=-1, keepdims=True))
+
+
+def _sample_rows(
+    next_states: IntArray, cdf: FloatArray, state: IntArray, action: IntArray, u: FloatArray
+) -> IntArray:
+    """Next states drawn with uniforms ``u`` from sparse rows ``(B, S, A, K)``."""
+    rows = np.arange(next_states.shape[0])
+    c = cdf[rows, state, action]  # (B, K)
+    k = np.minimum((c <= u[:, None]).sum(axis=-1), c.shape[1] - 1)
+    return np.asarray(next_states[rows, state, action, k], dtype=np.int64)
+
+
+class SparseUser:
+    """Users with at most ``K`` possible reactions per state-action pair.
+
+    Parameters
+    ----------
+    next_states, probabilities
+        ``(B, S, A, K)``: the possible next states of every pair and their probabilities.
+    uniforms
+        Pre-drawn uniforms ``(B, n_steps)``, one per step and user, consumed in order.
+    """
+
+    def __init__(self, next_states: IntArray, probabilities: FloatArray, uniforms: FloatArray):
+        self._model = SparseTransitions(next_states, probabilities)
+        p = self._model.probabilities
+        self._cdf = np.cumsum(p, axis=-1)
+        self._cdf[..., -1] = 1.0
+        self.uniforms = np.asarray(uniforms, dtype=np.float64)
+        if self.uniforms.ndim != 2 or self.uniforms.shape[0] != p.shape[0]:
+            raise ValidationError("uniforms", f"must have shape ({p.shape[0]}, n_steps)")
+        self._t = 0
+
+    @property
+    def n_users(self) -> int:
+        """Batch size."""
+        return int(self._cdf.shape[0])
+
+    def step(self, state: IntArray, action: IntArray) -> IntArray:
+        """Sample ``s' ~ P(. | s, a)`` with each user's next pre-drawn uniform."""
+        if self._t >= self.uniforms.shape[1]:
+            raise ValidationError("steps", f"only {self.uniforms.shape[1]} steps were pre-drawn")
+        u = self.uniforms[:, self._t]
+        self._t += 1
+        return _sample_rows(self._model.next_states, self._cdf, state, action, u)
+
+    def transition_tensor(self) -> FloatArray:
+        """``T[b, a, s, s']``."""
+        return self._model.dense()
+
+    def true_model(self) -> SparseTransitions:
+        """The sparse rows."""
+        return self._model
+
+
+class ChangingUser:
+    """Deterministic users whose destinations change during the interaction.
+
+    ``events`` are ``(step, user, state, action, new destination)``: after the user's
+    ``step``-th reaction (1-based), ``Gamma[user, state, action]`` becomes the new destination
+    (several events of one step apply in order).
+
+    Parameters
+    ----------
+    table
+        Initial ``Gamma[b, s, a]``, shape ``(B, S, A)``.
+    events
+        Five integer arrays of equal length, sorted by step.
+    """
+
+    def __init__(self, table: IntArray, events: tuple[IntArray, ...]) -> None:
+        t = np.array(table, dtype=np.int64)
+        if t.ndim != 3 or (t.size and (t.min() < 0 or t.max() >= t.shape[1])):
+            raise ValidationError("table", f"must be (B, S, A) destinations in 0..{t.shape[1] - 1}")
+        self.table = t
+        step, b, s, a, d = (np.asarray(e, dtype=np.int64) for e in events)
+        order = np.argsort(step, kind="stable")
+        self._events = tuple(x[order] for x in (step, b, s, a, d))
+        self._t = 0
+        self._next = 0
+        self._model: SparseTransitions | None = None
+        self.changes = np.zeros(t.shape[0], dtype=np.int64)
+
+    @property
+    def n_users(self) -> int:
+        """Batch size."""
+        return int(self.table.shape[0])
+
+    def step(self, state: IntArray, action: IntArray) -> IntArray:
+        """``Gamma(s, a)`` now; then the changes scheduled after this reaction take effect."""
+        out = np.asarray(self.table[np.arange(self.n_users), state, action], dtype=np.int64)
+        self._t += 1
+        step, b, s, a, d = self._events
+        stop = int(np.searchsorted(step, self._t, side="right"))
+        if stop > self._next:
+            sl = slice(self._next, stop)
+            self.table[b[sl], s[sl], a[sl]] = d[sl]
+            np.add.at(self.changes, b[sl], 1)
+            self._next = stop
+            self._model = None
+        return out
+
+    def transition_tensor(self) -> FloatArray:
+        """One-hot ``T[b, a, s, s']`` of the current destinations."""
+        return DeterministicUser(self.table).transition_tensor()
+
+    def true_model(self) -> SparseTransitions:
+        """The current destinations (a new object after every change)."""
+        if self._model is None:
+            self._model = SparseTransitions.deterministic(self.table.copy())
+        return self._model
+
+
+@dataclass(frozen=True)
+class NoisyUsers:
+    """Deterministic users, except a share of pairs whose reaction is pure noise.
+
+    Each pair is noisy with probability ``share``; a noisy pair's next state is uniform over
+    ``support`` distinct random states, the others have a uniformly random fixed destination
+    (the paper's). The entropy of a noisy pair's outcome never drops below
+    ``log2(support)`` bits however often it is tried: the "noisy TV" for entropy bonuses.
+    """
+
+    share: float = 0.3
+    support: int = 3
+
+    def __post_init__(self) -> None:
+        if not (np.isfinite(self.share) and 0.0 <= self.share <= 1.0):
+            raise ValidationError("noise_share", f"must be in [0, 1], got {self.share!r}")
+        if isinstance(self.support, bool) or self.support < 1:
+            raise ValidationError("noise_support", f"must be an integer >= 1, got {self.support!r}")
+
+    def build(
+        self,
+        generators: Sequence[np.random.Generator],
+        n_states: int,
+        n_actions: int,
+        n_steps: int,
+    ) -> SimulatedUser:
+        """Draw :class:`SparseUser` profiles (destinations, noisy pairs, supports, uniforms)."""
+        k = self.support
+        if k > n_states:
+            raise ValidationError("noise_support", f"must be <= {n_states}, got {k}")
+        nxt, probs, unif = [], [], []
+        for g in generators:
+            dest = g.integers(0, n_states, size=(n_states, n_actions))
+            noisy = g.random((n_states, n_actions)) < self.share
+            sup = np.argsort(g.random((n_states, n_actions, n_states)), axis=-1)[..., :k]
+            n = np.where(noisy[..., None], sup, dest[..., None])
+            p = np.where(noisy[..., None], 1.0 / k, np.eye(1, k)[0])
+            nxt.append(n)
+            probs.append(p)
+            unif.append(g.random(n_steps))
+        return SparseUser(np.stack(nxt), np.stack(probs), np.stack(unif))
+
+    def describe(self) -> str:
+        """``"noisy(share=..., support=...)"``."""
+        return f"noisy(share={self.share:g}, support={self.support})"
+
+
+@dataclass(frozen=True)
+class ChangingUsers:
+    """The paper's deterministic users, whose dynamics drift or change abruptly.
+
+    Parameters
+    ----------
+    drift
+        After every reaction, each pair re-draws its destination with this probability.
+    change_at
+        After this many reactions, every pair re-draws its destination at once (a new random
+        ``Gamma``); ``None``: never.
+    """
+
+    drift: float = 0.0
+    change_at: int | None = None
+
+    def __post_init__(self) -> None:
+        if not (np.isfinite(self.drift) and 0.0 <= self.drift <= 1.0):
+            raise ValidationError("drift", f"must be in [0, 1], got {self.drift!r}")
+        if self.change_at is not None and (
+            isinstance(self.change_at, bool)
+            or not isinstance(self.change_at, int)
+            or self.change_at < 1
+        ):
+            raise ValidationError("change_at", f"must be an integer >= 1, got {self.change_at!r}")
+
+    def build(
+        self,
+        generators: Sequence[np.random.Generator],
+        n_states: int,
+        n_actions: int,
+        n_steps: int,
+    ) -> SimulatedUser:
+        """Draw :class:`ChangingUser` profiles: the table, then the change events."""
+        pairs = n_states * n_actions
+        tables, events = [], []
+        for b, g in enumerate(generators):
+            tables.append(g.integers(0, n_states, size=(n_states, n_actions)))
+            parts = []
+            if self.change_at is not None and self.change_at < n_steps:
+                new = g.integers(0, n_states, size=pairs)
+                parts.append((np.full(pairs, self.change_at), np.arange(pairs), new))
+            if self.drift > 0 and n_steps > 1:
+                for start in range(1, n_steps, 256):  # steps 1 .. n_steps-1, in blocks
+                    stop = min(start + 256, n_steps)
+                    hit = g.random((stop - start, pairs)) < self.drift
+                    t, pair = np.nonzero(hit)
+                    parts.append((t + start, pair, g.integers(0, n_states, size=t.size)))
+            if parts:
+                step = np.concatenate([p[0] for p in parts])
+                pair = np.concatenate([p[1] for p in parts])
+                dest = np.concatenate([p[2] for p in parts])
+                order = np.argsort(step, kind="stable")
+                step, pair, dest = step[order], pair[order], dest[order]
+            else:
+                step = pair = dest = np.zeros(0, dtype=np.int64)
+            events.append((step, np.full(step.size, b), pair // n_actions, pair % n_actions, dest))
+        ev = tuple(np.concatenate([e[i] for e in events]) for i in range(5))
+        return ChangingUser(np.stack(tables), ev)
+
+    def describe(self) -> str:
+        """``"drifting(q=...)"``, ``"abrupt(t=...)"`` or both."""
+        parts = []
+        if self.drift:
+            parts.append(f"drifting(q={self.drift:g})")
+        if self.change_at is not None:
+            parts.append(f"abrupt(t={self.change_at})")
+        return "+".join(parts) or "deterministic"
+
+
+@dataclass(frozen=True, eq=False)
+class ScenarioUsers:
+    """The fixed dynamics of a benchmark MDP (the same ``T`` for every trial).
+
+    Parameters
+    ----------
+    dynamics
+        ``T[a, s, s']``.
+    label
+        The scenario's name (for :meth:`describe`).
+    """
+
+    dynamics: FloatArray
+    label: str = "scenario"
+
+    def __post_init__(self) -> None:
+        t = np.array(self.dynamics, dtype=np.float64)
+        if t.ndim != 3 or t.shape[1] != t.shape[2]:
+            raise ValidationError("dynamics", f"must have shape (A, S, S), got {t.shape}")
+        check_stochastic(t, "dynamics")
+        t.setflags(write=False)
+        object.__setattr__(self, "dynamics", t)
+
+    def build(
+        self,
+        generators: Sequence[np.random.Generator],
+        n_states: int,
+        n_actions: int,
+        n_steps: int,
+    ) -> SimulatedUser:
+        """A :class:`SparseUser` per trial with the scenario's rows and its own uniforms."""
+        if self.dynamics.shape != (n_actions, n_states, n_states):
+            raise ValidationError(
+                "dynamics",
+                f"has shape {self.dynamics.shape}, the scenario needs "
+                f"{(n_actions, n_states, n_states)}",
+            )
+        rows = _sparse_rows(np.swapaxes(self.dynamics, 0, 1)[None])
+        b = len(generators)
+        nxt = np.broadcast_to(rows.next_states, (b, *rows.next_states.shape[1:]))
+        prob = np.broadcast_to(rows.probabilities, (b, *rows.probabilities.shape[1:]))
+        unif = np.stack([g.random(n_steps) for g in generators])
+        return SparseUser(np.array(nxt), np.array(prob), unif)
+
+    def describe(self) -> str:
+        """``"scenario dynamics"``."""
+        return "scenario dynamics"
