@@ -21,8 +21,10 @@ from apomdp.cli import experiment_cmds, model_cmds, server_cmds
 from apomdp.cli.progress import progress_bars
 from apomdp.config import registry
 from apomdp.errors import ApomdpError
+from apomdp.errors import ValidationError as ApomdpValidation
 from apomdp.experiments.condition import Condition
 from apomdp.experiments.metrics import Summary
+from apomdp.experiments.oracle import OracleComparison, compare, oracle_condition
 from apomdp.experiments.paper import paper_row
 from apomdp.experiments.runner import ConditionResult, LocalRunner
 
@@ -62,6 +64,28 @@ def _float_in(lo: float, hi: float, lo_open: bool = False) -> Any:
         return value
 
     return parse
+
+
+def _param(text: str) -> tuple[str, float]:
+    key, sep, value = text.partition("=")
+    if not sep or not key.strip():
+        raise argparse.ArgumentTypeError(f"must be KEY=VALUE, got {text!r}")
+    try:
+        number = float(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"{key.strip()}: must be a number, got {value!r}"
+        ) from None
+    return key.strip().replace("-", "_"), number
+
+
+def _params(pairs: Sequence[tuple[str, float]] | None) -> dict[str, float]:
+    out: dict[str, float] = {}
+    for key, value in pairs or ():
+        if key in out and out[key] != value:
+            raise ApomdpValidation(key, "given twice with different values")
+        out[key] = value
+    return out
 
 
 # ---------------------------------------------------------------- formatting
@@ -125,6 +149,12 @@ def result_json(res: ConditionResult) -> dict[str, Any]:
         "iterations": c.iterations,
         "seed": c.seed,
     }
+    knobs = c.reward.params()
+    if knobs:
+        out["reward_params"] = knobs
+    learn = c.learning.describe()
+    if learn:
+        out["learning"] = learn
     out.update({k: v.as_list() for k, v in res.summary().items()})
     out["wall_seconds"] = res.wall_seconds
     return out
@@ -133,32 +163,83 @@ def result_json(res: ConditionResult) -> dict[str, Any]:
 # ------------------------------------------------------------------- commands
 def _condition_from_args(args: argparse.Namespace, reward: str, replan_every: int) -> Condition:
     mdp = registry.mdp_solver(args.mdp_solver, args.vi_tolerance, args.vi_max_iterations)
+    scenario = registry.scenario(args.scenario)
+    if scenario.is_mdp and args.users != "deterministic":
+        raise ApomdpValidation(
+            "users", f"scenario {scenario.name!r} has its own dynamics; --users does not apply"
+        )
     return Condition(
-        scenario=registry.scenario(args.scenario),
-        reward=registry.reward_family(reward, args.info_weight),
+        scenario=scenario,
+        reward=registry.reward_family(
+            reward, args.info_weight, _params(getattr(args, "param", None)), args.discount
+        ),
         planner=registry.planner(args.solver, mdp, warm_start=not args.cold_start),
         schedule=registry.schedule(replan_every),
         trials=args.trials,
         iterations=args.iterations,
         seed=args.seed,
-        users=registry.users(args.users, args.support, args.concentration),
+        users=registry.users(
+            args.users,
+            args.support,
+            args.concentration,
+            getattr(args, "noise_share", None),
+            getattr(args, "noise_support", None),
+            getattr(args, "drift", None),
+            getattr(args, "change_at", None),
+        ),
         discount=args.discount,
         prior=args.prior,
         value_period=args.value_period,
         observation_accuracy=args.observation_accuracy,
         solver_name=args.solver,
+        learning=registry.learning(
+            args.prior,
+            getattr(args, "forgetting", None),
+            getattr(args, "forgetting_mode", "pair"),
+            getattr(args, "window", None),
+            bool(getattr(args, "factored", False)),
+        ),
     )
+
+
+def oracle_lines(cmp: OracleComparison) -> list[str]:
+    """Human-readable regret and ``t_3`` ratio against the oracle."""
+    r, q, o = cmp.regret, cmp.top3_ratio, cmp.oracle_top3
+    return [
+        f"vs oracle (same users): regret {r.mean:.3f} [95% CI {r.low:.3f}, {r.high:.3f}] "
+        f"(true value over {r.n} trials)",
+        f"t_3 / t_3(oracle) = {q.mean:.3f} [95% CI {q.low:.3f}, {q.high:.3f}]; "
+        f"oracle t_3 {o.mean:.3f}%",
+    ]
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
     """Run one condition and print its Table 1 row (or JSON)."""
     cond = _condition_from_args(args, args.reward, args.replan_every)
+    cmp: OracleComparison | None = None
     with LocalRunner(args.workers) as runner, progress_bars() as bars:
         res = runner.run(cond, bars(cond.label))
+        if args.vs_oracle:
+            ocond = oracle_condition(cond)
+            ores = runner.run(ocond, bars(ocond.label))
+            cmp = compare(
+                res.metrics["top3_percent"],
+                res.true_values,
+                ores.metrics["top3_percent"],
+                ores.true_values,
+            )
     if args.json:
-        print(json.dumps(result_json(res)))
+        out = result_json(res)
+        if cmp is not None:
+            # An interval from a single trial is undefined: null, not NaN (invalid JSON).
+            out["oracle"] = {
+                k: [x if np.isfinite(x) else None for x in v] for k, v in cmp.as_dict().items()
+            }
+        print(json.dumps(out))
     else:
         print(render_table(TABLE_HEADER, [result_row(res)]))
+        for line in oracle_lines(cmp) if cmp is not None else []:
+            print(line)
         print(
             f"\n{cond.trials} trials x {cond.iterations} iterations, "
             f"scenario {cond.scenario.name}, "
@@ -262,13 +343,24 @@ def _add_condition_options(p: argparse.ArgumentParser, table1: bool = False) -> 
         p.add_argument(
             "--scenario",
             default="reduced",
-            help="reduced | full | real | path to a scenario .toml (default: reduced)",
+            help="reduced | full | real | riverswim | sixarms | chain | path to a scenario .toml "
+            "(default: reduced)",
         )
         p.add_argument(
             "--reward",
             default="isvr",
             choices=registry.REWARDS,
-            help="reward scheme (default: isvr)",
+            help="reward scheme or exploration strategy (default: isvr)",
+        )
+        p.add_argument(
+            "--param",
+            type=_param,
+            action="append",
+            default=None,
+            metavar="KEY=VALUE",
+            help="a knob of the reward (repeatable): isvr/msvr info_weight_v; rmax m; mbie-eb "
+            "and beb beta_v; psrl pseudo_count; isvr-ig info_weight_v; egreedy epsilon "
+            "(V units: points of V; default: the tuned values)",
         )
         p.add_argument(
             "--replan-every",
@@ -329,7 +421,58 @@ def _add_condition_options(p: argparse.ArgumentParser, table1: bool = False) -> 
         "--users",
         default="deterministic",
         choices=registry.USERS,
-        help="simulated users: the paper's deterministic ones, or stochastic",
+        help="simulated users: the paper's deterministic ones, stochastic, noisy, drifting or "
+        "abrupt",
+    )
+    p.add_argument(
+        "--noise-share",
+        type=_float_in(0.0, 1.0),
+        default=None,
+        help=f"noisy users: share of random pairs (default: {registry.NOISE_SHARE})",
+    )
+    p.add_argument(
+        "--noise-support",
+        type=_int_at_least(1),
+        default=None,
+        help=f"noisy users: states a random pair reacts into (default: {registry.NOISE_SUPPORT})",
+    )
+    p.add_argument(
+        "--drift",
+        type=_float_in(0.0, 1.0),
+        default=None,
+        help=f"drifting users: per-step probability a pair changes (default: {registry.DRIFT})",
+    )
+    p.add_argument(
+        "--change-at",
+        type=_int_at_least(1),
+        default=None,
+        help=f"abrupt users: step of the change to a new user (default: {registry.CHANGE_AT})",
+    )
+    p.add_argument(
+        "--forgetting",
+        type=_float_in(0.0, 1.0, lo_open=True),
+        default=None,
+        metavar="L",
+        help="decay the counts by L at every sample (default: 1, no forgetting)",
+    )
+    p.add_argument(
+        "--forgetting-mode",
+        default="pair",
+        choices=registry.FORGETTING_MODES,
+        help="pair: decay the sampled pair; global: decay every pair (default: pair)",
+    )
+    p.add_argument(
+        "--window",
+        type=_int_at_least(1),
+        default=None,
+        metavar="W",
+        help="learn from the last W steps only (default: all)",
+    )
+    p.add_argument(
+        "--factored",
+        action="store_true",
+        help="learn one factor per state variable (parents from the scenario file's "
+        "[parents], else each variable its own)",
     )
     p.add_argument(
         "--support",
@@ -387,6 +530,12 @@ def build_parser() -> argparse.ArgumentParser:
         "condition and print its Table 1 row (mu ± sigma).",
     )
     _add_condition_options(p)
+    p.add_argument(
+        "--vs-oracle",
+        action="store_true",
+        help="also run the oracle (true dynamics) on the same users and print the regret and "
+        "t_3 / t_3(oracle)",
+    )
     p.set_defaults(func=cmd_simulate)
 
     p = sub.add_parser(

@@ -23,8 +23,21 @@ Other keys (defaults in brackets): ``users`` [``"deterministic"``] with ``suppor
 states] and ``concentration`` [1.0] for ``"stochastic"`` users, ``discount`` [0.95],
 ``prior`` [0.001], ``info_weight`` [the reward's: 0 for SVR, 1 otherwise], ``mdp_solver``
 [``"auto"``], ``vi_tolerance`` [0.001], ``vi_max_iterations`` [100], ``warm_start`` [true]
-(QMDP), ``precision`` [0.001] and ``timeout`` [none, seconds per solve] (SARSOP; a timeout
-makes results depend on the machine's speed, so they are no longer reproducible).
+(QMDP), ``precision`` [0.001], ``max_trials`` [none, sampling trials per solve] and ``timeout``
+[none, seconds per solve] (SARSOP; a timeout makes results depend on the machine's speed, so
+they are no longer reproducible: prefer ``max_trials``).
+
+Beyond the paper (see :mod:`apomdp.core.exploration`): ``reward`` may name an exploration
+strategy (``rmax``, ``mbie-eb``, ``beb``, ``psrl``, ``isvr-ig``, ``egreedy``, ``oracle``), whose
+knobs go in a ``params`` table keyed by the reward (``[grid.params]`` then
+``rmax = { m = 2 }``, ``beb = { beta_v = 40 }``; missing knobs take the tuned defaults of
+:data:`apomdp.config.registry.TUNED_DEFAULTS`); ``oracle = true`` adds, per grid, the oracle on
+the same scenario, users, seeds and iterations of its conditions, against which the report
+measures regret and ``t_3 / t_3(oracle)``. More users: ``"noisy"`` (``noise_share`` [0.3],
+``noise_support`` [3]), ``"drifting"`` (``drift`` [0.01]) and ``"abrupt"`` (``change_at``
+[50]). Learning: ``forgetting`` [1.0: none] with ``forgetting_mode`` [``"pair"``] or
+``"global"``, ``window`` [none] and ``factored`` [false] (parents from the scenario file's
+``[parents]`` table, else each variable its own).
 
 Names become objects through :mod:`apomdp.config.registry`. A solver the paper used but the
 registry cannot build yet (``"sarsop"``) is not an error: its conditions carry an
@@ -55,7 +68,8 @@ from apomdp.agent.agent import Planner
 from apomdp.config import registry
 from apomdp.errors import ParseError, ValidationError
 from apomdp.experiments.condition import Condition
-from apomdp.experiments.grid import GridEntry, UnavailablePlanner
+from apomdp.experiments.grid import GridEntry, UnavailablePlanner, condition_params
+from apomdp.experiments.oracle import oracle_condition, oracle_key
 from apomdp.simulation.scenarios import BUILTIN, Scenario
 
 #: Solvers a spec may name: the registry's plus the paper's (which may be unavailable).
@@ -143,6 +157,16 @@ def _choice(names: Callable[[], Sequence[str]], what: str) -> Check:
     return check
 
 
+def _reward(v: Any, path: str) -> str:
+    if not isinstance(v, str):
+        raise _Fail(
+            path, f"must be a string naming a reward ({', '.join(registry.REWARDS)}), got {v!r}"
+        )
+    if v not in registry.REWARDS:
+        raise _Fail(path, registry.unknown_reward(v).message)
+    return v
+
+
 def _bool(v: Any, path: str) -> bool:
     if not isinstance(v, bool):
         raise _Fail(path, f"must be true or false, got {v!r}")
@@ -165,13 +189,23 @@ class _Field:
 FIELDS: dict[str, _Field] = {
     "scenario": _Field(_string, "reduced"),
     "solver": _Field(_choice(known_solvers, "solver"), "qmdp"),
-    "reward": _Field(_choice(lambda: registry.REWARDS, "reward"), "isvr"),
+    "reward": _Field(_reward, "isvr"),
     "replan_every": _Field(_int(0), 1),
     "value_period": _Field(_int(0), 0),
     "observation_accuracy": _Field(_float(0.0, 1.0, lo_open=True), 1.0),
     "users": _Field(_choice(lambda: registry.USERS, "user model"), "deterministic"),
     "support": _Field(_int(1), None),
     "concentration": _Field(_float(0.0, 1e6, lo_open=True), 1.0),
+    "noise_share": _Field(_float(0.0, 1.0), None),
+    "noise_support": _Field(_int(1), None),
+    "drift": _Field(_float(0.0, 1.0), None),
+    "change_at": _Field(_int(1), None),
+    "forgetting": _Field(_float(0.0, 1.0, lo_open=True), 1.0),
+    "forgetting_mode": _Field(
+        _choice(lambda: registry.FORGETTING_MODES, "forgetting mode"), "pair"
+    ),
+    "window": _Field(_int(1, 10**9), None),
+    "factored": _Field(_bool, False),
     "discount": _Field(_float(0.0, 1.0, hi_open=True), 0.95),
     "prior": _Field(_float(0.0, 1e6, lo_open=True), 1e-3),
     "info_weight": _Field(_float(0.0, 1e6), None),
@@ -181,12 +215,32 @@ FIELDS: dict[str, _Field] = {
     "warm_start": _Field(_bool, True),
     "precision": _Field(_float(0.0, 1e6, lo_open=True), 1e-3),
     "timeout": _Field(_float(0.0, 1e9, lo_open=True), None),
+    "max_trials": _Field(_int(1, 10**9), None),
     "trials": _Field(_int(1, 10**7), 1000),
     "iterations": _Field(_int(1, 10**7), 100),
     "seed": _Field(_int(0, 2**63 - 1), 0),
 }
-_GRID_KEYS = ("name", *FIELDS)
-_TOP_KEYS = ("name", "description", "grid", *FIELDS)
+_GRID_KEYS = ("name", "params", "oracle", *FIELDS)
+_TOP_KEYS = ("name", "description", "grid", "params", "oracle", *FIELDS)
+
+
+def _params(raw: Any, path: str) -> dict[str, dict[str, float]]:
+    """A ``params`` table: ``{reward: {knob: number}}``, every knob checked."""
+    if not isinstance(raw, dict):
+        raise _Fail(path, "must be a table of reward = { knob = number, ... }")
+    out: dict[str, dict[str, float]] = {}
+    for reward, knobs in raw.items():
+        if reward not in registry.REWARDS:
+            raise _Fail(f"{path}.{reward}", registry.unknown_reward(reward).message)
+        if not isinstance(knobs, dict):
+            raise _Fail(f"{path}.{reward}", "must be a table of knob = number")
+        for key, value in knobs.items():
+            try:
+                registry.check_params(reward, {key: value})
+            except ValidationError as e:
+                raise _Fail(f"{path}.{reward}.{key}", e.message) from None
+        out[reward] = {k: float(v) for k, v in knobs.items()}
+    return out
 
 
 def _unknown(key: str, path: str, allowed: Sequence[str]) -> _Fail:
@@ -318,11 +372,18 @@ class _Builder:
                 warm_start=p["warm_start"],
                 precision=p["precision"],
                 timeout=p["timeout"],
+                max_iterations=p["max_trials"],
             )
         except ValidationError as e:
             return UnavailablePlanner(name, e.message)
 
-    def condition(self, p: Mapping[str, Any], where: str, scen_path: str) -> Condition:
+    def condition(
+        self,
+        p: Mapping[str, Any],
+        where: str,
+        scen_path: str,
+        params: Mapping[str, Mapping[str, float]] | None = None,
+    ) -> Condition:
         sc = self.scenario(p["scenario"], scen_path)
         if p["value_period"] and not sc.random_values:
             raise _Fail(
@@ -331,11 +392,31 @@ class _Builder:
             )
         if p["support"] is not None and p["support"] > sc.n_states:
             raise _Fail(f"{where}.support", f"must be <= {sc.n_states} (the states of {sc.name!r})")
+        if sc.is_mdp and p["users"] != "deterministic":
+            raise _Fail(
+                f"{where}.users",
+                f"scenario {sc.name!r} has its own dynamics; users must be 'deterministic' "
+                "(the default)",
+            )
+        knobs = (params or {}).get(p["reward"])
         try:
-            reward = registry.reward_family(p["reward"], p["info_weight"])
+            reward = registry.reward_family(p["reward"], p["info_weight"], knobs, p["discount"])
         except ValidationError as e:
-            raise _Fail(f"{where}.info_weight", e.message) from None
+            field = "info_weight" if e.field == "info-weight" else f"params.{p['reward']}"
+            raise _Fail(f"{where}.{field}", e.message) from None
         try:
+            learning = registry.learning(
+                p["prior"], p["forgetting"], p["forgetting_mode"], p["window"], p["factored"]
+            )
+            users = registry.users(
+                p["users"],
+                p["support"],
+                p["concentration"],
+                p["noise_share"],
+                p["noise_support"],
+                p["drift"],
+                p["change_at"],
+            )
             return Condition(
                 scenario=sc,
                 reward=reward,
@@ -344,12 +425,13 @@ class _Builder:
                 trials=p["trials"],
                 iterations=p["iterations"],
                 seed=p["seed"],
-                users=registry.users(p["users"], p["support"], p["concentration"]),
+                users=users,
                 discount=p["discount"],
                 prior=p["prior"],
                 value_period=p["value_period"],
                 observation_accuracy=p["observation_accuracy"],
                 solver_name=p["solver"],
+                learning=learning,
             )
         except ValidationError as e:
             raise _Fail(f"{where}.{e.field.replace('-', '_')}", e.message) from None
@@ -395,6 +477,8 @@ def _parse(data: dict[str, Any], text: str, source: str, base_dir: Path | None) 
     if not isinstance(desc, str):
         raise _Fail("description", f"must be a string, got {desc!r}")
     defaults = {k: _values(data[k], FIELDS[k], k) for k in FIELDS if k in data}
+    top_params = _params(data["params"], "params") if "params" in data else {}
+    top_oracle = _bool(data.get("oracle", False), "oracle")
     grids = data.get("grid")
     if isinstance(grids, dict):
         grids = [grids]
@@ -431,11 +515,32 @@ def _parse(data: dict[str, Any], text: str, source: str, base_dir: Path | None) 
         n = math.prod(len(v) for v in axes.values())
         if len(entries) + n > MAX_CONDITIONS:
             raise _Fail(where, f"the spec expands to more than {MAX_CONDITIONS} conditions")
+        params = {k: dict(v) for k, v in top_params.items()}
+        if "params" in g:
+            for reward, knobs in _params(g["params"], f"{where}.params").items():
+                params.setdefault(reward, {}).update(knobs)
+        with_oracle = _bool(g.get("oracle", top_oracle), f"{where}.oracle")
+        grid_entries: list[GridEntry] = []
         for combo in itertools.product(*axes.values()):
             p = dict(zip(axes, combo, strict=True))
             scen_path = origin["scenario"].format(axes["scenario"].index(p["scenario"]))
-            entries.append(GridEntry(builder.condition(p, where, scen_path), gname))
+            grid_entries.append(GridEntry(builder.condition(p, where, scen_path, params), gname))
+        if with_oracle:
+            grid_entries += _oracles(grid_entries, gname)
+        entries += grid_entries
     return ExperimentSpec(name, desc, source, text, tuple(names), tuple(entries))
+
+
+def _oracles(entries: Sequence[GridEntry], grid: str) -> list[GridEntry]:
+    """One oracle per group of conditions sharing users, seeds, iterations and the number of
+    value functions (see :data:`~apomdp.experiments.oracle.ORACLE_KEY`; most trials)."""
+    groups: dict[str, Condition] = {}
+    for e in entries:
+        c = e.condition
+        key = oracle_key(condition_params(c))
+        if key not in groups or c.trials > groups[key].trials:
+            groups[key] = c
+    return [GridEntry(oracle_condition(c), grid) for c in groups.values()]
 
 
 def load_spec(path: str | os.PathLike[str]) -> ExperimentSpec:

@@ -7,9 +7,10 @@ from dataclasses import dataclass, field
 from apomdp.agent.agent import Planner
 from apomdp.agent.schedule import Every, ReplanSchedule
 from apomdp.core.belief import PointBeliefSmoothing
-from apomdp.core.learning import DEFAULT_PRIOR
-from apomdp.core.rewards import StateValueFamily
+from apomdp.core.learning import DEFAULT_PRIOR, Learning
+from apomdp.core.rewards import RewardFamily
 from apomdp.errors import ValidationError
+from apomdp.simulation.episode import scenario_users
 from apomdp.simulation.scenarios import Scenario
 from apomdp.simulation.users import DeterministicUsers, UserModel
 from apomdp.solvers.qmdp import QMDPSolver
@@ -24,7 +25,8 @@ class Condition:
     scenario
         Spaces and value functions.
     reward
-        The reward family (SVR / ISVR / MSVR).
+        The reward family (SVR / ISVR / MSVR, or an exploration strategy of
+        :mod:`apomdp.core.exploration`).
     planner
         The solver (default QMDP).
     schedule
@@ -35,7 +37,8 @@ class Condition:
         Root seed; trial ``i`` uses ``SeedSequence(seed, spawn_key=(i,))``, so the same seed gives
         the same users and value functions in every condition (paired comparisons).
     users
-        Simulated-user model (default: the paper's deterministic users).
+        Simulated-user model (default: the paper's deterministic users; a benchmark MDP
+        scenario always uses its own dynamics).
     discount, prior, smoothing
         Model parameters (paper defaults).
     value_period
@@ -45,10 +48,13 @@ class Condition:
         Probability that each state variable is observed correctly (1: fully observable).
     solver_name
         Label of the solver for tables.
+    learning
+        How the agent learns ``T`` (forgetting, window, factored); its prior is replaced by
+        ``prior``. Default: the paper's flat counts.
     """
 
     scenario: Scenario
-    reward: StateValueFamily
+    reward: RewardFamily
     planner: Planner = field(default_factory=QMDPSolver)
     schedule: ReplanSchedule = field(default_factory=Every)
     trials: int = 1000
@@ -61,8 +67,11 @@ class Condition:
     value_period: int = 0
     observation_accuracy: float = 1.0
     solver_name: str = "qmdp"
+    learning: Learning = field(default_factory=Learning)
 
     def __post_init__(self) -> None:
+        if self.scenario.is_mdp:
+            object.__setattr__(self, "users", scenario_users(self.scenario, self.users))
         if isinstance(self.trials, bool) or self.trials < 1:
             raise ValidationError("trials", f"must be an integer >= 1, got {self.trials}")
         if isinstance(self.iterations, bool) or self.iterations < 1:

@@ -109,7 +109,8 @@ class GridEntry:
 
 
 def scenario_digest(scenario: Scenario) -> str:
-    """A short hash of everything that defines a scenario (spaces, values, weights)."""
+    """A short hash of everything that defines a scenario (spaces, values, weights, and a
+    benchmark's rewards, dynamics, start distribution and declared parents)."""
     head = {
         "name": scenario.name,
         "variables": list(scenario.space.variables),
@@ -117,9 +118,14 @@ def scenario_digest(scenario: Scenario) -> str:
         "actions": list(scenario.actions.names),
         "weights": [float(w) for w in scenario.weights],
     }
+    if scenario.parents is not None:
+        head["parents"] = [list(p) for p in scenario.parents]
     h = hashlib.sha256(json.dumps(head, sort_keys=True).encode("utf-8"))
     if scenario.values:
         h.update(np.ascontiguousarray(scenario.value_array(), dtype="<f8").tobytes())
+    for extra in (scenario.rewards, scenario.dynamics, scenario.start):
+        if extra is not None:
+            h.update(np.ascontiguousarray(extra, dtype="<f8").tobytes())
     return h.hexdigest()[:16]
 
 
@@ -140,14 +146,16 @@ def condition_params(condition: Condition) -> dict[str, Any]:
     (the solver's configuration), ``reward``, ``n_functions``, ``info_weight``,
     ``replan_every`` (``t_c``; 0 = never), ``schedule``, ``value_period`` (``t_V(s)``),
     ``observation_accuracy``, ``trials``, ``iterations``, ``seed``, ``users``, ``discount``,
-    ``prior``, ``smoothing``.
+    ``prior``, ``smoothing``; and, only when they are not the paper's (so that the ids of the
+    paper's conditions never change), ``reward_params`` (an exploration strategy's knobs) and
+    ``learning`` (forgetting, window, factored model).
     """
     c = condition
     planner = c.planner
     planner_desc = (
         f"unavailable({planner.name})" if isinstance(planner, UnavailablePlanner) else repr(planner)
     )
-    return {
+    out: dict[str, Any] = {
         "scenario": c.scenario.name,
         "scenario_sha": scenario_digest(c.scenario),
         "n_states": int(c.scenario.n_states),
@@ -169,6 +177,27 @@ def condition_params(condition: Condition) -> dict[str, Any]:
         "prior": float(c.prior),
         "smoothing": repr(c.smoothing),
     }
+    knobs = c.reward.params()
+    if knobs:
+        out["reward_params"] = {k: float(v) for k, v in sorted(knobs.items())}
+    learn = c.learning.describe()
+    if learn:
+        out["learning"] = learn
+    return out
+
+
+def reward_label(params: dict[str, Any]) -> str:
+    """E.g. ``"ISVR"``, ``"RMAX(m=1)"``, ``"BEB(beta_v=20)"`` from condition parameters."""
+    name = str(params.get("reward", "")).upper()
+    knobs = params.get("reward_params") or {}
+    shown = {k: v for k, v in knobs.items() if k not in DERIVED_KNOBS}
+    if not shown:
+        return name
+    return f"{name}({', '.join(f'{k}={v:g}' for k, v in shown.items())})"
+
+
+#: Knobs recorded for information only (derived from the others).
+DERIVED_KNOBS = frozenset(("beta", "weight_per_bit"))
 
 
 def canonical_json(params: dict[str, Any]) -> str:
@@ -183,7 +212,7 @@ def condition_label(condition: Condition) -> str:
     parts = [
         c.scenario.name,
         c.solver_name.upper(),
-        c.reward.name.upper(),
+        reward_label(condition_params(c)),
         f"t_c={t_c if isinstance(t_c, int) else c.schedule.describe()}",
         f"n={c.iterations}",
     ]
@@ -191,8 +220,10 @@ def condition_label(condition: Condition) -> str:
         parts.append(f"t_V={c.value_period}")
     if c.observation_accuracy != 1.0:
         parts.append(f"acc={c.observation_accuracy:g}")
-    if c.users.describe() != "deterministic":
+    if c.users.describe() not in ("deterministic", "scenario dynamics"):
         parts.append(c.users.describe())
+    for key, value in c.learning.describe().items():
+        parts.append(key if value is True else f"{key}={value}")
     default_beta = {"svr": 0.0, "isvr": 1.0, "msvr": 1.0}.get(c.reward.name)
     if default_beta is not None and c.reward.info_weight != default_beta:
         parts.append(f"beta={c.reward.info_weight:g}")

@@ -74,6 +74,7 @@ def run_chunk(
         value_period=condition.value_period,
         observation_accuracy=condition.observation_accuracy,
         on_step=on_step,
+        learning=condition.learning,
     )
 
 
