@@ -91,19 +91,28 @@ def execute(spec: ExperimentSpec, args: argparse.Namespace, command: str) -> int
                 raise
     run_seconds = time.perf_counter() - t0
     report = build_report(out)
+    header = ["Condition", "R_c", "t_3 %", "H(T)"]
+    versus = bool(report.groups)  # the oracle's columns only for specs with an oracle
+    if versus:
+        header += ["mean V", "t_3/oracle", "regret"]
     rows = []
     for r in report.rows:
         o = r.ours
-        rows.append(
-            [
-                r.condition.label,
-                f"{o['cumulative_reward'].mean:.3f}" if o else "-",
-                f"{o['top3_percent'].mean:.3f}" if o else "-",
-                f"{o['final_entropy'].mean:.3f}" if o else "-",
-                r.verdict,
+        row = [
+            r.condition.label,
+            f"{o['cumulative_reward'].mean:.3f}" if o else "-",
+            f"{o['top3_percent'].mean:.3f}" if o else "-",
+            f"{o['final_entropy'].mean:.3f}" if o else "-",
+        ]
+        if versus:
+            v = r.versus
+            row += [
+                f"{o['mean_value'].mean:.3f}" if o else "-",
+                f"{v.comparison.top3_ratio.mean:.3f}" if v else "-",
+                f"{v.comparison.regret.mean:.3f}" if v else "-",
             ]
-        )
-    print(render_table(("Condition", "R_c", "t_3 %", "H(T)", "vs paper"), rows))
+        rows.append([*row, r.verdict])
+    print(render_table((*header, "vs paper"), rows))
     kinds = [o.kind for o in outcomes]
     print(
         f"\n{kinds.count('computed')} computed, {kinds.count('stored')} already stored, "

@@ -7,8 +7,13 @@ results directory:
 - ``table1.md``, ``table1.csv`` — one row per condition beside the paper's (no timing cells:
   byte-identical for the same seed on any backend or worker count);
 - ``timings.md``, ``timings.csv`` — seconds per trial and wall time;
-- ``figures/*.png`` — per condition and comparisons (see :mod:`apomdp.report.figures`);
+- ``figures/*.png`` — per condition, comparisons and regret curves against the oracle (see
+  :mod:`apomdp.report.figures`);
 - ``index.html`` — everything on one self-contained page.
+
+For specs with ``oracle = true``, the tables carry ``t_3 / t_3(oracle)`` and the regret of
+every condition with an oracle, ``table1.md`` and ``index.html`` one compact table per oracle
+group, and the figures one regret plot per group (see :mod:`apomdp.report.oracle`).
 
 Needs the optional extra ``apomdp[report]`` (matplotlib, pyarrow).
 """
@@ -23,6 +28,7 @@ from pathlib import Path
 
 from apomdp.report.figures import FigureFile, write_figures
 from apomdp.report.html import render_index
+from apomdp.report.oracle import OracleGroup, oracle_groups
 from apomdp.report.tables import (
     Table1Row,
     TimingRow,
@@ -51,6 +57,7 @@ class ReportFiles:
     figures: tuple[FigureFile, ...]
     rows: tuple[Table1Row, ...]
     timings: tuple[TimingRow, ...]
+    groups: tuple[OracleGroup, ...] = ()
 
 
 def _write_text(path: Path, text: str) -> None:
@@ -76,7 +83,8 @@ def build_report(root: str | os.PathLike[str], figures: bool = True) -> ReportFi
     """
     base = Path(root)
     run = load_run(base)
-    rows = table1_rows(run)
+    groups = oracle_groups(run)
+    rows = table1_rows(run, groups)
     times = timing_rows(run)
     paths = {
         "table1_md": base / "table1.md",
@@ -85,14 +93,21 @@ def build_report(root: str | os.PathLike[str], figures: bool = True) -> ReportFi
         "timings_csv": base / "timings.csv",
         "index_html": base / "index.html",
     }
-    _write_text(paths["table1_md"], table1_markdown(run, rows))
+    _write_text(paths["table1_md"], table1_markdown(run, rows, groups))
     _write_text(paths["table1_csv"], table1_csv(rows))
     _write_text(paths["timings_md"], timings_markdown(run, times))
     _write_text(paths["timings_csv"], timings_csv(times))
-    figs = write_figures(run, base / "figures") if figures else []
+    figs = write_figures(run, base / "figures", groups) if figures else []
     report_versions: dict[str, str] = {}
     for dist in ("matplotlib", "pyarrow"):
         with contextlib.suppress(importlib.metadata.PackageNotFoundError):
             report_versions[dist] = importlib.metadata.version(dist)
-    _write_text(paths["index_html"], render_index(run, rows, times, figs, report_versions))
-    return ReportFiles(run, figures=tuple(figs), rows=tuple(rows), timings=tuple(times), **paths)
+    _write_text(paths["index_html"], render_index(run, rows, times, figs, report_versions, groups))
+    return ReportFiles(
+        run,
+        figures=tuple(figs),
+        rows=tuple(rows),
+        timings=tuple(times),
+        groups=tuple(groups),
+        **paths,
+    )

@@ -10,6 +10,10 @@ Per condition, one PNG with three panels, as in the paper:
 Comparison PNGs put conditions that differ in one factor on the same axes: the reward
 (SVR vs ISVR vs MSVR), ``t_c`` and the solver (QMDP vs SARSOP, when both have results).
 
+Regret PNGs (specs with ``oracle = true``): one per oracle group
+(:mod:`apomdp.report.oracle`), one line per strategy, the mean cumulative regret over
+iterations with its 95 % band over trials, and the oracle's zero line.
+
 Matplotlib (optional extra ``apomdp[report]``) is imported lazily and used through its
 object-oriented API with the Agg canvas, so no global backend state is touched.
 """
@@ -26,7 +30,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from apomdp.experiments.grid import MissingExtraError
+from apomdp.experiments.grid import MissingExtraError, reward_label
+from apomdp.report.oracle import GroupMember, OracleGroup, oracle_groups
 from apomdp.storage.results import StepSeries, StoredCondition, StoredRun
 
 if TYPE_CHECKING:
@@ -40,6 +45,15 @@ BAND_COLOR = "#00e5ee"  # its cyan
 ENTROPY_BAND = "#9ff3f7"  # "lighter background"
 #: Colours of the members of a comparison.
 PALETTE = ("#00008b", "#d1495b", "#2e933c", "#edae49", "#6a4c93", "#00798c")
+#: More colours (regret curves of many strategies), then line styles when they run out.
+WIDE_PALETTE = (
+    *PALETTE,
+    "#8c564b",
+    "#e377c2",
+    "#7f7f7f",
+    "#17becf",
+)
+LINE_STYLES = ("-", "--", ":", "-.")
 
 #: The paper's figures, keyed by (scenario, solver, reward, t_c, iterations).
 PAPER_FIGURES = {
@@ -52,7 +66,7 @@ PAPER_FIGURES = {
 
 #: Comparison factors: the parameter that varies, and every parameter that varies with it.
 FACTORS = (
-    ("reward", ("reward", "n_functions", "info_weight")),
+    ("reward", ("reward", "n_functions", "info_weight", "reward_params")),
     ("replan_every", ("replan_every", "schedule")),
     ("solver", ("solver", "planner")),
 )
@@ -232,6 +246,45 @@ def comparison_figure(title: str, members: Sequence[tuple[str, SeriesStats]]) ->
     return _png(fig)
 
 
+def regret_figure(title: str, members: Sequence[GroupMember]) -> bytes:
+    """One panel: mean cumulative regret over iterations with a 95 % band, per strategy.
+
+    Parameters
+    ----------
+    title
+        The figure title.
+    members
+        The strategies (the group's oracle, if given, is drawn as the zero line).
+    """
+    figure_cls, canvas_cls = _mpl()
+    fig = figure_cls(figsize=(7.5, 4.8))
+    canvas_cls(fig)
+    ax = fig.subplots(1, 1)
+    fig.subplots_adjust(left=0.11, right=0.97, top=0.88, bottom=0.12)
+    fig.suptitle(title, fontsize=10)
+    n = max((m.regret_mean.size for m in members), default=1)
+    ax.axhline(0.0, color="#444444", linewidth=1.0, linestyle="--", label="oracle")
+    k = 0
+    for m in members:
+        if m.reference:
+            continue
+        color = WIDE_PALETTE[k % len(WIDE_PALETTE)]
+        style = LINE_STYLES[(k // len(WIDE_PALETTE)) % len(LINE_STYLES)]
+        x = np.arange(1, m.regret_mean.size + 1)
+        ax.fill_between(x, m.regret_low, m.regret_high, color=color, alpha=0.15, linewidth=0)
+        ax.plot(x, m.regret_mean, color=color, linestyle=style, linewidth=1.6, label=m.name)
+        k += 1
+    ax.set_xlim(1, max(n, 2))
+    ax.legend(loc="upper left", fontsize=8)
+    _style(
+        ax,
+        "Cumulative regret (oracle's true V minus the strategy's), mean and 95 % CI",
+        "iteration",
+        "cumulative regret",
+    )
+    return _png(fig)
+
+
 @dataclass(frozen=True)
 class FigureFile:
     """A written figure.
@@ -243,9 +296,9 @@ class FigureFile:
     title, caption
         For the report.
     kind
-        ``"condition"`` or ``"compare-<factor>"``.
+        ``"condition"``, ``"compare-<factor>"`` or ``"regret"``.
     ids
-        The conditions shown.
+        The conditions shown (for ``"regret"``: the oracle first).
     """
 
     path: Path
@@ -259,6 +312,8 @@ def _member_name(factor: str, c: StoredCondition) -> str:
     v = c.params.get(factor)
     if factor == "replan_every":
         return f"t_c={'never' if v == 0 else v}"
+    if factor == "reward":
+        return reward_label(c.params)
     return str(v).upper()
 
 
@@ -289,11 +344,25 @@ def comparison_groups(
     return out
 
 
-def write_figures(run: StoredRun, out_dir: Path) -> list[FigureFile]:
-    """Write every condition figure and comparison figure of a run into ``out_dir``.
+def write_figures(
+    run: StoredRun, out_dir: Path, groups: Sequence[OracleGroup] | None = None
+) -> list[FigureFile]:
+    """Write every condition, comparison and regret figure of a run into ``out_dir``.
 
     Only conditions with stored results are drawn; stale PNGs in ``out_dir`` are removed.
+
+    Parameters
+    ----------
+    run
+        The stored run.
+    out_dir
+        The figures folder (created if needed).
+    groups
+        The run's oracle groups (default: computed with
+        :func:`~apomdp.report.oracle.oracle_groups`); one regret PNG each that has a strategy.
     """
+    if groups is None:
+        groups = oracle_groups(run)
     out_dir.mkdir(parents=True, exist_ok=True)
     done = [c for c in run.conditions if c.complete]
     stats = {
@@ -318,6 +387,22 @@ def write_figures(run: StoredRun, out_dir: Path) -> list[FigureFile]:
         )
         files.append(
             FigureFile(path, title, title, f"compare-{factor}", tuple(m.id for m in members))
+        )
+    for g in groups:
+        shown = [m for m in g.members if not m.reference]
+        if not shown:
+            continue
+        title = f"Regret vs oracle: {g.title}"
+        path = out_dir / f"regret-{slug(g.title)}-{g.oracle.id}.png"
+        path.write_bytes(regret_figure(title, g.members))
+        caption = (
+            f"{title}; {g.oracle.params.get('trials')} oracle trials; mean cumulative regret "
+            "with its 95 % band over the paired trials"
+        )
+        files.append(
+            FigureFile(
+                path, title, caption, "regret", (g.oracle.id, *(m.condition.id for m in shown))
+            )
         )
     keep = {f.path.name for f in files}
     for old in out_dir.glob("*.png"):

@@ -13,12 +13,18 @@ from collections.abc import Sequence
 from typing import Any
 
 from apomdp.report.figures import FigureFile
+from apomdp.report.oracle import OracleGroup
 from apomdp.report.tables import (
+    ORACLE_COLUMNS,
+    ORACLE_NOTE,
+    ORACLE_TABLE_NOTE,
     TABLE1_COLUMNS,
     TIMING_COLUMNS,
     TOLERANCE_NOTE,
     Table1Row,
     TimingRow,
+    group_heading,
+    oracle_cells,
     summary_line,
     table1_cells,
     timing_cells,
@@ -99,8 +105,23 @@ def render_index(
     timings: Sequence[TimingRow],
     figures: Sequence[FigureFile],
     report_versions: dict[str, str] | None = None,
+    groups: Sequence[OracleGroup] = (),
 ) -> str:
-    """The HTML page (a string) for a run, its tables and its written figures."""
+    """The HTML page (a string) for a run, its tables and its written figures.
+
+    Parameters
+    ----------
+    run
+        The stored run.
+    table_rows, timings
+        Its Table 1 and timing rows.
+    figures
+        The written figures (embedded as ``data:`` URIs).
+    report_versions
+        Versions of the report's own dependencies (shown when they differ from the run's).
+    groups
+        The run's oracle groups: a section with one table and regret figure each.
+    """
     m = run.manifest
     spec = m.get("spec", {})
     runinfo = m.get("run", {})
@@ -110,7 +131,8 @@ def render_index(
     for f in figures:
         if f.kind == "condition":
             by_grid.setdefault(labels[f.ids[0]].grid or "conditions", []).append(f)
-    compare = [f for f in figures if f.kind != "condition"]
+    compare = [f for f in figures if f.kind.startswith("compare")]
+    regret = {f.ids[0]: f for f in figures if f.kind == "regret"}
     parts = [
         "<!DOCTYPE html>",
         '<html lang="en"><head><meta charset="utf-8">',
@@ -129,7 +151,17 @@ def render_index(
             left=3,
         ),
         f'<p class="note">{_e(TOLERANCE_NOTE)}</p>',
+        f'<p class="note">{_e(ORACLE_NOTE)}</p>',
     ]
+    if groups:
+        parts += ["<h2>Against the oracle</h2>", f'<p class="note">{_e(ORACLE_TABLE_NOTE)}</p>']
+        for g in groups:
+            parts += [
+                f"<h3>{_e(group_heading(g))}</h3>",
+                _table(ORACLE_COLUMNS, [oracle_cells(m) for m in g.ranked()], left=1),
+            ]
+            if g.oracle.id in regret:
+                parts.append(_figure(regret[g.oracle.id]))
     parts += [
         "<h2>Timings</h2>",
         '<p class="note">Ours: seconds per trial amortised over a vectorised batch; the '

@@ -11,6 +11,10 @@ A row *matches* the paper when both ``|Δt_3| <= 3 SE_diff`` and ``|ΔH| <= 3 SE
 ``SE_diff = sqrt(σ_ours² / n_ours + σ_paper² / n_paper)`` for that metric (σ: standard
 deviation over trials; the paper ran ``n = 1000`` trials per row). Otherwise the row says by
 how much (in metric units and in standard errors) it differs.
+
+Against the oracle (specs with ``oracle = true``, see :mod:`apomdp.report.oracle`), every row
+also carries ``t_3 / t_3(oracle)`` and the final regret with 95 % intervals (``—`` without an
+oracle), and :func:`oracle_markdown` gives one compact table per oracle group, sorted by ``t_3``.
 """
 
 from __future__ import annotations
@@ -21,8 +25,11 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+from apomdp.experiments.grid import reward_label
 from apomdp.experiments.metrics import Summary, summarize
+from apomdp.experiments.oracle import Interval
 from apomdp.experiments.paper import PaperRow, paper_row
+from apomdp.report.oracle import GroupMember, OracleGroup, member_of, oracle_groups
 from apomdp.storage.results import StoredCondition, StoredRun
 
 #: Rows within this many standard errors of the difference (t_3 and H) "match".
@@ -47,6 +54,15 @@ TOLERANCE_NOTE = (
     f"A row matches the paper when |Δt_3| ≤ {MATCH_SE:g}·SE_diff and |ΔH| ≤ {MATCH_SE:g}·SE_diff, "
     "with SE_diff = √(σ_ours²/n_ours + σ_paper²/n_paper) for that metric (σ: standard deviation "
     f"over trials; n_paper = {PAPER_TRIALS}). Δ = ours − paper; (k SE) gives Δ/SE_diff."
+)
+
+ORACLE_NOTE = (
+    "Mean value: the mean true V(s) per step (for a benchmark MDP, the true expected reward). "
+    "Against the oracle (the same users, seeds and V(s), planned on the true dynamics; only "
+    "specs with oracle = true): t_3 / t_3(oracle) is mean t_3 over mean oracle t_3 on the "
+    "paired trials (delta-method 95 % CI); regret is the oracle's cumulative true V minus the "
+    "condition's after the last iteration, mean and 95 % CI (1.96·s/√n) over the paired trials. "
+    "— : no oracle for that condition."
 )
 
 
@@ -81,6 +97,8 @@ class Table1Row:
     verdict
         ``"matches"``, ``"differs: ..."``, ``"no paper row"``, ``"unavailable: ..."``,
         ``"pending"`` or ``"missing: ..."``.
+    versus
+        The condition against its oracle (``None`` when it has none).
     """
 
     condition: StoredCondition
@@ -88,6 +106,7 @@ class Table1Row:
     paper: PaperRow | None
     diffs: dict[str, Diff]
     verdict: str
+    versus: GroupMember | None = None
 
     @property
     def matches(self) -> bool | None:
@@ -134,8 +153,18 @@ def _verdict(diffs: dict[str, Diff]) -> str:
     return f"differs: {', '.join(parts)}; tolerance {MATCH_SE:g} SE"
 
 
-def table1_rows(run: StoredRun) -> list[Table1Row]:
-    """One row per condition of the run, in spec order."""
+def table1_rows(run: StoredRun, groups: Sequence[OracleGroup] | None = None) -> list[Table1Row]:
+    """One row per condition of the run, in spec order.
+
+    Parameters
+    ----------
+    run
+        The stored run.
+    groups
+        Its oracle groups (default: computed with :func:`~apomdp.report.oracle.oracle_groups`).
+    """
+    if groups is None:
+        groups = oracle_groups(run)
     rows = []
     for c in run.conditions:
         paper = published_row(c.params)
@@ -148,7 +177,7 @@ def table1_rows(run: StoredRun) -> list[Table1Row]:
         if paper is not None:
             diffs = {m: _diff(ours[m], _paper_summary(paper, m)) for m in COMPARED}
         verdict = _verdict(diffs) if diffs else "no paper row"
-        rows.append(Table1Row(c, ours, paper, diffs, verdict))
+        rows.append(Table1Row(c, ours, paper, diffs, verdict, member_of(groups, c.id)))
     return rows
 
 
@@ -178,6 +207,10 @@ CSV_HEADER: tuple[str, ...] = (
     *(f"{k}_{m}" for m in COMPARED for k in ("diff", "se_diff", "z")),
     "matches",
     "verdict",
+    "oracle_id",
+    "oracle_pairs",
+    "oracle_top3_percent_mean",
+    *(f"{m}_{s}" for m in ("top3_ratio", "regret") for s in ("mean", "low", "high")),
 )
 
 
@@ -215,6 +248,14 @@ def table1_csv(rows: Sequence[Table1Row]) -> str:
             cells.append(_num(d.z if d else None))
         cells.append("" if r.matches is None else str(r.matches).lower())
         cells.append(r.verdict)
+        v = r.versus
+        if v is None:
+            cells += [""] * 9
+        else:
+            cmp = v.comparison
+            cells += [v.oracle_id, str(v.pairs), _num(cmp.oracle_top3.mean)]
+            for iv in (cmp.top3_ratio, cmp.regret):
+                cells += [_num(iv.mean), _num(iv.low), _num(iv.high)]
         w.writerow(cells)
     return buf.getvalue()
 
@@ -269,8 +310,31 @@ TABLE1_COLUMNS: tuple[str, ...] = (
     "ΔH",
     "True impact",
     "Mean value",
+    "t_3 / t_3(oracle) [95% CI]",
+    "Regret [95% CI]",
     "vs paper",
 )
+
+
+def interval_text(iv: Interval, suffix: str = "") -> str:
+    """``"0.873 [0.701, 1.045]"`` (``"—"`` for an undefined mean, no brackets without a CI)."""
+    if not math.isfinite(iv.mean):
+        return "—"
+    if not (math.isfinite(iv.low) and math.isfinite(iv.high)):
+        return f"{iv.mean:.3f}{suffix}"
+    return f"{iv.mean:.3f}{suffix} [{iv.low:.3f}, {iv.high:.3f}]"
+
+
+def _ratio_cell(v: GroupMember | None) -> str:
+    if v is None:
+        return "—"
+    return "1 (oracle)" if v.reference else interval_text(v.comparison.top3_ratio)
+
+
+def _regret_cell(v: GroupMember | None) -> str:
+    if v is None:
+        return "—"
+    return "0 (oracle)" if v.reference else interval_text(v.comparison.regret)
 
 
 def table1_cells(r: Table1Row) -> list[str]:
@@ -280,7 +344,7 @@ def table1_cells(r: Table1Row) -> list[str]:
     return [
         str(p.get("scenario", "")),
         str(p.get("solver", "")).upper(),
-        str(p.get("reward", "")).upper(),
+        reward_label(p),
         str(p.get("iterations", "")),
         _t_c(p),
         _t_v(p),
@@ -297,6 +361,8 @@ def table1_cells(r: Table1Row) -> list[str]:
         _delta(r, "final_entropy"),
         _pm(o["true_impact"] if o else None),
         _pm(o["mean_value"] if o else None),
+        _ratio_cell(r.versus),
+        _regret_cell(r.versus),
         r.verdict,
     ]
 
@@ -328,8 +394,20 @@ def summary_line(run: StoredRun) -> str:
     )
 
 
-def table1_markdown(run: StoredRun, rows: Sequence[Table1Row]) -> str:
-    """``table1.md``: the table, the tolerance rule and notes (no timing-dependent text)."""
+def table1_markdown(
+    run: StoredRun, rows: Sequence[Table1Row], groups: Sequence[OracleGroup] = ()
+) -> str:
+    """``table1.md``: the table, the tolerance rule and notes (no timing-dependent text).
+
+    Parameters
+    ----------
+    run
+        The stored run.
+    rows
+        Its :func:`table1_rows`.
+    groups
+        Its oracle groups: one comparison table each is appended (none: no such section).
+    """
     parts = [
         "# Table 1 — ours beside the paper's",
         "",
@@ -344,8 +422,59 @@ def table1_markdown(run: StoredRun, rows: Sequence[Table1Row]) -> str:
         "Rows without a published counterpart (other scenarios, n, users or t_V(s)) say "
         "“no paper row”; conditions whose solver is not available, or that were not selected, "
         "were not run and say why.",
+        "",
+        ORACLE_NOTE,
     ]
+    if groups:
+        parts += ["", oracle_markdown(groups)]
     return "\n".join(parts) + "\n"
+
+
+# ------------------------------------------------------- against the oracle
+ORACLE_COLUMNS: tuple[str, ...] = (
+    "Strategy",
+    "trials",
+    "t_3 % [95% CI]",
+    "t_3 / t_3(oracle) [95% CI]",
+    "Regret [95% CI]",
+    "Mean true V",
+)
+
+ORACLE_TABLE_NOTE = (
+    "Sorted by t_3 (best first). t_3: mean over the strategy's trials with a 95 % CI "
+    "(1.96·s/√n); the ratio and the regret pair each trial with the oracle's trial on the "
+    "same user; mean true V: μ ± σ over trials."
+)
+
+
+def oracle_cells(m: GroupMember) -> list[str]:
+    """The cells of one member in :data:`ORACLE_COLUMNS` order."""
+    return [
+        m.name + (" (reference)" if m.reference else ""),
+        str(m.top3.n),
+        interval_text(m.top3, "%"),
+        _ratio_cell(m),
+        _regret_cell(m),
+        _pm(m.mean_value),
+    ]
+
+
+def group_heading(g: OracleGroup) -> str:
+    """``"<what the members share> — oracle <id>"``."""
+    return f"{g.title} — oracle {g.oracle.id}"
+
+
+def oracle_markdown(groups: Sequence[OracleGroup]) -> str:
+    """One compact table per oracle group, members sorted by ``t_3`` (Markdown)."""
+    parts = ["## Against the oracle", "", ORACLE_TABLE_NOTE]
+    for g in groups:
+        parts += [
+            "",
+            f"### {group_heading(g)}",
+            "",
+            markdown_table(ORACLE_COLUMNS, [oracle_cells(m) for m in g.ranked()]),
+        ]
+    return "\n".join(parts)
 
 
 # --------------------------------------------------------------- timings
