@@ -4,7 +4,7 @@ Example
 -------
 >>> from apomdp.client import Client                        # doctest: +SKIP
 >>> with Client("http://127.0.0.1:8000") as c:             # doctest: +SKIP
-...     sid = c.create_session(scenario="real", reward="isvr")
+...     sid = c.create_session(scenario="real", reward="beb", params={"beta_v": 10.0})
 ...     reply = c.step(sid, [1, 2, 2])
 ...     print(reply.action_name)
 
@@ -150,7 +150,18 @@ class Client:
 
     # ---------------------------------------------------------------------- API
     def create_session(self, scenario: str | dict[str, Any] = "real", **config: Any) -> str:
-        """Create a session; ``config`` holds the other fields (reward, solver, values, ...).
+        """Create a session; ``config`` holds the other fields of the ``CreateSessionRequest``.
+
+        Parameters
+        ----------
+        scenario
+            A built-in scenario name or a scenario object.
+        **config
+            ``reward`` (a paper scheme or an exploration strategy: ``svr``, ``isvr``, ``msvr``,
+            ``rmax``, ``mbie-eb``, ``beb``, ``psrl``, ``isvr-ig``, ``egreedy``), ``params``
+            (its knobs, e.g. ``{"beta_v": 10.0}``), ``solver``, ``replan_every``, ``replan``,
+            ``values``, ``seed``, ``spawn_key``, ``info_weight``, ``discount``, ``prior`` and
+            the learner options ``forgetting``, ``forgetting_mode``, ``window``, ``factored``.
 
         Returns
         -------
@@ -174,12 +185,14 @@ class Client:
         )
 
     def get(self, session_id: str) -> dict[str, Any]:
-        """The session's status (steps, mean_entropy, top3_share, policy_version, config...)."""
+        """The session's status (steps, mean_entropy, top3_share, policy_version, config,
+        reward, reward_params, learning, ...)."""
         out: dict[str, Any] = self._request("GET", f"/v1/sessions/{session_id}")
         return out
 
     def model(self, session_id: str) -> dict[str, Any]:
-        """The learned counts (``cells`` as ``[action, state, next_state, count]``)."""
+        """The learned (effective) counts: ``cells`` as ``[action, state, next_state, count]``,
+        or a factored model's ``factors``; ``samples`` and ``effective_samples``."""
         out: dict[str, Any] = self._request("GET", f"/v1/sessions/{session_id}/model")
         return out
 

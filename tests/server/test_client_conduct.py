@@ -245,3 +245,114 @@ def test_clean_restart_restores_counts_policy_and_next_action(launch, tmp_path):
     expected_bg = other.step(bg, [3, 3, 3])
     other.close()
     assert expected_bg.step == 61 and expected_bg.policy_version == before[bg][0]["policy_version"]
+
+
+@pytest.mark.parametrize(
+    "options",
+    [
+        ["--reward", "beb", "--param", "beta_v=10", "--forgetting", "0.9"],
+        ["--reward", "psrl", "--param", "pseudo-count=0.01"],
+    ],
+)
+def test_conduct_reproduces_simulate_for_exploration_strategies(server, capsys, options):
+    small = ["--trials", "20", "--iterations", "30", "--seed", "5", *options]
+    assert cli_harness.main(["simulate", *small, "--workers", "1", "--json"]) == 0
+    offline = json.loads(capsys.readouterr().out)
+    argv = ["conduct", "--url", server.url, *small, "--workers", "4", "--json"]
+    assert cli_harness.main(argv) == 0
+    online = json.loads(capsys.readouterr().out)
+    assert set(online) == set(offline) and online["reward_params"] == offline["reward_params"]
+    for key in ("top3_percent", "cumulative_reward", "final_entropy", "true_impact", "mean_value"):
+        assert online[key] == offline[key], key
+
+
+@pytest.mark.parametrize(
+    ("extra", "needle"),
+    [
+        (["--reward", "oracle"], "reward: oracle plans on the users' true dynamics"),
+        (["--reward", "beb", "--param", "beta=2"], "beta: unknown parameter for beb"),
+        (["--scenario", "chain"], "scenario: 'chain' is a benchmark MDP"),
+    ],
+)
+def test_conduct_rejects_what_the_service_cannot_run(server, capsys, extra, needle):
+    argv = ["conduct", "--url", server.url, "--trials", "2", "--iterations", "3", *extra]
+    assert cli_harness.main(argv) == 2
+    err = capsys.readouterr().err
+    assert needle in err and err.count("\n") == 1
+
+
+RESUMED = {
+    "psrl-sync": {"reward": "psrl", "replan": "sync", "replan_every": 2, "seed": 21},
+    "psrl-background": {"reward": "psrl", "replan": "background", "seed": 22},
+    "beb-sync": {"reward": "beb", "replan": "sync", "forgetting": 0.8, "params": {"beta_v": 10}},
+    "beb-background": {
+        "reward": "beb",
+        "replan": "background",
+        "forgetting": 0.9,
+        "forgetting_mode": "global",
+    },
+}
+
+
+def test_strategy_sessions_resume_exactly_after_a_restart(launch, tmp_path):
+    db = tmp_path / "strategies.db"
+    srv = launch(db)
+    rng = np.random.default_rng(8)
+    seen = [[int(x) for x in rng.integers(1, 4, size=3)] for _ in range(40)]
+    later = [[int(x) for x in rng.integers(1, 4, size=3)] for _ in range(6)]
+    with Client(srv.url) as c:
+        ids = {name: c.create_session("real", **cfg) for name, cfg in RESUMED.items()}
+        for o in seen:
+            for sid in ids.values():
+                c.step(sid, o)
+        for sid in ids.values():
+            _wait_idle(c, sid)
+        before = {sid: (c.get(sid), c.model(sid)) for sid in ids.values()}
+    assert srv.stop(signal.SIGTERM) == 0
+    src, dst = sqlite3.connect(db), sqlite3.connect(tmp_path / "copy.db")
+    src.backup(dst)
+    src.close()
+    dst.close()
+
+    # Uninterrupted references: sync sessions fed everything from scratch in-process (their
+    # random streams come from the seed); background ones restored from a copy, in lockstep.
+    twins = SessionService(Store(tmp_path / "twins.db"))
+    twin = {
+        name: twins.create({"scenario": "real", **RESUMED[name]})
+        for name in RESUMED
+        if "sync" in name
+    }
+    for o in seen:
+        for t in twin.values():
+            twins.step(t, o)
+    restored = SessionService(Store(tmp_path / "copy.db"))
+    assert restored.restore() == len(ids)
+
+    again = launch(db)
+    try:
+        with Client(again.url) as c:
+            for sid, (info, model) in before.items():
+                now = c.get(sid)
+                for key in (
+                    "steps",
+                    "policy_version",
+                    "policy_digest",
+                    "reward_params",
+                    "learning",
+                ):
+                    assert now[key] == info[key], key
+                assert now["replay_mismatches"] == 0 and c.model(sid) == model
+            for o in later:
+                for name, sid in ids.items():
+                    reply = c.step(sid, o)
+                    ref = twins.step(twin[name], o) if name in twin else restored.step(sid, o)
+                    assert (reply.action, reply.reward, reply.policy_version) == (
+                        ref.action,
+                        ref.reward,
+                        ref.policy_version,
+                    ), name
+                    _wait_idle(c, sid)
+                    assert restored.wait_idle(10)
+    finally:
+        twins.close()
+        restored.close()

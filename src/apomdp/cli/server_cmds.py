@@ -204,9 +204,13 @@ def cmd_interact(args: argparse.Namespace) -> int:
                 "replan_every": args.replan_every,
                 "replan": "background" if args.background else "sync",
             }
-            for key in ("values", "seed", "info_weight"):
+            for key in ("values", "seed", "info_weight", "forgetting", "window"):
                 if getattr(args, key) is not None:
                     config[key] = getattr(args, key)
+            if args.param:
+                from apomdp.cli.main import _params
+
+                config["params"] = _params(args.param)
             sid = service.create(config)
         interact.run(service, sid, args.iterations)
     finally:
@@ -214,14 +218,47 @@ def cmd_interact(args: argparse.Namespace) -> int:
     return 0
 
 
+#: Rewards a session can use (the oracle needs a simulated user's true dynamics).
+SESSION_REWARDS = tuple(r for r in registry.REWARDS if r != "oracle")
+
+
 def add_interact_options(p: argparse.ArgumentParser) -> None:
     """Options of ``interact``."""
+    from apomdp.cli.main import _float_in, _param
+
     p.add_argument(
         "--scenario",
         default="real",
         help="real | reduced | full | path to a scenario .toml (default: real)",
     )
-    p.add_argument("--reward", default="isvr", choices=registry.REWARDS, help="default: isvr")
+    p.add_argument(
+        "--reward",
+        default="isvr",
+        choices=SESSION_REWARDS,
+        help="reward scheme or exploration strategy (default: isvr)",
+    )
+    p.add_argument(
+        "--param",
+        type=_param,
+        action="append",
+        default=None,
+        metavar="KEY=VALUE",
+        help="a knob of the reward (repeatable), as for 'simulate'",
+    )
+    p.add_argument(
+        "--forgetting",
+        type=_float_in(0.0, 1.0, lo_open=True),
+        default=None,
+        metavar="L",
+        help="decay the counts by L at every sample (default: no forgetting)",
+    )
+    p.add_argument(
+        "--window",
+        type=_int_at_least(1),
+        default=None,
+        metavar="W",
+        help="learn from the last W steps only (default: all)",
+    )
     p.add_argument(
         "--replan-every",
         type=_int_at_least(0),
@@ -230,7 +267,9 @@ def add_interact_options(p: argparse.ArgumentParser) -> None:
         help="re-solve every T_C steps; 0 = never (default: 1)",
     )
     p.add_argument("--values", default=None, metavar="EXPR", help="V(s), e.g. '10*satisfaction'")
-    p.add_argument("--seed", type=int, default=None, help="seed of random V(s)")
+    p.add_argument(
+        "--seed", type=int, default=None, help="seed of random V(s) and of psrl / egreedy"
+    )
     p.add_argument("--info-weight", type=float, default=None, help="entropy weight (default 1)")
     p.add_argument(
         "--background", action="store_true", help="re-plan in the background (default: sync)"

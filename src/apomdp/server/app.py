@@ -39,7 +39,9 @@ from apomdp.config import registry
 from apomdp.errors import ApomdpError, ValidationError
 from apomdp.server.sessions import (
     MAX_SEED,
+    MAX_SPAWN_KEY,
     REPLAN_MODES,
+    SESSION_REWARDS,
     LimitExceeded,
     NotFound,
     SessionService,
@@ -80,7 +82,11 @@ class CreateSessionRequest(_Strict):
         "JSON: name, actions, variables, values)",
         examples=["real"],
     )
-    reward: str = Field("isvr", description=f"one of {', '.join(registry.REWARDS)}")
+    reward: str = Field(
+        "isvr",
+        description=f"one of {', '.join(SESSION_REWARDS)}: the paper's reward schemes or an "
+        "exploration strategy",
+    )
     solver: str = Field("qmdp", description=f"one of {', '.join(registry.SOLVERS)}")
     replan_every: int = Field(1, ge=0, description="t_c: re-plan every t_c samples; 0 = never")
     values: str | list[float] | ValueTablesModel | None = Field(
@@ -95,11 +101,42 @@ class CreateSessionRequest(_Strict):
         "sync re-plans before replying (exactly reproducible)",
     )
     seed: int | None = Field(
-        None, ge=0, le=MAX_SEED, description="seed of random V(s) (drawn and recorded if absent)"
+        None,
+        ge=0,
+        le=MAX_SEED,
+        description="root seed of random V(s) and of the random stream of psrl and egreedy "
+        "(drawn and recorded if needed and absent)",
     )
-    info_weight: float | None = Field(None, description="entropy weight (default 1; svr: 0)")
+    spawn_key: list[int] | None = Field(
+        None,
+        max_length=MAX_SPAWN_KEY,
+        description="spawn key of the session's SeedSequence(seed, spawn_key); [i] gives the "
+        "streams of trial i of 'apomdp simulate --seed SEED' (default [])",
+    )
+    info_weight: float | None = Field(
+        None, description="entropy weight of isvr, msvr, isvr-ig (default 1; svr: 0)"
+    )
     discount: float | None = Field(None, description="gamma in [0, 1) (default 0.95)")
     prior: float | None = Field(None, description="pseudo-count per cell > 0 (default 0.001)")
+    params: dict[str, float] | None = Field(
+        None,
+        description="knobs of the reward, e.g. {'beta_v': 10} for beb: "
+        + "; ".join(
+            f"{name} {', '.join(knobs)}" for name, knobs in registry.PARAMS.items() if knobs
+        )
+        + " (default: the tuned values)",
+        examples=[{"beta_v": 20.0}],
+    )
+    forgetting: float | None = Field(
+        None, description="decay of the counts in (0, 1] at every sample (default: none)"
+    )
+    forgetting_mode: str | None = Field(
+        None, description="pair: decay the sampled pair (default); global: decay every pair"
+    )
+    window: int | None = Field(None, ge=1, description="learn from the last W steps only")
+    factored: bool = Field(
+        False, description="learn one factor per state variable (parents from the scenario)"
+    )
 
 
 class CreatedResponse(BaseModel):
@@ -156,6 +193,13 @@ class SessionResponse(SessionSummary):
     last_action: int | None
     replay_mismatches: int = Field(description="restored actions that differ from the log")
     values: ValueTablesModel = Field(description="the effective value functions")
+    reward: str = Field(description="the reward scheme or exploration strategy")
+    reward_params: dict[str, Any] = Field(
+        description="its effective knobs (defaults and derived values included)"
+    )
+    learning: dict[str, Any] = Field(
+        description="the learner: prior, forgetting, forgetting_mode, window, factored"
+    )
 
 
 class SessionListResponse(BaseModel):
@@ -164,16 +208,31 @@ class SessionListResponse(BaseModel):
     sessions: list[SessionSummary]
 
 
+class FactorModel(BaseModel):
+    """One variable's factor of a factored model."""
+
+    variable: str
+    parents: list[str] = Field(description="the variables its next level depends on")
+    counts: list[list[list[float]]] = Field(
+        description="N[action][parent configuration, C order over parents][next level]"
+    )
+
+
 class ModelResponse(BaseModel):
-    """The learned transition counts."""
+    """The learned (effective) transition counts."""
 
     n_states: int
     n_actions: int
     prior: float
-    samples: int
-    cells: list[tuple[int, int, int, int]] = Field(
-        description="observed cells [action, state, next_state, count]"
+    samples: int = Field(description="transitions integrated")
+    effective_samples: float = Field(
+        description="total effective count (less than samples with forgetting or a window)"
     )
+    cells: list[tuple[int, int, int, int | float]] = Field(
+        description="observed cells [action, state, next_state, count] of a flat model "
+        "(after forgetting, inside the window); empty for a factored model"
+    )
+    factors: list[FactorModel] = Field(description="a factored model's tables (else empty)")
 
 
 class ErrorResponse(BaseModel):
@@ -228,6 +287,10 @@ def _message(err: dict[str, Any]) -> str:
         return f"must be a string{got}"
     if kind == "list_type":
         return f"must be a list{got}"
+    if kind in ("bool_type", "bool_parsing"):
+        return f"must be true or false{got}"
+    if kind == "too_long":
+        return f"must have at most {ctx.get('max_length')} items{got}"
     if kind in ("dict_type", "model_type", "model_attributes_type"):
         return f"must be a JSON object{got}"
     if kind == "greater_than_equal":
@@ -354,6 +417,9 @@ def _status_response(s: SessionStatus) -> SessionResponse:
         last_action=s.last_action,
         replay_mismatches=s.replay_mismatches,
         values=ValueTablesModel.model_validate(s.values),
+        reward=s.reward,
+        reward_params=s.reward_params,
+        learning=s.learning,
     )
 
 
@@ -470,7 +536,16 @@ def create_app(
             n_actions=m.n_actions,
             prior=m.prior,
             samples=m.samples,
+            effective_samples=m.effective_samples,
             cells=list(m.cells),
+            factors=[
+                FactorModel(
+                    variable=f.variable,
+                    parents=list(f.parents),
+                    counts=[[list(row) for row in table] for table in f.counts],
+                )
+                for f in m.factors
+            ],
         )
 
     @app.delete("/v1/sessions/{session_id}", status_code=204, responses=_ERRORS)

@@ -12,6 +12,11 @@ Because the agent's arithmetic does not depend on the batch size, a ``sync`` ses
 of one, re-planned before every reply) reproduces the offline run bit for bit: same actions,
 ``R_c``, ``t_3`` and ``H(T)``. With background re-planning the actions may use a policy that is
 a few samples old, so the numbers are close but not identical.
+
+Exploration strategies travel as the reward name plus its knobs (``params``), the learner as
+``forgetting`` / ``forgetting_mode`` / ``window`` / ``factored``, and each session gets
+``seed = condition.seed`` and ``spawn_key = [i]``: the server then draws the random actions of
+``egreedy`` and the posterior samples of ``psrl`` from the same stream as trial ``i`` offline.
 """
 
 from __future__ import annotations
@@ -29,6 +34,7 @@ from apomdp.agent.schedule import Every, Never
 from apomdp.client import Client, ClientError
 from apomdp.config import registry
 from apomdp.core.belief import PointBeliefSmoothing
+from apomdp.core.rewards import StateValueFamily
 from apomdp.core.values import state_ranks
 from apomdp.errors import ValidationError
 from apomdp.experiments.condition import Condition
@@ -36,14 +42,82 @@ from apomdp.experiments.runner import ConditionResult, merge
 from apomdp.simulation.episode import EpisodeBatch, draw_values
 
 
+def reward_fields(condition: Condition) -> dict[str, Any]:
+    """The session fields that rebuild the condition's reward family on the server.
+
+    The paper's schemes send their ``info_weight`` (reward units per bit), strategies their
+    knobs as ``params``.
+
+    Raises
+    ------
+    ValidationError
+        For the oracle (the service has no true model) and families the registry cannot
+        rebuild exactly.
+    """
+    fam = condition.reward
+    if fam.needs_true_model:
+        raise ValidationError(
+            "reward", f"{fam.name} plans on the users' true dynamics, which the service lacks"
+        )
+    if fam.name not in registry.PARAMS:
+        raise ValidationError("reward", f"{fam.name!r} is not a registered reward")
+    out: dict[str, Any] = {"reward": fam.name}
+    info_weight: float | None = None
+    params: dict[str, float] = {}
+    if isinstance(fam, StateValueFamily):
+        info_weight = out["info_weight"] = fam.info_weight
+    else:
+        knobs = registry.PARAMS[fam.name]
+        params = {k: float(v) for k, v in fam.params().items() if k in knobs}
+        out["params"] = params
+    if registry.reward_family(fam.name, info_weight, params, condition.discount) != fam:
+        raise ValidationError(
+            "reward", f"{fam.name} with these settings cannot be rebuilt by the service"
+        )
+    return out
+
+
+def learning_fields(condition: Condition) -> dict[str, Any]:
+    """The session fields of the condition's learner (empty for the paper's counts).
+
+    Raises
+    ------
+    ValidationError
+        For a factored model whose parents are not the scenario's.
+    """
+    lr = condition.learning
+    if lr.parents is not None and lr.parents != condition.scenario.parents:
+        raise ValidationError(
+            "learning", "the service takes a factored model's parents from the scenario"
+        )
+    out: dict[str, Any] = {}
+    if lr.forgetting != 1.0:
+        out["forgetting"] = lr.forgetting
+        out["forgetting_mode"] = lr.forgetting_mode
+    if lr.window is not None:
+        out["window"] = lr.window
+    if lr.factored:
+        out["factored"] = True
+    return out
+
+
 def replan_period(condition: Condition) -> int:
     """The condition's ``t_c`` as the service's ``replan_every`` (0 = never).
+
+    Also checks that the service can reproduce everything else about the condition.
 
     Raises
     ------
     ValidationError
         For schedules the service does not offer, and other options it cannot reproduce.
     """
+    if condition.scenario.is_mdp:
+        raise ValidationError(
+            "scenario",
+            f"{condition.scenario.name!r} is a benchmark MDP; the service needs value functions",
+        )
+    reward_fields(condition)
+    learning_fields(condition)
     sched = condition.schedule
     if isinstance(sched, Never):
         period = 0
@@ -72,18 +146,22 @@ def session_config(
     values: np.ndarray[Any, np.dtype[np.float64]],
     weights: np.ndarray[Any, np.dtype[np.float64]],
     background: bool,
+    trial: int = 0,
 ) -> dict[str, Any]:
-    """The session request body for one trial (value functions ``(K, S)``, weights ``(K,)``)."""
+    """The session request body for trial ``trial`` (value functions ``(K, S)``, weights
+    ``(K,)``; its random streams are ``SeedSequence(condition.seed, spawn_key=(trial,))``'s)."""
     return {
         "scenario": scenario if isinstance(scenario, str) else dict(scenario),
-        "reward": condition.reward.name,
+        **reward_fields(condition),
         "solver": condition.solver_name,
         "replan_every": replan_period(condition),
         "values": {"functions": values.tolist(), "weights": weights.tolist()},
         "replan": "background" if background else "sync",
-        "info_weight": condition.reward.info_weight,
         "discount": condition.discount,
         "prior": condition.prior,
+        **learning_fields(condition),
+        "seed": condition.seed,
+        "spawn_key": [trial],
     }
 
 
@@ -129,7 +207,7 @@ def run_trial(
     rank_of = state_ranks(values.sum(axis=1))[0]
     objective = (weights[:, :, None] * values).sum(axis=1)[0]
     sid = client.create_session(
-        **session_config(condition, scenario, values[0], weights[0], background)
+        **session_config(condition, scenario, values[0], weights[0], background, trial)
     )
     states = np.zeros((1, n + 1), dtype=np.int64)
     actions = np.zeros((1, n), dtype=np.int64)

@@ -23,9 +23,25 @@ Value functions: a session's ``V(s)`` are the scenario's, or ``values`` when giv
 scenario has none (``reduced``, ``full``) and none are given, they are drawn like the
 simulator's (:func:`~apomdp.simulation.episode.draw_values`: integers 1..100, MSVR three
 functions with weights ``rand(3)`` normalised) from
-``Generator(PCG64(SeedSequence(seed)))``; a missing ``seed`` is drawn at random and recorded
-in the configuration. The effective functions are stored with the session, so a restart never
-re-draws them.
+``Generator(PCG64(SeedSequence(seed, spawn_key)))``; a missing ``seed`` is drawn at random
+and recorded in the configuration. The effective functions are stored with the session, so a
+restart never re-draws them.
+
+Rewards: any registry reward except the oracle (the service has no true model), with its knobs
+in ``params`` (:data:`apomdp.config.registry.PARAMS`); the tuned defaults
+(:data:`~apomdp.config.registry.TUNED_DEFAULTS`) of knobs left out are written into the stored
+configuration (:func:`pin_defaults`), so a restart keeps them even if they are re-tuned.
+Learning: the paper's counts, or forgetting (``forgetting``, ``forgetting_mode``), a sliding
+``window`` or a ``factored`` model (:class:`~apomdp.core.learning.Learning`); the replay
+records the logged transitions one step at a time, as the live session did, so decayed counts
+and the window's contents are rebuilt exactly.
+
+Randomness: a session's seed sequence is ``SeedSequence(seed, spawn_key)``. Random value
+functions are drawn from it; strategies that draw at random (``psrl``, ``egreedy``) draw from
+its child ``spawn_key + (0,)`` — the stream trial ``i`` of ``apomdp simulate --seed seed``
+uses when ``spawn_key = [i]``. A missing ``seed`` is drawn and recorded when anything needs
+it. Every draw happens in a step or in a re-plan, so the replay of the step log redraws the
+same numbers and a restored session continues the same random streams.
 """
 
 from __future__ import annotations
@@ -51,12 +67,20 @@ from numpy.typing import NDArray
 from apomdp.agent.agent import AlphaPOMDPAgent, Planner, PlanResult
 from apomdp.agent.schedule import ReplanSchedule
 from apomdp.config import registry
-from apomdp.core.learning import DEFAULT_PRIOR, TransitionCounts
-from apomdp.core.rewards import StateValueFamily
+from apomdp.core.exploration import BatchRandom, ModelShaping
+from apomdp.core.factored import FactoredCounts
+from apomdp.core.learning import (
+    DEFAULT_PRIOR,
+    FORGETTING_MODES,
+    Learning,
+    TransitionCounts,
+    TransitionLearner,
+)
+from apomdp.core.rewards import RewardFamily, RewardScheme, StateValueFamily
 from apomdp.core.values import ValueFunction, state_ranks
 from apomdp.errors import ApomdpError, ValidationError
 from apomdp.server.store import PlanRow, StepRow, Store, StoredSession, StoreError
-from apomdp.simulation.episode import draw_values
+from apomdp.simulation.episode import draw_values, strategy_generator
 from apomdp.simulation.scenarios import BUILTIN, Scenario, builtin, scenario_from_mapping
 
 FloatArray = NDArray[np.float64]
@@ -77,6 +101,10 @@ MAX_VALUE = 1e9
 MAX_PARAMETER = 1e6
 #: Default discount when the configuration leaves it out (the paper's).
 DEFAULT_DISCOUNT = 0.95
+#: Rewards a session may use: every registered one but those needing the true dynamics.
+SESSION_REWARDS = tuple(r for r in registry.REWARDS if r != "oracle")
+#: Longest ``spawn_key``.
+MAX_SPAWN_KEY = 8
 
 _CONFIG_KEYS = (
     "scenario",
@@ -89,6 +117,12 @@ _CONFIG_KEYS = (
     "info_weight",
     "discount",
     "prior",
+    "params",
+    "forgetting",
+    "forgetting_mode",
+    "window",
+    "factored",
+    "spawn_key",
 )
 
 
@@ -200,6 +234,33 @@ class ValueTables:
 
 ValuesSpec = str | tuple[float, ...] | ValueTables | None
 
+#: Rewards with an information term weighted by ``info_weight``.
+_INFO_REWARDS = ("isvr", "msvr", "isvr-ig")
+
+
+def _check_params(reward: str, params: Any) -> dict[str, float]:
+    """Validated knobs of ``reward``; errors name ``params.<knob>``."""
+    if params is None:
+        return {}
+    if not isinstance(params, Mapping):
+        raise ValidationError("params", f"must be an object of numbers, got {_short(params)}")
+    for key in params:
+        if not isinstance(key, str):
+            raise ValidationError("params", f"keys must be strings, got {_short(key)}")
+    try:
+        return registry.check_params(reward, params)
+    except ValidationError as e:
+        raise _as_param_error(e) from None
+
+
+def _as_param_error(e: ValidationError) -> ValidationError:
+    """The registry's error with the knob named as the request field ``params.<knob>``."""
+    if e.field == "info-weight":
+        return ValidationError("info_weight", e.message)
+    if e.field == "reward":
+        return e
+    return ValidationError(f"params.{e.field}", e.message)
+
 
 @dataclass(frozen=True)
 class SessionConfig:
@@ -212,7 +273,9 @@ class SessionConfig:
         scenario TOML file as a mapping (see
         :func:`~apomdp.simulation.scenarios.scenario_from_mapping`).
     reward
-        ``"svr"``, ``"isvr"`` or ``"msvr"``.
+        A name from :data:`SESSION_REWARDS`: the paper's ``"svr"``, ``"isvr"``, ``"msvr"`` or an
+        exploration strategy (``"rmax"``, ``"mbie-eb"``, ``"beb"``, ``"psrl"``, ``"isvr-ig"``,
+        ``"egreedy"``).
     solver
         A name from :data:`apomdp.config.registry.SOLVERS`.
     replan_every
@@ -224,9 +287,21 @@ class SessionConfig:
     replan
         ``"background"`` (replies never wait for a solve) or ``"sync"`` (exact).
     seed
-        Seed of the random value functions (``0..2**63-1``).
+        Root seed (``0..2**63-1``) of the random value functions and of the strategy's random
+        stream (see the module notes).
     info_weight, discount, prior
         Model parameters; ``None`` means the paper's default (1 for isvr/msvr, 0.95, 0.001).
+    params
+        Knobs of the reward (:data:`apomdp.config.registry.PARAMS`, e.g. ``{"beta_v": 10}``
+        for ``beb``); missing ones take the tuned defaults.
+    forgetting, forgetting_mode, window, factored
+        Learner options (:class:`~apomdp.core.learning.Learning`): decay ``lambda`` in
+        ``(0, 1]`` (``None``: no forgetting) applied per ``"pair"`` (the default) or
+        ``"global"``ly; keep only the last ``window`` steps; one factor per state variable
+        (parents from the scenario).
+    spawn_key
+        Spawn key of the session's seed sequence ``SeedSequence(seed, spawn_key)`` (up to
+        :data:`MAX_SPAWN_KEY` integers ``>= 0``); ``[i]`` gives trial ``i``'s streams.
     """
 
     scenario: str | dict[str, Any]
@@ -239,6 +314,12 @@ class SessionConfig:
     info_weight: float | None = None
     discount: float | None = None
     prior: float | None = None
+    params: dict[str, float] = field(default_factory=dict)
+    forgetting: float | None = None
+    forgetting_mode: str | None = None
+    window: int | None = None
+    factored: bool = False
+    spawn_key: tuple[int, ...] = ()
 
     def __post_init__(self) -> None:
         sc = self.scenario
@@ -256,10 +337,16 @@ class SessionConfig:
                 raise ValidationError("scenario", "must contain JSON data only") from None
         else:
             raise ValidationError("scenario", "must be a scenario name or a scenario object")
-        if self.reward not in registry.REWARDS:
+        if self.reward == "oracle":
             raise ValidationError(
                 "reward",
-                f"unknown reward {_short(self.reward)} (choose from {', '.join(registry.REWARDS)})",
+                "oracle plans on the simulated user's true dynamics, which a session does not "
+                f"have (choose from {', '.join(SESSION_REWARDS)})",
+            )
+        if self.reward not in SESSION_REWARDS:
+            raise ValidationError(
+                "reward",
+                f"unknown reward {_short(self.reward)} (choose from {', '.join(SESSION_REWARDS)})",
             )
         if self.solver not in registry.SOLVERS:
             raise ValidationError(
@@ -305,6 +392,10 @@ class SessionConfig:
                 raise ValidationError("info_weight", f"must be in [0, 1e6], got {w}")
             if self.reward == "svr" and w != 0:
                 raise ValidationError("info_weight", "svr has no information term; use isvr")
+            if self.reward not in ("svr", *_INFO_REWARDS):
+                raise ValidationError(
+                    "info_weight", f"{self.reward} has no information term (use params)"
+                )
             object.__setattr__(self, "info_weight", w)
         if self.discount is not None:
             d = _number(self.discount, "discount")
@@ -316,6 +407,67 @@ class SessionConfig:
             if not 0 < p <= MAX_PARAMETER:
                 raise ValidationError("prior", f"must be in (0, 1e6], got {p}")
             object.__setattr__(self, "prior", p)
+        object.__setattr__(self, "params", _check_params(self.reward, self.params))
+        self._check_learning()
+        key = () if self.spawn_key is None else self.spawn_key
+        if not isinstance(key, tuple | list) or len(key) > MAX_SPAWN_KEY:
+            raise ValidationError(
+                "spawn_key", f"must be a list of at most {MAX_SPAWN_KEY} integers >= 0"
+            )
+        for i, k in enumerate(key):
+            if not _is_int(k) or not 0 <= k <= MAX_SEED:
+                raise ValidationError(
+                    f"spawn_key[{i}]", f"must be an integer in 0..2**63-1, got {_short(k)}"
+                )
+        object.__setattr__(self, "spawn_key", tuple(key))
+        self.family()  # knobs that contradict each other
+
+    def _check_learning(self) -> None:
+        f = self.forgetting
+        if f is not None:
+            x = _number(f, "forgetting")
+            if not 0.0 < x <= 1.0:
+                raise ValidationError("forgetting", f"must be in (0, 1], got {_short(f)}")
+            object.__setattr__(self, "forgetting", x)
+        mode = self.forgetting_mode
+        if mode is not None:
+            if mode not in FORGETTING_MODES:
+                raise ValidationError(
+                    "forgetting_mode",
+                    f"must be one of {', '.join(FORGETTING_MODES)}, got {_short(mode)}",
+                )
+            if self.forgetting is None or self.forgetting == 1.0:
+                raise ValidationError("forgetting_mode", "only applies with forgetting < 1")
+        w = self.window
+        if w is not None and (not _is_int(w) or not 1 <= w <= 10**9):
+            raise ValidationError("window", f"must be an integer >= 1, got {_short(w)}")
+        if not isinstance(self.factored, bool):
+            raise ValidationError("factored", f"must be true or false, got {_short(self.factored)}")
+        self.learning()
+
+    def family(self) -> RewardFamily:
+        """The reward family with its knobs (converted with the session's discount).
+
+        Raises
+        ------
+        ValidationError
+            Naming the knob as ``params.<name>`` (or ``info_weight``).
+        """
+        discount = DEFAULT_DISCOUNT if self.discount is None else self.discount
+        try:
+            return registry.reward_family(self.reward, self.info_weight, self.params, discount)
+        except ValidationError as e:
+            raise _as_param_error(e) from None
+
+    def learning(self) -> Learning:
+        """The learner options (:func:`resolve` adds the scenario's parents when factored)."""
+        return Learning(
+            prior=DEFAULT_PRIOR if self.prior is None else self.prior,
+            forgetting=1.0 if self.forgetting is None else self.forgetting,
+            forgetting_mode=self.forgetting_mode or "pair",
+            window=self.window,
+            factored=self.factored,
+        )
 
     @classmethod
     def from_mapping(cls, data: Mapping[str, Any]) -> SessionConfig:
@@ -338,34 +490,133 @@ class SessionConfig:
         out["values"] = (
             v.to_json() if isinstance(v, ValueTables) else (list(v) if isinstance(v, tuple) else v)
         )
+        out["params"] = dict(self.params)
+        out["spawn_key"] = list(self.spawn_key)
         return out
 
 
 @dataclass(frozen=True, eq=False)
 class SessionSetup:
-    """The library objects a configuration resolves to."""
+    """The library objects a configuration resolves to.
+
+    Attributes
+    ----------
+    scenario, family, planner, schedule, tables
+        Spaces, reward family, solver, ``t_c`` and the effective value functions.
+    learning
+        The learner options (prior included; a factored model has the scenario's parents).
+    discount
+        ``gamma``.
+    random
+        Whether the strategy draws at random (an action rule or a sampled planning model).
+    seeds
+        The session's seed sequence ``SeedSequence(seed, spawn_key)`` (``None`` without seed).
+    """
 
     scenario: Scenario
-    family: StateValueFamily
+    family: RewardFamily
     planner: Planner
     schedule: ReplanSchedule
     tables: ValueTables
+    learning: Learning = field(default_factory=Learning)
+    discount: float = DEFAULT_DISCOUNT
+    random: bool = False
+    seeds: np.random.SeedSequence | None = None
+
+    def scheme(self) -> RewardScheme:
+        """The reward scheme on the effective value functions."""
+        return self.family.build(*self.tables.arrays())
+
+    def strategy_rng(self) -> list[np.random.Generator] | None:
+        """The strategy's random stream (child ``spawn_key + (0,)``), if it draws at random."""
+        if not self.random:
+            return None
+        assert self.seeds is not None
+        return [strategy_generator(self.seeds)]
+
+    def reward_params(self) -> dict[str, Any]:
+        """The effective knobs of the reward (defaults and derived values included)."""
+        out = dict(self.family.params())
+        if isinstance(self.family, StateValueFamily) and self.family.name != "svr":
+            out["info_weight"] = self.family.info_weight
+        return out
+
+    def learning_options(self) -> dict[str, Any]:
+        """The effective learner options as plain data."""
+        lr = self.learning
+        return {
+            "prior": lr.prior,
+            "forgetting": lr.forgetting,
+            "forgetting_mode": lr.forgetting_mode,
+            "window": lr.window,
+            "factored": lr.factored,
+        }
+
+
+def _random_draws(family: RewardFamily, n_states: int) -> tuple[bool, bool]:
+    """Whether the family's strategy draws random numbers when acting, and when planning."""
+    scheme = family.build(np.zeros((1, n_states)), np.ones(1))
+    plans = isinstance(scheme, ModelShaping) and bool(scheme.stochastic)
+    return family.action_rule() is not None, plans
+
+
+def pin_defaults(config: SessionConfig) -> SessionConfig:
+    """``config`` with the tuned default of every knob it leaves out written into ``params``.
+
+    A stored session then keeps its knobs even if a later version re-tunes the defaults. A
+    default is only pinned where it gives the same reward family (``isvr-ig`` given an
+    ``info_weight`` keeps it).
+    """
+    family = config.family()
+    params = dict(config.params)
+    for key, value in registry.TUNED_DEFAULTS.get(config.reward, {}).items():
+        if key in params:
+            continue
+        try:
+            same = replace(config, params={**params, key: value}).family() == family
+        except ValidationError:
+            same = False
+        if same:
+            params[key] = value
+    return config if params == config.params else replace(config, params=params)
+
+
+def _needs_seed(config: SessionConfig, sc: Scenario) -> bool:
+    """Whether the session draws anything from its seed."""
+    if config.values is None and sc.random_values:
+        return True
+    return any(_random_draws(config.family(), sc.n_states))
 
 
 def _scenario(config: SessionConfig) -> Scenario:
     if isinstance(config.scenario, str):
-        return builtin(config.scenario)
-    return scenario_from_mapping(config.scenario, source="scenario")
+        sc = builtin(config.scenario)
+    else:
+        sc = scenario_from_mapping(config.scenario, source="scenario")
+    if sc.is_mdp:
+        raise ValidationError(
+            "scenario",
+            f"{sc.name!r} is a benchmark MDP with a known reward R(s, a); sessions need value "
+            "functions V(s) (use it with 'apomdp simulate')",
+        )
+    return sc
 
 
-def _resolve_values(config: SessionConfig, sc: Scenario, family: StateValueFamily) -> ValueTables:
+def _seeds(config: SessionConfig) -> np.random.SeedSequence | None:
+    if config.seed is None:
+        return None
+    return np.random.SeedSequence(config.seed, spawn_key=config.spawn_key)
+
+
+def _resolve_values(config: SessionConfig, sc: Scenario, family: RewardFamily) -> ValueTables:
     n = sc.n_states
     v = config.values
     if v is None:
         if sc.random_values:
-            if config.seed is None:
+            seeds = _seeds(config)
+            if seeds is None:
                 raise ValidationError("seed", "is required when the values are drawn at random")
-            g = np.random.Generator(np.random.PCG64(np.random.SeedSequence(config.seed)))
+            g = np.random.Generator(np.random.PCG64(seeds))
             vals, w = draw_values([g], sc, family.n_functions)
             return ValueTables.from_arrays(vals[0], w[0])
         return ValueTables.from_arrays(sc.value_array(), np.asarray(sc.weights, np.float64))
@@ -406,11 +657,22 @@ def resolve(
         raise ValidationError(
             "scenario", f"has {sc.n_states} states; this service allows at most {max_states}"
         )
-    family = registry.reward_family(config.reward, None)
-    if config.info_weight is not None:
-        family = replace(family, info_weight=config.info_weight)
+    family = config.family()
     planner = registry.planner(config.solver)
     schedule = registry.schedule(config.replan_every)
+    learning = config.learning()
+    if learning.factored and sc.parents is not None:
+        learning = replace(learning, parents=sc.parents)
+    acts, plans = _random_draws(family, sc.n_states)
+    random = acts or plans
+    seeds = _seeds(config)
+    if random and seeds is None:
+        raise ValidationError("seed", f"is required: {config.reward} draws at random")
+    if acts and plans and config.replan == "background":
+        # Steps and background solves would draw from one stream in a racy order.
+        raise ValidationError(
+            "replan", f"{config.reward} draws both when acting and when planning; use sync"
+        )
     if tables is None:
         tables = _resolve_values(config, sc, family)
     for i, f in enumerate(tables.functions):
@@ -418,7 +680,8 @@ def resolve(
             raise ValidationError(f"values.functions[{i}]", f"must have {sc.n_states} numbers")
         if max(abs(x) for x in f) > MAX_VALUE:
             raise ValidationError(f"values.functions[{i}]", "values must be within +-1e9")
-    return SessionSetup(sc, family, planner, schedule, tables)
+    discount = DEFAULT_DISCOUNT if config.discount is None else config.discount
+    return SessionSetup(sc, family, planner, schedule, tables, learning, discount, random, seeds)
 
 
 # --------------------------------------------------------------------- results
@@ -470,21 +733,72 @@ class SessionStatus:
     last_action: int | None
     replay_mismatches: int
     values: dict[str, Any] = field(repr=False, default_factory=dict)
+    reward: str = "isvr"
+    reward_params: dict[str, Any] = field(default_factory=dict)
+    learning: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class FactorTable:
+    """One variable's learned factor of a factored model.
+
+    Attributes
+    ----------
+    variable
+        Its name.
+    parents
+        The names of the variables its next level depends on.
+    counts
+        ``N_v[a][c][l]``: action, parent configuration (C order over ``parents``), next level.
+    """
+
+    variable: str
+    parents: tuple[str, ...]
+    counts: tuple[tuple[tuple[float, ...], ...], ...]
 
 
 @dataclass(frozen=True)
 class ModelSnapshot:
-    """The learned counts: observed cells ``(action, state, next_state, count)``."""
+    """The learned counts.
+
+    Attributes
+    ----------
+    n_states, n_actions, prior
+        Sizes and the pseudo-count per cell.
+    samples
+        Transitions integrated.
+    cells
+        Flat learners: the observed cells ``(action, state, next_state, count)`` of the
+        effective counts (after forgetting, inside the window); a count is an ``int`` when
+        it is a whole number. Empty for a factored model.
+    effective_samples
+        Total effective count (equal to ``samples`` without forgetting or a window).
+    factors
+        A factored model's tables (empty for a flat one).
+    """
 
     n_states: int
     n_actions: int
     prior: float
     samples: int
-    cells: tuple[tuple[int, int, int, int], ...]
+    cells: tuple[tuple[int, int, int, int | float], ...]
+    effective_samples: float = 0.0
+    factors: tuple[FactorTable, ...] = ()
 
 
 # --------------------------------------------------------------------- session
-_Checkpoint = tuple[TransitionCounts, FloatArray, PlanResult, int, int]
+@dataclass(frozen=True)
+class _Checkpoint:
+    """What a step may change, to undo it: the agent's attributes (a shallow copy), a copy of
+    its counts, and the state of its random streams (``None`` if the step cannot draw)."""
+
+    attributes: dict[str, Any]
+    counts: TransitionLearner
+    rng: tuple[dict[str, Any], list[dict[str, Any]]] | None
+
+
+def _count(x: float) -> int | float:
+    return int(x) if float(x).is_integer() else float(x)
 
 
 class Session:
@@ -509,16 +823,31 @@ class Session:
         self.scenario = setup.scenario
         self._store = store
         self._executor = executor
-        values, weights = setup.tables.arrays()
+        values, _ = setup.tables.arrays()
+        sc = self.scenario
+        learning = setup.learning
+        learner = (
+            None
+            if learning.is_default
+            else learning.build(sc.n_states, sc.n_actions, None, sc.space)
+        )
         self.agent = AlphaPOMDPAgent(
-            self.scenario.n_states,
-            self.scenario.n_actions,
-            setup.family.build(values, weights),
+            sc.n_states,
+            sc.n_actions,
+            setup.scheme(),
             setup.planner,
             setup.schedule,
-            discount=DEFAULT_DISCOUNT if config.discount is None else config.discount,
-            prior=DEFAULT_PRIOR if config.prior is None else config.prior,
+            discount=setup.discount,
+            prior=learning.prior,
             batch=None,
+            learner=learner,
+            action_rule=setup.family.action_rule(),
+            rng=setup.strategy_rng(),
+        )
+        # In background mode a step draws only for an action rule; a sampled planning model
+        # is drawn on the planner thread, and a rollback must not rewind that stream.
+        self._step_draws = self.agent.rng is not None and (
+            config.replan == "sync" or self.agent.action_rule is not None
         )
         self._top = state_ranks(values.sum(axis=0)[None, :])[0] < 3
         self._lock = threading.Condition(threading.Lock())
@@ -565,12 +894,33 @@ class Session:
             self._last_due = self.steps
 
     def _checkpoint(self) -> _Checkpoint:
+        """(lock held) Everything a step may change.
+
+        The agent replaces its arrays and models rather than changing them in place, except
+        the counts (copied here) and the random streams (their states saved here).
+        """
         a = self.agent
-        return a.counts.copy(), a.rewards, a.plan_result, a.policy_version, a.steps
+        rng: tuple[dict[str, Any], list[dict[str, Any]]] | None = None
+        if self._step_draws and isinstance(a.rng, BatchRandom):
+            rng = (
+                {k: v for k, v in vars(a.rng).items() if k != "generators"},
+                [dict(g.bit_generator.state) for g in a.rng.generators],
+            )
+        return _Checkpoint(dict(vars(a)), a.counts.copy(), rng)
 
     def _rollback(self, cp: _Checkpoint) -> None:
+        """(lock held) Undo everything since :meth:`_checkpoint`."""
         a = self.agent
-        a.counts, a.rewards, a.plan_result, a.policy_version, a.steps = cp
+        state = vars(a)
+        for key in [k for k in state if k not in cp.attributes]:
+            del state[key]
+        # Key by key, never emptied: a background solve may be reading the agent meanwhile.
+        state.update(cp.attributes)
+        a.counts = cp.counts
+        if cp.rng is not None and isinstance(a.rng, BatchRandom):
+            vars(a.rng).update(cp.rng[0])
+            for g, state in zip(a.rng.generators, cp.rng[1], strict=True):
+                g.bit_generator.state = state
 
     def _check_open(self) -> None:
         if self.closed:
@@ -632,7 +982,7 @@ class Session:
             self._lock.notify_all()
 
     def _plan_job(
-        self, snapshot: tuple[TransitionCounts, FloatArray, PlanResult], snapshot_step: int
+        self, snapshot: tuple[TransitionLearner, FloatArray, PlanResult], snapshot_step: int
     ) -> None:
         try:
             result = self.agent.plan_from(snapshot)
@@ -752,19 +1102,43 @@ class Session:
                 last_action=self._last_action,
                 replay_mismatches=self.replay_mismatches,
                 values=self.setup.tables.to_json(),
+                reward=self.config.reward,
+                reward_params=self.setup.reward_params(),
+                learning=self.setup.learning_options(),
             )
 
     def model(self) -> ModelSnapshot:
-        """The learned counts."""
+        """The learned (effective) counts: flat cells, or a factored model's tables."""
         with self._lock:
             self._check_open()
             c = self.agent.counts
-            _, a, s, s2, n = c.cells()
-            cells = tuple(
-                (int(x), int(y), int(z), round(float(m)))
-                for x, y, z, m in zip(a, s, s2, n, strict=True)
+            cells: tuple[tuple[int, int, int, int | float], ...] = ()
+            factors: tuple[FactorTable, ...] = ()
+            if isinstance(c, TransitionCounts):
+                _, a, s, s2, n = c.cells()
+                cells = tuple(
+                    (int(x), int(y), int(z), _count(m))
+                    for x, y, z, m in zip(a, s, s2, n, strict=True)
+                )
+            elif isinstance(c, FactoredCounts):
+                names = c.space.variables
+                factors = tuple(
+                    FactorTable(
+                        names[v],
+                        tuple(names[p] for p in c.parents[v]),
+                        tuple(tuple(tuple(float(x) for x in row) for row in m) for m in table),
+                    )
+                    for v, table in enumerate(c.factor_counts())
+                )
+            return ModelSnapshot(
+                c.n_states,
+                c.n_actions,
+                c.prior,
+                int(self.agent.steps),
+                cells,
+                float(c.n_samples),
+                factors,
             )
-            return ModelSnapshot(c.n_states, c.n_actions, c.prior, int(self.agent.steps), cells)
 
 
 # --------------------------------------------------------------------- service
@@ -862,8 +1236,9 @@ class SessionService:
             Naming the offending field (nothing is recorded then).
         """
         cfg = config if isinstance(config, SessionConfig) else SessionConfig.from_mapping(config)
-        if cfg.seed is None and cfg.values is None and _scenario(cfg).random_values:
+        if cfg.seed is None and _needs_seed(cfg, _scenario(cfg)):
             cfg = replace(cfg, seed=secrets.randbits(63))
+        cfg = pin_defaults(cfg)
         setup = resolve(cfg, max_states=self.max_states)
         with self._lock:
             if self._closed:
