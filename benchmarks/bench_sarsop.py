@@ -25,9 +25,7 @@ MID_SIZE = {"Hallway.pomdp", "Hallway2.pomdp", "tiger-grid.POMDP", "RockSample_4
             "RockSample_5_5.pomdp"}  # fmt: skip
 
 
-def first_time(
-    history: list[BoundsRecord], lower: float | None, gap: float
-) -> float | None:
+def first_time(history: list[BoundsRecord], lower: float | None, gap: float) -> float | None:
     """Seconds until the gap was at most ``gap`` (and, if given, the lower bound at least
     ``lower``, to the 4 decimals the reference is printed with)."""
     for rec in history:
@@ -44,10 +42,14 @@ def main() -> None:
     args = ap.parse_args()
     refs = json.loads((BENCH / "references.json").read_text())
     compile_kernels()
-    print(f"machine: {platform.machine()}, {os.cpu_count()} cores, Python "
-          f"{platform.python_version()}; our budget {args.budget:g} s per problem")
-    print(f"{'problem':26s} {'at':>4s} {'APPL lower':>11s} {'APPL upper':>11s} "
-          f"{'ours (s)':>9s} {'ratio':>6s}   our final [lower, upper] after")
+    print(
+        f"machine: {platform.machine()}, {os.cpu_count()} cores, Python "
+        f"{platform.python_version()}; our budget {args.budget:g} s per problem"
+    )
+    print(
+        f"{'problem':26s} {'at':>4s} {'APPL lower':>11s} {'APPL upper':>11s} "
+        f"{'ours (s)':>9s} {'ratio':>6s}   our final [lower, upper] after"
+    )
     for name, ref in refs.items():
         if "final" not in ref or (args.only and name not in args.only):
             continue
@@ -68,8 +70,10 @@ def main() -> None:
                 appl_t = budget
             ours = "-" if t is None else f"{t:9.3f}"
             ratio = "-" if t is None else f"{t / max(appl_t, 0.01):6.2f}"
-            print(f"{name:26s} {at[3:]:>4s} {r['lower']:11.4f} {r['upper']:11.4f} {ours:>9s} "
-                  f"{ratio:>6s}   [{res.lower:.4f}, {res.upper:.4f}] {res.seconds:.1f}s{tag}")
+            print(
+                f"{name:26s} {at[3:]:>4s} {r['lower']:11.4f} {r['upper']:11.4f} {ours:>9s} "
+                f"{ratio:>6s}   [{res.lower:.4f}, {res.upper:.4f}] {res.seconds:.1f}s{tag}"
+            )
 
 
 if __name__ == "__main__":

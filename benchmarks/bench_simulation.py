@@ -39,8 +39,10 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true", help="skip the one-core full-scenario run")
     args = ap.parse_args()
     cores = os.cpu_count() or 1
-    print(f"machine: {platform.processor() or platform.machine()}, {cores} cores, "
-          f"Python {platform.python_version()}")
+    print(
+        f"machine: {platform.processor() or platform.machine()}, {cores} cores, "
+        f"Python {platform.python_version()}"
+    )
     red = Condition(reduced(), ISVR, QMDPSolver(), Every(1), trials=1000, iterations=100, seed=0)
     red_vi = Condition(reduced(), ISVR, QMDPSolver(ValueIteration()), Every(1), 1000, 100, 0)
     big = Condition(full(), ISVR, QMDPSolver(), Every(1), trials=100, iterations=1000, seed=0)
@@ -63,8 +65,10 @@ def main() -> None:
             with LocalRunner(1) as runner:
                 single, _ = timed(runner, cond)
         rows.append((name, cold_total, hot, single, t3))
-    print(f"{'condition':48s} {'all cores (incl. start)':>24s} {'warm pool':>10s} "
-          f"{'1 core':>8s} {'t_3 %':>7s}")
+    print(
+        f"{'condition':48s} {'all cores (incl. start)':>24s} {'warm pool':>10s} "
+        f"{'1 core':>8s} {'t_3 %':>7s}"
+    )
     for name, cold, hot, single, t3 in rows:
         print(f"{name:48s} {cold:23.2f}s {hot:9.2f}s {single:7.2f}s {t3:7.2f}")
 
