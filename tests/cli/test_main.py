@@ -122,3 +122,19 @@ def test_console_script_entry_point():
         [exe, "simulate", "--trials", "0"], capture_output=True, text=True, timeout=60
     )
     assert bad.returncode == 2 and "Traceback" not in bad.stderr
+
+
+def test_dead_worker_is_one_line_not_a_traceback(monkeypatch, capsys):
+    from concurrent.futures.process import BrokenProcessPool
+
+    from apomdp.cli import main as cli_main
+
+    def boom(self, *args, **kwargs):
+        raise BrokenProcessPool("A process in the process pool was terminated abruptly")
+
+    monkeypatch.setattr(cli_main.LocalRunner, "run", boom)
+    assert main(["simulate", "--trials", "2", "--iterations", "2"]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1
+    assert err[0].startswith("apomdp simulate: error: a worker process died")
+    assert "finished conditions are kept" not in err[0]

@@ -12,6 +12,7 @@ import os
 import sys
 import time
 from collections.abc import Sequence
+from concurrent.futures.process import BrokenProcessPool
 from typing import Any, NoReturn
 
 import numpy as np
@@ -577,6 +578,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"apomdp {args.command}: interrupted", file=sys.stderr)
         return 130
+    except BrokenProcessPool:
+        kept = "; finished conditions are kept" if args.command in ("run", "reproduce") else ""
+        print(
+            f"apomdp {args.command}: error: a worker process died (out of memory? try fewer "
+            f"--workers){kept}",
+            file=sys.stderr,
+        )
+        return 1
     except BrokenPipeError:  # e.g. `apomdp ... | head`
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())
