@@ -124,13 +124,22 @@ def published_row(params: dict[str, object]) -> PaperRow | None:
     row = paper_row(str(params.get("solver")), str(params.get("reward")), t_c)
     if row is None:
         return None
+    paper_weight = _PAPER_INFO_WEIGHT.get(str(params.get("reward")))
     same_setup = (
         params.get("scenario") == "reduced"
         and params.get("iterations") == row.iterations
         and params.get("users") == "deterministic"
         and params.get("value_period") == 0
+        and params.get("observation_accuracy", 1.0) == 1.0
+        and params.get("info_weight", paper_weight) == paper_weight
+        and "learning" not in params
+        and "reward_params" not in params
     )
     return row if same_setup else None
+
+
+#: The paper's entropy weight per reward (reward units per bit).
+_PAPER_INFO_WEIGHT = {"svr": 0.0, "isvr": 1.0, "msvr": 1.0}
 
 
 def _paper_summary(row: PaperRow, metric: str) -> Summary:
