@@ -18,6 +18,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from apomdp.cli.argtypes import int_at_least
 from apomdp.cli.progress import progress_bars
 from apomdp.config.spec import ExperimentSpec, load_spec, paper_spec
 from apomdp.errors import ValidationError
@@ -26,14 +27,7 @@ from apomdp.experiments.grid import Outcome, run_grid
 DEFAULT_OUT = "apomdp-results"
 
 
-def _positive(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {value}")
-    return value
+_positive = int_at_least(1)
 
 
 def _make_runner(args: argparse.Namespace) -> Any:

@@ -19,6 +19,9 @@ import numpy as np
 
 from apomdp import __version__
 from apomdp.cli import experiment_cmds, model_cmds, server_cmds
+from apomdp.cli.argtypes import float_in as _float_in
+from apomdp.cli.argtypes import int_at_least as _int_at_least
+from apomdp.cli.argtypes import param as _param
 from apomdp.cli.progress import progress_bars
 from apomdp.config import registry
 from apomdp.errors import ApomdpError
@@ -37,47 +40,6 @@ class _Parser(argparse.ArgumentParser):
 
     def error(self, message: str) -> NoReturn:
         self.exit(EXIT_USAGE, f"{self.prog}: error: {message}\n")
-
-
-def _int_at_least(lo: int) -> Any:
-    def parse(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"must be an integer >= {lo}, got {text!r}") from None
-        if value < lo:
-            raise argparse.ArgumentTypeError(f"must be an integer >= {lo}, got {value}")
-        return value
-
-    return parse
-
-
-def _float_in(lo: float, hi: float, lo_open: bool = False) -> Any:
-    def parse(text: str) -> float:
-        try:
-            value = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"must be a number, got {text!r}") from None
-        ok = np.isfinite(value) and (value > lo if lo_open else value >= lo) and value <= hi
-        if not ok:
-            lo_s = f"({lo}" if lo_open else f"[{lo}"
-            raise argparse.ArgumentTypeError(f"must be in {lo_s}, {hi}], got {text}")
-        return value
-
-    return parse
-
-
-def _param(text: str) -> tuple[str, float]:
-    key, sep, value = text.partition("=")
-    if not sep or not key.strip():
-        raise argparse.ArgumentTypeError(f"must be KEY=VALUE, got {text!r}")
-    try:
-        number = float(value)
-    except ValueError:
-        raise argparse.ArgumentTypeError(
-            f"{key.strip()}: must be a number, got {value!r}"
-        ) from None
-    return key.strip().replace("-", "_"), number
 
 
 def _params(pairs: Sequence[tuple[str, float]] | None) -> dict[str, float]:

@@ -16,6 +16,9 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any, NoReturn
 
+from apomdp.cli.argtypes import float_in as _float_in
+from apomdp.cli.argtypes import int_at_least as _int_at_least
+from apomdp.cli.argtypes import param as _param
 from apomdp.config import registry
 from apomdp.errors import ApomdpError
 from apomdp.simulation.scenarios import BUILTIN
@@ -34,19 +37,6 @@ def _port(text: str) -> int:
     if not 0 <= value <= 65535:
         raise argparse.ArgumentTypeError(f"must be an integer in 0..65535, got {value}")
     return value
-
-
-def _int_at_least(lo: int) -> Callable[[str], int]:
-    def parse(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"must be an integer >= {lo}, got {text!r}") from None
-        if value < lo:
-            raise argparse.ArgumentTypeError(f"must be an integer >= {lo}, got {value}")
-        return value
-
-    return parse
 
 
 _positive = _int_at_least(1)
@@ -224,8 +214,6 @@ SESSION_REWARDS = tuple(r for r in registry.REWARDS if r != "oracle")
 
 def add_interact_options(p: argparse.ArgumentParser) -> None:
     """Options of ``interact``."""
-    from apomdp.cli.main import _float_in, _param
-
     p.add_argument(
         "--scenario",
         default="real",

@@ -30,6 +30,7 @@ from apomdp.core.learning import (
     DEFAULT_PRIOR,
     FORGETTING_MODES,
     _sample_dirichlet_rows,
+    checked_samples,
     dirichlet_information_gain,
 )
 from apomdp.core.spaces import StateSpace
@@ -397,31 +398,9 @@ class FactoredCounts(FactoredTransitions):
     ) -> None:
         """Integrate samples ``(s, a, s')`` into every variable's factor (see
         :meth:`~apomdp.core.learning.TransitionCounts.record` for the arguments)."""
-        s = np.atleast_1d(np.asarray(state, dtype=np.int64))
-        a = np.atleast_1d(np.asarray(action, dtype=np.int64))
-        s2 = np.atleast_1d(np.asarray(next_state, dtype=np.int64))
-        if trial is None:
-            b = np.arange(self._B, dtype=np.int64) if self._batched else np.zeros_like(s)
-        else:
-            b = np.atleast_1d(np.asarray(trial, dtype=np.int64))
-        try:
-            b, s, a, s2 = np.broadcast_arrays(b, s, a, s2)
-        except ValueError:
-            raise ValidationError("record", "state, action and next_state lengths differ") from None
-        w = np.broadcast_to(np.asarray(weight, dtype=np.float64), s.shape)
-        n_s = self.n_states
-        for name, arr, hi in (
-            ("trial", b, self._B),
-            ("state", s, n_s),
-            ("action", a, self._A),
-            ("next_state", s2, n_s),
-        ):
-            if arr.size and (arr.min() < 0 or arr.max() >= hi):
-                raise ValidationError(name, f"must be in 0..{hi - 1}")
-        if not np.all(np.isfinite(w)) or np.any(w < 0):
-            raise ValidationError("weight", "must be finite and >= 0")
-        keep = w > 0
-        b, s, a, s2, w = b[keep], s[keep], a[keep], s2[keep], w[keep]
+        b, s, a, s2, w = checked_samples(
+            state, action, next_state, weight, trial, self._B, self._batched, self.n_states, self._A
+        )
         if b.size == 0:
             return
         trials = np.unique(b)
