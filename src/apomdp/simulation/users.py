@@ -100,8 +100,29 @@ class DeterministicUser:
         return cached
 
 
+class _PreDrawn:
+    """Users that sample with pre-drawn uniforms ``(B, n_steps)``, one per step, in order."""
+
+    uniforms: FloatArray
+    _cdf: FloatArray
+    _t: int
+
+    @property
+    def n_users(self) -> int:
+        """Batch size."""
+        return int(self._cdf.shape[0])
+
+    def _next_uniforms(self) -> FloatArray:
+        """Every user's uniform for this step (and advance the clock)."""
+        if self._t >= self.uniforms.shape[1]:
+            raise ValidationError("steps", f"only {self.uniforms.shape[1]} steps were pre-drawn")
+        u = np.asarray(self.uniforms[:, self._t], dtype=np.float64)
+        self._t += 1
+        return u
+
+
 @dataclass(eq=False)
-class StochasticUser:
+class StochasticUser(_PreDrawn):
     """Users whose reaction ``Gamma(s, a)`` is a random distribution over next states.
 
     Parameters
@@ -169,17 +190,9 @@ class StochasticUser:
         uniforms = np.stack([g.random(n_steps) for g in generators])
         return cls(np.stack(probs), uniforms)
 
-    @property
-    def n_users(self) -> int:
-        """Batch size."""
-        return int(self._cdf.shape[0])
-
     def step(self, state: IntArray, action: IntArray) -> IntArray:
         """Sample ``s' ~ P(. | s, a)`` for every user with its next pre-drawn uniform."""
-        if self._t >= self.uniforms.shape[1]:
-            raise ValidationError("steps", f"only {self.uniforms.shape[1]} steps were pre-drawn")
-        u = np.asarray(self.uniforms, dtype=np.float64)[:, self._t]
-        self._t += 1
+        u = self._next_uniforms()
         rows = self._cdf[np.arange(self.n_users), state, action]  # (B, S)
         return np.asarray((rows <= u[:, None]).sum(axis=-1), dtype=np.int64).clip(
             0, rows.shape[1] - 1
@@ -279,7 +292,7 @@ def _sample_rows(
     return np.asarray(next_states[rows, state, action, k], dtype=np.int64)
 
 
-class SparseUser:
+class SparseUser(_PreDrawn):
     """Users with at most ``K`` possible reactions per state-action pair.
 
     Parameters
@@ -300,17 +313,9 @@ class SparseUser:
             raise ValidationError("uniforms", f"must have shape ({p.shape[0]}, n_steps)")
         self._t = 0
 
-    @property
-    def n_users(self) -> int:
-        """Batch size."""
-        return int(self._cdf.shape[0])
-
     def step(self, state: IntArray, action: IntArray) -> IntArray:
         """Sample ``s' ~ P(. | s, a)`` with each user's next pre-drawn uniform."""
-        if self._t >= self.uniforms.shape[1]:
-            raise ValidationError("steps", f"only {self.uniforms.shape[1]} steps were pre-drawn")
-        u = self.uniforms[:, self._t]
-        self._t += 1
+        u = self._next_uniforms()
         return _sample_rows(self._model.next_states, self._cdf, state, action, u)
 
     def transition_tensor(self) -> FloatArray:
