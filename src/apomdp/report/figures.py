@@ -164,32 +164,42 @@ def _style(ax: Axes, title: str, xlabel: str, ylabel: str) -> None:
     ax.grid(True, alpha=0.3, linewidth=0.6)
 
 
+def _mean_band(
+    ax: Axes,
+    x: NDArray[Any],
+    mean: FloatArray,
+    low: FloatArray,
+    high: FloatArray,
+    *,
+    color: str,
+    band_color: str,
+    band_alpha: float,
+    width: float,
+    label: str,
+    band_label: str | None = None,
+    linestyle: str = "-",
+) -> None:
+    """A mean line over a shaded band (drawn first, so the line stays on top)."""
+    ax.fill_between(x, low, high, color=band_color, alpha=band_alpha, linewidth=0, label=band_label)
+    ax.plot(x, mean, color=color, linestyle=linestyle, linewidth=width, label=label)
+
+
 def condition_figure(title: str, stats: SeriesStats) -> bytes:
     """The three-panel PNG of one condition (the layout of the paper's Figs. 3-7)."""
     fig, (a, b, c) = _new_figure(title)
     x = np.arange(1, stats.reward_mean.size + 1)
-    a.fill_between(
-        x,
-        stats.reward_mean - 2 * stats.reward_std,
-        stats.reward_mean + 2 * stats.reward_std,
-        color=BAND_COLOR,
-        alpha=0.6,
-        linewidth=0,
-        label="μ ± 2σ",
-    )
-    a.plot(x, stats.reward_mean, color=MEAN_COLOR, linewidth=1.8, label="mean")
+    r, dr = stats.reward_mean, 2 * stats.reward_std
+    _mean_band(
+        a, x, r, r - dr, r + dr, color=MEAN_COLOR, band_color=BAND_COLOR, band_alpha=0.6,
+        width=1.8, label="mean", band_label="μ ± 2σ",
+    )  # fmt: skip
     a.legend(loc="upper left", fontsize=8)
     _style(a, "(a) Evolution of cumulative reward", "iteration", "cumulative reward R_c")
-    b.fill_between(
-        x,
-        stats.entropy_mean - 2 * stats.entropy_std,
-        stats.entropy_mean + 2 * stats.entropy_std,
-        color=ENTROPY_BAND,
-        alpha=0.8,
-        linewidth=0,
-        label="μ ± 2σ",
-    )
-    b.plot(x, stats.entropy_mean, color=MEAN_COLOR, linewidth=1.8, label="mean")
+    h, dh = stats.entropy_mean, 2 * stats.entropy_std
+    _mean_band(
+        b, x, h, h - dh, h + dh, color=MEAN_COLOR, band_color=ENTROPY_BAND, band_alpha=0.8,
+        width=1.8, label="mean", band_label="μ ± 2σ",
+    )  # fmt: skip
     b.legend(loc="upper right", fontsize=8)
     _style(b, "(b) Evolution of T entropy", "iteration", "mean H(T) (bits)")
     ranks = np.arange(1, stats.rank_counts.size + 1)
@@ -213,24 +223,11 @@ def comparison_figure(title: str, members: Sequence[tuple[str, SeriesStats]]) ->
     for k, (name, s) in enumerate(members):
         color = PALETTE[k % len(PALETTE)]
         x = np.arange(1, s.reward_mean.size + 1)
-        a.fill_between(
-            x,
-            s.reward_mean - 2 * s.reward_std,
-            s.reward_mean + 2 * s.reward_std,
-            color=color,
-            alpha=0.12,
-            linewidth=0,
-        )
-        a.plot(x, s.reward_mean, color=color, linewidth=1.6, label=name)
-        b.fill_between(
-            x,
-            s.entropy_mean - 2 * s.entropy_std,
-            s.entropy_mean + 2 * s.entropy_std,
-            color=color,
-            alpha=0.12,
-            linewidth=0,
-        )
-        b.plot(x, s.entropy_mean, color=color, linewidth=1.6, label=name)
+        for ax, mean, std in ((a, s.reward_mean, s.reward_std), (b, s.entropy_mean, s.entropy_std)):
+            _mean_band(
+                ax, x, mean, mean - 2 * std, mean + 2 * std, color=color, band_color=color,
+                band_alpha=0.12, width=1.6, label=name,
+            )  # fmt: skip
         ranks = np.arange(1, s.rank_counts.size + 1)
         if n_states <= 30:
             c.bar(ranks - 0.4 + width * (k + 0.5), s.rank_counts, width=width, color=color)
@@ -271,8 +268,10 @@ def regret_figure(title: str, members: Sequence[GroupMember]) -> bytes:
         color = WIDE_PALETTE[k % len(WIDE_PALETTE)]
         style = LINE_STYLES[(k // len(WIDE_PALETTE)) % len(LINE_STYLES)]
         x = np.arange(1, m.regret_mean.size + 1)
-        ax.fill_between(x, m.regret_low, m.regret_high, color=color, alpha=0.15, linewidth=0)
-        ax.plot(x, m.regret_mean, color=color, linestyle=style, linewidth=1.6, label=m.name)
+        _mean_band(
+            ax, x, m.regret_mean, m.regret_low, m.regret_high, color=color, band_color=color,
+            band_alpha=0.15, width=1.6, label=m.name, linestyle=style,
+        )  # fmt: skip
         k += 1
     ax.set_xlim(1, max(n, 2))
     ax.legend(loc="upper left", fontsize=8)
