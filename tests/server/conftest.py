@@ -2,17 +2,23 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 import re
 import signal
+import sqlite3
 import subprocess
 import sys
 import threading
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import pytest
+
+from apomdp.server.sessions import SessionService
+from apomdp.server.store import Store
 
 ROOT = Path(__file__).resolve().parents[2]
 _LISTENING = re.compile(r"listening on (http://\S+) ")
@@ -87,3 +93,27 @@ def launch(servers: list[ServerProcess]):  # type: ignore[no-untyped-def]
         return s
 
     return go
+
+
+@pytest.fixture
+def make(tmp_path: Path):  # type: ignore[no-untyped-def]
+    """``make(name, **kw)``: a :class:`SessionService` on a fresh store, closed at teardown."""
+    made: list[SessionService] = []
+
+    def go(name: str = "s.db", **kw: Any) -> SessionService:
+        svc = SessionService(Store(tmp_path / name), **kw)
+        made.append(svc)
+        return svc
+
+    yield go
+    for svc in made:
+        with contextlib.suppress(Exception):
+            svc.close(timeout=5)
+
+
+def copy_db(src_path: Path, dst_path: Path) -> None:
+    """A consistent copy of a live SQLite database (the backup API)."""
+    src, dst = sqlite3.connect(src_path), sqlite3.connect(dst_path)
+    src.backup(dst)
+    src.close()
+    dst.close()

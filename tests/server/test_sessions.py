@@ -1,5 +1,3 @@
-import contextlib
-import sqlite3
 import threading
 import time
 
@@ -15,38 +13,16 @@ from apomdp.server.sessions import (
     LimitExceeded,
     NotFound,
     SessionConfig,
-    SessionService,
     Unavailable,
 )
-from apomdp.server.store import Store, StoreError
+from apomdp.server.store import StoreError
 from apomdp.simulation.episode import draw_values, run_episodes
 from apomdp.simulation.scenarios import reduced
 from apomdp.simulation.users import DeterministicUsers
 from apomdp.solvers.qmdp import QMDPSolver
+from tests.server.conftest import copy_db
 
 MSVR = StateValueFamily("msvr", 3, 1.0)
-
-
-@pytest.fixture
-def make(tmp_path):
-    made = []
-
-    def go(name="s.db", **kw):
-        svc = SessionService(Store(tmp_path / name), **kw)
-        made.append(svc)
-        return svc
-
-    yield go
-    for svc in made:
-        with contextlib.suppress(Exception):
-            svc.close(timeout=5)
-
-
-def copy_db(src_path, dst_path):
-    src, dst = sqlite3.connect(src_path), sqlite3.connect(dst_path)
-    src.backup(dst)
-    src.close()
-    dst.close()
 
 
 def walk(svc, sid, rng, n, levels=(3, 3, 3)):

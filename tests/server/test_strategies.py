@@ -1,8 +1,5 @@
 """Exploration strategies and learner options in sessions: create, validate, reproduce, resume."""
 
-import contextlib
-import sqlite3
-
 import numpy as np
 import pytest
 from fastapi.testclient import TestClient
@@ -19,28 +16,7 @@ from apomdp.simulation.episode import draw_values, run_episodes
 from apomdp.simulation.scenarios import reduced
 from apomdp.simulation.users import DeterministicUsers
 from apomdp.solvers.qmdp import QMDPSolver
-
-
-@pytest.fixture
-def make(tmp_path):
-    made = []
-
-    def go(name="s.db"):
-        svc = SessionService(Store(tmp_path / name))
-        made.append(svc)
-        return svc
-
-    yield go
-    for svc in made:
-        with contextlib.suppress(Exception):
-            svc.close(timeout=5)
-
-
-def copy_db(src_path, dst_path):
-    src, dst = sqlite3.connect(src_path), sqlite3.connect(dst_path)
-    src.backup(dst)
-    src.close()
-    dst.close()
+from tests.server.conftest import copy_db
 
 
 def observations(seed, n, levels=3):
