@@ -9,37 +9,34 @@ from scipy.special import digamma
 
 from apomdp.agent.agent import AlphaPOMDPAgent
 from apomdp.agent.schedule import Every
+from apomdp.core.bonuses import BEBBonus, MBIEBonus, ShapedReward
+from apomdp.core.counts import TransitionCounts
 from apomdp.core.exploration import (
-    BatchRandom,
-    CountBonusFamily,
     EpsilonGreedy,
-    EpsilonGreedyFamily,
-    InformationGainFamily,
-    OptimisticModel,
-    OracleFamily,
-    PosteriorSamplingFamily,
     PosteriorSamplingReward,
-    RMaxFamily,
-    RMaxReward,
     TrueModelReward,
     reward_units,
     v_units,
 )
 from apomdp.core.factored import FactoredCounts
-from apomdp.core.learning import TransitionCounts
-from apomdp.core.rewards import (
-    SVR,
-    CountBonus,
-    FixedReward,
-    ShapedReward,
-    StateValueFamily,
-)
+from apomdp.core.optimistic import OptimisticModel, RMaxReward
+from apomdp.core.rewards import SVR, FixedReward, StateValueFamily
 from apomdp.core.spaces import StateSpace
+from apomdp.core.strategies import (
+    CountBonusFamily,
+    EpsilonGreedyFamily,
+    InformationGainFamily,
+    OracleFamily,
+    PosteriorSamplingFamily,
+    RMaxFamily,
+)
+from apomdp.core.streams import BatchRandom
 from apomdp.core.transitions import DenseTransitions
 from apomdp.errors import ValidationError
 from apomdp.experiments.runner import trial_seeds
 from apomdp.simulation.episode import run_episodes
 from apomdp.simulation.scenarios import builtin
+from apomdp.simulation.setup import agent_setup
 from apomdp.solvers.mdp import PolicyIteration, ValueIteration
 from apomdp.solvers.qmdp import QMDPSolver
 from tests.core.operator_checks import check_operator_against_dense
@@ -94,7 +91,7 @@ def test_hand_svr_matches_the_learned_model():
 
 def test_mbie_eb_bonus_is_beta_over_sqrt_n_with_beta_in_v_units():
     c = small_counts()
-    fam = CountBonusFamily("mbie-eb", beta_v=10.0, discount=0.9)
+    fam = CountBonusFamily(MBIEBonus(), beta_v=10.0, discount=0.9)
     assert fam.name == "mbie-eb"
     assert fam.beta == pytest.approx(1.0)  # 10 V points * (1 - 0.9)
     assert fam.params() == {"beta_v": 10.0, "beta": fam.beta}
@@ -103,39 +100,39 @@ def test_mbie_eb_bonus_is_beta_over_sqrt_n_with_beta_in_v_units():
     bonus = np.array([[0.5, 1.0], [1.0, 1.0], [1.0, 1.0]])
     np.testing.assert_allclose(r, hand_svr() + fam.beta * bonus, rtol=1e-12)
     # beta_v = 40 at gamma = 0.95 is 2 reward units: (0, 0) gets 2 / sqrt(4) = 1.
-    fam2 = CountBonusFamily("mbie-eb", beta_v=40.0, discount=0.95)
+    fam2 = CountBonusFamily(MBIEBonus(), beta_v=40.0, discount=0.95)
     r2 = fam2.build(V[None, :], np.ones(1)).matrix(c)
     assert r2[0, 0] - hand_svr()[0, 0] == pytest.approx(1.0)
 
 
 def test_beb_bonus_is_beta_over_one_plus_n():
     c = small_counts()
-    fam = CountBonusFamily("beb", beta_v=20.0, discount=0.95)
+    fam = CountBonusFamily(BEBBonus(), beta_v=20.0, discount=0.95)
     assert fam.beta == pytest.approx(1.0)
     r = fam.build(V[None, :], np.ones(1)).matrix(c)
     bonus = np.array([[1 / 5, 1.0], [1.0, 1 / 2], [1.0, 1.0]])
     np.testing.assert_allclose(r, hand_svr() + bonus, rtol=1e-9)
-    # CountBonus alone, on a batch of two learners.
+    # The bonus alone, on a batch of two learners.
     b = TransitionCounts(3, 2, batch=2)
     b.record([0, 0, 2], [1, 1, 0], [2, 2, 2], trial=[0, 0, 1])
     np.testing.assert_allclose(
-        CountBonus("beb").values(b)[:, [0, 2], [1, 0]], [[1 / 3, 1.0], [1.0, 1 / 2]]
+        BEBBonus().values(b)[:, [0, 2], [1, 0]], [[1 / 3, 1.0], [1.0, 1 / 2]]
     )
 
 
 def test_count_bonus_on_a_known_reward_and_zero_beta_is_the_base():
     c = small_counts()
     rew = np.arange(6.0).reshape(3, 2)
-    r = CountBonusFamily("mbie-eb", 20.0, 0.95).build_fixed(rew).matrix(c)
+    r = CountBonusFamily(MBIEBonus(), 20.0, 0.95).build_fixed(rew).matrix(c)
     np.testing.assert_allclose(r, rew + np.array([[0.5, 1.0], [1.0, 1.0], [1.0, 1.0]]))
-    r0 = CountBonusFamily("beb", 0.0).build(V[None, :], np.ones(1)).matrix(c)
+    r0 = CountBonusFamily(BEBBonus(), 0.0).build(V[None, :], np.ones(1)).matrix(c)
     np.testing.assert_allclose(r0, hand_svr(), rtol=1e-12)
-    with pytest.raises(ValidationError, match="unknown count bonus"):
-        CountBonus("ucb")
+    with pytest.raises(ValidationError, match="bonus: must be a count bonus"):
+        CountBonusFamily("ucb")  # type: ignore[arg-type]
     with pytest.raises(ValidationError, match="beta_v"):
-        CountBonusFamily("beb", beta_v=-1.0)
+        CountBonusFamily(BEBBonus(), beta_v=-1.0)
     with pytest.raises(ValidationError, match="needs a learned model"):
-        CountBonus("beb").values(DenseTransitions(np.full((2, 3, 3), 1 / 3)))
+        BEBBonus().values(DenseTransitions(np.full((2, 3, 3), 1 / 3)))
 
 
 def dirichlet_gain_bits(alpha):
@@ -223,14 +220,16 @@ def test_rmax_through_the_agent_matches_the_definition_after_every_sample():
     np.testing.assert_allclose(agent.plan_result.mdp.q, np.repeat(10.0 - VALUES[:, None], 2, 1))
     known = np.zeros((5, 2), dtype=bool)
     for s, a in VISITED:
-        agent.integrate(s, a, DEST[s, a])
+        agent.start(s)  # the pairs are visited out of order: restart at s each time
+        agent.observe(a, DEST[s, a])
         known[s, a] = True
         q_bt = brafman_tennenholtz_q(lambda s, a, s2: VALUES[s2], 10.0, known, GAMMA)
         np.testing.assert_allclose(
             agent.plan_result.mdp.q, (1 - GAMMA) * q_bt - VALUES[:, None], atol=1e-8
         )
     # The greedy action goes for the unexplored optimism or the best known path.
-    assert int(agent.select(2)) == int(np.argmax(agent.plan_result.mdp.q[2]))
+    agent.start(2)
+    assert int(agent.act()) == int(np.argmax(agent.plan_result.mdp.q[2]))
 
 
 def test_rmax_on_a_known_reward_values_unknown_pairs_at_rmax_over_one_minus_gamma():
@@ -446,15 +445,16 @@ SEEDS = trial_seeds(3, 0, 6)
 
 
 def episodes(family, seeds=SEEDS, iterations=25):
-    return run_episodes(builtin("reduced"), family, QMDPSolver(), Every(1), iterations, seeds)
+    sc = builtin("reduced")
+    return run_episodes(agent_setup(sc, family, QMDPSolver(), Every(1)), sc, iterations, seeds)
 
 
 def test_zero_knobs_reduce_to_svr_exactly():
     svr = episodes(StateValueFamily("svr", 1, 0.0))
     for fam in (
         EpsilonGreedyFamily(0.0),
-        CountBonusFamily("mbie-eb", 0.0),
-        CountBonusFamily("beb", 0.0),
+        CountBonusFamily(MBIEBonus(), 0.0),
+        CountBonusFamily(BEBBonus(), 0.0),
         InformationGainFamily(0.0),
     ):
         got = episodes(fam)
@@ -484,7 +484,7 @@ def test_strategy_families_build_their_schemes():
     vals, w = VALUES[None, :], np.ones(1)
     assert isinstance(RMaxFamily(2.0, 0.9).build(vals, w), RMaxReward)
     assert RMaxFamily(2.0).params() == {"m": 2.0} and RMaxFamily().name == "rmax"
-    assert isinstance(CountBonusFamily("beb", 3.0).build(vals, w), ShapedReward)
+    assert isinstance(CountBonusFamily(BEBBonus(), 3.0).build(vals, w), ShapedReward)
     assert isinstance(
         PosteriorSamplingFamily(0.2).build_fixed(np.zeros((5, 2))), PosteriorSamplingReward
     )

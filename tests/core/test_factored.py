@@ -5,8 +5,9 @@ import math
 import numpy as np
 import pytest
 
+from apomdp.core.counts import TransitionCounts
+from apomdp.core.dirichlet import dirichlet_information_gain
 from apomdp.core.factored import FactoredCounts, FactoredTransitions, parents_from_names
-from apomdp.core.learning import TransitionCounts, dirichlet_information_gain
 from apomdp.core.spaces import StateSpace
 from apomdp.errors import ValidationError
 from apomdp.simulation.scenarios import builtin

@@ -5,7 +5,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from apomdp.core.learning import TransitionCounts
+from apomdp.core.counts import TransitionCounts
 from apomdp.core.transitions import entropy_bits
 from apomdp.errors import ValidationError
 

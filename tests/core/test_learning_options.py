@@ -6,14 +6,11 @@ import numpy as np
 import pytest
 from scipy.special import digamma
 
+from apomdp.core.counts import TransitionCounts
+from apomdp.core.dirichlet import dirichlet_information_gain
 from apomdp.core.factored import FactoredCounts
-from apomdp.core.learning import (
-    DecayingCounts,
-    Learning,
-    TransitionCounts,
-    WindowedCounts,
-    dirichlet_information_gain,
-)
+from apomdp.core.forgetting import DecayingCounts, WindowedCounts
+from apomdp.core.learners import Learning
 from apomdp.core.spaces import StateSpace
 from apomdp.errors import ValidationError
 

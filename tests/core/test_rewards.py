@@ -3,7 +3,7 @@ import math
 import numpy as np
 import pytest
 
-from apomdp.core.learning import TransitionCounts
+from apomdp.core.counts import TransitionCounts
 from apomdp.core.rewards import ISVR, MSVR, SVR, FixedReward, StateValueFamily
 from apomdp.core.spaces import StateSpace
 from apomdp.core.transitions import DenseTransitions

@@ -12,7 +12,7 @@ variables really evolve like that.
 
 :class:`FactoredTransitions` is the operator over given factor tables (used for sampled
 models); :class:`FactoredCounts` learns the tables from samples with a Dirichlet prior per
-factor cell, and is a :class:`~apomdp.core.learning.TransitionLearner`. Products never build
+factor cell, and is a :class:`~apomdp.core.learners.TransitionLearner`. Products never build
 the flat ``S x S`` rows: :meth:`FactoredTransitions.expectation` contracts one variable at a
 time (``O(S * sum_v L_v)`` per action for self-parents), and the entropy of a product
 distribution is the sum of the factor entropies.
@@ -26,13 +26,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from apomdp.core.learning import (
-    DEFAULT_PRIOR,
-    FORGETTING_MODES,
-    _sample_dirichlet_rows,
-    checked_samples,
-    dirichlet_information_gain,
-)
+from apomdp.core.counts import DEFAULT_PRIOR
+from apomdp.core.dirichlet import dirichlet_information_gain, sample_dirichlet_rows
+from apomdp.core.forgetting import ForgettingMode
+from apomdp.core.samples import check_samples
 from apomdp.core.spaces import StateSpace
 from apomdp.core.transitions import entropy_bits
 from apomdp.errors import ValidationError
@@ -309,7 +306,7 @@ class FactoredCounts(FactoredTransitions):
     batch
         ``None`` for one learner, ``B`` for a batch.
     forgetting, forgetting_mode, window
-        As :class:`~apomdp.core.learning.Learning` (applied to the factor rows).
+        As :class:`~apomdp.core.learners.Learning` (applied to the factor rows).
     """
 
     def __init__(
@@ -320,7 +317,7 @@ class FactoredCounts(FactoredTransitions):
         prior: float = DEFAULT_PRIOR,
         batch: int | None = None,
         forgetting: float = 1.0,
-        forgetting_mode: str = "pair",
+        forgetting_mode: ForgettingMode | str = ForgettingMode.PAIR,
         window: int | None = None,
     ) -> None:
         if n_actions < 1:
@@ -331,10 +328,6 @@ class FactoredCounts(FactoredTransitions):
             raise ValidationError("batch", f"must be >= 1, got {batch}")
         if not (np.isfinite(forgetting) and 0.0 < forgetting <= 1.0):
             raise ValidationError("forgetting", f"must be in (0, 1], got {forgetting!r}")
-        if forgetting_mode not in FORGETTING_MODES:
-            raise ValidationError(
-                "forgetting_mode", f"must be one of {', '.join(FORGETTING_MODES)}"
-            )
         if window is not None and window < 1:
             raise ValidationError("window", f"must be an integer >= 1, got {window!r}")
         self._st = _Structure(space, _check_parents(space, parents))
@@ -343,7 +336,7 @@ class FactoredCounts(FactoredTransitions):
         self._A = int(n_actions)
         self._prior = float(prior)
         self.decay = float(forgetting)
-        self.mode = forgetting_mode
+        self.mode = ForgettingMode.parse(forgetting_mode)
         self.window = window
         self._counts = [
             np.zeros((self._B, self._A, c, lv))
@@ -397,8 +390,8 @@ class FactoredCounts(FactoredTransitions):
         trial: ArrayLike | None = None,
     ) -> None:
         """Integrate samples ``(s, a, s')`` into every variable's factor (see
-        :meth:`~apomdp.core.learning.TransitionCounts.record` for the arguments)."""
-        b, s, a, s2, w = checked_samples(
+        :meth:`~apomdp.core.counts.TransitionCounts.record` for the arguments)."""
+        b, s, a, s2, w = check_samples(
             state, action, next_state, weight, trial, self._B, self._batched, self.n_states, self._A
         )
         if b.size == 0:
@@ -406,7 +399,7 @@ class FactoredCounts(FactoredTransitions):
         trials = np.unique(b)
         if self.decay != 1.0:
             for v, n in enumerate(self._counts):
-                if self.mode == "pair":
+                if self.mode is ForgettingMode.PAIR:
                     cfg = self._st.config_of[v][s]
                     rows = np.unique((b * self._A + a) * n.shape[2] + cfg)
                     n.reshape(-1, n.shape[-1])[rows] *= self.decay
@@ -475,7 +468,7 @@ class FactoredCounts(FactoredTransitions):
         tabs: list[FloatArray] = [np.empty_like(n) for n in self._counts]
         for b, g in enumerate(generators):
             for v, n in enumerate(self._counts):
-                tabs[v][b] = _sample_dirichlet_rows(n[b : b + 1], pseudo_count, [g], 1)[0]
+                tabs[v][b] = sample_dirichlet_rows(n[b : b + 1], pseudo_count, [g], 1)[0]
         return FactoredTransitions._trusted(self._st, tabs, self._batched)
 
     # ------------------------------------------------------------------ misc

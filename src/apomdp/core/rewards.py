@@ -14,28 +14,18 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from apomdp.core.bonuses import EntropyBonus, ShapedReward
+from apomdp.core.schemes import ActionRule, RewardScheme
 from apomdp.core.transitions import TransitionOperator
 from apomdp.core.values import ValueFunction
 from apomdp.errors import ValidationError
 
-if TYPE_CHECKING:
-    from apomdp.core.exploration import ActionRule
-
 FloatArray = NDArray[np.float64]
-
-
-@runtime_checkable
-class RewardScheme(Protocol):
-    """Anything that turns a transition model into a reward matrix ``R[..., s, a]``."""
-
-    def matrix(self, transitions: TransitionOperator) -> FloatArray:
-        """Rewards for every state-action pair, shape ``batch + (S, A)``."""
-        ...
 
 
 def _as_values(v: ValueFunction | ArrayLike) -> FloatArray:
@@ -173,127 +163,6 @@ class FixedReward:
         return np.array(r, dtype=np.float64), np.asarray(r_max / (1.0 - discount))
 
 
-# ------------------------------------------------------------------ bonuses
-class Bonus(Protocol):
-    """An exploration bonus per state-action pair, computed from the learned model."""
-
-    @property
-    def name(self) -> str:
-        """Short label."""
-        ...
-
-    def values(self, transitions: TransitionOperator) -> FloatArray:
-        """Bonus of every pair, shape ``batch + (S, A)``."""
-        ...
-
-
-def _learned(transitions: TransitionOperator, what: str, bonus: str) -> FloatArray:
-    method = getattr(transitions, what, None)
-    if method is None:
-        raise ValidationError("reward", f"the {bonus} bonus needs a learned model (counts)")
-    return np.asarray(method(), dtype=np.float64)
-
-
-@dataclass(frozen=True)
-class EntropyBonus:
-    """The paper's information term: the entropy in bits of the mean row (Eq. 9)."""
-
-    name: str = "entropy"
-
-    def values(self, transitions: TransitionOperator) -> FloatArray:
-        """``H(P(. | s, a))`` in bits."""
-        return transitions.entropy()
-
-
-@dataclass(frozen=True)
-class InformationGainBonus:
-    """The expected information gain (bits) of one more sample of the pair (Dirichlet posterior).
-
-    Unlike the entropy of the mean row, it vanishes as a pair is sampled, even when the user's
-    reaction is random (no "noisy TV" trap).
-    """
-
-    name: str = "information gain"
-
-    def values(self, transitions: TransitionOperator) -> FloatArray:
-        """``I(s'; theta_{s,a})`` in bits."""
-        return _learned(transitions, "information_gain", self.name)
-
-
-#: Count-bonus shapes: ``mbie-eb`` (Strehl & Littman 2008) and ``beb`` (Kolter & Ng 2009).
-COUNT_BONUSES = ("mbie-eb", "beb")
-
-
-@dataclass(frozen=True)
-class CountBonus:
-    """A bonus that decays with the visits ``n(s, a)`` of a pair.
-
-    Parameters
-    ----------
-    kind
-        ``"mbie-eb"``: ``1 / sqrt(n)`` (an unvisited pair counts as visited once: its bonus
-        is that of ``n = 1``, its expected impact the prior's); ``"beb"``: ``1 / (1 + n)``.
-    """
-
-    kind: str = "mbie-eb"
-
-    def __post_init__(self) -> None:
-        if self.kind not in COUNT_BONUSES:
-            raise ValidationError(
-                "bonus",
-                f"unknown count bonus {self.kind!r} (choose from {', '.join(COUNT_BONUSES)})",
-            )
-
-    @property
-    def name(self) -> str:
-        """The kind."""
-        return self.kind
-
-    def values(self, transitions: TransitionOperator) -> FloatArray:
-        """``1/sqrt(max(n, 1))`` or ``1/(1 + n)``."""
-        n = _learned(transitions, "visits", self.kind)
-        if self.kind == "mbie-eb":
-            return np.asarray(1.0 / np.sqrt(np.maximum(n, 1.0)), dtype=np.float64)
-        return np.asarray(1.0 / (1.0 + n), dtype=np.float64)
-
-
-@dataclass(frozen=True, eq=False)
-class ShapedReward:
-    """A base reward plus a weighted exploration bonus: ``R = base + weight * bonus``.
-
-    Parameters
-    ----------
-    base
-        SVR (:class:`StateValueReward` without information term) or a :class:`FixedReward`.
-    bonus
-        The bonus.
-    weight
-        Reward units per bonus unit (``>= 0``).
-    """
-
-    base: RewardScheme
-    bonus: Bonus
-    weight: float
-
-    def __post_init__(self) -> None:
-        if not (np.isfinite(self.weight) and self.weight >= 0):
-            raise ValidationError("weight", f"must be >= 0, got {self.weight}")
-
-    def matrix(self, transitions: TransitionOperator) -> FloatArray:
-        """``base.matrix(T) + weight * bonus(T)``."""
-        r = self.base.matrix(transitions)
-        if self.weight:
-            r = r + self.weight * self.bonus.values(transitions)
-        return np.asarray(r, dtype=np.float64)
-
-
-def base_reward(values: ArrayLike | None, weights: ArrayLike | None) -> StateValueReward:
-    """SVR on value functions ``batch + (K, S)`` with weights ``batch + (K,)``."""
-    return StateValueReward(
-        np.asarray(values, dtype=np.float64), np.asarray(weights, dtype=np.float64), 0.0
-    )
-
-
 @dataclass(frozen=True)
 class StateValueFamily:
     """A recipe for :class:`StateValueReward` when the value functions vary per user.
@@ -346,48 +215,3 @@ class StateValueFamily:
     def needs_true_model(self) -> bool:
         """False: these schemes learn the model."""
         return False
-
-
-class RewardFamily(Protocol):
-    """A recipe for a reward scheme per batch of users, plus how it explores.
-
-    :class:`StateValueFamily` (the paper's SVR / ISVR / MSVR) and the families of
-    :mod:`apomdp.core.exploration` implement it; the experiment runner only uses this
-    interface.
-    """
-
-    @property
-    def name(self) -> str:
-        """Label (the registry name)."""
-        ...
-
-    @property
-    def n_functions(self) -> int:
-        """``K`` random value functions per trial."""
-        ...
-
-    @property
-    def info_weight(self) -> float:
-        """Weight of the paper's entropy term (0 when the scheme has none)."""
-        ...
-
-    def build(self, values: ArrayLike, weights: ArrayLike) -> RewardScheme:
-        """The scheme for value functions ``batch + (K, S)`` and weights ``batch + (K,)``."""
-        ...
-
-    def build_fixed(self, rewards: ArrayLike) -> RewardScheme:
-        """The scheme for a known reward ``R[..., s, a]`` (benchmark MDPs)."""
-        ...
-
-    def params(self) -> dict[str, Any]:
-        """Knob values as plain data (recorded with the results)."""
-        ...
-
-    def action_rule(self) -> ActionRule | None:
-        """An acting rule consulted on every action (``None``: greedy)."""
-        ...
-
-    @property
-    def needs_true_model(self) -> bool:
-        """True if the scheme plans on the simulated user's true dynamics (the oracle)."""
-        ...

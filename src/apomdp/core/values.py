@@ -7,9 +7,11 @@ mapping ``{state tuple: value}``, or from a per-variable linear form such as
 
 from __future__ import annotations
 
+import math
 import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -236,3 +238,72 @@ def state_ranks(rank_values: NDArray[np.floating]) -> NDArray[np.int64]:
     ranks = np.empty((b, s), dtype=np.int64)
     np.put_along_axis(ranks, order, np.broadcast_to(np.arange(s), (b, s)), axis=1)
     return ranks
+
+
+def _finite(value: Any, name: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        text = repr(value)
+        text = text if len(text) <= 40 else text[:37] + "..."
+        raise ValidationError(name, f"must be a finite number, got {text}")
+    return float(value)
+
+
+@dataclass(frozen=True)
+class ValueTables:
+    """Explicit value functions ``V_k`` (one tuple of ``S`` numbers each) and weights ``w_k``.
+
+    Weights are used as given (not normalised), so a client can reproduce a simulation's
+    normalised weights bit for bit; they must be finite, ``>= 0`` and not all zero.
+    """
+
+    functions: tuple[tuple[float, ...], ...]
+    weights: tuple[float, ...]
+
+    def __post_init__(self) -> None:
+        fns = self.functions
+        if not isinstance(fns, tuple | list) or len(fns) == 0:
+            raise ValidationError("values.functions", "must be a non-empty list of lists")
+        out = []
+        for i, f in enumerate(fns):
+            if not isinstance(f, tuple | list) or len(f) == 0:
+                raise ValidationError(f"values.functions[{i}]", "must be a list of numbers")
+            out.append(tuple(_finite(x, f"values.functions[{i}][{j}]") for j, x in enumerate(f)))
+        w = self.weights
+        if not isinstance(w, tuple | list) or len(w) != len(out):
+            raise ValidationError(
+                "values.weights", f"must be a list of {len(out)} numbers (one per function)"
+            )
+        ws = tuple(_finite(x, f"values.weights[{i}]") for i, x in enumerate(w))
+        if any(x < 0 for x in ws) or sum(ws) <= 0:
+            raise ValidationError("values.weights", "must be >= 0 and not all zero")
+        object.__setattr__(self, "functions", tuple(out))
+        object.__setattr__(self, "weights", ws)
+
+    @classmethod
+    def from_json(cls, data: Any, name: str = "values") -> ValueTables:
+        """From ``{"functions": [[...], ...], "weights": [...]}``."""
+        if not isinstance(data, Mapping):
+            raise ValidationError(name, "must be an object with 'functions' and 'weights'")
+        extra = sorted(set(data) - {"functions", "weights"})
+        if extra:
+            raise ValidationError(f"{name}.{extra[0]}", "unknown field")
+        for key in ("functions", "weights"):
+            if key not in data:
+                raise ValidationError(f"{name}.{key}", "required field missing")
+        return cls(data["functions"], data["weights"])
+
+    @classmethod
+    def from_arrays(cls, values: FloatArray, weights: FloatArray) -> ValueTables:
+        """From ``(K, S)`` and ``(K,)`` arrays."""
+        return cls(
+            tuple(tuple(float(x) for x in row) for row in np.asarray(values)),
+            tuple(float(x) for x in np.asarray(weights)),
+        )
+
+    def to_json(self) -> dict[str, Any]:
+        """The JSON form (floats round-trip exactly)."""
+        return {"functions": [list(f) for f in self.functions], "weights": list(self.weights)}
+
+    def arrays(self) -> tuple[FloatArray, FloatArray]:
+        """``(K, S)`` values and ``(K,)`` weights."""
+        return np.array(self.functions, dtype=np.float64), np.array(self.weights, np.float64)

@@ -1,4 +1,4 @@
-"""Transition learning from samples (paper Eq. 12-13).
+"""Transition learning from samples (paper Eq. 12-13): the flat count model.
 
 Each sample ``(s, a, s')`` adds one to a count ``N[a, s, s']``. Every cell starts at a prior
 pseudo-count (``1e-3`` in the original code), so
@@ -17,14 +17,15 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.special import digamma
 
-from apomdp.core.spaces import StateSpace
-from apomdp.core.transitions import DenseTransitions, TransitionOperator
+from apomdp.core.dirichlet import sample_dirichlet_rows, xlog2x
+from apomdp.core.samples import check_samples
+from apomdp.core.transitions import DenseTransitions
 from apomdp.errors import ValidationError
 
 FloatArray = NDArray[np.float64]
@@ -44,109 +45,6 @@ class _Cells:
     state: IntArray
     action: IntArray
     next_state: IntArray
-
-
-def dirichlet_information_gain(alpha: ArrayLike) -> FloatArray:
-    """Expected information gain (bits) of one observation under ``Dir(alpha)`` (last axis).
-
-    With ``alpha_0 = sum_i alpha_i`` the gain is the mutual information between the next
-    outcome ``x`` and the parameters ``theta``:
-    ``I(x; theta) = H[E theta] - E[H(theta)]`` with
-    ``E[H(theta)] = psi(alpha_0 + 1) - sum_i (alpha_i / alpha_0) psi(alpha_i + 1)`` (nats).
-
-    Parameters
-    ----------
-    alpha
-        Concentrations ``> 0``, the distribution along the last axis.
-
-    Returns
-    -------
-    numpy.ndarray
-        Gains in bits, with the last axis removed (never negative).
-    """
-    a = np.asarray(alpha, dtype=np.float64)
-    if a.ndim < 1 or not np.all(np.isfinite(a)) or np.any(a <= 0):
-        raise ValidationError("alpha", "must be finite concentrations > 0")
-    a0 = a.sum(axis=-1)
-    h_pred = np.log(a0) - (a * np.log(a)).sum(axis=-1) / a0
-    e_h = digamma(a0 + 1.0) - (a * digamma(a + 1.0)).sum(axis=-1) / a0
-    return np.asarray(np.maximum(h_pred - e_h, 0.0) / np.log(2.0), dtype=np.float64)
-
-
-def _sample_dirichlet_rows(
-    counts: FloatArray,
-    pseudo_count: float,
-    generators: Sequence[np.random.Generator],
-    batch: int,
-) -> FloatArray:
-    """Rows ``~ Dir(pseudo_count + counts)`` along the last axis of ``counts`` ``(B, ..., K)``.
-
-    Uses ``Gamma(a) = Gamma(a + 1) * U**(1/a)`` in log space, so that tiny concentrations
-    (``1e-3``) never underflow to an all-zero row. Learner ``b`` draws exactly two variates
-    per cell from ``generators[b]``.
-    """
-    if not (np.isfinite(pseudo_count) and pseudo_count > 0):
-        raise ValidationError("pseudo_count", f"must be a finite number > 0, got {pseudo_count!r}")
-    if len(generators) != batch:
-        raise ValidationError(
-            "generators", f"need one per learner ({batch}), got {len(generators)}"
-        )
-    alpha = counts + pseudo_count
-    out = np.empty_like(alpha)
-    for b, g in enumerate(generators):
-        a = alpha[b]
-        log_g = np.log(g.standard_gamma(a + 1.0)) + np.log1p(-g.random(a.shape)) / a
-        log_g -= log_g.max(axis=-1, keepdims=True)
-        w = np.exp(log_g)
-        out[b] = w / w.sum(axis=-1, keepdims=True)
-    return out
-
-
-def _xlog2x(x: FloatArray) -> FloatArray:
-    """``x * log2(x)`` elementwise (all inputs here are strictly positive)."""
-    return np.asarray(x * np.log2(x), dtype=np.float64)
-
-
-def checked_samples(
-    state: ArrayLike,
-    action: ArrayLike,
-    next_state: ArrayLike,
-    weight: ArrayLike,
-    trial: ArrayLike | None,
-    n_learners: int,
-    batched: bool,
-    n_states: int,
-    n_actions: int,
-) -> tuple[IntArray, IntArray, IntArray, IntArray, FloatArray]:
-    """Samples ``(trial, s, a, s', weight)`` broadcast, range-checked, zero weights dropped.
-
-    ``trial`` ``None`` means one sample per learner of a batch (or learner 0). Raises
-    :class:`ValidationError` naming the first bad field, before anything is recorded.
-    """
-    s = np.atleast_1d(np.asarray(state, dtype=np.int64))
-    a = np.atleast_1d(np.asarray(action, dtype=np.int64))
-    s2 = np.atleast_1d(np.asarray(next_state, dtype=np.int64))
-    if trial is None:
-        b = np.arange(n_learners, dtype=np.int64) if batched else np.zeros_like(s)
-    else:
-        b = np.atleast_1d(np.asarray(trial, dtype=np.int64))
-    try:
-        b, s, a, s2 = np.broadcast_arrays(b, s, a, s2)
-    except ValueError:
-        raise ValidationError("record", "state, action and next_state lengths differ") from None
-    w = np.broadcast_to(np.asarray(weight, dtype=np.float64), s.shape)
-    for name, arr, hi in (
-        ("trial", b, n_learners),
-        ("state", s, n_states),
-        ("action", a, n_actions),
-        ("next_state", s2, n_states),
-    ):
-        if arr.size and (arr.min() < 0 or arr.max() >= hi):
-            raise ValidationError(name, f"must be in 0..{hi - 1}")
-    if not np.all(np.isfinite(w)) or np.any(w < 0):
-        raise ValidationError("weight", "must be finite and >= 0")
-    keep = w > 0
-    return b[keep], s[keep], a[keep], s2[keep], np.asarray(w[keep], dtype=np.float64)
 
 
 class TransitionCounts:
@@ -199,7 +97,7 @@ class TransitionCounts:
         self._B = int(batch) if batch is not None else 1
         shape = (self._B, self._S, self._A)
         self._tot = np.full(shape, self._S * self._prior)
-        self._xlogx = np.full(shape, self._S * float(_xlog2x(np.array(self._prior))))
+        self._xlogx = np.full(shape, self._S * float(xlog2x(np.array(self._prior))))
         self._keys: IntArray = np.zeros(0, dtype=np.int64)
         self._counts: FloatArray = np.zeros(0, dtype=np.float64)
         self._samples = np.zeros(self._B, dtype=np.float64)
@@ -264,7 +162,7 @@ class TransitionCounts:
         ValidationError
             On an out-of-range index or a negative weight; nothing is recorded then.
         """
-        b, s, a, s2, w = checked_samples(
+        b, s, a, s2, w = check_samples(
             state, action, next_state, weight, trial, self._B, self._batched, self._S, self._A
         )
         if b.size == 0:
@@ -298,7 +196,7 @@ class TransitionCounts:
         c = self._prior
         flat_x = self._xlogx.reshape(-1)
         flat_t = self._tot.reshape(-1)
-        np.add.at(flat_x, urows, _xlog2x(c + new) - _xlog2x(c + old))
+        np.add.at(flat_x, urows, xlog2x(c + new) - xlog2x(c + old))
         np.add.at(flat_t, urows, uw)
         np.add.at(self._visits.reshape(-1), urows, uw)
         self._counts[pos[found]] = new[found]
@@ -336,10 +234,10 @@ class TransitionCounts:
         c = self._prior
         n = self._counts[idx]
         sums = np.bincount(seg, weights=n, minlength=rows.size)
-        xl = np.bincount(seg, weights=_xlog2x(c + n), minlength=rows.size)
+        xl = np.bincount(seg, weights=xlog2x(c + n), minlength=rows.size)
         unseen = self._S - lengths
         self._tot.reshape(-1)[rows] = self._S * c + sums
-        self._xlogx.reshape(-1)[rows] = xl + unseen * float(_xlog2x(np.array(c)))
+        self._xlogx.reshape(-1)[rows] = xl + unseen * float(xlog2x(np.array(c)))
         self._visits.reshape(-1)[rows] *= factor
         self._samples[:] = self._visits.reshape(self._B, -1).sum(axis=1)
         self._derived = None
@@ -412,7 +310,8 @@ class TransitionCounts:
 
         Row ``(s, a)`` has the Dirichlet posterior ``Dir(alpha)``, ``alpha = prior + N[a, s, .]``.
         The gain is the mutual information between the next outcome and the row's parameters
-        (see :func:`dirichlet_information_gain`); unlike the entropy of the mean row it vanishes
+        (see :func:`~apomdp.core.dirichlet.dirichlet_information_gain`); unlike the entropy of
+        the mean row it vanishes
         as the row is sampled, whether the user is deterministic or not.
         """
         c = self._cells()
@@ -455,7 +354,7 @@ class TransitionCounts:
         DenseTransitions
             Sampled models ``batch + (A, S, S)``.
         """
-        sample = _sample_dirichlet_rows(
+        sample = sample_dirichlet_rows(
             self.counts().reshape(self._B, self._A, self._S, self._S),
             pseudo_count,
             generators,
@@ -572,264 +471,3 @@ class TransitionCounts:
         """Observed cells as ``(trial, action, state, next_state, count)`` arrays."""
         c = self._cells()
         return c.trial, c.action, c.state, c.next_state, self._counts.copy()
-
-
-#: How forgetting applies: ``"pair"`` decays a row when it receives a sample, ``"global"``
-#: decays every row of a learner at each of its samples.
-FORGETTING_MODES = ("pair", "global")
-
-
-class DecayingCounts(TransitionCounts):
-    """Transition counts with exponential forgetting (for users whose dynamics change).
-
-    Before a learner integrates the samples of one :meth:`record` call, its counts are
-    multiplied by ``decay``: with ``mode="pair"`` only the rows ``(s, a)`` being updated
-    decay (a row's old outcomes fade as it is revisited), with ``mode="global"`` every row of
-    that learner decays (rows not visited for a long time become uncertain again, so count
-    bonuses re-explore them). The prior pseudo-count never decays.
-
-    Parameters
-    ----------
-    n_states, n_actions, prior, batch
-        As :class:`TransitionCounts`.
-    decay
-        ``lambda`` in ``(0, 1]``; ``1`` is exactly no forgetting (the decay step is skipped).
-    mode
-        ``"pair"`` or ``"global"``.
-    """
-
-    def __init__(
-        self,
-        n_states: int,
-        n_actions: int,
-        decay: float,
-        mode: str = "pair",
-        prior: float = DEFAULT_PRIOR,
-        batch: int | None = None,
-    ) -> None:
-        if not (np.isfinite(decay) and 0.0 < decay <= 1.0):
-            raise ValidationError("forgetting", f"must be in (0, 1], got {decay!r}")
-        if mode not in FORGETTING_MODES:
-            raise ValidationError(
-                "forgetting_mode", f"must be one of {', '.join(FORGETTING_MODES)}, got {mode!r}"
-            )
-        super().__init__(n_states, n_actions, prior, batch)
-        self.decay = float(decay)
-        self.mode = mode
-
-    def _before_record(self, b: IntArray, s: IntArray, a: IntArray) -> None:
-        if self.decay == 1.0:
-            return
-        if self.mode == "pair":
-            self._rescale(b, (b * self._S + s) * self._A + a, self.decay)
-        else:
-            self._rescale(np.unique(b), None, self.decay)
-
-
-class WindowedCounts(TransitionCounts):
-    """Transition counts over a sliding window: only the last ``window`` steps of a learner.
-
-    A step is one :meth:`record` call that includes samples of the learner; when a learner
-    integrates its step ``t``, the samples of its step ``t - window`` are removed again.
-
-    Parameters
-    ----------
-    n_states, n_actions, prior, batch
-        As :class:`TransitionCounts`.
-    window
-        ``W >= 1`` steps kept.
-    """
-
-    def __init__(
-        self,
-        n_states: int,
-        n_actions: int,
-        window: int,
-        prior: float = DEFAULT_PRIOR,
-        batch: int | None = None,
-    ) -> None:
-        if isinstance(window, bool) or not isinstance(window, int | np.integer) or window < 1:
-            raise ValidationError("window", f"must be an integer >= 1, got {window!r}")
-        super().__init__(n_states, n_actions, prior, batch)
-        self.window = int(window)
-        self._step = np.zeros(self._B, dtype=np.int64)
-        self._hist: tuple[IntArray, IntArray, IntArray, IntArray, FloatArray, IntArray] = (
-            *(np.zeros(0, dtype=np.int64) for _ in range(4)),
-            np.zeros(0),
-            np.zeros(0, dtype=np.int64),
-        )  # type: ignore[assignment]
-
-    def _before_record(self, b: IntArray, s: IntArray, a: IntArray) -> None:
-        self._step[np.unique(b)] += 1
-        hb, hs, ha, hs2, hw, hstep = self._hist
-        expired = hstep <= self._step[hb] - self.window
-        if np.any(expired):
-            self._apply(hb[expired], hs[expired], ha[expired], hs2[expired], -hw[expired])
-            keep = ~expired
-            self._hist = (hb[keep], hs[keep], ha[keep], hs2[keep], hw[keep], hstep[keep])
-
-    def _after_record(
-        self, b: IntArray, s: IntArray, a: IntArray, s2: IntArray, w: FloatArray
-    ) -> None:
-        hb, hs, ha, hs2, hw, hstep = self._hist
-        self._hist = (
-            np.concatenate((hb, b)),
-            np.concatenate((hs, s)),
-            np.concatenate((ha, a)),
-            np.concatenate((hs2, s2)),
-            np.concatenate((hw, np.asarray(w, dtype=np.float64))),
-            np.concatenate((hstep, self._step[b])),
-        )
-
-    def _copy_extra(self, new: TransitionCounts) -> None:
-        assert isinstance(new, WindowedCounts)
-        new._step = self._step.copy()
-        new._hist = self._hist  # arrays are replaced, never modified in place
-
-
-class TransitionLearner(TransitionOperator, Protocol):
-    """A learned transition model the agent can update: counts, flat or factored."""
-
-    @property
-    def prior(self) -> float:
-        """Pseudo-count per cell."""
-        ...
-
-    @property
-    def n_samples(self) -> FloatArray | float:
-        """Total count recorded (per learner for a batch)."""
-        ...
-
-    def record(
-        self,
-        state: ArrayLike,
-        action: ArrayLike,
-        next_state: ArrayLike,
-        weight: ArrayLike = 1.0,
-        trial: ArrayLike | None = None,
-    ) -> None:
-        """Integrate samples ``(s, a, s')``."""
-        ...
-
-    def mean_entropy(self) -> FloatArray | float:
-        """Mean row entropy ``H(T)`` (Eq. 16), per learner for a batch."""
-        ...
-
-    def visits(self) -> FloatArray:
-        """Samples per row ``n(s, a)``, ``batch + (S, A)``."""
-        ...
-
-    def information_gain(self) -> FloatArray:
-        """Expected information gain of one more sample per row (bits), ``batch + (S, A)``."""
-        ...
-
-    def posterior_sample(
-        self, pseudo_count: float, generators: Sequence[np.random.Generator]
-    ) -> TransitionOperator:
-        """A model drawn from the posterior (one generator per learner)."""
-        ...
-
-    def copy(self) -> TransitionLearner:
-        """An independent snapshot."""
-        ...
-
-
-@dataclass(frozen=True)
-class Learning:
-    """How the agent learns ``P(s' | s, a)``: the prior, forgetting or a window, flat or factored.
-
-    Parameters
-    ----------
-    prior
-        Pseudo-count per cell (paper: ``1e-3``).
-    forgetting
-        Decay ``lambda`` in ``(0, 1]`` of the counts (1: no forgetting, the paper's).
-    forgetting_mode
-        ``"pair"`` or ``"global"`` (see :class:`DecayingCounts`).
-    window
-        Keep only the last ``window`` steps (``None``: all). Exclusive with ``forgetting < 1``.
-    factored
-        Learn one factor per state variable (see :class:`~apomdp.core.factored.FactoredCounts`)
-        instead of one distribution over all next states.
-    parents
-        For a factored model: the parents of each variable as variable indices (``None``: each
-        variable depends on itself only).
-    """
-
-    prior: float = DEFAULT_PRIOR
-    forgetting: float = 1.0
-    forgetting_mode: str = "pair"
-    window: int | None = None
-    factored: bool = False
-    parents: tuple[tuple[int, ...], ...] | None = None
-
-    def __post_init__(self) -> None:
-        if not (np.isfinite(self.prior) and self.prior > 0):
-            raise ValidationError("prior", f"must be a finite number > 0, got {self.prior!r}")
-        if not (np.isfinite(self.forgetting) and 0.0 < self.forgetting <= 1.0):
-            raise ValidationError("forgetting", f"must be in (0, 1], got {self.forgetting!r}")
-        if self.forgetting_mode not in FORGETTING_MODES:
-            raise ValidationError(
-                "forgetting_mode",
-                f"must be one of {', '.join(FORGETTING_MODES)}, got {self.forgetting_mode!r}",
-            )
-        if self.window is not None and (
-            isinstance(self.window, bool) or not isinstance(self.window, int) or self.window < 1
-        ):
-            raise ValidationError("window", f"must be an integer >= 1, got {self.window!r}")
-        if self.window is not None and self.forgetting < 1.0:
-            raise ValidationError("window", "a window and forgetting < 1 exclude each other")
-        if self.parents is not None and not self.factored:
-            raise ValidationError("parents", "only apply to a factored model")
-
-    @property
-    def is_default(self) -> bool:
-        """True for the paper's learner (flat counts, no forgetting, no window)."""
-        return self.forgetting == 1.0 and self.window is None and not self.factored
-
-    def describe(self) -> dict[str, Any]:
-        """The non-default options as plain data (empty for the paper's learner)."""
-        out: dict[str, Any] = {}
-        if self.forgetting != 1.0:
-            out["forgetting"] = float(self.forgetting)
-            out["forgetting_mode"] = self.forgetting_mode
-        if self.window is not None:
-            out["window"] = int(self.window)
-        if self.factored:
-            out["factored"] = True
-            if self.parents is not None:
-                out["parents"] = [list(p) for p in self.parents]
-        return out
-
-    def build(
-        self,
-        n_states: int,
-        n_actions: int,
-        batch: int | None = None,
-        space: StateSpace | None = None,
-    ) -> TransitionLearner:
-        """A fresh learner for ``batch`` users (``space`` is needed for a factored model)."""
-        if self.factored:
-            from apomdp.core.factored import FactoredCounts
-
-            if space is None:
-                raise ValidationError("factored", "a factored model needs the state space")
-            if space.n_states != n_states:
-                raise ValidationError("space", f"has {space.n_states} states, expected {n_states}")
-            return FactoredCounts(
-                space,
-                n_actions,
-                parents=self.parents,
-                prior=self.prior,
-                batch=batch,
-                forgetting=self.forgetting,
-                forgetting_mode=self.forgetting_mode,
-                window=self.window,
-            )
-        if self.window is not None:
-            return WindowedCounts(n_states, n_actions, self.window, self.prior, batch)
-        if self.forgetting != 1.0:
-            return DecayingCounts(
-                n_states, n_actions, self.forgetting, self.forgetting_mode, self.prior, batch
-            )
-        return TransitionCounts(n_states, n_actions, self.prior, batch)

@@ -1,0 +1,79 @@
+"""Dirichlet helpers shared by the learners: information gain, posterior samples, ``x log2 x``.
+
+Every learned row ``P(. | s, a)`` (flat counts) or factor row (factored counts) has the
+posterior ``Dir(alpha)`` with ``alpha = prior + counts``; these functions work on the last axis
+of an array of such concentrations.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.special import digamma
+
+from apomdp.errors import ValidationError
+
+FloatArray = NDArray[np.float64]
+
+
+def dirichlet_information_gain(alpha: ArrayLike) -> FloatArray:
+    """Expected information gain (bits) of one observation under ``Dir(alpha)`` (last axis).
+
+    With ``alpha_0 = sum_i alpha_i`` the gain is the mutual information between the next
+    outcome ``x`` and the parameters ``theta``:
+    ``I(x; theta) = H[E theta] - E[H(theta)]`` with
+    ``E[H(theta)] = psi(alpha_0 + 1) - sum_i (alpha_i / alpha_0) psi(alpha_i + 1)`` (nats).
+
+    Parameters
+    ----------
+    alpha
+        Concentrations ``> 0``, the distribution along the last axis.
+
+    Returns
+    -------
+    numpy.ndarray
+        Gains in bits, with the last axis removed (never negative).
+    """
+    a = np.asarray(alpha, dtype=np.float64)
+    if a.ndim < 1 or not np.all(np.isfinite(a)) or np.any(a <= 0):
+        raise ValidationError("alpha", "must be finite concentrations > 0")
+    a0 = a.sum(axis=-1)
+    h_pred = np.log(a0) - (a * np.log(a)).sum(axis=-1) / a0
+    e_h = digamma(a0 + 1.0) - (a * digamma(a + 1.0)).sum(axis=-1) / a0
+    return np.asarray(np.maximum(h_pred - e_h, 0.0) / np.log(2.0), dtype=np.float64)
+
+
+def sample_dirichlet_rows(
+    counts: FloatArray,
+    pseudo_count: float,
+    generators: Sequence[np.random.Generator],
+    batch: int,
+) -> FloatArray:
+    """Rows ``~ Dir(pseudo_count + counts)`` along the last axis of ``counts`` ``(B, ..., K)``.
+
+    Uses ``Gamma(a) = Gamma(a + 1) * U**(1/a)`` in log space, so that tiny concentrations
+    (``1e-3``) never underflow to an all-zero row. Learner ``b`` draws exactly two variates
+    per cell from ``generators[b]``.
+    """
+    if not (np.isfinite(pseudo_count) and pseudo_count > 0):
+        raise ValidationError("pseudo_count", f"must be a finite number > 0, got {pseudo_count!r}")
+    if len(generators) != batch:
+        raise ValidationError(
+            "generators", f"need one per learner ({batch}), got {len(generators)}"
+        )
+    alpha = counts + pseudo_count
+    out = np.empty_like(alpha)
+    for b, g in enumerate(generators):
+        a = alpha[b]
+        log_g = np.log(g.standard_gamma(a + 1.0)) + np.log1p(-g.random(a.shape)) / a
+        log_g -= log_g.max(axis=-1, keepdims=True)
+        w = np.exp(log_g)
+        out[b] = w / w.sum(axis=-1, keepdims=True)
+    return out
+
+
+def xlog2x(x: FloatArray) -> FloatArray:
+    """``x * log2(x)`` elementwise (all inputs here are strictly positive)."""
+    return np.asarray(x * np.log2(x), dtype=np.float64)
