@@ -166,9 +166,7 @@ def test_interruption_inside_a_condition_leaves_no_partial_files(tmp_path, spec)
 
 def test_unavailable_and_skipped_conditions_are_recorded_not_run(tmp_path, spec):
     base = spec.conditions[0]
-    gone = dataclasses.replace(
-        base, planner=UnavailablePlanner("sarsop", "not built yet"), solver_name="sarsop"
-    )
+    gone = dataclasses.replace(base, planner=UnavailablePlanner("sarsop", "not built yet"))
     entries = [
         GridEntry(base, "g"),
         GridEntry(gone, "g"),

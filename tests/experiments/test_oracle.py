@@ -9,9 +9,10 @@ import pytest
 from apomdp.agent.agent import AlphaPOMDPAgent
 from apomdp.agent.schedule import Every
 from apomdp.config import registry
-from apomdp.core.exploration import OracleFamily, TrueModelReward
-from apomdp.core.learning import Learning
+from apomdp.core.exploration import TrueModelReward
+from apomdp.core.learners import Learning
 from apomdp.core.rewards import SVR, StateValueReward
+from apomdp.core.strategies import OracleFamily
 from apomdp.errors import ValidationError
 from apomdp.experiments.condition import Condition
 from apomdp.experiments.grid import condition_params
@@ -79,10 +80,11 @@ def test_the_oracle_replans_only_when_the_dynamics_change():
     agent = AlphaPOMDPAgent(s_n, a_n, scheme, QMDPSolver(), Every(1), discount=gamma, batch=b)
     state = np.zeros(b, dtype=int)
     versions = []
+    agent.start(state)
     for _ in range(8):
-        action = agent.select(state)
+        action = agent.act()
         nxt = user.step(state, action)
-        agent.integrate(state, action, nxt)
+        agent.observe(action, nxt)
         versions.append(agent.policy_version)
         state = nxt
     # The first re-plan after the change (after reaction 4) is the only one.

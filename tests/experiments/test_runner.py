@@ -9,6 +9,7 @@ from apomdp.experiments.condition import Condition
 from apomdp.experiments.runner import LocalRunner, chunks
 from apomdp.simulation.episode import run_episodes
 from apomdp.simulation.scenarios import real, reduced
+from apomdp.simulation.setup import agent_setup
 from apomdp.simulation.users import StochasticUsers
 from apomdp.solvers.mdp import ValueIteration
 from apomdp.solvers.qmdp import QMDPSolver
@@ -65,13 +66,13 @@ def test_vi_and_stochastic_users_are_seeded_too():
 
 def test_episode_series_are_consistent():
     seeds = [np.random.SeedSequence(1, spawn_key=(i,)) for i in range(5)]
-    eb = run_episodes(reduced(), ISVR, QMDPSolver(), Every(1), 20, seeds)
+    eb = run_episodes(agent_setup(reduced(), ISVR, QMDPSolver(), Every(1)), reduced(), 20, seeds)
     assert eb.states.shape == (5, 21) and eb.actions.shape == (5, 20)
     np.testing.assert_allclose(eb.entropy[:, 0], math.log2(9))  # prior-only model
     assert np.all(np.diff(eb.entropy, axis=1) <= 1e-12)  # deterministic users: entropy never grows
     assert eb.replans == 19  # every step but the last
     # fixed-V scenario: every trial has V = 10 * satisfaction
-    fixed = run_episodes(real(), ISVR, QMDPSolver(), Every(5), 10, seeds)
+    fixed = run_episodes(agent_setup(real(), ISVR, QMDPSolver(), Every(5)), real(), 10, seeds)
     np.testing.assert_array_equal(fixed.values[:, 0], np.broadcast_to(fixed.values[0, 0], (5, 27)))
 
 

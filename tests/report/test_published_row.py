@@ -2,6 +2,7 @@
 
 from apomdp.agent.schedule import Every
 from apomdp.config import registry
+from apomdp.core.learners import Learning
 from apomdp.experiments.condition import Condition
 from apomdp.experiments.grid import condition_params
 from apomdp.report.tables import published_row
@@ -31,5 +32,5 @@ def test_paper_conditions_get_their_row():
 def test_departures_from_the_paper_have_no_row():
     assert published_row(_params(observation_accuracy=0.8)) is None
     assert published_row(_params(knobs={"info_weight_v": 7.5})) is None
-    assert published_row(_params(learning=registry.learning(forgetting=0.9))) is None
+    assert published_row(_params(learning=Learning(forgetting=0.9))) is None
     assert published_row(_params("beb")) is None

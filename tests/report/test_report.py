@@ -156,9 +156,7 @@ def test_unavailable_rows_say_so(tmp_path):
 
     spec = parse_spec(SPEC, "report.toml")
     base = spec.conditions[1]
-    gone = dataclasses.replace(
-        base, planner=UnavailablePlanner("sarsop", "no SARSOP here"), solver_name="sarsop"
-    )
+    gone = dataclasses.replace(base, planner=UnavailablePlanner("sarsop", "no SARSOP here"))
     with LocalRunner(1) as runner, ResultStore(tmp_path) as store:
         run_grid([GridEntry(base), GridEntry(gone)], runner, store)
     report = build_report(tmp_path, figures=False)

@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from apomdp.agent.schedule import Every
-from apomdp.core.exploration import EpsilonGreedyFamily, OracleFamily
 from apomdp.core.spaces import ActionSpace, StateSpace
+from apomdp.core.strategies import EpsilonGreedyFamily, OracleFamily
 from apomdp.errors import ValidationError
 from apomdp.experiments.runner import trial_seeds
 from apomdp.simulation.episode import optimal_values, run_episodes, scenario_users
@@ -17,6 +17,7 @@ from apomdp.simulation.scenarios import (
     riverswim,
     sixarms,
 )
+from apomdp.simulation.setup import agent_setup
 from apomdp.simulation.users import NoisyUsers, ScenarioUsers
 from apomdp.solvers.qmdp import QMDPSolver
 
@@ -139,9 +140,8 @@ def test_benchmarks_are_registered_and_use_their_own_dynamics():
 def test_simulated_benchmark_users_follow_the_dynamics_and_earn_the_true_reward():
     sc = chain()
     # Uniformly random actions for 300 trials x 40 steps.
-    ep = run_episodes(
-        sc, EpsilonGreedyFamily(1.0), QMDPSolver(), Every(10), 40, trial_seeds(0, 0, 300)
-    )
+    setup = agent_setup(sc, EpsilonGreedyFamily(1.0), QMDPSolver(), Every(10))
+    ep = run_episodes(setup, sc, 40, trial_seeds(0, 0, 300))
     assert np.all(ep.states[:, 0] == 0)  # every trial starts at the first state
     s, a, s2 = ep.states[:, :-1].ravel(), ep.actions.ravel(), ep.states[:, 1:].ravel()
     np.testing.assert_array_equal(ep.true_values.ravel(), sc.rewards[s, a])
@@ -157,9 +157,8 @@ def test_simulated_benchmark_users_follow_the_dynamics_and_earn_the_true_reward(
 def test_the_oracle_earns_the_exact_expected_reward_of_the_optimal_policy_on_chain():
     sc = chain()
     gamma, n, trials = 0.95, 30, 400
-    ep = run_episodes(
-        sc, OracleFamily(), QMDPSolver(), Every(1), n, trial_seeds(1, 0, trials), discount=gamma
-    )
+    setup = agent_setup(sc, OracleFamily(), QMDPSolver(), Every(1), discount=gamma)
+    ep = run_episodes(setup, sc, n, trial_seeds(1, 0, trials))
     q = q_iteration(sc.dynamics, sc.rewards, gamma)
     pi = q.argmax(1)
     assert np.all(ep.actions == pi[ep.states[:, :-1]])  # the oracle acts optimally throughout

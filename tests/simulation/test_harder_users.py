@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from apomdp.core.learning import TransitionCounts
+from apomdp.core.counts import TransitionCounts
 from apomdp.errors import ValidationError
 from apomdp.simulation.users import (
     ChangingUser,

@@ -5,7 +5,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from apomdp.core.learning import TransitionCounts
+from apomdp.core.counts import TransitionCounts
 from apomdp.core.transitions import DenseTransitions
 from apomdp.errors import ValidationError
 from apomdp.solvers.mdp import PolicyIteration, ValueIteration
@@ -81,11 +81,11 @@ def test_warm_start_and_tolerance():
     op = DenseTransitions(t)
     vi = ValueIteration(tolerance=1e-6, max_iterations=10_000)
     cold = vi.solve(op, r, 0.95)
-    warm = vi.solve(op, r + 1e-3, 0.95, warm_start=cold)
+    warm = vi.solve(op, r + 1e-3, 0.95, previous=cold)
     assert warm.iterations < cold.iterations / 2
     pi = PolicyIteration()
     exact = pi.solve(op, r, 0.95)
-    again = pi.solve(op, r, 0.95, warm_start=exact)
+    again = pi.solve(op, r, 0.95, previous=exact)
     assert int(again.iterations) == 1
     np.testing.assert_allclose(again.q, exact.q, atol=1e-9)
 

@@ -147,7 +147,7 @@ def test_warm_start_keeps_bounds_valid():
     cold = solver.solve(m)
     # a nearby model (rewards scaled up, so the old upper bound is no longer valid as is)
     m2 = m.with_rewards(m.rewards * 1.01 + 0.01)
-    warm = solver.solve(m2, warm_start=cold)
+    warm = solver.solve(m2, previous=cold)
     cold2 = solver.solve(m2)
     assert warm.converged and cold2.converged
     assert warm.lower <= cold2.upper + 1e-9 and warm.upper >= cold2.lower - 1e-9

@@ -1,8 +1,19 @@
 """The αPOMDP loop (paper Fig. 2) for one user or a batch of independent users.
 
-Each iteration: act on the current belief, observe the user's new state, integrate the sample
-``(s, a, s')`` into the transition counts, refresh the rewards from the new estimate, and
-re-solve the POMDP when the schedule says so.
+One loop for every way of observing the user::
+
+    agent.start(first_observation)
+    while ...:
+        action = agent.act()                     # the policy's action for the current belief
+        ...                                       # the user reacts
+        agent.observe(action, observation)        # learn, refresh the rewards, re-plan if due
+
+``observe`` hands the observation to the agent's belief updater
+(:mod:`apomdp.core.updaters`): with the paper's exact observation it learns the sample
+``(s, a, s')`` and the policy sees the smoothed point belief on ``s'``; with a noisy
+observation it learns the pair posterior as expected counts and keeps the exact belief. Then
+the rewards are refreshed from the new estimate and the POMDP is re-solved when the schedule
+says so.
 
 :class:`AlphaPOMDPAgent` is vectorised over a leading batch of users that share the spaces and
 the configuration (the experiment runner uses batches of hundreds); a single robot session is a
@@ -12,18 +23,20 @@ batch of one. Every user's trajectory is independent of the others in its batch,
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import Any, Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from apomdp.agent.schedule import Every, ReplanSchedule
-from apomdp.core.belief import PointBeliefSmoothing
-from apomdp.core.exploration import ActionRule, BatchRandom, ModelShaping
-from apomdp.core.learning import DEFAULT_PRIOR, TransitionCounts, TransitionLearner
+from apomdp.core.counts import DEFAULT_PRIOR, TransitionCounts
+from apomdp.core.learners import TransitionLearner
 from apomdp.core.policy import AlphaVectorPolicy
-from apomdp.core.rewards import RewardScheme
+from apomdp.core.schemes import ActionRule, ModelShaping, RewardScheme
+from apomdp.core.streams import BatchRandom, StreamState
 from apomdp.core.transitions import TransitionOperator
+from apomdp.core.updaters import BeliefUpdater, ExactObservation
 from apomdp.errors import ValidationError
 
 FloatArray = NDArray[np.float64]
@@ -42,6 +55,11 @@ class PlanResult(Protocol):
 class Planner(Protocol):
     """A POMDP solver usable inside the loop (QMDP, SARSOP, ...)."""
 
+    @property
+    def name(self) -> str:
+        """Registry name of the solver (``"qmdp"``, ``"sarsop"``)."""
+        ...
+
     def plan(
         self,
         transitions: TransitionOperator,
@@ -53,10 +71,45 @@ class Planner(Protocol):
     ) -> PlanResult:
         """Solve the current model, optionally warm-started from the previous result.
 
-        ``observations`` is ``Z[s', o]`` (``None``: the state is observed exactly) and
+        ``observations`` is ``Z[a, s', o]`` (``None``: the state is observed exactly) and
         ``belief`` the current belief(s), which belief-tree solvers use as their root.
         """
         ...
+
+
+#: The agent attributes a step may change (saved by :meth:`AlphaPOMDPAgent.checkpoint`).
+_STEP_STATE = (
+    "reward",
+    "rewards",
+    "steps",
+    "policy_version",
+    "plan_result",
+    "belief",
+    "observation",
+    "_model",
+    "_refreshed_for",
+    "_reward_version",
+    "_planned",
+)
+
+
+@dataclass(frozen=True, eq=False)
+class AgentCheckpoint:
+    """Everything a step of an agent may change, to undo it (:meth:`AlphaPOMDPAgent.restore`).
+
+    Attributes
+    ----------
+    state
+        The step-state attributes (references: the agent replaces them, never mutates them).
+    counts
+        A copy of the learner (the one object a step mutates in place).
+    streams
+        The random streams' position, or ``None`` when they are not saved.
+    """
+
+    state: dict[str, Any]
+    counts: TransitionLearner
+    streams: StreamState | None
 
 
 class AlphaPOMDPAgent:
@@ -75,22 +128,17 @@ class AlphaPOMDPAgent:
         When to re-plan (:class:`~apomdp.agent.schedule.Every`, ``Never``, ``Growing``).
     discount
         ``gamma`` (paper: 0.95).
+    updater
+        How observations become beliefs and learned samples (:mod:`apomdp.core.updaters`);
+        default: the paper's exact observation with the original's smoothing.
+    learner
+        The transition learner (e.g. built by :class:`~apomdp.core.learners.Learning`:
+        forgetting, a window, a factored model); default: flat counts with ``prior``.
     prior
-        Pseudo-count per transition cell (paper: 1e-3).
-    smoothing
-        How an observed state becomes the belief handed to the policy (fully observable case).
+        Pseudo-count per cell of the default learner (paper: 1e-3); give it to the learner
+        instead when you pass one.
     batch
         ``None`` for one user, ``B`` for a batch.
-    observations
-        ``Z[s', o]`` (shape ``(S, O)``) when the user's state is only observed through noise;
-        the agent then keeps an exact belief (Eq. 1) and learns from expected counts (see
-        :meth:`observe`). ``None``: states are observed exactly (the paper's setting).
-    min_weight
-        Expected counts below this (per step, out of 1) are dropped and the rest renormalised,
-        which keeps the learned model sparse.
-    learner
-        The transition learner to use (e.g. built by :class:`~apomdp.core.learning.Learning`:
-        forgetting, a window, a factored model); ``None``: flat counts with ``prior``.
     action_rule
         Overrides the policy's action (e.g. :class:`~apomdp.core.exploration.EpsilonGreedy`);
         ``None``: act greedily.
@@ -101,9 +149,10 @@ class AlphaPOMDPAgent:
 
     Notes
     -----
-    The initial policy is solved on construction, from the prior model, as the original did.
+    The initial policy is solved on construction, from the prior model (the original did so);
+    the belief is uniform until :meth:`start`.
 
-    A reward scheme that implements :class:`~apomdp.core.exploration.ModelShaping` is planned
+    A reward scheme that implements :class:`~apomdp.core.schemes.ModelShaping` is planned
     (and its rewards computed) on its own model instead of the learned one: R-MAX's optimistic
     model and the oracle's true model are refreshed after every sample, a posterior sample
     only at re-plans. A scheme with ``cold_start`` is re-solved from scratch and its re-plans
@@ -118,35 +167,23 @@ class AlphaPOMDPAgent:
         planner: Planner,
         schedule: ReplanSchedule | None = None,
         discount: float = 0.95,
-        prior: float = DEFAULT_PRIOR,
-        smoothing: PointBeliefSmoothing | None = None,
-        batch: int | None = None,
-        observations: ArrayLike | None = None,
-        min_weight: float = 1e-3,
+        *,
+        updater: BeliefUpdater | None = None,
         learner: TransitionLearner | None = None,
+        prior: float | None = None,
+        batch: int | None = None,
         action_rule: ActionRule | None = None,
         rng: Sequence[np.random.Generator] | BatchRandom | None = None,
     ) -> None:
         if not 0.0 <= discount < 1.0:
             raise ValidationError("discount", f"must be in [0, 1), got {discount}")
-        if observations is None:
-            self.observations: FloatArray | None = None
-        else:
-            z = np.array(observations, dtype=np.float64)
-            if z.ndim != 2 or z.shape[0] != n_states:
-                raise ValidationError("observations", f"must have shape ({n_states}, O)")
-            if np.any(z < 0) or np.any(np.abs(z.sum(axis=1) - 1) > 1e-9):
-                raise ValidationError("observations", "rows must be distributions")
-            z.setflags(write=False)
-            self.observations = z
-        if not 0.0 <= min_weight < 1.0:
-            raise ValidationError("min_weight", f"must be in [0, 1), got {min_weight}")
-        self.min_weight = float(min_weight)
         if learner is None:
             self.counts: TransitionLearner = TransitionCounts(
-                n_states, n_actions, prior=prior, batch=batch
+                n_states, n_actions, prior=DEFAULT_PRIOR if prior is None else prior, batch=batch
             )
         else:
+            if prior is not None:
+                raise ValidationError("prior", "give the prior to the learner you pass")
             want = (batch,) if batch is not None else ()
             if (learner.n_states, learner.n_actions, learner.batch_shape) != (
                 n_states,
@@ -168,12 +205,12 @@ class AlphaPOMDPAgent:
             raise ValidationError("rng", f"needs {n_users} generators, got {self.rng.size}")
         if action_rule is not None and self.rng is None:
             raise ValidationError("rng", "an action rule needs random generators (one per user)")
+        self.updater: BeliefUpdater = updater if updater is not None else ExactObservation(n_states)
         self.action_rule = action_rule
         self.reward = reward
         self.planner = planner
         self.schedule: ReplanSchedule = schedule if schedule is not None else Every(1)
         self.discount = float(discount)
-        self.smoothing = smoothing if smoothing is not None else PointBeliefSmoothing()
         self.steps = 0
         self.policy_version = 1
         self._model: TransitionOperator = self.counts
@@ -183,6 +220,7 @@ class AlphaPOMDPAgent:
         self._refresh(resample=True)
         shape = (*self.counts.batch_shape, n_states)
         self.belief: FloatArray = np.full(shape, 1.0 / n_states)
+        self.observation: IntArray | None = None
         self.plan_result: PlanResult = self._plan(self.model, self.rewards, None)
         self._planned = (self.model, self._reward_version)
 
@@ -207,22 +245,89 @@ class AlphaPOMDPAgent:
         """The policy currently used to act."""
         return self.plan_result.policy
 
-    # ------------------------------------------------------------------ loop
+    @property
+    def model(self) -> TransitionOperator:
+        """The model the agent plans on: the learned one, or the reward scheme's own."""
+        return self._model if self._shaping is not None else self.counts
+
     @property
     def _shaping(self) -> ModelShaping | None:
         return self.reward if isinstance(self.reward, ModelShaping) else None
 
+    # ------------------------------------------------------------------ loop
+    def start(self, observation: ArrayLike) -> None:
+        """Take the first observation (before any action): it sets the belief, nothing is
+        learned. Shape ``batch``; for exact observation a flat state."""
+        o = self.updater.check(observation, self.batch_shape)
+        self.belief = self.updater.start(o, self.n_states)
+        self.observation = o
+
+    def act(self) -> IntArray:
+        """Action(s) for the current belief(s) (no learning happens here).
+
+        With an action rule, each call consumes the users' random streams.
+        """
+        greedy = self.policy.action(self.belief)
+        if self.action_rule is None:
+            return greedy
+        assert self.rng is not None
+        return self.action_rule.choose(greedy, self.n_actions, self.rng)
+
+    def reward_of(self, action: ArrayLike) -> FloatArray:
+        """The model reward of ``action`` now (what the paper's ``R_c`` accumulates): ``R(s, a)``
+        at the observed state, or its expectation under the belief for a noisy observation."""
+        if self.observation is None:
+            raise ValidationError("observation", "none yet: call start() first")
+        a = self._check_actions(action)
+        return self.updater.expected_reward(self.rewards, self.belief, self.observation, a)
+
+    def observe(self, action: ArrayLike, observation: ArrayLike, replan: bool = True) -> bool:
+        """Learn from ``action`` and the observation that followed, refresh, re-plan if due.
+
+        Parameters
+        ----------
+        action
+            The action(s) taken, shape ``batch``.
+        observation
+            What was observed next, shape ``batch`` (a flat state for exact observation).
+        replan
+            Set to false to skip a due re-plan (e.g. after the last step of a simulation, or
+            when the caller re-plans in the background).
+
+        Returns
+        -------
+        bool
+            Whether a re-plan happened.
+        """
+        if self.observation is None:
+            raise ValidationError("observation", "none yet: call start() first")
+        a = self._check_actions(action)
+        o = self.updater.check(observation, self.batch_shape)
+        step = self.updater.update(self.counts, self.belief, self.observation, a, o)
+        s = step.samples
+        self.counts.record(s.state, s.action, s.next_state, weight=s.weight, trial=s.trial)
+        self.belief = step.belief
+        self.observation = o
+        self.steps += 1
+        self._after_sample()
+        if replan and self.schedule.due(self.steps):
+            self.replan()
+            return True
+        return False
+
+    def _check_actions(self, action: ArrayLike) -> IntArray:
+        a = np.asarray(action, dtype=np.int64)
+        if a.shape != self.batch_shape or (a.size and (a.min() < 0 or a.max() >= self.n_actions)):
+            raise ValidationError("action", f"must be in 0..{self.n_actions - 1}")
+        return a
+
+    # --------------------------------------------------------------- rewards
     def _reward_matrix(self, model: TransitionOperator | None = None) -> FloatArray:
         r = self.reward.matrix(self.counts if model is None else model)
         want = (*self.batch_shape, self.n_states, self.n_actions)
         if r.shape != want:
             raise ValidationError("reward", f"produced shape {r.shape}, expected {want}")
         return r
-
-    @property
-    def model(self) -> TransitionOperator:
-        """The model the agent plans on: the learned one, or the reward scheme's own."""
-        return self._model if self._shaping is not None else self.counts
 
     def _model_for(self, counts: TransitionLearner, resample: bool) -> TransitionOperator:
         shaping = self._shaping
@@ -251,78 +356,6 @@ class AlphaPOMDPAgent:
         self.rewards = self._reward_matrix(self._model)
         self._refreshed_for = (self.counts, self.counts.n_samples)
 
-    def _check_states(self, state: ArrayLike, name: str) -> IntArray:
-        s = np.asarray(state, dtype=np.int64)
-        if s.shape != self.batch_shape:
-            raise ValidationError(name, f"must have shape {self.batch_shape}, got {s.shape}")
-        if s.size and (s.min() < 0 or s.max() >= self.n_states):
-            raise ValidationError(name, f"must be in 0..{self.n_states - 1}")
-        return s
-
-    def belief_for(self, state: ArrayLike) -> FloatArray:
-        """The smoothed belief the policy sees when ``state`` is observed."""
-        s = self._check_states(state, "state")
-        return self.smoothing.belief(s, self.n_states)
-
-    def _act(self, greedy: IntArray) -> IntArray:
-        if self.action_rule is None:
-            return greedy
-        assert self.rng is not None
-        return self.action_rule.choose(greedy, self.n_actions, self.rng)
-
-    def select(self, state: ArrayLike) -> IntArray:
-        """Action(s) for observed flat state(s) (no learning happens here).
-
-        With an action rule, each call consumes the users' random streams.
-        """
-        return self._act(self.policy.action(self.belief_for(state)))
-
-    def select_for_belief(self, belief: ArrayLike) -> IntArray:
-        """Action(s) for an explicit belief ``batch + (S,)``."""
-        return self._act(self.policy.action(belief))
-
-    def reward_of(self, state: ArrayLike, action: ArrayLike) -> FloatArray:
-        """Current model reward ``R(s, a)`` (what the paper's ``R_c`` accumulates)."""
-        s = self._check_states(state, "state")
-        a = np.asarray(action, dtype=np.int64)
-        return np.asarray(
-            np.take_along_axis(
-                np.take_along_axis(self.rewards, s[..., None, None], axis=-2)[..., 0, :],
-                a[..., None],
-                axis=-1,
-            )[..., 0]
-        )
-
-    def integrate(
-        self, state: ArrayLike, action: ArrayLike, next_state: ArrayLike, replan: bool = True
-    ) -> bool:
-        """Learn from ``(s, a, s')`` for every user, refresh rewards, re-plan if due.
-
-        Parameters
-        ----------
-        state, action, next_state
-            Flat indices, shape ``batch``.
-        replan
-            Set to false to skip a due re-plan (e.g. after the last step of a simulation).
-
-        Returns
-        -------
-        bool
-            Whether a re-plan happened.
-        """
-        s = self._check_states(state, "state")
-        s2 = self._check_states(next_state, "next_state")
-        a = np.asarray(action, dtype=np.int64)
-        if a.shape != self.batch_shape or (a.size and (a.min() < 0 or a.max() >= self.n_actions)):
-            raise ValidationError("action", f"must be in 0..{self.n_actions - 1}")
-        self.counts.record(s, a, s2)
-        self.steps += 1
-        self._after_sample()
-        if replan and self.schedule.due(self.steps):
-            self.replan()
-            return True
-        return False
-
     def _after_sample(self) -> None:
         shaping = self._shaping
         if shaping is None:
@@ -345,6 +378,7 @@ class AlphaPOMDPAgent:
         else:
             self._refresh(resample=True)
 
+    # -------------------------------------------------------------- planning
     def replan_due(self) -> bool:
         """Whether the schedule asks for a re-plan after the samples integrated so far."""
         return self.steps > 0 and self.schedule.due(self.steps)
@@ -371,11 +405,10 @@ class AlphaPOMDPAgent:
         shaping = self._shaping
         if shaping is not None and shaping.cold_start:
             previous = None
-        if self.observations is None:
+        z = self.updater.observations
+        if z is None:
             return self.planner.plan(model, rewards, self.discount, previous)
-        return self.planner.plan(
-            model, rewards, self.discount, previous, self.observations, self.belief
-        )
+        return self.planner.plan(model, rewards, self.discount, previous, z, self.belief)
 
     def install(self, result: PlanResult) -> None:
         """Make ``result`` the acting policy (an atomic reference swap) and bump the version."""
@@ -403,73 +436,32 @@ class AlphaPOMDPAgent:
         self.install(self._plan(self.model, self.rewards, self.plan_result))
         self._planned = key
 
-    # ---------------------------------------------------- partial observability
-    def _z_column(self, observation: ArrayLike) -> FloatArray:
-        z = self.observations
-        if z is None:
-            raise ValidationError("observations", "this agent observes states exactly")
-        o = np.asarray(observation, dtype=np.int64)
-        if o.shape != self.batch_shape or (o.size and (o.min() < 0 or o.max() >= z.shape[1])):
-            raise ValidationError("observation", f"must be in 0..{z.shape[1] - 1}")
-        return np.asarray(np.moveaxis(z[:, o], 0, -1), dtype=np.float64)  # batch + (S,)
+    # ------------------------------------------------------------ rollback
+    def checkpoint(self, streams: bool = True) -> AgentCheckpoint:
+        """Save everything the next steps may change (see :meth:`restore`).
 
-    def start(self, observation: ArrayLike) -> None:
-        """Set the belief from a first observation (uniform prior over states)."""
-        lik = self._z_column(observation)
-        norm = lik.sum(axis=-1, keepdims=True)
-        self.belief = np.asarray(lik / norm, dtype=np.float64)
-
-    def act(self) -> IntArray:
-        """Action(s) for the current belief(s)."""
-        return self._act(self.policy.action(self.belief))
-
-    def expected_reward(self, action: ArrayLike) -> FloatArray:
-        """``sum_s b(s) R(s, a)`` under the current belief."""
-        a = np.asarray(action, dtype=np.int64)
-        r_a = np.take_along_axis(self.rewards, a[..., None, None], axis=-1)[..., 0]
-        return np.asarray((self.belief * r_a).sum(axis=-1), dtype=np.float64)
-
-    def observe(self, action: ArrayLike, observation: ArrayLike, replan: bool = True) -> bool:
-        """Bayes update after ``action`` and ``observation``, learning from expected counts.
-
-        The pair posterior ``P(s, s' | b, a, o) ∝ b(s) T(s'|s,a) Z(s', o)`` (under the current
-        learned ``T``) is added to the counts as fractional samples instead of pretending the
-        most likely state is the true one; its marginal over ``s'`` is the new belief (Eq. 1).
-
-        Returns
-        -------
-        bool
-            Whether a re-plan happened.
+        Parameters
+        ----------
+        streams
+            Also save the random streams' position. Leave it out when another thread (a
+            background re-plan) draws from them: rewinding would replay its draws.
         """
-        a = np.asarray(action, dtype=np.int64)
-        if a.shape != self.batch_shape or (a.size and (a.min() < 0 or a.max() >= self.n_actions)):
-            raise ValidationError("action", f"must be in 0..{self.n_actions - 1}")
-        lik = self._z_column(observation)
-        n = self.n_states
-        rows = self.counts.policy_matrix(np.broadcast_to(a[..., None], (*self.batch_shape, n)))
-        joint = self.belief[..., :, None] * rows * lik[..., None, :]
-        norm = joint.sum(axis=(-1, -2))
-        if np.any(norm <= 0):
-            raise ValidationError("observation", "has probability zero under the current belief")
-        joint = joint / norm[..., None, None]
-        flat = joint.reshape(-1, n * n)
-        keep = flat >= self.min_weight
-        keep[np.arange(flat.shape[0]), flat.argmax(axis=1)] = True
-        kept = np.where(keep, flat, 0.0)
-        kept /= kept.sum(axis=1, keepdims=True)
-        trial, cell = np.nonzero(keep)
-        acts = np.broadcast_to(a, self.batch_shape).reshape(-1)[trial]
-        self.counts.record(
-            cell // n,
-            acts,
-            cell % n,
-            weight=kept[trial, cell],
-            trial=trial if self.batch_shape else None,
+        saved = streams and self.rng is not None
+        return AgentCheckpoint(
+            {k: getattr(self, k) for k in _STEP_STATE},
+            self.counts.copy(),
+            self.rng.state() if saved and self.rng is not None else None,
         )
-        self.belief = np.asarray(joint.sum(axis=-2), dtype=np.float64)
-        self.steps += 1
-        self._after_sample()
-        if replan and self.schedule.due(self.steps):
-            self.replan()
-            return True
-        return False
+
+    def restore(self, checkpoint: AgentCheckpoint) -> None:
+        """Return to a :meth:`checkpoint`: counts, rewards, belief, policy and streams.
+
+        Attributes are put back one by one (each a reference swap), so a background solve
+        reading the agent meanwhile never sees a half-emptied object. The checkpoint's copy of
+        the learner becomes the agent's: restore a checkpoint once.
+        """
+        for key, value in checkpoint.state.items():
+            setattr(self, key, value)
+        self.counts = checkpoint.counts
+        if checkpoint.streams is not None and self.rng is not None:
+            self.rng.set_state(checkpoint.streams)

@@ -6,12 +6,14 @@ from dataclasses import dataclass, field
 
 from apomdp.agent.agent import Planner
 from apomdp.agent.schedule import Every, ReplanSchedule
+from apomdp.agent.setup import AgentSetup
 from apomdp.core.belief import PointBeliefSmoothing
-from apomdp.core.learning import DEFAULT_PRIOR, Learning
-from apomdp.core.rewards import RewardFamily
+from apomdp.core.learners import Learning
+from apomdp.core.schemes import RewardFamily
 from apomdp.errors import ValidationError
 from apomdp.simulation.episode import scenario_users
 from apomdp.simulation.scenarios import Scenario
+from apomdp.simulation.setup import agent_setup
 from apomdp.simulation.users import DeterministicUsers, UserModel
 from apomdp.solvers.qmdp import QMDPSolver
 
@@ -26,9 +28,9 @@ class Condition:
         Spaces and value functions.
     reward
         The reward family (SVR / ISVR / MSVR, or an exploration strategy of
-        :mod:`apomdp.core.exploration`).
+        :mod:`apomdp.core.strategies`).
     planner
-        The solver (default QMDP).
+        The solver (default QMDP); :attr:`solver_name` is its name.
     schedule
         Re-plan schedule (default every step).
     trials, iterations
@@ -39,18 +41,16 @@ class Condition:
     users
         Simulated-user model (default: the paper's deterministic users; a benchmark MDP
         scenario always uses its own dynamics).
-    discount, prior, smoothing
+    discount, smoothing
         Model parameters (paper defaults).
     value_period
         The paper's ``t_V(s)``: redraw the random value functions every that many steps
         (0: never).
     observation_accuracy
         Probability that each state variable is observed correctly (1: fully observable).
-    solver_name
-        Label of the solver for tables.
     learning
-        How the agent learns ``T`` (forgetting, window, factored); its prior is replaced by
-        ``prior``. Default: the paper's flat counts.
+        How the agent learns ``T``: the prior pseudo-count (paper: 1e-3), forgetting, a window,
+        a factored model (parents default to the scenario's). Default: the paper's flat counts.
     """
 
     scenario: Scenario
@@ -62,11 +62,9 @@ class Condition:
     seed: int = 0
     users: UserModel = field(default_factory=DeterministicUsers)
     discount: float = 0.95
-    prior: float = DEFAULT_PRIOR
     smoothing: PointBeliefSmoothing = field(default_factory=PointBeliefSmoothing)
     value_period: int = 0
     observation_accuracy: float = 1.0
-    solver_name: str = "qmdp"
     learning: Learning = field(default_factory=Learning)
 
     def __post_init__(self) -> None:
@@ -78,16 +76,35 @@ class Condition:
             raise ValidationError("iterations", f"must be an integer >= 1, got {self.iterations}")
         if isinstance(self.seed, bool) or self.seed < 0:
             raise ValidationError("seed", f"must be an integer >= 0, got {self.seed}")
-        if not 0.0 <= self.discount < 1.0:
-            raise ValidationError("discount", f"must be in [0, 1), got {self.discount}")
         if isinstance(self.value_period, bool) or self.value_period < 0:
             raise ValidationError(
                 "value_period", f"must be an integer >= 0, got {self.value_period}"
             )
-        if not 0.0 < self.observation_accuracy <= 1.0:
-            raise ValidationError(
-                "observation_accuracy", f"must be in (0, 1], got {self.observation_accuracy}"
-            )
+        self.setup  # noqa: B018 - validates discount, observation accuracy and the learner
+
+    @property
+    def setup(self) -> AgentSetup:
+        """The agents' setup (see :func:`~apomdp.simulation.setup.agent_setup`)."""
+        return agent_setup(
+            self.scenario,
+            self.reward,
+            self.planner,
+            self.schedule,
+            self.discount,
+            self.learning,
+            self.smoothing,
+            self.observation_accuracy,
+        )
+
+    @property
+    def solver_name(self) -> str:
+        """The planner's registry name (``"qmdp"``, ``"sarsop"``)."""
+        return self.planner.name
+
+    @property
+    def prior(self) -> float:
+        """The learner's pseudo-count per cell."""
+        return self.learning.prior
 
     @property
     def label(self) -> str:

@@ -13,6 +13,7 @@ description into a stable condition id.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import time
@@ -139,6 +140,28 @@ def replan_period(condition: Condition) -> int | str:
     return sched.describe()
 
 
+def planner_description(planner: Any) -> str:
+    """The solver configuration as recorded in a condition's parameters (its ``repr``).
+
+    A configuration field added after the first results were stored carries the metadata
+    ``{"recorded": "non-default"}`` and is left out while it has its default, so the ids of
+    existing conditions never change.
+    """
+    if isinstance(planner, UnavailablePlanner):
+        return f"unavailable({planner.name})"
+    if not dataclasses.is_dataclass(planner) or isinstance(planner, type):
+        return repr(planner)
+    shown = [
+        f"{f.name}={getattr(planner, f.name)!r}"
+        for f in dataclasses.fields(planner)
+        if f.repr
+        and not (
+            f.metadata.get("recorded") == "non-default" and getattr(planner, f.name) == f.default
+        )
+    ]
+    return f"{type(planner).__name__}({', '.join(shown)})"
+
+
 def condition_params(condition: Condition) -> dict[str, Any]:
     """Describe a condition as JSON-ready data (the input of the condition id).
 
@@ -151,10 +174,7 @@ def condition_params(condition: Condition) -> dict[str, Any]:
     ``learning`` (forgetting, window, factored model).
     """
     c = condition
-    planner = c.planner
-    planner_desc = (
-        f"unavailable({planner.name})" if isinstance(planner, UnavailablePlanner) else repr(planner)
-    )
+    planner_desc = planner_description(c.planner)
     out: dict[str, Any] = {
         "scenario": c.scenario.name,
         "scenario_sha": scenario_digest(c.scenario),

@@ -27,8 +27,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from apomdp.agent.schedule import Every
-from apomdp.core.exploration import OracleFamily
-from apomdp.core.learning import Learning
+from apomdp.core.learners import Learning
+from apomdp.core.strategies import OracleFamily
 from apomdp.errors import ValidationError
 from apomdp.experiments.condition import Condition
 from apomdp.solvers.qmdp import QMDPSolver
@@ -68,8 +68,7 @@ def oracle_condition(condition: Condition) -> Condition:
         reward=OracleFamily(condition.reward.n_functions),
         planner=QMDPSolver(),
         schedule=Every(1),
-        solver_name="qmdp",
-        learning=Learning(),
+        learning=Learning(prior=condition.learning.prior),
     )
 
 

@@ -61,20 +61,13 @@ def run_chunk(
 ) -> EpisodeBatch:
     """Run trials ``start..stop-1`` of ``condition`` as one batch."""
     return run_episodes(
+        condition.setup,
         condition.scenario,
-        condition.reward,
-        condition.planner,
-        condition.schedule,
         condition.iterations,
         trial_seeds(condition.seed, start, stop),
         users=condition.users,
-        discount=condition.discount,
-        prior=condition.prior,
-        smoothing=condition.smoothing,
         value_period=condition.value_period,
-        observation_accuracy=condition.observation_accuracy,
         on_step=on_step,
-        learning=condition.learning,
     )
 
 
@@ -215,3 +208,16 @@ class LocalRunner:
         if progress is not None:
             progress(total, total)
         return merge(condition, batches, time.perf_counter() - t0)
+
+
+def run_condition(
+    condition: Condition,
+    workers: int | None = 1,
+    progress: Callable[[int, int], None] | None = None,
+) -> ConditionResult:
+    """Run every trial of ``condition`` (on ``workers`` local processes; ``None``: all cores).
+
+    The result does not depend on ``workers``: every trial draws from its own seed.
+    """
+    with LocalRunner(workers) as runner:
+        return runner.run(condition, progress)

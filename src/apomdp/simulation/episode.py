@@ -1,13 +1,8 @@
 """Run the αPOMDP loop against simulated users: one batch of independent trials.
 
-Each trial gets its own random generator (from its own ``SeedSequence``), which draws, in this
-order: the user profile, the start state, the value functions (when the scenario does not fix
-them) and the MSVR weights. A trial's whole history therefore depends only on its seed, never
-on which other trials share its batch or process. Strategies that act or plan at random
-(epsilon-greedy, posterior sampling) draw from a second stream per trial, the child
-``SeedSequence(seed, spawn_key=(i, 0))`` of trial ``i``'s sequence, so they never shift the
-draws of the users or of the value functions: the oracle and every strategy meet the same
-users and the same ``V(s)``.
+Each trial gets its own random generator (from its own ``SeedSequence``), laid out as
+:mod:`apomdp.simulation.draws` describes: a trial's whole history depends only on its seed,
+never on which other trials share its batch or process.
 
 For a benchmark MDP scenario (known ``R(s, a)``), the true value recorded per step is the
 expected reward ``R(s_i, a_i)`` of the action taken (so ``mean_value`` is the mean true
@@ -19,30 +14,24 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
-from apomdp.agent.agent import AlphaPOMDPAgent, Planner
-from apomdp.agent.schedule import ReplanSchedule
-from apomdp.core.belief import PointBeliefSmoothing
-from apomdp.core.exploration import ModelShaping, TrueModelReward
-from apomdp.core.learning import DEFAULT_PRIOR, Learning
-from apomdp.core.observation import FactoredObservationModel
-from apomdp.core.rewards import RewardFamily, RewardScheme
+from apomdp.agent.setup import AgentSetup, build_agent
+from apomdp.core.exploration import TrueModelReward
+from apomdp.core.schemes import RewardFamily, RewardScheme
 from apomdp.core.transitions import DenseTransitions
 from apomdp.core.values import state_ranks
 from apomdp.errors import ValidationError
+from apomdp.simulation.draws import draw_random_functions, draw_values, strategy_generator
 from apomdp.simulation.scenarios import Scenario
 from apomdp.simulation.users import DeterministicUsers, ScenarioUsers, SimulatedUser, UserModel
 from apomdp.solvers.mdp import PolicyIteration
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
-
-#: Random value functions are integers drawn uniformly from this closed range (the original).
-RANDOM_VALUE_RANGE = (1, 100)
 
 
 @dataclass(frozen=True, eq=False)
@@ -93,51 +82,6 @@ class EpisodeBatch:
         """Batch size."""
         return int(self.actions.shape[0])
 
-    @property
-    def n_iterations(self) -> int:
-        """Iterations per trial."""
-        return int(self.actions.shape[1])
-
-
-def draw_random_functions(
-    generators: Sequence[np.random.Generator], n_functions: int, n_states: int
-) -> FloatArray:
-    """``K`` random integer value functions per trial, ``(B, K, S)``, in ``RANDOM_VALUE_RANGE``."""
-    lo, hi = RANDOM_VALUE_RANGE
-    return np.stack(
-        [g.integers(lo, hi + 1, size=(n_functions, n_states)) for g in generators]
-    ).astype(np.float64)
-
-
-def draw_values(
-    generators: Sequence[np.random.Generator], scenario: Scenario, n_functions: int
-) -> tuple[FloatArray, FloatArray]:
-    """Per-trial ``V_k`` ``(B, K, S)`` and weights ``(B, K)``.
-
-    Fixed scenario values are repeated; otherwise each trial draws ``K`` integer functions in
-    ``RANDOM_VALUE_RANGE`` and, for ``K > 1``, weights ``rand(K)`` normalised to sum to one.
-    """
-    b = len(generators)
-    if not scenario.random_values:
-        v = np.broadcast_to(scenario.value_array(), (b, *scenario.value_array().shape)).copy()
-        w = np.broadcast_to(np.asarray(scenario.weights), (b, len(scenario.weights))).copy()
-        return v.astype(np.float64), w.astype(np.float64)
-    vals = draw_random_functions(generators, n_functions, scenario.n_states)
-    if n_functions == 1:
-        w = np.ones((b, 1))
-    else:
-        raw = np.stack([g.random(n_functions) for g in generators])
-        w = raw / raw.sum(axis=1, keepdims=True)
-    return vals, w
-
-
-def strategy_generator(seed: np.random.SeedSequence) -> np.random.Generator:
-    """The second random stream of a trial: ``SeedSequence(seed, spawn_key=(i, 0))``."""
-    child = np.random.SeedSequence(
-        seed.entropy, spawn_key=(*seed.spawn_key, 0), pool_size=seed.pool_size
-    )
-    return np.random.Generator(np.random.PCG64(child))
-
 
 def scenario_users(scenario: Scenario, users: UserModel | None) -> UserModel:
     """The user model of a scenario: its own dynamics for a benchmark MDP, else ``users``."""
@@ -181,55 +125,46 @@ def build_scheme(
     return scheme
 
 
+def _start_states(scenario: Scenario, gens: Sequence[np.random.Generator]) -> IntArray:
+    """One start state per trial: uniform, or from the scenario's start distribution."""
+    n_s = scenario.n_states
+    if scenario.start is None:
+        return np.array([g.integers(0, n_s) for g in gens], dtype=np.int64)
+    cdf = np.cumsum(scenario.start)
+    draws = np.array([g.random() for g in gens])
+    return np.minimum(np.searchsorted(cdf, draws, side="right"), n_s - 1).astype(np.int64)
+
+
 def run_episodes(
+    setup: AgentSetup,
     scenario: Scenario,
-    reward: RewardFamily,
-    planner: Planner,
-    schedule: ReplanSchedule,
     iterations: int,
     seeds: Sequence[np.random.SeedSequence],
     users: UserModel | None = None,
-    discount: float = 0.95,
-    prior: float = DEFAULT_PRIOR,
-    smoothing: PointBeliefSmoothing | None = None,
     value_period: int = 0,
-    observation_accuracy: float = 1.0,
     on_step: Callable[[int], None] | None = None,
-    learning: Learning | None = None,
 ) -> EpisodeBatch:
     """Run ``len(seeds)`` independent trials of ``iterations`` steps, vectorised.
 
     Parameters
     ----------
+    setup
+        The agents' setup (reward family, solver, ``t_c``, learner, how users are observed);
+        with a noisy sensor the agent acts on an exact belief, learns from expected counts,
+        and ``R_c`` accumulates ``sum_s b(s) R(s, a)``.
     scenario
-        Spaces and (optionally fixed) value functions.
-    reward
-        The reward family (SVR / ISVR / MSVR).
-    planner
-        The POMDP solver.
-    schedule
-        Re-plan schedule (``t_c``).
+        Spaces and (optionally fixed) value functions; a benchmark MDP's dynamics and reward.
     iterations
         Steps per trial (``n``).
     seeds
         One seed sequence per trial.
     users
         How simulated users are drawn (default: the paper's deterministic users).
-    discount, prior, smoothing
-        Model parameters (paper defaults).
     value_period
         The paper's ``t_V(s)``: every that many steps each trial draws new random value
         functions (same weights); 0 keeps them. Only for scenarios with random values.
-    observation_accuracy
-        Below 1, the agent only sees each state variable correctly with this probability
-        (:class:`~apomdp.core.observation.FactoredObservationModel`); it then acts on an exact
-        belief and learns from expected counts. ``R_c`` accumulates ``sum_s b(s) R(s, a)``.
     on_step
         Optional callable ``f(n_trials)`` invoked after every step (progress reporting).
-    learning
-        How the agent learns ``T`` (forgetting, window, factored; ``None``: flat counts, the
-        paper's). ``prior`` replaces its own prior; a factored model without declared parents
-        takes the scenario's.
 
     Returns
     -------
@@ -249,51 +184,26 @@ def run_episodes(
     t0 = time.perf_counter()
     gens = [np.random.Generator(np.random.PCG64(ss)) for ss in seeds]
     n_s, n_a = scenario.n_states, scenario.n_actions
+    family = setup.reward
     user = scenario_users(scenario, users).build(gens, n_s, n_a, iterations)
-    if scenario.start is None:
-        state = np.array([g.integers(0, n_s) for g in gens], dtype=np.int64)
-    else:
-        cdf = np.cumsum(scenario.start)
-        draws = np.array([g.random() for g in gens])
-        state = np.minimum(np.searchsorted(cdf, draws, side="right"), n_s - 1).astype(np.int64)
+    state = _start_states(scenario, gens)
     b = len(gens)
     if scenario.is_mdp:
-        assert scenario.rewards is not None
-        v_star = optimal_values(scenario, discount)
-        values = np.broadcast_to(v_star, (b, 1, n_s)).copy()
+        values = np.broadcast_to(optimal_values(scenario, setup.discount), (b, 1, n_s)).copy()
         weights = np.ones((b, 1))
     else:
-        values, weights = draw_values(gens, scenario, reward.n_functions)
-    noisy = observation_accuracy < 1.0
-    sensor = FactoredObservationModel.from_accuracy(scenario.space, observation_accuracy)
-    obs_uniforms = np.stack([g.random(iterations + 1) for g in gens]) if noisy else None
-    scheme = build_scheme(reward, scenario, values, weights, user)
-    rule = reward.action_rule()
-    random_scheme = isinstance(scheme, ModelShaping) and scheme.stochastic
-    rng = [strategy_generator(ss) for ss in seeds] if (rule or random_scheme) else None
-    learner = None
-    if learning is not None and not learning.is_default:
-        learning = replace(learning, prior=prior)
-        if learning.factored and learning.parents is None and scenario.parents is not None:
-            learning = replace(learning, parents=scenario.parents)
-        learner = learning.build(n_s, n_a, b, scenario.space)
-    agent = AlphaPOMDPAgent(
-        n_s,
-        n_a,
-        scheme,
-        planner,
-        schedule,
-        discount=discount,
-        prior=prior,
-        smoothing=smoothing,
-        batch=b,
-        observations=sensor.matrix() if noisy else None,
-        learner=learner,
-        action_rule=rule,
-        rng=rng,
-    )
-    if obs_uniforms is not None:
-        agent.start(sensor.sample(state, obs_uniforms[:, 0]))
+        values, weights = draw_values(gens, scenario, family.n_functions)
+    sensor = setup.observation
+    uniforms = np.stack([g.random(iterations + 1) for g in gens]) if sensor else None
+
+    def seen(s: IntArray, i: int) -> IntArray:
+        """What the agent observes of states ``s`` at step ``i``."""
+        return s if sensor is None or uniforms is None else sensor.sample(s, uniforms[:, i])
+
+    scheme = build_scheme(family, scenario, values, weights, user)
+    rng = [strategy_generator(ss) for ss in seeds] if setup.draws(scheme).any else None
+    agent = build_agent(setup, scheme, b, rng)
+    agent.start(seen(state, 0))
     states = np.zeros((b, iterations + 1), dtype=np.int64)
     actions = np.zeros((b, iterations), dtype=np.int64)
     rewards = np.zeros((b, iterations))
@@ -302,20 +212,15 @@ def run_episodes(
     true_values = np.zeros((b, iterations))
     impacts = np.zeros((b, iterations))
     rows = np.arange(b)
-    current = values
-    rank_of = state_ranks(current.sum(axis=1))
-    objective = (weights[:, :, None] * current).sum(axis=1)
+    rank_of = state_ranks(values.sum(axis=1))
+    objective = (weights[:, :, None] * values).sum(axis=1)
     true_reward = (
         np.broadcast_to(scenario.rewards, (b, n_s, n_a)) if scenario.rewards is not None else None
     )
     for i in range(iterations):
         states[:, i] = state
-        if obs_uniforms is None:
-            action = agent.select(state)
-            rewards[:, i] = agent.reward_of(state, action)
-        else:
-            action = agent.act()
-            rewards[:, i] = agent.expected_reward(action)
+        action = agent.act()
+        rewards[:, i] = agent.reward_of(action)
         actions[:, i] = action
         entropy[:, i] = agent.counts.mean_entropy()
         nxt = user.step(state, action)
@@ -326,17 +231,13 @@ def run_episodes(
         else:
             true_values[:, i] = true_reward[rows, state, action]
             impacts[:, i] = true_values[:, i]
-        if obs_uniforms is None:
-            agent.integrate(state, action, nxt, replan=i + 1 < iterations)
-        else:
-            seen = sensor.sample(nxt, obs_uniforms[:, i + 1])
-            agent.observe(action, seen, replan=i + 1 < iterations)
+        agent.observe(action, seen(nxt, i + 1), replan=i + 1 < iterations)
         state = nxt
         if value_period and (i + 1) % value_period == 0 and i + 1 < iterations:
-            current = draw_random_functions(gens, reward.n_functions, n_s)
+            current = draw_random_functions(gens, family.n_functions, n_s)
             rank_of = state_ranks(current.sum(axis=1))
             objective = (weights[:, :, None] * current).sum(axis=1)
-            agent.set_reward(build_scheme(reward, scenario, current, weights, user))
+            agent.set_reward(build_scheme(family, scenario, current, weights, user))
         if on_step is not None:
             on_step(b)
     states[:, iterations] = state

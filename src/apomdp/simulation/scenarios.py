@@ -19,8 +19,10 @@ User-defined scenarios come from a mapping (the content of a TOML file, see
 
 from __future__ import annotations
 
+import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -485,3 +487,31 @@ def scenario_from_mapping(data: Mapping[str, Any], source: str = "scenario") -> 
     return Scenario(
         name, space, action_space, tuple(functions), tuple(weights), desc, parents=parents
     )
+
+
+def load_scenario(spec: str) -> Scenario:
+    """A built-in scenario by name, or a scenario file (``.toml``, see
+    :func:`scenario_from_mapping`) by path.
+
+    Raises
+    ------
+    ValidationError
+        For an unknown name or an unreadable file; :class:`~apomdp.errors.ParseError` for
+        invalid TOML or content (naming the file and the field).
+    """
+    if spec in BUILTIN:
+        return builtin(spec)
+    path = Path(spec)
+    if path.suffix.lower() != ".toml":
+        return builtin(spec)  # raises the "unknown scenario" message
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ValidationError("scenario", f"file not found: {spec}") from None
+    except (OSError, UnicodeDecodeError) as e:
+        raise ValidationError("scenario", f"cannot read {spec}: {e}") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise ParseError(spec, f"invalid TOML: {e}") from None
+    return scenario_from_mapping(data, source=path.name)

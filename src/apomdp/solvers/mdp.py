@@ -54,7 +54,7 @@ class MDPSolver(Protocol):
         transitions: TransitionOperator,
         rewards: ArrayLike,
         discount: float,
-        warm_start: MDPSolution | None = None,
+        previous: MDPSolution | None = None,
     ) -> MDPSolution:
         """Solve, optionally starting from a previous solution of a nearby model."""
         ...
@@ -157,15 +157,15 @@ class ValueIteration:
         transitions: TransitionOperator,
         rewards: ArrayLike,
         discount: float,
-        warm_start: MDPSolution | None = None,
+        previous: MDPSolution | None = None,
     ) -> MDPSolution:
         """Run value iteration; see :class:`MDPSolver`."""
         r, batch = _check(transitions, rewards, discount)
         s = transitions.n_states
         v = (
             np.zeros((batch, s))
-            if warm_start is None
-            else np.array(warm_start.values, dtype=np.float64).reshape(batch, s)
+            if previous is None
+            else np.array(previous.values, dtype=np.float64).reshape(batch, s)
         )
         q_out = np.zeros_like(r)
         iters = np.zeros(batch, dtype=np.int64)
@@ -215,15 +215,15 @@ class PolicyIteration:
         transitions: TransitionOperator,
         rewards: ArrayLike,
         discount: float,
-        warm_start: MDPSolution | None = None,
+        previous: MDPSolution | None = None,
     ) -> MDPSolution:
         """Run policy iteration; see :class:`MDPSolver`."""
         r, batch = _check(transitions, rewards, discount)
         s = transitions.n_states
-        if warm_start is None:
+        if previous is None:
             pi = np.asarray(r.argmax(axis=-1), dtype=np.int64)
         else:
-            pi = np.array(warm_start.policy, dtype=np.int64).reshape(batch, s)
+            pi = np.array(previous.policy, dtype=np.int64).reshape(batch, s)
         eye = np.eye(s)
 
         def evaluate(op: TransitionOperator, pol: IntArray, rew: FloatArray) -> FloatArray:

@@ -55,6 +55,11 @@ class QMDPSolver:
     mdp_solver: MDPSolver | None = None
     warm_start: bool = True
 
+    @property
+    def name(self) -> str:
+        """Registry name: ``"qmdp"``."""
+        return "qmdp"
+
     def _mdp(self, n_states: int) -> MDPSolver:
         return self.mdp_solver if self.mdp_solver is not None else default_mdp_solver(n_states)
 
@@ -84,7 +89,7 @@ class QMDPSolver:
         """
         t0 = time.perf_counter()
         warm = previous.mdp if (previous is not None and self.warm_start) else None
-        sol = self._mdp(transitions.n_states).solve(transitions, rewards, discount, warm)
+        sol = self._mdp(transitions.n_states).solve(transitions, rewards, discount, previous=warm)
         return QMDPResult(AlphaVectorPolicy.from_q(sol.q), sol, time.perf_counter() - t0)
 
     def solve(self, model: TabularPOMDP, previous: QMDPResult | None = None) -> QMDPResult:

@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import cached_property
 from typing import Any
 
@@ -371,6 +371,9 @@ class SARSOPSolver:
         Prune alpha vectors when their number grew by this fraction since the last pruning.
     fib_time_fraction
         Share of the timeout the fast informed bound may use (it stays a valid bound when cut).
+    warm_start
+        Start from the ``previous`` result :meth:`solve` and :meth:`plan` are given (false:
+        ignore it and solve from scratch).
     """
 
     precision: float = 1e-3
@@ -380,6 +383,12 @@ class SARSOPSolver:
     kappa: float = 0.5
     prune_growth: float = 0.25
     fib_time_fraction: float = 0.2
+    warm_start: bool = field(default=True, metadata={"recorded": "non-default"})
+
+    @property
+    def name(self) -> str:
+        """Registry name: ``"sarsop"``."""
+        return "sarsop"
 
     def __post_init__(self) -> None:
         if not self.precision > 0:
@@ -445,7 +454,7 @@ class SARSOPSolver:
     def solve(
         self,
         model: TabularPOMDP,
-        warm_start: SARSOPResult | None = None,
+        previous: SARSOPResult | None = None,
         progress: Callable[[BoundsRecord], None] | None = None,
     ) -> SARSOPResult:
         """Solve a POMDP.
@@ -454,12 +463,13 @@ class SARSOPSolver:
         ----------
         model
             The POMDP (``discount < 1``).
-        warm_start
-            A previous result on a nearby model (same sizes). Its fast informed bound is made
-            valid for the new model (shifted by its Bellman excess, then iterated a little), so
-            the upper bound starts close instead of from ``max R / (1 - gamma)``; everything
-            else is recomputed on the new model and the bounds stay certified. (Re-using the
-            previous alpha vectors would not be: they are plan values under the old model.)
+        previous
+            A previous result on a nearby model (same sizes; ignored without ``warm_start``).
+            Its fast informed bound is made valid for the new model (shifted by its Bellman
+            excess, then iterated a little), so the upper bound starts close instead of from
+            ``max R / (1 - gamma)``; everything else is recomputed on the new model and the
+            bounds stay certified. (Re-using the previous alpha vectors would not be: they are
+            plan values under the old model.)
         progress
             Called with the root bounds now and then (about every 0.2 s and at the end).
 
@@ -479,7 +489,7 @@ class SARSOPSolver:
         deadline = None if self.timeout is None else t0 + self.timeout
         fib_deadline = None if self.timeout is None else t0 + self.fib_time_fraction * self.timeout
         ws = _Workspace(model)
-        prev = warm_start
+        prev = previous if self.warm_start else None
         if prev is not None and (
             prev.fib.shape != (ws.n_s, ws.n_a) or prev.policy.n_states != ws.n_s
         ):
@@ -586,7 +596,7 @@ class SARSOPSolver:
         previous
             The previous plan (its per-model results warm-start the solves).
         observations
-            ``Z[s', o]``; identity (fully observable) if omitted.
+            ``Z[a, s', o]``; identity (fully observable) if omitted.
         belief
             Root belief(s); uniform if omitted (the original code's initial belief).
         """
@@ -594,10 +604,12 @@ class SARSOPSolver:
         batched = bool(transitions.batch_shape)
         n_models = transitions.batch_shape[0] if batched else 1
         n_a, n_s = transitions.n_actions, transitions.n_states
+        if not self.warm_start:
+            previous = None
         if observations is None and n_s <= EXACT_MDP_MAX_STATES:
             warm = previous.mdp if previous is not None else None
             t0 = time.perf_counter()
-            sol = PolicyIteration().solve(transitions, r, discount, warm)
+            sol = PolicyIteration().solve(transitions, r, discount, previous=warm)
             b = (
                 np.full((*transitions.batch_shape, n_s), 1.0 / n_s)
                 if belief is None
@@ -609,7 +621,7 @@ class SARSOPSolver:
         z = (
             identity_observations(n_s, n_a)
             if observations is None
-            else np.broadcast_to(observations, (n_a, *np.shape(observations)))
+            else np.asarray(observations, dtype=np.float64)
         )
         r_all = r.reshape(n_models, n_s, n_a)
         b_all = None if belief is None else np.asarray(belief).reshape(n_models, n_s)
