@@ -47,7 +47,6 @@ def run(runner: LocalRunner, name: str, params: dict[str, float], trials: int, s
         trials=trials,
         iterations=100,
         seed=seed,
-        solver_name="qmdp",
     )
     t0 = time.perf_counter()
     res = runner.run(cond)

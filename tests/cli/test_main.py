@@ -51,10 +51,10 @@ def test_table1_small(capsys):
 @pytest.mark.parametrize(
     ("argv", "needle"),
     [
-        (["simulate", "--trials", "-5"], "--trials: must be an integer >= 1, got -5"),
-        (["simulate", "--reward", "bogus"], "invalid choice: 'bogus'"),
+        (["simulate", "--trials", "-5"], "--trials: must be an integer in 1..10000000, got -5"),
+        (["simulate", "--reward", "bogus"], "--reward: unknown reward 'bogus' (choose from svr,"),
         (["simulate", "--replan-every", "x"], "--replan-every"),
-        (["simulate", "--discount", "1"], "--discount: must be in [0.0, 0.999999]"),
+        (["simulate", "--discount", "1"], "--discount: must be a number in [0, 1), got 1"),
         (["simulate", "--scenario", "nowhere.toml"], "file not found: nowhere.toml"),
         (["simulate", "--scenario", "galaxy"], "unknown scenario 'galaxy'"),
         (["simulate", "--reward", "svr", "--info-weight", "2"], "svr has no information term"),
@@ -127,12 +127,12 @@ def test_console_script_entry_point():
 def test_dead_worker_is_one_line_not_a_traceback(monkeypatch, capsys):
     from concurrent.futures.process import BrokenProcessPool
 
-    from apomdp.cli import main as cli_main
+    from apomdp.experiments.runner import LocalRunner
 
     def boom(self, *args, **kwargs):
         raise BrokenProcessPool("A process in the process pool was terminated abruptly")
 
-    monkeypatch.setattr(cli_main.LocalRunner, "run", boom)
+    monkeypatch.setattr(LocalRunner, "run", boom)
     assert main(["simulate", "--trials", "2", "--iterations", "2"]) == 1
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1

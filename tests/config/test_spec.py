@@ -189,7 +189,7 @@ INVALID = [
     ),
     (
         "[[grid]]\nreward = 'bonus'\n",
-        "grid[0].reward: unknown reward 'bonus' (choose from svr, isvr, msvr)",
+        "grid[0].reward: unknown reward 'bonus' (choose from svr, isvr, msvr, rmax",
     ),
     ("[[grid]]\nscenario = 'galaxy'\n", "grid[0].scenario: unknown scenario 'galaxy'"),
     ("[[grid]]\nscenario = 'nowhere.toml'\n", "grid[0].scenario: file not found:"),

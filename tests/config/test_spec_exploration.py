@@ -2,9 +2,13 @@
 
 import pytest
 
-from apomdp.config import registry
+from apomdp.config import build, registry
+from apomdp.config.fields import BY_NAME, Surface
+from apomdp.config.options import check_options
 from apomdp.config.spec import SpecError, parse_spec
-from apomdp.core.exploration import (
+from apomdp.core.learners import Learning
+from apomdp.core.rewards import StateValueFamily
+from apomdp.core.strategies import (
     CountBonusFamily,
     EpsilonGreedyFamily,
     InformationGainFamily,
@@ -12,8 +16,6 @@ from apomdp.core.exploration import (
     PosteriorSamplingFamily,
     RMaxFamily,
 )
-from apomdp.core.learning import Learning
-from apomdp.core.rewards import StateValueFamily
 from apomdp.errors import ParseError, ValidationError
 from apomdp.experiments.grid import condition_params
 from apomdp.experiments.oracle import oracle_key
@@ -130,7 +132,7 @@ factored = true
     )
     c = spec.conditions
     assert c[0].users == ChangingUsers(drift=0.02)
-    assert c[1].users == ChangingUsers(change_at=registry.CHANGE_AT)
+    assert c[1].users == ChangingUsers(change_at=BY_NAME["change_at"].default)
     assert c[2].users == ChangingUsers(change_at=7) and c[2].learning.window == 12
     assert c[3].scenario.name == "chain" and c[4].scenario.name == "riverswim"
     assert c[3].learning.factored and isinstance(c[3].reward, PosteriorSamplingFamily)
@@ -140,7 +142,7 @@ factored = true
 INVALID = [
     (
         "[[grid]]\nreward = 'rmax'\n[grid.params]\nrmax = { m = 0 }\n",
-        "grid[0].params.rmax.m: must be in [1, 1e+06], got 0",
+        "grid[0].params.rmax.m: must be a number in [1, 1e+06], got 0",
     ),
     ("[params]\nbogus = {}\n[[grid]]\n", "params.bogus: unknown reward 'bogus'"),
     ("[params]\nbeb = 3\n[[grid]]\n", "params.beb: must be a table of knob = number"),
@@ -152,11 +154,11 @@ INVALID = [
     ("[params]\nbeb = { beta_v = true }\n[[grid]]\n", "params.beb.beta_v: must be a number"),
     (
         "[params]\npsrl = { pseudo_count = 0 }\n[[grid]]\n",
-        "params.psrl.pseudo_count: must be in (0, 1e+06], got 0",
+        "params.psrl.pseudo_count: must be a number in (0, 1e+06], got 0",
     ),
     (
         "[[grid]]\n[grid.params]\negreedy = { epsilon = 1.5 }\n",
-        "grid[0].params.egreedy.epsilon: must be in [0, 1], got 1.5",
+        "grid[0].params.egreedy.epsilon: must be a number in [0, 1], got 1.5",
     ),
     (
         "[[grid]]\n[grid.params]\nsvr = { info_weight = 3 }\n",
@@ -224,13 +226,13 @@ def test_reward_family_uses_the_tuned_defaults_and_converts_v_units():
     ("name", "params", "info_weight", "field", "needle"),
     [
         ("beb", {"beta": 1.0}, None, "beta", "unknown parameter for beb (allowed: beta_v)"),
-        ("rmax", {"m": 0.5}, None, "m", "must be in [1, 1e+06], got 0.5"),
-        ("psrl", {"pseudo_count": 0.0}, None, "pseudo_count", "must be in (0, 1e+06]"),
-        ("egreedy", {"epsilon": -0.1}, None, "epsilon", "must be in [0, 1]"),
-        ("mbie-eb", {"beta_v": float("inf")}, None, "beta_v", "must be in [0, 1e+06]"),
-        ("rmax", {}, 1.0, "info-weight", "rmax has no information term"),
-        ("svr", {}, 2.0, "info-weight", "svr has no information term"),
-        ("isvr", {"info_weight": 1.0}, 2.0, "info-weight", "given twice"),
+        ("rmax", {"m": 0.5}, None, "m", "must be a number in [1, 1e+06], got 0.5"),
+        ("psrl", {"pseudo_count": 0.0}, None, "pseudo_count", "must be a number in (0, 1e+06]"),
+        ("egreedy", {"epsilon": -0.1}, None, "epsilon", "must be a number in [0, 1]"),
+        ("mbie-eb", {"beta_v": float("inf")}, None, "beta_v", "must be a number in [0, 1e+06]"),
+        ("rmax", {}, 1.0, "info_weight", "rmax has no information term"),
+        ("svr", {}, 2.0, "info_weight", "svr has no information term"),
+        ("isvr", {"info_weight": 1.0}, 2.0, "info_weight", "given twice"),
         ("oracle", {"m": 1.0}, None, "m", "allowed: none"),
         ("ucb", {}, None, "reward", "unknown reward 'ucb'"),
     ],
@@ -241,17 +243,20 @@ def test_reward_family_rejects_bad_knobs_naming_them(name, params, info_weight, 
     assert e.value.field == field and needle in str(e.value)
 
 
-def test_registry_users_and_learning():
-    assert registry.users("noisy") == NoisyUsers(registry.NOISE_SHARE, registry.NOISE_SUPPORT)
+def test_registry_users_and_learning_options():
+    default = {k: BY_NAME[k].default for k in ("noise_share", "noise_support", "drift")}
+    assert registry.users("noisy") == NoisyUsers(default["noise_share"], default["noise_support"])
     assert registry.users("noisy", noise_share=0.1, noise_support=2) == NoisyUsers(0.1, 2)
-    assert registry.users("drifting") == ChangingUsers(drift=registry.DRIFT)
+    assert registry.users("drifting") == ChangingUsers(drift=default["drift"])
     assert registry.users("abrupt", change_at=3) == ChangingUsers(change_at=3)
-    with pytest.raises(ValidationError, match="only applies to noisy users"):
-        registry.users("deterministic", noise_share=0.2)
-    with pytest.raises(ValidationError, match="only applies to abrupt users"):
-        registry.users("drifting", change_at=3)
-    assert registry.learning() == Learning()
-    assert registry.learning(1e-2, 0.7, "global") == Learning(1e-2, 0.7, "global")
-    assert registry.learning(window=4, factored=True) == Learning(window=4, factored=True)
-    with pytest.raises(ValidationError, match="forgetting-mode"):
-        registry.learning(forgetting_mode="row")
+    # Which knob applies to which users is the option table's (refused there, by name).
+    with pytest.raises(ValidationError, match="noise_share: only applies to noisy users"):
+        check_options({"users": "deterministic", "noise_share": 0.2}, Surface.SPEC)
+    with pytest.raises(ValidationError, match="change_at: only applies to abrupt users"):
+        check_options({"users": "drifting", "change_at": 3}, Surface.SPEC)
+    learn = build.learning_of(
+        check_options({"prior": 1e-2, "forgetting": 0.7, "forgetting_mode": "global"}, Surface.SPEC)
+    )
+    assert learn == Learning(1e-2, 0.7, "global")
+    with pytest.raises(ValidationError, match="forgetting_mode: unknown forgetting mode 'row'"):
+        check_options({"forgetting": 0.5, "forgetting_mode": "row"}, Surface.SPEC)

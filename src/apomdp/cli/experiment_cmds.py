@@ -5,8 +5,7 @@
 - ``reproduce [--out DIR]``: the same for the paper's grid shipped with the package;
 - ``plot DIR``: rebuild the report from the stored results only.
 
-:func:`register` adds the verbs to the main parser's sub-commands. Helpers of
-:mod:`apomdp.cli.main` are imported inside functions, because ``main`` imports this module.
+:func:`register` adds the verbs to the main parser's sub-commands.
 """
 
 from __future__ import annotations
@@ -19,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from apomdp.cli.argtypes import int_at_least
+from apomdp.cli.output import render_table
 from apomdp.cli.progress import progress_bars
 from apomdp.config.spec import ExperimentSpec, load_spec, paper_spec
 from apomdp.errors import ValidationError
@@ -49,7 +49,6 @@ def _workers_of(runner: Any) -> int:
 
 def execute(spec: ExperimentSpec, args: argparse.Namespace, command: str) -> int:
     """Run a spec into ``args.out`` (resumable), write the report, print a summary."""
-    from apomdp.cli.main import render_table
     from apomdp.report import build_report
     from apomdp.storage.results import ResultStore
 

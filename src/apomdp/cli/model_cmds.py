@@ -7,17 +7,19 @@ import json
 import sys
 import time
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from apomdp.cli.argtypes import float_in, int_at_least
 from apomdp.core.model import TabularPOMDP
 from apomdp.formats.policy_file import write_policy
 from apomdp.formats.pomdp_file import PomdpFile, read_pomdp, write_pomdp
 from apomdp.simulation.pomdp_rollout import evaluate_policy
-from apomdp.solvers.pbvi import PBVISolver
 from apomdp.solvers.qmdp import QMDPSolver
-from apomdp.solvers.sarsop import BoundsRecord, SARSOPResult, SARSOPSolver
+
+if TYPE_CHECKING:
+    from apomdp.solvers.sarsop import BoundsRecord, SARSOPResult
 
 SOLVE_SOLVERS = ("sarsop", "qmdp", "pbvi")
 
@@ -51,6 +53,8 @@ class _ProgressLine:
 
 def _qmdp(model: TabularPOMDP) -> SARSOPResult:
     """QMDP as a bounds result: its value at b0 is an upper bound; the blind bound is below."""
+    from apomdp.solvers.sarsop import BoundsRecord, SARSOPResult
+
     t0 = time.perf_counter()
     res = QMDPSolver().solve(model)
     upper = float(res.policy.value(model.b0))
@@ -73,6 +77,9 @@ def _qmdp(model: TabularPOMDP) -> SARSOPResult:
 
 def cmd_solve(args: argparse.Namespace) -> int:
     """Solve a ``.pomdp`` file and print the bounds (and optionally simulate the policy)."""
+    from apomdp.solvers.pbvi import PBVISolver
+    from apomdp.solvers.sarsop import SARSOPSolver
+
     pf = read_pomdp(args.file)
     model = pf.model
     line = _ProgressLine(args.quiet or (args.json and not sys.stderr.isatty()))
@@ -192,7 +199,7 @@ def cmd_info(args: argparse.Namespace) -> int:
     return 0
 
 
-def register(sub: Any, float_in: Any, int_at_least: Any) -> None:
+def register(sub: Any) -> None:
     """Add the ``solve``, ``convert`` and ``info`` verbs to a subparsers object."""
     p = sub.add_parser(
         "solve",

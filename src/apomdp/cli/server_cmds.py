@@ -12,15 +12,16 @@ import json
 import os
 import sys
 import tomllib
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, NoReturn
 
-from apomdp.cli.argtypes import float_in as _float_in
 from apomdp.cli.argtypes import int_at_least as _int_at_least
-from apomdp.cli.argtypes import param as _param
+from apomdp.cli.options import add_options, renamed
+from apomdp.cli.simulate_cmds import add_run_options
 from apomdp.config import registry
-from apomdp.errors import ApomdpError
+from apomdp.config.fields import Surface
+from apomdp.errors import ApomdpError, ValidationError
 from apomdp.simulation.scenarios import BUILTIN
 
 #: Environment variable holding the bearer token (when ``--token`` is not given).
@@ -103,7 +104,7 @@ def add_serve_options(p: argparse.ArgumentParser) -> None:
 def cmd_serve(args: argparse.Namespace) -> int:
     """Run the policy service until interrupted."""
     from apomdp.server.app import bind, check_exposure, create_app, serve
-    from apomdp.server.sessions import SessionService
+    from apomdp.server.service import SessionService
     from apomdp.server.store import Store, default_db_path
 
     token = _token(args)
@@ -134,14 +135,19 @@ def cmd_serve(args: argparse.Namespace) -> int:
 # --------------------------------------------------------------------- conduct
 def cmd_conduct(args: argparse.Namespace) -> int:
     """Play simulated users against a server and print the Table 1 row (or JSON)."""
-    from apomdp.cli import main as cli
+    from apomdp.cli.options import condition_of, options_from_args
+    from apomdp.cli.output import TABLE_HEADER, render_table, result_json, result_row
     from apomdp.cli.progress import progress_bars
     from apomdp.client import Client
     from apomdp.server.conductor import conduct, replan_period
 
-    cond = cli._condition_from_args(args, args.reward, args.replan_every)
-    replan_period(cond)
-    spec = scenario_spec(args.scenario)
+    options = options_from_args(args, Surface.CLI)
+    cond = condition_of(options)
+    try:
+        replan_period(cond)
+    except ValidationError as e:
+        raise renamed(e) from None
+    spec = scenario_spec(options["scenario"])
     workers = args.workers or (os.cpu_count() or 1)
     with Client(args.url, _token(args), max_connections=workers) as client:
         client.health()
@@ -156,9 +162,9 @@ def cmd_conduct(args: argparse.Namespace) -> int:
                 progress=bars(f"{cond.label} via {args.url}"),
             )
     if args.json:
-        print(json.dumps(cli.result_json(res)))
+        print(json.dumps(result_json(res)))
     else:
-        print(cli.render_table(cli.TABLE_HEADER, [cli.result_row(res)]))
+        print(render_table(TABLE_HEADER, [result_row(res)]))
         mode = "background" if args.background else "sync"
         print(
             f"\n{cond.trials} trials x {cond.iterations} iterations, scenario "
@@ -171,11 +177,21 @@ def cmd_conduct(args: argparse.Namespace) -> int:
 # -------------------------------------------------------------------- interact
 def cmd_interact(args: argparse.Namespace) -> int:
     """Play the user at the terminal."""
+    from apomdp.cli.options import options_from_args
     from apomdp.server import interact
-    from apomdp.server.sessions import NotFound, SessionService
+    from apomdp.server.errors import NotFound
+    from apomdp.server.service import SessionService
     from apomdp.server.store import Store, StoreError, default_db_path
 
     db = Path(args.db) if args.db else default_db_path()
+    if args.session:
+        given = options_from_args(args, Surface.SESSION, INTERACT_FIXED, INTERACT_DEFAULTS).given
+        if given - {"scenario"}:
+            raise ValidationError(
+                "--session",
+                "resumes a stored session with its own configuration; leave out "
+                + ", ".join(sorted(f"--{k.replace('_', '-')}" for k in given - {"scenario"})),
+            )
     service = SessionService(Store(db), planner_threads=1)
     try:
         if args.session:
@@ -188,77 +204,29 @@ def cmd_interact(args: argparse.Namespace) -> int:
                 raise NotFound("session", f"no session {args.session!r} in {db}") from None
             sid = args.session
         else:
-            config: dict[str, Any] = {
-                "scenario": scenario_spec(args.scenario),
-                "reward": args.reward,
-                "replan_every": args.replan_every,
-                "replan": "background" if args.background else "sync",
-            }
-            for key in ("values", "seed", "info_weight", "forgetting", "window"):
-                if getattr(args, key) is not None:
-                    config[key] = getattr(args, key)
-            if args.param:
-                from apomdp.cli.main import _params
-
-                config["params"] = _params(args.param)
-            sid = service.create(config)
+            options = options_from_args(args, Surface.SESSION, INTERACT_FIXED, INTERACT_DEFAULTS)
+            config = options.given_values()
+            config["scenario"] = scenario_spec(options["scenario"])
+            config["replan"] = "background" if args.background else "sync"
+            try:
+                sid = service.create(config)
+            except ValidationError as e:
+                raise renamed(e) from None
         interact.run(service, sid, args.iterations)
     finally:
         service.close()
     return 0
 
 
-#: Rewards a session can use (the oracle needs a simulated user's true dynamics).
-SESSION_REWARDS = tuple(r for r in registry.REWARDS if r != "oracle")
+#: Session knobs ``interact`` does not offer as options (``--background`` picks ``replan``).
+INTERACT_FIXED = ("replan", "spawn_key")
+#: Where ``interact``'s defaults differ from the service's.
+INTERACT_DEFAULTS = {"scenario": "real"}
 
 
 def add_interact_options(p: argparse.ArgumentParser) -> None:
-    """Options of ``interact``."""
-    p.add_argument(
-        "--scenario",
-        default="real",
-        help="real | reduced | full | path to a scenario .toml (default: real)",
-    )
-    p.add_argument(
-        "--reward",
-        default="isvr",
-        choices=SESSION_REWARDS,
-        help="reward scheme or exploration strategy (default: isvr)",
-    )
-    p.add_argument(
-        "--param",
-        type=_param,
-        action="append",
-        default=None,
-        metavar="KEY=VALUE",
-        help="a knob of the reward (repeatable), as for 'simulate'",
-    )
-    p.add_argument(
-        "--forgetting",
-        type=_float_in(0.0, 1.0, lo_open=True),
-        default=None,
-        metavar="L",
-        help="decay the counts by L at every sample (default: no forgetting)",
-    )
-    p.add_argument(
-        "--window",
-        type=_int_at_least(1),
-        default=None,
-        metavar="W",
-        help="learn from the last W steps only (default: all)",
-    )
-    p.add_argument(
-        "--replan-every",
-        type=_int_at_least(0),
-        default=1,
-        metavar="T_C",
-        help="re-solve every T_C steps; 0 = never (default: 1)",
-    )
-    p.add_argument("--values", default=None, metavar="EXPR", help="V(s), e.g. '10*satisfaction'")
-    p.add_argument(
-        "--seed", type=int, default=None, help="seed of random V(s) and of psrl / egreedy"
-    )
-    p.add_argument("--info-weight", type=float, default=None, help="entropy weight (default 1)")
+    """Options of ``interact``: every session knob, plus the terminal's own."""
+    add_options(p, Surface.SESSION, INTERACT_FIXED, INTERACT_DEFAULTS)
     p.add_argument(
         "--background", action="store_true", help="re-plan in the background (default: sync)"
     )
@@ -273,17 +241,13 @@ def add_interact_options(p: argparse.ArgumentParser) -> None:
 
 
 # -------------------------------------------------------------------- register
-def register(
-    subparsers: Any, add_condition_options: Callable[[argparse.ArgumentParser], None]
-) -> None:
+def register(subparsers: Any) -> None:
     """Add ``serve``, ``conduct`` and ``interact`` to the main parser's subcommands.
 
     Parameters
     ----------
     subparsers
         What ``ArgumentParser.add_subparsers`` returned.
-    add_condition_options
-        The function adding ``simulate``'s options (``apomdp.cli.main._add_condition_options``).
     """
     p = subparsers.add_parser(
         "serve",
@@ -303,7 +267,8 @@ def register(
         "reproduces 'simulate' exactly for the same seed. --workers is the number of "
         "sessions run at a time.",
     )
-    add_condition_options(p)
+    add_options(p, Surface.CLI)
+    add_run_options(p)
     p.add_argument("--url", required=True, help="server base URL, e.g. http://127.0.0.1:8000")
     p.add_argument("--token", default=None, help=f"bearer token (default: ${TOKEN_ENV})")
     p.add_argument(

@@ -1,36 +1,39 @@
-"""The one place where names given on the command line become library objects.
+"""The one place where names become library objects.
 
 Reward schemes are the paper's (``svr``, ``isvr``, ``msvr``) and the exploration strategies of
-:mod:`apomdp.core.exploration` (``rmax``, ``mbie-eb``, ``beb``, ``psrl``, ``isvr-ig``,
+:mod:`apomdp.core.strategies` (``rmax``, ``mbie-eb``, ``beb``, ``psrl``, ``isvr-ig``,
 ``egreedy``, ``oracle``). Their knobs are named in :data:`PARAMS`; a knob with a size is given
 in V units (points of ``V(s)``, see :mod:`apomdp.core.exploration`) and converted here with
 the discount. Knobs not given take the value of :data:`TUNED_DEFAULTS`, chosen on held-out
 seeds for the paper's reduced scenario (``benchmarks/tune_exploration.py``).
+
+Errors name the option by its table name (``info_weight``, ``noise_share``); each surface
+renders that name its own way (see :mod:`apomdp.config.options`). SARSOP is imported only when
+it is built, so naming solvers never loads the compiled kernels.
 """
 
 from __future__ import annotations
 
-import math
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass
-from pathlib import Path
 
+from apomdp.agent.agent import Planner
 from apomdp.agent.schedule import ReplanSchedule, from_period
-from apomdp.core.exploration import (
+from apomdp.config.kinds import Real
+from apomdp.core.bonuses import BEBBonus, MBIEBonus
+from apomdp.core.exploration import reward_units
+from apomdp.core.rewards import StateValueFamily
+from apomdp.core.schemes import RewardFamily
+from apomdp.core.strategies import (
     CountBonusFamily,
     EpsilonGreedyFamily,
     InformationGainFamily,
     OracleFamily,
     PosteriorSamplingFamily,
     RMaxFamily,
-    reward_units,
 )
-from apomdp.core.learning import FORGETTING_MODES as FORGETTING_MODES
-from apomdp.core.learning import Learning
-from apomdp.core.rewards import RewardFamily, StateValueFamily
-from apomdp.errors import ParseError, ValidationError
-from apomdp.simulation.scenarios import BUILTIN, Scenario, builtin, scenario_from_mapping
+from apomdp.errors import ValidationError
+from apomdp.simulation.scenarios import Scenario, load_scenario
 from apomdp.simulation.users import (
     ChangingUsers,
     DeterministicUsers,
@@ -40,11 +43,12 @@ from apomdp.simulation.users import (
 )
 from apomdp.solvers.mdp import MDPSolver, PolicyIteration, ValueIteration
 from apomdp.solvers.qmdp import QMDPSolver
-from apomdp.solvers.sarsop import SARSOPSolver
 
 PAPER_REWARDS = ("svr", "isvr", "msvr")
 STRATEGIES = ("rmax", "mbie-eb", "beb", "psrl", "isvr-ig", "egreedy", "oracle")
 REWARDS = (*PAPER_REWARDS, *STRATEGIES)
+#: Rewards a session may use: every one but those needing a simulated user's true dynamics.
+SESSION_REWARDS = tuple(r for r in REWARDS if r != "oracle")
 SOLVERS = ("qmdp", "sarsop")
 MDP_SOLVERS = ("auto", "vi", "pi")
 USERS = ("deterministic", "stochastic", "noisy", "drifting", "abrupt")
@@ -54,40 +58,34 @@ USERS = ("deterministic", "stochastic", "noisy", "drifting", "abrupt")
 class Param:
     """A knob of a reward scheme: its range and what it means."""
 
-    lo: float
-    hi: float
+    kind: Real
     help: str
-    lo_open: bool = False
 
     def check(self, key: str, value: float) -> float:
         """``value`` as a float, or a :class:`ValidationError` naming ``key``."""
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            raise ValidationError(key, f"must be a number, got {value!r}")
-        x = float(value)
-        ok = math.isfinite(x) and (x > self.lo if self.lo_open else x >= self.lo) and x <= self.hi
-        if not ok:
-            lo = f"({self.lo:g}" if self.lo_open else f"[{self.lo:g}"
-            raise ValidationError(key, f"must be in {lo}, {self.hi:g}], got {value!r}")
-        return x
+        return self.kind.check(value, key)
 
 
-_WEIGHT = Param(0.0, 1e6, "weight of the entropy term, reward units per bit")
-_WEIGHT_V = Param(0.0, 1e6, "weight in V units per bit (weight per bit = value * (1 - gamma))")
+_WEIGHT = Param(Real(0.0, 1e6), "weight of the entropy term, reward units per bit")
+_WEIGHT_V = Param(
+    Real(0.0, 1e6), "weight in V units per bit (weight per bit = value * (1 - gamma))"
+)
 #: Knobs of every reward scheme.
 PARAMS: dict[str, dict[str, Param]] = {
     "svr": {},
     "isvr": {"info_weight": _WEIGHT, "info_weight_v": _WEIGHT_V},
     "msvr": {"info_weight": _WEIGHT, "info_weight_v": _WEIGHT_V},
-    "rmax": {"m": Param(1.0, 1e6, "visits after which a pair is known")},
-    "mbie-eb": {"beta_v": Param(0.0, 1e6, "bonus beta/sqrt(n) in V units")},
-    "beb": {"beta_v": Param(0.0, 1e6, "bonus beta/(1+n) in V units")},
+    "rmax": {"m": Param(Real(1.0, 1e6), "visits after which a pair is known")},
+    "mbie-eb": {"beta_v": Param(Real(0.0, 1e6), "bonus beta/sqrt(n) in V units")},
+    "beb": {"beta_v": Param(Real(0.0, 1e6), "bonus beta/(1+n) in V units")},
     "psrl": {
         "pseudo_count": Param(
-            0.0, 1e6, "Dirichlet pseudo-count per cell of the sampling posterior", lo_open=True
+            Real(0.0, 1e6, lo_open=True),
+            "Dirichlet pseudo-count per cell of the sampling posterior",
         )
     },
     "isvr-ig": {"info_weight_v": _WEIGHT_V, "info_weight": _WEIGHT},
-    "egreedy": {"epsilon": Param(0.0, 1.0, "probability of a uniformly random action")},
+    "egreedy": {"epsilon": Param(Real(0.0, 1.0), "probability of a uniformly random action")},
     "oracle": {},
 }
 
@@ -103,6 +101,12 @@ TUNED_DEFAULTS: dict[str, dict[str, float]] = {
     "isvr-ig": {"info_weight_v": 7.5},
     "egreedy": {"epsilon": 0.03},
 }
+
+_COUNT_BONUSES: dict[str, MBIEBonus | BEBBonus] = {"mbie-eb": MBIEBonus(), "beb": BEBBonus()}
+
+
+class ParamError(ValidationError):
+    """A bad knob of a reward (``field`` is the knob); surfaces name it ``params.<knob>``."""
 
 
 def unknown_reward(name: object) -> ValidationError:
@@ -123,8 +127,11 @@ def check_params(name: str, params: Mapping[str, float] | None) -> dict[str, flo
     for key, value in (params or {}).items():
         if key not in allowed:
             what = ", ".join(allowed) if allowed else "none"
-            raise ValidationError(key, f"unknown parameter for {name} (allowed: {what})")
-        out[key] = allowed[key].check(key, value)
+            raise ParamError(key, f"unknown parameter for {name} (allowed: {what})")
+        try:
+            out[key] = allowed[key].check(key, value)
+        except ValidationError as e:
+            raise ParamError(key, e.message) from None
     return out
 
 
@@ -141,7 +148,7 @@ def reward_family(
     name
         A name from :data:`REWARDS`.
     info_weight
-        ISVR/MSVR entropy weight in reward units per bit (the ``--info-weight`` option); the
+        ISVR/MSVR entropy weight in reward units per bit (the ``info_weight`` option); the
         same as ``params["info_weight"]``.
     params
         Knob values (see :data:`PARAMS`); missing ones take :data:`TUNED_DEFAULTS`.
@@ -158,14 +165,14 @@ def reward_family(
     p = check_params(name, params)
     if info_weight is not None:
         if name == "svr" and info_weight != 0:
-            raise ValidationError("info-weight", "svr has no information term; use isvr")
+            raise ValidationError("info_weight", "svr has no information term; use isvr")
         if name not in ("svr", "isvr", "msvr", "isvr-ig"):
-            raise ValidationError("info-weight", f"{name} has no information term")
+            raise ValidationError("info_weight", f"{name} has no information term")
         if "info_weight" in p and p["info_weight"] != info_weight:
-            raise ValidationError("info-weight", "given twice with different values")
-        p["info_weight"] = _WEIGHT.check("info-weight", info_weight)
+            raise ValidationError("info_weight", "given twice with different values")
+        p["info_weight"] = _WEIGHT.check("info_weight", info_weight)
     if "info_weight" in p and "info_weight_v" in p:
-        raise ValidationError("info_weight_v", "give info_weight or info_weight_v, not both")
+        raise ParamError("info_weight_v", "give info_weight or info_weight_v, not both")
     if name in PAPER_REWARDS:
         if name == "svr":
             return StateValueFamily("svr", 1, 0.0)
@@ -176,8 +183,8 @@ def reward_family(
     knobs = {**TUNED_DEFAULTS.get(name, {}), **p}
     if name == "rmax":
         return RMaxFamily(knobs["m"], discount)
-    if name in ("mbie-eb", "beb"):
-        return CountBonusFamily(name, knobs["beta_v"], discount)
+    if name in _COUNT_BONUSES:
+        return CountBonusFamily(_COUNT_BONUSES[name], knobs["beta_v"], discount)
     if name == "psrl":
         return PosteriorSamplingFamily(knobs["pseudo_count"])
     if name == "isvr-ig":
@@ -190,29 +197,7 @@ def reward_family(
     return OracleFamily()
 
 
-def learning(
-    prior: float = 1e-3,
-    forgetting: float | None = None,
-    forgetting_mode: str = "pair",
-    window: int | None = None,
-    factored: bool = False,
-) -> Learning:
-    """The learner options (``forgetting`` ``None`` or 1: none)."""
-    if forgetting_mode not in FORGETTING_MODES:
-        raise ValidationError(
-            "forgetting-mode",
-            f"unknown {forgetting_mode!r} (choose from {', '.join(FORGETTING_MODES)})",
-        )
-    return Learning(
-        prior=prior,
-        forgetting=1.0 if forgetting is None else forgetting,
-        forgetting_mode=forgetting_mode,
-        window=window,
-        factored=factored,
-    )
-
-
-def mdp_solver(name: str, tolerance: float, max_iterations: int) -> MDPSolver | None:
+def mdp_solver(name: str, tolerance: float = 1e-3, max_iterations: int = 100) -> MDPSolver | None:
     """``auto`` (None: let QMDP choose), ``vi`` or ``pi``."""
     if name == "auto":
         return None
@@ -220,7 +205,7 @@ def mdp_solver(name: str, tolerance: float, max_iterations: int) -> MDPSolver | 
         return ValueIteration(tolerance, max_iterations)
     if name == "pi":
         return PolicyIteration()
-    raise ValidationError("mdp-solver", f"unknown {name!r} (choose from {', '.join(MDP_SOLVERS)})")
+    raise ValidationError("mdp_solver", f"unknown {name!r} (choose from {', '.join(MDP_SOLVERS)})")
 
 
 def planner(
@@ -230,56 +215,49 @@ def planner(
     precision: float = 1e-3,
     timeout: float | None = None,
     max_iterations: int | None = None,
-) -> QMDPSolver | SARSOPSolver:
+) -> Planner:
     """The POMDP solver called ``name`` (``qmdp`` or ``sarsop``)."""
     if name == "qmdp":
         return QMDPSolver(mdp, warm_start)
     if name == "sarsop":
-        return SARSOPSolver(precision=precision, timeout=timeout, max_iterations=max_iterations)
+        from apomdp.solvers.sarsop import SARSOPSolver
+
+        return SARSOPSolver(
+            precision=precision,
+            timeout=timeout,
+            max_iterations=max_iterations,
+            warm_start=warm_start,
+        )
     raise ValidationError("solver", f"unknown solver {name!r} (choose from {', '.join(SOLVERS)})")
-
-
-#: Defaults of the harder users.
-NOISE_SHARE, NOISE_SUPPORT, DRIFT, CHANGE_AT = 0.3, 3, 0.01, 50
 
 
 def users(
     name: str,
     support: int | None = None,
     concentration: float = 1.0,
-    noise_share: float | None = None,
-    noise_support: int | None = None,
-    drift: float | None = None,
-    change_at: int | None = None,
+    noise_share: float = 0.3,
+    noise_support: int = 3,
+    drift: float = 0.01,
+    change_at: int = 50,
 ) -> UserModel:
     """``deterministic`` (the paper's), ``stochastic``, ``noisy``, ``drifting`` or ``abrupt``.
 
-    ``noisy``: a share ``noise_share`` (0.3) of the pairs react uniformly over
-    ``noise_support`` (3) states; ``drifting``: each pair re-draws its destination with
-    probability ``drift`` (0.01) after every step; ``abrupt``: a new random user after
-    ``change_at`` (50) steps.
+    ``stochastic``: ``support`` next states per pair (all) from ``Dir(concentration)``;
+    ``noisy``: a share ``noise_share`` of the pairs react uniformly over ``noise_support``
+    states; ``drifting``: each pair re-draws its destination with probability ``drift`` after
+    every step; ``abrupt``: a new random user after ``change_at`` steps. (Which knob applies to
+    which users is the option table's business, :mod:`apomdp.config.fields`.)
     """
-    for key, value, owner in (
-        ("noise_share", noise_share, "noisy"),
-        ("noise_support", noise_support, "noisy"),
-        ("drift", drift, "drifting"),
-        ("change_at", change_at, "abrupt"),
-    ):
-        if value is not None and name != owner:
-            raise ValidationError(key.replace("_", "-"), f"only applies to {owner} users")
     if name == "deterministic":
         return DeterministicUsers()
     if name == "stochastic":
         return StochasticUsers(support, concentration)
     if name == "noisy":
-        return NoisyUsers(
-            NOISE_SHARE if noise_share is None else noise_share,
-            NOISE_SUPPORT if noise_support is None else noise_support,
-        )
+        return NoisyUsers(noise_share, noise_support)
     if name == "drifting":
-        return ChangingUsers(drift=DRIFT if drift is None else drift)
+        return ChangingUsers(drift=drift)
     if name == "abrupt":
-        return ChangingUsers(change_at=CHANGE_AT if change_at is None else change_at)
+        return ChangingUsers(change_at=change_at)
     raise ValidationError("users", f"unknown {name!r} (choose from {', '.join(USERS)})")
 
 
@@ -290,19 +268,4 @@ def schedule(replan_every: int) -> ReplanSchedule:
 
 def scenario(spec: str) -> Scenario:
     """A built-in scenario name or the path of a TOML scenario file."""
-    if spec in BUILTIN:
-        return builtin(spec)
-    path = Path(spec)
-    if path.suffix.lower() != ".toml":
-        return builtin(spec)  # raises the "unknown scenario" message
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ValidationError("scenario", f"file not found: {spec}") from None
-    except (OSError, UnicodeDecodeError) as e:
-        raise ValidationError("scenario", f"cannot read {spec}: {e}") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as e:
-        raise ParseError(spec, f"invalid TOML: {e}") from None
-    return scenario_from_mapping(data, source=path.name)
+    return load_scenario(spec)

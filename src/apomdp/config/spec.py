@@ -19,31 +19,37 @@ below varies fastest). Keys given at the top level are defaults for every grid::
     trials = 1000
     iterations = 100
 
-Other keys (defaults in brackets): ``users`` [``"deterministic"``] with ``support`` [all
-states] and ``concentration`` [1.0] for ``"stochastic"`` users, ``discount`` [0.95],
-``prior`` [0.001], ``info_weight`` [the reward's: 0 for SVR, 1 otherwise], ``mdp_solver``
-[``"auto"``], ``vi_tolerance`` [0.001], ``vi_max_iterations`` [100], ``warm_start`` [true]
-(QMDP), ``precision`` [0.001], ``max_trials`` [none, sampling trials per solve] and ``timeout``
-[none, seconds per solve] (SARSOP; a timeout makes results depend on the machine's speed, so
-they are no longer reproducible: prefer ``max_trials``).
+Every knob of the option table that is offered in specs is a key (:mod:`apomdp.config.fields`
+gives each one's range, default and meaning; defaults in brackets): ``users``
+[``"deterministic"``] with ``support`` [all states] and ``concentration`` [1.0] for
+``"stochastic"`` users, ``"noisy"`` (``noise_share`` [0.3], ``noise_support`` [3]),
+``"drifting"`` (``drift`` [0.01]) and ``"abrupt"`` (``change_at`` [50]); ``discount`` [0.95],
+``prior`` [0.001], ``info_weight`` [the reward's: 0 for SVR, 1 otherwise]; learning:
+``forgetting`` [1.0: none] with ``forgetting_mode`` [``"pair"``] or ``"global"``, ``window``
+[none] and ``factored`` [false] (parents from the scenario file's ``[parents]`` table, else
+each variable its own); solvers: ``warm_start`` [true], for QMDP ``mdp_solver`` [``"auto"``]
+and, with ``mdp_solver = "vi"``, ``vi_tolerance`` [0.001] and ``vi_max_iterations`` [100], for
+SARSOP ``precision`` [0.001], ``max_trials`` [none, sampling trials per solve] and ``timeout``
+[none, seconds per solve; a timeout makes results depend on the machine's speed, so they are
+no longer reproducible: prefer ``max_trials``].
 
-Beyond the paper (see :mod:`apomdp.core.exploration`): ``reward`` may name an exploration
+A key that only applies to some values of another (``vi_tolerance`` to QMDP with value
+iteration, ``drift`` to drifting users) applies to the conditions of its grid where it can and
+is left out of the others (so ``solver = ["qmdp", "sarsop"]`` with ``vi_tolerance`` is fine);
+a key that applies to no condition of its grid is an error, never silently ignored.
+
+Beyond the paper (see :mod:`apomdp.core.strategies`): ``reward`` may name an exploration
 strategy (``rmax``, ``mbie-eb``, ``beb``, ``psrl``, ``isvr-ig``, ``egreedy``, ``oracle``), whose
 knobs go in a ``params`` table keyed by the reward (``[grid.params]`` then
 ``rmax = { m = 2 }``, ``beb = { beta_v = 40 }``; missing knobs take the tuned defaults of
 :data:`apomdp.config.registry.TUNED_DEFAULTS`); ``oracle = true`` adds, per grid, the oracle on
 the same scenario, users, seeds and iterations of its conditions, against which the report
-measures regret and ``t_3 / t_3(oracle)``. More users: ``"noisy"`` (``noise_share`` [0.3],
-``noise_support`` [3]), ``"drifting"`` (``drift`` [0.01]) and ``"abrupt"`` (``change_at``
-[50]). Learning: ``forgetting`` [1.0: none] with ``forgetting_mode`` [``"pair"``] or
-``"global"``, ``window`` [none] and ``factored`` [false] (parents from the scenario file's
-``[parents]`` table, else each variable its own).
+measures regret and ``t_3 / t_3(oracle)``.
 
-Names become objects through :mod:`apomdp.config.registry`. A solver the paper used but the
-registry cannot build yet (``"sarsop"``) is not an error: its conditions carry an
+Names become objects through :mod:`apomdp.config.build` and :mod:`apomdp.config.registry`. A
+solver the registry cannot build is not an error: its conditions carry an
 :class:`~apomdp.experiments.grid.UnavailablePlanner` with the registry's reason, and are
-reported as unavailable instead of run. They are picked up as soon as
-``registry.planner(name)`` works.
+reported as unavailable instead of run.
 
 Every invalid spec raises :class:`SpecError` (a :class:`~apomdp.errors.ParseError`) whose
 one-line message names the file and the field, e.g.
@@ -53,19 +59,22 @@ one-line message names the file and the field, e.g.
 from __future__ import annotations
 
 import dataclasses
-import difflib
 import importlib.resources
 import itertools
 import math
 import os
 import tomllib
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from apomdp.agent.agent import Planner
-from apomdp.config import registry
+from apomdp.config import build, registry
+from apomdp.config.fields import Knob, Surface
+from apomdp.config.fields import knobs as surface_knobs
+from apomdp.config.kinds import Flag, Kind, Text
+from apomdp.config.options import Options, applies, unknown_key
 from apomdp.errors import ParseError, ValidationError
 from apomdp.experiments.condition import Condition
 from apomdp.experiments.grid import GridEntry, UnavailablePlanner, condition_params
@@ -105,123 +114,31 @@ def known_solvers() -> tuple[str, ...]:
 
 
 # ------------------------------------------------------------------- checks
-Check = Callable[[Any, str], Any]
-
-
 class _Fail(Exception):
     def __init__(self, path: str, message: str) -> None:
         self.path = path
         self.message = message
 
 
-def _int(lo: int, hi: int | None = None) -> Check:
-    rng = f">= {lo}" if hi is None else f"in {lo}..{hi}"
-
-    def check(v: Any, path: str) -> int:
-        ok = isinstance(v, int) and not isinstance(v, bool)
-        if not ok or v < lo or (hi is not None and v > hi):
-            raise _Fail(path, f"must be an integer {rng}, got {v!r}")
-        return int(v)
-
-    return check
+#: Grid keys in expansion order (the last varies fastest): the spec knobs of the option table.
+FIELDS: dict[str, Knob] = {k.name: k for k in surface_knobs(Surface.SPEC)}
+_GRID_KEYS = ("name", "params", "oracle", *FIELDS)
+_TOP_KEYS = ("name", "description", "grid", "params", "oracle", *FIELDS)
 
 
-def _float(lo: float, hi: float, lo_open: bool = False, hi_open: bool = False) -> Check:
-    rng = f"{'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'}"
-
-    def check(v: Any, path: str) -> float:
-        if not isinstance(v, int | float) or isinstance(v, bool):
-            raise _Fail(path, f"must be a number in {rng}, got {v!r}")
-        x = float(v)
-        ok = (
-            math.isfinite(x)
-            and (x > lo if lo_open else x >= lo)
-            and (x < hi if hi_open else x <= hi)
-        )
-        if not ok:
-            raise _Fail(path, f"must be a number in {rng}, got {v!r}")
-        return x
-
-    return check
-
-
-def _choice(names: Callable[[], Sequence[str]], what: str) -> Check:
-    def check(v: Any, path: str) -> str:
-        allowed = tuple(names())
-        if not isinstance(v, str):
-            raise _Fail(path, f"must be a string naming a {what} ({', '.join(allowed)}), got {v!r}")
-        if v not in allowed:
-            raise _Fail(path, f"unknown {what} {v!r} (choose from {', '.join(allowed)})")
-        return v
-
-    return check
-
-
-def _reward(v: Any, path: str) -> str:
-    if not isinstance(v, str):
-        raise _Fail(
-            path, f"must be a string naming a reward ({', '.join(registry.REWARDS)}), got {v!r}"
-        )
-    if v not in registry.REWARDS:
-        raise _Fail(path, registry.unknown_reward(v).message)
-    return v
+def _check(kind: Kind, value: Any, path: str) -> Any:
+    try:
+        return kind.check(value, path)
+    except ValidationError as e:
+        raise _Fail(path, e.message) from None
 
 
 def _bool(v: Any, path: str) -> bool:
-    if not isinstance(v, bool):
-        raise _Fail(path, f"must be true or false, got {v!r}")
-    return v
+    return bool(_check(Flag(), v, path))
 
 
 def _string(v: Any, path: str) -> str:
-    if not isinstance(v, str) or not v.strip():
-        raise _Fail(path, f"must be a non-empty string, got {v!r}")
-    return v
-
-
-@dataclass(frozen=True)
-class _Field:
-    check: Check
-    default: Any
-
-
-#: Grid keys in expansion order (the last varies fastest), with their checks and defaults.
-FIELDS: dict[str, _Field] = {
-    "scenario": _Field(_string, "reduced"),
-    "solver": _Field(_choice(known_solvers, "solver"), "qmdp"),
-    "reward": _Field(_reward, "isvr"),
-    "replan_every": _Field(_int(0), 1),
-    "value_period": _Field(_int(0), 0),
-    "observation_accuracy": _Field(_float(0.0, 1.0, lo_open=True), 1.0),
-    "users": _Field(_choice(lambda: registry.USERS, "user model"), "deterministic"),
-    "support": _Field(_int(1), None),
-    "concentration": _Field(_float(0.0, 1e6, lo_open=True), 1.0),
-    "noise_share": _Field(_float(0.0, 1.0), None),
-    "noise_support": _Field(_int(1), None),
-    "drift": _Field(_float(0.0, 1.0), None),
-    "change_at": _Field(_int(1), None),
-    "forgetting": _Field(_float(0.0, 1.0, lo_open=True), 1.0),
-    "forgetting_mode": _Field(
-        _choice(lambda: registry.FORGETTING_MODES, "forgetting mode"), "pair"
-    ),
-    "window": _Field(_int(1, 10**9), None),
-    "factored": _Field(_bool, False),
-    "discount": _Field(_float(0.0, 1.0, hi_open=True), 0.95),
-    "prior": _Field(_float(0.0, 1e6, lo_open=True), 1e-3),
-    "info_weight": _Field(_float(0.0, 1e6), None),
-    "mdp_solver": _Field(_choice(lambda: registry.MDP_SOLVERS, "MDP solver"), "auto"),
-    "vi_tolerance": _Field(_float(0.0, 1e6, lo_open=True), 1e-3),
-    "vi_max_iterations": _Field(_int(1, 10**7), 100),
-    "warm_start": _Field(_bool, True),
-    "precision": _Field(_float(0.0, 1e6, lo_open=True), 1e-3),
-    "timeout": _Field(_float(0.0, 1e9, lo_open=True), None),
-    "max_trials": _Field(_int(1, 10**9), None),
-    "trials": _Field(_int(1, 10**7), 1000),
-    "iterations": _Field(_int(1, 10**7), 100),
-    "seed": _Field(_int(0, 2**63 - 1), 0),
-}
-_GRID_KEYS = ("name", "params", "oracle", *FIELDS)
-_TOP_KEYS = ("name", "description", "grid", "params", "oracle", *FIELDS)
+    return str(_check(Text(), v, path))
 
 
 def _params(raw: Any, path: str) -> dict[str, dict[str, float]]:
@@ -244,26 +161,25 @@ def _params(raw: Any, path: str) -> dict[str, dict[str, float]]:
 
 
 def _unknown(key: str, path: str, allowed: Sequence[str]) -> _Fail:
-    near = difflib.get_close_matches(key, allowed, n=1)
-    hint = f"did you mean {near[0]!r}? " if near else ""
-    return _Fail(path, f"unknown key ({hint}allowed: {', '.join(sorted(allowed))})")
+    e = unknown_key(key, path, allowed)
+    return _Fail(path, e.message)
 
 
-def _values(raw: Any, field: _Field, path: str) -> list[Any]:
+def _values(raw: Any, knob: Knob, path: str) -> list[Any]:
     """A key's value(s) as a checked, non-empty list without duplicates."""
     if isinstance(raw, list):
         if not raw:
             raise _Fail(path, "must not be an empty list")
         out = []
         for j, item in enumerate(raw):
-            value = field.check(item, f"{path}[{j}]")
+            value = _check(knob.kind, item, f"{path}[{j}]")
             if value in out:
                 raise _Fail(f"{path}[{j}]", f"duplicate value {item!r}")
             out.append(value)
         return out
     if isinstance(raw, dict):
         raise _Fail(path, "must be a value or a list of values, got a table")
-    return [field.check(raw, path)]
+    return [_check(knob.kind, raw, path)]
 
 
 # ------------------------------------------------------------------- specs
@@ -340,7 +256,7 @@ class ExperimentSpec:
 
 
 class _Builder:
-    """Turns checked values into conditions, caching scenarios and solver availability."""
+    """Turns checked values into conditions, caching scenarios."""
 
     def __init__(self, source: str, base_dir: Path | None) -> None:
         self.source = source
@@ -362,21 +278,6 @@ class _Builder:
                 raise _Fail(path, msg) from None
         return self._scenarios[spec]
 
-    def planner(self, p: Mapping[str, Any]) -> Planner:
-        mdp = registry.mdp_solver(p["mdp_solver"], p["vi_tolerance"], p["vi_max_iterations"])
-        name = p["solver"]
-        try:
-            return registry.planner(
-                name,
-                mdp,
-                warm_start=p["warm_start"],
-                precision=p["precision"],
-                timeout=p["timeout"],
-                max_iterations=p["max_trials"],
-            )
-        except ValidationError as e:
-            return UnavailablePlanner(name, e.message)
-
     def condition(
         self,
         p: Mapping[str, Any],
@@ -385,56 +286,21 @@ class _Builder:
         params: Mapping[str, Mapping[str, float]] | None = None,
     ) -> Condition:
         sc = self.scenario(p["scenario"], scen_path)
-        if p["value_period"] and not sc.random_values:
-            raise _Fail(
-                f"{where}.value_period",
-                f"scenario {sc.name!r} has fixed value functions; t_V(s) needs random ones (use 0)",
-            )
-        if p["support"] is not None and p["support"] > sc.n_states:
-            raise _Fail(f"{where}.support", f"must be <= {sc.n_states} (the states of {sc.name!r})")
-        if sc.is_mdp and p["users"] != "deterministic":
-            raise _Fail(
-                f"{where}.users",
-                f"scenario {sc.name!r} has its own dynamics; users must be 'deterministic' "
-                "(the default)",
-            )
-        knobs = (params or {}).get(p["reward"])
+        reward = p["reward"]
+        options = Options({**p, "params": (params or {}).get(reward)})
         try:
-            reward = registry.reward_family(p["reward"], p["info_weight"], knobs, p["discount"])
-        except ValidationError as e:
-            field = "info_weight" if e.field == "info-weight" else f"params.{p['reward']}"
-            raise _Fail(f"{where}.{field}", e.message) from None
+            planner: Planner = build.planner_of(options)
+        except ValidationError as e:  # a solver this installation cannot build
+            planner = UnavailablePlanner(p["solver"], e.message)
         try:
-            learning = registry.learning(
-                p["prior"], p["forgetting"], p["forgetting_mode"], p["window"], p["factored"]
-            )
-            users = registry.users(
-                p["users"],
-                p["support"],
-                p["concentration"],
-                p["noise_share"],
-                p["noise_support"],
-                p["drift"],
-                p["change_at"],
-            )
-            return Condition(
-                scenario=sc,
-                reward=reward,
-                planner=self.planner(p),
-                schedule=registry.schedule(p["replan_every"]),
-                trials=p["trials"],
-                iterations=p["iterations"],
-                seed=p["seed"],
-                users=users,
-                discount=p["discount"],
-                prior=p["prior"],
-                value_period=p["value_period"],
-                observation_accuracy=p["observation_accuracy"],
-                solver_name=p["solver"],
-                learning=learning,
-            )
+            return build.condition(options, sc, planner)
         except ValidationError as e:
-            raise _Fail(f"{where}.{e.field.replace('-', '_')}", e.message) from None
+            key = (
+                e.field
+                if e.field in FIELDS or e.field == "reward"
+                else f"params.{reward}.{e.field}"
+            )
+            raise _Fail(f"{where}.{key}", e.message) from None
 
 
 def parse_spec(
@@ -520,11 +386,22 @@ def _parse(data: dict[str, Any], text: str, source: str, base_dir: Path | None) 
             for reward, knobs in _params(g["params"], f"{where}.params").items():
                 params.setdefault(reward, {}).update(knobs)
         with_oracle = _bool(g.get("oracle", top_oracle), f"{where}.oracle")
+        given = [k for k in FIELDS if k in g or k in defaults]
+        applied: set[str] = set()
         grid_entries: list[GridEntry] = []
         for combo in itertools.product(*axes.values()):
             p = dict(zip(axes, combo, strict=True))
+            for key in given:  # a key applies to the conditions it can apply to
+                if applies(FIELDS[key], p):
+                    applied.add(key)
+                else:
+                    p[key] = FIELDS[key].default
             scen_path = origin["scenario"].format(axes["scenario"].index(p["scenario"]))
             grid_entries.append(GridEntry(builder.condition(p, where, scen_path, params), gname))
+        for key in given:  # ... and must apply to at least one
+            rule = FIELDS[key].applies
+            if key not in applied and rule is not None:
+                raise _Fail(origin[key].removesuffix("[{}]"), f"only applies {rule.text}")
         if with_oracle:
             grid_entries += _oracles(grid_entries, gname)
         entries += grid_entries

@@ -1,0 +1,101 @@
+"""What the condition verbs print: Table 1 rows as text, and their JSON objects.
+
+Shared by ``simulate``, ``table1``, ``conduct`` and the experiment verbs.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any
+
+from apomdp.experiments.metrics import Summary
+from apomdp.experiments.oracle import OracleComparison
+from apomdp.experiments.runner import ConditionResult
+
+
+def fmt(s: Summary, digits: int = 3, suffix: str = "") -> str:
+    """``mean ± std`` with the paper's rounding."""
+    return f"{s.mean:.{digits}f}{suffix} ± {s.std:.{digits}f}"
+
+
+TABLE_HEADER = (
+    "Solver",
+    "Reward",
+    "n",
+    "t_c",
+    "Final R_c",
+    "t (s)",
+    "t_3",
+    "Final H(T)",
+    "True impact",
+)
+
+
+def result_row(res: ConditionResult) -> list[str]:
+    """One Table 1 row for a result."""
+    c = res.condition
+    s = res.summary()
+    return [
+        c.solver_name.upper(),
+        c.reward.name.upper(),
+        str(c.iterations),
+        c.schedule.describe().replace("every ", ""),
+        fmt(s["cumulative_reward"]),
+        fmt(s["trial_seconds"], 5),
+        fmt(s["top3_percent"], 3, "%"),
+        fmt(s["final_entropy"]),
+        fmt(s["true_impact"]),
+    ]
+
+
+def render_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
+    """A plain, aligned text table."""
+    widths = [max(len(str(r[i])) for r in [header, *rows]) for i in range(len(header))]
+    lines = ["  ".join(str(h).ljust(w) for h, w in zip(header, widths, strict=True))]
+    lines.append("  ".join("-" * w for w in widths))
+    lines.extend("  ".join(str(c).ljust(w) for c, w in zip(r, widths, strict=True)) for r in rows)
+    return "\n".join(lines)
+
+
+def result_json(res: ConditionResult) -> dict[str, Any]:
+    """The JSON object of one condition."""
+    c = res.condition
+    out: dict[str, Any] = {
+        "scenario": c.scenario.name,
+        "solver": c.solver_name,
+        "reward": c.reward.name,
+        "info_weight": c.reward.info_weight,
+        "replan": c.schedule.describe(),
+        "value_period": c.value_period,
+        "observation_accuracy": c.observation_accuracy,
+        "users": c.users.describe(),
+        "trials": c.trials,
+        "iterations": c.iterations,
+        "seed": c.seed,
+    }
+    knobs = c.reward.params()
+    if knobs:
+        out["reward_params"] = knobs
+    learn = c.learning.describe()
+    if learn:
+        out["learning"] = learn
+    out.update({k: v.as_list() for k, v in res.summary().items()})
+    out["wall_seconds"] = res.wall_seconds
+    return out
+
+
+def oracle_lines(cmp: OracleComparison) -> list[str]:
+    """Human-readable regret and ``t_3`` ratio against the oracle."""
+    r, q, o = cmp.regret, cmp.top3_ratio, cmp.oracle_top3
+    return [
+        f"vs oracle (same users): regret {r.mean:.3f} [95% CI {r.low:.3f}, {r.high:.3f}] "
+        f"(true value over {r.n} trials)",
+        f"t_3 / t_3(oracle) = {q.mean:.3f} [95% CI {q.low:.3f}, {q.high:.3f}]; "
+        f"oracle t_3 {o.mean:.3f}%",
+    ]
+
+
+def oracle_json(cmp: OracleComparison) -> dict[str, list[float | None]]:
+    """The comparison as JSON: an interval from a single trial is ``null``, not NaN."""
+    return {k: [x if math.isfinite(x) else None for x in v] for k, v in cmp.as_dict().items()}

@@ -1,0 +1,206 @@
+"""``apomdp simulate``, ``apomdp table1`` and ``apomdp scenario``: one condition at a time."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from typing import Any
+
+from apomdp.cli.options import add_options, condition_from_args
+from apomdp.cli.output import (
+    TABLE_HEADER,
+    oracle_json,
+    oracle_lines,
+    render_table,
+    result_json,
+    result_row,
+)
+from apomdp.cli.progress import progress_bars
+from apomdp.config import registry
+from apomdp.config.fields import Surface
+from apomdp.experiments.oracle import OracleComparison, compare, oracle_condition
+from apomdp.experiments.paper import paper_row
+from apomdp.experiments.runner import LocalRunner
+
+#: Knobs ``table1`` fixes (the paper's scenario, rewards and ``t_c``).
+TABLE1_FIXED = ("scenario", "reward", "params", "replan_every")
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    """Run one condition and print its Table 1 row (or JSON)."""
+    cond = condition_from_args(args)
+    cmp: OracleComparison | None = None
+    with LocalRunner(args.workers) as runner, progress_bars() as bars:
+        res = runner.run(cond, bars(cond.label))
+        if args.vs_oracle:
+            ocond = oracle_condition(cond)
+            ores = runner.run(ocond, bars(ocond.label))
+            cmp = compare(
+                res.metrics["top3_percent"],
+                res.true_values,
+                ores.metrics["top3_percent"],
+                ores.true_values,
+            )
+    if args.json:
+        out = result_json(res)
+        if cmp is not None:
+            out["oracle"] = oracle_json(cmp)
+        print(json.dumps(out))
+    else:
+        print(render_table(TABLE_HEADER, [result_row(res)]))
+        for line in oracle_lines(cmp) if cmp is not None else []:
+            print(line)
+        print(
+            f"\n{cond.trials} trials x {cond.iterations} iterations, "
+            f"scenario {cond.scenario.name}, "
+            f"seed {cond.seed}, wall {res.wall_seconds:.2f} s"
+        )
+    return 0
+
+
+def _paper_cells(solver: str, reward: str, t_c: int) -> list[str]:
+    row = paper_row(solver, reward, t_c)
+    if row is None:
+        return ["-"] * 4
+    return [
+        f"{row.cumulative_reward[0]:.3f} ± {row.cumulative_reward[1]:.3f}",
+        f"{row.trial_seconds[0]:.3f} ± {row.trial_seconds[1]:.3f}",
+        f"{row.top3_percent[0]:.3f}% ± {row.top3_percent[1]:.3f}",
+        f"{row.final_entropy[0]:.3f} ± {row.final_entropy[1]:.3f}",
+    ]
+
+
+def cmd_table1(args: argparse.Namespace) -> int:
+    """The paper's Table 1 (QMDP rows), ours beside the published ones."""
+    grid = [(reward, t_c) for reward in ("svr", "isvr", "msvr") for t_c in (1, 20)]
+    conds = [
+        condition_from_args(
+            args, TABLE1_FIXED, {"scenario": "reduced", "reward": r, "replan_every": t_c}
+        )
+        for r, t_c in grid
+    ]
+    t0 = time.perf_counter()
+    results = []
+    with LocalRunner(args.workers) as runner, progress_bars() as bars:
+        for c in conds:
+            results.append(runner.run(c, bars(c.label)))
+    wall = time.perf_counter() - t0
+    solver = conds[0].solver_name
+    if args.json:
+        out = []
+        for (reward, t_c), r in zip(grid, results, strict=True):
+            item = result_json(r)
+            prow = paper_row(solver, reward, t_c)
+            if prow is not None:
+                item["paper"] = {
+                    "cumulative_reward": list(prow.cumulative_reward),
+                    "trial_seconds": list(prow.trial_seconds),
+                    "top3_percent": list(prow.top3_percent),
+                    "final_entropy": list(prow.final_entropy),
+                }
+            out.append(item)
+        print(json.dumps({"rows": out, "wall_seconds": wall}))
+        return 0
+    rows: list[list[str]] = []
+    for (reward, t_c), r in zip(grid, results, strict=True):
+        ours = result_row(r)
+        paper = _paper_cells(solver, reward, t_c)
+        s = r.summary()
+        prow = paper_row(solver, reward, t_c)
+        rows.append(["ours", *ours])
+        rows.append(["paper", *ours[:4], *paper, "-"])
+        if prow is not None:
+            rows.append(
+                [
+                    "diff",
+                    "",
+                    "",
+                    "",
+                    "",
+                    f"{s['cumulative_reward'].mean - prow.cumulative_reward[0]:+.3f}",
+                    "",
+                    f"{s['top3_percent'].mean - prow.top3_percent[0]:+.3f} pp",
+                    f"{s['final_entropy'].mean - prow.final_entropy[0]:+.3f}",
+                    "",
+                ]
+            )
+    print(render_table(("", *TABLE_HEADER), rows))
+    print(
+        f"\nTable 1, QMDP rows: {conds[0].trials} trials x {conds[0].iterations} iterations on "
+        f"'reduced', seed {conds[0].seed}; all six conditions in {wall:.2f} s wall "
+        f"(the paper's t is seconds per trial of the original Julia code)."
+    )
+    return 0
+
+
+def cmd_scenario(args: argparse.Namespace) -> int:
+    """Describe (and validate) a scenario."""
+    sc = registry.scenario(args.scenario)
+    info: dict[str, Any] = {
+        "name": sc.name,
+        "description": sc.description,
+        "variables": dict(zip(sc.space.variables, sc.space.levels, strict=True)),
+        "n_states": sc.n_states,
+        "actions": list(sc.actions.names),
+        "values": [v.label for v in sc.values] if sc.values else "random per trial (1..100)",
+        "weights": list(sc.weights),
+    }
+    if args.json:
+        print(json.dumps(info))
+    else:
+        for k, v in info.items():
+            print(f"{k:12s} {v}")
+    return 0
+
+
+def add_run_options(p: argparse.ArgumentParser) -> None:
+    """``--workers`` and ``--json`` of the verbs that run conditions locally."""
+    from apomdp.cli.argtypes import int_at_least
+
+    p.add_argument(
+        "--workers",
+        type=int_at_least(1),
+        default=None,
+        help="worker processes (default: all cores)",
+    )
+    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+
+
+def register(sub: Any) -> None:
+    """Add ``simulate``, ``table1`` and ``scenario`` to the main parser's sub-commands."""
+    p = sub.add_parser(
+        "simulate",
+        help="run one condition against simulated users",
+        description="Run n trials x n iterations of the αPOMDP loop for one "
+        "condition and print its Table 1 row (mu ± sigma).",
+    )
+    add_options(p, Surface.CLI)
+    add_run_options(p)
+    p.add_argument(
+        "--vs-oracle",
+        action="store_true",
+        help="also run the oracle (true dynamics) on the same users and print the regret and "
+        "t_3 / t_3(oracle)",
+    )
+    p.set_defaults(func=cmd_simulate)
+
+    p = sub.add_parser(
+        "table1",
+        help="reproduce the QMDP rows of the paper's Table 1",
+        description="Run the six QMDP conditions of Table 1 (SVR/ISVR/MSVR x "
+        "t_c 1/20, reduced scenario) and print them beside the "
+        "published rows.",
+    )
+    add_options(p, Surface.CLI, exclude=TABLE1_FIXED)
+    add_run_options(p)
+    p.set_defaults(func=cmd_table1)
+
+    p = sub.add_parser(
+        "scenario",
+        help="describe and validate a scenario",
+        description="Print a built-in scenario or check a scenario .toml file.",
+    )
+    p.add_argument("scenario", help="reduced | full | real | path to a .toml file")
+    p.add_argument("--json", action="store_true", help="print JSON")
+    p.set_defaults(func=cmd_scenario)
