@@ -17,7 +17,7 @@ from typing import Any
 
 import pytest
 
-from apomdp.server.sessions import SessionService
+from apomdp.server.service import SessionService
 from apomdp.server.store import Store
 
 ROOT = Path(__file__).resolve().parents[2]

@@ -7,7 +7,7 @@ from fastapi.testclient import TestClient
 
 from apomdp.cli.server_cmds import serve_main
 from apomdp.server.app import check_exposure, create_app, describe_validation, is_loopback
-from apomdp.server.sessions import SessionService
+from apomdp.server.service import SessionService
 from apomdp.server.store import Store, StoreError
 
 from .conftest import ROOT
@@ -146,9 +146,12 @@ def test_unknown_sessions_are_404(http):
         ({"scenario": "moon"}, "scenario: unknown scenario 'moon'"),
         ({"scenario": 7}, "scenario: must be a scenario name or a scenario object"),
         ({"scenario": "real", "speed": 1}, "speed: unknown field"),
-        ({"scenario": "real", "replan_every": -2}, "replan_every: must be >= 0"),
+        ({"scenario": "real", "replan_every": -2}, "replan_every: must be an integer >= 0, got -2"),
         ({"scenario": "real", "replan_every": 2.5}, "replan_every: must be an integer"),
-        ({"scenario": "real", "replan": "later"}, "replan: must be one of background, sync"),
+        (
+            {"scenario": "real", "replan": "later"},
+            "replan: unknown re-planning mode 'later' (choose from background, sync)",
+        ),
         ({"scenario": "real", "reward": "best"}, "reward: unknown reward 'best'"),
         ({"scenario": "real", "solver": "oracle"}, "solver: unknown solver 'oracle'"),
         ({"scenario": "real", "values": 3}, "values: must be an expression, a list"),
@@ -156,7 +159,7 @@ def test_unknown_sessions_are_404(http):
         ({"scenario": "real", "values": [1, "x"]}, "values[1]: must be a number"),
         ({"scenario": "real", "values": "2*mood"}, "values: unknown variable 'mood'"),
         ({"scenario": "real", "values": {"functions": [[1]], "w": [1]}}, "values.w: unknown"),
-        ({"scenario": "real", "discount": 1}, "discount: must be in [0, 1)"),
+        ({"scenario": "real", "discount": 1}, "discount: must be a number in [0, 1), got 1"),
         ({"scenario": "real", "seed": True}, "seed: must be an integer, got true"),
         ({"scenario": {"variables": {"a": 2}, "actions": []}}, "scenario.actions: must be"),
         ({"scenario": "full"}, "scenario: has 243 states"),

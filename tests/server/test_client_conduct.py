@@ -22,7 +22,7 @@ from apomdp.config import registry
 from apomdp.experiments.condition import Condition
 from apomdp.experiments.runner import LocalRunner
 from apomdp.server.conductor import conduct
-from apomdp.server.sessions import SessionService
+from apomdp.server.service import SessionService
 from apomdp.server.store import Store
 from apomdp.simulation.scenarios import reduced
 
@@ -63,7 +63,12 @@ def test_conduct_reproduces_the_offline_simulation_exactly(server):
 
 
 @pytest.mark.parametrize(
-    "options", [["--reward", "msvr"], ["--users", "stochastic", "--support", "2", "--seed", "9"]]
+    "options",
+    [
+        ["--reward", "msvr"],
+        ["--users", "stochastic", "--support", "2", "--seed", "9"],
+        ["--mdp-solver", "vi", "--vi-tolerance", "0.01", "--cold-start"],  # solver knobs travel
+    ],
 )
 def test_conduct_command_prints_what_simulate_prints(server, capsys, options):
     small = ["--trials", "6", "--iterations", "25", "--seed", "4", *options]
@@ -85,8 +90,8 @@ def test_conduct_command_prints_what_simulate_prints(server, capsys, options):
     ("extra", "needle"),
     [
         (["--url", "http://127.0.0.1:9"], "server: cannot reach http://127.0.0.1:9"),
-        (["--value-period", "5"], "value-period: changing V(s) during a session"),
-        (["--mdp-solver", "vi"], "mdp-solver: the service uses the solver's default"),
+        (["--value-period", "5"], "--value-period: changing V(s) during a session"),
+        (["--observation-accuracy", "0.9"], "--observation-accuracy: the service observes"),
     ],
 )
 def test_conduct_errors_are_one_line(server, capsys, extra, needle):

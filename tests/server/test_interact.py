@@ -4,7 +4,7 @@ import pexpect
 import pytest
 
 from apomdp.server import interact
-from apomdp.server.sessions import SessionService
+from apomdp.server.service import SessionService
 from apomdp.server.store import Store
 
 from . import cli_harness

@@ -9,15 +9,13 @@ from apomdp.agent.schedule import Every
 from apomdp.config import registry
 from apomdp.core.rewards import StateValueFamily
 from apomdp.errors import ValidationError
-from apomdp.server.sessions import (
-    LimitExceeded,
-    NotFound,
-    SessionConfig,
-    Unavailable,
-)
+from apomdp.server.config import SessionConfig
+from apomdp.server.errors import LimitExceeded, NotFound, Unavailable
 from apomdp.server.store import StoreError
-from apomdp.simulation.episode import draw_values, run_episodes
+from apomdp.simulation.draws import draw_values
+from apomdp.simulation.episode import run_episodes
 from apomdp.simulation.scenarios import reduced
+from apomdp.simulation.setup import agent_setup
 from apomdp.simulation.users import DeterministicUsers
 from apomdp.solvers.qmdp import QMDPSolver
 from tests.server.conftest import copy_db
@@ -34,7 +32,7 @@ def test_sync_session_reproduces_the_offline_trials_exactly(make):
     svc = make()
     sc, n = reduced(), 40
     seeds = [np.random.SeedSequence(3, spawn_key=(i,)) for i in range(4)]
-    offline = run_episodes(sc, MSVR, QMDPSolver(), Every(1), n, seeds)
+    offline = run_episodes(agent_setup(sc, MSVR, QMDPSolver(), Every(1)), sc, n, seeds)
     for i, ss in enumerate(seeds):
         g = np.random.Generator(np.random.PCG64(ss))
         user = DeterministicUsers().build([g], sc.n_states, sc.n_actions, n)
@@ -384,11 +382,21 @@ def test_every_registered_solver_serves_sessions(make, solver):
 
 
 def test_config_json_round_trip():
-    cfg = SessionConfig(
-        {"variables": {"a": 2}, "actions": ["x", "y"]},
-        reward="msvr",
-        values={"functions": [[1, 2]], "weights": [1]},
-        seed=3,
-        discount=0.9,
+    cfg = SessionConfig.from_mapping(
+        {
+            "scenario": {"variables": {"a": 2}, "actions": ["x", "y"]},
+            "reward": "msvr",
+            "values": {"functions": [[1, 2]], "weights": [1]},
+            "seed": 3,
+            "discount": 0.9,
+            "forgetting": 0.5,
+            "forgetting_mode": "global",
+            "solver": "qmdp",
+            "mdp_solver": "vi",
+            "vi_tolerance": 0.01,
+        }
     )
-    assert SessionConfig.from_mapping(cfg.to_json()) == cfg
+    stored = cfg.to_json()
+    assert SessionConfig.from_mapping(stored) == cfg
+    assert stored["discount"] == 0.9 and stored["prior"] is None  # only what was given
+    assert cfg["prior"] == 1e-3  # ... and the defaults for the rest

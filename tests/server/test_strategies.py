@@ -6,14 +6,18 @@ from fastapi.testclient import TestClient
 
 from apomdp.agent.schedule import Every
 from apomdp.config import registry
+from apomdp.config.registry import SESSION_REWARDS
+from apomdp.core.learners import Learning
 from apomdp.errors import ValidationError
 from apomdp.experiments.condition import Condition
 from apomdp.server.app import create_app
 from apomdp.server.conductor import learning_fields, replan_period, reward_fields
-from apomdp.server.sessions import SESSION_REWARDS, SessionService
+from apomdp.server.service import SessionService
 from apomdp.server.store import Store, StoreError
-from apomdp.simulation.episode import draw_values, run_episodes
+from apomdp.simulation.draws import draw_values
+from apomdp.simulation.episode import run_episodes
 from apomdp.simulation.scenarios import reduced
+from apomdp.simulation.setup import agent_setup
 from apomdp.simulation.users import DeterministicUsers
 from apomdp.solvers.qmdp import QMDPSolver
 from tests.server.conftest import copy_db
@@ -50,29 +54,38 @@ def test_every_strategy_serves_sessions_and_reports_its_knobs(make, reward, repl
 
 BAD = [
     ({"reward": "oracle"}, "reward: oracle plans on the simulated user's true dynamics"),
-    ({"reward": "beb", "params": {"beta_v": -1}}, "params.beta_v: must be in [0, 1e+06]"),
+    ({"reward": "beb", "params": {"beta_v": -1}}, "params.beta_v: must be a number in [0, 1e+06]"),
     ({"reward": "beb", "params": {"beta": 1}}, "params.beta: unknown parameter for beb"),
     ({"reward": "beb", "params": {"beta_v": "x"}}, "params.beta_v: must be a number"),
     ({"reward": "beb", "params": [20]}, "params: must be a JSON object"),
-    ({"reward": "egreedy", "params": {"epsilon": 2}}, "params.epsilon: must be in [0, 1]"),
-    ({"reward": "psrl", "params": {"pseudo_count": 0}}, "params.pseudo_count: must be in (0"),
-    ({"reward": "rmax", "params": {"m": 0.5}}, "params.m: must be in [1"),
+    ({"reward": "egreedy", "params": {"epsilon": 2}}, "params.epsilon: must be a number in [0, 1]"),
+    (
+        {"reward": "psrl", "params": {"pseudo_count": 0}},
+        "params.pseudo_count: must be a number in (0",
+    ),
+    ({"reward": "rmax", "params": {"m": 0.5}}, "params.m: must be a number in [1"),
     ({"reward": "svr", "params": {"info_weight": 1}}, "params.info_weight: unknown parameter"),
     (
         {"reward": "isvr", "params": {"info_weight": 1, "info_weight_v": 2}},
         "params.info_weight_v: give info_weight or info_weight_v",
     ),
     ({"reward": "isvr", "info_weight": 2, "params": {"info_weight": 1}}, "info_weight: given"),
-    ({"reward": "mbie-eb", "info_weight": 1}, "info_weight: mbie-eb has no information term"),
-    ({"forgetting": 0}, "forgetting: must be in (0, 1]"),
-    ({"forgetting": 1.5}, "forgetting: must be in (0, 1]"),
-    ({"forgetting": 0.9, "forgetting_mode": "all"}, "forgetting_mode: must be one of pair"),
+    (
+        {"reward": "mbie-eb", "info_weight": 1},
+        "info_weight: only applies to rewards with an information term",
+    ),
+    ({"forgetting": 0}, "forgetting: must be a number in (0, 1], got 0"),
+    ({"forgetting": 1.5}, "forgetting: must be a number in (0, 1], got 1.5"),
+    (
+        {"forgetting": 0.9, "forgetting_mode": "all"},
+        "forgetting_mode: unknown forgetting mode 'all' (choose from pair, global)",
+    ),
     ({"forgetting_mode": "global"}, "forgetting_mode: only applies with forgetting < 1"),
-    ({"window": 0}, "window: must be >= 1"),
+    ({"window": 0}, "window: must be an integer >= 1, got 0"),
     ({"window": 5, "forgetting": 0.9}, "window: a window and forgetting < 1 exclude"),
     ({"factored": 1}, "factored: must be true or false"),
-    ({"spawn_key": [-1]}, "spawn_key[0]: must be an integer in 0..2**63-1"),
-    ({"spawn_key": [0] * 9}, "spawn_key: must have at most 8 items"),
+    ({"spawn_key": [-1]}, "spawn_key[0]: must be an integer in 0..9223372036854775807, got -1"),
+    ({"spawn_key": [0] * 9}, "spawn_key: must be a list of at most 8 integers >= 0"),
     ({"scenario": "riverswim"}, "scenario: 'riverswim' is a benchmark MDP"),
 ]
 
@@ -122,10 +135,10 @@ def test_get_and_model_over_http_report_the_learner(tmp_path):
 @pytest.mark.parametrize(
     ("reward", "params", "learning"),
     [
-        ("beb", {"beta_v": 10.0}, registry.learning(forgetting=0.8)),
-        ("psrl", {}, registry.learning()),
-        ("egreedy", {"epsilon": 0.3}, registry.learning(window=6)),
-        ("rmax", {"m": 2.0}, registry.learning(factored=True)),
+        ("beb", {"beta_v": 10.0}, Learning(forgetting=0.8)),
+        ("psrl", {}, Learning()),
+        ("egreedy", {"epsilon": 0.3}, Learning(window=6)),
+        ("rmax", {"m": 2.0}, Learning(factored=True)),
     ],
 )
 def test_sync_sessions_reproduce_the_offline_trials(make, reward, params, learning):
@@ -133,7 +146,8 @@ def test_sync_sessions_reproduce_the_offline_trials(make, reward, params, learni
     sc, n = reduced(), 25
     family = registry.reward_family(reward, None, params)
     seeds = [np.random.SeedSequence(11, spawn_key=(i,)) for i in range(3)]
-    offline = run_episodes(sc, family, QMDPSolver(), Every(1), n, seeds, learning=learning)
+    setup = agent_setup(sc, family, QMDPSolver(), Every(1), learning=learning)
+    offline = run_episodes(setup, sc, n, seeds)
     for i, ss in enumerate(seeds):
         g = np.random.Generator(np.random.PCG64(ss))
         user = DeterministicUsers().build([g], sc.n_states, sc.n_actions, n)
@@ -247,7 +261,7 @@ def test_conductor_sends_the_strategy_and_the_learner():
         return Condition(
             reduced(),
             registry.reward_family(reward, info_weight, params),
-            learning=registry.learning(**learn),
+            learning=Learning(**learn),
         )
 
     assert reward_fields(cond("isvr", params={"info_weight_v": 10})) == {

@@ -1,11 +1,19 @@
-"""The robot side: a policy service for real or simulated users (project issue 5).
+"""The robot side: a policy service for real or simulated users.
 
 A robot reports its user's observed state and receives the next action, while the model learns
-from every transition and re-plans, in the background or synchronously. The pieces:
+from every transition and re-plans, in the background or synchronously. The pieces, one job
+each:
 
-- :mod:`apomdp.server.sessions`: the session service, pure Python (no HTTP);
+- :mod:`apomdp.server.config`: a session's configuration (the session knobs of the option
+  table, checked);
+- :mod:`apomdp.server.setup`: what a configuration resolves to (scenario, agent setup, value
+  functions, seeds);
+- :mod:`apomdp.server.session`: one live session (agent, lock, step log, background planner);
+- :mod:`apomdp.server.service`: the session service (create, step, restore, delete);
+- :mod:`apomdp.server.views`, :mod:`apomdp.server.errors`: what it reports and how it fails;
 - :mod:`apomdp.server.store`: the SQLite write-ahead log that makes sessions survive restarts;
-- :mod:`apomdp.server.app`: the FastAPI adapter (``apomdp serve``);
+- :mod:`apomdp.server.models` and :mod:`apomdp.server.app`: the FastAPI adapter
+  (``apomdp serve``);
 - :mod:`apomdp.server.conductor`: plays simulated users against a server (``apomdp conduct``);
 - :mod:`apomdp.server.interact`: a person at a terminal plays the user (``apomdp interact``);
 - :mod:`apomdp.client`: the HTTP client.
@@ -13,17 +21,15 @@ from every transition and re-plans, in the background or synchronously. The piec
 ``python -m apomdp.server`` runs the server like ``apomdp serve``.
 """
 
-from apomdp.server.sessions import (
-    NotFound,
-    SessionConfig,
-    SessionService,
-    SessionStatus,
-    StepResult,
-    ValueTables,
-)
+from apomdp.core.values import ValueTables
+from apomdp.server.config import SessionConfig
+from apomdp.server.errors import LimitExceeded, NotFound, Unavailable
+from apomdp.server.service import SessionService
 from apomdp.server.store import Store, StoreError, default_db_path
+from apomdp.server.views import SessionStatus, StepResult
 
 __all__ = [
+    "LimitExceeded",
     "NotFound",
     "SessionConfig",
     "SessionService",
@@ -31,6 +37,7 @@ __all__ = [
     "StepResult",
     "Store",
     "StoreError",
+    "Unavailable",
     "ValueTables",
     "default_db_path",
 ]

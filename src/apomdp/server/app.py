@@ -1,8 +1,8 @@
 """HTTP/JSON adapter (FastAPI) over the session service.
 
-The app is thin: it validates request bodies against the pydantic models below (which are also
-the OpenAPI schema at ``/openapi.json``, browsable at ``/docs``), calls
-:class:`~apomdp.server.sessions.SessionService`, and maps errors to ``4xx`` JSON
+The app is thin: it validates request bodies against the pydantic models of
+:mod:`apomdp.server.models` (which are also the OpenAPI schema at ``/openapi.json``, browsable
+at ``/docs``), calls :class:`~apomdp.server.service.SessionService`, and maps errors to ``4xx`` JSON
 ``{"detail": "<field>: <message>"}``:
 
 - malformed JSON 400; unknown field, wrong type, out-of-range value 422; unknown session 404;
@@ -30,25 +30,29 @@ from typing import Any
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse, Response
-from pydantic import BaseModel, ConfigDict, Field
 from starlette.concurrency import run_in_threadpool
 from starlette.exceptions import HTTPException
 
 from apomdp import __version__
-from apomdp.config import registry
 from apomdp.errors import ApomdpError, ValidationError
-from apomdp.server.sessions import (
-    MAX_SEED,
-    MAX_SPAWN_KEY,
-    REPLAN_MODES,
-    SESSION_REWARDS,
-    LimitExceeded,
-    NotFound,
-    SessionService,
-    SessionStatus,
-    Unavailable,
+from apomdp.server.errors import LimitExceeded, NotFound, Unavailable
+from apomdp.server.models import (
+    ERRORS,
+    UNION_MESSAGES,
+    CreatedResponse,
+    CreateSessionRequest,
+    FactorModel,
+    ModelResponse,
+    SessionListResponse,
+    SessionResponse,
+    SessionSummary,
+    StepRequest,
+    StepResponse,
+    ValueTablesModel,
 )
+from apomdp.server.service import SessionService
 from apomdp.server.store import StoreError
+from apomdp.server.views import SessionStatus
 
 logger = logging.getLogger(__name__)
 
@@ -60,196 +64,6 @@ Message = MutableMapping[str, Any]
 Receive = Callable[[], Awaitable[Message]]
 Send = Callable[[Message], Awaitable[None]]
 ASGIApp = Callable[[Scope, Receive, Send], Awaitable[None]]
-
-
-# ---------------------------------------------------------------------- models
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", strict=True)
-
-
-class ValueTablesModel(_Strict):
-    """Several value functions and their weights (used as given, not normalised)."""
-
-    functions: list[list[float]] = Field(description="K lists of S numbers: V_k(s) per state")
-    weights: list[float] = Field(description="K weights w_k >= 0, not all zero")
-
-
-class CreateSessionRequest(_Strict):
-    """A new session: one user's model."""
-
-    scenario: str | dict[str, Any] = Field(
-        description="'real', 'reduced', 'full', or a scenario object (the TOML format as "
-        "JSON: name, actions, variables, values)",
-        examples=["real"],
-    )
-    reward: str = Field(
-        "isvr",
-        description=f"one of {', '.join(SESSION_REWARDS)}: the paper's reward schemes or an "
-        "exploration strategy",
-    )
-    solver: str = Field("qmdp", description=f"one of {', '.join(registry.SOLVERS)}")
-    replan_every: int = Field(1, ge=0, description="t_c: re-plan every t_c samples; 0 = never")
-    values: str | list[float] | ValueTablesModel | None = Field(
-        None,
-        description="overrides the scenario's V(s): a linear expression such as "
-        "'10*satisfaction - 2*volume', S numbers, or {functions, weights}. Without values, "
-        "a scenario with random V(s) draws them from the seed",
-    )
-    replan: str = Field(
-        "background",
-        description=f"one of {', '.join(REPLAN_MODES)}: background never delays a reply; "
-        "sync re-plans before replying (exactly reproducible)",
-    )
-    seed: int | None = Field(
-        None,
-        ge=0,
-        le=MAX_SEED,
-        description="root seed of random V(s) and of the random stream of psrl and egreedy "
-        "(drawn and recorded if needed and absent)",
-    )
-    spawn_key: list[int] | None = Field(
-        None,
-        max_length=MAX_SPAWN_KEY,
-        description="spawn key of the session's SeedSequence(seed, spawn_key); [i] gives the "
-        "streams of trial i of 'apomdp simulate --seed SEED' (default [])",
-    )
-    info_weight: float | None = Field(
-        None, description="entropy weight of isvr, msvr, isvr-ig (default 1; svr: 0)"
-    )
-    discount: float | None = Field(None, description="gamma in [0, 1) (default 0.95)")
-    prior: float | None = Field(None, description="pseudo-count per cell > 0 (default 0.001)")
-    params: dict[str, float] | None = Field(
-        None,
-        description="knobs of the reward, e.g. {'beta_v': 10} for beb: "
-        + "; ".join(
-            f"{name} {', '.join(knobs)}" for name, knobs in registry.PARAMS.items() if knobs
-        )
-        + " (default: the tuned values)",
-        examples=[{"beta_v": 20.0}],
-    )
-    forgetting: float | None = Field(
-        None, description="decay of the counts in (0, 1] at every sample (default: none)"
-    )
-    forgetting_mode: str | None = Field(
-        None, description="pair: decay the sampled pair (default); global: decay every pair"
-    )
-    window: int | None = Field(None, ge=1, description="learn from the last W steps only")
-    factored: bool = Field(
-        False, description="learn one factor per state variable (parents from the scenario)"
-    )
-
-
-class CreatedResponse(BaseModel):
-    """The new session's id."""
-
-    id: str
-
-
-class StepRequest(_Strict):
-    """The user's observed state."""
-
-    observation: list[int] = Field(
-        description="one 1-based level per state variable, in the scenario's order",
-        examples=[[2, 1, 3]],
-    )
-
-
-class StepResponse(BaseModel):
-    """The robot's next action."""
-
-    action: int = Field(description="action index")
-    action_name: str
-    step: int = Field(description="accepted steps so far, this one included")
-    policy_version: int = Field(description="version of the policy that chose the action")
-    reward: float = Field(description="model reward R(s, a) of the action, at acting time")
-    mean_entropy: float = Field(description="mean transition entropy H(T), at acting time")
-
-
-class SessionSummary(BaseModel):
-    """One line of the session list."""
-
-    id: str
-    created: float
-    scenario: str
-    steps: int
-    policy_version: int
-
-
-class SessionResponse(SessionSummary):
-    """A session's configuration and progress."""
-
-    config: dict[str, Any]
-    variables: dict[str, int]
-    actions: list[str]
-    n_states: int
-    samples: int = Field(description="transitions integrated (steps - 1, or 0)")
-    mean_entropy: float
-    top3_share: float | None = Field(
-        description="share of steps whose observed state is among the 3 highest-valued"
-    )
-    policy_digest: str = Field(description="hash of the acting policy's alpha vectors")
-    replanning: bool = Field(description="a background re-plan is running")
-    last_observation: list[int] | None
-    last_action: int | None
-    replay_mismatches: int = Field(description="restored actions that differ from the log")
-    values: ValueTablesModel = Field(description="the effective value functions")
-    reward: str = Field(description="the reward scheme or exploration strategy")
-    reward_params: dict[str, Any] = Field(
-        description="its effective knobs (defaults and derived values included)"
-    )
-    learning: dict[str, Any] = Field(
-        description="the learner: prior, forgetting, forgetting_mode, window, factored"
-    )
-
-
-class SessionListResponse(BaseModel):
-    """All live sessions, oldest first."""
-
-    sessions: list[SessionSummary]
-
-
-class FactorModel(BaseModel):
-    """One variable's factor of a factored model."""
-
-    variable: str
-    parents: list[str] = Field(description="the variables its next level depends on")
-    counts: list[list[list[float]]] = Field(
-        description="N[action][parent configuration, C order over parents][next level]"
-    )
-
-
-class ModelResponse(BaseModel):
-    """The learned (effective) transition counts."""
-
-    n_states: int
-    n_actions: int
-    prior: float
-    samples: int = Field(description="transitions integrated")
-    effective_samples: float = Field(
-        description="total effective count (less than samples with forgetting or a window)"
-    )
-    cells: list[tuple[int, int, int, int | float]] = Field(
-        description="observed cells [action, state, next_state, count] of a flat model "
-        "(after forgetting, inside the window); empty for a factored model"
-    )
-    factors: list[FactorModel] = Field(description="a factored model's tables (else empty)")
-
-
-class ErrorResponse(BaseModel):
-    """Every error: one line naming the field."""
-
-    detail: str
-
-
-_ERRORS: dict[int | str, dict[str, Any]] = {
-    code: {"model": ErrorResponse} for code in (400, 401, 404, 413, 422, 429, 503)
-}
-
-_UNIONS = {
-    "scenario": "must be a scenario name or a scenario object",
-    "values": 'must be an expression, a list of numbers, or {"functions": [[...]], '
-    '"weights": [...]}',
-}
 
 
 # ------------------------------------------------------------- error messages
@@ -316,12 +130,12 @@ def describe_validation(errors: list[dict[str, Any]]) -> tuple[int, str]:
     if loc[:1] != ("body",):
         return 422, f"{_path(loc)}: {_message(first)}"
     loc = loc[1:]
-    if loc and loc[0] in _UNIONS:
+    if loc and loc[0] in UNION_MESSAGES:
         top = loc[0]
         mine = [e for e in errors if tuple(e.get("loc", ()))[1:2] == (top,)]
         deep = [e for e in mine if len(e.get("loc", ())) > 3]
         if not deep:
-            return 422, f"{top}: {_UNIONS[str(top)]}"
+            return 422, f"{top}: {UNION_MESSAGES[str(top)]}"
         first = deep[0]
         loc = (top, *tuple(first["loc"])[3:])
     return 422, f"{_path(loc)}: {_message(first)}"
@@ -484,12 +298,12 @@ def create_app(
     app.add_middleware(RequestGuard, token=token, max_body=max_body)
     _install_handlers(app)
 
-    @app.post("/v1/sessions", status_code=201, response_model=CreatedResponse, responses=_ERRORS)
+    @app.post("/v1/sessions", status_code=201, response_model=CreatedResponse, responses=ERRORS)
     def create_session(body: CreateSessionRequest) -> CreatedResponse:
         """Start a session (one user's model)."""
         return CreatedResponse(id=service.create(body.model_dump(exclude_unset=True)))
 
-    @app.get("/v1/sessions", response_model=SessionListResponse, responses=_ERRORS)
+    @app.get("/v1/sessions", response_model=SessionListResponse, responses=ERRORS)
     def list_sessions() -> SessionListResponse:
         """All live sessions."""
         return SessionListResponse(
@@ -505,7 +319,7 @@ def create_app(
             ]
         )
 
-    @app.post("/v1/sessions/{session_id}/step", response_model=StepResponse, responses=_ERRORS)
+    @app.post("/v1/sessions/{session_id}/step", response_model=StepResponse, responses=ERRORS)
     async def step(session_id: str, body: StepRequest) -> Response:
         """Report the observed state, learn the last transition, get the next action."""
         if service.solves_in_step(session_id):
@@ -522,12 +336,12 @@ def create_app(
         }
         return Response(json.dumps(payload, separators=(",", ":")), media_type="application/json")
 
-    @app.get("/v1/sessions/{session_id}", response_model=SessionResponse, responses=_ERRORS)
+    @app.get("/v1/sessions/{session_id}", response_model=SessionResponse, responses=ERRORS)
     def get_session(session_id: str) -> SessionResponse:
         """A session's configuration and progress."""
         return _status_response(service.get(session_id))
 
-    @app.get("/v1/sessions/{session_id}/model", response_model=ModelResponse, responses=_ERRORS)
+    @app.get("/v1/sessions/{session_id}/model", response_model=ModelResponse, responses=ERRORS)
     def get_model(session_id: str) -> ModelResponse:
         """The learned transition counts."""
         m = service.model(session_id)
@@ -548,7 +362,7 @@ def create_app(
             ],
         )
 
-    @app.delete("/v1/sessions/{session_id}", status_code=204, responses=_ERRORS)
+    @app.delete("/v1/sessions/{session_id}", status_code=204, responses=ERRORS)
     def delete_session(session_id: str) -> Response:
         """End a session (deleted from the store too)."""
         service.delete(session_id)

@@ -30,6 +30,7 @@ from typing import Any
 
 import numpy as np
 
+from apomdp.agent.agent import Planner
 from apomdp.agent.schedule import Every, Never
 from apomdp.client import Client, ClientError
 from apomdp.config import registry
@@ -39,7 +40,10 @@ from apomdp.core.values import state_ranks
 from apomdp.errors import ValidationError
 from apomdp.experiments.condition import Condition
 from apomdp.experiments.runner import ConditionResult, merge
-from apomdp.simulation.episode import EpisodeBatch, draw_values
+from apomdp.simulation.draws import draw_values
+from apomdp.simulation.episode import EpisodeBatch
+from apomdp.solvers.mdp import PolicyIteration, ValueIteration
+from apomdp.solvers.qmdp import QMDPSolver
 
 
 def reward_fields(condition: Condition) -> dict[str, Any]:
@@ -93,11 +97,63 @@ def learning_fields(condition: Condition) -> dict[str, Any]:
     out: dict[str, Any] = {}
     if lr.forgetting != 1.0:
         out["forgetting"] = lr.forgetting
-        out["forgetting_mode"] = lr.forgetting_mode
+        out["forgetting_mode"] = lr.forgetting_mode.value
     if lr.window is not None:
         out["window"] = lr.window
     if lr.factored:
         out["factored"] = True
+    return out
+
+
+def planner_fields(planner: Planner) -> dict[str, Any]:
+    """The session fields that rebuild ``planner`` on the server (its non-default knobs).
+
+    Raises
+    ------
+    ValidationError
+        For a solver configuration the service's knobs cannot express.
+    """
+    out: dict[str, Any] = {"solver": planner.name}
+    if isinstance(planner, QMDPSolver):
+        mdp = planner.mdp_solver
+        if isinstance(mdp, ValueIteration):
+            out.update(
+                mdp_solver="vi", vi_tolerance=mdp.tolerance, vi_max_iterations=mdp.max_iterations
+            )
+        elif isinstance(mdp, PolicyIteration):
+            out["mdp_solver"] = "pi"
+        rebuilt = registry.planner(
+            "qmdp",
+            registry.mdp_solver(
+                out.get("mdp_solver", "auto"),
+                out.get("vi_tolerance", 1e-3),
+                out.get("vi_max_iterations", 100),
+            ),
+            warm_start=planner.warm_start,
+        )
+    else:
+        from apomdp.solvers.sarsop import SARSOPSolver
+
+        if not isinstance(planner, SARSOPSolver):
+            raise ValidationError("solver", f"{planner.name} is not offered by the service")
+        out.update(precision=planner.precision)
+        if planner.timeout is not None:
+            out["timeout"] = planner.timeout
+        if planner.max_iterations is not None:
+            out["max_trials"] = planner.max_iterations
+        rebuilt = registry.planner(
+            "sarsop",
+            warm_start=planner.warm_start,
+            precision=planner.precision,
+            timeout=planner.timeout,
+            max_iterations=planner.max_iterations,
+        )
+    if not planner.warm_start:
+        out["warm_start"] = False
+    if rebuilt != planner:
+        raise ValidationError(
+            "solver", f"this {planner.name} configuration cannot be rebuilt by the service"
+        )
     return out
 
 
@@ -124,19 +180,14 @@ def replan_period(condition: Condition) -> int:
     elif isinstance(sched, Every):
         period = sched.period
     else:
-        raise ValidationError("replan-every", f"{sched.describe()} is not offered by the service")
+        raise ValidationError("replan_every", f"{sched.describe()} is not offered by the service")
     if condition.value_period:
-        raise ValidationError("value-period", "changing V(s) during a session is not supported")
+        raise ValidationError("value_period", "changing V(s) during a session is not supported")
     if condition.observation_accuracy != 1.0:
         raise ValidationError("observation_accuracy", "the service observes states exactly")
     if condition.smoothing != PointBeliefSmoothing():
         raise ValidationError("smoothing", "the service uses the default belief smoothing")
-    if condition.planner != registry.planner(condition.solver_name):
-        raise ValidationError(
-            "mdp-solver",
-            "the service uses the solver's default settings (no --mdp-solver, "
-            "--vi-* or --cold-start)",
-        )
+    planner_fields(condition.planner)
     return period
 
 
@@ -153,12 +204,12 @@ def session_config(
     return {
         "scenario": scenario if isinstance(scenario, str) else dict(scenario),
         **reward_fields(condition),
-        "solver": condition.solver_name,
+        **planner_fields(condition.planner),
         "replan_every": replan_period(condition),
         "values": {"functions": values.tolist(), "weights": weights.tolist()},
         "replan": "background" if background else "sync",
         "discount": condition.discount,
-        "prior": condition.prior,
+        "prior": condition.learning.prior,
         **learning_fields(condition),
         "seed": condition.seed,
         "spawn_key": [trial],

@@ -17,7 +17,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from apomdp.core.spaces import StateSpace
-from apomdp.server.sessions import SessionService
+from apomdp.server.service import SessionService
 
 Reader = Callable[[str], str]
 Writer = Callable[[str], None]

@@ -1,0 +1,205 @@
+"""The service's request and response models (also its OpenAPI schema at ``/openapi.json``).
+
+The session request, :data:`CreateSessionRequest`, is generated from the option table
+(:mod:`apomdp.config.fields`): one field per session knob, with its type, description and
+range in the schema. The request model checks types only (strictly: no string for a number);
+ranges and applicability are checked by :class:`~apomdp.server.config.SessionConfig` with the
+table's own messages, so a value is refused with the same words over HTTP as on the command
+line.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+from pydantic import BaseModel, ConfigDict, Field, create_model
+
+from apomdp.config.fields import Knob, Surface, knobs
+from apomdp.config.kinds import (
+    Choice,
+    Flag,
+    Integer,
+    Params,
+    Real,
+    ScenarioRef,
+    SpawnKey,
+    Text,
+    ValuesSpec,
+)
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", strict=True)
+
+
+class ValueTablesModel(_Strict):
+    """Several value functions and their weights (used as given, not normalised)."""
+
+    functions: list[list[float]] = Field(description="K lists of S numbers: V_k(s) per state")
+    weights: list[float] = Field(description="K weights w_k >= 0, not all zero")
+
+
+def _annotation(knob: Knob) -> Any:
+    """The request field's Python type for a knob's kind (``None``: not given)."""
+    kind = knob.kind
+    if isinstance(kind, ScenarioRef):
+        return str | dict[str, Any]
+    types: dict[type, Any] = {
+        Integer: int | None,
+        Real: float | None,
+        Flag: bool | None,
+        Choice: str | None,
+        Text: str | None,
+        Params: dict[str, float] | None,
+        SpawnKey: list[int] | None,
+        ValuesSpec: str | list[float] | ValueTablesModel | None,
+    }
+    return types[type(kind)]
+
+
+def _field(knob: Knob) -> Any:
+    required = knob.session_default is None and isinstance(knob.kind, ScenarioRef)
+    default = knob.session_default
+    help_text = knob.help
+    if default not in (None, ()) and not isinstance(knob.kind, Params):
+        help_text += f" (default: {default})"
+    return Field(
+        ... if required else None,
+        description=f"{help_text}; {knob.kind.describe()}",
+        json_schema_extra=knob.kind.schema() or None,
+    )
+
+
+def session_request_model() -> type[BaseModel]:
+    """The request model of ``POST /v1/sessions``, one field per session knob."""
+    fields: dict[str, Any] = {k.name: (_annotation(k), _field(k)) for k in knobs(Surface.SESSION)}
+    return create_model(
+        "CreateSessionRequest",
+        __base__=_Strict,
+        __doc__="A new session: one user's model (fields from the option table).",
+        **fields,
+    )
+
+
+if TYPE_CHECKING:
+
+    class CreateSessionRequest(_Strict):
+        """Typed stand-in for the generated model (for the type checker)."""
+
+else:
+    CreateSessionRequest = session_request_model()
+
+
+class CreatedResponse(BaseModel):
+    """The new session's id."""
+
+    id: str
+
+
+class StepRequest(_Strict):
+    """The user's observed state."""
+
+    observation: list[int] = Field(
+        description="one 1-based level per state variable, in the scenario's order",
+        examples=[[2, 1, 3]],
+    )
+
+
+class StepResponse(BaseModel):
+    """The robot's next action."""
+
+    action: int = Field(description="action index")
+    action_name: str
+    step: int = Field(description="accepted steps so far, this one included")
+    policy_version: int = Field(description="version of the policy that chose the action")
+    reward: float = Field(description="model reward R(s, a) of the action, at acting time")
+    mean_entropy: float = Field(description="mean transition entropy H(T), at acting time")
+
+
+class SessionSummary(BaseModel):
+    """One line of the session list."""
+
+    id: str
+    created: float
+    scenario: str
+    steps: int
+    policy_version: int
+
+
+class SessionResponse(SessionSummary):
+    """A session's configuration and progress."""
+
+    config: dict[str, Any]
+    variables: dict[str, int]
+    actions: list[str]
+    n_states: int
+    samples: int = Field(description="transitions integrated (steps - 1, or 0)")
+    mean_entropy: float
+    top3_share: float | None = Field(
+        description="share of steps whose observed state is among the 3 highest-valued"
+    )
+    policy_digest: str = Field(description="hash of the acting policy's alpha vectors")
+    replanning: bool = Field(description="a background re-plan is running")
+    last_observation: list[int] | None
+    last_action: int | None
+    replay_mismatches: int = Field(description="restored actions that differ from the log")
+    values: ValueTablesModel = Field(description="the effective value functions")
+    reward: str = Field(description="the reward scheme or exploration strategy")
+    reward_params: dict[str, Any] = Field(
+        description="its effective knobs (defaults and derived values included)"
+    )
+    learning: dict[str, Any] = Field(
+        description="the learner: prior, forgetting, forgetting_mode, window, factored"
+    )
+
+
+class SessionListResponse(BaseModel):
+    """All live sessions, oldest first."""
+
+    sessions: list[SessionSummary]
+
+
+class FactorModel(BaseModel):
+    """One variable's factor of a factored model."""
+
+    variable: str
+    parents: list[str] = Field(description="the variables its next level depends on")
+    counts: list[list[list[float]]] = Field(
+        description="N[action][parent configuration, C order over parents][next level]"
+    )
+
+
+class ModelResponse(BaseModel):
+    """The learned (effective) transition counts."""
+
+    n_states: int
+    n_actions: int
+    prior: float
+    samples: int = Field(description="transitions integrated")
+    effective_samples: float = Field(
+        description="total effective count (less than samples with forgetting or a window)"
+    )
+    cells: list[tuple[int, int, int, int | float]] = Field(
+        description="observed cells [action, state, next_state, count] of a flat model "
+        "(after forgetting, inside the window); empty for a factored model"
+    )
+    factors: list[FactorModel] = Field(description="a factored model's tables (else empty)")
+
+
+class ErrorResponse(BaseModel):
+    """Every error: one line naming the field."""
+
+    detail: str
+
+
+#: The error responses every endpoint documents.
+ERRORS: dict[int | str, dict[str, Any]] = {
+    code: {"model": ErrorResponse} for code in (400, 401, 404, 413, 422, 429, 503)
+}
+
+#: One message for a wrong-typed value of a union field (instead of one per alternative).
+UNION_MESSAGES = {
+    "scenario": "must be a scenario name or a scenario object",
+    "values": 'must be an expression, a list of numbers, or {"functions": [[...]], '
+    '"weights": [...]}',
+}

@@ -1,0 +1,204 @@
+"""The session service: creates, steps, reports, deletes and restores sessions.
+
+This is the domain layer of the robot side; it knows nothing about HTTP, ROS or terminals.
+Every session and every step is written to the store before any reply; :meth:`SessionService.
+restore` rebuilds sessions from the store after a restart (see :mod:`apomdp.server.session`).
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import threading
+import time
+import uuid
+from collections.abc import Iterable, Mapping, Sequence
+from concurrent.futures import ThreadPoolExecutor
+from typing import Any
+
+from apomdp.config.kinds import shown
+from apomdp.core.values import ValueTables
+from apomdp.errors import ApomdpError, ValidationError
+from apomdp.server.config import SessionConfig
+from apomdp.server.errors import LimitExceeded, NotFound, Unavailable
+from apomdp.server.session import Session
+from apomdp.server.setup import DEFAULT_MAX_STATES, pin_defaults, resolve, with_seed
+from apomdp.server.store import Store, StoredSession
+from apomdp.server.views import ModelSnapshot, SessionStatus, StepResult
+
+logger = logging.getLogger(__name__)
+
+#: Most sessions one service keeps.
+DEFAULT_MAX_SESSIONS = 10_000
+
+
+class SessionService:
+    """Creates, steps, reports, deletes and restores sessions.
+
+    Parameters
+    ----------
+    store
+        Where every session and step is written (before any reply).
+    planner_threads
+        Size of the shared pool running background re-plans (at most one per session at a
+        time); default ``min(4, cores)``.
+    max_states
+        Largest scenario (in flat states) a new session may use.
+    max_sessions
+        Most sessions kept at once.
+
+    Notes
+    -----
+    Steps on one session are serialised by its lock; steps on different sessions run in
+    parallel (the store serialises only the short commits).
+    """
+
+    def __init__(
+        self,
+        store: Store,
+        planner_threads: int | None = None,
+        max_states: int = DEFAULT_MAX_STATES,
+        max_sessions: int = DEFAULT_MAX_SESSIONS,
+    ) -> None:
+        threads = planner_threads if planner_threads is not None else min(4, os.cpu_count() or 1)
+        if threads < 1:
+            raise ValidationError("planner_threads", f"must be >= 1, got {threads}")
+        self.store = store
+        self.max_states = int(max_states)
+        self.max_sessions = int(max_sessions)
+        self._executor = ThreadPoolExecutor(threads, thread_name_prefix="apomdp-plan")
+        self._sessions: dict[str, Session] = {}
+        self._lock = threading.Lock()
+        self._closed = False
+        self.restore_errors: dict[str, str] = {}
+
+    # ---------------------------------------------------------------- helpers
+    def _session(self, session_id: str) -> Session:
+        with self._lock:
+            if self._closed:
+                raise Unavailable("service: shutting down")
+            s = self._sessions.get(session_id)
+        if s is None:
+            raise NotFound("session", f"no session {shown(session_id)}")
+        return s
+
+    def _build(self, stored: StoredSession) -> Session:
+        config = SessionConfig.from_mapping(stored.config)
+        tables = ValueTables.from_json(stored.values)
+        setup = resolve(config, tables, max_states=max(self.max_states, 10_000_000))
+        session = Session(stored.id, config, setup, stored.created, self.store, self._executor)
+        session.replay(stored.steps, stored.plans)
+        return session
+
+    # ------------------------------------------------------------------- API
+    def restore(self, ids: Iterable[str] | None = None) -> int:
+        """Load and replay stored sessions (all, or only ``ids``); returns how many.
+
+        A session that cannot be restored is skipped, logged and listed in
+        :attr:`restore_errors`.
+        """
+        wanted = self.store.session_ids() if ids is None else list(ids)
+        done = 0
+        for sid in wanted:
+            with self._lock:
+                if sid in self._sessions:
+                    continue
+            stored = self.store.load(sid)
+            if stored is None:
+                continue
+            try:
+                session = self._build(stored)
+            except ApomdpError as e:
+                logger.error("session %s not restored: %s", sid, e)
+                self.restore_errors[sid] = str(e)
+                continue
+            with self._lock:
+                self._sessions[sid] = session
+            done += 1
+        return done
+
+    def create(self, config: SessionConfig | Mapping[str, Any]) -> str:
+        """Start a session; returns its id.
+
+        Raises
+        ------
+        ValidationError
+            Naming the offending field (nothing is recorded then).
+        """
+        cfg = config if isinstance(config, SessionConfig) else SessionConfig.from_mapping(config)
+        cfg = pin_defaults(with_seed(cfg))
+        setup = resolve(cfg, max_states=self.max_states)
+        with self._lock:
+            if self._closed:
+                raise Unavailable("service: shutting down")
+            if len(self._sessions) >= self.max_sessions:
+                raise LimitExceeded(f"sessions: at most {self.max_sessions} sessions at once")
+        sid = uuid.uuid4().hex
+        created = time.time()
+        session = Session(sid, cfg, setup, created, self.store, self._executor)
+        self.store.create_session(sid, cfg.to_json(), setup.tables.to_json(), created)
+        with self._lock:
+            self._sessions[sid] = session
+        return sid
+
+    def step(self, session_id: str, observation: Sequence[int]) -> StepResult:
+        """One step of a session (see :meth:`Session.step`)."""
+        return self._session(session_id).step(observation)
+
+    def solves_in_step(self, session_id: str) -> bool:
+        """Whether a step of this session may run a solve (``sync`` re-planning)."""
+        return not self._session(session_id).background
+
+    def get(self, session_id: str) -> SessionStatus:
+        """A session's status."""
+        return self._session(session_id).status()
+
+    def model(self, session_id: str) -> ModelSnapshot:
+        """A session's learned counts."""
+        return self._session(session_id).model()
+
+    def session(self, session_id: str) -> Session:
+        """The live session object (for in-process users such as ``interact``)."""
+        return self._session(session_id)
+
+    def delete(self, session_id: str) -> None:
+        """End a session and delete it from the store (it stays deleted after a restart)."""
+        s = self._session(session_id)
+        with s._lock:
+            s._check_open()
+            self.store.delete_session(session_id)
+            s.closed = True
+            s._lock.notify_all()
+        with self._lock:
+            self._sessions.pop(session_id, None)
+
+    def list(self) -> list[SessionStatus]:
+        """Every live session's status, oldest first."""
+        with self._lock:
+            sessions = sorted(self._sessions.values(), key=lambda s: (s.created, s.id))
+        out = []
+        for s in sessions:
+            try:
+                out.append(s.status())
+            except NotFound:
+                continue
+        return out
+
+    def wait_idle(self, timeout: float | None = None) -> bool:
+        """Wait for every background re-plan to finish; whether all did in time."""
+        deadline = None if timeout is None else time.monotonic() + timeout
+        with self._lock:
+            sessions = list(self._sessions.values())
+        for s in sessions:
+            left = None if deadline is None else max(0.0, deadline - time.monotonic())
+            if not s.wait_idle(left):
+                return False
+        return True
+
+    def close(self, timeout: float = 30.0) -> None:
+        """Refuse new requests, let running re-plans finish (and be logged), close the store."""
+        with self._lock:
+            self._closed = True
+        self.wait_idle(timeout)
+        self._executor.shutdown(wait=True, cancel_futures=True)
+        self.store.close()

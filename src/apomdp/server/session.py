@@ -1,0 +1,347 @@
+"""One user's live session: the agent, its lock, its step log and its background planner.
+
+A robot reports the user's observed state (a tuple of 1-based levels) and gets the next action:
+
+1. the transition ``(previous state, previous action, this state)`` is observed by the agent
+   (learned, rewards refreshed);
+2. every ``t_c`` integrated samples (:meth:`AlphaPOMDPAgent.replan_due`) the POMDP is re-solved:
+   with ``replan="sync"`` before answering (exactly reproducible), with ``"background"`` on a
+   worker thread while the current policy keeps answering; the new policy is swapped in
+   atomically (:meth:`~AlphaPOMDPAgent.install`) between two steps;
+3. the action for this state is chosen, and the step is committed to the store *before* the
+   reply. A step that fails (a solve, the commit) is undone with the agent's
+   :meth:`~AlphaPOMDPAgent.checkpoint` / :meth:`~AlphaPOMDPAgent.restore`.
+
+Background re-planning runs at most one solve per session at a time and coalesces: a re-plan
+that becomes due while one is running is done once afterwards, from the newest snapshot.
+Every installed plan is logged as "snapshot after step ``k``, installed after step ``j``", so
+that :meth:`Session.replay` replays the step log through a fresh agent, re-plans at the same
+snapshots and installs at the same points: a restored session has the same counts, the same
+policy and gives the same next action. (With a SARSOP ``timeout`` a re-solve may stop at a
+different point than the original did; the logged actions stay the truth, and differing
+replayed actions are counted in ``replay_mismatches``.)
+"""
+
+from __future__ import annotations
+
+import hashlib
+import itertools
+import logging
+import threading
+import time
+from collections.abc import Sequence
+from concurrent.futures import Executor
+
+import numpy as np
+from numpy.typing import NDArray
+
+from apomdp.agent.agent import PlanResult
+from apomdp.core.counts import TransitionCounts
+from apomdp.core.factored import FactoredCounts
+from apomdp.core.learners import TransitionLearner
+from apomdp.core.values import state_ranks
+from apomdp.server.config import SessionConfig
+from apomdp.server.errors import NotFound
+from apomdp.server.setup import SessionSetup
+from apomdp.server.store import PlanRow, StepRow, Store, StoreError
+from apomdp.server.views import FactorTable, ModelSnapshot, SessionStatus, StepResult
+
+FloatArray = NDArray[np.float64]
+
+logger = logging.getLogger(__name__)
+
+
+def _count(x: float) -> int | float:
+    return int(x) if float(x).is_integer() else float(x)
+
+
+class Session:
+    """One user's live model: agent, lock, step log and background planner.
+
+    Built by :class:`SessionService`; every public method is thread-safe.
+    """
+
+    def __init__(
+        self,
+        session_id: str,
+        config: SessionConfig,
+        setup: SessionSetup,
+        created: float,
+        store: Store,
+        executor: Executor,
+    ) -> None:
+        self.id = session_id
+        self.config = config
+        self.setup = setup
+        self.created = created
+        self.scenario = setup.scenario
+        self._store = store
+        self._executor = executor
+        values, _ = setup.tables.arrays()
+        self.agent = setup.build_agent()
+        # In background mode a step draws only for an action rule; a sampled planning model
+        # is drawn on the planner thread, and a rollback must not rewind that stream.
+        self._step_draws = self.agent.rng is not None and (
+            not config.background or self.agent.action_rule is not None
+        )
+        self._top = state_ranks(values.sum(axis=0)[None, :])[0] < 3
+        self._lock = threading.Condition(threading.Lock())
+        self.steps = 0
+        self._top3 = 0
+        self._last_state: int | None = None
+        self._last_action: int | None = None
+        self._last_due = 0
+        self._last_snapshot = 0
+        self._plans = 0
+        self._planning = False
+        self._dirty = False
+        self.closed = False
+        self.replay_mismatches = 0
+
+    @property
+    def background(self) -> bool:
+        """Whether re-plans run in the background."""
+        return self.config.background
+
+    # ------------------------------------------------------------------- core
+    def _advance(self, state: int) -> tuple[int, float, float, bool]:
+        """Learn the pending transition into ``state``, re-plan (sync), choose the action.
+
+        Returns the action, its reward, the mean entropy and whether a re-plan became due.
+        """
+        due = False
+        if self._last_action is None:
+            self.agent.start(state)
+        else:
+            self.agent.observe(self._last_action, state, replan=not self.background)
+            due = self.agent.replan_due()
+        action = int(self.agent.act())
+        reward = float(self.agent.reward_of(action))
+        entropy = float(self.agent.counts.mean_entropy())
+        return action, reward, entropy, due
+
+    def _commit(self, state: int, action: int, due: bool) -> None:
+        self.steps += 1
+        self._last_state = state
+        self._last_action = action
+        self._top3 += int(self._top[state])
+        if due:
+            self._last_due = self.steps
+
+    def _check_open(self) -> None:
+        if self.closed:
+            raise NotFound("session", f"no session {self.id!r}")
+
+    def step(self, observation: Sequence[int]) -> StepResult:
+        """Accept the user's observed state (1-based levels) and return the next action.
+
+        Raises
+        ------
+        ValidationError
+            For a malformed observation (nothing is learned or recorded then).
+        NotFound
+            If the session was deleted meanwhile.
+        StoreError
+            If the step could not be committed (the model is rolled back, as after any
+            failure during the step).
+        """
+        space = self.scenario.space
+        state = space.index(space.validate_state(observation, "observation"))
+        with self._lock:
+            self._check_open()
+            cp = self.agent.checkpoint(streams=self._step_draws)
+            try:
+                action, reward, entropy, due = self._advance(state)
+                self._store.append_step(self.id, self.steps + 1, state, action, time.time())
+            except BaseException:  # a failed solve or commit leaves no trace in the model
+                self.agent.restore(cp)
+                raise
+            self._commit(state, action, due)
+            if due and self.background:
+                self._request_plan()
+            return StepResult(
+                action,
+                self.scenario.actions.name(action),
+                self.steps,
+                self.agent.policy_version,
+                reward,
+                entropy,
+            )
+
+    # ------------------------------------------------------- background plans
+    def _request_plan(self) -> None:
+        """(lock held) Start a re-plan now, or once more after the running one."""
+        if self._planning:
+            self._dirty = True
+        else:
+            self._start_plan()
+
+    def _start_plan(self) -> None:
+        """(lock held) Snapshot after the current step and solve it on the executor."""
+        snapshot = self.agent.snapshot()
+        self._planning = True
+        self._dirty = False
+        try:
+            self._executor.submit(self._plan_job, snapshot, self.steps)
+        except RuntimeError:  # the executor is shutting down
+            self._planning = False
+            self._lock.notify_all()
+
+    def _plan_job(
+        self, snapshot: tuple[TransitionLearner, FloatArray, PlanResult], snapshot_step: int
+    ) -> None:
+        try:
+            result = self.agent.plan_from(snapshot)
+        except Exception:
+            logger.exception("session %s: background re-plan failed", self.id)
+            with self._lock:
+                self._planning = False
+                self._lock.notify_all()
+            return
+        with self._lock:
+            try:
+                if self.closed:
+                    self._planning = False
+                    return
+                seq = self._plans + 1
+                try:
+                    self._store.log_plan(self.id, seq, snapshot_step, self.steps)
+                except StoreError:
+                    logger.exception("session %s: plan not installed", self.id)
+                    self._planning = False
+                    return
+                self.agent.install(result)
+                self._plans = seq
+                self._last_snapshot = snapshot_step
+                if self._dirty:
+                    self._start_plan()
+                else:
+                    self._planning = False
+            finally:
+                self._lock.notify_all()
+
+    def wait_idle(self, timeout: float | None = None) -> bool:
+        """Wait until no background re-plan is running or pending; whether it is idle."""
+        with self._lock:
+            return self._lock.wait_for(lambda: not self._planning, timeout)
+
+    # ----------------------------------------------------------------- replay
+    def replay(self, steps: Sequence[StepRow], plans: Sequence[PlanRow]) -> None:
+        """Rebuild the state from the step log (and plan log) of a fresh session.
+
+        The logged actions are the truth for the transitions; a recomputed action that
+        differs from the logged one is counted in :attr:`replay_mismatches` (and logged).
+
+        Raises
+        ------
+        StoreError
+            If the logs are inconsistent.
+        """
+        events: list[tuple[int, bool]] = []  # (after step, is_install), in the true order
+        for p in plans:
+            events.append((p.snapshot, False))
+            events.append((p.installed, True))
+        if plans and not self.background:
+            raise StoreError(f"db: session {self.id} is sync but has background plans logged")
+        if any(b[0] < a[0] for a, b in itertools.pairwise(events)):
+            raise StoreError(f"db: session {self.id} has plans logged out of order")
+        n = self.scenario.n_states
+        pending: PlanResult | None = None
+        ei = 0
+        with self._lock:
+            for k, row in enumerate(steps, start=1):
+                if row.step != k or not 0 <= row.state < n:
+                    raise StoreError(f"db: session {self.id} has a corrupt step {row.step}")
+                if not 0 <= row.action < self.scenario.n_actions:
+                    raise StoreError(f"db: session {self.id} has a corrupt step {row.step}")
+                action, _, _, due = self._advance(row.state)
+                if action != row.action:
+                    self.replay_mismatches += 1
+                self._commit(row.state, row.action, due)
+                while ei < len(events) and events[ei][0] == k:
+                    if events[ei][1]:
+                        assert pending is not None
+                        self.agent.install(pending)
+                        self._plans += 1
+                        pending = None
+                    else:
+                        pending = self.agent.plan_from(self.agent.snapshot())
+                        self._last_snapshot = k
+                    ei += 1
+            if ei < len(events):
+                raise StoreError(f"db: session {self.id} has plans logged after its last step")
+            if self.replay_mismatches:
+                logger.warning(
+                    "session %s: %d replayed actions differ from the log",
+                    self.id,
+                    self.replay_mismatches,
+                )
+            if self.background and self._last_due > self._last_snapshot:
+                self._start_plan()  # a due re-plan was lost with the previous process
+
+    # ------------------------------------------------------------ inspection
+    def status(self) -> SessionStatus:
+        """A consistent report (taken under the lock)."""
+        with self._lock:
+            self._check_open()
+            pol = self.agent.policy
+            digest = hashlib.sha256(pol.alphas.tobytes() + pol.actions.tobytes()).hexdigest()
+            sc = self.scenario
+            return SessionStatus(
+                id=self.id,
+                created=self.created,
+                config=self.config.to_json(),
+                scenario=sc.name,
+                variables=dict(zip(sc.space.variables, sc.space.levels, strict=True)),
+                actions=sc.actions.names,
+                n_states=sc.n_states,
+                steps=self.steps,
+                samples=int(self.agent.steps),
+                mean_entropy=float(self.agent.counts.mean_entropy()),
+                top3_share=self._top3 / self.steps if self.steps else None,
+                policy_version=self.agent.policy_version,
+                policy_digest=digest[:16],
+                replanning=self._planning,
+                last_observation=(
+                    None if self._last_state is None else sc.space.state(self._last_state)
+                ),
+                last_action=self._last_action,
+                replay_mismatches=self.replay_mismatches,
+                values=self.setup.tables.to_json(),
+                reward=self.config.reward,
+                reward_params=self.setup.reward_params(),
+                learning=self.setup.learning_options(),
+            )
+
+    def model(self) -> ModelSnapshot:
+        """The learned (effective) counts: flat cells, or a factored model's tables."""
+        with self._lock:
+            self._check_open()
+            c = self.agent.counts
+            cells: tuple[tuple[int, int, int, int | float], ...] = ()
+            factors: tuple[FactorTable, ...] = ()
+            if isinstance(c, TransitionCounts):
+                _, a, s, s2, n = c.cells()
+                cells = tuple(
+                    (int(x), int(y), int(z), _count(m))
+                    for x, y, z, m in zip(a, s, s2, n, strict=True)
+                )
+            elif isinstance(c, FactoredCounts):
+                names = c.space.variables
+                factors = tuple(
+                    FactorTable(
+                        names[v],
+                        tuple(names[p] for p in c.parents[v]),
+                        tuple(tuple(tuple(float(x) for x in row) for row in m) for m in table),
+                    )
+                    for v, table in enumerate(c.factor_counts())
+                )
+            return ModelSnapshot(
+                c.n_states,
+                c.n_actions,
+                c.prior,
+                int(self.agent.steps),
+                cells,
+                float(c.n_samples),
+                factors,
+            )

@@ -1,0 +1,111 @@
+"""What the service reports: the reply to a step, a session's status, its learned model.
+
+Plain frozen data, so the HTTP adapter (and any other front end) serialises it without
+reaching into a live session.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+
+@dataclass(frozen=True)
+class StepResult:
+    """The reply to one step.
+
+    Attributes
+    ----------
+    action, action_name
+        What the robot should do now.
+    step
+        Number of accepted steps, this one included (1-based).
+    policy_version
+        Version of the policy that chose the action (1 = the initial one).
+    reward
+        Model reward ``R(s, a)`` of the action at this state, at the time of acting.
+    mean_entropy
+        Mean transition entropy ``H(T)`` of the model at the time of acting.
+    """
+
+    action: int
+    action_name: str
+    step: int
+    policy_version: int
+    reward: float
+    mean_entropy: float
+
+
+@dataclass(frozen=True)
+class SessionStatus:
+    """What :meth:`SessionService.get` reports about a session."""
+
+    id: str
+    created: float
+    config: dict[str, Any]
+    scenario: str
+    variables: dict[str, int]
+    actions: tuple[str, ...]
+    n_states: int
+    steps: int
+    samples: int
+    mean_entropy: float
+    top3_share: float | None
+    policy_version: int
+    policy_digest: str
+    replanning: bool
+    last_observation: tuple[int, ...] | None
+    last_action: int | None
+    replay_mismatches: int
+    values: dict[str, Any] = field(repr=False, default_factory=dict)
+    reward: str = "isvr"
+    reward_params: dict[str, Any] = field(default_factory=dict)
+    learning: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class FactorTable:
+    """One variable's learned factor of a factored model.
+
+    Attributes
+    ----------
+    variable
+        Its name.
+    parents
+        The names of the variables its next level depends on.
+    counts
+        ``N_v[a][c][l]``: action, parent configuration (C order over ``parents``), next level.
+    """
+
+    variable: str
+    parents: tuple[str, ...]
+    counts: tuple[tuple[tuple[float, ...], ...], ...]
+
+
+@dataclass(frozen=True)
+class ModelSnapshot:
+    """The learned counts.
+
+    Attributes
+    ----------
+    n_states, n_actions, prior
+        Sizes and the pseudo-count per cell.
+    samples
+        Transitions integrated.
+    cells
+        Flat learners: the observed cells ``(action, state, next_state, count)`` of the
+        effective counts (after forgetting, inside the window); a count is an ``int`` when
+        it is a whole number. Empty for a factored model.
+    effective_samples
+        Total effective count (equal to ``samples`` without forgetting or a window).
+    factors
+        A factored model's tables (empty for a flat one).
+    """
+
+    n_states: int
+    n_actions: int
+    prior: float
+    samples: int
+    cells: tuple[tuple[int, int, int, int | float], ...]
+    effective_samples: float = 0.0
+    factors: tuple[FactorTable, ...] = ()
