@@ -1,44 +1,97 @@
 """apomdp: the αPOMDP technique for user-adaptive social robots, as a fast Python library.
 
-The public API re-exported here covers the core (spaces, value functions, learning, rewards,
-models, beliefs, policies), the solvers and the αPOMDP agent. See the README for a tour.
+What a user reaches for is importable from here:
+
+- the agent and its loop: :class:`AlphaPOMDPAgent` (``start``, ``act``, ``observe``),
+  :class:`AgentSetup` and :func:`build_agent`, re-plan schedules (:class:`Every`,
+  :class:`Never`, :class:`Growing`), belief updaters (:class:`ExactObservation`, the paper's;
+  :class:`NoisyObservation`);
+- the model: :class:`StateSpace`, :class:`ActionSpace`, :class:`ValueFunction`,
+  :class:`ValueTables`, the rewards :func:`SVR`, :func:`ISVR`, :func:`MSVR` and
+  :class:`FixedReward`, the learners :class:`TransitionCounts` and :class:`Learning`;
+- POMDPs and solvers: :class:`TabularPOMDP`, :class:`AlphaVectorPolicy`, :class:`QMDPSolver`,
+  :class:`SARSOPSolver` and :class:`PBVISolver` (imported on first use: importing apomdp does
+  not load the compiled kernels), :func:`read_pomdp` and :func:`write_pomdp`;
+- experiments: :class:`Scenario` and :func:`load_scenario` (a built-in name or a ``.toml``
+  file), :class:`Condition` and :func:`run_condition`.
+
+See the README for a tour.
 """
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
 
 from apomdp.agent.agent import AlphaPOMDPAgent
 from apomdp.agent.schedule import Every, Growing, Never, from_period
-from apomdp.core.belief import PointBeliefSmoothing, update
-from apomdp.core.learning import TransitionCounts
-from apomdp.core.model import TabularPOMDP, identity_observations
+from apomdp.agent.setup import AgentSetup, build_agent
+from apomdp.core.belief import PointBeliefSmoothing
+from apomdp.core.counts import TransitionCounts
+from apomdp.core.learners import Learning
+from apomdp.core.model import TabularPOMDP
 from apomdp.core.policy import AlphaVectorPolicy
 from apomdp.core.rewards import ISVR, MSVR, SVR, FixedReward, StateValueFamily, StateValueReward
 from apomdp.core.spaces import ActionSpace, StateSpace
-from apomdp.core.transitions import DenseTransitions, TransitionOperator, entropy_bits
-from apomdp.core.values import ValueFunction, parse_linear_form
+from apomdp.core.transitions import DenseTransitions, TransitionOperator
+from apomdp.core.updaters import ExactObservation, NoisyObservation
+from apomdp.core.values import ValueFunction, ValueTables
 from apomdp.errors import ApomdpError, ParseError, ValidationError
-from apomdp.solvers.mdp import MDPSolution, PolicyIteration, ValueIteration
-from apomdp.solvers.qmdp import QMDPResult, QMDPSolver
+from apomdp.experiments.condition import Condition
+from apomdp.experiments.runner import ConditionResult, run_condition
+from apomdp.formats.pomdp_file import read_pomdp, write_pomdp
+from apomdp.simulation.scenarios import Scenario, load_scenario
+from apomdp.solvers.mdp import PolicyIteration, ValueIteration
+from apomdp.solvers.qmdp import QMDPSolver
+
+if TYPE_CHECKING:
+    from apomdp.solvers.pbvi import PBVISolver
+    from apomdp.solvers.sarsop import SARSOPSolver
 
 __version__ = "0.1.0"
+
+#: Names imported on first access (they load the numba kernels).
+_LAZY = {
+    "SARSOPSolver": "apomdp.solvers.sarsop",
+    "PBVISolver": "apomdp.solvers.pbvi",
+}
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        import importlib
+
+        value = getattr(importlib.import_module(_LAZY[name]), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'apomdp' has no attribute {name!r}")
+
 
 __all__ = [
     "ISVR",
     "MSVR",
     "SVR",
     "ActionSpace",
+    "AgentSetup",
     "AlphaPOMDPAgent",
     "AlphaVectorPolicy",
     "ApomdpError",
+    "Condition",
+    "ConditionResult",
     "DenseTransitions",
     "Every",
+    "ExactObservation",
     "FixedReward",
     "Growing",
-    "MDPSolution",
+    "Learning",
     "Never",
+    "NoisyObservation",
+    "PBVISolver",
     "ParseError",
     "PointBeliefSmoothing",
     "PolicyIteration",
-    "QMDPResult",
     "QMDPSolver",
+    "SARSOPSolver",
+    "Scenario",
     "StateSpace",
     "StateValueFamily",
     "StateValueReward",
@@ -48,10 +101,12 @@ __all__ = [
     "ValidationError",
     "ValueFunction",
     "ValueIteration",
+    "ValueTables",
     "__version__",
-    "entropy_bits",
+    "build_agent",
     "from_period",
-    "identity_observations",
-    "parse_linear_form",
-    "update",
+    "load_scenario",
+    "read_pomdp",
+    "run_condition",
+    "write_pomdp",
 ]
