@@ -8,18 +8,7 @@ from apomdp.core.model import TabularPOMDP
 from apomdp.core.policy import AlphaVectorPolicy
 from apomdp.core.transitions import DenseTransitions
 from apomdp.errors import ValidationError
-
-
-def tiger() -> TabularPOMDP:
-    # states: tiger-left, tiger-right; actions: listen, open-left, open-right
-    t = np.zeros((3, 2, 2))
-    t[0] = np.eye(2)
-    t[1:] = 0.5
-    z = np.zeros((3, 2, 2))
-    z[0] = [[0.85, 0.15], [0.15, 0.85]]
-    z[1:] = 0.5
-    r = np.array([[-1.0, -100.0, 10.0], [-1.0, 10.0, -100.0]])
-    return TabularPOMDP(t, r, z, 0.95)
+from tests.models import tiger
 
 
 def test_model_defaults_and_validation():

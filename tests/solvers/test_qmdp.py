@@ -4,7 +4,7 @@ import pytest
 from apomdp.core.model import TabularPOMDP
 from apomdp.solvers.mdp import PolicyIteration, ValueIteration
 from apomdp.solvers.qmdp import QMDPSolver
-from tests.core.test_model_belief_policy import tiger
+from tests.models import tiger
 
 
 def test_qmdp_on_tiger_hand_computed():

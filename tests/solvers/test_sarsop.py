@@ -10,7 +10,7 @@ from apomdp.formats.pomdp_file import read_pomdp
 from apomdp.solvers.pbvi import PBVISolver
 from apomdp.solvers.qmdp import QMDPSolver
 from apomdp.solvers.sarsop import SARSOPSolver
-from tests.core.test_model_belief_policy import tiger
+from tests.models import tiger
 
 BENCH = Path(__file__).resolve().parents[3] / "shared" / "benchmarks"
 REFS = json.loads((BENCH / "references.json").read_text()) if BENCH.exists() else {}
