@@ -46,3 +46,24 @@ class ParseError(ValidationError):
         self.line = line
         where = f"{field}:{line}" if line is not None else field
         super().__init__(where, message)
+
+
+class MissingExtraError(ApomdpError, ImportError):
+    """An optional dependency is not installed.
+
+    Parameters
+    ----------
+    module
+        The missing module (``"ray"``, ``"pyarrow"``, ``"matplotlib"``).
+    extra
+        The package extra that installs it (``"ray"``, ``"report"``).
+    what
+        What needed it, e.g. ``"the ray backend"``.
+    """
+
+    def __init__(self, module: str, extra: str, what: str) -> None:
+        self.module = module
+        self.extra = extra
+        super().__init__(
+            f"{what} needs {module}, which is not installed: pip install 'apomdp[{extra}]'"
+        )

@@ -176,7 +176,7 @@ INVALID = [
     ("[[grid]]\ntrials = 2.5\n", "grid[0].trials: must be an integer in 1..10000000, got 2.5"),
     ("[[grid]]\ntrials = true\n", "grid[0].trials: must be an integer in 1..10000000, got True"),
     ("[[grid]]\ntrials = 0\n", "grid[0].trials: must be an integer in 1..10000000, got 0"),
-    ("[[grid]]\ndiscount = 1.0\n", "grid[0].discount: must be a number in [0, 1), got 1.0"),
+    ("[[grid]]\ndiscount = 1.0\n", "grid[0].discount: must be a number in [0, 1), got 1"),
     (
         "[[grid]]\nobservation_accuracy = [1.0, 0]\n",
         "grid[0].observation_accuracy[1]: must be a number in (0, 1], got 0",

@@ -76,7 +76,7 @@ def test_ray_runner_needs_a_context(ray):
 
 
 def test_a_missing_ray_is_a_clear_error(monkeypatch):
-    from apomdp.experiments.grid import MissingExtraError
+    from apomdp.errors import MissingExtraError
     from apomdp.experiments.ray_runner import RayRunner
 
     monkeypatch.setitem(sys.modules, "ray", None)

@@ -169,7 +169,7 @@ def test_unavailable_rows_say_so(tmp_path):
 
 
 def test_a_missing_matplotlib_is_a_clear_error(monkeypatch):
-    from apomdp.experiments.grid import MissingExtraError
+    from apomdp.errors import MissingExtraError
     from apomdp.report.figures import SeriesStats, condition_figure
 
     monkeypatch.setitem(sys.modules, "matplotlib.figure", None)

@@ -167,7 +167,7 @@ def test_reading_a_directory_without_manifest_is_a_clear_error(tmp_path):
 
 
 def test_a_missing_pyarrow_is_a_clear_error(tmp_path, monkeypatch, spec, results):
-    from apomdp.experiments.grid import MissingExtraError
+    from apomdp.errors import MissingExtraError
 
     monkeypatch.setitem(sys.modules, "pyarrow", None)
     monkeypatch.setitem(sys.modules, "pyarrow.parquet", None)

@@ -21,6 +21,13 @@ def shown(value: Any, limit: int = 40) -> str:
     return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
+def number_text(x: float) -> str:
+    """A number as messages quote it, the same whichever surface sent it (``0`` for 0 and 0.0)."""
+    if math.isfinite(x) and x.is_integer() and abs(x) < 1e16:
+        return str(int(x))
+    return repr(x)
+
+
 class Kind(Protocol):
     """How one option's values are checked and parsed."""
 
@@ -106,11 +113,11 @@ class Real:
             raise ValidationError(where, f"must be {self.describe()}, got {shown(value)}")
         x = float(value)
         if not self.contains(x):
-            raise ValidationError(where, f"must be {self.describe()}, got {shown(value)}")
+            raise ValidationError(where, f"must be {self.describe()}, got {number_text(x)}")
         return x
 
     def parse(self, text: str, where: str) -> float:
-        """``float(text)``, checked."""
+        """``float(text)``, checked (a refusal quotes the text as given)."""
         try:
             value = float(text)
         except ValueError:

@@ -120,10 +120,14 @@ class _Fail(Exception):
         self.message = message
 
 
-#: Grid keys in expansion order (the last varies fastest): the spec knobs of the option table.
-FIELDS: dict[str, Knob] = {k.name: k for k in surface_knobs(Surface.SPEC)}
-_GRID_KEYS = ("name", "params", "oracle", *FIELDS)
-_TOP_KEYS = ("name", "description", "grid", "params", "oracle", *FIELDS)
+#: Keys of a grid that are not knobs, and of the top level.
+_GRID_ONLY = ("name", "params", "oracle")
+_TOP_ONLY = ("name", "description", "grid", "params", "oracle")
+
+
+def spec_knobs() -> dict[str, Knob]:
+    """Grid keys in expansion order (the last varies fastest): the option table's spec knobs."""
+    return {k.name: k for k in surface_knobs(Surface.SPEC)}
 
 
 def _check(kind: Kind, value: Any, path: str) -> Any:
@@ -294,13 +298,10 @@ class _Builder:
             planner = UnavailablePlanner(p["solver"], e.message)
         try:
             return build.condition(options, sc, planner)
+        except registry.ParamError as e:
+            raise _Fail(f"{where}.params.{reward}.{e.field}", e.message) from None
         except ValidationError as e:
-            key = (
-                e.field
-                if e.field in FIELDS or e.field == "reward"
-                else f"params.{reward}.{e.field}"
-            )
-            raise _Fail(f"{where}.{key}", e.message) from None
+            raise _Fail(f"{where}.{e.field}", e.message) from None
 
 
 def parse_spec(
@@ -334,15 +335,18 @@ def parse_spec(
 
 
 def _parse(data: dict[str, Any], text: str, source: str, base_dir: Path | None) -> ExperimentSpec:
+    fields = spec_knobs()  # the table, read once per spec
+    grid_keys = (*_GRID_ONLY, *fields)
+    top_keys = (*_TOP_ONLY, *fields)
     for key in data:
-        if key not in _TOP_KEYS:
-            raise _unknown(key, key, _TOP_KEYS)
+        if key not in top_keys:
+            raise _unknown(key, key, top_keys)
     default_name = source.rsplit("/", 1)[-1].removesuffix(".toml") or "spec"
     name = _string(data.get("name", default_name), "name")
     desc = data.get("description", "")
     if not isinstance(desc, str):
         raise _Fail("description", f"must be a string, got {desc!r}")
-    defaults = {k: _values(data[k], FIELDS[k], k) for k in FIELDS if k in data}
+    defaults = {k: _values(data[k], fields[k], k) for k in fields if k in data}
     top_params = _params(data["params"], "params") if "params" in data else {}
     top_oracle = _bool(data.get("oracle", False), "oracle")
     grids = data.get("grid")
@@ -360,15 +364,15 @@ def _parse(data: dict[str, Any], text: str, source: str, base_dir: Path | None) 
         if not isinstance(g, dict):
             raise _Fail(where, f"must be a table ([[grid]]), got {g!r}")
         for key in g:
-            if key not in _GRID_KEYS:
-                raise _unknown(key, f"{where}.{key}", _GRID_KEYS)
+            if key not in grid_keys:
+                raise _unknown(key, f"{where}.{key}", grid_keys)
         gname = _string(g.get("name", f"grid{i}"), f"{where}.name")
         if gname in names:
             raise _Fail(f"{where}.name", f"duplicate grid name {gname!r}")
         names.append(gname)
         axes: dict[str, list[Any]] = {}
         origin: dict[str, str] = {}
-        for key, fld in FIELDS.items():
+        for key, fld in fields.items():
             if key in g:
                 axes[key] = _values(g[key], fld, f"{where}.{key}")
                 origin[key] = f"{where}.{key}" + ("[{}]" if isinstance(g[key], list) else "")
@@ -386,20 +390,20 @@ def _parse(data: dict[str, Any], text: str, source: str, base_dir: Path | None) 
             for reward, knobs in _params(g["params"], f"{where}.params").items():
                 params.setdefault(reward, {}).update(knobs)
         with_oracle = _bool(g.get("oracle", top_oracle), f"{where}.oracle")
-        given = [k for k in FIELDS if k in g or k in defaults]
+        given = [k for k in fields if k in g or k in defaults]
         applied: set[str] = set()
         grid_entries: list[GridEntry] = []
         for combo in itertools.product(*axes.values()):
             p = dict(zip(axes, combo, strict=True))
             for key in given:  # a key applies to the conditions it can apply to
-                if applies(FIELDS[key], p):
+                if applies(fields[key], p):
                     applied.add(key)
                 else:
-                    p[key] = FIELDS[key].default
+                    p[key] = fields[key].default
             scen_path = origin["scenario"].format(axes["scenario"].index(p["scenario"]))
             grid_entries.append(GridEntry(builder.condition(p, where, scen_path, params), gname))
         for key in given:  # ... and must apply to at least one
-            rule = FIELDS[key].applies
+            rule = fields[key].applies
             if key not in applied and rule is not None:
                 raise _Fail(origin[key].removesuffix("[{}]"), f"only applies {rule.text}")
         if with_oracle:

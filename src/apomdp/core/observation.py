@@ -89,11 +89,6 @@ class FactoredObservationModel:
             space, tuple(accuracy_matrix(n, a) for n, a in zip(space.levels, acc, strict=True))
         )
 
-    @property
-    def is_identity(self) -> bool:
-        """True when observations are exact."""
-        return all(np.array_equal(m, np.eye(m.shape[0])) for m in self.matrices)
-
     def matrix(self) -> FloatArray:
         """``Z[s', o]``, shape ``(S, S)`` (the same for every action)."""
         return self._z

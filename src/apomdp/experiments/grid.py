@@ -24,7 +24,7 @@ from typing import Any, Literal, Protocol
 import numpy as np
 
 from apomdp.agent.schedule import Every, Never
-from apomdp.errors import ApomdpError, ValidationError
+from apomdp.errors import ValidationError
 from apomdp.experiments.condition import Condition
 from apomdp.experiments.runner import ConditionResult
 from apomdp.simulation.scenarios import Scenario
@@ -38,27 +38,6 @@ PENDING = "pending"
 DONE = "done"
 UNAVAILABLE = "unavailable"
 SKIPPED = "skipped"
-
-
-class MissingExtraError(ApomdpError, ImportError):
-    """An optional dependency is not installed.
-
-    Parameters
-    ----------
-    module
-        The missing module (``"ray"``, ``"pyarrow"``, ``"matplotlib"``).
-    extra
-        The package extra that installs it (``"ray"``, ``"report"``).
-    what
-        What needed it, e.g. ``"the ray backend"``.
-    """
-
-    def __init__(self, module: str, extra: str, what: str) -> None:
-        self.module = module
-        self.extra = extra
-        super().__init__(
-            f"{what} needs {module}, which is not installed: pip install 'apomdp[{extra}]'"
-        )
 
 
 @dataclass(frozen=True)

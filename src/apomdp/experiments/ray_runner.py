@@ -19,9 +19,9 @@ import os
 import time
 from typing import Any
 
-from apomdp.errors import ValidationError
+from apomdp.errors import MissingExtraError, ValidationError
 from apomdp.experiments.condition import Condition
-from apomdp.experiments.grid import MissingExtraError, ProgressFn
+from apomdp.experiments.grid import ProgressFn
 from apomdp.experiments.runner import MAX_CHUNK, ConditionResult, chunks, merge, run_chunk
 from apomdp.simulation.episode import EpisodeBatch
 

@@ -30,7 +30,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from apomdp.experiments.grid import MissingExtraError, reward_label
+from apomdp.errors import MissingExtraError
+from apomdp.experiments.grid import reward_label
 from apomdp.report.oracle import GroupMember, OracleGroup, oracle_groups
 from apomdp.storage.results import StepSeries, StoredCondition, StoredRun
 

@@ -28,8 +28,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from apomdp.errors import ValidationError
-from apomdp.experiments.grid import MissingExtraError
+from apomdp.errors import MissingExtraError, ValidationError
 from apomdp.experiments.metrics import Summary
 from apomdp.experiments.oracle import (
     Interval,

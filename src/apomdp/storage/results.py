@@ -45,13 +45,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from apomdp.errors import ValidationError
+from apomdp.errors import MissingExtraError, ValidationError
 from apomdp.experiments.condition import Condition
 from apomdp.experiments.grid import (
     DONE,
     EntryStatus,
     GridEntry,
-    MissingExtraError,
     canonical_json,
     condition_params,
 )
@@ -67,21 +66,6 @@ STEPS_DIR = "data/steps"
 TRIALS_DIR = "data/trials"
 META_DIR = "data/conditions"
 LOCK = ".lock"
-
-#: Fixed step columns (the ``state_<variable>`` columns follow ``state``).
-STEP_COLUMNS = (
-    "condition_id",
-    "trial",
-    "iteration",
-    "state",
-    "action",
-    "next_state",
-    "reward",
-    "true_impact",
-    "true_value",
-    "entropy",
-    "rank",
-)
 
 
 def _arrow() -> tuple[Any, Any]:
