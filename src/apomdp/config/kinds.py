@@ -7,11 +7,13 @@ the same on every surface. :mod:`apomdp.config.fields` declares every option wit
 
 from __future__ import annotations
 
+import json
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, Protocol
 
+from apomdp.core.values import ValueTables
 from apomdp.errors import ValidationError
 
 
@@ -232,8 +234,6 @@ class ScenarioRef:
     def check(self, value: Any, where: str) -> str | dict[str, Any]:
         """A non-empty string, or a mapping of JSON data (a scenario object)."""
         if isinstance(value, Mapping):
-            import json
-
             try:
                 data: dict[str, Any] = json.loads(json.dumps(dict(value)))
             except (TypeError, ValueError):
@@ -328,8 +328,6 @@ class ValuesSpec:
 
     def check(self, value: Any, where: str) -> Any:
         """Structure only: a non-empty expression, non-empty list of finite numbers, or tables."""
-        from apomdp.core.values import ValueTables
-
         if isinstance(value, Mapping):
             return ValueTables.from_json(value, where).to_json()
         if isinstance(value, tuple | list):
