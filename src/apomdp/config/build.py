@@ -25,17 +25,18 @@ def reward_of(o: Options) -> RewardFamily:
     return registry.reward_family(o["reward"], o["info_weight"], o.get("params"), o["discount"])
 
 
+#: SARSOP's knobs in the option table -> the :class:`~apomdp.solvers.sarsop.SARSOPSolver` fields
+#: they set.
+SARSOP_FIELDS = {"precision": "precision", "timeout": "timeout", "max_trials": "max_iterations"}
+
+
 def planner_of(o: Options) -> Planner:
     """The solver of ``solver`` with its knobs."""
-    mdp = registry.mdp_solver(o["mdp_solver"], o["vi_tolerance"], o["vi_max_iterations"])
-    return registry.planner(
-        o["solver"],
-        mdp,
-        warm_start=o["warm_start"],
-        precision=o["precision"],
-        timeout=o["timeout"],
-        max_iterations=o["max_trials"],
-    )
+    if o["solver"] == "qmdp":
+        mdp = registry.mdp_solver(o["mdp_solver"], o["vi_tolerance"], o["vi_max_iterations"])
+        return registry.planner("qmdp", mdp, warm_start=o["warm_start"])
+    sarsop = {field: o[knob] for knob, field in SARSOP_FIELDS.items()}
+    return registry.planner(o["solver"], warm_start=o["warm_start"], **sarsop)
 
 
 def learning_of(o: Options) -> Learning:

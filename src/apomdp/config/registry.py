@@ -16,6 +16,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import Any
 
 from apomdp.agent.agent import Planner
 from apomdp.agent.schedule import ReplanSchedule, from_period
@@ -209,25 +210,18 @@ def mdp_solver(name: str, tolerance: float = 1e-3, max_iterations: int = 100) ->
 
 
 def planner(
-    name: str,
-    mdp: MDPSolver | None = None,
-    warm_start: bool = True,
-    precision: float = 1e-3,
-    timeout: float | None = None,
-    max_iterations: int | None = None,
+    name: str, mdp: MDPSolver | None = None, warm_start: bool = True, **sarsop: Any
 ) -> Planner:
-    """The POMDP solver called ``name`` (``qmdp`` or ``sarsop``)."""
+    """The POMDP solver called ``name``: ``qmdp`` (on ``mdp``) or ``sarsop`` (configured by the
+    :class:`~apomdp.solvers.sarsop.SARSOPSolver` fields in ``sarsop``)."""
     if name == "qmdp":
+        if sarsop:
+            raise ValidationError(next(iter(sarsop)), "only applies to solver sarsop")
         return QMDPSolver(mdp, warm_start)
     if name == "sarsop":
         from apomdp.solvers.sarsop import SARSOPSolver
 
-        return SARSOPSolver(
-            precision=precision,
-            timeout=timeout,
-            max_iterations=max_iterations,
-            warm_start=warm_start,
-        )
+        return SARSOPSolver(warm_start=warm_start, **sarsop)
     raise ValidationError("solver", f"unknown solver {name!r} (choose from {', '.join(SOLVERS)})")
 
 

@@ -33,7 +33,9 @@ import numpy as np
 from apomdp.agent.agent import Planner
 from apomdp.agent.schedule import Every, Never
 from apomdp.client import Client, ClientError
-from apomdp.config import registry
+from apomdp.config import build, registry
+from apomdp.config.fields import Surface
+from apomdp.config.options import check_options
 from apomdp.core.belief import PointBeliefSmoothing
 from apomdp.core.rewards import StateValueFamily
 from apomdp.core.values import state_ranks
@@ -106,14 +108,17 @@ def learning_fields(condition: Condition) -> dict[str, Any]:
 
 
 def planner_fields(planner: Planner) -> dict[str, Any]:
-    """The session fields that rebuild ``planner`` on the server (its non-default knobs).
+    """The session fields that rebuild ``planner`` on the server.
 
     Raises
     ------
     ValidationError
         For a solver configuration the service's knobs cannot express.
     """
-    out: dict[str, Any] = {"solver": planner.name}
+    out: dict[str, Any] = {
+        "solver": planner.name,
+        "warm_start": bool(getattr(planner, "warm_start", True)),
+    }
     if isinstance(planner, QMDPSolver):
         mdp = planner.mdp_solver
         if isinstance(mdp, ValueIteration):
@@ -122,39 +127,21 @@ def planner_fields(planner: Planner) -> dict[str, Any]:
             )
         elif isinstance(mdp, PolicyIteration):
             out["mdp_solver"] = "pi"
-        rebuilt = registry.planner(
-            "qmdp",
-            registry.mdp_solver(
-                out.get("mdp_solver", "auto"),
-                out.get("vi_tolerance", 1e-3),
-                out.get("vi_max_iterations", 100),
-            ),
-            warm_start=planner.warm_start,
-        )
     else:
-        from apomdp.solvers.sarsop import SARSOPSolver
-
-        if not isinstance(planner, SARSOPSolver):
-            raise ValidationError("solver", f"{planner.name} is not offered by the service")
-        out.update(precision=planner.precision)
-        if planner.timeout is not None:
-            out["timeout"] = planner.timeout
-        if planner.max_iterations is not None:
-            out["max_trials"] = planner.max_iterations
-        rebuilt = registry.planner(
-            "sarsop",
-            warm_start=planner.warm_start,
-            precision=planner.precision,
-            timeout=planner.timeout,
-            max_iterations=planner.max_iterations,
-        )
-    if not planner.warm_start:
-        out["warm_start"] = False
+        for knob, field in build.SARSOP_FIELDS.items():
+            value = getattr(planner, field, None)
+            if value is not None:
+                out[knob] = value
+    options = check_options(out, Surface.SESSION)
+    try:
+        rebuilt = build.planner_of(options)
+    except ValidationError:
+        rebuilt = None
     if rebuilt != planner:
         raise ValidationError(
             "solver", f"this {planner.name} configuration cannot be rebuilt by the service"
         )
-    return out
+    return {k: v for k, v in out.items() if k != "warm_start" or v is False}
 
 
 def replan_period(condition: Condition) -> int:
