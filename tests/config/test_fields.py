@@ -153,3 +153,24 @@ def test_switches_and_repeatable_knobs_on_the_command_line():
     assert args.factored is True and args.params == [("beta_v", 3.0), ("beta_v", 3.0)]
     assert build_parser().parse_args(["simulate"]).warm_start is None  # not given
     assert dataclasses.replace(BY_NAME["seed"]).session_default is None
+
+
+def test_a_solver_knob_reaches_the_solver_from_every_surface(tmp_path):
+    """``max_alpha_vectors`` was added as one table entry plus its SARSOP field in build.py."""
+    from apomdp.cli.options import condition_from_args
+    from apomdp.server.conductor import planner_fields
+    from apomdp.server.config import SessionConfig
+    from apomdp.server.setup import resolve
+
+    args = build_parser().parse_args(
+        ["simulate", "--solver", "sarsop", "--max-alpha-vectors", "40"]
+    )
+    assert condition_from_args(args).planner.max_alpha_vectors == 40
+    spec = parse_spec("[[grid]]\nsolver = 'sarsop'\nmax_alpha_vectors = 40\n")
+    assert spec.conditions[0].planner.max_alpha_vectors == 40
+    cfg = SessionConfig.from_mapping(
+        {"scenario": "real", "solver": "sarsop", "max_alpha_vectors": 40}
+    )
+    planner = resolve(cfg).agent.planner
+    assert planner.max_alpha_vectors == 40
+    assert planner_fields(planner)["max_alpha_vectors"] == 40  # the conductor sends it

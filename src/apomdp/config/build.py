@@ -27,7 +27,12 @@ def reward_of(o: Options) -> RewardFamily:
 
 #: SARSOP's knobs in the option table -> the :class:`~apomdp.solvers.sarsop.SARSOPSolver` fields
 #: they set.
-SARSOP_FIELDS = {"precision": "precision", "timeout": "timeout", "max_trials": "max_iterations"}
+SARSOP_FIELDS = {
+    "precision": "precision",
+    "timeout": "timeout",
+    "max_trials": "max_iterations",
+    "max_alpha_vectors": "max_alpha_vectors",
+}
 
 
 def planner_of(o: Options) -> Planner:

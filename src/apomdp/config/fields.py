@@ -218,6 +218,9 @@ KNOBS: tuple[Knob, ...] = (
     Knob("max_trials", Integer(1, 10**9), None,
          "SARSOP: sampling trials per solve (default: none)", applies=_SOLVER_SARSOP,
          metavar="N"),
+    Knob("max_alpha_vectors", Integer(1, 10**7), None,
+         "SARSOP: stop a solve once its lower bound holds this many alpha vectors after "
+         "pruning, a memory cap (default: none)", applies=_SOLVER_SARSOP, metavar="K"),
     Knob("trials", Integer(1, 10**7), 1000, "trials", surfaces=OFFLINE),
     Knob("iterations", Integer(1, 10**7), 100, "iterations per trial", surfaces=OFFLINE),
     Knob("seed", Integer(0, 2**63 - 1), 0,
