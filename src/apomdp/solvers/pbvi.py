@@ -17,7 +17,7 @@ import numpy as np
 from apomdp.core.model import TabularPOMDP
 from apomdp.core.policy import AlphaVectorPolicy
 from apomdp.errors import ValidationError
-from apomdp.solvers.sarsop import (
+from apomdp.solvers.sarsop.solver import (
     BoundsRecord,
     SARSOPResult,
     SARSOPSolver,

@@ -1,6 +1,6 @@
 """Compiled kernels of the SARSOP solver (numba, cached on disk after the first run).
 
-Everything here works on flat arrays; :mod:`apomdp.solvers.sarsop` owns them and grows them.
+Everything here works on flat arrays; :mod:`apomdp.solvers.sarsop.solver` owns them and grows them.
 
 Layout
 ------

@@ -16,7 +16,7 @@ best at no belief of the tree are pruned whenever the set has grown by a fractio
 ever follows the action with the best upper bound, so subtrees of actions whose upper bound is
 below another action's lower bound are never visited again.
 
-The inner loops are compiled with numba (:mod:`apomdp.solvers._sarsop_kernels`); the first
+The inner loops are compiled with numba (:mod:`apomdp.solvers.sarsop._kernels`); the first
 call in a fresh environment compiles them (a few seconds), later processes load them from the
 on-disk cache.
 """
@@ -38,14 +38,14 @@ from apomdp.core.model import TabularPOMDP, identity_observations
 from apomdp.core.policy import AlphaVectorPolicy
 from apomdp.core.transitions import TransitionOperator
 from apomdp.errors import ValidationError
-from apomdp.solvers import _sarsop_kernels
 from apomdp.solvers.mdp import MDPSolution, PolicyIteration
+from apomdp.solvers.sarsop import _kernels
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
 #: The compiled kernels (numba dispatchers; typed as ``Any`` for mypy).
-K: Any = _sarsop_kernels
+K: Any = _kernels
 
 #: Safety cap on the depth of one trial.
 MAX_DEPTH = 1000
@@ -329,7 +329,7 @@ class _Workspace:
         return int(status)
 
     def prune(self, with_children: bool = False) -> None:
-        """Prune alpha vectors (compiled); see :func:`_sarsop_kernels.prune`."""
+        """Prune alpha vectors (compiled); see :func:`_kernels.prune`."""
         K.prune(
             self.B, self.n_s, self.n_a, self.n_o, self.G, self.G_act, self.cnt, self.init,
             self.lbseen, self.poba, self.cbest, self.child, self.clb, self.link, with_children,
