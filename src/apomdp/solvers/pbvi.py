@@ -17,13 +17,17 @@ import numpy as np
 from apomdp.core.model import TabularPOMDP
 from apomdp.core.policy import AlphaVectorPolicy
 from apomdp.errors import ValidationError
-from apomdp.solvers.sarsop.solver import (
-    BoundsRecord,
-    SARSOPResult,
-    SARSOPSolver,
-    _Workspace,
-    compile_kernels,
+from apomdp.solvers.sarsop.backup import backup_node, refresh_node, root_bounds
+from apomdp.solvers.sarsop.bounds import blind_policy_vectors, initial_upper_bound
+from apomdp.solvers.sarsop.prune import prune_vectors
+from apomdp.solvers.sarsop.solver import BoundsRecord, SARSOPResult, compile_kernels
+from apomdp.solvers.sarsop.state import (
+    N_BACKUPS,
+    N_NODES,
+    N_VECTORS,
+    N_VECTORS_PRUNED,
 )
+from apomdp.solvers.sarsop.tree import Workspace
 
 
 @dataclass(frozen=True)
@@ -69,23 +73,23 @@ class PBVISolver:
         compile_kernels()
         t0 = time.perf_counter()
         deadline = None if self.timeout is None else t0 + self.timeout
-        ws = _Workspace(model)
-        helper = SARSOPSolver(timeout=self.timeout)
-        blind = helper._blind(ws)
+        ws = Workspace(model)
+        blind = blind_policy_vectors(ws.model)
         for a in range(ws.n_a):
             ws.add_vector(blind[a], a)
         fib_deadline = None if self.timeout is None else t0 + 0.2 * self.timeout
-        fib = helper._initial_upper(ws, None, fib_deadline)
-        ws.corner[:] = fib.max(axis=1)
+        fib = initial_upper_bound(ws.model, None, fib_deadline)
+        ws.upper.corner[:] = fib.max(axis=1)
         ws.add_node(np.asarray(model.b0, dtype=np.float64), 0)
         rng = np.random.default_rng(self.seed)
         history: list[BoundsRecord] = []
         rounds = 0
 
         def record() -> BoundsRecord:
-            lo, hi = ws.root_bounds()
+            lo, hi = root_bounds(ws)
+            cnt = ws.cnt
             rec = BoundsRecord(
-                time.perf_counter() - t0, lo, hi, int(ws.cnt[1]), int(ws.cnt[0]), rounds
+                time.perf_counter() - t0, lo, hi, int(cnt[N_VECTORS]), int(cnt[N_NODES]), rounds
             )
             history.append(rec)
             if progress is not None:
@@ -96,52 +100,52 @@ class PBVISolver:
         while rec.upper - rec.lower > self.precision:
             if deadline is not None and time.perf_counter() >= deadline:
                 break
-            n = int(ws.cnt[0])
+            n = int(ws.cnt[N_NODES])
             for _ in range(self.sweeps):
                 for i in range(n - 1, -1, -1):
-                    ws.backup(i)
+                    backup_node(ws, i)
                     if deadline is not None and time.perf_counter() >= deadline:
                         break
-            ws.cnt[6] = min(int(ws.cnt[6]), int(ws.cnt[1]))
-            if ws.cnt[1] > 1.1 * max(1, int(ws.cnt[6])):
-                ws.prune()
+            ws.cnt[N_VECTORS_PRUNED] = min(int(ws.cnt[N_VECTORS_PRUNED]), int(ws.cnt[N_VECTORS]))
+            if ws.cnt[N_VECTORS] > 1.1 * max(1, int(ws.cnt[N_VECTORS_PRUNED])):
+                prune_vectors(ws)
             rounds += 1
             if n < self.max_beliefs:
                 self._expand(ws, n, rng)
             rec = record()
-        ws.prune(with_children=True)
+        prune_vectors(ws, with_children=True)
         final = record()
-        k = int(ws.cnt[1])
+        k = int(ws.cnt[N_VECTORS])
         return SARSOPResult(
-            policy=AlphaVectorPolicy(ws.G[:k].copy(), ws.G_act[:k].copy()),
+            policy=AlphaVectorPolicy(ws.lower.G[:k].copy(), ws.lower.G_act[:k].copy()),
             lower=final.lower,
             upper=final.upper,
             seconds=time.perf_counter() - t0,
             iterations=rounds,
-            backups=int(ws.cnt[4]),
+            backups=int(ws.cnt[N_BACKUPS]),
             history=tuple(history),
-            beliefs=ws.B[: int(ws.cnt[0])].copy(),
+            beliefs=ws.nodes.B[: int(ws.cnt[N_NODES])].copy(),
             fib=fib,
             converged=final.upper - final.lower <= self.precision,
         )
 
-    def _expand(self, ws: _Workspace, n: int, rng: np.random.Generator) -> None:
+    def _expand(self, ws: Workspace, n: int, rng: np.random.Generator) -> None:
         """Add, for every belief, its farthest sampled successor (PBVI's expansion)."""
-        beliefs = ws.B[:n]
+        beliefs = ws.nodes.B[:n]
         for i in range(n):
-            if ws.cnt[0] >= self.max_beliefs:
+            if ws.cnt[N_NODES] >= self.max_beliefs:
                 return
-            ws.refresh(i)
+            refresh_node(ws, i)
             best, best_d = None, 0.0
             for a in range(ws.n_a):
-                p = ws.poba[i, a]
+                p = ws.caches.poba[i, a]
                 if p.sum() <= 0:
                     continue
                 o = int(rng.choice(ws.n_o, p=p / p.sum()))
-                child = ws.joint[a, o] / p[o]
+                child = ws.scratch.joint[a, o] / p[o]
                 d = float(np.abs(beliefs - child).sum(axis=1).min())
                 if d > best_d + 1e-9:
                     best, best_d = child.copy(), d
             if best is not None:
                 ws.add_node(best, 0)
-                beliefs = ws.B[: int(ws.cnt[0])]
+                beliefs = ws.nodes.B[: int(ws.cnt[N_NODES])]

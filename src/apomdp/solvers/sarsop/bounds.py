@@ -1,0 +1,284 @@
+"""SARSOP's bounds on the optimal value ``V*``: how they start and how they are read.
+
+Initial lower bound
+    The blind policies' values (always take ``a``): ``alpha_a = R[:, a] + gamma T_a alpha_a``,
+    iterated upwards from ``min R / (1 - gamma)`` (every iterate is a valid lower bound). When
+    the state is observed exactly, the MDP's ``Q[:, a]`` are exact vectors instead.
+Initial upper bound
+    The fast informed bound (Hauskrecht 2000):
+    ``Q(s, a) = R(s, a) + gamma sum_o max_a' sum_s' T(s, a, s') Z(a, s', o) Q(s', a')``,
+    iterated downwards from an upper bound (``max R / (1 - gamma)``, or the MDP's exact ``Q``
+    for small models), so each iterate is valid and it may be cut short by a deadline. Its
+    ``max_a Q(s, a)`` are the upper bound's corner values.
+Reading the lower bound
+    ``V(b) >= max_k b . G[k]`` (:func:`best_vector`).
+Reading the upper bound
+    Sawtooth interpolation (Hauskrecht 2000) over the corners and the points ``(b_i, V_i)``:
+    ``V(b) <= b . corner + min_i phi_i(b) (V_i - b_i . corner)`` with
+    ``phi_i(b) = min_{s in supp b_i} b(s) / b_i(s)`` (:func:`sawtooth`).
+
+Array layouts are those of :mod:`apomdp.solvers.sarsop.state`.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numba as nb
+import numpy as np
+
+from apomdp.solvers.sarsop.state import FloatArray, Model
+
+#: Up to this many states the MDP is solved exactly (policy iteration) for the bounds.
+EXACT_MDP_MAX_STATES = 256
+
+
+# ------------------------------------------------------------------------ kernels
+@nb.njit(cache=True, inline="always")
+def argmax(x):  # pragma: no cover
+    """Index of the first maximum of ``x``."""
+    best = 0
+    for i in range(1, x.shape[0]):
+        if x[i] > x[best]:
+            best = i
+    return best
+
+
+@nb.njit(cache=True)
+def blind(model, tol, max_iter):  # pragma: no cover
+    """Blind-policy lower bound ``alpha[a, s]``, iterated upwards from ``min R / (1 - gamma)``."""
+    r_t = np.ascontiguousarray(model.r.T)
+    t_ptr, t_idx, t_val = model.t_ptr, model.t_idx, model.t_val
+    gamma, n_s, n_a = model.gamma, model.n_s, model.n_a
+    alpha = np.full((n_a, n_s), r_t.min() / (1.0 - gamma))
+    new = np.empty_like(alpha)
+    scale = max(1.0, np.abs(r_t).max() / (1.0 - gamma))
+    for _ in range(max_iter):
+        diff = 0.0
+        for a in range(n_a):
+            for s in range(n_s):
+                row = a * n_s + s
+                acc = 0.0
+                for k in range(t_ptr[row], t_ptr[row + 1]):
+                    acc += t_val[k] * alpha[a, t_idx[k]]
+                v = r_t[a, s] + gamma * acc
+                new[a, s] = v
+                d = abs(v - alpha[a, s])
+                if d > diff:
+                    diff = d
+        alpha[:, :] = new
+        if diff <= tol * scale:
+            break
+    return alpha
+
+
+@nb.njit(cache=True)
+def fib_step(q, model, out):  # pragma: no cover
+    """One application of the fast-informed-bound operator to ``q[s, a]`` (into ``out``)."""
+    r, z, t_ptr, t_idx, t_val = model.r, model.z, model.t_ptr, model.t_idx, model.t_val
+    gamma, n_s, n_a, n_o = model.gamma, model.n_s, model.n_a, model.n_o
+    acc = np.empty((n_o, n_a))
+    for a in range(n_a):
+        for s in range(n_s):
+            row = a * n_s + s
+            acc[:, :] = 0.0
+            for k in range(t_ptr[row], t_ptr[row + 1]):
+                sp = t_idx[k]
+                p = t_val[k]
+                for o in range(n_o):
+                    po = p * z[a, sp, o]
+                    if po != 0.0:
+                        for a2 in range(n_a):
+                            acc[o, a2] += po * q[sp, a2]
+            tot = 0.0
+            for o in range(n_o):
+                m = acc[o, 0]
+                for a2 in range(1, n_a):
+                    if acc[o, a2] > m:
+                        m = acc[o, a2]
+                tot += m
+            out[s, a] = r[s, a] + gamma * tot
+
+
+@nb.njit(cache=True)
+def fib(q0, model, tol, max_iter):  # pragma: no cover
+    """Iterate the FIB operator downwards from an upper bound ``q0`` (each iterate valid)."""
+    n_s, n_a = model.n_s, model.n_a
+    q = q0.copy()
+    new = np.empty_like(q)
+    scale = max(1.0, np.abs(q).max())
+    for _ in range(max_iter):
+        fib_step(q, model, new)
+        diff = 0.0
+        for s in range(n_s):
+            for a in range(n_a):
+                v = new[s, a]
+                if v > q[s, a]:
+                    v = q[s, a]
+                d = q[s, a] - v
+                if d > diff:
+                    diff = d
+                q[s, a] = v
+        if diff <= tol * scale:
+            break
+    return q
+
+
+@nb.njit(cache=True)
+def mdp_q(model, max_iter):  # pragma: no cover
+    """Exact ``Q[s, a]`` of the underlying MDP by policy iteration (dense evaluation)."""
+    r, t_ptr, t_idx, t_val = model.r, model.t_ptr, model.t_idx, model.t_val
+    gamma, n_s, n_a = model.gamma, model.n_s, model.n_a
+    pi = np.zeros(n_s, dtype=np.int64)
+    for s in range(n_s):
+        best = 0
+        for a in range(1, n_a):
+            if r[s, a] > r[s, best]:
+                best = a
+        pi[s] = best
+    q = np.zeros((n_s, n_a))
+    for _ in range(max_iter):
+        m = np.eye(n_s)
+        rhs = np.empty(n_s)
+        for s in range(n_s):
+            a = pi[s]
+            row = a * n_s + s
+            for k in range(t_ptr[row], t_ptr[row + 1]):
+                m[s, t_idx[k]] -= gamma * t_val[k]
+            rhs[s] = r[s, a]
+        v = np.linalg.solve(m, rhs)
+        changed = False
+        for s in range(n_s):
+            for a in range(n_a):
+                row = a * n_s + s
+                acc = 0.0
+                for k in range(t_ptr[row], t_ptr[row + 1]):
+                    acc += t_val[k] * v[t_idx[k]]
+                q[s, a] = r[s, a] + gamma * acc
+            cur = q[s, pi[s]]
+            best = pi[s]
+            for a in range(n_a):
+                if q[s, a] > q[s, best] + 1e-10 * (1.0 + abs(cur)):
+                    best = a
+            if best != pi[s]:
+                pi[s] = best
+                changed = True
+        if not changed:
+            break
+    return q
+
+
+@nb.njit(cache=True, inline="always")
+def best_vector(b, G, k_end):  # pragma: no cover
+    """``(k, b . G[k])`` for the first vector of ``G[:k_end]`` best at belief ``b``."""
+    best_v = -np.inf
+    best_k = 0
+    for k in range(k_end):
+        v = 0.0
+        for s in range(b.shape[0]):
+            if b[s] != 0.0:
+                v += b[s] * G[k, s]
+        if v > best_v:
+            best_v = v
+            best_k = k
+    return best_k, best_v
+
+
+@nb.njit(cache=True, inline="always")
+def sawtooth(x, inv, support, n_support, upper, first, stop, bound):  # pragma: no cover
+    """Sawtooth upper bound at ``b = x * inv``, tightening ``bound``.
+
+    ``x`` is the unnormalised belief (``inv`` its inverse mass), non-zero only on
+    ``support[:n_support]``; points ``first..stop-1`` are read (the caller has folded the
+    others into ``bound`` already). A point needing a state ``b`` lacks (``phi = 0``, found
+    from the 64-bit support signatures) or retired (``p_delta == 0``) is skipped.
+    """
+    corner, p_ptr, p_idx, p_val = upper.corner, upper.p_ptr, upper.p_idx, upper.p_val
+    p_delta, p_sig = upper.p_delta, upper.p_sig
+    cv = 0.0
+    csig = np.int64(0)
+    for j in range(n_support):
+        sp = support[j]
+        v = x[sp]
+        if v > 0.0:
+            cv += v * corner[sp]
+            csig |= np.int64(1) << (sp & 63)
+    cv *= inv
+    ub = bound
+    if ub > cv:
+        ub = cv
+    for i in range(first, stop):
+        if p_delta[i] == 0.0 or p_sig[i] & ~csig:
+            continue  # retired, or a state of point i is impossible here (phi = 0)
+        phi = np.inf
+        for e in range(p_ptr[i], p_ptr[i + 1]):
+            ratio = x[p_idx[e]] * inv / p_val[e]
+            if ratio < phi:
+                phi = ratio
+                if phi == 0.0:
+                    break
+        cand = cv + phi * p_delta[i]
+        if cand < ub:
+            ub = cand
+    return ub
+
+
+# ----------------------------------------------------------------- initial bounds
+def blind_policy_vectors(model: Model) -> FloatArray:
+    """Blind-policy lower bound vectors ``(A, S)``."""
+    return np.asarray(blind(model, 1e-9, 5000), dtype=np.float64)
+
+
+def exact_mdp_q(model: Model) -> FloatArray | None:
+    """Exact ``Q`` of the underlying MDP for small models (``None`` above the size limit)."""
+    if model.n_s > EXACT_MDP_MAX_STATES:
+        return None
+    return np.asarray(mdp_q(model, 1000), dtype=np.float64)
+
+
+def fast_informed_bound(model: Model, start: FloatArray, deadline: float | None) -> FloatArray:
+    """Iterate the FIB operator down from the upper bound ``start`` until converged or late."""
+    q = start
+    for _ in range(200):
+        new = fib(q, model, 1e-9, 25)
+        done = float(np.abs(new - q).max()) <= 1e-9 * max(1.0, float(np.abs(q).max()))
+        q = new
+        if done or (deadline is not None and time.perf_counter() > deadline):
+            break
+    return np.asarray(q, dtype=np.float64)
+
+
+def initial_upper_bound(
+    model: Model,
+    previous_fib: FloatArray | None,
+    deadline: float | None,
+    q_mdp: FloatArray | None = None,
+) -> FloatArray:
+    """The fast informed bound ``Q[s, a]``, started from the best valid upper bound at hand.
+
+    Parameters
+    ----------
+    model
+        The model.
+    previous_fib
+        A previous solve's bound on a nearby model (used if ``q_mdp`` is not given).
+    deadline
+        ``time.perf_counter()`` value after which iterating stops (``None``: none).
+    q_mdp
+        The MDP's exact ``Q``, if computed.
+    """
+    g = model.gamma
+    if q_mdp is not None:
+        # the MDP's Q is an upper bound and the FIB operator maps it below itself
+        start = q_mdp
+    elif previous_fib is not None and previous_fib.shape == (model.n_s, model.n_a):
+        # Make the previous model's bound valid for this one: if H(q) <= q + r, then
+        # q + r / (1 - gamma) is a fixed point bound (H shifts constants by gamma).
+        q = previous_fib
+        hq = np.empty_like(q)
+        fib_step(q, model, hq)
+        excess = max(0.0, float((hq - q).max()))
+        start = q + excess / (1.0 - g)
+    else:
+        start = np.full((model.n_s, model.n_a), float(model.r.max()) / (1.0 - g))
+    return fast_informed_bound(model, start, deadline)
