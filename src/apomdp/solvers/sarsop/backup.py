@@ -27,7 +27,7 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-from apomdp.solvers.sarsop.bounds import argmax, best_vector, sawtooth
+from apomdp.solvers.sarsop.bounds import argmax, lower_value, sawtooth_children
 from apomdp.solvers.sarsop.state import (
     EPS,
     LINK_ACTION,
@@ -148,22 +148,6 @@ def _fold_vectors_sparse(n, k_end, model, lower, caches, scratch):  # pragma: no
 
 
 @nb.njit(cache=True, inline="always")
-def _fold_points(n, u0, p_end, model, upper, caches, scratch):  # pragma: no cover
-    """Points ``u0..p_end-1`` into the cached upper bounds of ``n``'s possible children."""
-    poba, cub = caches.poba, caches.cub
-    joint, sup, nsup = scratch.joint, scratch.sup, scratch.nsup
-    for a in range(model.n_a):
-        for o in range(model.n_o):
-            po = poba[n, a, o]
-            if po <= EPS:
-                continue
-            inv = 1.0 / po
-            if u0 < p_end or cub[n, a, o] == np.inf:
-                ub = sawtooth(joint[a, o], inv, sup[a], nsup[a], upper, u0, p_end, cub[n, a, o])
-                cub[n, a, o] = ub
-
-
-@nb.njit(cache=True, inline="always")
 def _q_bounds(n, model, caches):  # pragma: no cover
     """``Q_L(b, a)`` and ``Q_U(b, a)`` of node ``n`` from its children's cached bounds."""
     gamma = model.gamma
@@ -209,7 +193,7 @@ def refresh(n, model, nodes, lower, upper, caches, scratch, cnt):  # pragma: no 
         else:
             _fold_vectors_sparse(n, k_end, model, lower, caches, scratch)
     # upper bound: points added since the last visit
-    _fold_points(n, u0, p_end, model, upper, caches, scratch)
+    sawtooth_children(n, u0, p_end, model, upper, caches, scratch)
     _q_bounds(n, model, caches)
     caches.lbseen[n, :, :] = k_end
     caches.ubseen[n] = p_end
@@ -247,6 +231,25 @@ def _backed_up_vector(n, a, fb, b, model, lower, caches, scratch):  # pragma: no
 
 
 @nb.njit(cache=True, inline="always")
+def _best_vector_dense(b, G, k_end):  # pragma: no cover
+    """The first vector of ``G[:k_end]`` best at ``b``, summing over all states.
+
+    Same choice as :func:`~apomdp.solvers.sarsop.bounds.best_vector` (the products that one
+    skips are zeros), without a branch per state: faster on the dense beliefs met here.
+    """
+    best_v = -np.inf
+    best_k = 0
+    for k in range(k_end):
+        v = 0.0
+        for s in range(b.shape[0]):
+            v += b[s] * G[k, s]
+        if v > best_v:
+            best_v = v
+            best_k = k
+    return best_k
+
+
+@nb.njit(cache=True, inline="always")
 def backup_lower(n, model, nodes, lower, caches, scratch, cnt):  # pragma: no cover
     """Lower-bound backup at node ``n`` (refreshed); returns False if out of capacity."""
     b = nodes.B[n]
@@ -256,10 +259,10 @@ def backup_lower(n, model, nodes, lower, caches, scratch, cnt):  # pragma: no co
     fb = -1
     for o in range(model.n_o):
         if caches.poba[n, a, o] <= EPS:
-            fb = best_vector(b, G, cnt[N_VECTORS])[0]
+            fb = _best_vector_dense(b, G, cnt[N_VECTORS])
             break
     val = _backed_up_vector(n, a, fb, b, model, lower, caches, scratch)
-    cur = best_vector(b, G, cnt[N_VECTORS])[1]
+    cur = lower_value(b, G, cnt[N_VECTORS])
     if val > cur + 1e-12 * (1.0 + abs(val)):
         k = cnt[N_VECTORS]
         if k >= G.shape[0]:

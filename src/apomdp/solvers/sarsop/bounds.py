@@ -11,11 +11,11 @@ Initial upper bound
     for small models), so each iterate is valid and it may be cut short by a deadline. Its
     ``max_a Q(s, a)`` are the upper bound's corner values.
 Reading the lower bound
-    ``V(b) >= max_k b . G[k]`` (:func:`best_vector`).
+    ``V(b) >= max_k b . G[k]`` (:func:`lower_value`, :func:`best_vector`).
 Reading the upper bound
     Sawtooth interpolation (Hauskrecht 2000) over the corners and the points ``(b_i, V_i)``:
     ``V(b) <= b . corner + min_i phi_i(b) (V_i - b_i . corner)`` with
-    ``phi_i(b) = min_{s in supp b_i} b(s) / b_i(s)`` (:func:`sawtooth`).
+    ``phi_i(b) = min_{s in supp b_i} b(s) / b_i(s)`` (:func:`sawtooth_children`).
 
 Array layouts are those of :mod:`apomdp.solvers.sarsop.state`.
 """
@@ -27,7 +27,7 @@ import time
 import numba as nb
 import numpy as np
 
-from apomdp.solvers.sarsop.state import FloatArray, Model
+from apomdp.solvers.sarsop.state import EPS, FloatArray, Model
 
 #: Up to this many states the MDP is solved exactly (policy iteration) for the bounds.
 EXACT_MDP_MAX_STATES = 256
@@ -169,8 +169,22 @@ def mdp_q(model, max_iter):  # pragma: no cover
 
 
 @nb.njit(cache=True, inline="always")
+def lower_value(b, G, k_end):  # pragma: no cover
+    """The lower bound ``max_k b . G[k]`` at belief ``b`` over the vectors ``G[:k_end]``."""
+    best_v = -np.inf
+    for k in range(k_end):
+        v = 0.0
+        for s in range(b.shape[0]):
+            if b[s] != 0.0:
+                v += b[s] * G[k, s]
+        if v > best_v:
+            best_v = v
+    return best_v
+
+
+@nb.njit(cache=True, inline="always")
 def best_vector(b, G, k_end):  # pragma: no cover
-    """``(k, b . G[k])`` for the first vector of ``G[:k_end]`` best at belief ``b``."""
+    """The first of the vectors ``G[:k_end]`` best at belief ``b``."""
     best_v = -np.inf
     best_k = 0
     for k in range(k_end):
@@ -181,46 +195,59 @@ def best_vector(b, G, k_end):  # pragma: no cover
         if v > best_v:
             best_v = v
             best_k = k
-    return best_k, best_v
+    return best_k
 
 
-@nb.njit(cache=True, inline="always")
-def sawtooth(x, inv, support, n_support, upper, first, stop, bound):  # pragma: no cover
-    """Sawtooth upper bound at ``b = x * inv``, tightening ``bound``.
+@nb.njit(cache=True)
+def sawtooth_children(n, first, stop, model, upper, caches, scratch):  # pragma: no cover
+    """Tighten the cached upper bounds ``cub[n, a, o]`` of node ``n``'s possible children.
 
-    ``x`` is the unnormalised belief (``inv`` its inverse mass), non-zero only on
-    ``support[:n_support]``; points ``first..stop-1`` are read (the caller has folded the
-    others into ``bound`` already). A point needing a state ``b`` lacks (``phi = 0``, found
-    from the 64-bit support signatures) or retired (``p_delta == 0``) is skipped.
+    Child ``b = joint[a, o] / poba[n, a, o]`` (``scratch`` holds node ``n``'s successors) is
+    bounded by the corners and the points ``first..stop-1`` (the others are folded into
+    ``cub`` already). A point needing a state ``b`` lacks (``phi = 0``, found from the 64-bit
+    support signatures) or retired (``p_delta == 0``) is skipped.
     """
+    # (one function for all children, its arrays unpacked once: a call per child would
+    # reference-count the arrays in the loop and spill its registers)
     corner, p_ptr, p_idx, p_val = upper.corner, upper.p_ptr, upper.p_idx, upper.p_val
     p_delta, p_sig = upper.p_delta, upper.p_sig
-    cv = 0.0
-    csig = np.int64(0)
-    for j in range(n_support):
-        sp = support[j]
-        v = x[sp]
-        if v > 0.0:
-            cv += v * corner[sp]
-            csig |= np.int64(1) << (sp & 63)
-    cv *= inv
-    ub = bound
-    if ub > cv:
-        ub = cv
-    for i in range(first, stop):
-        if p_delta[i] == 0.0 or p_sig[i] & ~csig:
-            continue  # retired, or a state of point i is impossible here (phi = 0)
-        phi = np.inf
-        for e in range(p_ptr[i], p_ptr[i + 1]):
-            ratio = x[p_idx[e]] * inv / p_val[e]
-            if ratio < phi:
-                phi = ratio
-                if phi == 0.0:
-                    break
-        cand = cv + phi * p_delta[i]
-        if cand < ub:
-            ub = cand
-    return ub
+    poba, cub = caches.poba, caches.cub
+    joint, sup, nsup = scratch.joint, scratch.sup, scratch.nsup
+    for a in range(model.n_a):
+        ns = nsup[a]
+        for o in range(model.n_o):
+            po = poba[n, a, o]
+            if po <= EPS:
+                continue
+            inv = 1.0 / po
+            if not (first < stop or cub[n, a, o] == np.inf):
+                continue
+            cv = 0.0
+            csig = np.int64(0)
+            for j in range(ns):
+                sp = sup[a, j]
+                v = joint[a, o, sp]
+                if v > 0.0:
+                    cv += v * corner[sp]
+                    csig |= np.int64(1) << (sp & 63)
+            cv *= inv
+            ub = cub[n, a, o]
+            if ub > cv:
+                ub = cv
+            for i in range(first, stop):
+                if p_sig[i] & ~csig or p_delta[i] == 0.0:
+                    continue  # a state of point i is impossible here (phi = 0), or retired
+                phi = np.inf
+                for e in range(p_ptr[i], p_ptr[i + 1]):
+                    ratio = joint[a, o, p_idx[e]] * inv / p_val[e]
+                    if ratio < phi:
+                        phi = ratio
+                        if phi == 0.0:
+                            break
+                cand = cv + phi * p_delta[i]
+                if cand < ub:
+                    ub = cand
+            cub[n, a, o] = ub
 
 
 # ----------------------------------------------------------------- initial bounds

@@ -49,7 +49,7 @@ def _used_vectors(model, nodes, lower, caches, cnt, with_children):  # pragma: n
     for n in range(n_nodes):
         if nodes.link[n, LINK_PARENT] >= 0:
             continue
-        keep[best_vector(nodes.B[n], lower.G, k_end)[0]] = True
+        keep[best_vector(nodes.B[n], lower.G, k_end)] = True
     for n in range(n_nodes):
         if not caches.init[n]:
             continue
