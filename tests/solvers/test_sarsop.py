@@ -9,7 +9,7 @@ from apomdp.errors import ValidationError
 from apomdp.formats.pomdp_file import read_pomdp
 from apomdp.solvers.pbvi import PBVISolver
 from apomdp.solvers.qmdp import QMDPSolver
-from apomdp.solvers.sarsop import SARSOPSolver
+from apomdp.solvers.sarsop import SARSOPSolver, _cache, backup, bounds, prune, sample, tree
 from tests.core.test_model_belief_policy import tiger
 
 BENCH = Path(__file__).resolve().parents[3] / "shared" / "benchmarks"
@@ -158,6 +158,22 @@ def test_pbvi_baseline_shares_the_backups():
     res = PBVISolver(precision=1e-2, timeout=2).solve(tiger())
     assert res.lower == pytest.approx(19.37, abs=0.05)
     assert res.lower <= 19.3714
+
+
+def test_kernel_caches_are_keyed_on_the_whole_package():
+    # a cached kernel holds the kernels it calls from other modules: its cache must be
+    # invalidated when any module of the package changes, not only its own
+    kernels = [
+        f
+        for mod in (backup, bounds, prune, sample, tree)
+        for f in vars(mod).values()
+        if hasattr(f, "py_func") and f.py_func.__module__ == mod.__name__
+    ]
+    assert len(kernels) > 20
+    for f in kernels:
+        locator = f._cache._impl.locator
+        assert type(locator).__name__.startswith("SARSOP"), f
+        assert locator.get_source_stamp() == _cache.package_stamp()
 
 
 # ------------------------------------------------------------- benchmark references

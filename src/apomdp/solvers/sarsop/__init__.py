@@ -33,6 +33,8 @@ The inner loops are compiled with numba; the first call in a fresh environment c
 few seconds), later processes load them from the on-disk cache.
 """
 
+# first: the kernels' on-disk cache is keyed on every module of the package (see _cache)
+from apomdp.solvers.sarsop import _cache  # noqa: F401
 from apomdp.solvers.sarsop.bounds import EXACT_MDP_MAX_STATES
 from apomdp.solvers.sarsop.solver import (
     BoundsRecord,

@@ -1,0 +1,72 @@
+"""numba's on-disk cache of the SARSOP kernels, invalidated by a change to any of their modules.
+
+numba stamps a cached function with the content of its own source file only. A compiled
+kernel also contains the kernels it calls (``run_trials`` in ``sample.py`` holds ``backup``
+and ``refresh`` from ``backup.py``), so after an edit of ``backup.py`` alone it would keep
+running the old code. Importing this module registers cache locators that stamp the
+functions of this package with a hash of all the package's modules instead; functions
+elsewhere are left to numba's own locators.
+
+This uses numba's cache-locator extension point (``CacheImpl._locator_classes``); if a numba
+version lacks it, the kernels are cached with numba's per-file stamps.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from functools import cache
+from pathlib import Path
+from typing import Any
+
+from numba.core import caching
+
+_PACKAGE = Path(__file__).resolve().parent
+
+
+@cache
+def _hash(files: tuple[tuple[str, float, int], ...]) -> str:
+    h = hashlib.sha256()
+    for name, _, _ in files:
+        h.update(name.encode())
+        h.update((_PACKAGE / name).read_bytes())
+    return h.hexdigest()
+
+
+def package_stamp() -> str:
+    """SHA-256 of the package's Python modules (re-read when one changes on disk)."""
+    files = tuple(
+        (p.name, p.stat().st_mtime, p.stat().st_size) for p in sorted(_PACKAGE.glob("*.py"))
+    )
+    return _hash(files)
+
+
+def _package_locator(base: Any) -> Any:
+    """``base`` (a numba locator class) for this package's functions, stamped by the package."""
+
+    class PackageLocator(base):  # type: ignore[misc]
+        def get_source_stamp(self) -> str:
+            return package_stamp()
+
+        @classmethod
+        def from_function(cls, py_func: Any, py_file: str) -> Any:
+            if Path(py_file).resolve().parent != _PACKAGE:
+                return None
+            return super().from_function(py_func, py_file)
+
+    PackageLocator.__name__ = PackageLocator.__qualname__ = f"SARSOP{base.__name__}"
+    return PackageLocator
+
+
+def _install() -> None:
+    try:
+        classes = caching.CacheImpl._locator_classes
+        mixin = caching._SourceFileBackedLocatorMixin
+    except AttributeError:  # pragma: no cover - numba without the extension point
+        return
+    if any(getattr(c, "__name__", "").startswith("SARSOP") for c in classes):
+        return
+    ours = [_package_locator(c) for c in classes if issubclass(c, mixin)]
+    classes[:0] = ours
+
+
+_install()
