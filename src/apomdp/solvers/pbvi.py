@@ -20,7 +20,8 @@ from apomdp.errors import ValidationError
 from apomdp.solvers.sarsop.backup import backup_node, refresh_node, root_bounds
 from apomdp.solvers.sarsop.bounds import blind_policy_vectors, initial_upper_bound
 from apomdp.solvers.sarsop.prune import prune_vectors
-from apomdp.solvers.sarsop.solver import BoundsRecord, SARSOPResult, compile_kernels
+from apomdp.solvers.sarsop.results import BoundsRecord, SARSOPResult
+from apomdp.solvers.sarsop.solver import compile_kernels
 from apomdp.solvers.sarsop.state import (
     N_BACKUPS,
     N_NODES,

@@ -27,7 +27,9 @@ Modules, in the order of the algorithm:
 - :mod:`~apomdp.solvers.sarsop.sample`: the sampling trials;
 - :mod:`~apomdp.solvers.sarsop.backup`: point-based backup of both bounds, node refresh;
 - :mod:`~apomdp.solvers.sarsop.prune`: alpha-vector pruning, upper-bound point compaction;
-- :mod:`~apomdp.solvers.sarsop.solver`: :class:`SARSOPSolver` and the solve loop.
+- :mod:`~apomdp.solvers.sarsop.solver`: :class:`SARSOPSolver` and the solve loop;
+- :mod:`~apomdp.solvers.sarsop.results`: :class:`SARSOPResult`, :class:`BoundsRecord`,
+  :class:`SARSOPPlan`.
 
 The inner loops are compiled with numba; the first call in a fresh environment compiles them (a
 few seconds), later processes load them from the on-disk cache.
@@ -36,13 +38,8 @@ few seconds), later processes load them from the on-disk cache.
 # first: the kernels' on-disk cache is keyed on every module of the package (see _cache)
 from apomdp.solvers.sarsop import _cache  # noqa: F401
 from apomdp.solvers.sarsop.bounds import EXACT_MDP_MAX_STATES
-from apomdp.solvers.sarsop.solver import (
-    BoundsRecord,
-    SARSOPPlan,
-    SARSOPResult,
-    SARSOPSolver,
-    compile_kernels,
-)
+from apomdp.solvers.sarsop.results import BoundsRecord, SARSOPPlan, SARSOPResult
+from apomdp.solvers.sarsop.solver import SARSOPSolver, compile_kernels
 from apomdp.solvers.sarsop.state import MAX_DEPTH
 
 __all__ = [

@@ -1,4 +1,4 @@
-"""The SARSOP solver: its configuration, the solve loop, and its results.
+"""The SARSOP solver: its configuration and the solve loop.
 
 :meth:`SARSOPSolver.solve` follows the paper's loop (Kurniawati, Hsu & Lee, RSS 2008, Alg. 1):
 
@@ -21,7 +21,6 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from functools import cached_property
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -30,7 +29,7 @@ from apomdp.core.model import TabularPOMDP, identity_observations
 from apomdp.core.policy import AlphaVectorPolicy
 from apomdp.core.transitions import TransitionOperator
 from apomdp.errors import ValidationError
-from apomdp.solvers.mdp import MDPSolution, PolicyIteration
+from apomdp.solvers.mdp import PolicyIteration
 from apomdp.solvers.sarsop.backup import root_bounds
 from apomdp.solvers.sarsop.bounds import (
     EXACT_MDP_MAX_STATES,
@@ -39,6 +38,7 @@ from apomdp.solvers.sarsop.bounds import (
     initial_upper_bound,
 )
 from apomdp.solvers.sarsop.prune import compact_retired_points, prune_vectors
+from apomdp.solvers.sarsop.results import BoundsRecord, SARSOPPlan, SARSOPResult
 from apomdp.solvers.sarsop.sample import sample_trials
 from apomdp.solvers.sarsop.state import (
     MAX_DEPTH,
@@ -83,61 +83,6 @@ def compile_kernels() -> None:
     z[0] = [[0.8, 0.2], [0.2, 0.8]]
     tiny = TabularPOMDP(t, np.array([[0.0, 1.0], [1.0, 0.0]]), z, 0.9)
     SARSOPSolver(precision=1e-2, max_iterations=20).solve(tiny)
-
-
-@dataclass(frozen=True)
-class BoundsRecord:
-    """Root bounds at one moment of a solve."""
-
-    seconds: float
-    lower: float
-    upper: float
-    alpha_vectors: int
-    beliefs: int
-    iterations: int
-
-
-@dataclass(frozen=True, eq=False)
-class SARSOPResult:
-    """Policy and diagnostics of a SARSOP solve.
-
-    Attributes
-    ----------
-    policy
-        The lower-bound alpha vectors as a policy.
-    lower, upper
-        Bounds on the optimal value at the initial belief.
-    seconds
-        Wall time.
-    iterations
-        Sampling trials run.
-    backups
-        Node backups performed.
-    history
-        Root bounds over time.
-    beliefs
-        Beliefs of the tree's nodes.
-    fib
-        The fast-informed-bound ``Q[s, a]`` used for the upper bound's corners.
-    converged
-        Whether the target precision was reached.
-    """
-
-    policy: AlphaVectorPolicy
-    lower: float
-    upper: float
-    seconds: float
-    iterations: int
-    backups: int
-    history: tuple[BoundsRecord, ...]
-    beliefs: FloatArray
-    fib: FloatArray
-    converged: bool
-
-    @property
-    def gap(self) -> float:
-        """``upper - lower`` at the root."""
-        return self.upper - self.lower
 
 
 def _next_batch(batch: int, elapsed: float) -> int:
@@ -417,45 +362,3 @@ class SARSOPSolver:
             prev = None if previous is None or not previous.results else previous.results[i]
             results.append(self.solve(model, prev))
         return SARSOPPlan(tuple(results), batched)
-
-
-@dataclass(frozen=True, eq=False)
-class SARSOPPlan:
-    """SARSOP results for the models of an agent, with one (batched) policy.
-
-    Attributes
-    ----------
-    results
-        One :class:`SARSOPResult` per model (empty on the fully observable shortcut).
-    batched
-        Whether the agent is batched (the policy then has a leading axis).
-    mdp
-        On the fully observable shortcut: the exact MDP solution whose ``Q`` columns are the
-        vectors.
-    value
-        On the shortcut: the optimal value at the root belief(s) (lower = upper bound).
-    seconds
-        Wall time of the shortcut.
-    """
-
-    results: tuple[SARSOPResult, ...]
-    batched: bool
-    mdp: MDPSolution | None = None
-    value: FloatArray | None = None
-    seconds: float = 0.0
-
-    @cached_property
-    def policy(self) -> AlphaVectorPolicy:
-        """All models' vectors, padded to one size by repeating each model's first vector."""
-        if self.mdp is not None:
-            return AlphaVectorPolicy.from_q(self.mdp.q)
-        if not self.batched:
-            return self.results[0].policy
-        k = max(r.policy.n_vectors for r in self.results)
-        alphas, actions = [], []
-        for r in self.results:
-            pad = k - r.policy.n_vectors
-            al, ac = r.policy.alphas, r.policy.actions
-            alphas.append(np.concatenate([al, np.repeat(al[:1], pad, axis=0)]))
-            actions.append(np.concatenate([ac, np.repeat(ac[:1], pad)]))
-        return AlphaVectorPolicy(np.stack(alphas), np.stack(actions))

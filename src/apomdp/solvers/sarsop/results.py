@@ -1,0 +1,109 @@
+"""What a SARSOP solve returns: the root's bounds over time, the result, an agent's plan."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+
+from apomdp.core.policy import AlphaVectorPolicy
+from apomdp.solvers.mdp import MDPSolution
+from apomdp.solvers.sarsop.state import FloatArray
+
+
+@dataclass(frozen=True)
+class BoundsRecord:
+    """Root bounds at one moment of a solve."""
+
+    seconds: float
+    lower: float
+    upper: float
+    alpha_vectors: int
+    beliefs: int
+    iterations: int
+
+
+@dataclass(frozen=True, eq=False)
+class SARSOPResult:
+    """Policy and diagnostics of a SARSOP solve.
+
+    Attributes
+    ----------
+    policy
+        The lower-bound alpha vectors as a policy.
+    lower, upper
+        Bounds on the optimal value at the initial belief.
+    seconds
+        Wall time.
+    iterations
+        Sampling trials run.
+    backups
+        Node backups performed.
+    history
+        Root bounds over time.
+    beliefs
+        Beliefs of the tree's nodes.
+    fib
+        The fast-informed-bound ``Q[s, a]`` used for the upper bound's corners.
+    converged
+        Whether the target precision was reached.
+    """
+
+    policy: AlphaVectorPolicy
+    lower: float
+    upper: float
+    seconds: float
+    iterations: int
+    backups: int
+    history: tuple[BoundsRecord, ...]
+    beliefs: FloatArray
+    fib: FloatArray
+    converged: bool
+
+    @property
+    def gap(self) -> float:
+        """``upper - lower`` at the root."""
+        return self.upper - self.lower
+
+
+@dataclass(frozen=True, eq=False)
+class SARSOPPlan:
+    """SARSOP results for the models of an agent, with one (batched) policy.
+
+    Attributes
+    ----------
+    results
+        One :class:`SARSOPResult` per model (empty on the fully observable shortcut).
+    batched
+        Whether the agent is batched (the policy then has a leading axis).
+    mdp
+        On the fully observable shortcut: the exact MDP solution whose ``Q`` columns are the
+        vectors.
+    value
+        On the shortcut: the optimal value at the root belief(s) (lower = upper bound).
+    seconds
+        Wall time of the shortcut.
+    """
+
+    results: tuple[SARSOPResult, ...]
+    batched: bool
+    mdp: MDPSolution | None = None
+    value: FloatArray | None = None
+    seconds: float = 0.0
+
+    @cached_property
+    def policy(self) -> AlphaVectorPolicy:
+        """All models' vectors, padded to one size by repeating each model's first vector."""
+        if self.mdp is not None:
+            return AlphaVectorPolicy.from_q(self.mdp.q)
+        if not self.batched:
+            return self.results[0].policy
+        k = max(r.policy.n_vectors for r in self.results)
+        alphas, actions = [], []
+        for r in self.results:
+            pad = k - r.policy.n_vectors
+            al, ac = r.policy.alphas, r.policy.actions
+            alphas.append(np.concatenate([al, np.repeat(al[:1], pad, axis=0)]))
+            actions.append(np.concatenate([ac, np.repeat(ac[:1], pad)]))
+        return AlphaVectorPolicy(np.stack(alphas), np.stack(actions))
