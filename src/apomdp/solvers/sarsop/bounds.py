@@ -198,7 +198,7 @@ def best_vector(b, G, k_end):  # pragma: no cover
     return best_k
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def sawtooth_children(n, first, stop, model, upper, caches, scratch):  # pragma: no cover
     """Tighten the cached upper bounds ``cub[n, a, o]`` of node ``n``'s possible children.
 
@@ -207,8 +207,8 @@ def sawtooth_children(n, first, stop, model, upper, caches, scratch):  # pragma:
     ``cub`` already). A point needing a state ``b`` lacks (``phi = 0``, found from the 64-bit
     support signatures) or retired (``p_delta == 0``) is skipped.
     """
-    # (one function for all children, its arrays unpacked once: a call per child would
-    # reference-count the arrays in the loop and spill its registers)
+    # (one loop over all children, the arrays unpacked once: a helper per child would
+    # reference-count its array arguments in the loop, and spill the point loop's registers)
     corner, p_ptr, p_idx, p_val = upper.corner, upper.p_ptr, upper.p_idx, upper.p_val
     p_delta, p_sig = upper.p_delta, upper.p_sig
     poba, cub = caches.poba, caches.cub
