@@ -1,0 +1,378 @@
+"""The SARSOP solver: its configuration and the solve loop.
+
+:meth:`SARSOPSolver.solve` follows the paper's loop (Kurniawati, Hsu & Lee, RSS 2008, Alg. 1):
+
+1. initialise the bounds (:mod:`~apomdp.solvers.sarsop.bounds`): blind-policy (or exact MDP)
+   vectors below, the fast informed bound's corners above, and the tree's root at ``b0``;
+2. repeat until the root's gap is within ``precision`` or a limit stops it (``timeout``,
+   ``max_iterations``, ``max_alpha_vectors``): *sample* a path down the tree
+   (:mod:`~apomdp.solvers.sarsop.sample`), *back up* both bounds along it, deepest node first
+   (:mod:`~apomdp.solvers.sarsop.backup`), and *prune* the vectors once their number has grown
+   (:mod:`~apomdp.solvers.sarsop.prune`).
+
+Step 2 runs compiled, in batches of trials sized to take ~20 ms (doubled below 10 ms, halved
+above 50 ms), so that the limits and the progress reports stay responsive; retired upper-bound
+points are compacted between batches. The root's bounds are recorded (:class:`BoundsRecord`)
+at the start, about every 0.2 s, on convergence and at the end.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from apomdp.core.model import TabularPOMDP, identity_observations
+from apomdp.core.policy import AlphaVectorPolicy
+from apomdp.core.transitions import TransitionOperator
+from apomdp.errors import ValidationError
+from apomdp.solvers.mdp import PolicyIteration
+from apomdp.solvers.sarsop.backup import root_bounds
+from apomdp.solvers.sarsop.bounds import (
+    EXACT_MDP_MAX_STATES,
+    blind_policy_vectors,
+    exact_mdp_q,
+    initial_upper_bound,
+)
+from apomdp.solvers.sarsop.prune import compact_retired_points, prune_vectors
+from apomdp.solvers.sarsop.results import BoundsRecord, SARSOPPlan, SARSOPResult
+from apomdp.solvers.sarsop.sample import sample_trials
+from apomdp.solvers.sarsop.state import (
+    MAX_DEPTH,
+    N_BACKUPS,
+    N_NODES,
+    N_TRIALS,
+    N_VECTORS,
+    N_VECTORS_PRUNED,
+    STATUS_CONVERGED,
+    FloatArray,
+)
+from apomdp.solvers.sarsop.tree import Workspace
+
+__all__ = [
+    "EXACT_MDP_MAX_STATES",
+    "MAX_DEPTH",
+    "BoundsRecord",
+    "SARSOPPlan",
+    "SARSOPResult",
+    "SARSOPSolver",
+    "compile_kernels",
+]
+
+#: Largest number of trials in one compiled batch.
+MAX_BATCH = 1 << 16
+
+_compiled = False
+
+
+def compile_kernels() -> None:
+    """Compile (or load from numba's cache) the kernels by solving a 2-state POMDP once.
+
+    :meth:`SARSOPSolver.solve` calls it before starting its clock, so compilation never eats
+    into a time limit.
+    """
+    global _compiled
+    if _compiled:
+        return
+    _compiled = True
+    t = np.broadcast_to(np.eye(2), (2, 2, 2)).copy()
+    z = np.full((2, 2, 2), 0.5)
+    z[0] = [[0.8, 0.2], [0.2, 0.8]]
+    tiny = TabularPOMDP(t, np.array([[0.0, 1.0], [1.0, 0.0]]), z, 0.9)
+    SARSOPSolver(precision=1e-2, max_iterations=20).solve(tiny)
+
+
+def _next_batch(batch: int, elapsed: float) -> int:
+    """The next batch size: aim for batches of ~20 ms so limits and progress stay responsive."""
+    if elapsed < 0.01:
+        return min(batch * 2, MAX_BATCH)
+    if elapsed > 0.05:
+        return max(1, batch // 2)
+    return batch
+
+
+def _fully_observable(model: TabularPOMDP) -> bool:
+    """True if every ``Z[a]`` is the identity (the observation is the next state)."""
+    z = model.Z
+    return z.shape[1] == z.shape[2] and bool(np.all(z == np.eye(z.shape[1])[None, :, :]))
+
+
+@dataclass(frozen=True)
+class SARSOPSolver:
+    """SARSOP configuration (parameters only; :meth:`solve` does the work).
+
+    Parameters
+    ----------
+    precision
+        Stop when ``upper - lower`` at the initial belief is at most this.
+    timeout
+        Wall-time limit in seconds (``None``: none).
+    max_iterations
+        Cap on sampling trials (``None``: none).
+    max_alpha_vectors
+        Memory cap: stop once the lower bound holds this many vectors after pruning.
+    kappa
+        Each trial aims to shrink the root gap to this fraction of its current size.
+    prune_growth
+        Prune alpha vectors when their number grew by this fraction since the last pruning.
+    fib_time_fraction
+        Share of the timeout the fast informed bound may use (it stays a valid bound when cut).
+    warm_start
+        Start from the ``previous`` result :meth:`solve` and :meth:`plan` are given (false:
+        ignore it and solve from scratch).
+    """
+
+    precision: float = 1e-3
+    timeout: float | None = None
+    max_iterations: int | None = None
+    max_alpha_vectors: int | None = None
+    kappa: float = 0.5
+    prune_growth: float = 0.25
+    fib_time_fraction: float = 0.2
+    warm_start: bool = field(default=True, metadata={"recorded": "non-default"})
+
+    @property
+    def name(self) -> str:
+        """Registry name: ``"sarsop"``."""
+        return "sarsop"
+
+    def __post_init__(self) -> None:
+        if not self.precision > 0:
+            raise ValidationError("precision", f"must be > 0, got {self.precision}")
+        if self.timeout is not None and not self.timeout > 0:
+            raise ValidationError("timeout", f"must be > 0 seconds, got {self.timeout}")
+        if self.max_iterations is not None and self.max_iterations < 0:
+            raise ValidationError("max_iterations", f"must be >= 0, got {self.max_iterations}")
+        if self.max_alpha_vectors is not None and self.max_alpha_vectors < 1:
+            raise ValidationError(
+                "max_alpha_vectors", f"must be >= 1, got {self.max_alpha_vectors}"
+            )
+        if not 0 < self.kappa < 1:
+            raise ValidationError("kappa", f"must be in (0, 1), got {self.kappa}")
+
+    def solve(
+        self,
+        model: TabularPOMDP,
+        previous: SARSOPResult | None = None,
+        progress: Callable[[BoundsRecord], None] | None = None,
+    ) -> SARSOPResult:
+        """Solve a POMDP.
+
+        Parameters
+        ----------
+        model
+            The POMDP (``discount < 1``).
+        previous
+            A previous result on a nearby model (same sizes; ignored without ``warm_start``).
+            Its fast informed bound is made valid for the new model (shifted by its Bellman
+            excess, then iterated a little), so the upper bound starts close instead of from
+            ``max R / (1 - gamma)``; everything else is recomputed on the new model and the
+            bounds stay certified. (Re-using the previous alpha vectors would not be: they are
+            plan values under the old model.)
+        progress
+            Called with the root bounds now and then (about every 0.2 s and at the end).
+
+        Raises
+        ------
+        ValidationError
+            If the discount is not below 1.
+        """
+        if not 0.0 <= model.discount < 1.0:
+            raise ValidationError(
+                "discount",
+                f"is {model.discount}; SARSOP solves discounted infinite-horizon problems and "
+                "needs 0 <= discount < 1",
+            )
+        compile_kernels()
+        t0 = time.perf_counter()
+        deadline = None if self.timeout is None else t0 + self.timeout
+        fib_deadline = None if self.timeout is None else t0 + self.fib_time_fraction * self.timeout
+        ws = Workspace(model)
+        fib = self._initialise_bounds(
+            ws, model, previous if self.warm_start else None, fib_deadline
+        )
+        history: list[BoundsRecord] = []
+
+        def record() -> BoundsRecord:
+            lo, hi = root_bounds(ws)
+            cnt = ws.cnt
+            rec = BoundsRecord(
+                time.perf_counter() - t0,
+                lo,
+                hi,
+                int(cnt[N_VECTORS]),
+                int(cnt[N_NODES]),
+                int(cnt[N_TRIALS]),
+            )
+            history.append(rec)
+            if progress is not None:
+                progress(rec)
+            return rec
+
+        rec = record()
+        batch = 1
+        last_report = time.perf_counter()
+        while rec.upper - rec.lower > self.precision and not self._stopped(ws, deadline):
+            done = int(ws.cnt[N_TRIALS])
+            t_batch = time.perf_counter()
+            # sample trials: each samples a path, backs up along it and prunes if grown
+            status = self._trials(ws, self._batch_size(batch, done))
+            batch = _next_batch(batch, time.perf_counter() - t_batch)
+            if status == STATUS_CONVERGED or time.perf_counter() - last_report >= 0.2:
+                last_report = time.perf_counter()
+                rec = record()
+            else:
+                lo, hi = float(ws.nodes.lb[0]), float(ws.nodes.ub[0])
+                rec = BoundsRecord(rec.seconds, lo, hi, rec.alpha_vectors, rec.beliefs, done)
+        prune_vectors(ws, with_children=True)
+        final = record()
+        return self._result(ws, final, history, fib, t0)
+
+    # ---------------------------------------------------------- solve steps
+    def _initialise_bounds(
+        self,
+        ws: Workspace,
+        model: TabularPOMDP,
+        previous: SARSOPResult | None,
+        fib_deadline: float | None,
+    ) -> FloatArray:
+        """Initial vectors and corner values, and the root; returns the fast informed bound."""
+        prev_fib = None
+        if (
+            previous is not None
+            and previous.fib.shape == (ws.n_s, ws.n_a)
+            and previous.policy.n_states == ws.n_s
+        ):
+            prev_fib = previous.fib
+        q_mdp = exact_mdp_q(ws.model)
+        if q_mdp is not None and _fully_observable(model):
+            # With exact observations, "take a, then act optimally on the observed state" is
+            # a plan whose value is Q_MDP[:, a]: exact lower-bound vectors.
+            for a in range(ws.n_a):
+                ws.add_vector(q_mdp[:, a], a)
+        else:
+            blind = blind_policy_vectors(ws.model)
+            for a in range(ws.n_a):
+                ws.add_vector(blind[a], a)
+        fib = initial_upper_bound(ws.model, prev_fib, fib_deadline, q_mdp)
+        ws.upper.corner[:] = fib.max(axis=1)
+        ws.add_node(np.asarray(model.b0, dtype=np.float64), 0)
+        ws.cnt[N_VECTORS_PRUNED] = ws.cnt[N_VECTORS]
+        return fib
+
+    def _stopped(self, ws: Workspace, deadline: float | None) -> bool:
+        """Whether a limit stops the solve (the vector cap after pruning once more)."""
+        now = time.perf_counter()
+        if deadline is not None and now >= deadline:
+            return True
+        if self.max_iterations is not None and int(ws.cnt[N_TRIALS]) >= self.max_iterations:
+            return True
+        if self.max_alpha_vectors is not None and ws.cnt[N_VECTORS] >= self.max_alpha_vectors:
+            prune_vectors(ws)
+            if ws.cnt[N_VECTORS] >= self.max_alpha_vectors:
+                return True
+        return False
+
+    def _batch_size(self, batch: int, done: int) -> int:
+        """Trials in the next batch: ``batch``, within ``max_iterations``."""
+        if self.max_iterations is None:
+            return batch
+        return min(batch, self.max_iterations - done)
+
+    def _trials(self, ws: Workspace, n: int) -> int:
+        """Compact retired points, then run up to ``n`` trials; returns the batch's status."""
+        compact_retired_points(ws)
+        return sample_trials(ws, n, self.precision, self.kappa, self.prune_growth)
+
+    def _result(
+        self,
+        ws: Workspace,
+        final: BoundsRecord,
+        history: list[BoundsRecord],
+        fib: FloatArray,
+        t0: float,
+    ) -> SARSOPResult:
+        """The result: the lower bound's vectors as the policy, and the diagnostics."""
+        k = int(ws.cnt[N_VECTORS])
+        return SARSOPResult(
+            policy=AlphaVectorPolicy(ws.lower.G[:k].copy(), ws.lower.G_act[:k].copy()),
+            lower=final.lower,
+            upper=final.upper,
+            seconds=time.perf_counter() - t0,
+            iterations=int(ws.cnt[N_TRIALS]),
+            backups=int(ws.cnt[N_BACKUPS]),
+            history=tuple(history),
+            beliefs=ws.nodes.B[: int(ws.cnt[N_NODES])][ws.tree_mask()].copy(),
+            fib=fib,
+            converged=final.upper - final.lower <= self.precision,
+        )
+
+    def plan(
+        self,
+        transitions: TransitionOperator,
+        rewards: ArrayLike,
+        discount: float,
+        previous: SARSOPPlan | None = None,
+        observations: FloatArray | None = None,
+        belief: FloatArray | None = None,
+    ) -> SARSOPPlan:
+        """Solve the αPOMDP agent's model(s): one SARSOP solve per model of a batch.
+
+        When the state is observed exactly (``observations`` omitted) SARSOP's bounds meet at
+        the first root backup: the MDP's ``Q`` columns are exact lower-bound vectors (the value
+        of "take ``a``, then act optimally on the observed state") and the fast informed bound
+        equals the MDP bound. :meth:`solve` finds this on its own; here, for the agent's
+        batches, the same result is computed for all models at once (exact policy iteration,
+        warm-started from the previous plan) instead of model by model.
+
+        Parameters
+        ----------
+        transitions
+            The learned model (batched or not).
+        rewards
+            ``R[..., s, a]``.
+        discount
+            ``gamma``.
+        previous
+            The previous plan (its per-model results warm-start the solves).
+        observations
+            ``Z[a, s', o]``; identity (fully observable) if omitted.
+        belief
+            Root belief(s); uniform if omitted (the original code's initial belief).
+        """
+        r = np.asarray(rewards, dtype=np.float64)
+        batched = bool(transitions.batch_shape)
+        n_models = transitions.batch_shape[0] if batched else 1
+        n_a, n_s = transitions.n_actions, transitions.n_states
+        if not self.warm_start:
+            previous = None
+        if observations is None and n_s <= EXACT_MDP_MAX_STATES:
+            warm = previous.mdp if previous is not None else None
+            t0 = time.perf_counter()
+            sol = PolicyIteration().solve(transitions, r, discount, previous=warm)
+            b = (
+                np.full((*transitions.batch_shape, n_s), 1.0 / n_s)
+                if belief is None
+                else np.asarray(belief, dtype=np.float64)
+            )
+            value = (np.asarray(sol.q) * b[..., :, None]).sum(axis=-2).max(axis=-1)
+            return SARSOPPlan((), batched, sol, np.asarray(value), time.perf_counter() - t0)
+        t_all = transitions.dense().reshape(n_models, n_a, n_s, n_s)
+        z = (
+            identity_observations(n_s, n_a)
+            if observations is None
+            else np.asarray(observations, dtype=np.float64)
+        )
+        r_all = r.reshape(n_models, n_s, n_a)
+        b_all = None if belief is None else np.asarray(belief).reshape(n_models, n_s)
+        results = []
+        for i in range(n_models):
+            model = TabularPOMDP.trusted(
+                t_all[i], r_all[i], z, discount, None if b_all is None else b_all[i]
+            )
+            prev = None if previous is None or not previous.results else previous.results[i]
+            results.append(self.solve(model, prev))
+        return SARSOPPlan(tuple(results), batched)
