@@ -22,6 +22,7 @@ from apomdp.server.store import Store
 
 ROOT = Path(__file__).resolve().parents[2]
 _LISTENING = re.compile(r"listening on (http://\S+) ")
+_READY = re.compile(r"apomdp serve: ready: ")
 
 
 @dataclass
@@ -43,7 +44,7 @@ class ServerProcess:
 def start_server(
     db: Path, token: str | None = None, extra: tuple[str, ...] = (), timeout: float = 30.0
 ) -> ServerProcess:
-    """Start a server on a free port and wait for its "listening" line."""
+    """Start a server on a free port and wait until it has restored its sessions."""
     cmd = [sys.executable, "-m", "apomdp.server", "--port", "0", "--db", str(db), *extra]
     if token:
         cmd += ["--token", token]
@@ -62,6 +63,7 @@ def start_server(
             m = _LISTENING.search(line)
             if m and not found:
                 found.append(m.group(1))
+            if _READY.search(line):
                 ready.set()
         ready.set()
 

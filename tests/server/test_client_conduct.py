@@ -11,6 +11,7 @@ from collections import Counter
 import numpy as np
 import pytest
 
+from apomdp.cli.main import main as cli_main
 from apomdp.client import (
     Client,
     ConnectionFailed,
@@ -26,7 +27,6 @@ from apomdp.server.service import SessionService
 from apomdp.server.store import Store
 from apomdp.simulation.scenarios import reduced
 
-from . import cli_harness
 from .conftest import start_server
 
 TOKEN = "t0ken"
@@ -72,16 +72,14 @@ def test_conduct_reproduces_the_offline_simulation_exactly(server):
 )
 def test_conduct_command_prints_what_simulate_prints(server, capsys, options):
     small = ["--trials", "6", "--iterations", "25", "--seed", "4", *options]
-    assert cli_harness.main(["simulate", *small, "--workers", "1", "--json"]) == 0
+    assert cli_main(["simulate", *small, "--workers", "1", "--json"]) == 0
     offline = json.loads(capsys.readouterr().out)
-    assert (
-        cli_harness.main(["conduct", "--url", server.url, *small, "--workers", "3", "--json"]) == 0
-    )
+    assert cli_main(["conduct", "--url", server.url, *small, "--workers", "3", "--json"]) == 0
     online = json.loads(capsys.readouterr().out)
     assert set(online) == set(offline)
     for key in ("top3_percent", "cumulative_reward", "final_entropy", "true_impact", "mean_value"):
         assert online[key] == offline[key], key
-    assert cli_harness.main(["conduct", "--url", server.url, *small]) == 0
+    assert cli_main(["conduct", "--url", server.url, *small]) == 0
     out = capsys.readouterr().out
     assert "QMDP" in out and "±" in out and "sync re-planning" in out
 
@@ -96,7 +94,7 @@ def test_conduct_command_prints_what_simulate_prints(server, capsys, options):
 )
 def test_conduct_errors_are_one_line(server, capsys, extra, needle):
     argv = ["conduct", "--url", server.url, "--trials", "2", "--iterations", "3", *extra]
-    assert cli_harness.main(argv) == 2
+    assert cli_main(argv) == 2
     err = capsys.readouterr().err
     assert needle in err and err.count("\n") == 1
 
@@ -261,10 +259,10 @@ def test_clean_restart_restores_counts_policy_and_next_action(launch, tmp_path):
 )
 def test_conduct_reproduces_simulate_for_exploration_strategies(server, capsys, options):
     small = ["--trials", "20", "--iterations", "30", "--seed", "5", *options]
-    assert cli_harness.main(["simulate", *small, "--workers", "1", "--json"]) == 0
+    assert cli_main(["simulate", *small, "--workers", "1", "--json"]) == 0
     offline = json.loads(capsys.readouterr().out)
     argv = ["conduct", "--url", server.url, *small, "--workers", "4", "--json"]
-    assert cli_harness.main(argv) == 0
+    assert cli_main(argv) == 0
     online = json.loads(capsys.readouterr().out)
     assert set(online) == set(offline) and online["reward_params"] == offline["reward_params"]
     for key in ("top3_percent", "cumulative_reward", "final_entropy", "true_impact", "mean_value"):
@@ -281,7 +279,7 @@ def test_conduct_reproduces_simulate_for_exploration_strategies(server, capsys, 
 )
 def test_conduct_rejects_what_the_service_cannot_run(server, capsys, extra, needle):
     argv = ["conduct", "--url", server.url, "--trials", "2", "--iterations", "3", *extra]
-    assert cli_harness.main(argv) == 2
+    assert cli_main(argv) == 2
     err = capsys.readouterr().err
     assert needle in err and err.count("\n") == 1
 

@@ -3,11 +3,11 @@ import sys
 import pexpect
 import pytest
 
+from apomdp.cli.main import main as cli_main
 from apomdp.server import interact
 from apomdp.server.service import SessionService
 from apomdp.server.store import Store
 
-from . import cli_harness
 from .conftest import ROOT
 
 
@@ -79,7 +79,7 @@ def test_iterations_eof_and_resume(service, tmp_path):
 def spawn(args, **kw):
     return pexpect.spawn(
         sys.executable,
-        ["-m", "tests.server.cli_harness", "interact", *args],
+        ["-m", "apomdp.cli.main", "interact", *args],
         cwd=str(ROOT),
         encoding="utf-8",
         timeout=30,
@@ -130,6 +130,6 @@ def test_interact_in_a_pseudo_terminal(tmp_path):
 
 
 def test_resuming_an_unknown_session_is_one_line(tmp_path, capsys):
-    assert cli_harness.main(["interact", "--db", str(tmp_path / "x.db"), "--session", "nope"]) == 2
+    assert cli_main(["interact", "--db", str(tmp_path / "x.db"), "--session", "nope"]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "session: no session 'nope' in" in err

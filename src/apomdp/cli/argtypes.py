@@ -52,3 +52,22 @@ def param(text: str) -> tuple[str, float]:
             f"{key.strip()}: must be a number, got {value!r}"
         ) from None
     return key.strip().replace("-", "_"), number
+
+
+_UNITS = {"": 1, "k": 1 << 10, "m": 1 << 20, "g": 1 << 30, "t": 1 << 40}
+
+
+def byte_size(text: str) -> int:
+    """A size in bytes: an integer, optionally with a binary unit (``512M``, ``8G``, ``8GiB``)."""
+    t = text.strip().lower().removesuffix("ib").removesuffix("b")
+    unit = t[-1:] if t[-1:] in _UNITS and not t[-1:].isdigit() else ""
+    number = t[: len(t) - len(unit)]
+    try:
+        value = float(number) * _UNITS[unit]
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"must be a size in bytes such as 4096, 512M or 8G, got {text!r}"
+        ) from None
+    if not (math.isfinite(value) and value >= 1):
+        raise argparse.ArgumentTypeError(f"must be a positive size, got {text!r}")
+    return int(value)

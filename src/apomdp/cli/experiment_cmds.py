@@ -20,6 +20,7 @@ from typing import Any
 from apomdp.cli.argtypes import int_at_least
 from apomdp.cli.output import render_table
 from apomdp.cli.progress import progress_bars
+from apomdp.cli.simulate_cmds import add_memory_option
 from apomdp.config.spec import ExperimentSpec, load_spec, paper_spec
 from apomdp.errors import ValidationError
 from apomdp.experiments.grid import Outcome, run_grid
@@ -34,12 +35,22 @@ def _make_runner(args: argparse.Namespace) -> Any:
     if args.backend == "ray":
         from apomdp.experiments.ray_runner import RayRunner
 
-        return RayRunner(address=args.address, workers=args.workers)
+        return RayRunner(address=args.address, workers=args.workers, memory=args.max_memory)
     if args.address is not None:
         raise ValidationError("--address", "only applies with --backend ray")
     from apomdp.experiments.runner import LocalRunner
 
-    return LocalRunner(args.workers)
+    return LocalRunner(args.workers, memory=args.max_memory)
+
+
+def check_entries(spec: ExperimentSpec, runner: Any) -> None:
+    """Refuse, before anything runs or is stored, a condition that cannot fit the run."""
+    for e in spec.entries:
+        if e.unavailable is None and e.skip is None:
+            try:
+                runner.check(e.condition)
+            except ValidationError as err:
+                raise ValidationError(f"{e.grid} {e.label}", str(err)) from None
 
 
 def _workers_of(runner: Any) -> int:
@@ -59,7 +70,9 @@ def execute(spec: ExperimentSpec, args: argparse.Namespace, command: str) -> int
     out = Path(args.out)
     t0 = time.perf_counter()
     outcomes: list[Outcome] = []
-    with _make_runner(args) as runner:
+    runner = _make_runner(args)
+    check_entries(spec, runner)
+    with runner:
         run_info = {
             "spec": spec.info(),
             "run": {
@@ -184,6 +197,7 @@ def _add_run_options(p: argparse.ArgumentParser, out_default: str | None) -> Non
         metavar="N",
         help="override the number of trials of every condition",
     )
+    add_memory_option(p)
     p.add_argument(
         "--solver",
         action="append",

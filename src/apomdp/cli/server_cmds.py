@@ -11,11 +11,13 @@ import argparse
 import json
 import os
 import sys
+import threading
 import tomllib
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, NoReturn
 
+from apomdp.cli.argtypes import byte_size
 from apomdp.cli.argtypes import int_at_least as _int_at_least
 from apomdp.cli.options import add_options, renamed
 from apomdp.cli.simulate_cmds import add_run_options
@@ -56,6 +58,20 @@ def scenario_spec(text: str) -> str | dict[str, Any]:
 
 
 # ----------------------------------------------------------------------- serve
+def add_session_bytes_option(p: argparse.ArgumentParser) -> None:
+    """``--max-session-bytes`` of the verbs that run a session service."""
+    from apomdp.server.setup import DEFAULT_MAX_SESSION_BYTES
+
+    p.add_argument(
+        "--max-session-bytes",
+        type=byte_size,
+        default=DEFAULT_MAX_SESSION_BYTES,
+        metavar="BYTES",
+        help="refuse a new session whose estimated memory (learner, rewards, solver) is larger, "
+        f"e.g. 512M (default: {DEFAULT_MAX_SESSION_BYTES >> 20}M)",
+    )
+
+
 def add_serve_options(p: argparse.ArgumentParser) -> None:
     """Options of ``serve``."""
     p.add_argument("--host", default="127.0.0.1", help="address to bind (default: 127.0.0.1)")
@@ -81,6 +97,7 @@ def add_serve_options(p: argparse.ArgumentParser) -> None:
         metavar="BYTES",
         help="largest request body (default: 1048576)",
     )
+    add_session_bytes_option(p)
     p.add_argument(
         "--planner-threads",
         type=_positive,
@@ -112,19 +129,27 @@ def cmd_serve(args: argparse.Namespace) -> int:
     db = Path(args.db) if args.db else default_db_path()
     sock = bind(args.host, args.port)
     store = Store(db, durable=args.durable)
-    service = SessionService(store, planner_threads=args.planner_threads)
+    service = SessionService(
+        store, planner_threads=args.planner_threads, max_session_bytes=args.max_session_bytes
+    )
     try:
-        restored = service.restore()
-        for sid, why in service.restore_errors.items():
-            print(f"apomdp serve: warning: session {sid} not restored: {why}", file=sys.stderr)
+        stored = len(store.session_ids())
         host, port = sock.getsockname()[:2]
         shown = f"[{host}]" if ":" in host else host
         print(
-            f"apomdp serve: listening on http://{shown}:{port} (db {db}; {restored} sessions "
-            f"restored{'; token required' if token else ''}); Ctrl-C stops",
+            f"apomdp serve: listening on http://{shown}:{port} (db {db}; restoring {stored} "
+            f"stored sessions{'; token required' if token else ''}); Ctrl-C stops",
             file=sys.stderr,
             flush=True,
         )
+
+        def restore() -> None:
+            restored = service.restore()  # requests get 503 meanwhile, not a hang
+            for sid, why in service.restore_errors.items():
+                print(f"apomdp serve: warning: session {sid} not restored: {why}", file=sys.stderr)
+            print(f"apomdp serve: ready: {restored} sessions restored", file=sys.stderr, flush=True)
+
+        threading.Thread(target=restore, name="apomdp-restore", daemon=True).start()
         serve(create_app(service, token, args.max_body), sock, args.log_level)
     finally:
         sock.close()
@@ -192,7 +217,7 @@ def cmd_interact(args: argparse.Namespace) -> int:
                 "resumes a stored session with its own configuration; leave out "
                 + ", ".join(sorted(f"--{k.replace('_', '-')}" for k in given - {"scenario"})),
             )
-    service = SessionService(Store(db), planner_threads=1)
+    service = SessionService(Store(db), planner_threads=1, max_session_bytes=args.max_session_bytes)
     try:
         if args.session:
             service.restore([args.session])
@@ -231,6 +256,7 @@ def add_interact_options(p: argparse.ArgumentParser) -> None:
         "--background", action="store_true", help="re-plan in the background (default: sync)"
     )
     p.add_argument("--db", default=None, metavar="PATH", help="SQLite session store")
+    add_session_bytes_option(p)
     p.add_argument("--session", default=None, metavar="ID", help="resume this stored session")
     p.add_argument(
         "--iterations",
@@ -268,7 +294,7 @@ def register(subparsers: Any) -> None:
         "sessions run at a time.",
     )
     add_options(p, Surface.CLI)
-    add_run_options(p)
+    add_run_options(p, memory=False)
     p.add_argument("--url", required=True, help="server base URL, e.g. http://127.0.0.1:8000")
     p.add_argument("--token", default=None, help=f"bearer token (default: ${TOKEN_ENV})")
     p.add_argument(

@@ -7,7 +7,9 @@ import json
 import time
 from typing import Any
 
-from apomdp.cli.options import add_options, condition_from_args
+from apomdp.agent.memory import human
+from apomdp.cli.argtypes import byte_size, int_at_least
+from apomdp.cli.options import add_options, condition_from_args, renamed
 from apomdp.cli.output import (
     TABLE_HEADER,
     oracle_json,
@@ -19,6 +21,9 @@ from apomdp.cli.output import (
 from apomdp.cli.progress import progress_bars
 from apomdp.config import registry
 from apomdp.config.fields import Surface
+from apomdp.errors import ValidationError
+from apomdp.experiments.budget import default_budget
+from apomdp.experiments.condition import Condition
 from apomdp.experiments.oracle import OracleComparison, compare, oracle_condition
 from apomdp.experiments.paper import paper_row
 from apomdp.experiments.runner import LocalRunner
@@ -31,7 +36,9 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     """Run one condition and print its Table 1 row (or JSON)."""
     cond = condition_from_args(args)
     cmp: OracleComparison | None = None
-    with LocalRunner(args.workers) as runner, progress_bars() as bars:
+    runner = LocalRunner(args.workers, memory=args.max_memory)
+    checked(runner, cond)
+    with runner, progress_bars() as bars:
         res = runner.run(cond, bars(cond.label))
         if args.vs_oracle:
             ocond = oracle_condition(cond)
@@ -82,7 +89,10 @@ def cmd_table1(args: argparse.Namespace) -> int:
     ]
     t0 = time.perf_counter()
     results = []
-    with LocalRunner(args.workers) as runner, progress_bars() as bars:
+    runner = LocalRunner(args.workers, memory=args.max_memory)
+    for c in conds:
+        checked(runner, c)
+    with runner, progress_bars() as bars:
         for c in conds:
             results.append(runner.run(c, bars(c.label)))
     wall = time.perf_counter() - t0
@@ -154,17 +164,40 @@ def cmd_scenario(args: argparse.Namespace) -> int:
     return 0
 
 
-def add_run_options(p: argparse.ArgumentParser) -> None:
-    """``--workers`` and ``--json`` of the verbs that run conditions locally."""
-    from apomdp.cli.argtypes import int_at_least
+def add_memory_option(p: argparse.ArgumentParser) -> None:
+    """``--max-memory`` of the verbs that run conditions."""
+    p.add_argument(
+        "--max-memory",
+        type=byte_size,
+        default=None,
+        metavar="BYTES",
+        help="memory budget of the run, e.g. 8G: batches are sized to fit it and a condition "
+        "that cannot fit is refused before anything runs (default: half the RAM, at most "
+        f"{human(default_budget())} here)",
+    )
 
+
+def add_run_options(p: argparse.ArgumentParser, memory: bool = True) -> None:
+    """``--workers``, ``--max-memory`` (if ``memory``) and ``--json`` of the verbs that run
+    conditions."""
     p.add_argument(
         "--workers",
         type=int_at_least(1),
         default=None,
         help="worker processes (default: all cores)",
     )
+    if memory:
+        add_memory_option(p)
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+
+
+def checked(runner: LocalRunner, condition: Condition) -> Condition:
+    """``condition``, once the runner has checked it fits (errors name the flags)."""
+    try:
+        runner.check(condition)
+    except ValidationError as e:
+        raise renamed(e) from None
+    return condition
 
 
 def register(sub: Any) -> None:

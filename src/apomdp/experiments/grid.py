@@ -243,6 +243,10 @@ class Runner(Protocol):
         """Run every trial of ``condition``."""
         ...
 
+    def check(self, condition: Condition) -> int:
+        """Refuse (``ValidationError``) a condition that cannot run, before anything runs."""
+        ...
+
 
 @dataclass(frozen=True)
 class EntryStatus:

@@ -20,6 +20,7 @@ import time
 from typing import Any
 
 from apomdp.errors import MissingExtraError, ValidationError
+from apomdp.experiments.budget import default_budget, trials_per_batch
 from apomdp.experiments.condition import Condition
 from apomdp.experiments.grid import ProgressFn
 from apomdp.experiments.runner import MAX_CHUNK, ConditionResult, chunks, merge, run_chunk
@@ -82,10 +83,18 @@ class RayRunner:
         the number of chunks to aim for (default: its CPU count).
     max_chunk
         Upper bound on trials per task.
+    memory
+        Memory budget in bytes of what one task and the driver's results may use per CPU
+        (default: :func:`~apomdp.experiments.budget.default_budget`); see
+        :func:`~apomdp.experiments.budget.trials_per_batch`.
     """
 
     def __init__(
-        self, address: str | None = None, workers: int | None = None, max_chunk: int = MAX_CHUNK
+        self,
+        address: str | None = None,
+        workers: int | None = None,
+        max_chunk: int = MAX_CHUNK,
+        memory: int | None = None,
     ) -> None:
         if workers is not None and (isinstance(workers, bool) or workers < 1):
             raise ValidationError("workers", f"must be >= 1, got {workers}")
@@ -94,6 +103,7 @@ class RayRunner:
         self.address = address
         self.workers = workers
         self.max_chunk = int(max_chunk)
+        self.memory = default_budget() if memory is None else int(memory)
         self._ray: Any = None
         self._started = False
         self._cpus = 1
@@ -136,6 +146,11 @@ class RayRunner:
         """Number of chunks a condition is cut into (at least)."""
         return self._cpus
 
+    def check(self, condition: Condition) -> int:
+        """The trials per task ``condition`` will run with (or a :class:`ValidationError` if it
+        cannot fit the memory budget)."""
+        return trials_per_batch(condition, self.memory, 1, self.max_chunk)
+
     def run(self, condition: Condition, progress: ProgressFn | None = None) -> ConditionResult:
         """Run every trial of ``condition`` on the cluster.
 
@@ -151,7 +166,7 @@ class RayRunner:
         ray = self._ray
         t0 = time.perf_counter()
         total = condition.trials * condition.iterations
-        parts = chunks(condition.trials, self._cpus, self.max_chunk)
+        parts = chunks(condition.trials, self._cpus, self.check(condition))
         counter = self._counter.remote()
         cref = ray.put(condition)
         refs = [self._task.remote(cref, a, b, counter) for a, b in parts]

@@ -20,6 +20,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from apomdp.errors import ValidationError
+from apomdp.experiments.budget import default_budget, trials_per_batch
 from apomdp.experiments.condition import Condition
 from apomdp.experiments.metrics import Summary, summarize, trial_metrics
 from apomdp.simulation.episode import EpisodeBatch, run_episodes
@@ -140,11 +141,17 @@ class LocalRunner:
         Number of processes; default: all cores.
     max_chunk
         Upper bound on trials per batch.
+    memory
+        Memory budget of a run in bytes (default: :func:`~apomdp.experiments.budget.
+        default_budget`); batches are made small enough to fit it, and a condition that cannot
+        fit is refused before it runs.
 
     Use as a context manager so the worker pool is created once and shut down afterwards.
     """
 
-    def __init__(self, workers: int | None = None, max_chunk: int = MAX_CHUNK) -> None:
+    def __init__(
+        self, workers: int | None = None, max_chunk: int = MAX_CHUNK, memory: int | None = None
+    ) -> None:
         w = (os.cpu_count() or 1) if workers is None else workers
         if isinstance(w, bool) or w < 1:
             raise ValidationError("workers", f"must be >= 1, got {workers}")
@@ -152,6 +159,7 @@ class LocalRunner:
             raise ValidationError("max_chunk", f"must be >= 1, got {max_chunk}")
         self.workers = int(w)
         self.max_chunk = int(max_chunk)
+        self.memory = default_budget() if memory is None else int(memory)
         self._counter: Any = None
         self._pool: Executor | None = None
 
@@ -169,6 +177,12 @@ class LocalRunner:
             self._pool.shutdown(cancel_futures=True)
             self._pool = None
 
+    def check(self, condition: Condition) -> int:
+        """The trials per batch ``condition`` will run with, or a :class:`ValidationError` if
+        it cannot fit the memory budget (see :func:`~apomdp.experiments.budget.trials_per_batch`).
+        """
+        return trials_per_batch(condition, self.memory, self.workers, self.max_chunk)
+
     def run(
         self,
         condition: Condition,
@@ -185,7 +199,7 @@ class LocalRunner:
         """
         t0 = time.perf_counter()
         total = condition.trials * condition.iterations
-        parts = chunks(condition.trials, self.workers, self.max_chunk)
+        parts = chunks(condition.trials, self.workers, self.check(condition))
         if self._pool is None:
             done = 0
 
@@ -214,10 +228,12 @@ def run_condition(
     condition: Condition,
     workers: int | None = 1,
     progress: Callable[[int, int], None] | None = None,
+    memory: int | None = None,
 ) -> ConditionResult:
-    """Run every trial of ``condition`` (on ``workers`` local processes; ``None``: all cores).
+    """Run every trial of ``condition`` (on ``workers`` local processes; ``None``: all cores),
+    within a memory budget of ``memory`` bytes (see :class:`LocalRunner`).
 
     The result does not depend on ``workers``: every trial draws from its own seed.
     """
-    with LocalRunner(workers) as runner:
+    with LocalRunner(workers, memory=memory) as runner:
         return runner.run(condition, progress)

@@ -9,10 +9,11 @@ at ``/docs``), calls :class:`~apomdp.server.service.SessionService`, and maps er
   missing or wrong bearer token 401; body over the size limit 413; too many sessions 429;
   storage failure or shutdown 503.
 
-Endpoints run on the server's thread pool, so requests on different sessions run in parallel
-while the service's per-session lock serialises steps on one session. The one exception is the
-step of a *background* session: it never solves (its re-plans run on the planner threads), so
-it is answered directly on the event loop, which saves two thread hand-offs per step.
+Endpoints run on the server's thread pool (steps included, so that one heavy session cannot
+stall the event loop and with it every other request), so requests on different sessions run
+in parallel while the service's per-session lock serialises steps on one session. While stored
+sessions are being restored every session endpoint and ``/v1/health`` answer 503 with
+``Retry-After``.
 """
 
 from __future__ import annotations
@@ -260,7 +261,9 @@ def _install_handlers(app: FastAPI) -> None:
             return _error(422, str(exc))
         if isinstance(exc, LimitExceeded):
             return _error(429, str(exc))
-        if isinstance(exc, StoreError | Unavailable):
+        if isinstance(exc, Unavailable):
+            return JSONResponse({"detail": str(exc)}, status_code=503, headers={"Retry-After": "1"})
+        if isinstance(exc, StoreError):
             logger.error("%s %s: %s", request.method, request.url.path, exc)
             return _error(503, str(exc))
         return _error(400, str(exc))
@@ -322,10 +325,8 @@ def create_app(
     @app.post("/v1/sessions/{session_id}/step", response_model=StepResponse, responses=ERRORS)
     async def step(session_id: str, body: StepRequest) -> Response:
         """Report the observed state, learn the last transition, get the next action."""
-        if service.solves_in_step(session_id):
-            r = await run_in_threadpool(service.step, session_id, body.observation)
-        else:  # a background session never solves in a step: answer on the event loop
-            r = service.step(session_id, body.observation)
+        # Off the event loop: a heavy session's step must not stall the other requests.
+        r = await run_in_threadpool(service.step, session_id, body.observation)
         payload = {
             "action": r.action,
             "action_name": r.action_name,
@@ -368,9 +369,10 @@ def create_app(
         service.delete(session_id)
         return Response(status_code=204)
 
-    @app.get("/v1/health")
+    @app.get("/v1/health", responses=ERRORS)
     def health() -> dict[str, str]:
-        """Liveness probe."""
+        """Readiness probe: 200 once stored sessions are restored, 503 while they are."""
+        service.check_ready()
         return {"status": "ok"}
 
     return app

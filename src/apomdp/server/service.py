@@ -22,8 +22,14 @@ from apomdp.errors import ApomdpError, ValidationError
 from apomdp.server.config import SessionConfig
 from apomdp.server.errors import LimitExceeded, NotFound, Unavailable
 from apomdp.server.session import Session
-from apomdp.server.setup import DEFAULT_MAX_STATES, pin_defaults, resolve, with_seed
-from apomdp.server.store import Store, StoredSession
+from apomdp.server.setup import (
+    DEFAULT_MAX_SESSION_BYTES,
+    DEFAULT_MAX_STATES,
+    pin_defaults,
+    resolve,
+    with_seed,
+)
+from apomdp.server.store import Store, StoredSession, StoreError
 from apomdp.server.views import ModelSnapshot, SessionStatus, StepResult
 
 logger = logging.getLogger(__name__)
@@ -46,6 +52,9 @@ class SessionService:
         Largest scenario (in flat states) a new session may use.
     max_sessions
         Most sessions kept at once.
+    max_session_bytes
+        Largest estimated memory of a new session (see
+        :data:`~apomdp.server.setup.DEFAULT_MAX_SESSION_BYTES`).
 
     Notes
     -----
@@ -59,24 +68,39 @@ class SessionService:
         planner_threads: int | None = None,
         max_states: int = DEFAULT_MAX_STATES,
         max_sessions: int = DEFAULT_MAX_SESSIONS,
+        max_session_bytes: int = DEFAULT_MAX_SESSION_BYTES,
     ) -> None:
         threads = planner_threads if planner_threads is not None else min(4, os.cpu_count() or 1)
         if threads < 1:
             raise ValidationError("planner_threads", f"must be >= 1, got {threads}")
         self.store = store
         self.max_states = int(max_states)
+        self.max_session_bytes = int(max_session_bytes)
         self.max_sessions = int(max_sessions)
         self._executor = ThreadPoolExecutor(threads, thread_name_prefix="apomdp-plan")
         self._sessions: dict[str, Session] = {}
         self._lock = threading.Lock()
         self._closed = False
+        self._restoring: tuple[int, int] | None = None
         self.restore_errors: dict[str, str] = {}
 
     # ---------------------------------------------------------------- helpers
+    def _check_ready(self) -> None:
+        """(lock held) Refuse requests while shutting down or restoring."""
+        if self._closed:
+            raise Unavailable("service: shutting down")
+        if self._restoring is not None:
+            done, total = self._restoring
+            raise Unavailable(f"service: restoring sessions ({done} of {total}); retry shortly")
+
+    @property
+    def restoring(self) -> tuple[int, int] | None:
+        """``(restored, total)`` while :meth:`restore` runs, else ``None``."""
+        return self._restoring
+
     def _session(self, session_id: str) -> Session:
         with self._lock:
-            if self._closed:
-                raise Unavailable("service: shutting down")
+            self._check_ready()
             s = self._sessions.get(session_id)
         if s is None:
             raise NotFound("session", f"no session {shown(session_id)}")
@@ -85,7 +109,8 @@ class SessionService:
     def _build(self, stored: StoredSession) -> Session:
         config = SessionConfig.from_mapping(stored.config)
         tables = ValueTables.from_json(stored.values)
-        setup = resolve(config, tables, max_states=max(self.max_states, 10_000_000))
+        # A stored session was accepted when it was created: restore it whatever the limits.
+        setup = resolve(config, tables, max_states=max(self.max_states, 10_000_000), max_bytes=None)
         session = Session(stored.id, config, setup, stored.created, self.store, self._executor)
         session.replay(stored.steps, stored.plans)
         return session
@@ -94,28 +119,46 @@ class SessionService:
     def restore(self, ids: Iterable[str] | None = None) -> int:
         """Load and replay stored sessions (all, or only ``ids``); returns how many.
 
-        A session that cannot be restored is skipped, logged and listed in
-        :attr:`restore_errors`.
+        A session that cannot be restored (an unreadable record, a configuration this version
+        refuses, an inconsistent log) is skipped, logged and listed in :attr:`restore_errors`;
+        the others are served. While it runs, requests are refused with
+        :class:`~apomdp.server.errors.Unavailable` (HTTP 503) instead of waiting.
         """
         wanted = self.store.session_ids() if ids is None else list(ids)
         done = 0
-        for sid in wanted:
+        with self._lock:
+            self._restoring = (0, len(wanted))
+        try:
+            for k, sid in enumerate(wanted):
+                with self._lock:
+                    if self._closed:
+                        break
+                    self._restoring = (k, len(wanted))
+                    if sid in self._sessions:
+                        continue
+                session = self._restore_one(sid)
+                if session is not None:
+                    with self._lock:
+                        self._sessions[sid] = session
+                    done += 1
+        finally:
             with self._lock:
-                if sid in self._sessions:
-                    continue
+                self._restoring = None
+        return done
+
+    def _restore_one(self, sid: str) -> Session | None:
+        """One stored session rebuilt, or ``None`` (missing, or skipped with its reason)."""
+        try:
             stored = self.store.load(sid)
             if stored is None:
-                continue
-            try:
-                session = self._build(stored)
-            except ApomdpError as e:
-                logger.error("session %s not restored: %s", sid, e)
-                self.restore_errors[sid] = str(e)
-                continue
-            with self._lock:
-                self._sessions[sid] = session
-            done += 1
-        return done
+                return None
+            if not isinstance(stored.config, Mapping) or not isinstance(stored.values, Mapping):
+                raise StoreError(f"db: session {sid} has a corrupt record (not JSON objects)")
+            return self._build(stored)
+        except (ApomdpError, TypeError, ValueError, KeyError, OverflowError) as e:
+            logger.error("session %s not restored: %s", sid, e)
+            self.restore_errors[sid] = str(e)
+            return None
 
     def create(self, config: SessionConfig | Mapping[str, Any]) -> str:
         """Start a session; returns its id.
@@ -127,10 +170,9 @@ class SessionService:
         """
         cfg = config if isinstance(config, SessionConfig) else SessionConfig.from_mapping(config)
         cfg = pin_defaults(with_seed(cfg))
-        setup = resolve(cfg, max_states=self.max_states)
+        setup = resolve(cfg, max_states=self.max_states, max_bytes=self.max_session_bytes)
         with self._lock:
-            if self._closed:
-                raise Unavailable("service: shutting down")
+            self._check_ready()
             if len(self._sessions) >= self.max_sessions:
                 raise LimitExceeded(f"sessions: at most {self.max_sessions} sessions at once")
         sid = uuid.uuid4().hex
@@ -144,10 +186,6 @@ class SessionService:
     def step(self, session_id: str, observation: Sequence[int]) -> StepResult:
         """One step of a session (see :meth:`Session.step`)."""
         return self._session(session_id).step(observation)
-
-    def solves_in_step(self, session_id: str) -> bool:
-        """Whether a step of this session may run a solve (``sync`` re-planning)."""
-        return not self._session(session_id).background
 
     def get(self, session_id: str) -> SessionStatus:
         """A session's status."""
@@ -175,6 +213,7 @@ class SessionService:
     def list(self) -> list[SessionStatus]:
         """Every live session's status, oldest first."""
         with self._lock:
+            self._check_ready()
             sessions = sorted(self._sessions.values(), key=lambda s: (s.created, s.id))
         out = []
         for s in sessions:
@@ -194,6 +233,11 @@ class SessionService:
             if not s.wait_idle(left):
                 return False
         return True
+
+    def check_ready(self) -> None:
+        """Raise :class:`~apomdp.server.errors.Unavailable` while shutting down or restoring."""
+        with self._lock:
+            self._check_ready()
 
     def close(self, timeout: float = 30.0) -> None:
         """Refuse new requests, let running re-plans finish (and be logged), close the store."""

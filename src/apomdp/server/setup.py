@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from apomdp.agent.agent import AlphaPOMDPAgent
+from apomdp.agent.memory import agent_memory, human
 from apomdp.agent.setup import AgentSetup, Draws, build_agent, draws_of
 from apomdp.config import build, registry
 from apomdp.core.rewards import StateValueFamily
@@ -34,6 +35,10 @@ from apomdp.simulation.scenarios import Scenario, builtin, scenario_from_mapping
 DEFAULT_MAX_STATES = 20_000
 #: Largest magnitude of a value ``V(s)`` (keeps rewards and solves far from overflow).
 MAX_VALUE = 1e9
+#: Largest estimated memory of one session (its learner, rewards and solver; see
+#: :func:`~apomdp.agent.memory.agent_memory`). A 24 GB machine holds about 150 sessions this
+#: large next to everything else, and thousands of the paper's full scenario (~0.2 MiB each).
+DEFAULT_MAX_SESSION_BYTES = 128 << 20
 
 
 @dataclass(frozen=True, eq=False)
@@ -180,6 +185,7 @@ def resolve(
     config: SessionConfig,
     tables: ValueTables | None = None,
     max_states: int = DEFAULT_MAX_STATES,
+    max_bytes: int | None = DEFAULT_MAX_SESSION_BYTES,
 ) -> SessionSetup:
     """Build the scenario, agent setup and value functions of a configuration.
 
@@ -192,6 +198,9 @@ def resolve(
         ``config``.
     max_states
         Refuse scenarios with more states.
+    max_bytes
+        Refuse sessions whose estimated memory is larger (``None``: no limit), before any of
+        it is allocated.
     """
     sc = scenario_of(config)
     if sc.n_states > max_states:
@@ -199,6 +208,15 @@ def resolve(
             "scenario", f"has {sc.n_states} states; this service allows at most {max_states}"
         )
     agent = build.setup(config.options, sc)
+    if max_bytes is not None:
+        need = agent_memory(agent)
+        if need.total > max_bytes:
+            raise ValidationError(
+                "scenario",
+                f"a session of {sc.name!r} ({sc.n_states} states x {sc.n_actions} actions, "
+                f"solver {agent.planner.name}) needs about {need.describe()}; this service "
+                f"allows {human(max_bytes)} per session (--max-session-bytes)",
+            )
     draws = strategy_draws(agent.reward, sc.n_states)
     seeds = _seeds(config)
     if draws.any and seeds is None:

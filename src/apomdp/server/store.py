@@ -35,6 +35,9 @@ from apomdp.errors import ApomdpError
 #: Version of the schema below (``PRAGMA user_version``).
 SCHEMA_VERSION = 1
 
+#: The tables of a session database.
+TABLES = ("sessions", "steps", "plans")
+
 #: File name of the default database inside the user data directory.
 DEFAULT_DB_NAME = "sessions.sqlite3"
 
@@ -143,6 +146,17 @@ class Store:
                     f"db: {self.path} has schema version {version}; this apomdp reads "
                     f"up to {SCHEMA_VERSION}"
                 )
+            tables = {
+                str(r[0])
+                for r in self._db.execute("SELECT name FROM sqlite_master WHERE type = 'table'")
+            }
+            if version >= 1 or tables & set(TABLES):  # an existing session database
+                missing = [t for t in TABLES if t not in tables]
+                if missing:
+                    raise StoreError(
+                        f"db: {self.path} has no table {missing[0]!r} (damaged?); refusing to "
+                        "start on it: restore it from a backup, or use a new --db"
+                    )
             self._db.execute("PRAGMA journal_mode=WAL")
             self._db.execute(f"PRAGMA synchronous={'FULL' if durable else 'NORMAL'}")
             self._db.execute("PRAGMA foreign_keys=ON")

@@ -229,6 +229,10 @@ class UserModel(Protocol):
         """Short label."""
         ...
 
+    def memory_bytes(self, n_users: int, n_states: int, n_actions: int, n_steps: int) -> int:
+        """Bytes a batch of these users holds (and needs while it is drawn)."""
+        ...
+
 
 @dataclass(frozen=True)
 class DeterministicUsers:
@@ -243,6 +247,10 @@ class DeterministicUsers:
     ) -> SimulatedUser:
         """Draw :class:`DeterministicUser` profiles."""
         return DeterministicUser.random(generators, n_states, n_actions)
+
+    def memory_bytes(self, n_users: int, n_states: int, n_actions: int, n_steps: int) -> int:
+        """The destination table ``Gamma[b, s, a]``."""
+        return n_users * n_states * n_actions * 8
 
     def describe(self) -> str:
         """``"deterministic"``."""
@@ -267,6 +275,10 @@ class StochasticUsers:
         return StochasticUser.random(
             generators, n_states, n_actions, n_steps, self.support, self.concentration
         )
+
+    def memory_bytes(self, n_users: int, n_states: int, n_actions: int, n_steps: int) -> int:
+        """Dense rows ``P[b, s, a, s']`` and their CDFs, and the pre-drawn uniforms."""
+        return (n_users * (2 * n_states * n_actions * n_states + n_steps)) * 8
 
     def describe(self) -> str:
         """``"stochastic"`` plus parameters."""
@@ -427,6 +439,13 @@ class NoisyUsers:
             unif.append(g.random(n_steps))
         return SparseUser(np.stack(nxt), np.stack(probs), np.stack(unif))
 
+    def memory_bytes(self, n_users: int, n_states: int, n_actions: int, n_steps: int) -> int:
+        """Rows over ``support`` next states, the random draws of one user's supports, and the
+        pre-drawn uniforms."""
+        k = self.support
+        return (n_users * (3 * n_states * n_actions * k + n_steps) + 2 * n_states * n_actions
+                * n_states) * 8  # fmt: skip
+
     def describe(self) -> str:
         """``"noisy(share=..., support=...)"``."""
         return f"noisy(share={self.share:g}, support={self.support})"
@@ -492,6 +511,12 @@ class ChangingUsers:
         ev = tuple(np.concatenate([e[i] for e in events]) for i in range(5))
         return ChangingUser(np.stack(tables), ev)
 
+    def memory_bytes(self, n_users: int, n_states: int, n_actions: int, n_steps: int) -> int:
+        """The destination table, and the change events (five integers each)."""
+        events = n_states * n_actions * (1 if self.change_at is not None else 0)
+        events += int(self.drift * n_states * n_actions * n_steps) + 1
+        return n_users * (n_states * n_actions + 5 * events) * 8
+
     def describe(self) -> str:
         """``"drifting(q=...)"``, ``"abrupt(t=...)"`` or both."""
         parts = []
@@ -545,6 +570,10 @@ class ScenarioUsers:
         prob = np.broadcast_to(rows.probabilities, (b, *rows.probabilities.shape[1:]))
         unif = np.stack([g.random(n_steps) for g in generators])
         return SparseUser(np.array(nxt), np.array(prob), unif)
+
+    def memory_bytes(self, n_users: int, n_states: int, n_actions: int, n_steps: int) -> int:
+        """The benchmark's rows with their CDFs, copied for every user, and the uniforms."""
+        return (2 * n_actions * n_states * n_states * (1 + n_users) + n_users * n_steps) * 8
 
     def describe(self) -> str:
         """``"scenario dynamics"``."""

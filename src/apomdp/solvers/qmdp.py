@@ -15,7 +15,7 @@ from numpy.typing import ArrayLike, NDArray
 from apomdp.core.model import TabularPOMDP
 from apomdp.core.policy import AlphaVectorPolicy
 from apomdp.core.transitions import TransitionOperator
-from apomdp.solvers.mdp import MDPSolution, MDPSolver, default_mdp_solver
+from apomdp.solvers.mdp import MDPSolution, MDPSolver, PolicyIteration, default_mdp_solver
 
 
 @dataclass(frozen=True, eq=False)
@@ -59,6 +59,17 @@ class QMDPSolver:
     def name(self) -> str:
         """Registry name: ``"qmdp"``."""
         return "qmdp"
+
+    def memory_bytes(
+        self, n_states: int, n_actions: int, n_observations: int | None, batch: int
+    ) -> int:
+        """Bytes a plan of ``batch`` models needs: ``Q``, the policy's vectors and the MDP
+        solver's work arrays (policy iteration's ``S x S`` policy matrices, when it is used)."""
+        sa = n_states * n_actions
+        work = 6 * sa
+        if isinstance(self._mdp(n_states), PolicyIteration):
+            work += 3 * n_states * n_states
+        return batch * work * 8
 
     def _mdp(self, n_states: int) -> MDPSolver:
         return self.mdp_solver if self.mdp_solver is not None else default_mdp_solver(n_states)

@@ -139,6 +139,22 @@ class SARSOPSolver:
         """Registry name: ``"sarsop"``."""
         return "sarsop"
 
+    def memory_bytes(
+        self, n_states: int, n_actions: int, n_observations: int | None, batch: int
+    ) -> int:
+        """Bytes :meth:`plan` needs for ``batch`` models: the policy-iteration shortcut with
+        exact observations up to :data:`EXACT_MDP_MAX_STATES` states; otherwise the models' dense
+        ``A x S x S`` transitions, the observation tensor, and one solve's belief tree (its
+        initial capacity, grown about fourfold)."""
+        s, a = n_states, n_actions
+        if n_observations is None and s <= EXACT_MDP_MAX_STATES:
+            return batch * (6 * s * a + 3 * s * s) * 8
+        o = s if n_observations is None else n_observations
+        dense = batch * a * s * s
+        csr = 2 * a * s * s
+        tree = 4 * 256 * (2 * s + 10 * a * o)
+        return (dense + a * s * o + csr + tree + batch * 6 * s * a) * 8
+
     def __post_init__(self) -> None:
         if not self.precision > 0:
             raise ValidationError("precision", f"must be > 0, got {self.precision}")
