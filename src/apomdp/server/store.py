@@ -131,6 +131,7 @@ class Store:
     def __init__(self, path: str | Path, durable: bool = False, timeout: float = 5.0) -> None:
         self.path = str(path)
         self._lock = threading.Lock()
+        self._closed = False
         try:
             if self.path != ":memory:":
                 Path(self.path).parent.mkdir(parents=True, exist_ok=True)
@@ -173,6 +174,8 @@ class Store:
     @contextmanager
     def _guard(self, what: str) -> Iterator[sqlite3.Connection]:
         with self._lock:
+            if self._closed:
+                raise StoreError(f"db: cannot {what}: the store is closed")
             try:
                 yield self._db
             except sqlite3.Error as e:
@@ -267,8 +270,12 @@ class Store:
         return out
 
     def close(self) -> None:
-        """Checkpoint the WAL and close the connection (idempotent)."""
+        """Checkpoint the WAL and close the connection (idempotent; later calls fail with a
+        :class:`StoreError`)."""
         with self._lock:
+            if self._closed:
+                return
+            self._closed = True
             with suppress(sqlite3.Error):
                 self._db.execute("PRAGMA wal_checkpoint(TRUNCATE)")
             self._db.close()
