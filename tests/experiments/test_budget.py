@@ -73,3 +73,18 @@ def test_the_command_line_refuses_before_anything_is_stored(tmp_path, capsys):
     with pytest.raises(SystemExit):
         main(["simulate", "--max-memory", "lots"])
     assert "--max-memory: must be a size in bytes" in capsys.readouterr().err
+
+
+def test_a_noisy_sensor_is_not_built_until_it_is_used():
+    import tracemalloc
+
+    big = scenario_from_mapping({"variables": {"x": 100, "y": 100}, "actions": ["a", "b"]})
+    tracemalloc.start()
+    try:
+        cond = Condition(big, ISVR, trials=5, iterations=5, observation_accuracy=0.9)
+        with pytest.raises(ValidationError, match="one trial needs about"):
+            trials_per_batch(cond, 256 << 20)  # Z alone is 10^4 x 10^4 floats per action
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    assert peak < 32 << 20

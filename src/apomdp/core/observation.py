@@ -46,8 +46,8 @@ class FactoredObservationModel:
 
     space: StateSpace
     matrices: tuple[FloatArray, ...]
-    _z: FloatArray = field(init=False, repr=False)
-    _cdf: FloatArray = field(init=False, repr=False)
+    _z: FloatArray | None = field(init=False, repr=False, default=None)
+    _cdf: FloatArray | None = field(init=False, repr=False, default=None)
 
     def __post_init__(self) -> None:
         if len(self.matrices) != self.space.n_variables:
@@ -65,14 +65,21 @@ class FactoredObservationModel:
             arr.setflags(write=False)
             mats.append(arr)
         object.__setattr__(self, "matrices", tuple(mats))
-        z: FloatArray = np.ones((1, 1))
-        for m in mats:
-            z = np.asarray(np.kron(z, m), dtype=np.float64)
-        z.setflags(write=False)
-        object.__setattr__(self, "_z", z)
-        cdf = np.cumsum(z, axis=1)
-        cdf[:, -1] = 1.0
-        object.__setattr__(self, "_cdf", cdf)
+
+    def _dense(self) -> tuple[FloatArray, FloatArray]:
+        """``Z`` and its row CDFs (``S x S`` each), built on first use: a setup can be
+        described, and its memory estimated, without them."""
+        if self._z is None or self._cdf is None:
+            z: FloatArray = np.ones((1, 1))
+            for m in self.matrices:
+                z = np.asarray(np.kron(z, m), dtype=np.float64)
+            z.setflags(write=False)
+            cdf = np.cumsum(z, axis=1)
+            cdf[:, -1] = 1.0
+            object.__setattr__(self, "_z", z)
+            object.__setattr__(self, "_cdf", cdf)
+        assert self._z is not None and self._cdf is not None
+        return self._z, self._cdf
 
     @classmethod
     def from_accuracy(
@@ -91,7 +98,7 @@ class FactoredObservationModel:
 
     def matrix(self) -> FloatArray:
         """``Z[s', o]``, shape ``(S, S)`` (the same for every action)."""
-        return self._z
+        return self._dense()[0]
 
     def tensor(self, n_actions: int) -> FloatArray:
         """``Z[a, s', o]`` for a :class:`~apomdp.core.model.TabularPOMDP`."""
@@ -101,7 +108,7 @@ class FactoredObservationModel:
         """Observations of flat ``state`` (shape ``(B,)``) from uniforms in ``[0, 1)``."""
         s = np.asarray(state, dtype=np.int64)
         u = np.asarray(uniforms, dtype=np.float64)
-        rows = self._cdf[s]
+        rows = self._dense()[1][s]
         return np.asarray((rows <= u[..., None]).sum(axis=-1), dtype=np.int64).clip(
             0, rows.shape[-1] - 1
         )
