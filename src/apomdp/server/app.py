@@ -278,6 +278,19 @@ def _install_handlers(app: FastAPI) -> None:
     app.add_exception_handler(Exception, on_other)
 
 
+#: OpenAPI links from a created session to the operations on it (clients and schema-driven
+#: testers follow them).
+SESSION_LINKS = {
+    name: {"operationId": op, "parameters": {"session_id": "$response.body#/id"}}
+    for name, op in (
+        ("step", "step"),
+        ("status", "getSession"),
+        ("model", "getModel"),
+        ("end", "deleteSession"),
+    )
+}
+
+
 def create_app(
     service: SessionService, token: str | None = None, max_body: int = DEFAULT_MAX_BODY
 ) -> FastAPI:
@@ -301,12 +314,23 @@ def create_app(
     app.add_middleware(RequestGuard, token=token, max_body=max_body)
     _install_handlers(app)
 
-    @app.post("/v1/sessions", status_code=201, response_model=CreatedResponse, responses=ERRORS)
+    @app.post(
+        "/v1/sessions",
+        status_code=201,
+        response_model=CreatedResponse,
+        responses={**ERRORS, 201: {"links": SESSION_LINKS}},
+        operation_id="createSession",
+    )
     def create_session(body: CreateSessionRequest) -> CreatedResponse:
         """Start a session (one user's model)."""
         return CreatedResponse(id=service.create(body.model_dump(exclude_unset=True)))
 
-    @app.get("/v1/sessions", response_model=SessionListResponse, responses=ERRORS)
+    @app.get(
+        "/v1/sessions",
+        response_model=SessionListResponse,
+        responses=ERRORS,
+        operation_id="listSessions",
+    )
     def list_sessions() -> SessionListResponse:
         """All live sessions."""
         return SessionListResponse(
@@ -322,7 +346,12 @@ def create_app(
             ]
         )
 
-    @app.post("/v1/sessions/{session_id}/step", response_model=StepResponse, responses=ERRORS)
+    @app.post(
+        "/v1/sessions/{session_id}/step",
+        response_model=StepResponse,
+        responses=ERRORS,
+        operation_id="step",
+    )
     async def step(session_id: str, body: StepRequest) -> Response:
         """Report the observed state, learn the last transition, get the next action."""
         # Off the event loop: a heavy session's step must not stall the other requests.
@@ -335,14 +364,27 @@ def create_app(
             "reward": r.reward,
             "mean_entropy": r.mean_entropy,
         }
-        return Response(json.dumps(payload, separators=(",", ":")), media_type="application/json")
+        return Response(
+            json.dumps(payload, separators=(",", ":"), allow_nan=False),
+            media_type="application/json",
+        )
 
-    @app.get("/v1/sessions/{session_id}", response_model=SessionResponse, responses=ERRORS)
+    @app.get(
+        "/v1/sessions/{session_id}",
+        response_model=SessionResponse,
+        responses=ERRORS,
+        operation_id="getSession",
+    )
     def get_session(session_id: str) -> SessionResponse:
         """A session's configuration and progress."""
         return _status_response(service.get(session_id))
 
-    @app.get("/v1/sessions/{session_id}/model", response_model=ModelResponse, responses=ERRORS)
+    @app.get(
+        "/v1/sessions/{session_id}/model",
+        response_model=ModelResponse,
+        responses=ERRORS,
+        operation_id="getModel",
+    )
     def get_model(session_id: str) -> ModelResponse:
         """The learned transition counts."""
         m = service.model(session_id)
@@ -363,13 +405,18 @@ def create_app(
             ],
         )
 
-    @app.delete("/v1/sessions/{session_id}", status_code=204, responses=ERRORS)
+    @app.delete(
+        "/v1/sessions/{session_id}",
+        status_code=204,
+        responses=ERRORS,
+        operation_id="deleteSession",
+    )
     def delete_session(session_id: str) -> Response:
         """End a session (deleted from the store too)."""
         service.delete(session_id)
         return Response(status_code=204)
 
-    @app.get("/v1/health", responses=ERRORS)
+    @app.get("/v1/health", responses=ERRORS, operation_id="health")
     def health() -> dict[str, str]:
         """Readiness probe: 200 once stored sessions are restored, 503 while they are."""
         service.check_ready()
