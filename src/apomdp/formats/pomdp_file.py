@@ -38,6 +38,7 @@ The code is in three modules: :mod:`~apomdp.formats.pomdp_syntax` (entries, fiel
 from __future__ import annotations
 
 from apomdp.formats.pomdp_reader import (
+    MAX_BYTES,
     RENORMALISE_TOLERANCE,
     ROW_SUM_TOLERANCE,
     PomdpFile,
@@ -47,6 +48,7 @@ from apomdp.formats.pomdp_reader import (
 from apomdp.formats.pomdp_writer import write_pomdp
 
 __all__ = [
+    "MAX_BYTES",
     "RENORMALISE_TOLERANCE",
     "ROW_SUM_TOLERANCE",
     "PomdpFile",

@@ -8,10 +8,11 @@ numbers) is :mod:`apomdp.formats.pomdp_syntax`.
 from __future__ import annotations
 
 import logging
+import math
 import os
+import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import cast
 
 import numpy as np
@@ -19,7 +20,7 @@ from numpy.typing import NDArray
 
 from apomdp.core.model import TabularPOMDP
 from apomdp.core.transitions import ROW_SUM_TOLERANCE
-from apomdp.errors import ParseError
+from apomdp.errors import ParseError, ValidationError
 from apomdp.formats.pomdp_syntax import (
     ALL,
     DECLARATIONS,
@@ -31,12 +32,15 @@ from apomdp.formats.pomdp_syntax import (
     is_number,
     numbers,
     plain_body,
+    quote,
     scalar,
+    shorten,
     split_entries,
     split_fields,
 )
 
 __all__ = [
+    "MAX_BYTES",
     "RENORMALISE_TOLERANCE",
     "ROW_SUM_TOLERANCE",
     "PomdpFile",
@@ -54,6 +58,27 @@ logger = logging.getLogger("apomdp.formats.pomdp_file")
 
 #: A row whose sum is off by more than :data:`ROW_SUM_TOLERANCE` but at most this is renormalised.
 RENORMALISE_TOLERANCE = 1e-4
+
+#: Default memory limit of one read (the ``max_bytes`` of :func:`parse_pomdp`): 2 GiB. The
+#: declarations' arrays and the text's working memory must fit in it (see :func:`read_cost`).
+MAX_BYTES = 2 * 1024**3
+#: Working memory per character of text (the tokens of an entry; measured at most ~26).
+TEXT_BYTES_PER_CHAR = 32
+
+# Peak bytes per entry while reading: T is held by the reader, the model and the model's
+# transition operator (3 x 8) plus a boolean mask; Z by the reader and the model (2 x 8) plus
+# a mask. Per (action, state): the lines of T and O rows, the base and the expected rewards.
+# Per element of a space: its name/index lookup. Per entry of a dense R(a, s, ., .) table:
+# the table (8), and once the product and comparison temporaries of the expectation (9).
+_T_ENTRY_BYTES = 25
+_Z_ENTRY_BYTES = 17
+_ROW_BYTES = 32
+_ELEMENT_BYTES = 160
+_R_ENTRY_BYTES = 8
+_R_TEMP_BYTES = 9
+#: A count with more digits is refused before it becomes an ``int`` (Python refuses strings of
+#: over 4,300 digits; no memory limit allows 10^18 states).
+_MAX_COUNT_DIGITS = 18
 
 _T_FIELDS = ("action", "start state", "end state")
 _O_FIELDS = ("action", "end state", "observation")
@@ -130,7 +155,7 @@ class _Space:
 
     def label(self, i: int) -> str:
         """How to name element ``i`` in a message."""
-        return repr(self.names[i]) if self.names is not None else str(i)
+        return quote(self.names[i]) if self.names is not None else str(i)
 
     def index(self, tok: str, entry: Entry, pos: int, wildcard: bool = True) -> Index:
         """Resolve a name, a 0-based index or (if allowed) ``*``; ``pos`` is for errors.
@@ -146,19 +171,29 @@ class _Space:
         if found is not None:
             return found
         if tok.isascii() and tok.isdigit():
-            i = int(tok)
-            if i < self.size:
-                return i
-            message = f"{self.kind} index {i} out of range (0..{self.size - 1})"
+            digits = tok.lstrip("0") or "0"
+            if len(digits) <= len(str(self.size)) and int(digits) < self.size:
+                return int(digits)
+            message = f"{self.kind} index {shorten(tok)} out of range (0..{self.size - 1})"
             raise entry.error(message, where)
         hint = ""
         if self.names is not None:
-            shown = ", ".join(self.names[:6]) + (", ..." if self.size > 6 else "")
+            shown = ", ".join(map(shorten, self.names[:6])) + (", ..." if self.size > 6 else "")
             hint = f" (declared: {shown})"
-        raise entry.error(f"unknown {self.kind} {tok!r}{hint}", where)
+        raise entry.error(f"unknown {self.kind} {quote(tok)}{hint}", where)
 
 
-def _declare_space(entry: Entry, kind: str) -> _Space:
+@dataclass(frozen=True)
+class _Declared:
+    """A ``states:`` / ``actions:`` / ``observations:`` declaration, before it is built."""
+
+    kind: str
+    size: int
+    names: tuple[str, ...] | None
+    line: int
+
+
+def _declare_space(entry: Entry, kind: str) -> _Declared:
     """Parse ``states: <N> | <names>`` (and the same for actions and observations)."""
     body = plain_body(entry)
     toks = [(m.group(), m.start()) for m in TOKEN_RE.finditer(body)]
@@ -166,18 +201,55 @@ def _declare_space(entry: Entry, kind: str) -> _Space:
         raise entry.error(f"expected a number of {kind}s or a list of names")
     first = toks[0][0]
     if len(toks) == 1 and first.isascii() and first.isdigit():
-        n = int(first)
+        digits = first.lstrip("0") or "0"
+        if len(digits) > _MAX_COUNT_DIGITS:
+            message = (
+                f"{quote(first)} {kind}s: a count of more than {_MAX_COUNT_DIGITS} digits is "
+                f"far over the reader's memory limit"
+            )
+            raise entry.error(message, toks[0][1])
+        n = int(digits)
         if n < 1:
             raise entry.error(f"need at least one {kind}, got {n}", toks[0][1])
-        return _Space.create(kind, n)
+        return _Declared(kind, n, None, entry.line)
     seen: set[str] = set()
     for name, pos in toks:
         if name in RESERVED:
-            raise entry.error(f"the reserved word {name!r} cannot be a {kind} name", pos)
+            raise entry.error(f"the reserved word {quote(name)} cannot be a {kind} name", pos)
         if name in seen:
-            raise entry.error(f"duplicate {kind} name {name!r}", pos)
+            raise entry.error(f"duplicate {kind} name {quote(name)}", pos)
         seen.add(name)
-    return _Space.create(kind, len(toks), tuple(t for t, _ in toks))
+    return _Declared(kind, len(toks), tuple(t for t, _ in toks), entry.line)
+
+
+def read_cost(n_states: int, n_actions: int, n_observations: int) -> int:
+    """Bytes a model of these sizes needs while it is read (before any dense reward table).
+
+    The dense ``T`` (``A x S x S`` numbers) and ``Z`` (``A x S x O``) as held at the peak by the
+    reader, the model and its transition operator, the per-row bookkeeping and the lookups of
+    the names and indices. A reward that depends on the end state or the observation adds an
+    ``S x S x O`` table per action, counted when its ``R:`` entry is read.
+    """
+    s, a, o = n_states, n_actions, n_observations
+    return (
+        _T_ENTRY_BYTES * a * s * s
+        + _Z_ENTRY_BYTES * a * s * o
+        + _ROW_BYTES * a * s
+        + _ELEMENT_BYTES * (s + a + o)
+    )
+
+
+def _size(n: int) -> str:
+    """``n`` bytes for a message: ``2 GiB``, ``13.4 GiB``, ``512 KiB``."""
+    for unit, shift in (("TiB", 40), ("GiB", 30), ("MiB", 20), ("KiB", 10)):
+        if n >= 1 << shift:
+            return f"{n / (1 << shift):.3g} {unit}"
+    return f"{n} bytes"
+
+
+def _check_max_bytes(max_bytes: int) -> None:
+    if isinstance(max_bytes, bool) or not isinstance(max_bytes, int) or max_bytes < 1:
+        raise ValidationError("max_bytes", f"must be an integer >= 1, got {max_bytes!r}")
 
 
 # --------------------------------------------------------------------------------------------
@@ -192,7 +264,7 @@ class _Preamble:
     source: str
     discount: float | None = None
     values_kind: str = "reward"
-    spaces: dict[str, _Space] = field(default_factory=dict)
+    spaces: dict[str, _Declared] = field(default_factory=dict)
     seen: dict[str, int] = field(default_factory=dict)
 
     def read(self, entries: list[Entry]) -> None:
@@ -210,7 +282,7 @@ class _Preamble:
             else:
                 self.spaces[e.keyword] = _declare_space(e, e.keyword[:-1])
 
-    def space(self, keyword: str) -> _Space:
+    def space(self, keyword: str) -> _Declared:
         """The declared space, or an error if ``keyword:`` is missing."""
         sp = self.spaces.get(keyword)
         if sp is None:
@@ -228,7 +300,7 @@ def _read_discount(entry: Entry) -> float:
 def _read_values(entry: Entry) -> str:
     toks = plain_body(entry).split()
     if len(toks) != 1 or toks[0] not in ("reward", "cost"):
-        raise entry.error(f"expected 'reward' or 'cost', got {' '.join(toks)!r}")
+        raise entry.error(f"expected 'reward' or 'cost', got {quote(' '.join(toks))}")
     return toks[0]
 
 
@@ -241,16 +313,34 @@ class _RewardTable:
     """``R(a, s, s', o)`` with later entries overriding earlier ones.
 
     Kept as ``base[a, s]`` while an action's reward does not depend on ``s'`` or ``o``; an action
-    gets a full ``(S, S, O)`` table only once an entry makes it depend on them.
+    gets a full ``(S, S, O)`` table only once an entry makes it depend on them, and only while
+    the tables fit in ``budget`` bytes (what the read's memory limit ``max_bytes`` leaves).
     """
 
-    def __init__(self, n_actions: int, n_states: int, n_obs: int) -> None:
+    def __init__(self, n_actions: int, n_states: int, n_obs: int, budget: int, limit: int) -> None:
         self.base = np.zeros((n_actions, n_states))
         self.full: dict[int, FloatArray] = {}
         self.shape = (n_states, n_states, n_obs)
+        self.budget = budget
+        self.limit = limit
 
-    def assign(self, a: Index, s: Index, sp: Index, o: Index, value: Value) -> None:
-        """``R[a, s, sp, o] = value`` (with broadcasting and wildcards)."""
+    def _reserve(self, new: int, entry: Entry) -> None:
+        """Count ``new`` more dense tables against the budget, or raise at ``entry``."""
+        per_table = math.prod(self.shape)
+        cost = new * per_table * _R_ENTRY_BYTES + (0 if self.full else per_table * _R_TEMP_BYTES)
+        if cost > self.budget:
+            shape = " x ".join(map(str, self.shape))
+            n = len(self.full) + new
+            raise entry.error(
+                f"a reward that depends on the end state or observation needs a dense "
+                f"{shape} table per action ({n} action(s) here, about "
+                f"{_size(n * per_table * _R_ENTRY_BYTES)}), over the reader's memory limit of "
+                f"{_size(self.limit)}"
+            )
+        self.budget -= cost
+
+    def assign(self, a: Index, s: Index, sp: Index, o: Index, value: Value, entry: Entry) -> None:
+        """``R[a, s, sp, o] = value`` (with broadcasting and wildcards); ``entry`` for errors."""
         if sp is ALL and o is ALL and isinstance(value, float):
             self.base[a, s] = value
             for act, table in self.full.items():
@@ -258,6 +348,9 @@ class _RewardTable:
                     table[s] = value
             return
         actions = range(self.base.shape[0]) if isinstance(a, slice) else (a,)
+        new = sum(act not in self.full for act in actions)
+        if new:
+            self._reserve(new, entry)
         for act in actions:
             if act not in self.full:
                 self.full[act] = np.broadcast_to(self.base[act][:, None, None], self.shape).copy()
@@ -289,17 +382,33 @@ def _identity(n: int) -> Callable[[], FloatArray]:
 class _Builder:
     """Fills the arrays from the entries, in file order."""
 
-    def __init__(self, pre: _Preamble) -> None:
+    def __init__(self, pre: _Preamble, budget: int, limit: int) -> None:
         self.source = pre.source
-        self.states = pre.space("states")
-        self.actions = pre.space("actions")
-        self.obs = pre.space("observations")
-        n_s, n_a, n_o = self.states.size, self.actions.size, self.obs.size
+        declared = (pre.space("states"), pre.space("actions"), pre.space("observations"))
+        n_s, n_a, n_o = (d.size for d in declared)
+        need = read_cost(n_s, n_a, n_o)
+        if need > budget:
+            biggest = max(declared, key=lambda d: d.size)  # ties: states
+            raise ParseError(
+                self.source,
+                f"{biggest.kind}s: {n_s} states x {n_a} actions x {n_o} observations need about "
+                f"{_size(need)} to read (T has {n_a * n_s * n_s:,} numbers, O "
+                f"{n_a * n_s * n_o:,}), over the reader's memory limit of {_size(limit)}",
+                biggest.line,
+            )
+        self.states, self.actions, self.obs = (
+            _Space.create(d.kind, d.size, d.names) for d in declared
+        )
         self.t = np.zeros((n_a, n_s, n_s))
         self.t_line = np.zeros((n_a, n_s), dtype=np.int64)
         self.z = np.zeros((n_a, n_s, n_o))
         self.z_line = np.zeros((n_a, n_s), dtype=np.int64)
-        self.rewards = _RewardTable(n_a, n_s, n_o)
+        self.rewards = _RewardTable(n_a, n_s, n_o, budget - need, limit)
+        gamma = pre.discount if pre.discount is not None else 0.0
+        self.discount = gamma
+        self.r_line: int | None = None  # the last R: entry
+        # the value bound |R| / (1 - discount) must be a finite float
+        self.reward_limit = sys.float_info.max * (1.0 - gamma) if gamma < 1.0 else math.inf
         self.start: FloatArray = np.full(n_s, 1.0 / n_s)
         self.start_line = 0
         self.last_line = {"T": 0, "O": 0}
@@ -386,8 +495,24 @@ class _Builder:
             value = block(e, data, 3, (n_o,), {})
         else:
             value = block(e, data, 2, (n_s, n_o), {})
+        self._check_value_bound(e, value, n)
         idx += [ALL] * (4 - n)
-        self.rewards.assign(idx[0], idx[1], idx[2], idx[3], value)
+        self.rewards.assign(idx[0], idx[1], idx[2], idx[3], value, e)
+        self.r_line = e.line
+
+    def _check_value_bound(self, e: Entry, value: Value, n_fields: int) -> None:
+        """Refuse a reward whose value bound ``|R| / (1 - discount)`` overflows a float."""
+        flat = np.abs(np.atleast_1d(value)).ravel()
+        k = int(np.argmax(flat))
+        if not flat[k] > self.reward_limit:
+            return
+        toks = TOKEN_RE.finditer(e.body, e.data_pos(n_fields))
+        m = next(m for i, m in enumerate(toks) if i == k)
+        raise e.error(
+            f"reward {quote(m.group())} is too large for discount {self.discount:g}: the value "
+            f"bound |R| / (1 - discount) overflows (|R| must be at most {self.reward_limit:.4g})",
+            m.start(),
+        )
 
     # -- start ---------------------------------------------------------------------------
 
@@ -532,7 +657,7 @@ def _check_start(b: _Builder, notes: list[str]) -> FloatArray:
 # --------------------------------------------------------------------------------------------
 
 
-def parse_pomdp(text: str, source: str = "<string>") -> PomdpFile:
+def parse_pomdp(text: str, source: str = "<string>", max_bytes: int = MAX_BYTES) -> PomdpFile:
     """Parse the text of a ``.pomdp`` file.
 
     Parameters
@@ -541,6 +666,12 @@ def parse_pomdp(text: str, source: str = "<string>") -> PomdpFile:
         The whole file.
     source
         Name used in error messages and warnings (normally the file name).
+    max_bytes
+        Memory limit of the read (default :data:`MAX_BYTES`, 2 GiB). The text may have at most
+        ``max_bytes / 32`` characters (its tokens take up to 32 bytes per character); the arrays
+        its declarations imply (:func:`read_cost`, plus a dense ``S x S x O`` reward table per
+        action whose rewards depend on the end state or observation) must fit in what is left.
+        Both are checked before anything is allocated.
 
     Returns
     -------
@@ -553,7 +684,11 @@ def parse_pomdp(text: str, source: str = "<string>") -> PomdpFile:
         If the text is malformed: an unknown keyword, name or index, a token that is not a
         number, a row or matrix with the wrong number of entries, a probability row that is
         missing or does not sum to one (within :data:`RENORMALISE_TOLERANCE`), a missing
-        declaration, ... The error carries ``source`` and the 1-based line.
+        declaration, sizes over the memory limit ``max_bytes`` (at the line of the declaration
+        or the ``R:`` entry), a reward whose value bound ``|R| / (1 - discount)`` is not a
+        finite float (at its line), ... The error carries ``source`` and the 1-based line.
+    ValidationError
+        If ``max_bytes`` is not a positive integer.
 
     Examples
     --------
@@ -569,18 +704,27 @@ def parse_pomdp(text: str, source: str = "<string>") -> PomdpFile:
     >>> f.model.rewards.tolist()
     [[0.0], [1.0]]
     """
+    _check_max_bytes(max_bytes)
+    text_cost = TEXT_BYTES_PER_CHAR * len(text)
+    if text_cost > max_bytes:
+        raise ParseError(source, _text_too_long(len(text), "characters", max_bytes))
     entries = split_entries(clean(text), source)
     pre = _Preamble(source)
     pre.read(entries)
     if pre.discount is None:
         raise ParseError(source, "missing 'discount:' declaration")
-    builder = _Builder(pre)
+    builder = _Builder(pre, max_bytes - text_cost, max_bytes)
     builder.run(entries)
     notes: list[str] = []
     start = _check_start(builder, notes)
     _check_rows(builder, builder.t, builder.t_line, _T_KIND, notes)
     _check_rows(builder, builder.z, builder.z_line, _O_KIND, notes)
-    rewards = builder.rewards.expected(builder.t, builder.z)
+    with np.errstate(over="ignore", invalid="ignore"):
+        rewards = builder.rewards.expected(builder.t, builder.z)
+    if not np.all(np.isfinite(rewards)):
+        s, a = (int(i) for i in np.argwhere(~np.isfinite(rewards))[0])
+        where = f"action {builder.actions.label(a)}, state {builder.states.label(s)}"
+        raise ParseError(source, f"R: the expected reward of {where} overflows", builder.r_line)
     if pre.values_kind == "cost":
         rewards = -rewards
     model = TabularPOMDP(
@@ -598,13 +742,55 @@ def parse_pomdp(text: str, source: str = "<string>") -> PomdpFile:
     return PomdpFile(model, tuple(notes), pre.values_kind, source)
 
 
-def read_pomdp(path: str | os.PathLike[str]) -> PomdpFile:
+def _text_too_long(n: int | None, unit: str, max_bytes: int) -> str:
+    """The message for a text over ``max_bytes / 32`` characters (``n`` if known)."""
+    allowed = max_bytes // TEXT_BYTES_PER_CHAR
+    has = f"has {n:,} {unit}" if n is not None else "is longer"
+    return (
+        f"the text {has}, over the limit of {allowed:,} {unit} ({_size(allowed)}: the reader's "
+        f"memory limit of {_size(max_bytes)} at {TEXT_BYTES_PER_CHAR} bytes per character)"
+    )
+
+
+_CHUNK = 1 << 20
+
+
+def _read_capped(path: str | os.PathLike[str], source: str, max_bytes: int) -> bytes:
+    """The file's bytes, refusing past ``max_bytes / 32`` bytes and non-text (NUL) content.
+
+    Reads in chunks, so a device or pipe without end (``/dev/zero``) costs at most the cap.
+    """
+    cap = max_bytes // TEXT_BYTES_PER_CHAR
+    try:
+        with open(path, "rb") as f:
+            size = os.fstat(f.fileno()).st_size
+            if size > cap:  # a regular file: known up front
+                raise ParseError(source, _text_too_long(size, "bytes", max_bytes))
+            chunks: list[bytes] = []
+            total = 0
+            while chunk := f.read(min(_CHUNK, cap + 1 - total)):
+                if not chunks and b"\0" in chunk:
+                    at = chunk.index(b"\0")
+                    raise ParseError(source, f"not a text file (a NUL byte at offset {at})")
+                chunks.append(chunk)
+                total += len(chunk)
+                if total > cap:
+                    raise ParseError(source, _text_too_long(None, "bytes", max_bytes))
+    except OSError as exc:
+        raise ParseError(source, f"cannot read the file: {exc.strerror or exc}") from exc
+    return b"".join(chunks)
+
+
+def read_pomdp(path: str | os.PathLike[str], max_bytes: int = MAX_BYTES) -> PomdpFile:
     """Read and parse a ``.pomdp`` file (UTF-8, falling back to Latin-1).
 
     Parameters
     ----------
     path
         The file.
+    max_bytes
+        Memory limit of the read, as for :func:`parse_pomdp`: a file of more than
+        ``max_bytes / 32`` bytes (64 MiB by default) is refused before it is read whole.
 
     Returns
     -------
@@ -614,15 +800,15 @@ def read_pomdp(path: str | os.PathLike[str]) -> PomdpFile:
     Raises
     ------
     ParseError
-        If the file cannot be read or is malformed (see :func:`parse_pomdp`).
+        If the file cannot be read, is not text, is too large or is malformed (see
+        :func:`parse_pomdp`).
     """
     source = os.fspath(path)
-    try:
-        raw = Path(path).read_bytes()
-    except OSError as exc:
-        raise ParseError(source, f"cannot read the file: {exc.strerror or exc}") from exc
+    _check_max_bytes(max_bytes)
+    raw = _read_capped(path, source, max_bytes)
     try:
         text = raw.decode("utf-8-sig")
     except UnicodeDecodeError:
         text = raw.decode("latin-1")
-    return parse_pomdp(text, source)
+    del raw
+    return parse_pomdp(text, source, max_bytes)

@@ -46,6 +46,11 @@ def quote(tok: str) -> str:
     return f"{tok[:QUOTE_CHARS]!r}... ({len(tok)} characters)"
 
 
+def shorten(name: str) -> str:
+    """``name`` itself, or cut to :data:`QUOTE_CHARS` characters and ``...``."""
+    return name if len(name) <= QUOTE_CHARS else name[:QUOTE_CHARS] + "..."
+
+
 # --------------------------------------------------------------------------------------------
 # Splitting the text into entries
 # --------------------------------------------------------------------------------------------
@@ -106,9 +111,9 @@ def split_entries(text: str, source: str) -> list[Entry]:
         line = head.count("\n", 0, stray.start())
         word = stray.group()
         if word.endswith(":") or head[stray.end() :].lstrip().startswith(":"):
-            message = f"unknown keyword {word.rstrip(':')!r}"
+            message = f"unknown keyword {quote(word.rstrip(':'))}"
         else:
-            message = f"unexpected {word!r} before the first keyword (e.g. 'discount:')"
+            message = f"unexpected {quote(word)} before the first keyword (e.g. 'discount:')"
         raise ParseError(source, message, line)
     entries: list[Entry] = []
     line = head.count("\n")  # the line the next piece starts on (the added newline is line 0)
@@ -127,10 +132,10 @@ def stray_colon(entry: Entry, part: str, colon_pos: int, what: str) -> ParseErro
     """The error for a ``:`` that cannot be a field separator."""
     toks = part.split()
     if len(toks) > 1:
-        return entry.error(f"unknown keyword {toks[-1]!r} (or a misplaced ':')", colon_pos)
+        return entry.error(f"unknown keyword {quote(toks[-1])} (or a misplaced ':')", colon_pos)
     if not toks:
         return entry.error(f"expected {what} before ':'", colon_pos)
-    return entry.error(f"too many ':' fields after {toks[0]!r}", colon_pos)
+    return entry.error(f"too many ':' fields after {quote(toks[0])}", colon_pos)
 
 
 def plain_body(entry: Entry) -> str:
@@ -179,7 +184,7 @@ def bad_number(entry: Entry, n_fields: int, what: str) -> ParseError:
         except ValueError:
             ok = False
         if not ok:
-            return entry.error(f"expected {what}, got {m.group()!r}", m.start())
+            return entry.error(f"expected {what}, got {quote(m.group())}", m.start())
     return entry.error(f"expected {what}", start)  # pragma: no cover - defensive
 
 
