@@ -170,45 +170,25 @@ def test_a_directory_is_not_a_policy(tmp_path):
         read_policy(tmp_path)
 
 
-# ------------------------------------------------------------------------------ known bugs
-@pytest.mark.xfail(
-    strict=True,
-    reason="policy_to_xml does not escape the model name: a file named 'a&b.policy' is "
-    "written as invalid XML that read_policy then refuses",
-)
+# ------------------------------------------------------------------------------ fixed bugs
 def test_model_name_with_xml_special_characters_round_trips(tmp_path):
     pol = AlphaVectorPolicy(np.array([[1.0, 2.0]]), np.array([0]))
     write_policy(pol, tmp_path / 'a&b<"c">.policy')
     np.testing.assert_array_equal(read_policy(tmp_path / 'a&b<"c">.policy').alphas, pol.alphas)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="read_policy ignores the JSON 'states' field: a file whose vectors disagree with "
-    "its declared number of states is accepted",
-)
 def test_json_states_field_is_checked(tmp_path):
     (tmp_path / "p.json").write_text('{"states": 3, "actions": [0], "alphas": [[1, 2]]}')
     with pytest.raises(ParseError):
         read_policy(tmp_path / "p.json")
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="read_policy truncates a fractional JSON action (0.5 becomes action 0) instead of "
-    "refusing it",
-)
 def test_fractional_action_is_refused(tmp_path):
     (tmp_path / "p.json").write_text('{"actions": [0.5], "alphas": [[1, 2]]}')
     with pytest.raises(ParseError):
         read_policy(tmp_path / "p.json")
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="read_policy ignores APPL's vectorLength/numVectors attributes, so a truncated "
-    "vector list or short vectors are accepted",
-)
 def test_xml_declared_sizes_are_checked(tmp_path):
     text = (
         '<Policy><AlphaVector vectorLength="3" numObsValue="1" numVectors="2">'

@@ -13,19 +13,21 @@ import os
 import xml.etree.ElementTree as ET
 from pathlib import Path
 from typing import Any
+from xml.sax.saxutils import quoteattr
 
 import numpy as np
 
 from apomdp.core.policy import AlphaVectorPolicy
 from apomdp.errors import ParseError, ValidationError
+from apomdp.formats.files import write_text_atomic
 
 
 def policy_to_xml(policy: AlphaVectorPolicy, model_name: str = "") -> str:
-    """APPL ``.policy`` XML text of an unbatched policy."""
+    """APPL ``.policy`` XML text of an unbatched policy (``model_name`` is escaped)."""
     k, s = policy.alphas.shape
     lines = [
         '<?xml version="1.0" encoding="ISO-8859-1"?>',
-        f'<Policy version="0.1" type="value" model="{model_name}" xmlns="">',
+        f'<Policy version="0.1" type="value" model={quoteattr(model_name)} xmlns="">',
         f'<AlphaVector vectorLength="{s}" numObsValue="1" numVectors="{k}">',
     ]
     for alpha, act in zip(policy.alphas, policy.actions, strict=True):
@@ -36,23 +38,45 @@ def policy_to_xml(policy: AlphaVectorPolicy, model_name: str = "") -> str:
 
 
 def write_policy(policy: AlphaVectorPolicy, path: str | os.PathLike[str]) -> None:
-    """Write ``policy`` to ``path`` (``.policy`` XML or JSON)."""
+    """Write ``policy`` to ``path`` (``.policy`` XML or JSON), atomically.
+
+    Raises
+    ------
+    ValidationError
+        If ``path`` cannot be written (a folder, a missing folder, a location that refuses
+        files; nothing is left behind), or a vector is not finite (JSON has no infinities).
+    """
     p = Path(path)
     if p.suffix == ".policy":
         text = policy_to_xml(policy, p.stem)
     else:
-        text = json.dumps(
-            {
-                "states": policy.n_states,
-                "actions": [int(a) for a in policy.actions],
-                "alphas": [[float(v) for v in row] for row in policy.alphas],
-            }
-        )
-    p.write_text(text, encoding="utf-8")
+        try:
+            text = json.dumps(
+                {
+                    "states": policy.n_states,
+                    "actions": [int(a) for a in policy.actions],
+                    "alphas": [[float(v) for v in row] for row in policy.alphas],
+                },
+                allow_nan=False,
+            )
+        except ValueError:
+            raise ValidationError(
+                "alphas", "must be finite to be written as JSON (use a .policy file)"
+            ) from None
+    write_text_atomic(p, text, "policy")
 
 
-def _policy(path: str | os.PathLike[str], alphas: Any, actions: Any) -> AlphaVectorPolicy:
-    """The policy of parsed ``alphas``/``actions``, or a :class:`ParseError` naming ``path``."""
+def _policy(
+    path: str | os.PathLike[str], alphas: Any, actions: Any, n_states: int | None = None
+) -> AlphaVectorPolicy:
+    """The policy of parsed ``alphas``/``actions``, or a :class:`ParseError` naming ``path``.
+
+    ``n_states`` is the declared length of every vector, if the file declares one.
+    """
+    if isinstance(actions, list):
+        for i, act in enumerate(actions):
+            if isinstance(act, bool) or not isinstance(act, int):
+                raise ParseError(str(path), f"actions[{i}]: expected an integer, got {act!r}")
     if isinstance(alphas, list) and all(isinstance(row, list) for row in alphas):
         for i, row in enumerate(alphas):
             if len(row) != len(alphas[0]):
@@ -61,6 +85,11 @@ def _policy(path: str | os.PathLike[str], alphas: Any, actions: Any) -> AlphaVec
                     f"ragged alpha vectors: vector {i} has {len(row)} entries, "
                     f"vector 0 has {len(alphas[0])}",
                 )
+        if n_states is not None and alphas and len(alphas[0]) != n_states:
+            raise ParseError(
+                str(path),
+                f"the vectors have {len(alphas[0])} entries, the file declares {n_states} states",
+            )
     try:
         al, ac = np.array(alphas, dtype=float), np.array(actions)
     except (ValueError, TypeError) as e:
@@ -93,6 +122,7 @@ def read_policy(path: str | os.PathLike[str]) -> AlphaVectorPolicy:
             raise ParseError(str(path), f"invalid XML: {e}") from None
         if root.tag != "Policy":
             raise ParseError(str(path), f"expected an APPL <Policy> root element, got <{root.tag}>")
+        declared = _declared_sizes(root, str(path))
         acts: list[int] = []
         alphas: list[list[float]] = []
         for i, v in enumerate(root.iter("Vector")):
@@ -109,7 +139,13 @@ def read_policy(path: str | os.PathLike[str]) -> AlphaVectorPolicy:
                 raise ParseError(str(path), f"<Vector> {i}: expected numbers: {e}") from None
         if not alphas:
             raise ParseError(str(path), "no <Vector> elements")
-        return _policy(path, alphas, acts)
+        n_vectors = declared.get("numVectors")
+        if n_vectors is not None and n_vectors != len(alphas):
+            raise ParseError(
+                str(path),
+                f"numVectors is {n_vectors}, the file has {len(alphas)} <Vector> elements",
+            )
+        return _policy(path, alphas, acts, declared.get("vectorLength"))
     try:
         data = json.loads(text)
     except ValueError as e:
@@ -118,4 +154,26 @@ def read_policy(path: str | os.PathLike[str]) -> AlphaVectorPolicy:
         raise ParseError(
             str(path), "expected a JSON object with 'actions' and 'alphas' (not a policy file)"
         )
-    return _policy(path, data["alphas"], data["actions"])
+    n_states = data.get("states")
+    if n_states is not None and (isinstance(n_states, bool) or not isinstance(n_states, int)):
+        raise ParseError(str(path), f"states: expected an integer, got {n_states!r}")
+    return _policy(path, data["alphas"], data["actions"], n_states)
+
+
+def _declared_sizes(root: ET.Element, source: str) -> dict[str, int]:
+    """APPL's ``vectorLength`` and ``numVectors`` attributes of ``<AlphaVector>``, if given."""
+    out: dict[str, int] = {}
+    av = root.find("AlphaVector")
+    if av is None:
+        return out
+    for key in ("vectorLength", "numVectors"):
+        raw = av.attrib.get(key)
+        if raw is None:
+            continue
+        try:
+            out[key] = int(raw)
+        except ValueError:
+            raise ParseError(
+                source, f"<AlphaVector> {key}: expected an integer, got {raw!r}"
+            ) from None
+    return out

@@ -1,0 +1,151 @@
+"""Output files written safely: the destination checked up front, the content atomically.
+
+:func:`check_output_file` and :func:`check_output_dir` refuse a destination that cannot be
+written *before* any work is done (a folder where a file is expected, a missing parent folder,
+a location that refuses new files), with a one-line :class:`~apomdp.errors.ValidationError`
+naming the path. :func:`write_text_atomic` writes to a temporary file next to the destination and
+renames it into place, so a failed write leaves nothing behind and a reader never sees half a
+file.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import secrets
+from pathlib import Path
+
+from apomdp.errors import ValidationError
+
+__all__ = ["check_output_dir", "check_output_file", "write_text_atomic"]
+
+
+def _reason(exc: OSError) -> str:
+    return exc.strerror or str(exc)
+
+
+def _folder_of(path: Path) -> Path:
+    return path.parent if str(path.parent) else Path(".")
+
+
+def _temporary(path: Path) -> tuple[Path, int]:
+    """A new, empty temporary file next to ``path`` (open for writing)."""
+    tmp = path.with_name(f".{path.name[:100]}.{os.getpid()}-{secrets.token_hex(4)}.tmp")
+    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
+    return tmp, fd
+
+
+def check_output_file(path: str | os.PathLike[str], field: str) -> Path:
+    """Check that a file can be written at ``path`` (without writing it).
+
+    Parameters
+    ----------
+    path
+        The destination file; it may exist (it will be replaced).
+    field
+        The option or argument named in the error, e.g. ``"--policy-out"``.
+
+    Returns
+    -------
+    Path
+        ``path`` as a :class:`~pathlib.Path`.
+
+    Raises
+    ------
+    ValidationError
+        If ``path`` is a folder, its folder does not exist or is not a folder, or the folder
+        refuses a new file (probed by creating and removing a temporary file).
+    """
+    p = Path(path)
+    folder = _folder_of(p)
+    if p.is_dir():
+        raise ValidationError(field, f"{p} is a folder, expected a file name")
+    if not folder.exists():
+        raise ValidationError(field, f"cannot write {p}: the folder {folder} does not exist")
+    if not folder.is_dir():
+        raise ValidationError(field, f"cannot write {p}: {folder} is not a folder")
+    try:
+        tmp, fd = _temporary(p)
+    except OSError as exc:
+        raise ValidationError(field, f"cannot write {p}: {_reason(exc)}") from None
+    os.close(fd)
+    with contextlib.suppress(OSError):
+        tmp.unlink()
+    return p
+
+
+def check_output_dir(path: str | os.PathLike[str], field: str) -> Path:
+    """Check that ``path`` is, or can be created as, a folder to write in (creating nothing).
+
+    Parameters
+    ----------
+    path
+        The folder: an existing one, or a new one in an existing folder.
+    field
+        The option named in the error, e.g. ``"--out"``.
+
+    Returns
+    -------
+    Path
+        ``path`` as a :class:`~pathlib.Path`.
+
+    Raises
+    ------
+    ValidationError
+        If ``path`` is a file, its parent folder does not exist, or the folder (or, for a new
+        one, its parent) refuses a new entry (probed by creating and removing a temporary file).
+    """
+    p = Path(path)
+    if p.exists() and not p.is_dir():
+        raise ValidationError(field, f"{p} is a file, expected a folder")
+    target = p
+    if not p.exists():
+        target = _folder_of(p)
+        if not target.is_dir():
+            what = "does not exist" if not target.exists() else "is not a folder"
+            raise ValidationError(field, f"cannot create {p}: the folder {target} {what}")
+    try:
+        tmp, fd = _temporary(target / "probe")
+    except OSError as exc:
+        verb = "write in" if target == p else "create"
+        raise ValidationError(field, f"cannot {verb} {p}: {_reason(exc)}") from None
+    os.close(fd)
+    with contextlib.suppress(OSError):
+        tmp.unlink()
+    return p
+
+
+def write_text_atomic(path: str | os.PathLike[str], text: str, field: str) -> None:
+    """Write ``text`` (UTF-8) to ``path`` through a temporary file and a rename.
+
+    Parameters
+    ----------
+    path
+        The destination file (replaced if it exists).
+    text
+        The content.
+    field
+        The option or argument named in an error.
+
+    Raises
+    ------
+    ValidationError
+        If the file cannot be written (see :func:`check_output_file`); nothing is left behind.
+    """
+    p = check_output_file(path, field)
+    data = text.encode("utf-8")
+    tmp: Path | None = None
+    try:
+        tmp, fd = _temporary(p)
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, p)
+        tmp = None
+    except OSError as exc:
+        raise ValidationError(field, f"cannot write {p}: {_reason(exc)}") from None
+    finally:
+        if tmp is not None:
+            with contextlib.suppress(OSError):
+                tmp.unlink()
