@@ -60,11 +60,6 @@ def test_default_horizon_edge_cases():
         default_horizon(_constant_model(1.0, 1.0))
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="default_horizon uses ceil, so when log(tol/scale)/log(g) is an integer the tail "
-    "gamma^H * max|R| / (1-gamma) equals the tolerance instead of being below it",
-)
 def test_default_horizon_tail_is_strictly_below_tolerance_at_an_exact_power():
     # g = 0.5, max|R| = 1: scale = 2; tol = 2 * 0.5**10 gives exactly H = 10 and a tail == tol.
     m = TabularPOMDP(np.broadcast_to(np.eye(2), (1, 2, 2)), np.array([[1.0], [0.5]]), discount=0.5)

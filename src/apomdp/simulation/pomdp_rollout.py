@@ -19,6 +19,15 @@ from apomdp.errors import ValidationError
 
 FloatArray = NDArray[np.float64]
 
+#: Most ``runs x horizon x states`` one evaluation may cost (a few minutes at the ~10^7 belief
+#: entries per second the vectorised update reaches on one core).
+MAX_SIMULATION_WORK = 2 * 10**9
+#: Most ``runs x (states + observations)`` one evaluation may hold (its per-run beliefs and
+#: gathered rows take about 50 bytes per cell: about 800 MB at this limit).
+MAX_SIMULATION_CELLS = 2**24
+#: Seeds are integers in ``0..MAX_SEED`` (as everywhere else in the package).
+MAX_SEED = 2**63 - 1
+
 
 @dataclass(frozen=True)
 class RolloutResult:
@@ -44,14 +53,76 @@ class RolloutResult:
 
 
 def default_horizon(model: TabularPOMDP, tolerance: float = 1e-3) -> int:
-    """Steps after which the discounted tail is below ``tolerance`` (at most 10,000)."""
+    """Steps after which the discounted tail is strictly below ``tolerance`` (at most 10,000).
+
+    The tail after ``H`` steps is at most ``gamma^H max|R| / (1 - gamma)``.
+    """
     g = model.discount
     if g >= 1.0:
         raise ValidationError("discount", "a discounted return needs discount < 1")
     scale = float(np.abs(model.rewards).max()) / (1.0 - g)
     if scale == 0.0 or g == 0.0:
         return 1
-    return int(min(10_000, max(1, math.ceil(math.log(tolerance / scale) / math.log(g)))))
+    h = max(1, math.ceil(math.log(tolerance / scale) / math.log(g)))
+    while h < 10_000 and g**h * scale >= tolerance:  # log(tol/scale)/log(g) was an integer
+        h += 1
+    return int(min(10_000, h))
+
+
+def check_simulation(
+    model: TabularPOMDP, runs: int, seed: int = 0, horizon: int | None = None
+) -> int:
+    """Check an evaluation's size before it starts; return its horizon.
+
+    Parameters
+    ----------
+    model
+        The POMDP (``discount < 1`` unless ``horizon`` is given).
+    runs
+        Number of runs: at least 2, with ``runs x horizon x states`` at most
+        :data:`MAX_SIMULATION_WORK` and ``runs x (states + observations)`` at most
+        :data:`MAX_SIMULATION_CELLS`.
+    seed
+        An integer in ``0..MAX_SEED``.
+    horizon
+        Steps per run (default: :func:`default_horizon`).
+
+    Returns
+    -------
+    int
+        The horizon.
+
+    Raises
+    ------
+    ValidationError
+        Naming ``simulate``, ``seed`` or ``horizon`` and the limit.
+    """
+    if isinstance(runs, bool) or not isinstance(runs, int) or runs < 2:
+        raise ValidationError("simulate", f"needs at least 2 runs, got {runs!r}")
+    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed <= MAX_SEED:
+        raise ValidationError("seed", f"must be an integer in 0..{MAX_SEED} (2^63 - 1)")
+    if horizon is None:
+        h = default_horizon(model)
+    elif isinstance(horizon, bool) or not isinstance(horizon, int) or horizon < 1:
+        raise ValidationError("horizon", f"must be an integer >= 1, got {horizon!r}")
+    else:
+        h = horizon
+    s, o = model.n_states, model.n_observations
+    most = max(1, min(MAX_SIMULATION_WORK // (h * s), MAX_SIMULATION_CELLS // (s + o)))
+    work, cells = runs * h * s, runs * (s + o)
+    if work > MAX_SIMULATION_WORK:
+        raise ValidationError(
+            "simulate",
+            f"{runs} runs x horizon {h} x {s} states is {work:.3g} belief updates, over the "
+            f"limit of {MAX_SIMULATION_WORK:.3g}: at most {most} runs for this model",
+        )
+    if cells > MAX_SIMULATION_CELLS:
+        raise ValidationError(
+            "simulate",
+            f"{runs} runs x ({s} states + {o} observations) is {cells:.3g} cells, over the "
+            f"memory limit of {MAX_SIMULATION_CELLS:.3g}: at most {most} runs for this model",
+        )
+    return h
 
 
 def _sample_rows(cdf: FloatArray, u: FloatArray) -> NDArray[np.int64]:
@@ -74,9 +145,9 @@ def evaluate_policy(
     policy
         An alpha-vector policy over the model's states.
     runs
-        Number of independent runs (``>= 2``).
+        Number of independent runs (``>= 2``; see :func:`check_simulation` for the limits).
     seed
-        Seed of the random generator.
+        Seed of the random generator (``0..MAX_SEED``).
     horizon
         Steps per run (default: until the discounted tail is below 1e-3).
 
@@ -84,12 +155,16 @@ def evaluate_policy(
     -------
     RolloutResult
         Mean return and its 95 % confidence half-width.
+
+    Raises
+    ------
+    ValidationError
+        If the evaluation is over the limits of :func:`check_simulation`, or the policy does
+        not fit the model.
     """
-    if runs < 2:
-        raise ValidationError("simulate", f"needs at least 2 runs, got {runs}")
+    h = check_simulation(model, runs, seed, horizon)
     if policy.n_states != model.n_states:
         raise ValidationError("policy", f"has {policy.n_states} states, the model {model.n_states}")
-    h = default_horizon(model) if horizon is None else int(horizon)
     rng = np.random.default_rng(seed)
     t, z, r = model.transitions, model.Z, model.rewards
     t_cdf = np.cumsum(t, axis=2)
@@ -112,6 +187,11 @@ def evaluate_policy(
             belief[idx] = post / np.where(norm > 0, norm, 1.0)
         state = nxt
         disc *= model.discount
-    mean = float(total.mean())
-    std = float(total.std(ddof=1))
+    peak = float(np.abs(total).max())
+    if peak > 1e150:  # sums and squares could overflow: the same statistics on scaled returns
+        mean = float((total / peak).mean()) * peak
+        std = float((total / peak).std(ddof=1)) * peak
+    else:
+        mean = float(total.mean())
+        std = float(total.std(ddof=1))
     return RolloutResult(mean, 1.959964 * std / math.sqrt(runs), std, runs, h)
