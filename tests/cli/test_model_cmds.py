@@ -291,13 +291,7 @@ def test_bad_input_exits_2_with_one_line(tmp_path, monkeypatch, capsys, argv, ne
     assert not (tmp_path / "o.pomdp").exists()
 
 
-# ------------------------------------------------------------------------------ known bugs
-@pytest.mark.xfail(
-    strict=True,
-    raises=FileNotFoundError,
-    reason="convert lets the OSError of an unwritable output escape (a traceback, exit 1) "
-    "instead of one line and exit code 2",
-)
+# ------------------------------------------------------------------------------ fixed bugs
 def test_convert_to_an_unwritable_path_is_one_line(tmp_path, capsys):
     src = tmp_path / "tiger.pomdp"
     src.write_text(write_pomdp(tiger()))
@@ -305,12 +299,6 @@ def test_convert_to_an_unwritable_path_is_one_line(tmp_path, capsys):
     assert code == 2 and len(err.splitlines()) == 1
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=FileNotFoundError,
-    reason="solve --policy-out lets the OSError of an unwritable path escape (a traceback, "
-    "exit 1, after the solve) instead of one line and exit code 2",
-)
 def test_policy_out_to_an_unwritable_path_is_one_line(tmp_path, capsys):
     src = tmp_path / "tiger.pomdp"
     src.write_text(write_pomdp(tiger()))
@@ -320,17 +308,12 @@ def test_policy_out_to_an_unwritable_path_is_one_line(tmp_path, capsys):
     assert code == 2 and len(err.splitlines()) == 1
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="solve --solver qmdp on a discount-1 file reports SARSOP's message ('SARSOP solves "
-    "discounted infinite-horizon problems'), naming a solver that was not asked for",
-)
 def test_qmdp_discount_error_names_qmdp(tmp_path, capsys):
     src = tmp_path / "undiscounted.pomdp"
     src.write_text(write_pomdp(tiger()).replace("discount: 0.95", "discount: 1"))
     code, _, err = run(capsys, "solve", src, "--solver", "qmdp")
     assert code == 2 and "discount" in err
-    assert "SARSOP" not in err
+    assert "SARSOP" not in err and "QMDP solves discounted" in err
 
 
 # ------------------------------------------------------------------------------ console script

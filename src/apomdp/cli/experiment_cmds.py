@@ -23,6 +23,7 @@ from apomdp.cli.progress import progress_bars
 from apomdp.config.spec import ExperimentSpec, load_spec, paper_spec
 from apomdp.errors import ValidationError
 from apomdp.experiments.grid import Outcome, run_grid
+from apomdp.formats.files import check_output_dir
 
 DEFAULT_OUT = "apomdp-results"
 
@@ -48,15 +49,29 @@ def _workers_of(runner: Any) -> int:
 
 
 def execute(spec: ExperimentSpec, args: argparse.Namespace, command: str) -> int:
-    """Run a spec into ``args.out`` (resumable), write the report, print a summary."""
-    from apomdp.report import build_report
-    from apomdp.storage.results import ResultStore
+    """Run a spec into ``args.out`` (resumable), write the report, print a summary.
 
+    ``args.out`` must be a folder, or a new folder in an existing one; it is checked before
+    anything runs (and created by the result store).
+    """
     if args.trials is not None:
         spec = spec.with_trials(args.trials)
     if args.solver:
         spec = spec.select_solvers(args.solver)
-    out = Path(args.out)
+    out = check_output_dir(args.out, "--out")  # before any work; creates nothing
+    try:
+        return _execute(spec, args, command, out)
+    except ConnectionError:  # a closed stdout (| head), a lost Ray cluster: not --out's
+        raise
+    except OSError as e:  # e.g. the disk filled up or the folder was removed during the run
+        where = e.filename or out
+        raise ValidationError("--out", f"cannot write {where}: {e.strerror or e}") from None
+
+
+def _execute(spec: ExperimentSpec, args: argparse.Namespace, command: str, out: Path) -> int:
+    from apomdp.report import build_report
+    from apomdp.storage.results import ResultStore
+
     t0 = time.perf_counter()
     outcomes: list[Outcome] = []
     with _make_runner(args) as runner:
@@ -150,13 +165,19 @@ def cmd_plot(args: argparse.Namespace) -> int:
 
 def _add_run_options(p: argparse.ArgumentParser, out_default: str | None) -> None:
     if out_default is None:
-        p.add_argument("--out", required=True, metavar="DIR", help="results directory")
+        p.add_argument(
+            "--out",
+            required=True,
+            metavar="DIR",
+            help="results directory (created if missing; its parent must exist)",
+        )
     else:
         p.add_argument(
             "--out",
             default=out_default,
             metavar="DIR",
-            help=f"results directory (default: ./{out_default})",
+            help=f"results directory (created if missing; its parent must exist) "
+            f"(default: ./{out_default})",
         )
     p.add_argument(
         "--backend",

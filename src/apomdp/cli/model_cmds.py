@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import argparse
-import json
+import math
 import sys
 import time
 from pathlib import Path
@@ -11,17 +11,28 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from apomdp.cli.argtypes import float_in, int_at_least
+from apomdp.cli.argtypes import float_in, int_at_least, int_in
+from apomdp.cli.output import strict_json
 from apomdp.core.model import TabularPOMDP
+from apomdp.errors import ValidationError
+from apomdp.formats.files import check_output_file, write_text_atomic
 from apomdp.formats.policy_file import write_policy
 from apomdp.formats.pomdp_file import PomdpFile, read_pomdp, write_pomdp
-from apomdp.simulation.pomdp_rollout import evaluate_policy
+from apomdp.simulation.pomdp_rollout import (
+    MAX_SEED,
+    MAX_SIMULATION_CELLS,
+    MAX_SIMULATION_WORK,
+    check_simulation,
+    evaluate_policy,
+)
 from apomdp.solvers.qmdp import QMDPSolver
 
 if TYPE_CHECKING:
     from apomdp.solvers.sarsop import BoundsRecord, SARSOPResult
 
 SOLVE_SOLVERS = ("sarsop", "qmdp", "pbvi")
+#: Why a solve's numbers can fail to be finite (the reader refuses value bounds that overflow).
+OVERFLOW_HINT = "the rewards are too large for floating point: rescale them"
 
 
 class _ProgressLine:
@@ -55,6 +66,12 @@ def _qmdp(model: TabularPOMDP) -> SARSOPResult:
     """QMDP as a bounds result: its value at b0 is an upper bound; the blind bound is below."""
     from apomdp.solvers.sarsop import BoundsRecord, SARSOPResult
 
+    if not 0.0 <= model.discount < 1.0:
+        raise ValidationError(
+            "discount",
+            f"is {model.discount}; QMDP solves discounted infinite-horizon problems and needs "
+            "0 <= discount < 1",
+        )
     t0 = time.perf_counter()
     res = QMDPSolver().solve(model)
     upper = float(res.policy.value(model.b0))
@@ -80,8 +97,15 @@ def cmd_solve(args: argparse.Namespace) -> int:
     from apomdp.solvers.pbvi import PBVISolver
     from apomdp.solvers.sarsop import SARSOPSolver
 
+    if args.policy_out:  # before the work: a path that cannot be written fails now
+        check_output_file(args.policy_out, "--policy-out")
     pf = read_pomdp(args.file)
     model = pf.model
+    if args.simulate and model.discount < 1.0:  # (discount 1: the solver's message below)
+        try:
+            check_simulation(model, args.simulate, args.seed)
+        except ValidationError as e:
+            raise ValidationError(f"--{e.field}", e.message) from None
     line = _ProgressLine(args.quiet or (args.json and not sys.stderr.isatty()))
     if args.solver == "sarsop":
         sarsop = SARSOPSolver(precision=args.precision, timeout=args.timeout)
@@ -90,10 +114,12 @@ def cmd_solve(args: argparse.Namespace) -> int:
         pbvi = PBVISolver(precision=args.precision, timeout=args.timeout)
         res = pbvi.solve(model, progress=line)
     else:
-        if model.discount >= 1.0:
-            SARSOPSolver().solve(model)  # raises the discount error
         res = _qmdp(model)
     line.close()
+    bounds = {"lower": res.lower, "upper": res.upper, "gap": res.upper - res.lower}
+    for key, value in bounds.items():
+        if not math.isfinite(value):
+            raise ValidationError(key, f"is {value}, not a finite number ({OVERFLOW_HINT})")
     out: dict[str, Any] = {
         "file": str(args.file),
         "solver": args.solver,
@@ -116,11 +142,14 @@ def cmd_solve(args: argparse.Namespace) -> int:
         ev = evaluate_policy(model, res.policy, args.simulate, seed=args.seed)
         out["simulated_return"] = [ev.mean, ev.ci95]
         out["simulation_horizon"] = ev.horizon
+        for key, value in (("simulated_return", ev.mean), ("simulated_return.ci95", ev.ci95)):
+            if not math.isfinite(value):
+                raise ValidationError(key, f"is {value}, not a finite number ({OVERFLOW_HINT})")
     if args.policy_out:
         write_policy(res.policy, args.policy_out)
         out["policy_out"] = str(args.policy_out)
     if args.json:
-        print(json.dumps(out))
+        print(strict_json(out, OVERFLOW_HINT))
         return 0
     print(
         f"{Path(args.file).name}: {model.n_states} states, {model.n_actions} actions, "
@@ -147,9 +176,10 @@ def cmd_solve(args: argparse.Namespace) -> int:
 
 def cmd_convert(args: argparse.Namespace) -> int:
     """Read a ``.pomdp`` file, validate it and write it in canonical form."""
+    check_output_file(args.output, "output")  # before reading: fail fast, write nothing
     pf = read_pomdp(args.input)
     text = write_pomdp(pf.model)
-    Path(args.output).write_text(text, encoding="utf-8")
+    write_text_atomic(args.output, text, "output")
     print(
         f"{args.input} -> {args.output}: {pf.model.n_states} states, "
         f"{pf.model.n_actions} actions, {pf.model.n_observations} observations"
@@ -192,7 +222,7 @@ def cmd_info(args: argparse.Namespace) -> int:
     """Print what a ``.pomdp`` file holds."""
     info = model_info(read_pomdp(args.file))
     if args.json:
-        print(json.dumps(info))
+        print(strict_json(info))
     else:
         for k, v in info.items():
             print(f"{k:20s} {v}")
@@ -226,9 +256,16 @@ def register(sub: Any) -> None:
         type=int_at_least(2),
         default=None,
         metavar="N",
-        help="evaluate the policy by N simulated runs (mean ± 95%% CI)",
+        help="evaluate the policy by N simulated runs (mean ± 95%% CI); N x horizon x states "
+        f"must be at most {MAX_SIMULATION_WORK:.0e} and N x (states + observations) at most "
+        f"{MAX_SIMULATION_CELLS} (checked before solving)",
     )
-    p.add_argument("--seed", type=int_at_least(0), default=0, help="simulation seed (default: 0)")
+    p.add_argument(
+        "--seed",
+        type=int_in(0, MAX_SEED, "2^63-1"),
+        default=0,
+        help="simulation seed, 0..2^63-1 (default: 0)",
+    )
     p.add_argument(
         "--policy-out",
         default=None,

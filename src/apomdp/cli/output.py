@@ -5,10 +5,12 @@ Shared by ``simulate``, ``table1``, ``conduct`` and the experiment verbs.
 
 from __future__ import annotations
 
+import json
 import math
 from collections.abc import Sequence
 from typing import Any
 
+from apomdp.errors import ValidationError
 from apomdp.experiments.metrics import Summary
 from apomdp.experiments.oracle import OracleComparison
 from apomdp.experiments.runner import ConditionResult
@@ -99,3 +101,37 @@ def oracle_lines(cmp: OracleComparison) -> list[str]:
 def oracle_json(cmp: OracleComparison) -> dict[str, list[float | None]]:
     """The comparison as JSON: an interval from a single trial is ``null``, not NaN."""
     return {k: [x if math.isfinite(x) else None for x in v] for k, v in cmp.as_dict().items()}
+
+
+def _non_finite(obj: Any, path: str) -> tuple[str, float] | None:
+    """The first float of ``obj`` that is NaN or infinite, with its JSON path."""
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return path, obj
+    items: Any = ()
+    if isinstance(obj, dict):
+        items = ((f"{path}.{k}" if path else str(k), v) for k, v in obj.items())
+    elif isinstance(obj, list | tuple):
+        items = ((f"{path}[{i}]", v) for i, v in enumerate(obj))
+    for sub, value in items:
+        found = _non_finite(value, sub)
+        if found is not None:
+            return found
+    return None
+
+
+def strict_json(obj: Any, hint: str = "") -> str:
+    """``json.dumps(obj)`` as strict JSON: a NaN or an infinity is an error, never printed.
+
+    Values whose meaning is "undefined" must be turned into ``None`` (``null``) before; any
+    other non-finite value is a :class:`~apomdp.errors.ValidationError` naming its field
+    (``hint`` says why it can happen).
+    """
+    try:
+        return json.dumps(obj, allow_nan=False)
+    except ValueError:
+        found = _non_finite(obj, "")
+        if found is None:
+            raise
+        field, value = found
+        why = f" ({hint})" if hint else ""
+        raise ValidationError(field, f"is {value}, not a finite number{why}") from None

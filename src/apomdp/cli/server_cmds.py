@@ -8,7 +8,6 @@ the caller turns into one line on stderr and exit code 2.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
 import tomllib
@@ -136,7 +135,13 @@ def cmd_serve(args: argparse.Namespace) -> int:
 def cmd_conduct(args: argparse.Namespace) -> int:
     """Play simulated users against a server and print the Table 1 row (or JSON)."""
     from apomdp.cli.options import condition_of, options_from_args
-    from apomdp.cli.output import TABLE_HEADER, render_table, result_json, result_row
+    from apomdp.cli.output import (
+        TABLE_HEADER,
+        render_table,
+        result_json,
+        result_row,
+        strict_json,
+    )
     from apomdp.cli.progress import progress_bars
     from apomdp.client import Client
     from apomdp.server.conductor import conduct, replan_period
@@ -162,7 +167,7 @@ def cmd_conduct(args: argparse.Namespace) -> int:
                 progress=bars(f"{cond.label} via {args.url}"),
             )
     if args.json:
-        print(json.dumps(result_json(res)))
+        print(strict_json(result_json(res)))
     else:
         print(render_table(TABLE_HEADER, [result_row(res)]))
         mode = "background" if args.background else "sync"

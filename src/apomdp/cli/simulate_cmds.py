@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 import time
 from typing import Any
 
@@ -15,6 +14,7 @@ from apomdp.cli.output import (
     render_table,
     result_json,
     result_row,
+    strict_json,
 )
 from apomdp.cli.progress import progress_bars
 from apomdp.config import registry
@@ -46,7 +46,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         out = result_json(res)
         if cmp is not None:
             out["oracle"] = oracle_json(cmp)
-        print(json.dumps(out))
+        print(strict_json(out))
     else:
         print(render_table(TABLE_HEADER, [result_row(res)]))
         for line in oracle_lines(cmp) if cmp is not None else []:
@@ -100,7 +100,7 @@ def cmd_table1(args: argparse.Namespace) -> int:
                     "final_entropy": list(prow.final_entropy),
                 }
             out.append(item)
-        print(json.dumps({"rows": out, "wall_seconds": wall}))
+        print(strict_json({"rows": out, "wall_seconds": wall}))
         return 0
     rows: list[list[str]] = []
     for (reward, t_c), r in zip(grid, results, strict=True):
@@ -147,7 +147,7 @@ def cmd_scenario(args: argparse.Namespace) -> int:
         "weights": list(sc.weights),
     }
     if args.json:
-        print(json.dumps(info))
+        print(strict_json(info))
     else:
         for k, v in info.items():
             print(f"{k:12s} {v}")
