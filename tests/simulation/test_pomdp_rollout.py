@@ -6,7 +6,15 @@ import pytest
 from apomdp.core.model import TabularPOMDP, identity_observations
 from apomdp.core.policy import AlphaVectorPolicy
 from apomdp.errors import ValidationError
-from apomdp.simulation.pomdp_rollout import RolloutResult, default_horizon, evaluate_policy
+from apomdp.simulation.pomdp_rollout import (
+    MAX_SEED,
+    MAX_SIMULATION_CELLS,
+    MAX_SIMULATION_WORK,
+    RolloutResult,
+    check_simulation,
+    default_horizon,
+    evaluate_policy,
+)
 from tests.models import tiger
 
 G = 0.95  # Tiger's discount
@@ -195,3 +203,46 @@ def test_bad_arguments():
     undiscounted = TabularPOMDP(np.broadcast_to(np.eye(2), (1, 2, 2)), np.ones((2, 1)), None, 1.0)
     with pytest.raises(ValidationError, match="discount"):
         evaluate_policy(undiscounted, AlphaVectorPolicy([[0.0, 0.0]], [0]), runs=10)
+
+
+# ------------------------------------------------------------------------ limits
+def test_evaluations_over_the_work_limit_are_refused_before_any_allocation():
+    runs = MAX_SIMULATION_WORK // (283 * 2) + 1
+    with pytest.raises(ValidationError, match=r"^simulate: .* over the limit of 2e\+09: at most"):
+        evaluate_policy(tiger(), LISTEN, 10**13)
+    with pytest.raises(ValidationError, match="belief updates, over the limit"):
+        evaluate_policy(tiger(), LISTEN, runs)
+    assert check_simulation(tiger(), runs - 1) == 283
+
+
+def test_evaluations_over_the_memory_limit_are_refused():
+    runs = MAX_SIMULATION_CELLS // 4 + 1
+    with pytest.raises(ValidationError, match=r"cells, over the memory limit of 1.68e\+07"):
+        evaluate_policy(tiger(), LISTEN, runs, horizon=1)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "needle"),
+    [
+        ({"runs": 1}, "simulate: needs at least 2 runs, got 1"),
+        ({"runs": True}, "simulate: needs at least 2 runs, got True"),
+        ({"runs": 2.5}, "simulate: needs at least 2 runs, got 2.5"),
+        ({"runs": 2, "seed": -1}, "seed: must be an integer in 0.."),
+        ({"runs": 2, "seed": MAX_SEED + 1}, "seed: must be an integer in 0.."),
+        ({"runs": 2, "horizon": 0}, "horizon: must be an integer >= 1, got 0"),
+    ],
+)
+def test_evaluation_arguments_are_checked(kwargs, needle):
+    with pytest.raises(ValidationError, match=needle.replace("(", r"\(")):
+        evaluate_policy(tiger(), LISTEN, **kwargs)
+
+
+def test_statistics_of_huge_returns_do_not_overflow(recwarn):
+    # returns of +-1.7e308 (finite value bound): the squares of the returns would overflow
+    big = 8.9e306
+    m = TabularPOMDP(
+        np.broadcast_to(np.eye(2), (1, 2, 2)), np.array([[big], [-big]]), discount=0.95
+    )
+    res = evaluate_policy(m, AlphaVectorPolicy([[0.0, 0.0]], [0]), 40, seed=1, horizon=50)
+    assert math.isfinite(res.mean) and math.isfinite(res.std) and res.std > 1e307
+    assert not [w for w in recwarn if issubclass(w.category, RuntimeWarning)]
