@@ -279,3 +279,45 @@ def test_simulate_help_names_the_limits(capsys):
     assert "N x horizon x states must be at most 2e+09" in text
     assert f"N x (states + observations) at most {MAX_SIMULATION_CELLS}" in text
     assert "0..2^63-1" in text
+
+
+# ------------------------------------------------------------------ TOML files (B)
+@pytest.mark.parametrize(
+    ("text", "needle"),
+    [
+        (
+            'actions = ["a"]\n[variables]\nx = 1000\ny = 1000\n',
+            "s.toml.variables: the levels multiply to more than 16,384 states (at 'y')",
+        ),
+        (
+            'actions = ["a"]\n[variables]\nx = 1' + "0" * 5000 + "\n",
+            "s.toml: invalid TOML: an integer of more than 4300 digits (at line 3)",
+        ),
+        (
+            'actions = ["a"]\n[variables]\nx = 2\n[parents]\nx = ' + "[" * 10**5 + "]" * 10**5,
+            "s.toml: invalid TOML: arrays or inline tables nested more than 64 deep (at line 5)",
+        ),
+    ],
+    ids=["10^6 states", "5001 digits", "deep nesting"],
+)
+def test_scenario_refuses_hostile_files(tmp_path, capsys, text, needle):
+    path = tmp_path / "s.toml"
+    path.write_text(text)
+    err = refused(capsys, "scenario", path, seconds=5)
+    assert err.startswith("apomdp scenario: error: ") and needle in err
+
+
+@pytest.mark.parametrize(
+    ("text", "needle"),
+    [
+        ("[[grid]]\ntrials = 1" + "0" * 5000 + "\n", "an integer of more than 4300 digits"),
+        ("[[grid]]\nname = " + "{a = " * 10**5 + "1" + "}" * 10**5, "nested more than 64"),
+    ],
+    ids=["5001 digits", "deep nesting"],
+)
+def test_run_refuses_hostile_specs(tmp_path, capsys, text, needle):
+    path = tmp_path / "spec.toml"
+    path.write_text(text)
+    err = refused(capsys, "run", path, "--out", tmp_path / "out", seconds=5)
+    assert err.startswith("apomdp run: error: spec.toml: invalid TOML: ") and needle in err
+    assert not (tmp_path / "out").exists()

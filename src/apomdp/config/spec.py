@@ -63,7 +63,6 @@ import importlib.resources
 import itertools
 import math
 import os
-import tomllib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -79,6 +78,7 @@ from apomdp.errors import ParseError, ValidationError
 from apomdp.experiments.condition import Condition
 from apomdp.experiments.grid import GridEntry, UnavailablePlanner, condition_params
 from apomdp.experiments.oracle import oracle_condition, oracle_key
+from apomdp.formats.toml_file import parse_toml, read_toml_text
 from apomdp.simulation.scenarios import BUILTIN, Scenario
 
 #: Solvers a spec may name: the registry's plus the paper's (which may be unavailable).
@@ -321,13 +321,15 @@ def parse_spec(
     Raises
     ------
     SpecError
-        For malformed TOML, unknown keys, wrong types, out-of-range numbers, unknown names,
-        empty lists and impossible combinations, naming the field.
+        For malformed TOML (including nesting deeper than
+        :data:`~apomdp.formats.toml_file.MAX_TOML_NESTING` and integers outside TOML's 64-bit
+        range), unknown keys, wrong types, out-of-range numbers, unknown names, empty lists and
+        impossible combinations, naming the field.
     """
     try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as e:
-        raise SpecError(source, "", f"invalid TOML: {' '.join(str(e).split())}") from None
+        data = parse_toml(text, source)
+    except ParseError as e:
+        raise SpecError(source, "", e.message) from None
     try:
         return _parse(data, text, source, base_dir)
     except _Fail as f:
@@ -434,7 +436,7 @@ def load_spec(path: str | os.PathLike[str]) -> ExperimentSpec:
     """
     p = Path(path)
     try:
-        text = p.read_text(encoding="utf-8")
+        text = read_toml_text(p, "spec")
     except FileNotFoundError:
         raise ValidationError("spec", f"file not found: {path}") from None
     except (OSError, UnicodeDecodeError) as e:

@@ -19,7 +19,6 @@ User-defined scenarios come from a mapping (the content of a TOML file, see
 
 from __future__ import annotations
 
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -32,6 +31,7 @@ from apomdp.core.spaces import ActionSpace, StateSpace
 from apomdp.core.transitions import check_stochastic
 from apomdp.core.values import ValueFunction
 from apomdp.errors import ParseError, ValidationError
+from apomdp.formats.toml_file import parse_toml, read_toml_text
 
 FloatArray = NDArray[np.float64]
 
@@ -48,6 +48,17 @@ PAPER_ACTIONS = (
     "give_candy",
     "do_nothing",
 )
+
+
+#: Most flat states a scenario file may declare (the product of its variables' levels; the
+#: largest built-in has 243): one action's dense model then fits in 2 GiB.
+MAX_SCENARIO_STATES = 2**14
+#: Most actions a scenario file may declare (the largest built-in has 8).
+MAX_SCENARIO_ACTIONS = 1_000
+#: Most entries ``actions x states x states`` of the scenario's dense model: a learned or true
+#: ``T[a, s, s']`` of float64 (solvers such as SARSOP and stochastic users build one) then takes
+#: at most 2 GiB. With 8 actions this allows 5,792 states.
+MAX_SCENARIO_MODEL_ENTRIES = 2**28
 
 
 @dataclass(frozen=True, eq=False)
@@ -341,6 +352,10 @@ def _require(cond: bool, field: str, message: str) -> None:
 def scenario_from_mapping(data: Mapping[str, Any], source: str = "scenario") -> Scenario:
     """Build a scenario from a mapping (the parsed TOML content).
 
+    Sizes are checked before anything is built: at most :data:`MAX_SCENARIO_STATES` flat
+    states, :data:`MAX_SCENARIO_ACTIONS` actions and :data:`MAX_SCENARIO_MODEL_ENTRIES` entries
+    ``actions x states x states``.
+
     The format::
 
         name = "my-robot"                       # optional
@@ -386,11 +401,19 @@ def scenario_from_mapping(data: Mapping[str, Any], source: str = "scenario") -> 
         "must be a table of name = number of levels, with at least one variable",
     )
     assert isinstance(variables, Mapping)
+    n_states = 1
     for k, v in variables.items():
         _require(
             isinstance(v, int) and not isinstance(v, bool) and 1 <= v <= 1000,
             f"{source}.variables.{k}",
             f"must be an integer number of levels in 1..1000, got {v!r}",
+        )
+        n_states *= v
+        _require(
+            n_states <= MAX_SCENARIO_STATES,
+            f"{source}.variables",
+            f"the levels multiply to more than {MAX_SCENARIO_STATES:,} states (at {k!r}); a "
+            f"scenario file may have at most {MAX_SCENARIO_STATES:,}",
         )
     try:
         space = StateSpace.from_mapping(dict(variables))
@@ -404,6 +427,19 @@ def scenario_from_mapping(data: Mapping[str, Any], source: str = "scenario") -> 
         "must be a non-empty list of action names",
     )
     assert isinstance(actions, list)
+    _require(
+        len(actions) <= MAX_SCENARIO_ACTIONS,
+        f"{source}.actions",
+        f"{len(actions):,} actions; a scenario file may have at most {MAX_SCENARIO_ACTIONS:,}",
+    )
+    entries = len(actions) * n_states * n_states
+    _require(
+        entries <= MAX_SCENARIO_MODEL_ENTRIES,
+        f"{source}.variables",
+        f"{n_states:,} states x {len(actions)} actions: the dense model T[a, s, s'] would have "
+        f"{entries:,} entries ({entries * 8 / 2**30:.3g} GiB), over the limit of "
+        f"{MAX_SCENARIO_MODEL_ENTRIES:,} (2 GiB)",
+    )
     try:
         action_space = ActionSpace(tuple(actions))
     except ValidationError as e:
@@ -505,13 +541,9 @@ def load_scenario(spec: str) -> Scenario:
     if path.suffix.lower() != ".toml":
         return builtin(spec)  # raises the "unknown scenario" message
     try:
-        text = path.read_text(encoding="utf-8")
+        text = read_toml_text(path, "scenario")
     except FileNotFoundError:
         raise ValidationError("scenario", f"file not found: {spec}") from None
     except (OSError, UnicodeDecodeError) as e:
         raise ValidationError("scenario", f"cannot read {spec}: {e}") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as e:
-        raise ParseError(spec, f"invalid TOML: {e}") from None
-    return scenario_from_mapping(data, source=path.name)
+    return scenario_from_mapping(parse_toml(text, spec), source=path.name)
