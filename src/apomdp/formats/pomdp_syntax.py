@@ -110,7 +110,7 @@ def split_entries(text: str, source: str) -> list[Entry]:
     if stray is not None:
         line = head.count("\n", 0, stray.start())
         word = stray.group()
-        if word.endswith(":") or head[stray.end() :].lstrip().startswith(":"):
+        if word.rstrip(":") and (word.endswith(":") or head[stray.end() :].lstrip()[:1] == ":"):
             message = f"unknown keyword {quote(word.rstrip(':'))}"
         else:
             message = f"unexpected {quote(word)} before the first keyword (e.g. 'discount:')"
