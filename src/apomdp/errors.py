@@ -1,11 +1,26 @@
 """Typed errors raised by the library.
 
 Every error carries a one-line, human-readable message that names the offending field and,
-where there is one, the allowed range. The CLI turns them into ``exit code 2`` plus that line;
-the server turns them into an HTTP 4xx. The library itself never prints.
+where there is one, the allowed range (line breaks in quoted input are shown escaped). The CLI
+turns them into ``exit code 2`` plus that line; the server turns them into an HTTP 4xx. The
+library itself never prints.
 """
 
 from __future__ import annotations
+
+import re
+
+# Characters that break a line or a terminal (C0/C1 controls but tab, line/paragraph separators):
+# shown escaped, so that a message stays one line whatever the input quoted in it (a TOML key
+# may hold a newline).
+_UNPRINTABLE = re.compile("[\x00-\x08\x0a-\x1f\x7f-\x9f\u2028\u2029]")
+
+
+def one_line(text: str) -> str:
+    """``text`` with line breaks and other control characters escaped (``\\n``, ``\\x00``)."""
+    if text.isprintable():
+        return text
+    return _UNPRINTABLE.sub(lambda m: repr(m.group())[1:-1], text)
 
 
 class ApomdpError(Exception):
@@ -24,9 +39,9 @@ class ValidationError(ApomdpError, ValueError):
     """
 
     def __init__(self, field: str, message: str) -> None:
-        self.field = field
-        self.message = message
-        super().__init__(f"{field}: {message}" if field else message)
+        self.field = one_line(field)
+        self.message = one_line(message)
+        super().__init__(f"{self.field}: {self.message}" if self.field else self.message)
 
 
 class ParseError(ValidationError):

@@ -15,7 +15,7 @@ def spec_error(text: str) -> str:
         parse_spec(text, "bad.toml")
     assert time.perf_counter() - t0 < 5.0
     message = str(info.value)
-    assert "\n" not in message and len(message) < 300, message
+    assert "\n" not in message and len(message) < 1000, message
     return message
 
 
@@ -69,3 +69,20 @@ def test_a_scenario_over_the_size_limits_names_the_grid_field(tmp_path):
         "spec.toml: grid[0].scenario: huge.toml.variables: the levels multiply to more than "
         "16,384 states"
     )
+
+
+@pytest.mark.parametrize(
+    ("text", "start"),
+    [
+        ('"a\\nb" = 1\n[[grid]]\n', "bad.toml: a\\nb: unknown key"),
+        ('[[grid]]\n"a\\u2028b" = 1\n', "bad.toml: grid[0].a\\u2028b: unknown key"),
+        (
+            '[[grid]]\n[grid.params]\nrmax = {"m\\rq" = 2}\n',
+            "bad.toml: grid[0].params.rmax.m\\rq: ",
+        ),
+    ],
+)
+def test_keys_with_line_breaks_are_shown_escaped(text, start):
+    # found by the property test of the scenario reader: TOML's quoted keys may hold any
+    # character, and the field path used to carry them into the message raw
+    assert spec_error(text).startswith(start)

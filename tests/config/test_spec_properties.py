@@ -21,6 +21,7 @@ PROPERTY = settings(
 )
 
 KEYS = [*spec_knobs(), "name", "description", "params", "oracle", "grid", "junk", "rmax", "m"]
+KEYS += ['"x\\ny"', '"\\u2028"', '"é"', "'a b'"]  # quoted keys may hold any character
 LITERALS = [
     *("0", "1", "2", "-3", "20", "0.5", "1.0", "10000001", "9223372036854775807"),
     *("9223372036854775808", "0x" + "f" * 20, "1" + "0" * 5000, "1e308", "inf", "nan", "-0.0"),

@@ -128,3 +128,16 @@ def test_a_file_over_the_size_limit_is_refused(tmp_path):
         f.write(("# padding " * 100 + "\n") * (MAX_TOML_BYTES // 1000))
     with pytest.raises(ValidationError, match=r"^scenario: .*big.toml is larger than 16 MiB$"):
         load_scenario(str(path))
+
+
+def test_keys_with_line_breaks_are_shown_escaped():
+    # found by the property test: {'variables': {'\n': 0}} gave a two-line message
+    with pytest.raises(ParseError) as info:
+        scenario_from_mapping({"variables": {"\n": 0}, "actions": ["a"]}, "s.toml")
+    assert str(info.value) == (
+        "s.toml.variables.\\n: must be an integer number of levels in 1..1000, got 0"
+    )
+    with pytest.raises(ParseError) as info:
+        scenario_from_mapping({"variables": {"x": 2}, "actions": ["a"], "e\x00\x85": 1}, "s")
+    assert "\n" not in str(info.value) and len(str(info.value).splitlines()) == 1
+    assert str(info.value).startswith("s.e\\x00\\x85: unknown key")
