@@ -321,3 +321,13 @@ def test_run_refuses_hostile_specs(tmp_path, capsys, text, needle):
     err = refused(capsys, "run", path, "--out", tmp_path / "out", seconds=5)
     assert err.startswith("apomdp run: error: spec.toml: invalid TOML: ") and needle in err
     assert not (tmp_path / "out").exists()
+
+
+def test_convert_writes_through_a_symbolic_link(tiger_file, tmp_path, capsys):
+    target = tmp_path / "real.pomdp"
+    target.write_text("old\n")
+    link = tmp_path / "link.pomdp"
+    link.symlink_to(target)
+    code, _, err, _ = run(capsys, "convert", tiger_file, link)
+    assert code == 0, err
+    assert link.is_symlink() and target.read_text() == tiger_file.read_text()

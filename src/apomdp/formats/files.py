@@ -121,7 +121,7 @@ def write_text_atomic(path: str | os.PathLike[str], text: str, field: str) -> No
     Parameters
     ----------
     path
-        The destination file (replaced if it exists).
+        The destination file (replaced if it exists; a symbolic link's target is replaced).
     text
         The content.
     field
@@ -133,6 +133,8 @@ def write_text_atomic(path: str | os.PathLike[str], text: str, field: str) -> No
         If the file cannot be written (see :func:`check_output_file`); nothing is left behind.
     """
     p = check_output_file(path, field)
+    if p.is_symlink():  # write through the link (replacing the link itself would break it)
+        p = check_output_file(p.resolve(), field)
     data = text.encode("utf-8")
     tmp: Path | None = None
     try:
