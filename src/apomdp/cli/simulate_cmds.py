@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 import time
 from typing import Any
 
@@ -17,6 +16,7 @@ from apomdp.cli.output import (
     render_table,
     result_json,
     result_row,
+    strict_json,
 )
 from apomdp.cli.progress import progress_bars
 from apomdp.config import registry
@@ -53,7 +53,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         out = result_json(res)
         if cmp is not None:
             out["oracle"] = oracle_json(cmp)
-        print(json.dumps(out))
+        print(strict_json(out))
     else:
         print(render_table(TABLE_HEADER, [result_row(res)]))
         for line in oracle_lines(cmp) if cmp is not None else []:
@@ -110,7 +110,7 @@ def cmd_table1(args: argparse.Namespace) -> int:
                     "final_entropy": list(prow.final_entropy),
                 }
             out.append(item)
-        print(json.dumps({"rows": out, "wall_seconds": wall}))
+        print(strict_json({"rows": out, "wall_seconds": wall}))
         return 0
     rows: list[list[str]] = []
     for (reward, t_c), r in zip(grid, results, strict=True):
@@ -157,7 +157,7 @@ def cmd_scenario(args: argparse.Namespace) -> int:
         "weights": list(sc.weights),
     }
     if args.json:
-        print(json.dumps(info))
+        print(strict_json(info))
     else:
         for k, v in info.items():
             print(f"{k:12s} {v}")
