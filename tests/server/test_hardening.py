@@ -24,36 +24,52 @@ from apomdp.server.session import Session
 from apomdp.server.store import Store, StoreError
 from tests.server.conftest import ROOT
 
-#: 20,000 actions over a 200 x 100 state space: a 189 KB body asking for tens of GB.
+#: The issue's request: 20,000 actions over a 200 x 100 state space, a 189 KB body that asked
+#: for tens of GB; refused by the scenario's own size limits (16,384 states, 1,000 actions).
 HUGE = {
     "variables": {"x": 200, "y": 100},
     "actions": [f"act{i}" for i in range(20_000)],
     "values": "x + y",
 }
+#: Within the scenario limits (16,384 states, 600 actions) but ~0.9 GiB as a session.
+WIDE = {
+    "variables": {"x": 128, "y": 128},
+    "actions": [f"act{i}" for i in range(600)],
+    "values": "x + y",
+}
+
+
+def _peak(fn):
+    tracemalloc.start()
+    try:
+        try:
+            fn()
+        except ValidationError as e:
+            return e, tracemalloc.get_traced_memory()[1]
+        raise AssertionError("not refused")
+    finally:
+        tracemalloc.stop()
 
 
 def test_an_oversized_session_is_refused_before_anything_is_allocated(make):
     svc = make()
-    tracemalloc.start()
-    try:
-        with pytest.raises(ValidationError) as e:
-            svc.create({"scenario": HUGE, "replan": "sync"})
-        _, peak = tracemalloc.get_traced_memory()
-    finally:
-        tracemalloc.stop()
-    assert e.value.field == "scenario"
-    assert "20000 states x 20000 actions" in e.value.message and "GiB" in e.value.message
-    assert "this service allows 128.0 MiB per session (--max-session-bytes)" in e.value.message
+    e, peak = _peak(lambda: svc.create({"scenario": HUGE, "replan": "sync"}))
+    assert e.field == "scenario.variables" and "more than 16,384 states" in e.message
+    assert peak < 64 << 20, f"allocated {peak / 2**20:.0f} MiB before refusing"
+    e, peak = _peak(lambda: svc.create({"scenario": WIDE, "replan": "sync"}))
+    assert e.field == "scenario"
+    assert "16384 states x 600 actions, solver qmdp) needs about 900.0 MiB" in e.message
+    assert "this service allows 128.0 MiB per session (--max-session-bytes)" in e.message
     assert peak < 64 << 20, f"allocated {peak / 2**20:.0f} MiB before refusing"
     assert svc.store.session_ids() == []
-    # the same over HTTP, a one-line 422; a service with a larger limit accepts smaller ones
+    # the same over HTTP, one-line 422s; a service with a larger limit accepts smaller ones
     http = TestClient(create_app(svc))
     r = http.post("/v1/sessions", json={"scenario": HUGE})
+    assert r.status_code == 422 and r.json()["detail"].startswith("scenario.variables: the")
+    r = http.post("/v1/sessions", json={"scenario": WIDE})
     assert r.status_code == 422 and r.json()["detail"].startswith("scenario: a session of")
-    small = {**HUGE, "actions": HUGE["actions"][:300]}  # 20,000 x 300: ~0.4 GiB
-    assert "allows 128.0 MiB" in http.post("/v1/sessions", json={"scenario": small}).text
     roomy = make("roomy.db", max_session_bytes=4 << 30)
-    sid = roomy.create({"scenario": {**small, "actions": small["actions"][:40]}, "replan": "sync"})
+    sid = roomy.create({"scenario": {**WIDE, "actions": WIDE["actions"][:40]}, "replan": "sync"})
     assert roomy.step(sid, [1, 1]).step == 1
 
 

@@ -10,7 +10,6 @@ from apomdp.formats.toml_file import MAX_TOML_BYTES, MAX_TOML_NESTING
 from apomdp.simulation.scenarios import (
     BUILTIN,
     MAX_SCENARIO_ACTIONS,
-    MAX_SCENARIO_MODEL_ENTRIES,
     MAX_SCENARIO_STATES,
     load_scenario,
     scenario_from_mapping,
@@ -41,7 +40,6 @@ def test_the_limits_admit_every_builtin():
     for make in BUILTIN.values():
         sc = make()
         assert sc.n_states <= MAX_SCENARIO_STATES and sc.n_actions <= MAX_SCENARIO_ACTIONS
-        assert sc.n_actions * sc.n_states**2 <= MAX_SCENARIO_MODEL_ENTRIES
 
 
 def test_a_million_states_is_refused_with_the_limit(tmp_path):
@@ -59,14 +57,21 @@ def test_too_many_actions(tmp_path):
     assert str(e) == "s.toml.actions: 1,001 actions; a scenario file may have at most 1,000"
 
 
-def test_a_dense_model_over_2_gib_is_refused():
-    data = {"actions": [f"a{i}" for i in range(8)], "variables": {"x": 100, "y": 60}}
-    with pytest.raises(
-        ParseError, match=r"6,000 states x 8 actions: the dense model .* \(2 GiB\)$"
-    ):
-        scenario_from_mapping(data, "s.toml")
-    data["variables"] = {"x": 100, "y": 57}  # 5,700 states x 8 actions fit
-    assert scenario_from_mapping(data, "s.toml").n_states == 5700
+def test_a_dense_model_is_refused_where_it_is_needed_not_when_reading(tmp_path, capsys):
+    from apomdp.cli.main import main
+
+    path = tmp_path / "wide.toml"
+    actions = ", ".join(f'"a{i}"' for i in range(8))
+    path.write_text(f"actions = [{actions}]\n[variables]\nx = 100\ny = 60\n")
+    assert load_scenario(str(path)).n_states == 6000  # QMDP needs S x A arrays only
+    assert main(["simulate", "--scenario", str(path), "--trials", "2", "--iterations", "2"]) == 0
+    capsys.readouterr()
+    # SARSOP on a noisy sensor needs the dense 8 x 6000 x 6000 model: refused by the budget
+    argv = ["simulate", "--scenario", str(path), "--solver", "sarsop", "--trials", "2",
+            "--iterations", "2", "--observation-accuracy", "0.9", "--max-memory", "2G"]  # fmt: skip
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert "--scenario: 'custom' (6000 states x 8 actions): one trial needs about" in err
 
 
 def test_the_state_limit_itself_is_allowed():

@@ -29,10 +29,16 @@ from apomdp.core.values import ValueFunction, ValueTables
 from apomdp.errors import ValidationError
 from apomdp.server.config import SessionConfig
 from apomdp.simulation.draws import draw_values, strategy_generator
-from apomdp.simulation.scenarios import Scenario, builtin, scenario_from_mapping
+from apomdp.simulation.scenarios import (
+    MAX_SCENARIO_STATES,
+    Scenario,
+    builtin,
+    scenario_from_mapping,
+)
 
-#: Largest state space a session may use (the paper's biggest has 243 states).
-DEFAULT_MAX_STATES = 20_000
+#: Largest state space a session may use (the paper's biggest has 243 states; a scenario file
+#: may not declare more anyway).
+DEFAULT_MAX_STATES = MAX_SCENARIO_STATES
 #: Largest magnitude of a value ``V(s)`` (keeps rewards and solves far from overflow).
 MAX_VALUE = 1e9
 #: Largest estimated memory of one session (its learner, rewards and solver; see

@@ -51,14 +51,13 @@ PAPER_ACTIONS = (
 
 
 #: Most flat states a scenario file may declare (the product of its variables' levels; the
-#: largest built-in has 243): one action's dense model then fits in 2 GiB.
+#: largest built-in has 243): one action's dense model then fits in 2 GiB. What a run or a
+#: session of the scenario needs beyond that depends on its solver, users and sensor, and is
+#: checked against their memory budgets (:mod:`apomdp.experiments.budget`,
+#: ``--max-session-bytes``) before anything is built.
 MAX_SCENARIO_STATES = 2**14
 #: Most actions a scenario file may declare (the largest built-in has 8).
 MAX_SCENARIO_ACTIONS = 1_000
-#: Most entries ``actions x states x states`` of the scenario's dense model: a learned or true
-#: ``T[a, s, s']`` of float64 (solvers such as SARSOP and stochastic users build one) then takes
-#: at most 2 GiB. With 8 actions this allows 5,792 states.
-MAX_SCENARIO_MODEL_ENTRIES = 2**28
 
 
 @dataclass(frozen=True, eq=False)
@@ -353,8 +352,7 @@ def scenario_from_mapping(data: Mapping[str, Any], source: str = "scenario") -> 
     """Build a scenario from a mapping (the parsed TOML content).
 
     Sizes are checked before anything is built: at most :data:`MAX_SCENARIO_STATES` flat
-    states, :data:`MAX_SCENARIO_ACTIONS` actions and :data:`MAX_SCENARIO_MODEL_ENTRIES` entries
-    ``actions x states x states``.
+    states and :data:`MAX_SCENARIO_ACTIONS` actions.
 
     The format::
 
@@ -431,14 +429,6 @@ def scenario_from_mapping(data: Mapping[str, Any], source: str = "scenario") -> 
         len(actions) <= MAX_SCENARIO_ACTIONS,
         f"{source}.actions",
         f"{len(actions):,} actions; a scenario file may have at most {MAX_SCENARIO_ACTIONS:,}",
-    )
-    entries = len(actions) * n_states * n_states
-    _require(
-        entries <= MAX_SCENARIO_MODEL_ENTRIES,
-        f"{source}.variables",
-        f"{n_states:,} states x {len(actions)} actions: the dense model T[a, s, s'] would have "
-        f"{entries:,} entries ({entries * 8 / 2**30:.3g} GiB), over the limit of "
-        f"{MAX_SCENARIO_MODEL_ENTRIES:,} (2 GiB)",
     )
     try:
         action_space = ActionSpace(tuple(actions))
