@@ -7,7 +7,9 @@ Refresh (:func:`refresh`)
     ``cbest[a, o]``) and ``cub[a, o]``, the sawtooth upper bound at ``b_ao``. Only the vectors
     and points added since the node's last visit are folded in (``lbseen``, ``ubseen``).
     The vectors go through one BLAS product when the children's supports are wide, through
-    each child's support otherwise. Then ``Q`` bounds follow:
+    each child's support otherwise. A child merged into a node created from elsewhere also
+    takes that node's own upper bound (plus ``lipschitz`` times their tiny L1 distance; see
+    :func:`_shared_children`). Then ``Q`` bounds follow:
     ``Q_L(b, a) = R(b, a) + gamma sum_o P(o | b, a) clb[a, o]`` (``Q_U`` likewise with ``cub``).
 Lower-bound backup (:func:`backup_lower`)
     With ``a = argmax_a Q_L(b, a)`` the new vector is
@@ -164,6 +166,35 @@ def _q_bounds(n, model, caches):  # pragma: no cover
         caches.qub[n, a] = qu
 
 
+@nb.njit(cache=True, inline="always")
+def _shared_children(n, model, nodes, caches, scratch):  # pragma: no cover
+    """Lower ``cub[n, a, o]`` to the bound of the node its child was merged into, if better.
+
+    A child belief that matched a node stored from elsewhere (another parent, or another
+    ``(a, o)``) is that node, whose belief differs from the exact child ``b_ao`` by a
+    rounding-level ``d = |b_ao - B[c]|_1``. The
+    node's upper bound holds at ``b_ao`` up to ``lipschitz * d``. Sawtooth interpolation
+    alone may not pass it on: its weight is set by the smallest entries, which can differ
+    between the two beliefs by a large factor however close they are.
+    """
+    B, ub, child, link = nodes.B, nodes.ub, nodes.child, nodes.link
+    poba, cub, joint = caches.poba, caches.cub, scratch.joint
+    for a in range(model.n_a):
+        for o in range(model.n_o):
+            c = child[n, a, o]
+            if c < 0 or not ub[c] < cub[n, a, o]:
+                continue
+            if link[c, LINK_PARENT] == n and link[c, LINK_ACTION] == a and link[c, LINK_OBS] == o:
+                continue  # created here: its backups lower this cache themselves
+            inv = 1.0 / poba[n, a, o]
+            d = 0.0
+            for s in range(model.n_s):
+                d += abs(joint[a, o, s] * inv - B[c, s])
+            cand = ub[c] + model.lipschitz * d
+            if cand < cub[n, a, o]:
+                cub[n, a, o] = cand
+
+
 @nb.njit(cache=True)
 def refresh(n, model, nodes, lower, upper, caches, scratch, cnt):  # pragma: no cover
     """Bring node ``n``'s children bounds and ``Q`` bounds up to date (incrementally).
@@ -194,6 +225,7 @@ def refresh(n, model, nodes, lower, upper, caches, scratch, cnt):  # pragma: no 
             _fold_vectors_sparse(n, k_end, model, lower, caches, scratch)
     # upper bound: points added since the last visit
     sawtooth_children(n, u0, p_end, model, upper, caches, scratch)
+    _shared_children(n, model, nodes, caches, scratch)
     _q_bounds(n, model, caches)
     caches.lbseen[n, :, :] = k_end
     caches.ubseen[n] = p_end

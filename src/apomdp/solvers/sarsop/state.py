@@ -13,6 +13,8 @@ Layout
     ``r[s, a]`` (reward), ``z[a, s', o]`` (observation probabilities) and ``T`` as CSR rows
     ``(a, s)``: the successors of ``s`` under ``a`` are ``t_idx[t_ptr[row]:t_ptr[row + 1]]``
     with probabilities ``t_val[...]``, ``row = a * S + s`` (``t_ptr`` has ``A*S + 1`` entries).
+    ``lipschitz = (max R - min R) / (2 (1 - gamma))`` bounds how fast any value function of
+    the problem changes between beliefs: ``|V(b) - V(b')| <= lipschitz * |b - b'|_1``.
 :class:`Nodes`
     Node ``n`` of the belief tree (a DAG: a belief reached by several paths is one node) has
     belief ``B[n, :]``, ``depth[n]``, bounds ``lb[n] <= V*(B[n]) <= ub[n]``, children
@@ -117,6 +119,7 @@ class Model(NamedTuple):
     n_s: int
     n_a: int
     n_o: int
+    lipschitz: float
 
 
 class Nodes(NamedTuple):

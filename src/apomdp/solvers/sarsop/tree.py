@@ -231,6 +231,7 @@ class Workspace:
             n_s=s,
             n_a=a,
             n_o=o,
+            lipschitz=float(np.ptp(model.rewards)) / (2.0 * (1.0 - self.gamma)),
         )
         self.cnt = np.zeros(N_COUNTERS, dtype=np.int64)
         self.nodes = Nodes(
