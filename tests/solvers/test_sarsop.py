@@ -160,6 +160,62 @@ def test_pbvi_baseline_shares_the_backups():
     assert res.lower <= 19.3714
 
 
+# ---------------------------------------------------------------------- stop rules
+TIGER_OPTIMUM = 19.371368  # Tiger (gamma 0.95) to 6 decimals; SARSOP's interval is 3e-10 wide
+
+
+def test_pbvi_stops_by_itself_when_its_bounds_stall():
+    # PBVI's upper bound on Tiger freezes ~1.5 above the optimum: without a stall rule and a
+    # time limit it never returns
+    res = PBVISolver().solve(tiger())
+    assert res.stopped == "stalled" and not res.converged
+    assert res.seconds < 5.0
+    assert res.lower <= TIGER_OPTIMUM <= res.upper
+    assert res.upper - res.lower > 1.0
+    # the rule counts rounds: the same run stops at the same round
+    assert PBVISolver().solve(tiger()).iterations == res.iterations
+
+
+def test_sarsop_stalls_below_its_floating_point_resolution():
+    # no float gap closes to 1e-13 on values ~19: the gap stops shrinking and the solve stops
+    res = SARSOPSolver(precision=1e-13).solve(tiger())
+    assert res.stopped == "stalled" and not res.converged
+    assert res.lower <= TIGER_OPTIMUM + 1e-6 and res.upper >= TIGER_OPTIMUM - 1e-6
+    assert res.lower <= res.upper and res.gap < 1e-8
+    last = res.history[-1]
+    assert last.iterations == res.iterations
+    # deterministic: stalled after the same trial, 1000 (the default) trials after the last
+    # progress
+    again = SARSOPSolver(precision=1e-13).solve(tiger())
+    assert (again.iterations, again.lower, again.upper) == (res.iterations, res.lower, res.upper)
+    shorter = SARSOPSolver(precision=1e-13, stall_iterations=100).solve(tiger())
+    assert shorter.stopped == "stalled"
+    assert shorter.iterations == res.iterations - 900
+    assert SARSOPSolver(precision=1e-9).solve(tiger()).stopped == "converged"
+
+
+def test_every_stop_reason():
+    m = tiger()
+    assert SARSOPSolver().solve(m).stopped == "converged"
+    capped = SARSOPSolver(precision=1e-13, max_iterations=3).solve(m)
+    assert (capped.stopped, capped.iterations, capped.converged) == ("max_iterations", 3, False)
+    timed = SARSOPSolver(precision=1e-13, timeout=1e-3).solve(m)
+    assert timed.stopped == "timeout" and not timed.converged
+    vec = SARSOPSolver(precision=1e-13, max_alpha_vectors=3).solve(m)
+    assert vec.stopped == "max_alpha_vectors"
+    pbvi = PBVISolver(timeout=1e-3).solve(m)
+    assert pbvi.stopped == "timeout"
+    with pytest.raises(ValidationError, match="stall_iterations"):
+        SARSOPSolver(stall_iterations=0)
+    with pytest.raises(ValidationError, match="stall_tolerance"):
+        PBVISolver(stall_tolerance=1.0)
+
+
+def test_stall_rule_can_be_switched_off():
+    res = SARSOPSolver(precision=1e-13, stall_iterations=None, max_iterations=3000).solve(tiger())
+    assert res.stopped == "max_iterations" and res.iterations == 3000
+
+
 def test_kernel_caches_are_keyed_on_the_whole_package():
     # a cached kernel holds the kernels it calls from other modules: its cache must be
     # invalidated when any module of the package changes, not only its own

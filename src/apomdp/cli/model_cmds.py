@@ -51,8 +51,12 @@ class _ProgressLine:
             sys.stderr.write("\n")
 
 
-def _qmdp(model: TabularPOMDP) -> SARSOPResult:
-    """QMDP as a bounds result: its value at b0 is an upper bound; the blind bound is below."""
+def _qmdp(model: TabularPOMDP, precision: float) -> SARSOPResult:
+    """QMDP as a bounds result: its value at b0 is an upper bound; the blind bound is below.
+
+    It is one computation whose bounds cannot improve: it stops ``"converged"`` if they meet
+    within ``precision``, ``"stalled"`` otherwise.
+    """
     from apomdp.solvers.sarsop import BoundsRecord, SARSOPResult
 
     t0 = time.perf_counter()
@@ -69,9 +73,10 @@ def _qmdp(model: TabularPOMDP) -> SARSOPResult:
     lower = float((blind @ model.b0).max())
     secs = time.perf_counter() - t0
     rec = BoundsRecord(secs, lower, upper, res.policy.n_vectors, 1, int(res.mdp.iterations))
+    converged = upper - lower <= precision
     return SARSOPResult(
         res.policy, lower, upper, secs, rec.iterations, 0, (rec,), model.b0[None, :],
-        np.asarray(res.mdp.q), False,
+        np.asarray(res.mdp.q), converged, "converged" if converged else "stalled",
     )  # fmt: skip
 
 
@@ -92,7 +97,7 @@ def cmd_solve(args: argparse.Namespace) -> int:
     else:
         if model.discount >= 1.0:
             SARSOPSolver().solve(model)  # raises the discount error
-        res = _qmdp(model)
+        res = _qmdp(model, args.precision)
     line.close()
     out: dict[str, Any] = {
         "file": str(args.file),

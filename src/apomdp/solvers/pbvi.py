@@ -4,13 +4,17 @@ The belief set starts at ``b0``; each round backs up every belief (newest first)
 and then expands the set: for every belief and action one successor is sampled and the one
 farthest (L1) from the set is added. The same compiled backup as SARSOP's maintains both bounds,
 so PBVI reports a valid upper bound too.
+
+It stops when the gap at ``b0`` is within ``precision``, at the ``timeout``, or when the gap has
+stalled: it has not shrunk by more than ``stall_tolerance`` of itself for ``stall_iterations``
+rounds (a full belief set whose backups have converged never closes the gap).
 """
 
 from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -20,7 +24,7 @@ from apomdp.errors import ValidationError
 from apomdp.solvers.sarsop.backup import backup_node, refresh_node, root_bounds
 from apomdp.solvers.sarsop.bounds import blind_policy_vectors, initial_upper_bound
 from apomdp.solvers.sarsop.prune import prune_vectors
-from apomdp.solvers.sarsop.results import BoundsRecord, SARSOPResult
+from apomdp.solvers.sarsop.results import BoundsRecord, SARSOPResult, StopReason
 from apomdp.solvers.sarsop.solver import compile_kernels
 from apomdp.solvers.sarsop.state import (
     N_BACKUPS,
@@ -47,6 +51,12 @@ class PBVISolver:
         Backup sweeps over the set per round.
     seed
         Seed of the expansion's sampling.
+    stall_iterations
+        Stop (``stopped == "stalled"``) once this many rounds in a row have not shrunk the gap
+        at ``b0`` by more than ``stall_tolerance`` of the gap it had when it last did
+        (``None``: never). Rounds are counted, not seconds, so results are reproducible.
+    stall_tolerance
+        The relative shrinking of the gap that counts as progress for ``stall_iterations``.
     """
 
     precision: float = 1e-3
@@ -54,6 +64,8 @@ class PBVISolver:
     max_beliefs: int = 5000
     sweeps: int = 2
     seed: int = 0
+    stall_iterations: int | None = field(default=20, metadata={"recorded": "non-default"})
+    stall_tolerance: float = field(default=1e-3, metadata={"recorded": "non-default"})
 
     def __post_init__(self) -> None:
         if not self.precision > 0:
@@ -62,6 +74,12 @@ class PBVISolver:
             raise ValidationError("timeout", f"must be > 0 seconds, got {self.timeout}")
         if self.max_beliefs < 1:
             raise ValidationError("max_beliefs", f"must be >= 1, got {self.max_beliefs}")
+        if self.stall_iterations is not None and self.stall_iterations < 1:
+            raise ValidationError("stall_iterations", f"must be >= 1, got {self.stall_iterations}")
+        if not 0 <= self.stall_tolerance < 1:
+            raise ValidationError(
+                "stall_tolerance", f"must be in [0, 1), got {self.stall_tolerance}"
+            )
 
     def solve(
         self,
@@ -98,8 +116,11 @@ class PBVISolver:
             return rec
 
         rec = record()
+        stopped: StopReason = "converged"
+        best_gap, improved_at = rec.upper - rec.lower, 0
         while rec.upper - rec.lower > self.precision:
             if deadline is not None and time.perf_counter() >= deadline:
+                stopped = "timeout"
                 break
             n = int(ws.cnt[N_NODES])
             for _ in range(self.sweeps):
@@ -114,8 +135,18 @@ class PBVISolver:
             if n < self.max_beliefs:
                 self._expand(ws, n, rng)
             rec = record()
+            gap = rec.upper - rec.lower
+            if gap < (1.0 - self.stall_tolerance) * best_gap:
+                best_gap, improved_at = gap, rounds
+            elif self.stall_iterations is not None and (
+                rounds - improved_at >= self.stall_iterations
+            ):
+                stopped = "stalled"
+                break
         prune_vectors(ws, with_children=True)
         final = record()
+        if final.upper - final.lower <= self.precision:
+            stopped = "converged"
         k = int(ws.cnt[N_VECTORS])
         return SARSOPResult(
             policy=AlphaVectorPolicy(ws.lower.G[:k].copy(), ws.lower.G_act[:k].copy()),
@@ -127,7 +158,8 @@ class PBVISolver:
             history=tuple(history),
             beliefs=ws.nodes.B[: int(ws.cnt[N_NODES])].copy(),
             fib=fib,
-            converged=final.upper - final.lower <= self.precision,
+            converged=stopped == "converged",
+            stopped=stopped,
         )
 
     def _expand(self, ws: Workspace, n: int, rng: np.random.Generator) -> None:

@@ -38,16 +38,24 @@ few seconds), later processes load them from the on-disk cache.
 # first: the kernels' on-disk cache is keyed on every module of the package (see _cache)
 from apomdp.solvers.sarsop import _cache  # noqa: F401
 from apomdp.solvers.sarsop.bounds import EXACT_MDP_MAX_STATES
-from apomdp.solvers.sarsop.results import BoundsRecord, SARSOPPlan, SARSOPResult
+from apomdp.solvers.sarsop.results import (
+    STOP_REASONS,
+    BoundsRecord,
+    SARSOPPlan,
+    SARSOPResult,
+    StopReason,
+)
 from apomdp.solvers.sarsop.solver import SARSOPSolver, compile_kernels
 from apomdp.solvers.sarsop.state import MAX_DEPTH
 
 __all__ = [
     "EXACT_MDP_MAX_STATES",
     "MAX_DEPTH",
+    "STOP_REASONS",
     "BoundsRecord",
     "SARSOPPlan",
     "SARSOPResult",
     "SARSOPSolver",
+    "StopReason",
     "compile_kernels",
 ]

@@ -4,12 +4,25 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import cached_property
+from typing import Literal
 
 import numpy as np
 
 from apomdp.core.policy import AlphaVectorPolicy
 from apomdp.solvers.mdp import MDPSolution
 from apomdp.solvers.sarsop.state import FloatArray
+
+#: Why a solve stopped (:attr:`SARSOPResult.stopped`).
+StopReason = Literal["converged", "stalled", "timeout", "max_iterations", "max_alpha_vectors"]
+
+#: The values of :data:`StopReason`, in the order they are checked.
+STOP_REASONS: tuple[StopReason, ...] = (
+    "converged",
+    "stalled",
+    "timeout",
+    "max_iterations",
+    "max_alpha_vectors",
+)
 
 
 @dataclass(frozen=True)
@@ -47,7 +60,17 @@ class SARSOPResult:
     fib
         The fast-informed-bound ``Q[s, a]`` used for the upper bound's corners.
     converged
-        Whether the target precision was reached.
+        Whether the target precision was reached (``stopped == "converged"``).
+    stopped
+        Why the solve stopped:
+
+        - ``"converged"``: the gap at the initial belief is within the precision;
+        - ``"stalled"``: the gap stopped shrinking: it shrank by no more than the solver's
+          ``stall_tolerance`` (relative to itself) over ``stall_iterations`` sampling trials
+          (SARSOP) or rounds (PBVI);
+        - ``"timeout"``: the time limit was reached;
+        - ``"max_iterations"``: the cap on trials (rounds) was reached;
+        - ``"max_alpha_vectors"``: the lower bound holds ``max_alpha_vectors`` after pruning.
     """
 
     policy: AlphaVectorPolicy
@@ -60,6 +83,7 @@ class SARSOPResult:
     beliefs: FloatArray
     fib: FloatArray
     converged: bool
+    stopped: StopReason
 
     @property
     def gap(self) -> float:

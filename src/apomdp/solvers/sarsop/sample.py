@@ -20,6 +20,9 @@ Then every node of the path is backed up, deepest first (:mod:`apomdp.solvers.sa
 a path ending next to a corner of the simplex backs up the corner too. After each trial the
 vectors are pruned once their number has grown by ``prune_growth``.
 
+A batch of trials stops early when the root's gap is within the precision, or when it has not
+shrunk by more than ``stall_tolerance`` of itself for ``stall_trials`` trials (:func:`stalled`).
+
 Array layouts are those of :mod:`apomdp.solvers.sarsop.state`.
 """
 
@@ -36,6 +39,7 @@ from apomdp.solvers.sarsop.state import (
     EPS,
     MAX_DEPTH,
     N_ENTRIES,
+    N_IMPROVED,
     N_NODES,
     N_POINTS,
     N_TRIALS,
@@ -44,6 +48,7 @@ from apomdp.solvers.sarsop.state import (
     STATUS_CONVERGED,
     STATUS_DONE,
     STATUS_GROW,
+    STATUS_STALLED,
     TrialParams,
 )
 from apomdp.solvers.sarsop.tree import Workspace, child_node, corner_node
@@ -170,13 +175,30 @@ def has_room(model, nodes, lower, upper, cnt):  # pragma: no cover
     )
 
 
+@nb.njit(cache=True, inline="always")
+def stalled(gap, params, progress, cnt):  # pragma: no cover
+    """Whether the root's ``gap`` has stopped shrinking; keeps track of its progress.
+
+    ``progress[0]`` is the gap when it last shrank by more than ``stall_tolerance`` of itself
+    and ``cnt[N_IMPROVED]`` the trials completed then. Counting trials, not seconds, the
+    same solve stops at the same trial however fast the machine is.
+    """
+    if gap < (1.0 - params.stall_tolerance) * progress[0]:
+        progress[0] = gap
+        cnt[N_IMPROVED] = cnt[N_TRIALS]
+        return False
+    return cnt[N_TRIALS] - cnt[N_IMPROVED] >= params.stall_trials
+
+
 @nb.njit(cache=True)
-def run_trials(params, model, nodes, table, lower, upper, caches, scratch, cnt):  # pragma: no cover
+def run_trials(
+    params, model, nodes, table, lower, upper, caches, scratch, cnt, progress
+):  # pragma: no cover
     """Run up to ``params.max_trials`` SARSOP trials; returns a ``STATUS_*`` code.
 
-    Each trial refreshes the root (converged: stop), samples a path, backs it up and prunes
-    the vectors if they have grown enough. Out of room, it returns ``STATUS_GROW`` (a trial
-    cut short leaves valid bounds; the caller grows the arrays and calls again).
+    Each trial refreshes the root (converged or stalled: stop), samples a path, backs it up
+    and prunes the vectors if they have grown enough. Out of room, it returns ``STATUS_GROW``
+    (a trial cut short leaves valid bounds; the caller grows the arrays and calls again).
     """
     lb, ub, qlb, qub = nodes.lb, nodes.ub, caches.qlb, caches.qub
     for _ in range(params.max_trials):
@@ -189,6 +211,8 @@ def run_trials(params, model, nodes, table, lower, upper, caches, scratch, cnt):
         ub[0] = root_ub
         if root_ub - root_lb <= params.precision:
             return STATUS_CONVERGED
+        if stalled(root_ub - root_lb, params, progress, cnt):
+            return STATUS_STALLED
         if not has_room(model, nodes, lower, upper, cnt):
             return STATUS_GROW
         length = sample_path(params, model, nodes, table, lower, upper, caches, scratch, cnt)
@@ -205,12 +229,39 @@ def run_trials(params, model, nodes, table, lower, upper, caches, scratch, cnt):
 
 # ------------------------------------------------------------------ Python driver
 def sample_trials(
-    ws: Workspace, n: int, precision: float, kappa: float, prune_growth: float
+    ws: Workspace,
+    n: int,
+    precision: float,
+    kappa: float,
+    prune_growth: float,
+    stall_trials: int | None = None,
+    stall_tolerance: float = 0.0,
 ) -> int:
-    """Run up to ``n`` trials on ``ws`` (compiled), making room first; returns the status."""
+    """Run up to ``n`` trials on ``ws`` (compiled), making room first; returns the status.
+
+    ``stall_trials`` and ``stall_tolerance`` are those of :class:`TrialParams` (``None``: no
+    stall rule).
+    """
     ws.ensure()
-    params = TrialParams(n, float(precision), float(kappa), float(prune_growth), MAX_DEPTH)
+    params = TrialParams(
+        n,
+        float(precision),
+        float(kappa),
+        float(prune_growth),
+        MAX_DEPTH,
+        np.iinfo(np.int64).max if stall_trials is None else int(stall_trials),
+        float(stall_tolerance),
+    )
     status = run_trials(
-        params, ws.model, ws.nodes, ws.table, ws.lower, ws.upper, ws.caches, ws.scratch, ws.cnt
+        params,
+        ws.model,
+        ws.nodes,
+        ws.table,
+        ws.lower,
+        ws.upper,
+        ws.caches,
+        ws.scratch,
+        ws.cnt,
+        ws.progress,
     )
     return int(status)

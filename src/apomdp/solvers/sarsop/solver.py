@@ -4,8 +4,9 @@
 
 1. initialise the bounds (:mod:`~apomdp.solvers.sarsop.bounds`): blind-policy (or exact MDP)
    vectors below, the fast informed bound's corners above, and the tree's root at ``b0``;
-2. repeat until the root's gap is within ``precision`` or a limit stops it (``timeout``,
-   ``max_iterations``, ``max_alpha_vectors``): *sample* a path down the tree
+2. repeat until the root's gap is within ``precision``, it stalls (has not shrunk by more than
+   ``stall_tolerance`` of itself over ``stall_iterations`` trials) or a limit stops it
+   (``timeout``, ``max_iterations``, ``max_alpha_vectors``): *sample* a path down the tree
    (:mod:`~apomdp.solvers.sarsop.sample`), *back up* both bounds along it, deepest node first
    (:mod:`~apomdp.solvers.sarsop.backup`), and *prune* the vectors once their number has grown
    (:mod:`~apomdp.solvers.sarsop.prune`).
@@ -38,7 +39,7 @@ from apomdp.solvers.sarsop.bounds import (
     initial_upper_bound,
 )
 from apomdp.solvers.sarsop.prune import compact_retired_points, prune_vectors
-from apomdp.solvers.sarsop.results import BoundsRecord, SARSOPPlan, SARSOPResult
+from apomdp.solvers.sarsop.results import BoundsRecord, SARSOPPlan, SARSOPResult, StopReason
 from apomdp.solvers.sarsop.sample import sample_trials
 from apomdp.solvers.sarsop.state import (
     MAX_DEPTH,
@@ -48,6 +49,7 @@ from apomdp.solvers.sarsop.state import (
     N_VECTORS,
     N_VECTORS_PRUNED,
     STATUS_CONVERGED,
+    STATUS_STALLED,
     FloatArray,
 )
 from apomdp.solvers.sarsop.tree import Workspace
@@ -123,6 +125,15 @@ class SARSOPSolver:
     warm_start
         Start from the ``previous`` result :meth:`solve` and :meth:`plan` are given (false:
         ignore it and solve from scratch).
+    stall_iterations
+        Stop (``stopped == "stalled"``) once this many sampling trials in a row have not
+        shrunk the root's gap by more than ``stall_tolerance`` of the gap it had when it last
+        did (``None``: never; then only the other limits stop a solve whose bounds no longer
+        move). Trials are counted, not seconds, so the same solve stops at the same trial on
+        any machine.
+    stall_tolerance
+        The relative shrinking of the root's gap that counts as progress for
+        ``stall_iterations``: ``gap < (1 - stall_tolerance) * reference_gap``.
     """
 
     precision: float = 1e-3
@@ -133,6 +144,8 @@ class SARSOPSolver:
     prune_growth: float = 0.25
     fib_time_fraction: float = 0.2
     warm_start: bool = field(default=True, metadata={"recorded": "non-default"})
+    stall_iterations: int | None = field(default=1000, metadata={"recorded": "non-default"})
+    stall_tolerance: float = field(default=1e-3, metadata={"recorded": "non-default"})
 
     @property
     def name(self) -> str:
@@ -152,6 +165,12 @@ class SARSOPSolver:
             )
         if not 0 < self.kappa < 1:
             raise ValidationError("kappa", f"must be in (0, 1), got {self.kappa}")
+        if self.stall_iterations is not None and self.stall_iterations < 1:
+            raise ValidationError("stall_iterations", f"must be >= 1, got {self.stall_iterations}")
+        if not 0 <= self.stall_tolerance < 1:
+            raise ValidationError(
+                "stall_tolerance", f"must be in [0, 1), got {self.stall_tolerance}"
+            )
 
     def solve(
         self,
@@ -215,21 +234,32 @@ class SARSOPSolver:
         rec = record()
         batch = 1
         last_report = time.perf_counter()
-        while rec.upper - rec.lower > self.precision and not self._stopped(ws, deadline):
+        stopped: StopReason | None = None
+        while rec.upper - rec.lower > self.precision:
+            stopped = self._limit(ws, deadline)
+            if stopped is not None:
+                break
             done = int(ws.cnt[N_TRIALS])
             t_batch = time.perf_counter()
             # sample trials: each samples a path, backs up along it and prunes if grown
             status = self._trials(ws, self._batch_size(batch, done))
             batch = _next_batch(batch, time.perf_counter() - t_batch)
-            if status == STATUS_CONVERGED or time.perf_counter() - last_report >= 0.2:
+            if status in (STATUS_CONVERGED, STATUS_STALLED) or (
+                time.perf_counter() - last_report >= 0.2
+            ):
                 last_report = time.perf_counter()
                 rec = record()
             else:
                 lo, hi = float(ws.nodes.lb[0]), float(ws.nodes.ub[0])
                 rec = BoundsRecord(rec.seconds, lo, hi, rec.alpha_vectors, rec.beliefs, done)
+            if status == STATUS_STALLED:
+                stopped = "stalled"
+                break
         prune_vectors(ws, with_children=True)
         final = record()
-        return self._result(ws, final, history, fib, t0)
+        if final.upper - final.lower <= self.precision:
+            stopped = "converged"
+        return self._result(ws, final, history, fib, t0, stopped or "converged")
 
     # ---------------------------------------------------------- solve steps
     def _initialise_bounds(
@@ -263,18 +293,18 @@ class SARSOPSolver:
         ws.cnt[N_VECTORS_PRUNED] = ws.cnt[N_VECTORS]
         return fib
 
-    def _stopped(self, ws: Workspace, deadline: float | None) -> bool:
-        """Whether a limit stops the solve (the vector cap after pruning once more)."""
+    def _limit(self, ws: Workspace, deadline: float | None) -> StopReason | None:
+        """The limit that stops the solve, if one does (the vector cap after pruning once more)."""
         now = time.perf_counter()
         if deadline is not None and now >= deadline:
-            return True
+            return "timeout"
         if self.max_iterations is not None and int(ws.cnt[N_TRIALS]) >= self.max_iterations:
-            return True
+            return "max_iterations"
         if self.max_alpha_vectors is not None and ws.cnt[N_VECTORS] >= self.max_alpha_vectors:
             prune_vectors(ws)
             if ws.cnt[N_VECTORS] >= self.max_alpha_vectors:
-                return True
-        return False
+                return "max_alpha_vectors"
+        return None
 
     def _batch_size(self, batch: int, done: int) -> int:
         """Trials in the next batch: ``batch``, within ``max_iterations``."""
@@ -285,7 +315,15 @@ class SARSOPSolver:
     def _trials(self, ws: Workspace, n: int) -> int:
         """Compact retired points, then run up to ``n`` trials; returns the batch's status."""
         compact_retired_points(ws)
-        return sample_trials(ws, n, self.precision, self.kappa, self.prune_growth)
+        return sample_trials(
+            ws,
+            n,
+            self.precision,
+            self.kappa,
+            self.prune_growth,
+            self.stall_iterations,
+            self.stall_tolerance,
+        )
 
     def _result(
         self,
@@ -294,6 +332,7 @@ class SARSOPSolver:
         history: list[BoundsRecord],
         fib: FloatArray,
         t0: float,
+        stopped: StopReason,
     ) -> SARSOPResult:
         """The result: the lower bound's vectors as the policy, and the diagnostics."""
         k = int(ws.cnt[N_VECTORS])
@@ -307,7 +346,8 @@ class SARSOPSolver:
             history=tuple(history),
             beliefs=ws.nodes.B[: int(ws.cnt[N_NODES])][ws.tree_mask()].copy(),
             fib=fib,
-            converged=final.upper - final.lower <= self.precision,
+            converged=stopped == "converged",
+            stopped=stopped,
         )
 
     def plan(

@@ -75,8 +75,10 @@ N_TRIALS = 5
 N_VECTORS_PRUNED = 6
 #: Retired points not yet compacted away.
 N_RETIRED = 7
+#: Trials completed when the root's gap last shrank by more than the stall tolerance.
+N_IMPROVED = 8
 #: Length of ``cnt``.
-N_COUNTERS = 8
+N_COUNTERS = 9
 
 # ------------------------------------------------------------------ columns of ``link``
 #: The node's own upper-bound point.
@@ -105,6 +107,8 @@ STATUS_DONE = 0
 STATUS_GROW = 1
 #: The root's gap is within the target precision.
 STATUS_CONVERGED = 2
+#: The root's gap stopped shrinking (see :class:`TrialParams`).
+STATUS_STALLED = 3
 
 
 class Model(NamedTuple):
@@ -195,6 +199,11 @@ class TrialParams(NamedTuple):
         Prune the vectors when their number grew by this fraction since the last pruning.
     max_depth
         Cap on a trial's depth.
+    stall_trials
+        Stop (``STATUS_STALLED``) once this many trials in a row have run since the root's
+        gap last shrank below ``1 - stall_tolerance`` times the gap of that moment.
+    stall_tolerance
+        The relative shrinking of the root's gap that counts as progress.
     """
 
     max_trials: int
@@ -202,3 +211,5 @@ class TrialParams(NamedTuple):
     kappa: float
     prune_growth: float
     max_depth: int
+    stall_trials: int
+    stall_tolerance: float

@@ -214,6 +214,9 @@ class Workspace:
         The counters (slots ``N_NODES``, ``N_VECTORS``, ... of the state module).
     table
         Belief hash -> node, so a belief reached by several paths is one node.
+    progress
+        ``progress[0]``: the root's gap when it last shrank by more than the stall tolerance
+        (``inf`` before the first trial; see :func:`~apomdp.solvers.sarsop.sample.stalled`).
     """
 
     def __init__(self, model: TabularPOMDP, capacity: int = 256) -> None:
@@ -275,6 +278,7 @@ class Workspace:
             path=np.zeros(MAX_DEPTH + 2, dtype=np.int64),
         )
         self.table = Dict.empty(key_type=types.int64, value_type=types.int64)
+        self.progress = np.full(1, np.inf)
 
     def ensure(self, need: int = 64) -> None:
         """Make room for ``need`` more nodes, vectors and points (trials ask for more)."""
