@@ -67,6 +67,7 @@ def test_solve_sarsop_json_brackets_the_reference_optimum(capsys):
     assert_brackets_reference(res, "Tiger.pomdp")
     assert res["gap"] == res["upper"] - res["lower"]
     assert res["converged"] is True and res["gap"] <= res["precision"] == 1e-3
+    assert res["stopped"] == "converged"
     assert res["alpha_vectors"] >= 1 and res["beliefs"] >= 1
     assert "simulated_return" not in res and "policy_out" not in res
 
@@ -79,6 +80,7 @@ def test_solve_qmdp_gives_the_hand_computed_bounds(capsys):
     assert qmdp["lower"] == pytest.approx(BLIND_TIGER, abs=1e-9)
     assert qmdp["upper"] >= sarsop["lower"] and qmdp["lower"] <= sarsop["upper"]
     assert qmdp["alpha_vectors"] == 3 and qmdp["converged"] is False
+    assert qmdp["stopped"] == "stalled"  # one computation: its bounds cannot improve
 
 
 @needs_benchmarks
@@ -89,6 +91,20 @@ def test_solve_pbvi_respects_its_timeout(capsys):
     assert res["solver"] == "pbvi"
     assert res["seconds"] <= 2.5 and wall < 10.0
     assert_brackets_reference(res, "Tiger.pomdp")
+    assert res["stopped"] in ("stalled", "timeout")
+
+
+@needs_benchmarks
+def test_solve_stops_by_itself_and_says_why(capsys):
+    # without --timeout: PBVI's bounds freeze on Tiger (it used to run forever), SARSOP's gap
+    # cannot reach 1e-13
+    pbvi = solve_json(capsys, TIGER, "--solver", "pbvi")
+    assert pbvi["stopped"] == "stalled" and pbvi["converged"] is False
+    assert_brackets_reference(pbvi, "Tiger.pomdp")
+    sarsop = solve_json(capsys, TIGER, "--precision", "1e-13")
+    assert sarsop["stopped"] == "stalled" and sarsop["converged"] is False
+    _, out, _ = run(capsys, "solve", "--help")
+    assert "default: 300" in " ".join(out.split())
 
 
 @needs_benchmarks
@@ -135,10 +151,11 @@ def test_solve_text_output_has_the_bound_lines(tmp_path, capsys):
     assert lines[2] == f"lower      {res['lower']:.6f}"
     assert lines[3] == f"upper      {res['upper']:.6f}"
     assert lines[4].startswith(f"gap        {res['gap']:.6g} (target 0.001; reached)")
-    assert lines[5].startswith("time ") and "iterations" in lines[5]
-    assert lines[6].startswith(f"policy     {res['alpha_vectors']} alpha vectors")
-    assert lines[7].startswith("simulated  ") and "(95% CI, 20 runs, horizon 283)" in lines[7]
-    assert lines[8] == f"written    {tmp_path / 'p.json'}"
+    assert lines[5] == "stopped    converged"
+    assert lines[6].startswith("time ") and "iterations" in lines[6]
+    assert lines[7].startswith(f"policy     {res['alpha_vectors']} alpha vectors")
+    assert lines[8].startswith("simulated  ") and "(95% CI, 20 runs, horizon 283)" in lines[8]
+    assert lines[9] == f"written    {tmp_path / 'p.json'}"
     assert float(lines[2].split()[1]) == pytest.approx(19.3711, abs=1e-3)
 
 

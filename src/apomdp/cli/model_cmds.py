@@ -23,6 +23,11 @@ if TYPE_CHECKING:
 
 SOLVE_SOLVERS = ("sarsop", "qmdp", "pbvi")
 
+#: ``apomdp solve``'s default time limit in seconds (``--timeout``). The solvers also stop by
+#: themselves when their bounds stall; this bounds the time of a solve that keeps improving
+#: slowly.
+DEFAULT_SOLVE_TIMEOUT = 300.0
+
 
 class _ProgressLine:
     """Root bounds on stderr: one rewritten line on a terminal, a line a second otherwise."""
@@ -110,7 +115,8 @@ def cmd_solve(args: argparse.Namespace) -> int:
         "upper": res.upper,
         "gap": res.upper - res.lower,
         "precision": args.precision,
-        "converged": bool(res.upper - res.lower <= args.precision),
+        "converged": bool(res.converged),
+        "stopped": res.stopped,
         "seconds": res.seconds,
         "alpha_vectors": res.policy.n_vectors,
         "beliefs": int(res.beliefs.shape[0]),
@@ -138,6 +144,7 @@ def cmd_solve(args: argparse.Namespace) -> int:
         f"gap        {res.upper - res.lower:.6g} (target {args.precision:g}; "
         f"{'reached' if out['converged'] else 'not reached'})"
     )
+    print(f"stopped    {res.stopped}")
     print(f"time       {res.seconds:.3f} s, {res.iterations} iterations, {res.backups} backups")
     print(f"policy     {res.policy.n_vectors} alpha vectors, {res.beliefs.shape[0]} beliefs")
     if args.simulate:
@@ -223,8 +230,9 @@ def register(sub: Any) -> None:
     p.add_argument(
         "--timeout",
         type=float_in(0.0, 1e7, lo_open=True),
-        default=None,
-        help="wall-time limit in seconds (default: none)",
+        default=DEFAULT_SOLVE_TIMEOUT,
+        help="wall-time limit in seconds (default: %(default)g; the solvers also stop by "
+        "themselves once their bounds stop improving, and the output says why it stopped)",
     )
     p.add_argument(
         "--simulate",
