@@ -9,10 +9,11 @@ at ``/docs``), calls :class:`~apomdp.server.service.SessionService`, and maps er
   missing or wrong bearer token 401; body over the size limit 413; too many sessions 429;
   storage failure or shutdown 503.
 
-Endpoints run on the server's thread pool, so requests on different sessions run in parallel
-while the service's per-session lock serialises steps on one session. The one exception is the
-step of a *background* session: it never solves (its re-plans run on the planner threads), so
-it is answered directly on the event loop, which saves two thread hand-offs per step.
+Endpoints run on the server's thread pool (steps included, so that one heavy session cannot
+stall the event loop and with it every other request), so requests on different sessions run
+in parallel while the service's per-session lock serialises steps on one session. While stored
+sessions are being restored every session endpoint and ``/v1/health`` answer 503 with
+``Retry-After``.
 """
 
 from __future__ import annotations
@@ -260,7 +261,9 @@ def _install_handlers(app: FastAPI) -> None:
             return _error(422, str(exc))
         if isinstance(exc, LimitExceeded):
             return _error(429, str(exc))
-        if isinstance(exc, StoreError | Unavailable):
+        if isinstance(exc, Unavailable):
+            return JSONResponse({"detail": str(exc)}, status_code=503, headers={"Retry-After": "1"})
+        if isinstance(exc, StoreError):
             logger.error("%s %s: %s", request.method, request.url.path, exc)
             return _error(503, str(exc))
         return _error(400, str(exc))
@@ -273,6 +276,19 @@ def _install_handlers(app: FastAPI) -> None:
     app.add_exception_handler(HTTPException, on_http)
     app.add_exception_handler(ApomdpError, on_apomdp)
     app.add_exception_handler(Exception, on_other)
+
+
+#: OpenAPI links from a created session to the operations on it (clients and schema-driven
+#: testers follow them).
+SESSION_LINKS = {
+    name: {"operationId": op, "parameters": {"session_id": "$response.body#/id"}}
+    for name, op in (
+        ("step", "step"),
+        ("status", "getSession"),
+        ("model", "getModel"),
+        ("end", "deleteSession"),
+    )
+}
 
 
 def create_app(
@@ -298,12 +314,23 @@ def create_app(
     app.add_middleware(RequestGuard, token=token, max_body=max_body)
     _install_handlers(app)
 
-    @app.post("/v1/sessions", status_code=201, response_model=CreatedResponse, responses=ERRORS)
+    @app.post(
+        "/v1/sessions",
+        status_code=201,
+        response_model=CreatedResponse,
+        responses={**ERRORS, 201: {"links": SESSION_LINKS}},
+        operation_id="createSession",
+    )
     def create_session(body: CreateSessionRequest) -> CreatedResponse:
         """Start a session (one user's model)."""
         return CreatedResponse(id=service.create(body.model_dump(exclude_unset=True)))
 
-    @app.get("/v1/sessions", response_model=SessionListResponse, responses=ERRORS)
+    @app.get(
+        "/v1/sessions",
+        response_model=SessionListResponse,
+        responses=ERRORS,
+        operation_id="listSessions",
+    )
     def list_sessions() -> SessionListResponse:
         """All live sessions."""
         return SessionListResponse(
@@ -319,13 +346,16 @@ def create_app(
             ]
         )
 
-    @app.post("/v1/sessions/{session_id}/step", response_model=StepResponse, responses=ERRORS)
+    @app.post(
+        "/v1/sessions/{session_id}/step",
+        response_model=StepResponse,
+        responses=ERRORS,
+        operation_id="step",
+    )
     async def step(session_id: str, body: StepRequest) -> Response:
         """Report the observed state, learn the last transition, get the next action."""
-        if service.solves_in_step(session_id):
-            r = await run_in_threadpool(service.step, session_id, body.observation)
-        else:  # a background session never solves in a step: answer on the event loop
-            r = service.step(session_id, body.observation)
+        # Off the event loop: a heavy session's step must not stall the other requests.
+        r = await run_in_threadpool(service.step, session_id, body.observation)
         payload = {
             "action": r.action,
             "action_name": r.action_name,
@@ -334,14 +364,27 @@ def create_app(
             "reward": r.reward,
             "mean_entropy": r.mean_entropy,
         }
-        return Response(json.dumps(payload, separators=(",", ":")), media_type="application/json")
+        return Response(
+            json.dumps(payload, separators=(",", ":"), allow_nan=False),
+            media_type="application/json",
+        )
 
-    @app.get("/v1/sessions/{session_id}", response_model=SessionResponse, responses=ERRORS)
+    @app.get(
+        "/v1/sessions/{session_id}",
+        response_model=SessionResponse,
+        responses=ERRORS,
+        operation_id="getSession",
+    )
     def get_session(session_id: str) -> SessionResponse:
         """A session's configuration and progress."""
         return _status_response(service.get(session_id))
 
-    @app.get("/v1/sessions/{session_id}/model", response_model=ModelResponse, responses=ERRORS)
+    @app.get(
+        "/v1/sessions/{session_id}/model",
+        response_model=ModelResponse,
+        responses=ERRORS,
+        operation_id="getModel",
+    )
     def get_model(session_id: str) -> ModelResponse:
         """The learned transition counts."""
         m = service.model(session_id)
@@ -362,15 +405,21 @@ def create_app(
             ],
         )
 
-    @app.delete("/v1/sessions/{session_id}", status_code=204, responses=ERRORS)
+    @app.delete(
+        "/v1/sessions/{session_id}",
+        status_code=204,
+        responses=ERRORS,
+        operation_id="deleteSession",
+    )
     def delete_session(session_id: str) -> Response:
         """End a session (deleted from the store too)."""
         service.delete(session_id)
         return Response(status_code=204)
 
-    @app.get("/v1/health")
+    @app.get("/v1/health", responses=ERRORS, operation_id="health")
     def health() -> dict[str, str]:
-        """Liveness probe."""
+        """Readiness probe: 200 once stored sessions are restored, 503 while they are."""
+        service.check_ready()
         return {"status": "ok"}
 
     return app

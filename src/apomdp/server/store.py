@@ -35,6 +35,9 @@ from apomdp.errors import ApomdpError
 #: Version of the schema below (``PRAGMA user_version``).
 SCHEMA_VERSION = 1
 
+#: The tables of a session database.
+TABLES = ("sessions", "steps", "plans")
+
 #: File name of the default database inside the user data directory.
 DEFAULT_DB_NAME = "sessions.sqlite3"
 
@@ -128,6 +131,7 @@ class Store:
     def __init__(self, path: str | Path, durable: bool = False, timeout: float = 5.0) -> None:
         self.path = str(path)
         self._lock = threading.Lock()
+        self._closed = False
         try:
             if self.path != ":memory:":
                 Path(self.path).parent.mkdir(parents=True, exist_ok=True)
@@ -143,6 +147,17 @@ class Store:
                     f"db: {self.path} has schema version {version}; this apomdp reads "
                     f"up to {SCHEMA_VERSION}"
                 )
+            tables = {
+                str(r[0])
+                for r in self._db.execute("SELECT name FROM sqlite_master WHERE type = 'table'")
+            }
+            if version >= 1 or tables & set(TABLES):  # an existing session database
+                missing = [t for t in TABLES if t not in tables]
+                if missing:
+                    raise StoreError(
+                        f"db: {self.path} has no table {missing[0]!r} (damaged?); refusing to "
+                        "start on it: restore it from a backup, or use a new --db"
+                    )
             self._db.execute("PRAGMA journal_mode=WAL")
             self._db.execute(f"PRAGMA synchronous={'FULL' if durable else 'NORMAL'}")
             self._db.execute("PRAGMA foreign_keys=ON")
@@ -159,6 +174,8 @@ class Store:
     @contextmanager
     def _guard(self, what: str) -> Iterator[sqlite3.Connection]:
         with self._lock:
+            if self._closed:
+                raise StoreError(f"db: cannot {what}: the store is closed")
             try:
                 yield self._db
             except sqlite3.Error as e:
@@ -253,8 +270,12 @@ class Store:
         return out
 
     def close(self) -> None:
-        """Checkpoint the WAL and close the connection (idempotent)."""
+        """Checkpoint the WAL and close the connection (idempotent; later calls fail with a
+        :class:`StoreError`)."""
         with self._lock:
+            if self._closed:
+                return
+            self._closed = True
             with suppress(sqlite3.Error):
                 self._db.execute("PRAGMA wal_checkpoint(TRUNCATE)")
             self._db.close()
