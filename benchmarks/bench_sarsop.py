@@ -6,7 +6,11 @@ after 1, 10 and 60 CPU-seconds and the time our solver needs to reach bounds at 
 gap to 1e-3 against APPL's), with the ratio. The kernels are compiled (or
 loaded from numba's cache) before the clock starts ("warm process").
 
-Run:  python benchmarks/bench_sarsop.py [--budget SECONDS] [--only NAME ...]
+With ``--trace`` it also prints the root bounds, alpha vectors and beliefs at 5, 10, 20, 30, 45
+and 60 s (a solve whose sampling stops producing beliefs shows frozen rows), and each final
+column says why the solve stopped.
+
+Run:  python benchmarks/bench_sarsop.py [--budget SECONDS] [--only NAME ...] [--trace]
 """
 
 from __future__ import annotations
@@ -39,6 +43,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--budget", type=float, default=120.0, help="our time limit per problem")
     ap.add_argument("--only", nargs="*", default=None, help="problem files to run")
+    ap.add_argument("--trace", action="store_true", help="print the bounds over time too")
     args = ap.parse_args()
     refs = json.loads((BENCH / "references.json").read_text())
     compile_kernels()
@@ -72,8 +77,24 @@ def main() -> None:
             ratio = "-" if t is None else f"{t / max(appl_t, 0.01):6.2f}"
             print(
                 f"{name:26s} {at[3:]:>4s} {r['lower']:11.4f} {r['upper']:11.4f} {ours:>9s} "
-                f"{ratio:>6s}   [{res.lower:.4f}, {res.upper:.4f}] {res.seconds:.1f}s{tag}"
+                f"{ratio:>6s}   [{res.lower:.4f}, {res.upper:.4f}] {res.seconds:.1f}s "
+                f"{res.stopped}{tag}"
             )
+        if args.trace:
+            print_trace(name, history)
+
+
+def print_trace(name: str, history: list[BoundsRecord]) -> None:
+    """The last progress record at or before each of a few moments of the solve."""
+    for at in (5.0, 10.0, 20.0, 30.0, 45.0, 60.0):
+        seen = [r for r in history if r.seconds <= at]
+        if not seen or (at > history[-1].seconds + 1.0):
+            continue
+        r = seen[-1]
+        print(
+            f"  {name} at {at:4.0f} s: [{r.lower:.4f}, {r.upper:.4f}] "
+            f"{r.alpha_vectors} alpha vectors, {r.beliefs} beliefs, {r.iterations} trials"
+        )
 
 
 if __name__ == "__main__":

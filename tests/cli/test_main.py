@@ -138,3 +138,15 @@ def test_dead_worker_is_one_line_not_a_traceback(monkeypatch, capsys):
     assert len(err) == 1
     assert err[0].startswith("apomdp simulate: error: a worker process died")
     assert "finished conditions are kept" not in err[0]
+
+
+def test_noisy_sarsop_without_a_bound_gets_a_note(capsys):
+    base = ("simulate", "--solver", "sarsop", "--observation-accuracy", "0.9", "--trials", "1")
+    base += ("--iterations", "3", "--workers", "1", "--json")
+    code, out, err = run(capsys, *base)
+    assert code == 0 and json.loads(out)["trials"] == 1
+    assert "apomdp: note: SARSOP with a noisy sensor" in err and "--max-trials N" in err
+    code, out, err = run(capsys, *base, "--max-trials", "50")
+    assert code == 0 and "note:" not in err
+    code, out, err = run(capsys, *base[:3], *base[5:])
+    assert code == 0 and "note:" not in err  # exact observation: the MDP shortcut, bounded

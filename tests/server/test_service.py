@@ -378,7 +378,10 @@ def test_every_registered_solver_serves_sessions(make, solver):
         replies = walk(svc, sid, np.random.default_rng(6), 4)
         assert svc.wait_idle(30)
         assert [r.step for r in replies] == [1, 2, 3, 4]
-        assert svc.get(sid).policy_version > 1
+        status = svc.get(sid)
+        assert status.policy_version > 1
+        # exact observation: QMDP's exact policy iteration, SARSOP's exact-MDP shortcut
+        assert status.solve["solver"] == solver and status.solve["stopped"] == "converged"
 
 
 def test_config_json_round_trip():

@@ -118,6 +118,9 @@ def test_get_and_model_over_http_report_the_learner(tmp_path):
     info = http.get(f"/v1/sessions/{ids['window']}").json()
     assert info["reward"] == "beb" and info["reward_params"]["beta_v"] == 10.0
     assert info["learning"]["window"] == 2 and info["config"]["params"] == {"beta_v": 10.0}
+    # the acting policy's solve: QMDP by exact policy iteration on the 27 states
+    assert info["solve"]["solver"] == "qmdp" and info["solve"]["stopped"] == "converged"
+    assert info["solve"]["residual"] < 1e-9 and info["solve"]["seconds"] >= 0
     window = http.get(f"/v1/sessions/{ids['window']}/model").json()
     assert window["samples"] == 3 and window["effective_samples"] == 2.0  # the first left
     assert sum(c[3] for c in window["cells"]) == 2 and window["factors"] == []

@@ -48,3 +48,23 @@ def test_warm_start_is_used_only_when_enabled():
     cold = QMDPSolver(vi, warm_start=False).solve(model, previous=first)
     assert warm.mdp.iterations == 1
     assert cold.mdp.iterations == first.mdp.iterations
+
+
+def test_qmdp_says_why_it_stopped():
+    m = tiger()
+    # value iteration from zero on Tiger: after k sweeps the change is ~0.95^k times the first
+    # sweep's (10 here), so the paper's 100-sweep cap (0.95^100 * 10 ~ 0.06) stops it before
+    # its 1e-3 tolerance
+    capped = QMDPSolver(ValueIteration(tolerance=1e-3, max_iterations=100)).solve(m)
+    assert capped.stopped == "max_iterations"
+    info = capped.info()
+    assert info["solver"] == "qmdp" and info["stopped"] == "max_iterations"
+    assert info["iterations"] == 100 and info["residual"] >= 1e-3
+    assert info["seconds"] == capped.seconds
+    # with room it converges: log(1e-3 / 10) / log(0.95) ~ 180 sweeps
+    free = QMDPSolver(ValueIteration(tolerance=1e-3, max_iterations=1000)).solve(m)
+    assert free.stopped == "converged" and 150 < free.info()["iterations"] < 250
+    assert free.info()["residual"] < 1e-3
+    exact = QMDPSolver(PolicyIteration()).solve(m)
+    assert exact.stopped == "converged" and exact.info()["residual"] < 1e-9
+    assert QMDPSolver(PolicyIteration(max_iterations=1)).solve(m).stopped == "max_iterations"

@@ -5,8 +5,10 @@ import numpy as np
 import pytest
 
 from apomdp.core.model import TabularPOMDP, identity_observations
+from apomdp.core.transitions import DenseTransitions
 from apomdp.errors import ValidationError
 from apomdp.formats.pomdp_file import read_pomdp
+from apomdp.solvers.mdp import PolicyIteration
 from apomdp.solvers.pbvi import PBVISolver
 from apomdp.solvers.qmdp import QMDPSolver
 from apomdp.solvers.sarsop import SARSOPSolver, _cache, backup, bounds, prune, sample, tree
@@ -272,3 +274,35 @@ def test_renormalised_4x4_matches_the_reference():
     ref = REFS["4x4.95.POMDP"]["renormalised"]
     assert res.converged
     assert res.lower <= ref["upper"] + 1e-3 and res.upper >= ref["lower"] - 1e-3
+
+
+def test_plan_info_reports_each_solve():
+    m = tiger()
+    op, r = m.operator, m.rewards
+    solver = SARSOPSolver()
+    # fully observable: the exact MDP shortcut, bounds equal at the uniform root belief
+    full = solver.plan(op, r, m.discount).info()
+    q = QMDPSolver(PolicyIteration()).solve(m).mdp.q
+    assert full["exact_mdp"] is True and full["stopped"] == "converged"
+    assert full["lower"] == full["upper"] == pytest.approx(float((0.5 * q.sum(axis=0)).max()))
+    # with Tiger's sensor: one SARSOP solve, reported as SARSOPResult.info
+    z = m.observations
+    plan = solver.plan(op, r, m.discount, observations=z, belief=m.b0)
+    info = plan.info()
+    res = plan.results[0]
+    assert info["exact_mdp"] is False and info["stopped"] == "converged"
+    assert (info["lower"], info["upper"], info["iterations"]) == (
+        res.lower,
+        res.upper,
+        res.iterations,
+    )
+    assert info["lower"] <= TIGER_OPTIMUM <= info["upper"] and info["gap"] <= 1e-3
+    # a batch of two models: one value per model, their seconds summed
+    batch = DenseTransitions(np.stack([m.transitions, m.transitions]))
+    two_plan = solver.plan(batch, np.stack([r, r]), m.discount, observations=z)
+    two = two_plan.info()
+    assert two["stopped"] == ["converged", "converged"] and len(two["lower"]) == 2
+    # (the same model twice: each solve stops within 1e-3 of the optimum)
+    assert two["lower"] == [pytest.approx(TIGER_OPTIMUM, abs=1e-3)] * 2
+    assert all(lo <= TIGER_OPTIMUM <= up for lo, up in zip(two["lower"], two["upper"], strict=True))
+    assert two["seconds"] == sum(p.seconds for p in two_plan.results)

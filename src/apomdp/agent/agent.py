@@ -51,6 +51,11 @@ class PlanResult(Protocol):
         """The new policy."""
         ...
 
+    def info(self) -> dict[str, Any]:
+        """The solve in JSON-ready form: at least ``solver``, ``stopped`` (a
+        :data:`~apomdp.solvers.stopping.StopReason`) and ``seconds``."""
+        ...
+
 
 class Planner(Protocol):
     """A POMDP solver usable inside the loop (QMDP, SARSOP, ...)."""

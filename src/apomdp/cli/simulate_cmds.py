@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 from typing import Any
 
@@ -192,11 +193,29 @@ def add_run_options(p: argparse.ArgumentParser, memory: bool = True) -> None:
 
 
 def checked(runner: LocalRunner, condition: Condition) -> Condition:
-    """``condition``, once the runner has checked it fits (errors name the flags)."""
+    """``condition``, once the runner has checked it fits (errors name the flags).
+
+    SARSOP with a noisy sensor and neither ``--max-trials`` nor ``--timeout`` gets a note on
+    stderr: each re-plan then runs until the gap is within ``--precision`` (or stalls), which
+    can take minutes per solve.
+    """
     try:
         runner.check(condition)
     except ValidationError as e:
         raise renamed(e) from None
+    planner = condition.planner
+    if (
+        condition.observation_accuracy < 1.0
+        and planner.name == "sarsop"
+        and getattr(planner, "max_iterations", None) is None
+        and getattr(planner, "timeout", None) is None
+    ):
+        gap = getattr(planner, "precision", 1e-3)
+        sys.stderr.write(
+            "apomdp: note: SARSOP with a noisy sensor solves every re-plan to a gap of "
+            f"{gap:g} (or until it stalls), which can take minutes per solve; "
+            "--max-trials N bounds each solve and keeps the results reproducible\n"
+        )
     return condition
 
 

@@ -235,6 +235,7 @@ def _status_response(s: SessionStatus) -> SessionResponse:
         reward=s.reward,
         reward_params=s.reward_params,
         learning=s.learning,
+        solve=s.solve,
     )
 
 

@@ -151,6 +151,12 @@ class SessionResponse(SessionSummary):
     learning: dict[str, Any] = Field(
         description="the learner: prior, forgetting, forgetting_mode, window, factored"
     )
+    solve: dict[str, Any] = Field(
+        description="the acting policy's solve: solver, stopped (converged, stalled, timeout, "
+        "max_iterations, max_alpha_vectors), seconds, and the solver's figures (SARSOP: lower, "
+        "upper, gap at the root belief; QMDP: the MDP's iterations and residual)",
+        examples=[{"solver": "qmdp", "stopped": "converged", "seconds": 0.002}],
+    )
 
 
 class SessionListResponse(BaseModel):

@@ -311,6 +311,7 @@ class Session:
                 reward=self.config.reward,
                 reward_params=self.setup.reward_params(),
                 learning=self.setup.learning_options(),
+                solve=self.agent.plan_result.info(),
             )
 
     def model(self) -> ModelSnapshot:

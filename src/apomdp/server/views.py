@@ -38,7 +38,11 @@ class StepResult:
 
 @dataclass(frozen=True)
 class SessionStatus:
-    """What :meth:`SessionService.get` reports about a session."""
+    """What :meth:`SessionService.get` reports about a session.
+
+    ``solve`` describes the solve of the acting policy (``solver``, ``stopped``, ``seconds``
+    and the solver's own figures: SARSOP's root bounds, QMDP's MDP residual).
+    """
 
     id: str
     created: float
@@ -61,6 +65,7 @@ class SessionStatus:
     reward: str = "isvr"
     reward_params: dict[str, Any] = field(default_factory=dict)
     learning: dict[str, Any] = field(default_factory=dict)
+    solve: dict[str, Any] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)

@@ -59,6 +59,10 @@ class MDPSolver(Protocol):
         """Solve, optionally starting from a previous solution of a nearby model."""
         ...
 
+    def converged(self, solution: MDPSolution) -> bool:
+        """Whether every model of ``solution`` met the stop criterion (not the iteration cap)."""
+        ...
+
 
 def _check(
     transitions: TransitionOperator, rewards: ArrayLike, discount: float
@@ -185,6 +189,10 @@ class ValueIteration:
                 break
         return _finish(transitions, q_out, v, iters, res)
 
+    def converged(self, solution: MDPSolution) -> bool:
+        """Whether every model's last sweep changed its values by less than ``tolerance``."""
+        return bool(np.all(np.asarray(solution.residual) < self.tolerance))
+
 
 @dataclass(frozen=True)
 class PolicyIteration:
@@ -257,6 +265,10 @@ class PolicyIteration:
             iters[live] += 1
         res = np.abs(q.max(axis=-1) - v).max(axis=-1)
         return _finish(transitions, q, v, iters, res)
+
+    def converged(self, solution: MDPSolution) -> bool:
+        """Whether every model's policy became stable before ``max_iterations`` evaluations."""
+        return bool(np.all(np.asarray(solution.iterations) < self.max_iterations))
 
 
 #: Above this many states the automatic choice switches from policy to value iteration.

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -16,6 +17,7 @@ from apomdp.core.model import TabularPOMDP
 from apomdp.core.policy import AlphaVectorPolicy
 from apomdp.core.transitions import TransitionOperator
 from apomdp.solvers.mdp import MDPSolution, MDPSolver, PolicyIteration, default_mdp_solver
+from apomdp.solvers.stopping import StopReason
 
 
 @dataclass(frozen=True, eq=False)
@@ -30,11 +32,26 @@ class QMDPResult:
         The underlying MDP solution (reusable as a warm start).
     seconds
         Wall time of the solve.
+    stopped
+        ``"converged"`` when the MDP solver met its criterion for every model,
+        ``"max_iterations"`` when its iteration cap stopped it.
     """
 
     policy: AlphaVectorPolicy
     mdp: MDPSolution
     seconds: float
+    stopped: StopReason = "converged"
+
+    def info(self) -> dict[str, Any]:
+        """The solve in JSON-ready form: ``solver``, ``stopped``, ``seconds``, the MDP solver's
+        ``iterations`` and Bellman ``residual`` (the largest over a batch's models)."""
+        return {
+            "solver": "qmdp",
+            "stopped": self.stopped,
+            "seconds": self.seconds,
+            "iterations": int(np.max(self.mdp.iterations)),
+            "residual": float(np.max(self.mdp.residual)),
+        }
 
 
 @dataclass(frozen=True)
@@ -100,8 +117,10 @@ class QMDPSolver:
         """
         t0 = time.perf_counter()
         warm = previous.mdp if (previous is not None and self.warm_start) else None
-        sol = self._mdp(transitions.n_states).solve(transitions, rewards, discount, previous=warm)
-        return QMDPResult(AlphaVectorPolicy.from_q(sol.q), sol, time.perf_counter() - t0)
+        mdp = self._mdp(transitions.n_states)
+        sol = mdp.solve(transitions, rewards, discount, previous=warm)
+        stopped: StopReason = "converged" if mdp.converged(sol) else "max_iterations"
+        return QMDPResult(AlphaVectorPolicy.from_q(sol.q), sol, time.perf_counter() - t0, stopped)
 
     def solve(self, model: TabularPOMDP, previous: QMDPResult | None = None) -> QMDPResult:
         """Solve a :class:`~apomdp.core.model.TabularPOMDP` (its observations are ignored)."""

@@ -4,25 +4,16 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import cached_property
-from typing import Literal
+from typing import Any
 
 import numpy as np
 
 from apomdp.core.policy import AlphaVectorPolicy
 from apomdp.solvers.mdp import MDPSolution
 from apomdp.solvers.sarsop.state import FloatArray
+from apomdp.solvers.stopping import STOP_REASONS, StopReason
 
-#: Why a solve stopped (:attr:`SARSOPResult.stopped`).
-StopReason = Literal["converged", "stalled", "timeout", "max_iterations", "max_alpha_vectors"]
-
-#: The values of :data:`StopReason`, in the order they are checked.
-STOP_REASONS: tuple[StopReason, ...] = (
-    "converged",
-    "stalled",
-    "timeout",
-    "max_iterations",
-    "max_alpha_vectors",
-)
+__all__ = ["STOP_REASONS", "BoundsRecord", "SARSOPPlan", "SARSOPResult", "StopReason"]
 
 
 @dataclass(frozen=True)
@@ -90,6 +81,20 @@ class SARSOPResult:
         """``upper - lower`` at the root."""
         return self.upper - self.lower
 
+    def info(self) -> dict[str, Any]:
+        """The solve in JSON-ready form: why it stopped, the root's bounds, its size and time."""
+        return {
+            "stopped": self.stopped,
+            "lower": self.lower,
+            "upper": self.upper,
+            "gap": self.gap,
+            "seconds": self.seconds,
+            "iterations": self.iterations,
+            "backups": self.backups,
+            "alpha_vectors": self.policy.n_vectors,
+            "beliefs": int(self.beliefs.shape[0]),
+        }
+
 
 @dataclass(frozen=True, eq=False)
 class SARSOPPlan:
@@ -131,3 +136,29 @@ class SARSOPPlan:
             alphas.append(np.concatenate([al, np.repeat(al[:1], pad, axis=0)]))
             actions.append(np.concatenate([ac, np.repeat(ac[:1], pad)]))
         return AlphaVectorPolicy(np.stack(alphas), np.stack(actions))
+
+    def info(self) -> dict[str, Any]:
+        """The plan in JSON-ready form (``solver``, ``stopped``, ``seconds``, ...).
+
+        On the fully observable shortcut the bounds meet (``lower == upper``, exact policy
+        iteration). Otherwise each key holds the value of :meth:`SARSOPResult.info`; for a
+        batched agent, a list with one value per model (``seconds`` is their sum).
+        """
+        if self.mdp is not None:
+            value = np.asarray(self.value, dtype=np.float64)
+            bound: Any = value.tolist() if self.batched else float(value)
+            return {
+                "solver": "sarsop",
+                "stopped": "converged",
+                "exact_mdp": True,
+                "lower": bound,
+                "upper": bound,
+                "seconds": self.seconds,
+            }
+        infos = [r.info() for r in self.results]
+        out: dict[str, Any] = {"solver": "sarsop", "exact_mdp": False}
+        for key in infos[0]:
+            out[key] = [i[key] for i in infos] if self.batched else infos[0][key]
+        if self.batched:
+            out["seconds"] = float(sum(i["seconds"] for i in infos))
+        return out

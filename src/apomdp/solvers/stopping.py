@@ -1,0 +1,25 @@
+"""Why a solve stopped: the reasons every solver reports (``stopped`` in results and outputs)."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+#: Why a solve stopped:
+#:
+#: - ``"converged"``: the solver's own criterion is met (the gap at the initial belief within
+#:   the precision for SARSOP and PBVI; the Bellman residual within the tolerance, or a stable
+#:   policy, for the MDP solvers under QMDP);
+#: - ``"stalled"``: the bounds stopped improving (see the solver's ``stall_iterations``);
+#: - ``"timeout"``: the time limit was reached;
+#: - ``"max_iterations"``: the cap on iterations (trials, rounds, sweeps) was reached;
+#: - ``"max_alpha_vectors"``: the lower bound holds ``max_alpha_vectors`` after pruning.
+StopReason = Literal["converged", "stalled", "timeout", "max_iterations", "max_alpha_vectors"]
+
+#: The values of :data:`StopReason`.
+STOP_REASONS: tuple[StopReason, ...] = (
+    "converged",
+    "stalled",
+    "timeout",
+    "max_iterations",
+    "max_alpha_vectors",
+)
