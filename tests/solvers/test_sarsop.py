@@ -5,8 +5,10 @@ import numpy as np
 import pytest
 
 from apomdp.core.model import TabularPOMDP, identity_observations
+from apomdp.core.transitions import DenseTransitions
 from apomdp.errors import ValidationError
 from apomdp.formats.pomdp_file import read_pomdp
+from apomdp.solvers.mdp import PolicyIteration
 from apomdp.solvers.pbvi import PBVISolver
 from apomdp.solvers.qmdp import QMDPSolver
 from apomdp.solvers.sarsop import SARSOPSolver, _cache, backup, bounds, prune, sample, tree
@@ -160,6 +162,62 @@ def test_pbvi_baseline_shares_the_backups():
     assert res.lower <= 19.3714
 
 
+# ---------------------------------------------------------------------- stop rules
+TIGER_OPTIMUM = 19.371368  # Tiger (gamma 0.95) to 6 decimals; SARSOP's interval is 3e-10 wide
+
+
+def test_pbvi_stops_by_itself_when_its_bounds_stall():
+    # PBVI's upper bound on Tiger freezes ~1.5 above the optimum: without a stall rule and a
+    # time limit it never returns
+    res = PBVISolver().solve(tiger())
+    assert res.stopped == "stalled" and not res.converged
+    assert res.seconds < 5.0
+    assert res.lower <= TIGER_OPTIMUM <= res.upper
+    assert res.upper - res.lower > 1.0
+    # the rule counts rounds: the same run stops at the same round
+    assert PBVISolver().solve(tiger()).iterations == res.iterations
+
+
+def test_sarsop_stalls_below_its_floating_point_resolution():
+    # no float gap closes to 1e-13 on values ~19: the gap stops shrinking and the solve stops
+    res = SARSOPSolver(precision=1e-13).solve(tiger())
+    assert res.stopped == "stalled" and not res.converged
+    assert res.lower <= TIGER_OPTIMUM + 1e-6 and res.upper >= TIGER_OPTIMUM - 1e-6
+    assert res.lower <= res.upper and res.gap < 1e-8
+    last = res.history[-1]
+    assert last.iterations == res.iterations
+    # deterministic: stalled after the same trial, 1000 (the default) trials after the last
+    # progress
+    again = SARSOPSolver(precision=1e-13).solve(tiger())
+    assert (again.iterations, again.lower, again.upper) == (res.iterations, res.lower, res.upper)
+    shorter = SARSOPSolver(precision=1e-13, stall_iterations=100).solve(tiger())
+    assert shorter.stopped == "stalled"
+    assert shorter.iterations == res.iterations - 900
+    assert SARSOPSolver(precision=1e-9).solve(tiger()).stopped == "converged"
+
+
+def test_every_stop_reason():
+    m = tiger()
+    assert SARSOPSolver().solve(m).stopped == "converged"
+    capped = SARSOPSolver(precision=1e-13, max_iterations=3).solve(m)
+    assert (capped.stopped, capped.iterations, capped.converged) == ("max_iterations", 3, False)
+    timed = SARSOPSolver(precision=1e-13, timeout=1e-3).solve(m)
+    assert timed.stopped == "timeout" and not timed.converged
+    vec = SARSOPSolver(precision=1e-13, max_alpha_vectors=3).solve(m)
+    assert vec.stopped == "max_alpha_vectors"
+    pbvi = PBVISolver(timeout=1e-3).solve(m)
+    assert pbvi.stopped == "timeout"
+    with pytest.raises(ValidationError, match="stall_iterations"):
+        SARSOPSolver(stall_iterations=0)
+    with pytest.raises(ValidationError, match="stall_tolerance"):
+        PBVISolver(stall_tolerance=1.0)
+
+
+def test_stall_rule_can_be_switched_off():
+    res = SARSOPSolver(precision=1e-13, stall_iterations=None, max_iterations=3000).solve(tiger())
+    assert res.stopped == "max_iterations" and res.iterations == 3000
+
+
 def test_kernel_caches_are_keyed_on_the_whole_package():
     # a cached kernel holds the kernels it calls from other modules: its cache must be
     # invalidated when any module of the package changes, not only its own
@@ -216,3 +274,35 @@ def test_renormalised_4x4_matches_the_reference():
     ref = REFS["4x4.95.POMDP"]["renormalised"]
     assert res.converged
     assert res.lower <= ref["upper"] + 1e-3 and res.upper >= ref["lower"] - 1e-3
+
+
+def test_plan_info_reports_each_solve():
+    m = tiger()
+    op, r = m.operator, m.rewards
+    solver = SARSOPSolver()
+    # fully observable: the exact MDP shortcut, bounds equal at the uniform root belief
+    full = solver.plan(op, r, m.discount).info()
+    q = QMDPSolver(PolicyIteration()).solve(m).mdp.q
+    assert full["exact_mdp"] is True and full["stopped"] == "converged"
+    assert full["lower"] == full["upper"] == pytest.approx(float((0.5 * q.sum(axis=0)).max()))
+    # with Tiger's sensor: one SARSOP solve, reported as SARSOPResult.info
+    z = m.observations
+    plan = solver.plan(op, r, m.discount, observations=z, belief=m.b0)
+    info = plan.info()
+    res = plan.results[0]
+    assert info["exact_mdp"] is False and info["stopped"] == "converged"
+    assert (info["lower"], info["upper"], info["iterations"]) == (
+        res.lower,
+        res.upper,
+        res.iterations,
+    )
+    assert info["lower"] <= TIGER_OPTIMUM <= info["upper"] and info["gap"] <= 1e-3
+    # a batch of two models: one value per model, their seconds summed
+    batch = DenseTransitions(np.stack([m.transitions, m.transitions]))
+    two_plan = solver.plan(batch, np.stack([r, r]), m.discount, observations=z)
+    two = two_plan.info()
+    assert two["stopped"] == ["converged", "converged"] and len(two["lower"]) == 2
+    # (the same model twice: each solve stops within 1e-3 of the optimum)
+    assert two["lower"] == [pytest.approx(TIGER_OPTIMUM, abs=1e-3)] * 2
+    assert all(lo <= TIGER_OPTIMUM <= up for lo, up in zip(two["lower"], two["upper"], strict=True))
+    assert two["seconds"] == sum(p.seconds for p in two_plan.results)

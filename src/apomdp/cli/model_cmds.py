@@ -34,6 +34,11 @@ SOLVE_SOLVERS = ("sarsop", "qmdp", "pbvi")
 #: Why a solve's numbers can fail to be finite (the reader refuses value bounds that overflow).
 OVERFLOW_HINT = "the rewards are too large for floating point: rescale them"
 
+#: ``apomdp solve``'s default time limit in seconds (``--timeout``). The solvers also stop by
+#: themselves when their bounds stall; this bounds the time of a solve that keeps improving
+#: slowly.
+DEFAULT_SOLVE_TIMEOUT = 300.0
+
 
 class _ProgressLine:
     """Root bounds on stderr: one rewritten line on a terminal, a line a second otherwise."""
@@ -62,8 +67,12 @@ class _ProgressLine:
             sys.stderr.write("\n")
 
 
-def _qmdp(model: TabularPOMDP) -> SARSOPResult:
-    """QMDP as a bounds result: its value at b0 is an upper bound; the blind bound is below."""
+def _qmdp(model: TabularPOMDP, precision: float) -> SARSOPResult:
+    """QMDP as a bounds result: its value at b0 is an upper bound; the blind bound is below.
+
+    It is one computation whose bounds cannot improve: it stops ``"converged"`` if they meet
+    within ``precision``, ``"stalled"`` otherwise.
+    """
     from apomdp.solvers.sarsop import BoundsRecord, SARSOPResult
 
     if not 0.0 <= model.discount < 1.0:
@@ -86,9 +95,10 @@ def _qmdp(model: TabularPOMDP) -> SARSOPResult:
     lower = float((blind @ model.b0).max())
     secs = time.perf_counter() - t0
     rec = BoundsRecord(secs, lower, upper, res.policy.n_vectors, 1, int(res.mdp.iterations))
+    converged = upper - lower <= precision
     return SARSOPResult(
         res.policy, lower, upper, secs, rec.iterations, 0, (rec,), model.b0[None, :],
-        np.asarray(res.mdp.q), False,
+        np.asarray(res.mdp.q), converged, "converged" if converged else "stalled",
     )  # fmt: skip
 
 
@@ -114,7 +124,7 @@ def cmd_solve(args: argparse.Namespace) -> int:
         pbvi = PBVISolver(precision=args.precision, timeout=args.timeout)
         res = pbvi.solve(model, progress=line)
     else:
-        res = _qmdp(model)
+        res = _qmdp(model, args.precision)
     line.close()
     bounds = {"lower": res.lower, "upper": res.upper, "gap": res.upper - res.lower}
     for key, value in bounds.items():
@@ -131,7 +141,8 @@ def cmd_solve(args: argparse.Namespace) -> int:
         "upper": res.upper,
         "gap": res.upper - res.lower,
         "precision": args.precision,
-        "converged": bool(res.upper - res.lower <= args.precision),
+        "converged": bool(res.converged),
+        "stopped": res.stopped,
         "seconds": res.seconds,
         "alpha_vectors": res.policy.n_vectors,
         "beliefs": int(res.beliefs.shape[0]),
@@ -162,6 +173,7 @@ def cmd_solve(args: argparse.Namespace) -> int:
         f"gap        {res.upper - res.lower:.6g} (target {args.precision:g}; "
         f"{'reached' if out['converged'] else 'not reached'})"
     )
+    print(f"stopped    {res.stopped}")
     print(f"time       {res.seconds:.3f} s, {res.iterations} iterations, {res.backups} backups")
     print(f"policy     {res.policy.n_vectors} alpha vectors, {res.beliefs.shape[0]} beliefs")
     if args.simulate:
@@ -248,8 +260,9 @@ def register(sub: Any) -> None:
     p.add_argument(
         "--timeout",
         type=float_in(0.0, 1e7, lo_open=True),
-        default=None,
-        help="wall-time limit in seconds (default: none)",
+        default=DEFAULT_SOLVE_TIMEOUT,
+        help="wall-time limit in seconds (default: %(default)g; the solvers also stop by "
+        "themselves once their bounds stop improving, and the output says why it stopped)",
     )
     p.add_argument(
         "--simulate",

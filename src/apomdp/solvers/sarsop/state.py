@@ -13,6 +13,8 @@ Layout
     ``r[s, a]`` (reward), ``z[a, s', o]`` (observation probabilities) and ``T`` as CSR rows
     ``(a, s)``: the successors of ``s`` under ``a`` are ``t_idx[t_ptr[row]:t_ptr[row + 1]]``
     with probabilities ``t_val[...]``, ``row = a * S + s`` (``t_ptr`` has ``A*S + 1`` entries).
+    ``lipschitz = (max R - min R) / (2 (1 - gamma))`` bounds how fast any value function of
+    the problem changes between beliefs: ``|V(b) - V(b')| <= lipschitz * |b - b'|_1``.
 :class:`Nodes`
     Node ``n`` of the belief tree (a DAG: a belief reached by several paths is one node) has
     belief ``B[n, :]``, ``depth[n]``, bounds ``lb[n] <= V*(B[n]) <= ub[n]``, children
@@ -73,8 +75,10 @@ N_TRIALS = 5
 N_VECTORS_PRUNED = 6
 #: Retired points not yet compacted away.
 N_RETIRED = 7
+#: Trials completed when the root's gap last shrank by more than the stall tolerance.
+N_IMPROVED = 8
 #: Length of ``cnt``.
-N_COUNTERS = 8
+N_COUNTERS = 9
 
 # ------------------------------------------------------------------ columns of ``link``
 #: The node's own upper-bound point.
@@ -103,6 +107,8 @@ STATUS_DONE = 0
 STATUS_GROW = 1
 #: The root's gap is within the target precision.
 STATUS_CONVERGED = 2
+#: The root's gap stopped shrinking (see :class:`TrialParams`).
+STATUS_STALLED = 3
 
 
 class Model(NamedTuple):
@@ -117,6 +123,7 @@ class Model(NamedTuple):
     n_s: int
     n_a: int
     n_o: int
+    lipschitz: float
 
 
 class Nodes(NamedTuple):
@@ -192,6 +199,11 @@ class TrialParams(NamedTuple):
         Prune the vectors when their number grew by this fraction since the last pruning.
     max_depth
         Cap on a trial's depth.
+    stall_trials
+        Stop (``STATUS_STALLED``) once this many trials in a row have run since the root's
+        gap last shrank below ``1 - stall_tolerance`` times the gap of that moment.
+    stall_tolerance
+        The relative shrinking of the root's gap that counts as progress.
     """
 
     max_trials: int
@@ -199,3 +211,5 @@ class TrialParams(NamedTuple):
     kappa: float
     prune_growth: float
     max_depth: int
+    stall_trials: int
+    stall_tolerance: float
