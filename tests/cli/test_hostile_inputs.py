@@ -331,3 +331,20 @@ def test_convert_writes_through_a_symbolic_link(tiger_file, tmp_path, capsys):
     code, _, err, _ = run(capsys, "convert", tiger_file, link)
     assert code == 0, err
     assert link.is_symlink() and target.read_text() == tiger_file.read_text()
+
+
+@pytest.mark.parametrize("verb", [("simulate",), ("table1",), ("run", "spec.toml")])
+def test_absurd_worker_counts_are_refused_up_front(capsys, verb):
+    # 10^13 workers used to reach the memory budget and be reported as "0 B a worker may use"
+    err = refused(capsys, *verb, "--workers", "10000000000000")
+    assert err == (
+        f"apomdp {verb[0]}: error: argument --workers: must be an integer in 1..1024, "
+        "got '10000000000000'"
+    )
+
+
+def test_the_runner_refuses_them_too():
+    from apomdp.experiments.runner import LocalRunner
+
+    with pytest.raises(ValidationError, match=r"workers: must be in 1\.\.1024, got 1025"):
+        LocalRunner(1025)

@@ -17,13 +17,14 @@ import time
 from pathlib import Path
 from typing import Any
 
-from apomdp.cli.argtypes import int_at_least
+from apomdp.cli.argtypes import int_at_least, int_in
 from apomdp.cli.output import render_table
 from apomdp.cli.progress import progress_bars
 from apomdp.cli.simulate_cmds import add_memory_option
 from apomdp.config.spec import ExperimentSpec, load_spec, paper_spec
 from apomdp.errors import ValidationError
 from apomdp.experiments.grid import Outcome, run_grid
+from apomdp.experiments.runner import MAX_WORKERS
 from apomdp.formats.files import check_output_dir
 
 DEFAULT_OUT = "apomdp-results"
@@ -200,7 +201,7 @@ def _add_run_options(p: argparse.ArgumentParser, out_default: str | None) -> Non
     )
     p.add_argument(
         "--workers",
-        type=_positive,
+        type=int_in(1, MAX_WORKERS),
         default=None,
         metavar="N",
         help="worker processes, or CPUs of the local Ray cluster (default: all cores)",

@@ -8,7 +8,7 @@ import time
 from typing import Any
 
 from apomdp.agent.memory import human
-from apomdp.cli.argtypes import byte_size, int_at_least
+from apomdp.cli.argtypes import byte_size, int_in
 from apomdp.cli.options import add_options, condition_from_args, renamed
 from apomdp.cli.output import (
     TABLE_HEADER,
@@ -27,7 +27,7 @@ from apomdp.experiments.budget import default_budget
 from apomdp.experiments.condition import Condition
 from apomdp.experiments.oracle import OracleComparison, compare, oracle_condition
 from apomdp.experiments.paper import paper_row
-from apomdp.experiments.runner import LocalRunner
+from apomdp.experiments.runner import MAX_WORKERS, LocalRunner
 
 #: Knobs ``table1`` fixes (the paper's scenario, rewards and ``t_c``).
 TABLE1_FIXED = ("scenario", "reward", "params", "replan_every")
@@ -183,7 +183,7 @@ def add_run_options(p: argparse.ArgumentParser, memory: bool = True) -> None:
     conditions."""
     p.add_argument(
         "--workers",
-        type=int_at_least(1),
+        type=int_in(1, MAX_WORKERS),
         default=None,
         help="worker processes (default: all cores)",
     )

@@ -38,6 +38,11 @@ def trial_seeds(seed: int, start: int, stop: int) -> list[np.random.SeedSequence
     return [np.random.SeedSequence(seed, spawn_key=(i,)) for i in range(start, stop)]
 
 
+#: Most local worker processes a runner starts (``--workers``): far above any machine's cores,
+#: low enough that a typo cannot ask for billions of processes.
+MAX_WORKERS = 1024
+
+
 def chunks(n_trials: int, workers: int, max_chunk: int = MAX_CHUNK) -> list[tuple[int, int]]:
     """Contiguous ``[start, stop)`` ranges: at least one per worker, at most ``max_chunk`` each."""
     n_chunks = max(workers, -(-n_trials // max_chunk))
@@ -153,8 +158,8 @@ class LocalRunner:
         self, workers: int | None = None, max_chunk: int = MAX_CHUNK, memory: int | None = None
     ) -> None:
         w = (os.cpu_count() or 1) if workers is None else workers
-        if isinstance(w, bool) or w < 1:
-            raise ValidationError("workers", f"must be >= 1, got {workers}")
+        if isinstance(w, bool) or not 1 <= w <= MAX_WORKERS:
+            raise ValidationError("workers", f"must be in 1..{MAX_WORKERS}, got {workers}")
         if max_chunk < 1:
             raise ValidationError("max_chunk", f"must be >= 1, got {max_chunk}")
         self.workers = int(w)
