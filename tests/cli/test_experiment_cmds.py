@@ -89,7 +89,10 @@ def test_invalid_specs_exit_2_with_one_line(cli, tmp_path, text, message):
         (["run", "missing.toml", "--out", "x"], "apomdp run: error: spec: file not found: missing"),
         (["run", "{tiny}"], "the following arguments are required: --out"),
         (["run", "{tiny}", "--out", "x", "--backend", "mpi"], "invalid choice: 'mpi'"),
-        (["run", "{tiny}", "--out", "x", "--workers", "0"], "--workers: must be an integer >= 1"),
+        (
+            ["run", "{tiny}", "--out", "x", "--workers", "0"],
+            "--workers: must be an integer in 1..1024, got '0'",
+        ),
         (["run", "{tiny}", "--out", "x", "--address", "auto"], "--address: only applies with"),
         (["run", "{tiny}", "--out", "x", "--solver", "pomcp"], "--solver: unknown solver 'pomcp'"),
         (["plot", "nowhere"], "apomdp plot: error: DIR: not a directory: nowhere"),
