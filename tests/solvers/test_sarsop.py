@@ -118,8 +118,9 @@ def test_tiger_value_and_policy():
 
 def test_time_and_iteration_limits_and_validation():
     m = read_pomdp(BENCH / "Hallway.pomdp").model if BENCH.exists() else tiger()
-    res = SARSOPSolver(precision=1e-9, timeout=0.5).solve(m)
-    assert not res.converged and res.seconds < 2.0
+    # a gap below float resolution, no stall rule: only the time limit can stop it
+    res = SARSOPSolver(precision=1e-13, timeout=0.5, stall_iterations=None).solve(m)
+    assert not res.converged and res.stopped == "timeout" and res.seconds < 2.0
     capped = SARSOPSolver(precision=1e-9, max_iterations=3).solve(tiger())
     assert capped.iterations == 3
     with pytest.raises(ValidationError, match="discount"):
