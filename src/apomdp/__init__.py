@@ -22,37 +22,77 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
 
-from apomdp.agent.agent import AlphaPOMDPAgent
-from apomdp.agent.schedule import Every, Growing, Never, from_period
-from apomdp.agent.setup import AgentSetup, build_agent
-from apomdp.core.belief import PointBeliefSmoothing
-from apomdp.core.counts import TransitionCounts
-from apomdp.core.learners import Learning
-from apomdp.core.model import TabularPOMDP
-from apomdp.core.policy import AlphaVectorPolicy
-from apomdp.core.rewards import ISVR, MSVR, SVR, FixedReward, StateValueFamily, StateValueReward
-from apomdp.core.spaces import ActionSpace, StateSpace
-from apomdp.core.transitions import DenseTransitions, TransitionOperator
-from apomdp.core.updaters import ExactObservation, NoisyObservation
-from apomdp.core.values import ValueFunction, ValueTables
-from apomdp.errors import ApomdpError, ParseError, ValidationError
-from apomdp.experiments.condition import Condition
-from apomdp.experiments.runner import ConditionResult, run_condition
-from apomdp.formats.pomdp_file import read_pomdp, write_pomdp
-from apomdp.simulation.scenarios import Scenario, load_scenario
-from apomdp.solvers.mdp import PolicyIteration, ValueIteration
-from apomdp.solvers.qmdp import QMDPSolver
-
-if TYPE_CHECKING:
+if TYPE_CHECKING:  # the names, for type checkers; at run time they load on first use
+    from apomdp.agent.agent import AlphaPOMDPAgent
+    from apomdp.agent.schedule import Every, Growing, Never, from_period
+    from apomdp.agent.setup import AgentSetup, build_agent
+    from apomdp.core.belief import PointBeliefSmoothing
+    from apomdp.core.counts import TransitionCounts
+    from apomdp.core.learners import Learning
+    from apomdp.core.model import TabularPOMDP
+    from apomdp.core.policy import AlphaVectorPolicy
+    from apomdp.core.rewards import ISVR, MSVR, SVR, FixedReward, StateValueFamily, StateValueReward
+    from apomdp.core.spaces import ActionSpace, StateSpace
+    from apomdp.core.transitions import DenseTransitions, TransitionOperator
+    from apomdp.core.updaters import ExactObservation, NoisyObservation
+    from apomdp.core.values import ValueFunction, ValueTables
+    from apomdp.errors import ApomdpError, ParseError, ValidationError
+    from apomdp.experiments.condition import Condition
+    from apomdp.experiments.runner import ConditionResult, run_condition
+    from apomdp.formats.pomdp_file import read_pomdp, write_pomdp
+    from apomdp.simulation.scenarios import Scenario, load_scenario
+    from apomdp.solvers.mdp import PolicyIteration, ValueIteration
     from apomdp.solvers.pbvi import PBVISolver
+    from apomdp.solvers.qmdp import QMDPSolver
     from apomdp.solvers.sarsop import SARSOPSolver
 
 __version__ = "0.1.0"
 
-#: Names imported on first access (they load the numba kernels).
+#: Where each public name lives; imported on first access, so ``import apomdp`` (and every
+#: ``apomdp`` command that does not need a name) loads neither numpy's heavy parts, scipy nor the
+#: compiled kernels.
 _LAZY = {
-    "SARSOPSolver": "apomdp.solvers.sarsop",
+    "ActionSpace": "apomdp.core.spaces",
+    "AgentSetup": "apomdp.agent.setup",
+    "AlphaPOMDPAgent": "apomdp.agent.agent",
+    "AlphaVectorPolicy": "apomdp.core.policy",
+    "ApomdpError": "apomdp.errors",
+    "Condition": "apomdp.experiments.condition",
+    "ConditionResult": "apomdp.experiments.runner",
+    "DenseTransitions": "apomdp.core.transitions",
+    "Every": "apomdp.agent.schedule",
+    "ExactObservation": "apomdp.core.updaters",
+    "FixedReward": "apomdp.core.rewards",
+    "Growing": "apomdp.agent.schedule",
+    "ISVR": "apomdp.core.rewards",
+    "Learning": "apomdp.core.learners",
+    "MSVR": "apomdp.core.rewards",
+    "Never": "apomdp.agent.schedule",
+    "NoisyObservation": "apomdp.core.updaters",
     "PBVISolver": "apomdp.solvers.pbvi",
+    "ParseError": "apomdp.errors",
+    "PointBeliefSmoothing": "apomdp.core.belief",
+    "PolicyIteration": "apomdp.solvers.mdp",
+    "QMDPSolver": "apomdp.solvers.qmdp",
+    "SARSOPSolver": "apomdp.solvers.sarsop",
+    "SVR": "apomdp.core.rewards",
+    "Scenario": "apomdp.simulation.scenarios",
+    "StateSpace": "apomdp.core.spaces",
+    "StateValueFamily": "apomdp.core.rewards",
+    "StateValueReward": "apomdp.core.rewards",
+    "TabularPOMDP": "apomdp.core.model",
+    "TransitionCounts": "apomdp.core.counts",
+    "TransitionOperator": "apomdp.core.transitions",
+    "ValidationError": "apomdp.errors",
+    "ValueFunction": "apomdp.core.values",
+    "ValueIteration": "apomdp.solvers.mdp",
+    "ValueTables": "apomdp.core.values",
+    "build_agent": "apomdp.agent.setup",
+    "from_period": "apomdp.agent.schedule",
+    "load_scenario": "apomdp.simulation.scenarios",
+    "read_pomdp": "apomdp.formats.pomdp_file",
+    "run_condition": "apomdp.experiments.runner",
+    "write_pomdp": "apomdp.formats.pomdp_file",
 }
 
 

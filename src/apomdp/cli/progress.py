@@ -6,16 +6,6 @@ import sys
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 
-from rich.console import Console
-from rich.progress import (
-    BarColumn,
-    MofNCompleteColumn,
-    Progress,
-    TextColumn,
-    TimeElapsedColumn,
-    TimeRemainingColumn,
-)
-
 ProgressFn = Callable[[int, int], None]
 
 
@@ -29,6 +19,17 @@ def progress_bars(enabled: bool | None = None) -> Iterator[Callable[[str], Progr
     if not show:
         yield lambda label: lambda done, total: None
         return
+    # imported here: rich costs ~40 ms, and most runs are not on a terminal
+    from rich.console import Console
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TextColumn,
+        TimeElapsedColumn,
+        TimeRemainingColumn,
+    )
+
     console = Console(stderr=True)
     with Progress(
         TextColumn("{task.description}"),

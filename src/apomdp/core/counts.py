@@ -21,7 +21,6 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.special import digamma
 
 from apomdp.core.dirichlet import sample_dirichlet_rows, xlog2x
 from apomdp.core.samples import check_samples
@@ -314,6 +313,8 @@ class TransitionCounts:
         the mean row it vanishes
         as the row is sampled, whether the user is deterministic or not.
         """
+        from scipy.special import digamma  # here: scipy costs ~0.2 s to import
+
         c = self._cells()
         n_rows = self._B * self._S * self._A
         alpha = self._prior + self._counts

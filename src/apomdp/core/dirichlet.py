@@ -11,7 +11,6 @@ from collections.abc import Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.special import digamma
 
 from apomdp.errors import ValidationError
 
@@ -39,6 +38,8 @@ def dirichlet_information_gain(alpha: ArrayLike) -> FloatArray:
     a = np.asarray(alpha, dtype=np.float64)
     if a.ndim < 1 or not np.all(np.isfinite(a)) or np.any(a <= 0):
         raise ValidationError("alpha", "must be finite concentrations > 0")
+    from scipy.special import digamma  # imported here: scipy costs ~0.2 s
+
     a0 = a.sum(axis=-1)
     h_pred = np.log(a0) - (a * np.log(a)).sum(axis=-1) / a0
     e_h = digamma(a0 + 1.0) - (a * digamma(a + 1.0)).sum(axis=-1) / a0

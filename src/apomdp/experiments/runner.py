@@ -8,11 +8,9 @@ identical for any chunking and any number of workers.
 from __future__ import annotations
 
 import itertools
-import multiprocessing as mp
 import os
 import time
 from collections.abc import Callable, Sequence
-from concurrent.futures import Executor, ProcessPoolExecutor
 from dataclasses import dataclass
 from typing import Any
 
@@ -23,6 +21,7 @@ from apomdp.errors import ValidationError
 from apomdp.experiments.budget import default_budget, trials_per_batch
 from apomdp.experiments.condition import Condition
 from apomdp.experiments.metrics import Summary, summarize, trial_metrics
+from apomdp.experiments.sharing import WorkerPool, _tick, chunk_size, run_shared
 from apomdp.simulation.episode import EpisodeBatch, run_episodes
 
 FloatArray = NDArray[np.float64]
@@ -30,7 +29,6 @@ FloatArray = NDArray[np.float64]
 #: Default upper bound on trials per vectorised batch.
 MAX_CHUNK = 500
 
-_progress_counter: Any = None
 
 
 def trial_seeds(seed: int, start: int, stop: int) -> list[np.random.SeedSequence]:
@@ -49,17 +47,6 @@ def chunks(n_trials: int, workers: int, max_chunk: int = MAX_CHUNK) -> list[tupl
     n_chunks = min(n_chunks, n_trials)
     bounds = np.linspace(0, n_trials, n_chunks + 1).round().astype(int)
     return [(int(a), int(b)) for a, b in itertools.pairwise(bounds) if b > a]
-
-
-def _init_worker(counter: Any) -> None:
-    global _progress_counter
-    _progress_counter = counter
-
-
-def _tick(n: int) -> None:
-    if _progress_counter is not None:
-        with _progress_counter.get_lock():
-            _progress_counter.value += n
 
 
 def run_chunk(
@@ -151,7 +138,8 @@ class LocalRunner:
         default_budget`); batches are made small enough to fit it, and a condition that cannot
         fit is refused before it runs.
 
-    Use as a context manager so the worker pool is created once and shut down afterwards.
+    The worker pool starts (in the background) at the first run that needs it and serves the
+    following ones; use the runner as a context manager so the pool is shut down afterwards.
     """
 
     def __init__(
@@ -165,21 +153,14 @@ class LocalRunner:
         self.workers = int(w)
         self.max_chunk = int(max_chunk)
         self.memory = default_budget() if memory is None else int(memory)
-        self._counter: Any = None
-        self._pool: Executor | None = None
+        self._pool: WorkerPool | None = None
 
     def __enter__(self) -> LocalRunner:
-        if self.workers > 1:
-            ctx = mp.get_context("spawn")
-            self._counter = ctx.Value("q", 0)
-            self._pool = ProcessPoolExecutor(
-                self.workers, mp_context=ctx, initializer=_init_worker, initargs=(self._counter,)
-            )
         return self
 
     def __exit__(self, *exc: object) -> None:
         if self._pool is not None:
-            self._pool.shutdown(cancel_futures=True)
+            self._pool.close()
             self._pool = None
 
     def check(self, condition: Condition) -> int:
@@ -203,9 +184,9 @@ class LocalRunner:
             Optional ``f(done_trial_steps, total_trial_steps)``, called now and then.
         """
         t0 = time.perf_counter()
-        total = condition.trials * condition.iterations
-        parts = chunks(condition.trials, self.workers, self.check(condition))
-        if self._pool is None:
+        per_batch = self.check(condition)
+        if self.workers == 1 or condition.trials == 1:
+            total = condition.trials * condition.iterations
             done = 0
 
             def local_tick(n: int) -> None:
@@ -214,18 +195,13 @@ class LocalRunner:
                 if progress is not None:
                     progress(done, total)
 
+            parts = chunks(condition.trials, 1, per_batch)
             batches = [run_chunk(condition, a, b, local_tick) for a, b in parts]
             return merge(condition, batches, time.perf_counter() - t0)
-        with self._counter.get_lock():
-            self._counter.value = 0
-        futures = [self._pool.submit(run_chunk, condition, a, b) for a, b in parts]
-        while not all(f.done() for f in futures):
-            time.sleep(0.05)
-            if progress is not None:
-                progress(int(self._counter.value), total)
-        batches = [f.result() for f in futures]
-        if progress is not None:
-            progress(total, total)
+        if self._pool is None:  # started now, in the background: this process works meanwhile
+            self._pool = WorkerPool(self.workers - 1)
+        chunk = chunk_size(condition.trials, self.workers, per_batch)
+        batches = run_shared(condition, self._pool, chunk, per_batch, run_chunk, progress)
         return merge(condition, batches, time.perf_counter() - t0)
 
 
