@@ -46,7 +46,6 @@ def main() -> None:
     red = Condition(reduced(), ISVR, QMDPSolver(), Every(1), trials=1000, iterations=100, seed=0)
     red_vi = Condition(reduced(), ISVR, QMDPSolver(ValueIteration()), Every(1), 1000, 100, 0)
     big = Condition(full(), ISVR, QMDPSolver(), Every(1), trials=100, iterations=1000, seed=0)
-    warm = Condition(reduced(), ISVR, trials=4, iterations=2)
     rows = []
     for name, cond, one_core in [
         ("reduced QMDP(auto=PI) ISVR t_c=1, 1000x100", red, True),
@@ -58,7 +57,7 @@ def main() -> None:
             cold, t3 = timed(runner, cond)
         cold_total = time.perf_counter() - t_start
         with LocalRunner(cores) as runner:
-            runner.run(warm)
+            runner.warm()
             hot, _ = timed(runner, cond)
         single = float("nan")
         if one_core:

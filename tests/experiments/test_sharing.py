@@ -125,3 +125,15 @@ def test_default_workers_give_the_same_results_as_one(trials):
     with LocalRunner(workers=1) as r1, LocalRunner(workers=2) as r2:
         same(r1.run(c), r2.run(c))
         same(r1.run(c), r2.run(c))  # the pool, now started, serves a second condition
+
+
+def test_warm_starts_the_pool_and_waits_for_it():
+    with LocalRunner(workers=2) as r:
+        r.warm(timeout=120)
+        assert r._pool is not None and r._pool.ready
+        c = cond(trials=30)
+        with LocalRunner(workers=1) as one:
+            same(one.run(c), r.run(c))
+    with LocalRunner(workers=1) as r:
+        r.warm()  # nothing to start
+        assert r._pool is None

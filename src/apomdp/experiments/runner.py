@@ -163,6 +163,15 @@ class LocalRunner:
             self._pool.close()
             self._pool = None
 
+    def warm(self, timeout: float | None = None) -> None:
+        """Start the worker pool now and wait until its processes are ready (a long-lived
+        caller pays their start-up before its first condition, not during it)."""
+        if self.workers > 1:
+            if self._pool is None:
+                self._pool = WorkerPool(self.workers - 1)
+            for f in self._pool.warmups:
+                f.result(timeout)
+
     def check(self, condition: Condition) -> int:
         """The trials per batch ``condition`` will run with, or a :class:`ValidationError` if
         it cannot fit the memory budget (see :func:`~apomdp.experiments.budget.trials_per_batch`).
