@@ -6,7 +6,7 @@ import pytest
 from apomdp.core.rewards import StateValueFamily
 from apomdp.experiments.condition import Condition
 from apomdp.experiments.runner import LocalRunner, run_chunk
-from apomdp.experiments.sharing import WorkerPool, chunk_size, run_shared
+from apomdp.experiments.sharing import WorkerPool, chunk_size, run_shared, small_job
 from apomdp.simulation.scenarios import reduced
 from tests.experiments.test_runner import same
 
@@ -119,9 +119,17 @@ def test_a_pool_still_starting_is_stopped_without_waiting():
     assert not pool.ready or all(f.done() for f in pool.warmups)
 
 
-@pytest.mark.parametrize("trials", [1, 3, 50])
-def test_default_workers_give_the_same_results_as_one(trials):
-    c = cond(trials=trials)
+def test_small_qmdp_jobs_are_judged_by_their_size():
+    # reduced: 9 states x 3 actions = 27 units per trial step
+    assert small_job(cond(trials=370, iterations=100))  # 999,000 units
+    assert not small_job(cond(trials=371, iterations=100))  # 1,001,700
+    noisy = Condition(reduced(), ISVR, trials=2, iterations=2, observation_accuracy=0.9)
+    assert not small_job(noisy)  # measured while it runs instead
+
+
+@pytest.mark.parametrize(("trials", "iterations"), [(1, 20), (3, 20), (50, 20), (400, 100)])
+def test_default_workers_give_the_same_results_as_one(trials, iterations):
+    c = cond(trials=trials, iterations=iterations)  # the last one is shared with a pool
     with LocalRunner(workers=1) as r1, LocalRunner(workers=2) as r2:
         same(r1.run(c), r2.run(c))
         same(r1.run(c), r2.run(c))  # the pool, now started, serves a second condition

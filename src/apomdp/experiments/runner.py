@@ -21,7 +21,7 @@ from apomdp.errors import ValidationError
 from apomdp.experiments.budget import default_budget, trials_per_batch
 from apomdp.experiments.condition import Condition
 from apomdp.experiments.metrics import Summary, summarize, trial_metrics
-from apomdp.experiments.sharing import WorkerPool, _tick, chunk_size, run_shared
+from apomdp.experiments.sharing import WorkerPool, _tick, chunk_size, run_shared, small_job
 from apomdp.simulation.episode import EpisodeBatch, run_episodes
 
 FloatArray = NDArray[np.float64]
@@ -194,7 +194,7 @@ class LocalRunner:
         """
         t0 = time.perf_counter()
         per_batch = self.check(condition)
-        if self.workers == 1 or condition.trials == 1:
+        if self.workers == 1 or condition.trials == 1 or small_job(condition):
             total = condition.trials * condition.iterations
             done = 0
 

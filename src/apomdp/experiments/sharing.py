@@ -124,22 +124,26 @@ def run_shared(
     min_chunk = max(1, chunk // 4)
     lock = threading.Lock()
     pending = [0, condition.trials]  # trials [lo, hi) not yet handed out
+    probing = [True]  # this process is running its first chunk
     futures: list[tuple[int, Future[EpisodeBatch]]] = []
     failures: list[BaseException] = []
     with pool.counter.get_lock():
         pool.counter.value = 0
 
-    def share(rest: int) -> int:
-        """Guided self-scheduling: an equal share of the rest among the processes, so chunks
-        shrink towards the end and every process finishes at about the same time."""
-        return max(min_chunk, min(per_batch, math.ceil(rest / workers)))
+    def share(rest: int, among: int) -> int:
+        """Guided self-scheduling: an equal share of the rest among the processes taking from
+        it, so chunks shrink towards the end and every process finishes at about the same
+        time."""
+        return max(min_chunk, min(per_batch, math.ceil(rest / among)))
 
     def take_front() -> tuple[int, int] | None:
         with lock:
             lo, hi = pending
             if lo >= hi:
                 return None
-            pending[0] = min(lo + share(hi - lo), hi)
+            # while this process runs its first chunk (its share) the rest is the pool's
+            among = workers - 1 if probing[0] else workers
+            pending[0] = min(lo + share(hi - lo, among), hi)
             return lo, pending[0]
 
     def take_back(n: int | None = None) -> tuple[int, int] | None:
@@ -147,7 +151,7 @@ def run_shared(
             lo, hi = pending
             if lo >= hi:
                 return None
-            pending[1] = max(lo, hi - (share(hi - lo) if n is None else n))
+            pending[1] = max(lo, hi - (share(hi - lo, workers) if n is None else n))
             return pending[1], hi
 
     def feed(_: object = None) -> None:
@@ -173,28 +177,31 @@ def run_shared(
         if progress is not None:
             progress(local_done + int(pool.counter.value), total)
 
+    # this process's share first (the probe that measures the job), then the workers are fed
+    first = take_back(chunk)
     for w in pool.warmups:
         w.add_done_callback(feed)  # called at once for a worker already ready
     local: list[tuple[int, EpisodeBatch]] = []
-    probe: tuple[int, float] | None = None  # trials and seconds of the first chunk run here
+    if first is None:  # no trials
+        return []
+    t0 = time.perf_counter()
+    local.append((first[0], run_chunk(condition, *first, local_tick)))
+    probe = (first[1] - first[0], time.perf_counter() - t0)
+    with lock:
+        probing[0] = False
     while True:
-        n: int | None = chunk  # the first chunk measures the job
-        if probe is not None:
-            n = None
-            with lock:
-                rest = pending[1] - pending[0]
-            # the rest as one batch here costs at most the probe's time per trial (batches
-            # get cheaper per trial as they grow), and no more than the probe if not larger
-            here = probe[1] * max(1.0, rest / probe[0])
-            if here * (1.0 - 1.0 / workers) <= pool.remaining_startup():
-                n = per_batch  # sooner done here than by waiting for the pool to share it
+        with lock:
+            rest = pending[1] - pending[0]
+        n: int | None = None
+        # the rest as one batch here costs at most the probe's time per trial (batches get
+        # cheaper per trial as they grow), and no more than the probe if not larger
+        here = probe[1] * max(1.0, rest / probe[0])
+        if not pool.ready and here * (1.0 - 1.0 / workers) <= pool.remaining_startup():
+            n = per_batch  # sooner done here than by waiting for the pool to share it
         r = take_back(n)
         if r is None:
             break
-        t0 = time.perf_counter()
         local.append((r[0], run_chunk(condition, *r, local_tick)))
-        if probe is None:
-            probe = (r[1] - r[0], time.perf_counter() - t0)
     while True:
         with lock:
             waiting = [f for _, f in futures if not f.done()]
@@ -210,6 +217,25 @@ def run_shared(
     if progress is not None:
         progress(total, total)
     return [batch for _, batch in sorted(local + remote, key=lambda item: item[0])]
+
+
+#: Work (trial steps x states x actions) below which a QMDP condition with exact observation is
+#: run here alone: on 2 cores such a job takes about 0.2 s (0.2 us a unit, measured on
+#: ``reduced``), what a worker needs to start, so a pool could only slow it down.
+SMALL_JOB_UNITS = 1_000_000
+
+
+def small_job(condition: Condition) -> bool:
+    """Whether ``condition`` is too small for a pool to speed up (see :data:`SMALL_JOB_UNITS`).
+
+    Only the cheap planner (QMDP, exact observation) is judged by size; any other condition
+    is measured while it runs.
+    """
+    if condition.planner.name != "qmdp" or condition.observation_accuracy < 1.0:
+        return False
+    sc = condition.scenario
+    units = condition.trials * condition.iterations * sc.n_states * sc.n_actions
+    return units <= SMALL_JOB_UNITS
 
 
 def chunk_size(trials: int, workers: int, per_batch: int) -> int:

@@ -98,6 +98,23 @@ def successors(b, model, scratch, poba):  # pragma: no cover
         nsup[a] = c
 
 
+@nb.njit(cache=True)
+def new_table():  # pragma: no cover
+    """An empty belief hash table (hash -> node).
+
+    Made (and filled, :func:`table_add`) by compiled functions: the typed dictionary's own
+    methods, called from Python, are compiled anew in every process (~1 s), these are cached.
+    """
+    return Dict.empty(key_type=types.int64, value_type=types.int64)
+
+
+@nb.njit(cache=True)
+def table_add(table, key, node):  # pragma: no cover
+    """Register ``node`` under ``key`` unless a node already holds it."""
+    if key not in table:
+        table[key] = node
+
+
 @nb.njit(cache=True, inline="always")
 def register_node(c, key, depth, nodes, caches, table, cnt):  # pragma: no cover
     """Make the free slot ``c`` a node: counted, hashed, no children, no links, caches unset."""
@@ -277,7 +294,7 @@ class Workspace:
             alpha=np.zeros(s),
             path=np.zeros(MAX_DEPTH + 2, dtype=np.int64),
         )
-        self.table = Dict.empty(key_type=types.int64, value_type=types.int64)
+        self.table = new_table()
         self.progress = np.full(1, np.inf)
 
     def ensure(self, need: int = 64) -> None:
@@ -321,9 +338,7 @@ class Workspace:
         self.caches.init[n] = False
         self.cnt[N_NODES] = n + 1
         if n == 0 or share:
-            key = int(belief_hash(nodes.B[n]))
-            if key not in self.table:
-                self.table[key] = n
+            table_add(self.table, belief_hash(nodes.B[n]), n)
         return n
 
     def add_vector(self, alpha: FloatArray, action: int) -> None:
