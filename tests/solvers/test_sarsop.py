@@ -1,4 +1,5 @@
 import json
+import time
 from pathlib import Path
 
 import numpy as np
@@ -307,3 +308,27 @@ def test_plan_info_reports_each_solve():
     assert two["lower"] == [pytest.approx(TIGER_OPTIMUM, abs=1e-3)] * 2
     assert all(lo <= TIGER_OPTIMUM <= up for lo, up in zip(two["lower"], two["upper"], strict=True))
     assert two["seconds"] == sum(p.seconds for p in two_plan.results)
+
+
+def test_a_slow_kernel_load_is_announced_once(monkeypatch):
+    from apomdp.solvers.sarsop import solver
+
+    said = []
+    solve = solver.SARSOPSolver.solve
+
+    def slow_solve(self, *args, **kwargs):  # a cold cache: compiling takes a while
+        time.sleep(0.5)
+        return solve(self, *args, **kwargs)
+
+    monkeypatch.setattr(solver, "_compiled", False)
+    monkeypatch.setattr(solver, "COMPILE_NOTICE_AFTER", 0.1)
+    monkeypatch.setattr(solver.SARSOPSolver, "solve", slow_solve)
+    solver.compile_kernels(said.append)
+    assert said == [solver.COMPILE_NOTICE]
+    monkeypatch.setattr(solver.SARSOPSolver, "solve", solve)
+    solver.compile_kernels(said.append)  # ready: nothing to do, nothing said
+    monkeypatch.setattr(solver, "_compiled", False)
+    monkeypatch.setattr(solver, "COMPILE_NOTICE_AFTER", 60.0)
+    solver.compile_kernels(said.append)  # loaded from the cache well within 60 s
+    time.sleep(0.05)
+    assert said == [solver.COMPILE_NOTICE]

@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from apomdp.cli.argtypes import int_at_least, int_in
-from apomdp.cli.output import render_table
+from apomdp.cli.output import prepare_solvers, render_table
 from apomdp.cli.progress import progress_bars
 from apomdp.cli.simulate_cmds import add_memory_option
 from apomdp.config.spec import ExperimentSpec, load_spec, paper_spec
@@ -45,14 +45,17 @@ def _make_runner(args: argparse.Namespace) -> Any:
     return LocalRunner(args.workers, memory=args.max_memory)
 
 
-def check_entries(spec: ExperimentSpec, runner: Any) -> None:
-    """Refuse, before anything runs or is stored, a condition that cannot fit the run."""
+def check_entries(spec: ExperimentSpec, runner: Any, command: str = "run") -> None:
+    """Refuse, before anything runs or is stored, a condition that cannot fit the run; then
+    compile (or load) the SARSOP kernels here if a condition needs them."""
     for e in spec.entries:
         if e.unavailable is None and e.skip is None:
             try:
                 runner.check(e.condition)
             except ValidationError as err:
                 raise ValidationError(f"{e.grid} {e.label}", str(err)) from None
+    runnable = [e.condition for e in spec.entries if e.unavailable is None and e.skip is None]
+    prepare_solvers(runnable, command)
 
 
 def _workers_of(runner: Any) -> int:
@@ -87,7 +90,7 @@ def _execute(spec: ExperimentSpec, args: argparse.Namespace, command: str, out: 
     t0 = time.perf_counter()
     outcomes: list[Outcome] = []
     runner = _make_runner(args)
-    check_entries(spec, runner)
+    check_entries(spec, runner, command)
     with runner:
         run_info = {
             "spec": spec.info(),

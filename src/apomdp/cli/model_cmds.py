@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from apomdp.cli.argtypes import float_in, int_at_least, int_in
-from apomdp.cli.output import strict_json
+from apomdp.cli.output import notice, strict_json
 from apomdp.core.model import TabularPOMDP
 from apomdp.errors import ValidationError
 from apomdp.formats.files import check_output_file, write_text_atomic
@@ -117,6 +117,10 @@ def cmd_solve(args: argparse.Namespace) -> int:
         except ValidationError as e:
             raise ValidationError(f"--{e.field}", e.message) from None
     line = _ProgressLine(args.quiet or (args.json and not sys.stderr.isatty()))
+    if args.solver in ("sarsop", "pbvi"):
+        from apomdp.solvers.sarsop import compile_kernels
+
+        compile_kernels(None if args.quiet else notice("solve"))
     if args.solver == "sarsop":
         sarsop = SARSOPSolver(precision=args.precision, timeout=args.timeout)
         res = sarsop.solve(model, progress=line)

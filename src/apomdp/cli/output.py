@@ -7,7 +7,8 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Sequence
+import sys
+from collections.abc import Callable, Iterable, Sequence
 from typing import Any
 
 from apomdp.errors import ValidationError
@@ -135,3 +136,23 @@ def strict_json(obj: Any, hint: str = "") -> str:
         field, value = found
         why = f" ({hint})" if hint else ""
         raise ValidationError(field, f"is {value}, not a finite number{why}") from None
+
+
+def notice(command: str) -> Callable[[str], None]:
+    """A function that writes ``apomdp COMMAND: note: MESSAGE`` as one line on stderr."""
+
+    def write(message: str) -> None:
+        sys.stderr.write(f"apomdp {command}: note: {message}\n")
+        sys.stderr.flush()
+
+    return write
+
+
+def prepare_solvers(conditions: Iterable[Any], command: str, quiet: bool = False) -> None:
+    """Compile (or load) SARSOP's kernels here, before workers start, if a condition needs
+    them: the workers then load them from the cache instead of each compiling them, and a cold
+    cache is announced on stderr (unless ``quiet``)."""
+    if any(getattr(c.planner, "name", None) == "sarsop" for c in conditions):
+        from apomdp.solvers.sarsop import compile_kernels
+
+        compile_kernels(None if quiet else notice(command))

@@ -14,6 +14,7 @@ from apomdp.cli.output import (
     TABLE_HEADER,
     oracle_json,
     oracle_lines,
+    prepare_solvers,
     render_table,
     result_json,
     result_row,
@@ -203,6 +204,7 @@ def checked(runner: LocalRunner, condition: Condition) -> Condition:
         runner.check(condition)
     except ValidationError as e:
         raise renamed(e) from None
+    prepare_solvers([condition], "simulate")
     planner = condition.planner
     if (
         condition.observation_accuracy < 1.0

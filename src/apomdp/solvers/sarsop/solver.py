@@ -19,6 +19,7 @@ at the start, about every 0.2 s, on convergence and at the end.
 
 from __future__ import annotations
 
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -70,21 +71,45 @@ MAX_BATCH = 1 << 16
 _compiled = False
 
 
-def compile_kernels() -> None:
+#: What :func:`compile_kernels` tells its ``notice`` when loading takes longer than
+#: :data:`COMPILE_NOTICE_AFTER` seconds (the kernels are being compiled, not loaded).
+COMPILE_NOTICE = (
+    "compiling the SARSOP kernels (once per installation and version, about 20 s on 2 cores; "
+    "later runs load them from numba's cache)"
+)
+COMPILE_NOTICE_AFTER = 1.0
+
+
+def compile_kernels(notice: Callable[[str], None] | None = None) -> None:
     """Compile (or load from numba's cache) the kernels by solving a 2-state POMDP once.
 
     :meth:`SARSOPSolver.solve` calls it before starting its clock, so compilation never eats
     into a time limit.
+
+    Parameters
+    ----------
+    notice
+        Called once with :data:`COMPILE_NOTICE` if the kernels are not ready within
+        :data:`COMPILE_NOTICE_AFTER` seconds (a cold cache), e.g. to tell a waiting user.
     """
     global _compiled
     if _compiled:
         return
-    _compiled = True
-    t = np.broadcast_to(np.eye(2), (2, 2, 2)).copy()
-    z = np.full((2, 2, 2), 0.5)
-    z[0] = [[0.8, 0.2], [0.2, 0.8]]
-    tiny = TabularPOMDP(t, np.array([[0.0, 1.0], [1.0, 0.0]]), z, 0.9)
-    SARSOPSolver(precision=1e-2, max_iterations=20).solve(tiny)
+    timer = None
+    if notice is not None:
+        timer = threading.Timer(COMPILE_NOTICE_AFTER, notice, (COMPILE_NOTICE,))
+        timer.daemon = True
+        timer.start()
+    try:
+        t = np.broadcast_to(np.eye(2), (2, 2, 2)).copy()
+        z = np.full((2, 2, 2), 0.5)
+        z[0] = [[0.8, 0.2], [0.2, 0.8]]
+        tiny = TabularPOMDP(t, np.array([[0.0, 1.0], [1.0, 0.0]]), z, 0.9)
+        _compiled = True
+        SARSOPSolver(precision=1e-2, max_iterations=20).solve(tiny)
+    finally:
+        if timer is not None:
+            timer.cancel()
 
 
 def _next_batch(batch: int, elapsed: float) -> int:
