@@ -17,13 +17,17 @@ import os
 import platform
 import time
 
-from apomdp.agent.schedule import Every
-from apomdp.core.rewards import StateValueFamily
-from apomdp.experiments.condition import Condition
-from apomdp.experiments.runner import LocalRunner
-from apomdp.simulation.scenarios import full, reduced
-from apomdp.solvers.mdp import ValueIteration
-from apomdp.solvers.qmdp import QMDPSolver
+# the CLI's setting (apomdp.cli.main.BLAS_THREADS), before numpy loads
+for _name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_name, "1")
+
+from apomdp.agent.schedule import Every  # noqa: E402
+from apomdp.core.rewards import StateValueFamily  # noqa: E402
+from apomdp.experiments.condition import Condition  # noqa: E402
+from apomdp.experiments.runner import LocalRunner  # noqa: E402
+from apomdp.simulation.scenarios import full, reduced  # noqa: E402
+from apomdp.solvers.mdp import ValueIteration  # noqa: E402
+from apomdp.solvers.qmdp import QMDPSolver  # noqa: E402
 
 ISVR = StateValueFamily("isvr", 1, 1.0)
 
