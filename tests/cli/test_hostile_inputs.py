@@ -348,3 +348,42 @@ def test_the_runner_refuses_them_too():
 
     with pytest.raises(ValidationError, match=r"workers: must be in 1\.\.1024, got 1025"):
         LocalRunner(1025)
+
+
+def test_a_named_pipe_nobody_writes_to_is_refused_not_waited_on(tmp_path, capsys, monkeypatch):
+    import os
+
+    from apomdp.formats import files
+
+    monkeypatch.setattr(files, "FIFO_WAIT", 0.3)
+    pipe = tmp_path / "model.pomdp"
+    os.mkfifo(pipe)
+    err = refused(capsys, "info", pipe, seconds=3.0)
+    assert err.endswith("cannot read the file: a named pipe no writer connected to within 0.3 s")
+    spec = tmp_path / "spec.toml"
+    os.mkfifo(spec)
+    err = refused(capsys, "run", spec, "--out", tmp_path / "out", seconds=3.0)
+    assert "a named pipe no writer connected to within 0.3 s" in err
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_named_pipe_with_a_writer_is_read(tmp_path, capsys):
+    import os
+    import threading
+
+    pipe = tmp_path / "model.pomdp"
+    os.mkfifo(pipe)
+    body = "discount: 0.9\nvalues: reward\nstates: 2\nactions: 1\nobservations: 1\n"
+    body += "T: * identity\nO: * : * : * 1.0\nR: * : * : * : * 1\n"
+
+    def write() -> None:  # races the reader's open, as a shell pipeline does
+        with open(pipe, "w") as f:
+            f.write(body)
+
+    t = threading.Thread(target=write)
+    t.start()
+    code, out, err, _ = run(capsys, "info", pipe, "--json")
+    t.join(5)
+    assert code == 0, err
+    info = json.loads(out)
+    assert (info["states"], info["actions"], info["observations"]) == (2, 1, 1)

@@ -11,9 +11,14 @@ file.
 from __future__ import annotations
 
 import contextlib
+import errno
+import io
 import os
 import secrets
+import stat
+import time
 from pathlib import Path
+from typing import Any, BinaryIO
 
 from apomdp.errors import ValidationError
 
@@ -33,6 +38,80 @@ def _temporary(path: Path) -> tuple[Path, int]:
     tmp = path.with_name(f".{path.name[:100]}.{os.getpid()}-{secrets.token_hex(4)}.tmp")
     fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
     return tmp, fd
+
+
+#: How long :func:`open_input` waits for a writer to connect to a named pipe (seconds).
+FIFO_WAIT = 5.0
+
+
+class _Prefixed(io.RawIOBase):
+    """A file descriptor read from, with bytes already read from it served first."""
+
+    def __init__(self, first: bytes, fd: int) -> None:
+        self._first = first
+        self._fd = fd
+
+    def readable(self) -> bool:
+        return True
+
+    def fileno(self) -> int:
+        return self._fd
+
+    def readinto(self, buffer: Any) -> int:
+        view = memoryview(buffer).cast("B")
+        if self._first:
+            n = min(len(view), len(self._first))
+            view[:n] = self._first[:n]
+            self._first = self._first[n:]
+            return n
+        data = os.read(self._fd, len(view))
+        view[: len(data)] = data
+        return len(data)
+
+    def close(self) -> None:
+        if not self.closed:
+            os.close(self._fd)
+        super().close()
+
+
+def open_input(path: str | os.PathLike[str], wait: float | None = None) -> BinaryIO:
+    """``path`` opened for binary reading, without hanging on a named pipe nobody writes to.
+
+    The file is opened non-blocking, so ``open`` returns at once even for a FIFO. A FIFO is then
+    given ``wait`` seconds (default :data:`FIFO_WAIT`) for a writer to connect (one racing this
+    open is found); reads are blocking again afterwards.
+
+    Raises
+    ------
+    OSError
+        If it cannot be opened, or is a FIFO no writer connected to within ``wait`` seconds.
+    """
+    fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
+    try:
+        if not stat.S_ISFIFO(os.fstat(fd).st_mode):
+            os.set_blocking(fd, True)
+            return os.fdopen(fd, "rb")
+        if wait is None:
+            wait = FIFO_WAIT
+        first = b""
+        deadline = time.monotonic() + wait
+        while True:
+            try:
+                first = os.read(fd, 1 << 16)
+            except BlockingIOError:
+                break  # a writer is connected; its data will come
+            if first:
+                break
+            if time.monotonic() >= deadline:
+                raise OSError(
+                    errno.EPIPE, f"a named pipe no writer connected to within {wait:g} s"
+                )
+            time.sleep(0.02)
+        os.set_blocking(fd, True)
+        return io.BufferedReader(_Prefixed(first, fd))
+    except BaseException:
+        os.close(fd)
+        raise
 
 
 def check_output_file(path: str | os.PathLike[str], field: str) -> Path:

@@ -21,6 +21,7 @@ from numpy.typing import NDArray
 from apomdp.core.model import TabularPOMDP
 from apomdp.core.transitions import ROW_SUM_TOLERANCE
 from apomdp.errors import ParseError, ValidationError
+from apomdp.formats.files import open_input
 from apomdp.formats.pomdp_syntax import (
     ALL,
     DECLARATIONS,
@@ -762,7 +763,7 @@ def _read_capped(path: str | os.PathLike[str], source: str, max_bytes: int) -> b
     """
     cap = max_bytes // TEXT_BYTES_PER_CHAR
     try:
-        with open(path, "rb") as f:
+        with open_input(path) as f:
             size = os.fstat(f.fileno()).st_size
             if size > cap:  # a regular file: known up front
                 raise ParseError(source, _text_too_long(size, "bytes", max_bytes))

@@ -15,6 +15,7 @@ import tomllib
 from typing import Any
 
 from apomdp.errors import ParseError, ValidationError
+from apomdp.formats.files import open_input
 
 __all__ = ["MAX_TOML_BYTES", "MAX_TOML_NESTING", "parse_toml", "read_toml_text"]
 
@@ -114,7 +115,7 @@ def read_toml_text(path: str | os.PathLike[str], field: str) -> str:
     OSError, UnicodeDecodeError
         If it cannot be read or is not UTF-8 (for the caller to word).
     """
-    with open(path, "rb") as f:
+    with open_input(path) as f:
         raw = f.read(MAX_TOML_BYTES + 1)
     if len(raw) > MAX_TOML_BYTES:
         raise ValidationError(
