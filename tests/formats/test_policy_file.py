@@ -197,3 +197,13 @@ def test_xml_declared_sizes_are_checked(tmp_path):
     (tmp_path / "p.policy").write_text(text)
     with pytest.raises(ParseError):
         read_policy(tmp_path / "p.policy")
+
+
+def test_read_policy_is_capped(monkeypatch):
+    from apomdp.formats import policy_file
+
+    monkeypatch.setattr(policy_file, "MAX_POLICY_BYTES", 1 << 20)
+    with pytest.raises(
+        ParseError, match=r"/dev/zero: larger than the 1,048,576 bytes a policy may have"
+    ):
+        policy_file.read_policy("/dev/zero")

@@ -19,7 +19,7 @@ import numpy as np
 
 from apomdp.core.policy import AlphaVectorPolicy
 from apomdp.errors import ParseError, ValidationError
-from apomdp.formats.files import write_text_atomic
+from apomdp.formats.files import open_input, write_text_atomic
 
 
 def policy_to_xml(policy: AlphaVectorPolicy, model_name: str = "") -> str:
@@ -102,19 +102,28 @@ def _policy(
         raise ParseError(str(path), f"expected integer actions: {e}") from None
 
 
+#: Largest policy file :func:`read_policy` reads (bytes).
+MAX_POLICY_BYTES = 1 << 30
+
+
 def read_policy(path: str | os.PathLike[str]) -> AlphaVectorPolicy:
     """Read a policy written by :func:`write_policy` (or by APPL).
 
     Raises
     ------
     ParseError
-        If the file cannot be read or is not a policy (one line naming the file).
+        If the file cannot be read, is larger than :data:`MAX_POLICY_BYTES` (or endless, like
+        ``/dev/zero``) or is not a policy (one line naming the file).
     """
     p = Path(path)
     try:
-        text = p.read_text(encoding="utf-8", errors="replace")
+        with open_input(p) as f:
+            raw = f.read(MAX_POLICY_BYTES + 1)
     except OSError as e:
-        raise ParseError(str(path), f"cannot read: {e}") from None
+        raise ParseError(str(path), f"cannot read: {e.strerror or e}") from None
+    if len(raw) > MAX_POLICY_BYTES:
+        raise ParseError(str(path), f"larger than the {MAX_POLICY_BYTES:,} bytes a policy may have")
+    text = raw.decode("utf-8", errors="replace")
     if p.suffix == ".policy":
         try:
             root = ET.fromstring(text)
