@@ -21,7 +21,7 @@ from apomdp.errors import ValidationError
 from apomdp.experiments.budget import default_budget, trials_per_batch
 from apomdp.experiments.condition import Condition
 from apomdp.experiments.metrics import Summary, summarize, trial_metrics
-from apomdp.experiments.sharing import WorkerPool, _tick, chunk_size, run_shared, small_job
+from apomdp.experiments.sharing import WorkerPool, chunk_size, run_shared, small_job, worker_tick
 from apomdp.simulation.episode import EpisodeBatch, run_episodes
 
 FloatArray = NDArray[np.float64]
@@ -50,7 +50,7 @@ def chunks(n_trials: int, workers: int, max_chunk: int = MAX_CHUNK) -> list[tupl
 
 
 def run_chunk(
-    condition: Condition, start: int, stop: int, on_step: Callable[[int], None] = _tick
+    condition: Condition, start: int, stop: int, on_step: Callable[[int], None] = worker_tick
 ) -> EpisodeBatch:
     """Run trials ``start..stop-1`` of ``condition`` as one batch."""
     return run_episodes(

@@ -38,7 +38,8 @@ def _init_worker(counter: Any) -> None:
     _progress_counter = counter
 
 
-def _tick(n: int) -> None:
+def worker_tick(n: int) -> None:
+    """Count ``n`` trial steps done in a worker (the default ``on_step`` of a chunk)."""
     if _progress_counter is not None:
         with _progress_counter.get_lock():
             _progress_counter.value += n
