@@ -16,8 +16,9 @@ import os
 import platform
 import time
 
-for _name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ.setdefault(_name, "1")
+from apomdp.cli.blas import limit_blas_threads
+
+limit_blas_threads()  # as the CLI does, before numpy loads
 
 import numpy as np  # noqa: E402
 

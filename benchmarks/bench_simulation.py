@@ -17,9 +17,9 @@ import os
 import platform
 import time
 
-# the CLI's setting (apomdp.cli.main.BLAS_THREADS), before numpy loads
-for _name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ.setdefault(_name, "1")
+from apomdp.cli.blas import limit_blas_threads
+
+limit_blas_threads()  # as the CLI does, before numpy loads
 
 from apomdp.agent.schedule import Every  # noqa: E402
 from apomdp.core.rewards import StateValueFamily  # noqa: E402

@@ -150,3 +150,16 @@ def test_noisy_sarsop_without_a_bound_gets_a_note(capsys):
     assert code == 0 and "note:" not in err
     code, out, err = run(capsys, *base[:3], *base[5:])
     assert code == 0 and "note:" not in err  # exact observation: the MDP shortcut, bounded
+
+
+@pytest.mark.parametrize("module", ["apomdp.cli.main", "apomdp.server.__main__"])
+def test_entry_points_run_blas_on_one_thread_unless_told(module):
+    import os
+
+    probe = f"import os, {module}; print(os.environ['OPENBLAS_NUM_THREADS'])"
+    env = {k: v for k, v in os.environ.items() if k != "OPENBLAS_NUM_THREADS"}
+    out = subprocess.run([sys.executable, "-c", probe], env=env, capture_output=True, text=True)
+    assert out.stdout.strip() == "1", out.stderr
+    env["OPENBLAS_NUM_THREADS"] = "3"
+    out = subprocess.run([sys.executable, "-c", probe], env=env, capture_output=True, text=True)
+    assert out.stdout.strip() == "3", out.stderr

@@ -15,14 +15,9 @@ from collections.abc import Sequence
 from concurrent.futures.process import BrokenProcessPool
 from typing import NoReturn
 
-#: Threads of the BLAS libraries behind numpy, set before numpy loads (a value already in the
-#: environment is kept). Parallel runs use processes, and the small products of the loop and
-#: SARSOP do not gain from threads: on 2 cores, 1,000 reduced trials take 0.59 s with one BLAS
-#: thread and 0.67 s with two, and 150 SARSOP trials on tiger-grid take 11.2 s wall either way
-#: but 21.1 s CPU with two threads (11.1 s with one).
-BLAS_THREADS = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
-for _name, _value in BLAS_THREADS.items():
-    os.environ.setdefault(_name, _value)
+from apomdp.cli.blas import limit_blas_threads
+
+limit_blas_threads()  # before numpy loads (see apomdp.cli.blas)
 
 from apomdp import __version__  # noqa: E402
 from apomdp.cli import experiment_cmds, model_cmds, server_cmds, simulate_cmds  # noqa: E402
