@@ -15,6 +15,7 @@ from apomdp.errors import ValidationError
 from apomdp.experiments.metrics import Summary
 from apomdp.experiments.oracle import OracleComparison
 from apomdp.experiments.runner import ConditionResult
+from apomdp.formats.nested import find_leaf
 
 
 def fmt(s: Summary, digits: int = 3, suffix: str = "") -> str:
@@ -104,22 +105,6 @@ def oracle_json(cmp: OracleComparison) -> dict[str, list[float | None]]:
     return {k: [x if math.isfinite(x) else None for x in v] for k, v in cmp.as_dict().items()}
 
 
-def _non_finite(obj: Any, path: str) -> tuple[str, float] | None:
-    """The first float of ``obj`` that is NaN or infinite, with its JSON path."""
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return path, obj
-    items: Any = ()
-    if isinstance(obj, dict):
-        items = ((f"{path}.{k}" if path else str(k), v) for k, v in obj.items())
-    elif isinstance(obj, list | tuple):
-        items = ((f"{path}[{i}]", v) for i, v in enumerate(obj))
-    for sub, value in items:
-        found = _non_finite(value, sub)
-        if found is not None:
-            return found
-    return None
-
-
 def strict_json(obj: Any, hint: str = "") -> str:
     """``json.dumps(obj)`` as strict JSON: a NaN or an infinity is an error, never printed.
 
@@ -130,7 +115,7 @@ def strict_json(obj: Any, hint: str = "") -> str:
     try:
         return json.dumps(obj, allow_nan=False)
     except ValueError:
-        found = _non_finite(obj, "")
+        found = find_leaf(obj, lambda v: isinstance(v, float) and not math.isfinite(v))
         if found is None:
             raise
         field, value = found

@@ -16,6 +16,7 @@ from typing import Any
 
 from apomdp.errors import ParseError, ValidationError
 from apomdp.formats.files import open_input
+from apomdp.formats.nested import find_leaf
 
 __all__ = ["MAX_TOML_BYTES", "MAX_TOML_NESTING", "parse_toml", "read_toml_text"]
 
@@ -50,22 +51,9 @@ def _too_deep(text: str) -> int | None:
     return None
 
 
-def _big_int(data: Any, path: str) -> str | None:
-    """The key path of the first integer outside TOML's 64-bit range, if any."""
-    if isinstance(data, bool):
-        return None
-    if isinstance(data, int):
-        return path if not -(2**63) <= data < 2**63 else None
-    items: Any = ()
-    if isinstance(data, dict):
-        items = ((f"{path}.{k}" if path else str(k), v) for k, v in data.items())
-    elif isinstance(data, list):
-        items = ((f"{path}[{i}]", v) for i, v in enumerate(data))
-    for sub, value in items:
-        found = _big_int(value, sub)
-        if found is not None:
-            return found
-    return None
+def _outside_int64(value: Any) -> bool:
+    """Whether ``value`` is an integer (not a bool) outside TOML's 64-bit range."""
+    return isinstance(value, int) and not isinstance(value, bool) and not -(2**63) <= value < 2**63
 
 
 def parse_toml(text: str, source: str) -> dict[str, Any]:
@@ -97,10 +85,10 @@ def parse_toml(text: str, source: str) -> dict[str, Any]:
         raise ParseError(
             source, f"invalid TOML: an integer of more than 4300 digits{where}"
         ) from None
-    key = _big_int(data, "")
-    if key is not None:
+    found = find_leaf(data, _outside_int64)
+    if found is not None:
         raise ParseError(
-            source, f"invalid TOML: {key}: integers must be in -2^63..2^63-1 (TOML's range)"
+            source, f"invalid TOML: {found[0]}: integers must be in -2^63..2^63-1 (TOML's range)"
         )
     return data
 

@@ -33,6 +33,7 @@ from apomdp.solvers.sarsop.state import (
     N_VECTORS_PRUNED,
 )
 from apomdp.solvers.sarsop.tree import Workspace
+from apomdp.solvers.stopping import check_stall_rule
 
 
 @dataclass(frozen=True)
@@ -74,12 +75,7 @@ class PBVISolver:
             raise ValidationError("timeout", f"must be > 0 seconds, got {self.timeout}")
         if self.max_beliefs < 1:
             raise ValidationError("max_beliefs", f"must be >= 1, got {self.max_beliefs}")
-        if self.stall_iterations is not None and self.stall_iterations < 1:
-            raise ValidationError("stall_iterations", f"must be >= 1, got {self.stall_iterations}")
-        if not 0 <= self.stall_tolerance < 1:
-            raise ValidationError(
-                "stall_tolerance", f"must be in [0, 1), got {self.stall_tolerance}"
-            )
+        check_stall_rule(self.stall_iterations, self.stall_tolerance)
 
     def solve(
         self,

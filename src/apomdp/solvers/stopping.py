@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from typing import Literal
 
+from apomdp.errors import ValidationError
+
 #: Why a solve stopped:
 #:
 #: - ``"converged"``: the solver's own criterion is met (the gap at the initial belief within
@@ -23,3 +25,17 @@ STOP_REASONS: tuple[StopReason, ...] = (
     "max_iterations",
     "max_alpha_vectors",
 )
+
+
+def check_stall_rule(iterations: int | None, tolerance: float) -> None:
+    """Refuse a stall rule a solver cannot apply (``stall_iterations``, ``stall_tolerance``).
+
+    Raises
+    ------
+    ValidationError
+        If ``iterations`` is not ``None`` and below 1, or ``tolerance`` is outside ``[0, 1)``.
+    """
+    if iterations is not None and iterations < 1:
+        raise ValidationError("stall_iterations", f"must be >= 1, got {iterations}")
+    if not 0 <= tolerance < 1:
+        raise ValidationError("stall_tolerance", f"must be in [0, 1), got {tolerance}")

@@ -54,6 +54,7 @@ from apomdp.solvers.sarsop.state import (
     FloatArray,
 )
 from apomdp.solvers.sarsop.tree import Workspace
+from apomdp.solvers.stopping import check_stall_rule
 
 __all__ = [
     "EXACT_MDP_MAX_STATES",
@@ -206,12 +207,7 @@ class SARSOPSolver:
             )
         if not 0 < self.kappa < 1:
             raise ValidationError("kappa", f"must be in (0, 1), got {self.kappa}")
-        if self.stall_iterations is not None and self.stall_iterations < 1:
-            raise ValidationError("stall_iterations", f"must be >= 1, got {self.stall_iterations}")
-        if not 0 <= self.stall_tolerance < 1:
-            raise ValidationError(
-                "stall_tolerance", f"must be in [0, 1), got {self.stall_tolerance}"
-            )
+        check_stall_rule(self.stall_iterations, self.stall_tolerance)
 
     def solve(
         self,
