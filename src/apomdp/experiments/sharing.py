@@ -86,6 +86,8 @@ class WorkerPool:
         if self.ready:
             self.executor.shutdown(wait=True, cancel_futures=True)
             return
+        # the executor has no public way to stop its processes before Python 3.14
+        # (terminate_workers); without its private table this falls back to not terminating
         processes = dict(getattr(self.executor, "_processes", None) or {})
         self.executor.shutdown(wait=False, cancel_futures=True)
         for p in processes.values():
