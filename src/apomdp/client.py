@@ -6,6 +6,7 @@ Example
 >>> with Client("http://127.0.0.1:8000") as c:             # doctest: +SKIP
 ...     sid = c.create_session(scenario="real", reward="beb", params={"beta_v": 10.0})
 ...     reply = c.step(sid, [1, 2, 2])
+...     reply = c.step(sid, {"satisfaction": 2, "volume": 2, "distance": 1})
 ...     print(reply.action_name)
 
 Every 4xx reply raises :class:`RequestRejected` (or its subclasses :class:`Unauthorized`,
@@ -15,8 +16,9 @@ Every 4xx reply raises :class:`RequestRejected` (or its subclasses :class:`Unaut
 
 from __future__ import annotations
 
+import os
 import socket
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from types import TracebackType
 from typing import Any
@@ -149,13 +151,17 @@ class Client:
             raise ServerError(r.status_code, "server: reply is not JSON") from None
 
     # ---------------------------------------------------------------------- API
-    def create_session(self, scenario: str | dict[str, Any] = "real", **config: Any) -> str:
+    def create_session(
+        self, scenario: str | os.PathLike[str] | Mapping[str, Any] = "real", **config: Any
+    ) -> str:
         """Create a session; ``config`` holds the other fields of the ``CreateSessionRequest``.
 
         Parameters
         ----------
         scenario
-            A built-in scenario name or a scenario object.
+            A built-in scenario name, a scenario object, or a scenario file (TOML: a path
+            object, or a string that names an existing file or ends in ``.toml``), read and
+            checked here and sent as a scenario object.
         **config
             ``reward`` (a paper scheme or an exploration strategy: ``svr``, ``isvr``, ``msvr``,
             ``rmax``, ``mbie-eb``, ``beb``, ``psrl``, ``isvr-ig``, ``egreedy``), ``params``
@@ -167,14 +173,37 @@ class Client:
         -------
         str
             The session id.
-        """
-        return str(self._request("POST", "/v1/sessions", {"scenario": scenario, **config})["id"])
 
-    def step(self, session_id: str, observation: Sequence[int]) -> StepReply:
-        """Report the user's observed state (1-based levels); get the next action."""
-        d = self._request(
-            "POST", f"/v1/sessions/{session_id}/step", {"observation": list(observation)}
-        )
+        Raises
+        ------
+        ValidationError
+            Naming ``scenario``, for a missing or unreadable file or invalid TOML or content
+            (before any request).
+        """
+        spec: str | Mapping[str, Any]
+        if isinstance(scenario, Mapping):
+            spec = scenario
+        else:
+            # Imported on first use, so that importing the client stays light.
+            from apomdp.config.registry import scenario_spec
+
+            spec = scenario_spec(scenario)
+        body = {"scenario": dict(spec) if isinstance(spec, Mapping) else spec, **config}
+        return str(self._request("POST", "/v1/sessions", body)["id"])
+
+    def step(self, session_id: str, observation: Sequence[int] | Mapping[str, int]) -> StepReply:
+        """Report the user's observed state; get the next action.
+
+        Parameters
+        ----------
+        session_id
+            The session.
+        observation
+            The 1-based level of every state variable: in the scenario's order, or by name
+            (``{"satisfaction": 2, "volume": 1, ...}``).
+        """
+        levels = dict(observation) if isinstance(observation, Mapping) else list(observation)
+        d = self._request("POST", f"/v1/sessions/{session_id}/step", {"observation": levels})
         return StepReply(
             int(d["action"]),
             str(d["action_name"]),

@@ -81,3 +81,80 @@ def test_action_space():
     with pytest.raises(ValidationError, match="unknown action"):
         acts.index("dance")
     assert ActionSpace.of_size(3).names == ("a0", "a1", "a2")
+
+
+PAPER = StateSpace(("satisfaction", "volume", "distance"), (3, 3, 3))
+KNOWN = "(variables: satisfaction, volume, distance)"
+
+
+def test_a_state_by_name_is_the_same_state_in_any_order():
+    by_name = {"distance": 3, "satisfaction": 2, "volume": 1}
+    assert PAPER.validate_state(by_name, "observation") == (2, 1, 3)
+    # (2, 1, 3) is index (2-1)*9 + (1-1)*3 + (3-1) = 11, by name as by position
+    assert PAPER.index(by_name) == PAPER.index((2, 1, 3)) == 11
+    assert PAPER.validate_state({"satisfaction": np.int64(3), "volume": 3, "distance": 1}) == (
+        3,
+        3,
+        1,
+    )
+
+
+@pytest.mark.parametrize(
+    ("state", "message"),
+    [
+        (
+            {"satisfaction": 2, "distance": 1},
+            f"observation.volume: required variable missing {KNOWN}",
+        ),
+        (
+            {"satisfaction": 2, "volume": 1, "distance": 1, "colour": 2},
+            f"observation.colour: unknown variable {KNOWN}",
+        ),
+        # the unknown name first: usually the misspelling of the missing one
+        (
+            {"satisfaction": 2, "volum": 1, "distance": 1},
+            f"observation.volum: unknown variable {KNOWN}",
+        ),
+        (
+            {"satisfaction": 2, "volume": 7, "distance": 1},
+            "observation.volume: must be in 1..3, got 7",
+        ),
+        (
+            {"satisfaction": 0, "volume": 1, "distance": 1},
+            "observation.satisfaction: must be in 1..3, got 0",
+        ),
+        (
+            {"satisfaction": 2, "volume": True, "distance": 1},
+            "observation.volume: must be an integer, got True",
+        ),
+        (
+            {"satisfaction": 2, "volume": 1.0, "distance": 1},
+            "observation.volume: must be an integer, got 1.0",
+        ),
+        ({}, f"observation.satisfaction: required variable missing {KNOWN}"),
+        # a key that is no variable name is shown quoted, not as a field
+        ({"satisfaction": 2, "a b": 1}, f"observation: unknown variable 'a b' {KNOWN}"),
+        ({"satisfaction": 2, 3: 1}, f"observation: unknown variable 3 {KNOWN}"),
+        ({"x" * 100: 1}, f"observation: unknown variable '{'x' * 36}... {KNOWN}"),
+    ],
+)
+def test_a_bad_state_by_name_names_the_variable(state, message):
+    with pytest.raises(ValidationError) as e:
+        PAPER.validate_state(state, "observation")
+    assert str(e.value) == message
+
+
+@pytest.mark.parametrize(
+    ("state", "message"),
+    [
+        ((1, 2), "observation: expected 3 levels (satisfaction, volume, distance), got 2"),
+        ((1, 2, 4), "observation.distance: must be in 1..3, got 4"),
+        ((1, "2", 2), "observation.volume: must be an integer, got '2'"),
+        ("122", "observation: must be a list of 3 integers"),
+        (7, "observation: must be a list of 3 integers"),
+    ],
+)
+def test_the_messages_for_sequences_are_unchanged(state, message):
+    with pytest.raises(ValidationError) as e:
+        PAPER.validate_state(state, "observation")
+    assert str(e.value) == message

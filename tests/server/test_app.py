@@ -183,7 +183,9 @@ def test_bearer_token(service):
         assert r.json()["detail"] == "authorization: missing or invalid bearer token"
     r = http.post("/v1/sessions", json={"scenario": "real"})
     assert r.status_code == 401 and service.store.session_ids() == []
-    assert http.get("/openapi.json").status_code == 401
+    # the schema, the docs pages and the health probe hold no session data: no token needed
+    assert http.get("/openapi.json").status_code == 200
+    assert http.get("/v1/health").json() == {"status": "ok"}
     assert http.get("/v1/sessions", headers=ok).status_code == 200
     r = http.post("/v1/sessions", json={"scenario": "real"}, headers=ok)
     assert r.status_code == 201
@@ -286,3 +288,239 @@ def test_the_token_can_come_from_the_environment(monkeypatch):
     assert _token(argparse.Namespace(token="flag")) == "flag"
     monkeypatch.setenv("APOMDP_TOKEN", "")
     assert _token(argparse.Namespace(token=None)) is None
+
+
+# ------------------------------------------------------ documented errors and tags
+#: (path, method) -> operation id, tag, and the statuses it documents (each it can answer).
+OPERATIONS = {
+    ("/v1/sessions", "post"): (
+        "createSession", "sessions", {"201", "400", "401", "413", "415", "422", "429", "503"}
+    ),
+    ("/v1/sessions", "get"): ("listSessions", "sessions", {"200", "401", "503"}),
+    ("/v1/sessions/{session_id}/step", "post"): (
+        "step", "steps", {"200", "400", "401", "404", "413", "415", "422", "503"}
+    ),
+    ("/v1/sessions/{session_id}", "get"): ("getSession", "sessions", {"200", "401", "404", "503"}),
+    ("/v1/sessions/{session_id}/model", "get"): ("getModel", "model", {"200", "401", "404", "503"}),
+    ("/v1/sessions/{session_id}", "delete"): (
+        "deleteSession", "sessions", {"204", "401", "404", "503"}
+    ),
+    ("/v1/health", "get"): ("health", "health", {"200", "503"}),
+}  # fmt: skip
+
+
+def test_each_operation_documents_exactly_its_errors_with_examples(http):
+    spec = http.get("/openapi.json").json()
+    assert [t["name"] for t in spec["tags"]] == ["sessions", "steps", "model", "health"]
+    assert all(len(t["description"]) > 20 for t in spec["tags"])
+    found = {(p, m): op for p, ops in spec["paths"].items() for m, op in ops.items()}
+    assert set(found) == set(OPERATIONS)
+    for key, (op_id, tag, statuses) in OPERATIONS.items():
+        op = found[key]
+        assert op["operationId"] == op_id and op["tags"] == [tag], key
+        assert set(op["responses"]) == statuses, (op_id, sorted(op["responses"]))
+        for status, response in op["responses"].items():
+            if int(status) < 400:
+                continue
+            body = response["content"]["application/json"]
+            assert body["schema"] == {"$ref": "#/components/schemas/ErrorResponse"}, op_id
+            examples = [e["value"] for e in body["examples"].values()]
+            assert examples, (op_id, status)
+            for value in examples:
+                assert set(value) == {"detail"} and ": " in value["detail"], (op_id, value)
+    # FastAPI's own validation-error body is neither answered nor documented
+    assert "HTTPValidationError" not in spec["components"]["schemas"]
+    health = found[("/v1/health", "get")]["responses"]["503"]["content"]["application/json"]
+    assert "(" not in str(health["examples"])  # no session counts
+
+
+def test_the_documented_error_examples_are_what_the_service_answers(http, service):
+    """The examples of 401, 404, 413, 415 and 422 (step) are real answers."""
+    spec = http.get("/openapi.json").json()
+    step = spec["paths"]["/v1/sessions/{session_id}/step"]["post"]["responses"]
+    examples = {
+        status: {
+            e["value"]["detail"] for e in r["content"]["application/json"]["examples"].values()
+        }
+        for status, r in step.items()
+        if int(status) >= 400
+    }
+    sid = new_session(http)
+    url = f"/v1/sessions/{sid}/step"
+    answers = {
+        http.post(url, json={"observation": o}).json()["detail"]
+        for o in (
+            {"satisfaction": 2, "volume": 7, "distance": 1},
+            {"satisfaction": 2, "distance": 1},
+            {"satisfaction": 2, "volume": 1, "distance": 1, "colour": 1},
+            [1, 2],
+        )
+    }
+    assert answers == examples["422"]
+    assert http.post(url, content=b"volume=2", headers={"content-type": "text/plain"}).json() == {
+        "detail": next(iter(examples["415"]))
+    }
+    guarded = TestClient(create_app(service, token=TOKEN))
+    assert guarded.post(url, json={"observation": [1, 1, 1]}).json()["detail"] in examples["401"]
+
+
+# ------------------------------------------------------------- steps by name
+def test_a_step_by_name_is_the_same_step_as_by_position(http, service):
+    by_list = new_session(http, seed=7)
+    by_name = new_session(http, seed=7)
+    variables = http.get(f"/v1/sessions/{by_name}").json()["variables"]
+    assert variables == {"satisfaction": 3, "volume": 3, "distance": 3}  # the scenario's order
+    replies = []
+    for levels in ([1, 2, 2], [2, 2, 3], [3, 1, 1], [3, 3, 2]):
+        named = dict(reversed(list(zip(variables, levels, strict=True))))  # any order
+        a = http.post(f"/v1/sessions/{by_list}/step", json={"observation": levels})
+        b = http.post(f"/v1/sessions/{by_name}/step", json={"observation": named})
+        assert a.status_code == b.status_code == 200, b.text
+        assert a.json() == b.json()
+        replies.append(b.json())
+    assert [r["step"] for r in replies] == [1, 2, 3, 4]
+    assert replies[0]["action_name"] == "ask_question"
+    a_info, a_model, a_rows = state_of(http, service, by_list)
+    b_info, b_model, b_rows = state_of(http, service, by_name)
+    assert b_info["last_observation"] == [3, 3, 2] == a_info["last_observation"]
+    assert b_info["steps"] == 4 and b_rows == a_rows == 4
+    # (1,2,2) is state 4, (2,2,3) is 9 + 3 + 2 = 14, (3,1,1) is 18, (3,3,2) is 25
+    cells = sorted(tuple(c[1:3]) for c in b_model["cells"])
+    assert cells == [(4, 14), (14, 18), (18, 25)] and b_model["cells"] == a_model["cells"]
+
+
+KNOWN = "(variables: satisfaction, volume, distance)"
+
+
+@pytest.mark.parametrize(
+    ("observation", "detail"),
+    [
+        (
+            {"satisfaction": 2, "distance": 1},
+            f"observation.volume: required variable missing {KNOWN}",
+        ),
+        (
+            {"satisfaction": 2, "volume": 1, "distance": 1, "colour": 2},
+            f"observation.colour: unknown variable {KNOWN}",
+        ),
+        (
+            {"satisfaction": 2, "volume": 7, "distance": 1},
+            "observation.volume: must be in 1..3, got 7",
+        ),
+        (
+            {"satisfaction": 2, "volume": "2", "distance": 1},
+            'observation.volume: must be an integer, got "2"',
+        ),
+        (
+            {"satisfaction": 2, "volume": True, "distance": 1},
+            "observation.volume: must be an integer, got true",
+        ),
+        ({}, f"observation.satisfaction: required variable missing {KNOWN}"),
+        ("high", "observation: must be a list of levels or an object of variable = level"),
+    ],
+)
+def test_bad_steps_by_name_are_422_and_learn_nothing(http, service, observation, detail):
+    sid = new_session(http)
+    for o in ({"satisfaction": 1, "volume": 1, "distance": 1}, [2, 3, 1]):
+        assert http.post(f"/v1/sessions/{sid}/step", json={"observation": o}).status_code == 200
+    before = state_of(http, service, sid)
+    r = http.post(f"/v1/sessions/{sid}/step", json={"observation": observation})
+    assert r.status_code == 422 and r.json() == {"detail": detail}
+    assert state_of(http, service, sid) == before
+    assert before[0]["steps"] == 2
+
+
+# ------------------------------------------------------ bodies not declared as JSON
+@pytest.mark.parametrize(
+    "headers",
+    [
+        {"content-type": "application/x-www-form-urlencoded"},  # curl -d
+        {"content-type": "text/plain; charset=utf-8"},
+        {},  # no Content-Type at all
+    ],
+    ids=["form", "text", "none"],
+)
+def test_a_json_body_is_read_whatever_its_content_type(http, service, headers):
+    r = http.post(
+        "/v1/sessions", content=b'{"scenario": "real", "replan": "sync"}', headers=headers
+    )
+    assert r.status_code == 201, r.text
+    sid = r.json()["id"]
+    assert service.get(sid).config["replan"] == "sync"
+    r = http.post(
+        f"/v1/sessions/{sid}/step", content=b'{"observation": [1, 2, 2]}', headers=headers
+    )
+    assert (
+        r.status_code == 200 and r.json()["step"] == 1 and r.json()["action_name"] == "ask_question"
+    )
+    # what is JSON but wrong is refused with the usual message
+    r = http.post(f"/v1/sessions/{sid}/step", content=b'{"observation": [1, 2]}', headers=headers)
+    assert r.status_code == 422 and r.json()["detail"].startswith("observation: expected 3 levels")
+    assert state_of(http, service, sid)[2] == 1
+
+
+@pytest.mark.parametrize(
+    ("raw", "headers"),
+    [
+        (b"observation=1,2,2", {"content-type": "application/x-www-form-urlencoded"}),
+        (b'{"observation": [1, 2', {"content-type": "text/plain"}),
+        (b"\xff\xfe{", {}),
+        (b"[" * 4000, {}),
+        (b'--x\r\nContent-Disposition: form-data; name="o"\r\n\r\n1\r\n--x--\r\n',
+         {"content-type": "multipart/form-data; boundary=x"}),
+        # from a browser (Origin): never read as JSON, even if it is (no CORS preflight)
+        (b'{"observation": [1, 2, 2]}', {"content-type": "text/plain", "origin": "http://x.org"}),
+        (b'{"observation": [1, 2, 2]}', {"origin": "null"}),
+    ],
+    ids=["form", "text", "binary", "deep", "multipart", "browser-text", "browser-none"],
+)  # fmt: skip
+def test_a_body_that_is_not_json_and_not_declared_so_is_415(http, service, raw, headers):
+    sid = new_session(http)
+    r = http.post(f"/v1/sessions/{sid}/step", content=raw, headers=headers)
+    assert r.status_code == 415, r.text
+    assert r.json() == {"detail": "body: send a JSON object (Content-Type: application/json)"}
+    assert state_of(http, service, sid)[2] == 0
+    r = http.post("/v1/sessions", content=raw.replace(b"observation", b"scenario"), headers=headers)
+    assert r.status_code == 415 and service.store.session_ids() == [sid]
+
+
+def test_declared_json_keeps_its_messages_and_an_empty_body_is_still_missing(http):
+    sid = new_session(http)
+    url = f"/v1/sessions/{sid}/step"
+    r = http.post(
+        url, content=b'{"observation": [1, 2', headers={"content-type": "application/json"}
+    )
+    assert r.status_code == 400 and r.json()["detail"].startswith("body: malformed JSON")
+    r = http.post(
+        url, content=b'{"observation": [1, 2, 2]}', headers={"content-type": "app/vnd+json"}
+    )
+    assert r.status_code == 200  # another type: read as JSON like any other
+    r = http.post(
+        url,
+        content=b'{"observation": [1, 2, 2]}',
+        headers={"content-type": "application/problem+json"},
+    )
+    assert r.status_code == 200  # a +json type is JSON, as FastAPI reads it
+    for headers in ({}, {"content-type": "text/plain"}):
+        r = http.post(url, content=b"", headers=headers)
+        assert r.status_code == 422 and r.json() == {"detail": "body: required field missing"}
+    big = b'{"observation": [' + b"1, " * 3000 + b"1]}"
+    r = http.post(url, content=big, headers={"content-type": "text/plain"})
+    assert (
+        r.status_code == 413 and r.json()["detail"] == "body: larger than the limit of 4096 bytes"
+    )
+
+
+def test_health_is_ok_and_says_nothing_about_sessions(http):
+    new_session(http)
+    r = http.get("/v1/health")
+    assert r.status_code == 200 and r.json() == {"status": "ok"}
+
+
+def test_health_while_shutting_down_is_503(tmp_path):
+    svc = SessionService(Store(tmp_path / "s.db"))
+    http = TestClient(create_app(svc))
+    svc.close(timeout=5)
+    r = http.get("/v1/health")
+    assert r.status_code == 503 and r.json() == {"detail": "service: shutting down"}
+    assert r.headers["retry-after"] == "1"

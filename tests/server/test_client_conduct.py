@@ -8,6 +8,7 @@ import threading
 import time
 from collections import Counter
 
+import httpx
 import numpy as np
 import pytest
 
@@ -16,10 +17,12 @@ from apomdp.client import (
     Client,
     ConnectionFailed,
     RequestRejected,
+    ServerError,
     SessionNotFound,
     Unauthorized,
 )
 from apomdp.config import registry
+from apomdp.errors import ValidationError
 from apomdp.experiments.condition import Condition
 from apomdp.experiments.runner import LocalRunner
 from apomdp.server.conductor import conduct
@@ -359,3 +362,113 @@ def test_strategy_sessions_resume_exactly_after_a_restart(launch, tmp_path):
     finally:
         twins.close()
         restored.close()
+
+
+# ------------------------------------------------- token servers, docs, names and files
+def test_a_token_server_answers_health_and_docs_without_it_and_reads_curl_bodies(launch, tmp_path):
+    srv = launch(tmp_path / "tok.db", token=TOKEN)
+    auth = {"Authorization": f"Bearer {TOKEN}"}
+    with httpx.Client(base_url=srv.url, timeout=10) as h:
+        r = h.get("/v1/health")  # a liveness probe has no token
+        assert r.status_code == 200 and r.json() == {"status": "ok"}
+        for method, path in (
+            ("GET", "/v1/sessions"),
+            ("POST", "/v1/sessions"),
+            ("GET", "/v1/sessions/x"),
+            ("DELETE", "/v1/sessions/x"),
+        ):
+            r = h.request(method, path)
+            assert r.status_code == 401, (method, path)
+            assert r.json() == {"detail": "authorization: missing or invalid bearer token"}
+        for page, assets in (
+            ("/docs", ("swagger-ui-bundle.js", "swagger-ui.css")),
+            ("/redoc", ("redoc.standalone.js",)),
+        ):
+            html = h.get(page).text
+            assert "https://" not in html and "http://" not in html
+            for name in (*assets, "favicon.png"):
+                assert f'"/static/docs/{name}"' in html
+                r = h.get(f"/static/docs/{name}")
+                assert r.status_code == 200 and len(r.content) > 500, name
+        assert h.get("/openapi.json").json()["components"]["securitySchemes"]["bearer"][
+            "scheme"
+        ] == ("bearer")
+        # curl -d '{...}' declares a form: read as JSON all the same
+        form = {**auth, "Content-Type": "application/x-www-form-urlencoded"}
+        r = h.post(
+            "/v1/sessions", content=b'{"scenario": "reduced", "replan": "sync"}', headers=form
+        )
+        assert r.status_code == 201, r.text
+        sid = r.json()["id"]
+        r = h.post(
+            f"/v1/sessions/{sid}/step",
+            content=b'{"observation": {"volume": 2, "satisfaction": 1}}',
+            headers=form,
+        )
+        assert r.status_code == 200 and r.json()["step"] == 1, r.text
+        r = h.post(f"/v1/sessions/{sid}/step", content=b"observation=1,2", headers=form)
+        assert r.status_code == 415
+        assert r.json() == {"detail": "body: send a JSON object (Content-Type: application/json)"}
+        assert h.get(f"/v1/sessions/{sid}", headers=auth).json()["last_observation"] == [1, 2]
+    assert not any("Traceback" in line for line in srv.stderr), "".join(srv.stderr)
+
+
+SCENARIO_TOML = """
+name = "my-robot"
+actions = ["greet", "joke", "wait"]
+
+[variables]
+mood = 3
+energy = 2
+
+[[values]]
+expression = "10*mood + 5*energy"
+"""
+
+
+def test_create_session_from_a_scenario_file(server, tmp_path):
+    path = tmp_path / "my-robot.toml"
+    path.write_text(SCENARIO_TOML, encoding="utf-8")
+    with Client(server.url) as c:
+        for spec in (str(path), path):
+            sid = c.create_session(spec, replan="sync", seed=3)
+            info = c.get(sid)
+            assert info["scenario"] == "my-robot" and info["variables"] == {"mood": 3, "energy": 2}
+            assert info["actions"] == ["greet", "joke", "wait"] and info["n_states"] == 6
+            # V(s) = 10*mood + 5*energy over (1,1), (1,2), (2,1), ..., (3,2)
+            assert info["values"]["functions"] == [[15.0, 20.0, 25.0, 30.0, 35.0, 40.0]]
+            by_name = c.step(sid, {"energy": 2, "mood": 1})
+            assert by_name.step == 1 and by_name.action_name in info["actions"]
+            assert c.step(sid, [3, 1]).step == 2
+            assert c.get(sid)["last_observation"] == [3, 1] and c.model(sid)["cells"][0][1:] == [
+                1, 4, 1
+            ]  # fmt: skip
+            c.delete(sid)
+
+
+def test_a_bad_scenario_file_is_refused_before_any_request(tmp_path):
+    sent = []
+    transport = httpx.MockTransport(lambda request: sent.append(request) or httpx.Response(500))
+    bad = tmp_path / "bad.toml"
+    bad.write_text("name = \n", encoding="utf-8")
+    wrong = tmp_path / "wrong.toml"
+    wrong.write_text("actions = []\n[variables]\nmood = 3\n", encoding="utf-8")
+    with Client("http://127.0.0.1:9", transport=transport) as c:
+        for spec, message in (
+            (tmp_path / "missing.toml", f"scenario: file not found: {tmp_path / 'missing.toml'}"),
+            (
+                str(tmp_path / "missing.toml"),
+                f"scenario: file not found: {tmp_path / 'missing.toml'}",
+            ),
+            (tmp_path, f"scenario: cannot read {tmp_path}: Is a directory"),
+            (bad, f"scenario: {bad}: invalid TOML: Invalid value (at line 1, column 8)"),
+            (wrong, "scenario: wrong.toml.actions: must be a non-empty list of action names"),
+        ):
+            with pytest.raises(ValidationError) as e:
+                c.create_session(spec)
+            assert str(e.value) == message and e.value.field == "scenario"
+        assert sent == []
+        # a name that is neither built in nor a file is the server's to judge
+        with pytest.raises(ServerError):
+            c.create_session("moon")
+        assert json.loads(sent[0].content)["scenario"] == "moon"

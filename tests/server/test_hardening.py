@@ -156,7 +156,10 @@ def test_requests_during_a_restore_get_503_not_a_hang(tmp_path, monkeypatch):
         r = http.request(method, path, json=body)
         assert time.perf_counter() - t0 < 1.0
         assert r.status_code == 503 and r.headers["retry-after"] == "1", (path, r.text)
-        assert r.json()["detail"].startswith("service: restoring sessions (0 of 2)")
+        if path == "/v1/health":  # the probe says nothing about sessions, not even how many
+            assert r.json() == {"detail": "service: restoring stored sessions; retry shortly"}
+        else:
+            assert r.json()["detail"].startswith("service: restoring sessions (0 of 2)")
     with pytest.raises(Unavailable):
         svc.get(ids[1])
     gate.set()

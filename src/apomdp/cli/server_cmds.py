@@ -11,7 +11,6 @@ import argparse
 import os
 import sys
 import threading
-import tomllib
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, NoReturn
@@ -23,7 +22,6 @@ from apomdp.cli.simulate_cmds import add_run_options
 from apomdp.config import registry
 from apomdp.config.fields import Surface
 from apomdp.errors import ApomdpError, ValidationError
-from apomdp.simulation.scenarios import BUILTIN
 
 #: Environment variable holding the bearer token (when ``--token`` is not given).
 TOKEN_ENV = "APOMDP_TOKEN"
@@ -49,11 +47,14 @@ def _token(args: argparse.Namespace) -> str | None:
 
 
 def scenario_spec(text: str) -> str | dict[str, Any]:
-    """What a session is created with: a built-in name, or a TOML file's parsed content."""
-    registry.scenario(text)  # validates (one-line errors naming the problem)
-    if text in BUILTIN:
-        return text
-    return tomllib.loads(Path(text).read_text(encoding="utf-8"))
+    """What a session is created with: a built-in name, or a TOML file's parsed content.
+
+    Unlike the service, an unknown name is refused here, before anything starts.
+    """
+    spec = registry.scenario_spec(text)
+    if isinstance(spec, str):
+        registry.scenario(spec)  # an unknown name: one line naming the known ones
+    return spec
 
 
 # ----------------------------------------------------------------------- serve
@@ -68,6 +69,15 @@ def add_session_bytes_option(p: argparse.ArgumentParser) -> None:
         metavar="BYTES",
         help="refuse a new session whose estimated memory (learner, rewards, solver) is larger, "
         f"e.g. 512M (default: {DEFAULT_MAX_SESSION_BYTES >> 20}M)",
+    )
+
+
+def add_durable_option(p: argparse.ArgumentParser) -> None:
+    """``--durable`` of the verbs that run a session store."""
+    p.add_argument(
+        "--durable",
+        action="store_true",
+        help="fsync every commit (survives OS crashes too; default survives process crashes)",
     )
 
 
@@ -104,11 +114,7 @@ def add_serve_options(p: argparse.ArgumentParser) -> None:
         metavar="N",
         help="threads for background re-planning (default: min(4, cores))",
     )
-    p.add_argument(
-        "--durable",
-        action="store_true",
-        help="fsync every commit (survives OS crashes too; default survives process crashes)",
-    )
+    add_durable_option(p)
     p.add_argument(
         "--log-level",
         default="warning",
@@ -342,6 +348,7 @@ def serve_main(argv: Sequence[str] | None = None) -> int:
 
 
 __all__ = [
+    "add_durable_option",
     "add_interact_options",
     "add_serve_options",
     "cmd_conduct",

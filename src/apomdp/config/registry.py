@@ -14,8 +14,10 @@ it is built, so naming solvers never loads the compiled kernels.
 
 from __future__ import annotations
 
+import os
 from collections.abc import Mapping
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 from apomdp.agent.agent import Planner
@@ -33,8 +35,9 @@ from apomdp.core.strategies import (
     PosteriorSamplingFamily,
     RMaxFamily,
 )
-from apomdp.errors import ValidationError
-from apomdp.simulation.scenarios import Scenario, load_scenario
+from apomdp.errors import ParseError, ValidationError
+from apomdp.formats.toml_file import parse_toml, read_toml_text
+from apomdp.simulation.scenarios import BUILTIN, Scenario, load_scenario, scenario_from_mapping
 from apomdp.simulation.users import (
     ChangingUsers,
     DeterministicUsers,
@@ -263,3 +266,46 @@ def schedule(replan_every: int) -> ReplanSchedule:
 def scenario(spec: str) -> Scenario:
     """A built-in scenario name or the path of a TOML scenario file."""
     return load_scenario(spec)
+
+
+def scenario_spec(spec: str | os.PathLike[str]) -> str | dict[str, Any]:
+    """What a session is created with: a built-in scenario's name, or a scenario file's content.
+
+    Parameters
+    ----------
+    spec
+        A path (``os.PathLike``) is a scenario file. A string is a file if it is not a built-in
+        name and names an existing file or ends in ``.toml``; any other string is returned as
+        it is, a name for the service to look up (it refuses an unknown one).
+
+    Returns
+    -------
+    str or dict
+        The name, or the file's parsed TOML (a scenario object, checked here like
+        :func:`~apomdp.simulation.scenarios.load_scenario` checks it).
+
+    Raises
+    ------
+    ValidationError
+        Naming ``scenario``, for a missing or unreadable file, invalid TOML or invalid content
+        (the message names the file, its line and the key).
+    """
+    if isinstance(spec, str) and spec in BUILTIN:
+        return spec
+    path = Path(spec)
+    if isinstance(spec, str) and not path.is_file() and path.suffix.lower() != ".toml":
+        return spec
+    where = os.fspath(spec)
+    try:
+        text = read_toml_text(path, "scenario")
+    except FileNotFoundError:
+        raise ValidationError("scenario", f"file not found: {where}") from None
+    except (OSError, UnicodeDecodeError) as e:
+        reason = e.strerror if isinstance(e, OSError) and e.strerror else str(e)
+        raise ValidationError("scenario", f"cannot read {where}: {reason}") from None
+    try:
+        data = parse_toml(text, where)
+        scenario_from_mapping(data, source=path.name)
+    except ParseError as e:
+        raise ValidationError("scenario", str(e)) from None
+    return data

@@ -119,14 +119,34 @@ class StateSpace:
                 "variable", f"unknown variable {name!r} (known: {', '.join(self.variables)})"
             ) from None
 
-    def validate_state(self, state: Sequence[int], field_name: str = "state") -> tuple[int, ...]:
-        """Check a factored state and return it as a tuple of ints.
+    def validate_state(
+        self, state: Sequence[int] | Mapping[str, int], field_name: str = "state"
+    ) -> tuple[int, ...]:
+        """Check a factored state and return it as a tuple of ints, in variable order.
+
+        Parameters
+        ----------
+        state
+            One 1-based level per variable, either in variable order (a sequence) or by name
+            (a mapping ``{variable: level}`` naming every variable once, in any order).
+        field_name
+            What the state is called in error messages (``"observation"``).
 
         Raises
         ------
         ValidationError
-            If the length is wrong, a level is not an integer or is out of range.
+            If the length is wrong, a level is not an integer or is out of range; for a
+            mapping, also if a variable is unknown (named first: usually the misspelling of a
+            missing one) or missing. The field is ``<field_name>.<variable>`` where there is one.
+
+        Examples
+        --------
+        >>> space = StateSpace.from_mapping({"satisfaction": 3, "volume": 3})
+        >>> space.validate_state({"volume": 1, "satisfaction": 2})
+        (2, 1)
         """
+        if isinstance(state, Mapping):
+            return self._validate_named(state, field_name)
         if isinstance(state, str | bytes) or not isinstance(state, Sequence | np.ndarray):
             raise ValidationError(field_name, f"must be a list of {self.n_variables} integers")
         if len(state) != self.n_variables:
@@ -135,17 +155,38 @@ class StateSpace:
                 f"expected {self.n_variables} levels ({', '.join(self.variables)}), "
                 f"got {len(state)}",
             )
+        return tuple(
+            self._level(name, n, v, field_name)
+            for name, n, v in zip(self.variables, self.levels, state, strict=True)
+        )
+
+    @staticmethod
+    def _level(name: str, n: int, v: object, field_name: str) -> int:
+        """One variable's level, checked (an integer in ``1..n``)."""
+        if isinstance(v, bool) or not isinstance(v, int | np.integer):
+            raise ValidationError(f"{field_name}.{name}", f"must be an integer, got {v!r}")
+        if not 1 <= int(v) <= n:
+            raise ValidationError(f"{field_name}.{name}", f"must be in 1..{n}, got {int(v)}")
+        return int(v)
+
+    def _validate_named(self, state: Mapping[str, int], field_name: str) -> tuple[int, ...]:
+        """:meth:`validate_state` of a mapping ``{variable: level}``."""
+        known = f"(variables: {', '.join(self.variables)})"
+        for key in state:
+            if key not in self.variables:
+                if isinstance(key, str) and _NAME.match(key) and len(key) <= 64:
+                    raise ValidationError(f"{field_name}.{key}", f"unknown variable {known}")
+                shown = repr(key) if len(repr(key)) <= 40 else repr(key)[:37] + "..."
+                raise ValidationError(field_name, f"unknown variable {shown} {known}")
         out = []
-        for name, n, v in zip(self.variables, self.levels, state, strict=True):
-            if isinstance(v, bool) or not isinstance(v, int | np.integer):
-                raise ValidationError(f"{field_name}.{name}", f"must be an integer, got {v!r}")
-            if not 1 <= int(v) <= n:
-                raise ValidationError(f"{field_name}.{name}", f"must be in 1..{n}, got {int(v)}")
-            out.append(int(v))
+        for name, n in zip(self.variables, self.levels, strict=True):
+            if name not in state:
+                raise ValidationError(f"{field_name}.{name}", f"required variable missing {known}")
+            out.append(self._level(name, n, state[name], field_name))
         return tuple(out)
 
-    def index(self, state: Sequence[int]) -> int:
-        """Flat index of a factored state (1-based levels)."""
+    def index(self, state: Sequence[int] | Mapping[str, int]) -> int:
+        """Flat index of a factored state (1-based levels, in order or by name)."""
         s = self.validate_state(state)
         return sum((v - 1) * st for v, st in zip(s, self._strides, strict=True))
 

@@ -13,7 +13,7 @@ each:
 - :mod:`apomdp.server.views`, :mod:`apomdp.server.errors`: what it reports and how it fails;
 - :mod:`apomdp.server.store`: the SQLite write-ahead log that makes sessions survive restarts;
 - :mod:`apomdp.server.models` and :mod:`apomdp.server.app`: the FastAPI adapter
-  (``apomdp serve``);
+  (``apomdp serve``); :mod:`apomdp.server.docs`: its docs pages, served offline;
 - :mod:`apomdp.server.conductor`: plays simulated users against a server (``apomdp conduct``);
 - :mod:`apomdp.server.interact`: a person at a terminal plays the user (``apomdp interact``);
 - :mod:`apomdp.client`: the HTTP client.

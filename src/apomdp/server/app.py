@@ -2,18 +2,25 @@
 
 The app is thin: it validates request bodies against the pydantic models of
 :mod:`apomdp.server.models` (which are also the OpenAPI schema at ``/openapi.json``, browsable
-at ``/docs``), calls :class:`~apomdp.server.service.SessionService`, and maps errors to ``4xx`` JSON
+offline at ``/docs`` and ``/redoc``, see :mod:`apomdp.server.docs`), calls
+:class:`~apomdp.server.service.SessionService`, and maps errors to ``4xx`` JSON
 ``{"detail": "<field>: <message>"}``:
 
 - malformed JSON 400; unknown field, wrong type, out-of-range value 422; unknown session 404;
-  missing or wrong bearer token 401; body over the size limit 413; too many sessions 429;
-  storage failure or shutdown 503.
+  missing or wrong bearer token 401; body over the size limit 413; a body that is not JSON
+  and not declared as such 415; too many sessions 429; storage failure or shutdown 503.
+
+Each operation documents exactly the error statuses it can answer, with example bodies. A
+request body is read as JSON whatever its ``Content-Type`` (``curl -d`` declares a form), except
+from a browser (see :class:`RequestGuard`). The token is not needed for ``/v1/health``, the
+docs pages and the schema (:data:`PUBLIC_PATHS`).
 
 Endpoints run on the server's thread pool (steps included, so that one heavy session cannot
 stall the event loop and with it every other request), so requests on different sessions run
 in parallel while the service's per-session lock serialises steps on one session. While stored
 sessions are being restored every session endpoint and ``/v1/health`` answer 503 with
-``Retry-After``.
+``Retry-After`` (the health probe without the restore's progress: it says nothing about
+sessions).
 """
 
 from __future__ import annotations
@@ -28,21 +35,27 @@ import threading
 from collections.abc import Awaitable, Callable, MutableMapping
 from typing import Any
 
-from fastapi import FastAPI, Request
+from fastapi import Depends, FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse, Response
+from fastapi.security import HTTPBearer
 from starlette.concurrency import run_in_threadpool
 from starlette.exceptions import HTTPException
 
 from apomdp import __version__
 from apomdp.errors import ApomdpError, ValidationError
+from apomdp.server.docs import PUBLIC_PATHS as DOCS_PATHS
+from apomdp.server.docs import DocumentedApp, install_docs
 from apomdp.server.errors import LimitExceeded, NotFound, Unavailable
 from apomdp.server.models import (
-    ERRORS,
+    ERROR_DOCS,
+    TAGS,
     UNION_MESSAGES,
     CreatedResponse,
     CreateSessionRequest,
+    ErrorDoc,
     FactorModel,
+    HealthResponse,
     ModelResponse,
     SessionListResponse,
     SessionResponse,
@@ -50,6 +63,7 @@ from apomdp.server.models import (
     StepRequest,
     StepResponse,
     ValueTablesModel,
+    error_responses,
 )
 from apomdp.server.service import SessionService
 from apomdp.server.store import StoreError
@@ -59,6 +73,21 @@ logger = logging.getLogger(__name__)
 
 #: Largest accepted request body (bytes).
 DEFAULT_MAX_BODY = 1 << 20
+
+HEALTH_PATH = "/v1/health"
+#: The paths served without the bearer token: the health probe, the docs pages and their
+#: files, and the schema (none of them holds session data).
+PUBLIC_PATHS = frozenset({HEALTH_PATH, *DOCS_PATHS})
+
+#: Methods whose request body the app reads (the size limit and the JSON check apply to them).
+BODY_METHODS = frozenset({"POST", "PUT", "PATCH"})
+
+#: The answer (415) to a body that is neither JSON nor declared as JSON.
+NOT_JSON = "body: send a JSON object (Content-Type: application/json)"
+
+#: What ``/v1/health`` answers (503) while stored sessions are being restored.
+HEALTH_RESTORING = "service: restoring stored sessions; retry shortly"
+
 
 Scope = MutableMapping[str, Any]
 Message = MutableMapping[str, Any]
@@ -131,7 +160,7 @@ def describe_validation(errors: list[dict[str, Any]]) -> tuple[int, str]:
     if loc[:1] != ("body",):
         return 422, f"{_path(loc)}: {_message(first)}"
     loc = loc[1:]
-    if loc and loc[0] in UNION_MESSAGES:
+    if loc and loc[0] in UNION_MESSAGES and first.get("type") != "missing":
         top = loc[0]
         mine = [e for e in errors if tuple(e.get("loc", ()))[1:2] == (top,)]
         deep = [e for e in mine if len(e.get("loc", ())) > 3]
@@ -143,8 +172,26 @@ def describe_validation(errors: list[dict[str, Any]]) -> tuple[int, str]:
 
 
 # ------------------------------------------------------------------ middleware
+def declares_json(content_type: bytes) -> bool:
+    """Whether a ``Content-Type`` header value is JSON (``application/json`` or ``+json``)."""
+    mime = content_type.split(b";", 1)[0].strip().lower()
+    return mime == b"application/json" or (
+        mime.startswith(b"application/") and mime.endswith(b"+json")
+    )
+
+
 class RequestGuard:
-    """ASGI middleware: bearer-token check and request-body size limit.
+    """ASGI middleware: bearer-token check, request-body size limit and JSON bodies.
+
+    A body (of a ``POST``) that is not declared as JSON, sent with another ``Content-Type``
+    (``curl -d`` declares ``application/x-www-form-urlencoded``) or with none, is read here: if
+    it parses as JSON it goes on as ``application/json``, else the answer is 415
+    :data:`NOT_JSON`; an empty body goes on as it is. One exception: such a body is refused
+    (415) when the request has an ``Origin`` header, that is, comes from a browser. A web page
+    can send a form or text body to any address without the browser asking the server first
+    (no CORS preflight), so reading it as JSON would let any page visited on the robot's
+    machine create sessions on a server without a token. Robots, ``curl`` and the Python client
+    send no ``Origin``.
 
     Parameters
     ----------
@@ -154,12 +201,21 @@ class RequestGuard:
         Required bearer token, or ``None`` for no authentication.
     max_body
         Largest accepted request body in bytes (413 beyond it).
+    public
+        Paths (below the ``root_path``) served without the token.
     """
 
-    def __init__(self, app: ASGIApp, token: str | None, max_body: int) -> None:
+    def __init__(
+        self,
+        app: ASGIApp,
+        token: str | None,
+        max_body: int,
+        public: frozenset[str] = frozenset(),
+    ) -> None:
         self.app = app
         self.token = token.encode() if token else None
         self.max_body = int(max_body)
+        self.public = public
 
     async def _reject(self, send: Send, status: int, detail: str, auth: bool = False) -> None:
         body = json.dumps({"detail": detail}, separators=(",", ":")).encode()
@@ -169,24 +225,40 @@ class RequestGuard:
         await send({"type": "http.response.start", "status": status, "headers": headers})
         await send({"type": "http.response.body", "body": body})
 
+    def _is_public(self, scope: Scope) -> bool:
+        path = str(scope.get("path", ""))
+        root = str(scope.get("root_path", ""))
+        if root and path.startswith(root):
+            path = path[len(root) :]
+        return path in self.public
+
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         if scope["type"] != "http":
             await self.app(scope, receive, send)
             return
         auth = b""
         length = None
+        content_type = None
+        origin = False
         for name, value in scope.get("headers", ()):
             if name == b"authorization":
                 auth = value
             elif name == b"content-length":
                 length = value
-        if self.token is not None:
+            elif name == b"content-type":
+                content_type = value
+            elif name == b"origin":
+                origin = True
+        if self.token is not None and not self._is_public(scope):
             scheme, _, given = auth.partition(b" ")
             if scheme.lower() != b"bearer" or not hmac.compare_digest(given.strip(), self.token):
                 await self._reject(
                     send, 401, "authorization: missing or invalid bearer token", auth=True
                 )
                 return
+        if scope.get("method") not in BODY_METHODS:
+            await self.app(scope, receive, send)
+            return
         too_large = f"body: larger than the limit of {self.max_body} bytes"
         if length is not None:
             try:
@@ -197,6 +269,9 @@ class RequestGuard:
             if n > self.max_body:
                 await self._reject(send, 413, too_large)
                 return
+        if content_type is None or not declares_json(content_type):
+            await self._undeclared(scope, receive, send, origin)
+            return
         seen = 0
 
         async def limited() -> Message:
@@ -209,6 +284,47 @@ class RequestGuard:
             return message
 
         await self.app(scope, limited, send)
+
+    async def _undeclared(self, scope: Scope, receive: Receive, send: Send, origin: bool) -> None:
+        """A body not declared as JSON: read, and passed on as JSON if it is (else 415)."""
+        chunks = []
+        size = 0
+        while True:
+            message = await receive()
+            if message.get("type") != "http.request":
+                return  # the client went away
+            chunk = message.get("body", b"")
+            size += len(chunk)
+            if size > self.max_body:
+                await self._reject(
+                    send, 413, f"body: larger than the limit of {self.max_body} bytes"
+                )
+                return
+            chunks.append(chunk)
+            if not message.get("more_body", False):
+                break
+        body = b"".join(chunks)
+        if body:
+            if origin:  # from a browser: never read as JSON (see the class docstring)
+                await self._reject(send, 415, NOT_JSON)
+                return
+            try:
+                json.loads(body)
+            except (ValueError, RecursionError):  # not UTF-8 or not JSON (or nested too deeply)
+                await self._reject(send, 415, NOT_JSON)
+                return
+            headers = [(k, v) for k, v in scope.get("headers", ()) if k != b"content-type"]
+            scope = {**scope, "headers": [*headers, (b"content-type", b"application/json")]}
+        pending: Message | None = {"type": "http.request", "body": body, "more_body": False}
+
+        async def replay() -> Message:
+            nonlocal pending
+            if pending is not None:
+                message, pending = pending, None
+                return message
+            return await receive()
+
+        await self.app(scope, replay, send)
 
 
 # ------------------------------------------------------------------------- app
@@ -292,6 +408,61 @@ SESSION_LINKS = {
 }
 
 
+def _not_ready() -> dict[str, str]:
+    """Example 503 details of a service that is restoring or shutting down."""
+    return {
+        "restoring": "service: restoring sessions (3 of 40); retry shortly",
+        "shutting_down": "service: shutting down",
+    }
+
+
+#: The errors whose examples depend on the operation.
+_REFUSED = ERROR_DOCS[422].description
+_CREATE_ERRORS = {
+    422: ErrorDoc(
+        _REFUSED,
+        {
+            "unknown_field": "speed: unknown field",
+            "range": "replan_every: must be an integer >= 0, got -2",
+            "scenario": "scenario: unknown scenario 'moon' (built-in: reduced, full, real, "
+            "riverswim, sixarms, chain, or a .toml file)",
+        },
+    ),
+    503: ErrorDoc(
+        ERROR_DOCS[503].description,
+        {**_not_ready(), "storage": "db: cannot create the session: disk full"},
+    ),
+}
+_STEP_ERRORS = {
+    422: ErrorDoc(
+        _REFUSED,
+        {
+            "range": "observation.volume: must be in 1..3, got 7",
+            "missing": "observation.volume: required variable missing (variables: "
+            "satisfaction, volume, distance)",
+            "unknown": "observation.colour: unknown variable (variables: satisfaction, "
+            "volume, distance)",
+            "length": "observation: expected 3 levels (satisfaction, volume, distance), got 2",
+        },
+    )
+}
+_READ_ERRORS = {
+    503: ErrorDoc("Restoring stored sessions or shutting down; retry later", _not_ready())
+}
+_DELETE_ERRORS = {
+    503: ErrorDoc(
+        ERROR_DOCS[503].description,
+        {**_not_ready(), "storage": "db: cannot delete the session: disk I/O error"},
+    )
+}
+_HEALTH_ERRORS = {
+    503: ErrorDoc(
+        "Not ready: restoring stored sessions, or shutting down; retry later",
+        {"restoring": HEALTH_RESTORING, "shutting_down": "service: shutting down"},
+    )
+}
+
+
 def create_app(
     service: SessionService, token: str | None = None, max_body: int = DEFAULT_MAX_BODY
 ) -> FastAPI:
@@ -302,25 +473,44 @@ def create_app(
     service
         The session service (owned by the caller, who closes it).
     token
-        If given, every request needs ``Authorization: Bearer <token>``.
+        If given, every request but those of :data:`PUBLIC_PATHS` needs
+        ``Authorization: Bearer <token>`` (the schema then declares it, so that the docs page
+        can send it).
     max_body
         Request-body limit in bytes.
     """
-    app = FastAPI(
+    app = DocumentedApp(
         title="apomdp policy service",
         version=__version__,
         description="αPOMDP sessions for robots: report the user's observed state, get the "
         "next action; the model learns every transition and re-plans in the background.",
+        openapi_tags=TAGS,
+        docs_url=None,
+        redoc_url=None,
     )
-    app.add_middleware(RequestGuard, token=token, max_body=max_body)
+    app.add_middleware(RequestGuard, token=token, max_body=max_body, public=PUBLIC_PATHS)
     _install_handlers(app)
+    install_docs(app)
+    # The token is checked by RequestGuard; the scheme only documents it (and gives /docs its
+    # "Authorize" button). auto_error=False: it never refuses anything itself.
+    bearer = HTTPBearer(
+        scheme_name="bearer",
+        description="the server's token (apomdp serve --token)",
+        auto_error=False,
+    )
+    guarded = [Depends(bearer)] if token else []
 
     @app.post(
         "/v1/sessions",
         status_code=201,
         response_model=CreatedResponse,
-        responses={**ERRORS, 201: {"links": SESSION_LINKS}},
+        responses={
+            **error_responses((400, 401, 413, 415, 422, 429, 503), _CREATE_ERRORS),
+            201: {"links": SESSION_LINKS},
+        },
         operation_id="createSession",
+        tags=["sessions"],
+        dependencies=guarded,
     )
     def create_session(body: CreateSessionRequest) -> CreatedResponse:
         """Start a session (one user's model)."""
@@ -329,8 +519,10 @@ def create_app(
     @app.get(
         "/v1/sessions",
         response_model=SessionListResponse,
-        responses=ERRORS,
+        responses=error_responses((401, 503), _READ_ERRORS),
         operation_id="listSessions",
+        tags=["sessions"],
+        dependencies=guarded,
     )
     def list_sessions() -> SessionListResponse:
         """All live sessions."""
@@ -350,11 +542,18 @@ def create_app(
     @app.post(
         "/v1/sessions/{session_id}/step",
         response_model=StepResponse,
-        responses=ERRORS,
+        responses=error_responses((400, 401, 404, 413, 415, 422, 503), _STEP_ERRORS),
         operation_id="step",
+        tags=["steps"],
+        dependencies=guarded,
     )
     async def step(session_id: str, body: StepRequest) -> Response:
-        """Report the observed state, learn the last transition, get the next action."""
+        """Report the observed state, learn the last transition, get the next action.
+
+        The observation is a list of levels in the scenario's order, or an object of
+        variable = level.
+        """
+        # The levels as given, by position or by name: the state space checks and orders them.
         # Off the event loop: a heavy session's step must not stall the other requests.
         r = await run_in_threadpool(service.step, session_id, body.observation)
         payload = {
@@ -373,8 +572,10 @@ def create_app(
     @app.get(
         "/v1/sessions/{session_id}",
         response_model=SessionResponse,
-        responses=ERRORS,
+        responses=error_responses((401, 404, 503), _READ_ERRORS),
         operation_id="getSession",
+        tags=["sessions"],
+        dependencies=guarded,
     )
     def get_session(session_id: str) -> SessionResponse:
         """A session's configuration and progress."""
@@ -383,8 +584,10 @@ def create_app(
     @app.get(
         "/v1/sessions/{session_id}/model",
         response_model=ModelResponse,
-        responses=ERRORS,
+        responses=error_responses((401, 404, 503), _READ_ERRORS),
         operation_id="getModel",
+        tags=["model"],
+        dependencies=guarded,
     )
     def get_model(session_id: str) -> ModelResponse:
         """The learned transition counts."""
@@ -409,19 +612,33 @@ def create_app(
     @app.delete(
         "/v1/sessions/{session_id}",
         status_code=204,
-        responses=ERRORS,
+        responses=error_responses((401, 404, 503), _DELETE_ERRORS),
         operation_id="deleteSession",
+        tags=["sessions"],
+        dependencies=guarded,
     )
     def delete_session(session_id: str) -> Response:
         """End a session (deleted from the store too)."""
         service.delete(session_id)
         return Response(status_code=204)
 
-    @app.get("/v1/health", responses=ERRORS, operation_id="health")
-    def health() -> dict[str, str]:
-        """Readiness probe: 200 once stored sessions are restored, 503 while they are."""
-        service.check_ready()
-        return {"status": "ok"}
+    @app.get(
+        HEALTH_PATH,
+        response_model=HealthResponse,
+        responses=error_responses((503,), _HEALTH_ERRORS),
+        operation_id="health",
+        tags=["health"],
+    )
+    def health() -> HealthResponse:
+        """Liveness and readiness probe: 200 once stored sessions are restored, 503 while they
+        are or while shutting down. Needs no token, and says nothing about sessions."""
+        try:
+            service.check_ready()
+        except Unavailable:
+            if service.restoring is not None:
+                raise Unavailable(HEALTH_RESTORING) from None
+            service.check_ready()  # shutting down (raises again), or the restore just ended
+        return HealthResponse(status="ok")
 
     return app
 

@@ -10,6 +10,8 @@ line.
 
 from __future__ import annotations
 
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 from pydantic import BaseModel, ConfigDict, Field, create_model
@@ -99,9 +101,10 @@ class CreatedResponse(BaseModel):
 class StepRequest(_Strict):
     """The user's observed state."""
 
-    observation: list[int] = Field(
-        description="one 1-based level per state variable, in the scenario's order",
-        examples=[[2, 1, 3]],
+    observation: list[int] | dict[str, int] = Field(
+        description="the 1-based level of every state variable: a list in the scenario's order "
+        "(the session's `variables`), or an object naming each variable once",
+        examples=[[2, 1, 3], {"satisfaction": 2, "volume": 1, "distance": 3}],
     )
 
 
@@ -192,19 +195,100 @@ class ModelResponse(BaseModel):
     factors: list[FactorModel] = Field(description="a factored model's tables (else empty)")
 
 
+class HealthResponse(BaseModel):
+    """The service is up and ready."""
+
+    status: str = Field(description='always "ok"', examples=["ok"])
+
+
 class ErrorResponse(BaseModel):
     """Every error: one line naming the field."""
 
     detail: str
 
 
-#: The error responses every endpoint documents.
-ERRORS: dict[int | str, dict[str, Any]] = {
-    code: {"model": ErrorResponse} for code in (400, 401, 404, 413, 422, 429, 503)
+@dataclass(frozen=True)
+class ErrorDoc:
+    """How an error status is documented: what it means, and example details by name."""
+
+    description: str
+    examples: Mapping[str, str]
+
+
+#: The error statuses' documentation, unless an operation gives its own.
+ERROR_DOCS: dict[int, ErrorDoc] = {
+    400: ErrorDoc(
+        "Malformed JSON",
+        {"malformed": "body: malformed JSON (Expecting ',' delimiter at position 17)"},
+    ),
+    401: ErrorDoc(
+        "Missing or wrong bearer token (only when the server has one)",
+        {"token": "authorization: missing or invalid bearer token"},
+    ),
+    404: ErrorDoc("No such session", {"session": "session: no session '0f3c9a'"}),
+    413: ErrorDoc(
+        "Request body over the size limit",
+        {"size": "body: larger than the limit of 1048576 bytes"},
+    ),
+    415: ErrorDoc(
+        "Body is not JSON (and not declared as application/json)",
+        {"not_json": "body: send a JSON object (Content-Type: application/json)"},
+    ),
+    422: ErrorDoc("A field is missing, unknown, of the wrong type or out of range", {}),
+    429: ErrorDoc("Too many sessions", {"sessions": "sessions: at most 10000 sessions at once"}),
+    503: ErrorDoc(
+        "Restoring stored sessions, shutting down, or the session store failed; retry later",
+        {
+            "restoring": "service: restoring sessions (3 of 40); retry shortly",
+            "shutting_down": "service: shutting down",
+            "storage": "db: cannot record the step: disk full",
+        },
+    ),
 }
+
+
+def error_responses(
+    codes: Iterable[int], docs: Mapping[int, ErrorDoc] | None = None
+) -> dict[int | str, dict[str, Any]]:
+    """The OpenAPI ``responses`` of the error statuses ``codes``, each with example bodies.
+
+    Parameters
+    ----------
+    codes
+        The statuses the operation can answer.
+    docs
+        The operation's own documentation of some of them (else :data:`ERROR_DOCS`).
+
+    Raises
+    ------
+    ValueError
+        If a status is documented without an example.
+    """
+    out: dict[int | str, dict[str, Any]] = {}
+    for code in codes:
+        doc = (docs or {}).get(code, ERROR_DOCS[code])
+        if not doc.examples:
+            raise ValueError(f"no example for status {code}")
+        examples = {name: {"value": {"detail": d}} for name, d in doc.examples.items()}
+        out[code] = {
+            "model": ErrorResponse,
+            "description": doc.description,
+            "content": {"application/json": {"examples": examples}},
+        }
+    return out
+
+
+#: The OpenAPI tags, in the order the docs show them.
+TAGS: list[dict[str, Any]] = [
+    {"name": "sessions", "description": "Start, list, inspect and end sessions (one per user)."},
+    {"name": "steps", "description": "Report the user's observed state; get the next action."},
+    {"name": "model", "description": "What a session has learned: its transition counts."},
+    {"name": "health", "description": "Liveness and readiness probe (no token needed)."},
+]
 
 #: One message for a wrong-typed value of a union field (instead of one per alternative).
 UNION_MESSAGES = {
+    "observation": "must be a list of levels or an object of variable = level",
     "scenario": "must be a scenario name or a scenario object",
     "values": 'must be an expression, a list of numbers, or {"functions": [[...]], '
     '"weights": [...]}',

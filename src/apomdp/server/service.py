@@ -183,7 +183,9 @@ class SessionService:
             self._sessions[sid] = session
         return sid
 
-    def step(self, session_id: str, observation: Sequence[int]) -> StepResult:
+    def step(
+        self, session_id: str, observation: Sequence[int] | Mapping[str, int]
+    ) -> StepResult:
         """One step of a session (see :meth:`Session.step`)."""
         return self._session(session_id).step(observation)
 

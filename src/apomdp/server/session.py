@@ -29,7 +29,7 @@ import itertools
 import logging
 import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from concurrent.futures import Executor
 
 import numpy as np
@@ -132,8 +132,11 @@ class Session:
         if self.closed:
             raise NotFound("session", f"no session {self.id!r}")
 
-    def step(self, observation: Sequence[int]) -> StepResult:
-        """Accept the user's observed state (1-based levels) and return the next action.
+    def step(self, observation: Sequence[int] | Mapping[str, int]) -> StepResult:
+        """Accept the user's observed state and return the next action.
+
+        The state is 1-based levels, in the scenario's variable order or by variable name
+        (see :meth:`StateSpace.validate_state <apomdp.core.spaces.StateSpace.validate_state>`).
 
         Raises
         ------
