@@ -17,6 +17,7 @@ import pytest
 from fastapi.testclient import TestClient
 
 from apomdp.errors import ValidationError
+from apomdp.server import service as service_module
 from apomdp.server.app import create_app, serve
 from apomdp.server.errors import Unavailable
 from apomdp.server.service import SessionService
@@ -134,14 +135,14 @@ def test_requests_during_a_restore_get_503_not_a_hang(tmp_path, monkeypatch):
     svc = SessionService(Store(db))
     gate = threading.Event()
     started = threading.Event()
-    build = SessionService._build
+    build = service_module.restore_session
 
-    def slow_build(self, stored):
+    def slow_build(*args, **kwargs):
         started.set()
         gate.wait(10)
-        return build(self, stored)
+        return build(*args, **kwargs)
 
-    monkeypatch.setattr(SessionService, "_build", slow_build)
+    monkeypatch.setattr(service_module, "restore_session", slow_build)
     worker = threading.Thread(target=svc.restore)
     worker.start()
     assert started.wait(10)

@@ -20,7 +20,13 @@ from apomdp.cli.blas import limit_blas_threads
 limit_blas_threads()  # before numpy loads (see apomdp.cli.blas)
 
 from apomdp import __version__  # noqa: E402
-from apomdp.cli import experiment_cmds, model_cmds, server_cmds, simulate_cmds  # noqa: E402
+from apomdp.cli import (  # noqa: E402
+    experiment_cmds,
+    export_cmds,
+    model_cmds,
+    server_cmds,
+    simulate_cmds,
+)
 from apomdp.errors import ApomdpError  # noqa: E402
 
 EXIT_USAGE = 2
@@ -46,6 +52,7 @@ def build_parser() -> argparse.ArgumentParser:
     model_cmds.register(sub)
     experiment_cmds.register(sub)
     server_cmds.register(sub)
+    export_cmds.register(sub)
     return parser
 
 

@@ -17,11 +17,10 @@ from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
 from apomdp.config.kinds import shown
-from apomdp.core.values import ValueTables
 from apomdp.errors import ApomdpError, ValidationError
 from apomdp.server.config import SessionConfig
 from apomdp.server.errors import LimitExceeded, NotFound, Unavailable
-from apomdp.server.session import Session
+from apomdp.server.session import RESTORE_MAX_STATES, Session, restore_session
 from apomdp.server.setup import (
     DEFAULT_MAX_SESSION_BYTES,
     DEFAULT_MAX_STATES,
@@ -29,7 +28,7 @@ from apomdp.server.setup import (
     resolve,
     with_seed,
 )
-from apomdp.server.store import Store, StoredSession, StoreError
+from apomdp.server.store import Store, StoreError
 from apomdp.server.views import ModelSnapshot, SessionStatus, StepResult
 
 logger = logging.getLogger(__name__)
@@ -106,15 +105,6 @@ class SessionService:
             raise NotFound("session", f"no session {shown(session_id)}")
         return s
 
-    def _build(self, stored: StoredSession) -> Session:
-        config = SessionConfig.from_mapping(stored.config)
-        tables = ValueTables.from_json(stored.values)
-        # A stored session was accepted when it was created: restore it whatever the limits.
-        setup = resolve(config, tables, max_states=max(self.max_states, 10_000_000), max_bytes=None)
-        session = Session(stored.id, config, setup, stored.created, self.store, self._executor)
-        session.replay(stored.steps, stored.plans)
-        return session
-
     # ------------------------------------------------------------------- API
     def restore(self, ids: Iterable[str] | None = None) -> int:
         """Load and replay stored sessions (all, or only ``ids``); returns how many.
@@ -154,7 +144,9 @@ class SessionService:
                 return None
             if not isinstance(stored.config, Mapping) or not isinstance(stored.values, Mapping):
                 raise StoreError(f"db: session {sid} has a corrupt record (not JSON objects)")
-            return self._build(stored)
+            # A stored session was accepted when it was created: restore it whatever the limits.
+            limit = max(self.max_states, RESTORE_MAX_STATES)
+            return restore_session(stored, self.store, self._executor, max_states=limit)
         except (ApomdpError, TypeError, ValueError, KeyError, OverflowError) as e:
             logger.error("session %s not restored: %s", sid, e)
             self.restore_errors[sid] = str(e)

@@ -29,8 +29,9 @@ import itertools
 import logging
 import threading
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import Executor
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
@@ -39,11 +40,11 @@ from apomdp.agent.agent import PlanResult
 from apomdp.core.counts import TransitionCounts
 from apomdp.core.factored import FactoredCounts
 from apomdp.core.learners import TransitionLearner
-from apomdp.core.values import state_ranks
+from apomdp.core.values import ValueTables, state_ranks
 from apomdp.server.config import SessionConfig
 from apomdp.server.errors import NotFound
-from apomdp.server.setup import SessionSetup
-from apomdp.server.store import PlanRow, StepRow, Store, StoreError
+from apomdp.server.setup import SessionSetup, resolve
+from apomdp.server.store import PlanRow, StepRow, Store, StoredSession, StoreError
 from apomdp.server.views import FactorTable, ModelSnapshot, SessionStatus, StepResult
 
 FloatArray = NDArray[np.float64]
@@ -53,6 +54,37 @@ logger = logging.getLogger(__name__)
 
 def _count(x: float) -> int | float:
     return int(x) if float(x).is_integer() else float(x)
+
+
+@dataclass(frozen=True, eq=False)
+class ReplayedStep:
+    """One step as :meth:`Session.replay` re-ran it: what its ``on_step`` callback receives.
+
+    Attributes
+    ----------
+    row
+        The logged step (flat state, the action taken, wall time).
+    result
+        What the step answered: the logged action (the truth), with the reward ``R(s, a)`` of
+        that action, the mean entropy ``H(T)`` and the policy version at acting time, all
+        recomputed by the replay (the values the live step reported).
+    """
+
+    row: StepRow
+    result: StepResult
+    _session: Session
+
+    @property
+    def observation(self) -> tuple[int, ...]:
+        """The logged state as 1-based levels, in the scenario's variable order."""
+        return self._session.scenario.space.state(self.row.state)
+
+    def model(self) -> ModelSnapshot:
+        """The learned model at this step's acting time.
+
+        Valid only while the callback runs (the replay goes on afterwards).
+        """
+        return self._session._model_snapshot()
 
 
 class Session:
@@ -229,11 +261,25 @@ class Session:
             return self._lock.wait_for(lambda: not self._planning, timeout)
 
     # ----------------------------------------------------------------- replay
-    def replay(self, steps: Sequence[StepRow], plans: Sequence[PlanRow]) -> None:
+    def replay(
+        self,
+        steps: Sequence[StepRow],
+        plans: Sequence[PlanRow],
+        on_step: Callable[[ReplayedStep], None] | None = None,
+    ) -> None:
         """Rebuild the state from the step log (and plan log) of a fresh session.
 
         The logged actions are the truth for the transitions; a recomputed action that
         differs from the logged one is counted in :attr:`replay_mismatches` (and logged).
+
+        Parameters
+        ----------
+        steps, plans
+            The session's logs, in order (as :meth:`Store.load` returns them).
+        on_step
+            Optional callback, called (under the session's lock: it must not call the
+            session's public methods) after each replayed step, before the plans installed
+            after that step, with a :class:`ReplayedStep`.
 
         Raises
         ------
@@ -257,10 +303,12 @@ class Session:
                     raise StoreError(f"db: session {self.id} has a corrupt step {row.step}")
                 if not 0 <= row.action < self.scenario.n_actions:
                     raise StoreError(f"db: session {self.id} has a corrupt step {row.step}")
-                action, _, _, due = self._advance(row.state)
+                action, reward, entropy, due = self._advance(row.state)
                 if action != row.action:
                     self.replay_mismatches += 1
                 self._commit(row.state, row.action, due)
+                if on_step is not None:
+                    on_step(self._replayed(row, action, reward, entropy))
                 while ei < len(events) and events[ei][0] == k:
                     if events[ei][1]:
                         assert pending is not None
@@ -281,6 +329,20 @@ class Session:
                 )
             if self.background and self._last_due > self._last_snapshot:
                 self._start_plan()  # a due re-plan was lost with the previous process
+
+    def _replayed(self, row: StepRow, action: int, reward: float, entropy: float) -> ReplayedStep:
+        """(lock held) What ``on_step`` gets for a replayed step (``action``: recomputed)."""
+        if action != row.action:  # the logged action is the truth: its reward
+            reward = float(self.agent.reward_of(row.action))
+        result = StepResult(
+            row.action,
+            self.scenario.actions.name(row.action),
+            self.steps,
+            self.agent.policy_version,
+            reward,
+            entropy,
+        )
+        return ReplayedStep(row, result, self)
 
     # ------------------------------------------------------------ inspection
     def status(self) -> SessionStatus:
@@ -321,31 +383,72 @@ class Session:
         """The learned (effective) counts: flat cells, or a factored model's tables."""
         with self._lock:
             self._check_open()
-            c = self.agent.counts
-            cells: tuple[tuple[int, int, int, int | float], ...] = ()
-            factors: tuple[FactorTable, ...] = ()
-            if isinstance(c, TransitionCounts):
-                _, a, s, s2, n = c.cells()
-                cells = tuple(
-                    (int(x), int(y), int(z), _count(m))
-                    for x, y, z, m in zip(a, s, s2, n, strict=True)
-                )
-            elif isinstance(c, FactoredCounts):
-                names = c.space.variables
-                factors = tuple(
-                    FactorTable(
-                        names[v],
-                        tuple(names[p] for p in c.parents[v]),
-                        tuple(tuple(tuple(float(x) for x in row) for row in m) for m in table),
-                    )
-                    for v, table in enumerate(c.factor_counts())
-                )
-            return ModelSnapshot(
-                c.n_states,
-                c.n_actions,
-                c.prior,
-                int(self.agent.steps),
-                cells,
-                float(c.n_samples),
-                factors,
+            return self._model_snapshot()
+
+    def _model_snapshot(self) -> ModelSnapshot:
+        """(lock held) :meth:`model`'s snapshot."""
+        c = self.agent.counts
+        cells: tuple[tuple[int, int, int, int | float], ...] = ()
+        factors: tuple[FactorTable, ...] = ()
+        if isinstance(c, TransitionCounts):
+            _, a, s, s2, n = c.cells()
+            cells = tuple(
+                (int(x), int(y), int(z), _count(m)) for x, y, z, m in zip(a, s, s2, n, strict=True)
             )
+        elif isinstance(c, FactoredCounts):
+            names = c.space.variables
+            factors = tuple(
+                FactorTable(
+                    names[v],
+                    tuple(names[p] for p in c.parents[v]),
+                    tuple(tuple(tuple(float(x) for x in row) for row in m) for m in table),
+                )
+                for v, table in enumerate(c.factor_counts())
+            )
+        return ModelSnapshot(
+            c.n_states,
+            c.n_actions,
+            c.prior,
+            int(self.agent.steps),
+            cells,
+            float(c.n_samples),
+            factors,
+        )
+
+
+#: Largest scenario a stored session is rebuilt with: it was accepted when it was created, so
+#: it is restored whatever the service's present limits.
+RESTORE_MAX_STATES = 10_000_000
+
+
+def restore_session(
+    stored: StoredSession,
+    store: Store,
+    executor: Executor,
+    on_step: Callable[[ReplayedStep], None] | None = None,
+    max_states: int = RESTORE_MAX_STATES,
+) -> Session:
+    """A stored session rebuilt: a fresh session replaying its logs (see :meth:`Session.replay`).
+
+    Parameters
+    ----------
+    stored
+        The session as :meth:`Store.load` returned it.
+    store, executor
+        Where the rebuilt session commits and re-plans.
+    on_step
+        Passed to :meth:`Session.replay`.
+    max_states
+        Largest scenario rebuilt (default :data:`RESTORE_MAX_STATES`).
+
+    Raises
+    ------
+    ApomdpError
+        If its configuration is refused by this version, or its logs are inconsistent.
+    """
+    config = SessionConfig.from_mapping(stored.config)
+    tables = ValueTables.from_json(stored.values)
+    setup = resolve(config, tables, max_states=max_states, max_bytes=None)
+    session = Session(stored.id, config, setup, stored.created, store, executor)
+    session.replay(stored.steps, stored.plans, on_step)
+    return session
