@@ -15,7 +15,7 @@ SRC = Path(__file__).resolve().parents[1] / "src" / "apomdp"
 
 #: Layers, lowest first (DESIGN.md §2). A module may import its own layer and those below.
 LAYERS = (
-    ("apomdp.errors",),
+    ("apomdp.errors", "apomdp.srv", "apomdp.msg"),  # srv, msg: generated ROS 1 messages
     ("apomdp.core",),
     ("apomdp.solvers", "apomdp.formats"),
     ("apomdp.agent",),

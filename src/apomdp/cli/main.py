@@ -24,6 +24,7 @@ from apomdp.cli import (  # noqa: E402
     experiment_cmds,
     export_cmds,
     model_cmds,
+    ros1_cmds,
     server_cmds,
     simulate_cmds,
 )
@@ -53,6 +54,7 @@ def build_parser() -> argparse.ArgumentParser:
     experiment_cmds.register(sub)
     server_cmds.register(sub)
     export_cmds.register(sub)
+    ros1_cmds.register(sub)
     return parser
 
 

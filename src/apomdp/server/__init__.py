@@ -18,6 +18,8 @@ each:
   (``apomdp serve``); :mod:`apomdp.server.docs`: its docs pages, served offline;
 - :mod:`apomdp.server.conductor`: plays simulated users against a server (``apomdp conduct``);
 - :mod:`apomdp.server.interact`: a person at a terminal plays the user (``apomdp interact``);
+- :mod:`apomdp.server.ros1`: the ROS 1 node serving ``apomdp/get_action`` (``apomdp ros1``;
+  its messages are generated into :mod:`apomdp.srv` and :mod:`apomdp.msg` from ``ros/``);
 - :mod:`apomdp.client`: the HTTP client.
 
 ``python -m apomdp.server`` runs the server like ``apomdp serve``.

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import logging
 import os
+import re
 import threading
 import time
 import uuid
@@ -35,6 +36,27 @@ logger = logging.getLogger(__name__)
 
 #: Most sessions one service keeps.
 DEFAULT_MAX_SESSIONS = 10_000
+
+#: What a caller-chosen session id may be (a generated one is 32 hex digits).
+SESSION_ID = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,63}")
+
+
+def check_session_id(session_id: str, field_name: str = "session") -> str:
+    """A caller-chosen session id, checked.
+
+    Raises
+    ------
+    ValidationError
+        Unless it is 1 to 64 letters, digits, ``_``, ``.`` or ``-``, starting with a letter or
+        digit.
+    """
+    if not isinstance(session_id, str) or SESSION_ID.fullmatch(session_id) is None:
+        raise ValidationError(
+            field_name,
+            "must be 1 to 64 letters, digits, '_', '.' or '-' (starting with a letter or "
+            f"digit), got {shown(session_id)}",
+        )
+    return session_id
 
 
 class SessionService:
@@ -152,22 +174,38 @@ class SessionService:
             self.restore_errors[sid] = str(e)
             return None
 
-    def create(self, config: SessionConfig | Mapping[str, Any]) -> str:
+    def create(
+        self, config: SessionConfig | Mapping[str, Any], session_id: str | None = None
+    ) -> str:
         """Start a session; returns its id.
+
+        Parameters
+        ----------
+        config
+            The session's configuration.
+        session_id
+            Its id (see :func:`check_session_id`); default a new random one.
 
         Raises
         ------
         ValidationError
-            Naming the offending field (nothing is recorded then).
+            Naming the offending field, or ``session`` if ``session_id`` is taken (nothing
+            is recorded then).
         """
         cfg = config if isinstance(config, SessionConfig) else SessionConfig.from_mapping(config)
+        if session_id is not None:
+            check_session_id(session_id)
         cfg = pin_defaults(with_seed(cfg))
         setup = resolve(cfg, max_states=self.max_states, max_bytes=self.max_session_bytes)
         with self._lock:
             self._check_ready()
             if len(self._sessions) >= self.max_sessions:
                 raise LimitExceeded(f"sessions: at most {self.max_sessions} sessions at once")
-        sid = uuid.uuid4().hex
+            if session_id is not None and (
+                session_id in self._sessions or session_id in self.store.session_ids()
+            ):
+                raise ValidationError("session", f"{session_id!r} exists already")
+        sid = session_id if session_id is not None else uuid.uuid4().hex
         created = time.time()
         session = Session(sid, cfg, setup, created, self.store, self._executor)
         self.store.create_session(sid, cfg.to_json(), setup.tables.to_json(), created)
