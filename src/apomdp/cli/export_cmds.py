@@ -55,6 +55,10 @@ def _recording(args: argparse.Namespace) -> Any:
     return session_recording(db, args.source)
 
 
+def _many(n: int, one: str, many: str | None = None) -> str:
+    return f"{n} {one if n == 1 else (many or one + 's')}"
+
+
 def cmd_export(args: argparse.Namespace) -> int:
     """Write the recording and print what was written."""
     from apomdp.cli.output import notice, strict_json
@@ -69,8 +73,9 @@ def cmd_export(args: argparse.Namespace) -> int:
     if written.note:
         notice("export")(written.note)
     print(
-        f"wrote {written.decisions} decisions and {written.models} model "
-        f"summaries of {written.session_id} to {written.path} ({written.bytes} bytes)"
+        f"wrote {_many(written.decisions, 'decision')} and "
+        f"{_many(written.models, 'model summary', 'model summaries')} of {written.session_id} "
+        f"to {written.path} ({written.bytes} bytes)"
     )
     return 0
 
