@@ -158,3 +158,78 @@ def test_the_messages_for_sequences_are_unchanged(state, message):
     with pytest.raises(ValidationError) as e:
         PAPER.validate_state(state, "observation")
     assert str(e.value) == message
+
+
+# ------------------------------------------------------------------ level labels
+def _labelled() -> StateSpace:
+    return StateSpace.from_mapping({"satisfaction": 3, "distance": ["near", "ok", "far"]})
+
+
+def test_labels_name_levels_in_order_and_leave_the_indexing_alone():
+    space = _labelled()
+    plain = StateSpace.from_mapping({"satisfaction": 3, "distance": 3})
+    assert space.levels == (3, 3) and space.labels == (None, ("near", "ok", "far"))
+    assert space.labelled and not plain.labelled and plain.labels == (None, None)
+    assert [space.index(s) for s in space] == [plain.index(s) for s in plain] == list(range(9))
+    assert space.level_label(1, 1) == "near" and space.level_label(0, 3) == "3"
+    assert space.format_state((2, 3)) == "satisfaction=2, distance=far"
+    assert space != plain  # the labels are part of the space
+
+
+def test_a_label_is_accepted_wherever_a_level_is():
+    space = _labelled()
+    assert space.validate_state([2, "ok"]) == (2, 2)
+    assert space.validate_state([2, 2]) == (2, 2)
+    assert space.validate_state({"distance": "far", "satisfaction": 1}) == (1, 3)
+    assert space.index({"distance": "near", "satisfaction": 3}) == 6
+    assert space.level_of(1, "far") == 3 and space.level_of(1, 2) == 2
+
+
+@pytest.mark.parametrize(
+    ("state", "message"),
+    [
+        (
+            [2, "close"],
+            "observation.distance: unknown label 'close' (levels: near, ok, far, or 1..3)",
+        ),
+        ([2, 4], "observation.distance: must be in 1..3, got 4"),
+        (
+            [2, 1.5],
+            "observation.distance: must be an integer in 1..3 or one of near, ok, far, got 1.5",
+        ),
+        (["ok", 1], "observation.satisfaction: must be an integer, got 'ok'"),
+        ({"satisfaction": 1, "distance": "Near"}, "observation.distance: unknown label 'Near'"),
+    ],
+)
+def test_unknown_labels_are_refused_naming_the_variable(state, message):
+    with pytest.raises(ValidationError) as e:
+        _labelled().validate_state(state, "observation")
+    assert str(e.value).startswith(message)
+
+
+@pytest.mark.parametrize(
+    ("labels", "message"),
+    [
+        (["near", "near", "far"], "variables.distance: duplicate label 'near'"),
+        (["near", "far"], None),  # two labels: two levels (from_mapping counts them)
+        (["1", "2", "3"], "variables.distance: '1' is not a valid level label"),
+        (["near", " ok", "far"], "variables.distance: ' ok' is not a valid level label"),
+        (["near", 'o"k', "far"], "variables.distance: 'o\"k' is not a valid level label"),
+        (["near", "", "far"], "variables.distance: '' is not a valid level label"),
+    ],
+)
+def test_bad_labels_are_refused(labels, message):
+    if message is None:
+        assert StateSpace.from_mapping({"distance": labels}).levels == (2,)
+        return
+    with pytest.raises(ValidationError) as e:
+        StateSpace.from_mapping({"distance": labels})
+    assert str(e.value).startswith(message)
+
+
+def test_label_lists_must_match_the_levels():
+    with pytest.raises(ValidationError, match=r"^variables\.d: 2 labels given for 3 levels$"):
+        StateSpace(("d",), (3,), (("a", "b"),))
+    with pytest.raises(ValidationError, match=r"^labels: 1 label lists given for 2 variables$"):
+        StateSpace(("d", "e"), (2, 2), (("a", "b"),))
+    assert StateSpace(("d", "e"), (2, 2), (None, ("x y", "z"))).level_label(1, 1) == "x y"

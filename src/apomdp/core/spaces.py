@@ -3,7 +3,14 @@
 A user state is a tuple of discrete variables with 1-based levels, as in the paper
 (``satisfaction`` in 1..3, ...). :class:`StateSpace` is the only place where the mapping between
 such tuples and flat indices ``0..S-1`` lives. The ordering is row-major: the *last* variable
-varies fastest, so lexicographic order of tuples equals the order of flat indices.
+varies fastest (the first slowest), so lexicographic order of tuples equals the order of flat
+indices.
+
+A variable's levels may carry labels in the robot's words (``distance``: ``near``, ``ok``,
+``far`` for levels 1, 2, 3). A label is accepted wherever a level is
+(:meth:`StateSpace.validate_state`, :meth:`StateSpace.level_of`) and shown in printouts
+(:meth:`StateSpace.level_label`, :meth:`StateSpace.format_state`); internally a state is
+always its levels.
 """
 
 from __future__ import annotations
@@ -19,6 +26,12 @@ from numpy.typing import NDArray
 from apomdp.errors import ValidationError
 
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+#: A level label: 1 to 40 characters, no surrounding blanks, no quote or control character,
+#: and not a number (a number is a level).
+_LABEL = re.compile(r"^[^\s\"'\x00-\x1f](?:[^\"'\x00-\x1f]{0,38}[^\s\"'\x00-\x1f])?$")
+_NUMBER = re.compile(r"^[+-]?(\d+(\.\d*)?|\.\d+)([eE][+-]?\d+)?$")
+
+Labels = tuple[tuple[str, ...] | None, ...]
 
 IntArray = NDArray[np.int64]
 
@@ -52,21 +65,30 @@ class StateSpace:
     levels
         Number of levels of each variable (``>= 1``); a variable with ``n`` levels takes the
         values ``1..n``.
+    labels
+        Optional names of the levels: per variable ``None`` (levels shown as numbers) or one
+        distinct label per level, in level order (default: no labels).
 
     Examples
     --------
-    >>> space = StateSpace.from_mapping({"satisfaction": 3, "volume": 3})
+    >>> space = StateSpace.from_mapping({"satisfaction": 3, "distance": ["near", "ok", "far"]})
     >>> space.n_states
     9
     >>> space.index((2, 3))
     5
     >>> space.state(5)
     (2, 3)
+    >>> space.validate_state({"distance": "ok", "satisfaction": 1})
+    (1, 2)
+    >>> space.format_state((1, 2))
+    'satisfaction=1, distance=ok'
     """
 
     variables: tuple[str, ...]
     levels: tuple[int, ...]
+    labels: Labels = ()
     _strides: tuple[int, ...] = field(init=False, repr=False, compare=False)
+    _by_label: tuple[dict[str, int], ...] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         names = _check_names(list(self.variables), "variables")
@@ -88,14 +110,100 @@ class StateSpace:
         for n in reversed(lv):
             strides.append(acc)
             acc *= int(n)
+        labels = self._check_labels(names, lv)
         object.__setattr__(self, "variables", names)
         object.__setattr__(self, "levels", tuple(int(n) for n in lv))
+        object.__setattr__(self, "labels", labels)
         object.__setattr__(self, "_strides", tuple(reversed(strides)))
+        object.__setattr__(
+            self,
+            "_by_label",
+            tuple({x: k + 1 for k, x in enumerate(ls)} if ls else {} for ls in labels),
+        )
+
+    def _check_labels(self, names: tuple[str, ...], levels: tuple[int, ...]) -> Labels:
+        given = tuple(self.labels)
+        if not given:
+            return (None,) * len(names)
+        if len(given) != len(names):
+            raise ValidationError(
+                "labels", f"{len(given)} label lists given for {len(names)} variables"
+            )
+        out: list[tuple[str, ...] | None] = []
+        raw: tuple[object, ...] = given  # as given by the caller, checked here
+        for name, n, ls in zip(names, levels, raw, strict=True):
+            if ls is None:
+                out.append(None)
+                continue
+            if not isinstance(ls, Sequence) or isinstance(ls, str):
+                raise ValidationError(f"variables.{name}", "labels must be a list of strings")
+            if len(ls) != n:
+                raise ValidationError(f"variables.{name}", f"{len(ls)} labels given for {n} levels")
+            seen: set[str] = set()
+            for x in ls:
+                if not isinstance(x, str) or not _LABEL.match(x) or _NUMBER.match(x):
+                    raise ValidationError(
+                        f"variables.{name}",
+                        f"{x!r} is not a valid level label (1 to 40 characters, no quotes, "
+                        "no leading or trailing blank, not a number)",
+                    )
+                if x in seen:
+                    raise ValidationError(f"variables.{name}", f"duplicate label {x!r}")
+                seen.add(x)
+            out.append(tuple(ls))
+        return tuple(out)
 
     @classmethod
-    def from_mapping(cls, variables: Mapping[str, int]) -> StateSpace:
-        """Build a space from ``{name: n_levels}`` (insertion order is the variable order)."""
-        return cls(tuple(variables.keys()), tuple(variables.values()))
+    def from_mapping(cls, variables: Mapping[str, int | Sequence[str]]) -> StateSpace:
+        """Build a space from ``{name: n_levels or [labels]}`` (insertion order is the order).
+
+        A list of labels gives the variable as many levels as labels, named in level order.
+        """
+        levels: list[int] = []
+        labels: list[tuple[str, ...] | None] = []
+        for spec in variables.values():
+            if isinstance(spec, Sequence) and not isinstance(spec, str | bytes):
+                levels.append(len(spec))
+                labels.append(tuple(spec))
+            else:
+                levels.append(spec)  # type: ignore[arg-type]  # checked in __post_init__
+                labels.append(None)
+        has_labels = any(x is not None for x in labels)
+        return cls(tuple(variables.keys()), tuple(levels), tuple(labels) if has_labels else ())
+
+    @property
+    def labelled(self) -> bool:
+        """Whether any variable's levels have labels."""
+        return any(x is not None for x in self.labels)
+
+    def level_label(self, variable: int, level: int) -> str:
+        """How level ``level`` (1-based) of variable number ``variable`` is shown: its label,
+        or the number."""
+        ls = self.labels[variable]
+        return ls[level - 1] if ls is not None else str(level)
+
+    def level_of(self, variable: int, value: int | str, field_name: str = "state") -> int:
+        """The level of variable number ``variable`` given as a level or a label.
+
+        Raises
+        ------
+        ValidationError
+            Naming ``<field_name>.<variable>``, for an unknown label or a level out of range.
+        """
+        return self._level(
+            self.variables[variable],
+            self.levels[variable],
+            value,
+            field_name,
+            self._by_label[variable],
+        )
+
+    def format_state(self, state: Sequence[int]) -> str:
+        """``"satisfaction=2, distance=near"``: a state with its labels (1-based levels in)."""
+        return ", ".join(
+            f"{name}={self.level_label(v, int(level))}"
+            for v, (name, level) in enumerate(zip(self.variables, state, strict=True))
+        )
 
     @property
     def n_variables(self) -> int:
@@ -120,15 +228,16 @@ class StateSpace:
             ) from None
 
     def validate_state(
-        self, state: Sequence[int] | Mapping[str, int], field_name: str = "state"
+        self, state: Sequence[int | str] | Mapping[str, int | str], field_name: str = "state"
     ) -> tuple[int, ...]:
         """Check a factored state and return it as a tuple of ints, in variable order.
 
         Parameters
         ----------
         state
-            One 1-based level per variable, either in variable order (a sequence) or by name
-            (a mapping ``{variable: level}`` naming every variable once, in any order).
+            One 1-based level (or, for a labelled variable, its label) per variable, either in
+            variable order (a sequence) or by name (a mapping ``{variable: level}`` naming
+            every variable once, in any order).
         field_name
             What the state is called in error messages (``"observation"``).
 
@@ -156,20 +265,35 @@ class StateSpace:
                 f"got {len(state)}",
             )
         return tuple(
-            self._level(name, n, v, field_name)
-            for name, n, v in zip(self.variables, self.levels, state, strict=True)
+            self._level(name, n, v, field_name, by_label)
+            for name, n, v, by_label in zip(
+                self.variables, self.levels, state, self._by_label, strict=True
+            )
         )
 
     @staticmethod
-    def _level(name: str, n: int, v: object, field_name: str) -> int:
-        """One variable's level, checked (an integer in ``1..n``)."""
+    def _level(name: str, n: int, v: object, field_name: str, by_label: Mapping[str, int]) -> int:
+        """One variable's level, checked (an integer in ``1..n``, or one of its labels)."""
+        if isinstance(v, str) and by_label:
+            if v in by_label:
+                return by_label[v]
+            shown = repr(v) if len(repr(v)) <= 40 else repr(v)[:37] + "..."
+            raise ValidationError(
+                f"{field_name}.{name}",
+                f"unknown label {shown} (levels: {', '.join(by_label)}, or 1..{n})",
+            )
         if isinstance(v, bool) or not isinstance(v, int | np.integer):
-            raise ValidationError(f"{field_name}.{name}", f"must be an integer, got {v!r}")
+            what = (
+                f"an integer in 1..{n} or one of {', '.join(by_label)}"
+                if by_label
+                else "an integer"
+            )
+            raise ValidationError(f"{field_name}.{name}", f"must be {what}, got {v!r}")
         if not 1 <= int(v) <= n:
             raise ValidationError(f"{field_name}.{name}", f"must be in 1..{n}, got {int(v)}")
         return int(v)
 
-    def _validate_named(self, state: Mapping[str, int], field_name: str) -> tuple[int, ...]:
+    def _validate_named(self, state: Mapping[str, int | str], field_name: str) -> tuple[int, ...]:
         """:meth:`validate_state` of a mapping ``{variable: level}``."""
         known = f"(variables: {', '.join(self.variables)})"
         for key in state:
@@ -178,14 +302,14 @@ class StateSpace:
                     raise ValidationError(f"{field_name}.{key}", f"unknown variable {known}")
                 shown = repr(key) if len(repr(key)) <= 40 else repr(key)[:37] + "..."
                 raise ValidationError(field_name, f"unknown variable {shown} {known}")
-        out = []
+        out: list[int] = []
         for name, n in zip(self.variables, self.levels, strict=True):
             if name not in state:
                 raise ValidationError(f"{field_name}.{name}", f"required variable missing {known}")
-            out.append(self._level(name, n, state[name], field_name))
+            out.append(self._level(name, n, state[name], field_name, self._by_label[len(out)]))
         return tuple(out)
 
-    def index(self, state: Sequence[int] | Mapping[str, int]) -> int:
+    def index(self, state: Sequence[int | str] | Mapping[str, int | str]) -> int:
         """Flat index of a factored state (1-based levels, in order or by name)."""
         s = self.validate_state(state)
         return sum((v - 1) * st for v, st in zip(s, self._strides, strict=True))
