@@ -8,7 +8,9 @@ library itself never prints.
 
 from __future__ import annotations
 
+import difflib
 import re
+from collections.abc import Iterable
 
 # Characters that break a line or a terminal (C0/C1 controls but tab, line/paragraph separators):
 # shown escaped, so that a message stays one line whatever the input quoted in it (a TOML key
@@ -21,6 +23,18 @@ def one_line(text: str) -> str:
     if text.isprintable():
         return text
     return _UNPRINTABLE.sub(lambda m: repr(m.group())[1:-1], text)
+
+
+def did_you_mean(word: object, candidates: Iterable[str]) -> str:
+    """``"did you mean 'isvr'? "`` for the candidate nearest a mistyped ``word``, else ``""``.
+
+    Meant to open the parenthesis of a message that then lists the allowed values:
+    ``f"unknown reward 'isvrr' ({did_you_mean(...)}choose from ...)"``.
+    """
+    if not isinstance(word, str):
+        return ""
+    near = difflib.get_close_matches(word, list(candidates), n=1, cutoff=0.6)
+    return f"did you mean {near[0]!r}? " if near else ""
 
 
 class ApomdpError(Exception):

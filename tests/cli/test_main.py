@@ -59,6 +59,26 @@ def test_table1_small(capsys):
         (["simulate", "--scenario", "galaxy"], "unknown scenario 'galaxy'"),
         (["simulate", "--reward", "svr", "--info-weight", "2"], "svr has no information term"),
         (["frobnicate"], "invalid choice"),
+        # Mistyped words get the nearest one suggested.
+        (
+            ["simlate"],
+            "apomdp: error: argument COMMAND: invalid choice: 'simlate' (did you mean "
+            "'simulate'? choose from 'simulate', ",
+        ),
+        (
+            ["simulate", "--trials", "3", "--trails", "4"],
+            "apomdp simulate: error: unrecognized arguments: --trails 4 (--trails: did you mean "
+            "'--trials'?)",
+        ),
+        (
+            ["simulate", "--replan-evry=3"],
+            "unrecognized arguments: --replan-evry=3 (--replan-evry: did you mean "
+            "'--replan-every'?)",
+        ),
+        (["simulate", "--reward", "isvrr"], "unknown reward 'isvrr' (did you mean 'isvr'? choose"),
+        (["solve", "x.pomdp", "--solver", "pbvii"], "(did you mean 'pbvi'? choose from 'sarsop'"),
+        (["simulate", "--solver", "qmpd"], "unknown solver 'qmpd' (did you mean 'qmdp'? choose"),
+        (["simulate", "--zzz"], "apomdp simulate: error: unrecognized arguments: --zzz\n"),
     ],
 )
 def test_bad_input_exits_2_with_one_line(capsys, argv, needle):

@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import logging
 import os
+import re
 import sys
 from collections.abc import Sequence
 from concurrent.futures.process import BrokenProcessPool
@@ -28,16 +29,47 @@ from apomdp.cli import (  # noqa: E402
     server_cmds,
     simulate_cmds,
 )
-from apomdp.errors import ApomdpError  # noqa: E402
+from apomdp.errors import ApomdpError, did_you_mean  # noqa: E402
 
 EXIT_USAGE = 2
 
 
+#: argparse's message for a value outside an option's choices.
+_INVALID_CHOICE = re.compile(
+    r"invalid choice: '(?P<word>[^']*)' \((?P<rest>choose from (?P<choices>.*))\)$"
+)
+
+
+def _suggest_choice(message: str) -> str:
+    """argparse's invalid-choice message, with the nearest choice suggested."""
+    m = _INVALID_CHOICE.search(message)
+    if m is None:
+        return message
+    choices = [c.strip().strip("'") for c in m.group("choices").split(",")]
+    hint = did_you_mean(m.group("word"), choices)
+    return message[: m.start("rest")] + hint + message[m.start("rest") :] if hint else message
+
+
+def _unrecognized(parser: argparse.ArgumentParser, extras: Sequence[str]) -> str:
+    """``unrecognized arguments: ...``, with the nearest option of ``parser`` for each."""
+    options = [o for a in parser._actions for o in a.option_strings if o.startswith("--")]
+    hints = []
+    for word in extras:
+        if word.startswith("--"):
+            flag = word.split("=", 1)[0]
+            near = did_you_mean(flag, options)
+            if near:
+                hints.append(f"{flag}: {near.strip()}")
+    text = f"unrecognized arguments: {' '.join(extras)}"
+    return f"{text} ({'; '.join(hints)})" if hints else text
+
+
 class _Parser(argparse.ArgumentParser):
-    """An argument parser whose errors are a single line (and exit code 2)."""
+    """An argument parser whose errors are a single line (and exit code 2), suggesting the
+    nearest choice for a mistyped one."""
 
     def error(self, message: str) -> NoReturn:
-        self.exit(EXIT_USAGE, f"{self.prog}: error: {message}\n")
+        self.exit(EXIT_USAGE, f"{self.prog}: error: {_suggest_choice(message)}\n")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -61,7 +93,11 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``apomdp`` console script."""
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args, extras = parser.parse_known_args(argv)
+    if extras:  # named by the verb's parser, which knows the options to suggest
+        verbs = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+        verb = verbs.choices[args.command]
+        verb.error(_unrecognized(verb, extras))
     if not logging.getLogger().handlers:
         logging.basicConfig(level=logging.WARNING, format="apomdp: warning: %(message)s")
     try:

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from typing import Any, Protocol
 
 from apomdp.core.values import ValueTables
-from apomdp.errors import ValidationError
+from apomdp.errors import ValidationError, did_you_mean
 
 
 def shown(value: Any, limit: int = 40) -> str:
@@ -159,7 +159,9 @@ class Choice:
             )
         if value not in allowed:
             raise ValidationError(
-                where, f"unknown {self.what} {shown(value)} (choose from {', '.join(allowed)})"
+                where,
+                f"unknown {self.what} {shown(value)} ({did_you_mean(value, allowed)}choose from "
+                f"{', '.join(allowed)})",
             )
         return value
 

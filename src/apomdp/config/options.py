@@ -9,13 +9,12 @@ knob given where it does not apply. Errors name the knob the way the surface spe
 
 from __future__ import annotations
 
-import difflib
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 from apomdp.config.fields import BY_NAME, Knob, Surface, knobs
-from apomdp.errors import ValidationError
+from apomdp.errors import ValidationError, did_you_mean
 
 #: Renders a knob's name for messages (``str`` for spec keys and session fields).
 Namer = Callable[[str], str]
@@ -59,8 +58,7 @@ class Options:
 
 def unknown_key(key: str, where: str, allowed: Sequence[str]) -> ValidationError:
     """The error for an unknown key, with the nearest allowed one as a hint."""
-    near = difflib.get_close_matches(key, list(allowed), n=1)
-    hint = f"did you mean {near[0]!r}? " if near else ""
+    hint = did_you_mean(key, allowed)
     return ValidationError(where, f"unknown key ({hint}allowed: {', '.join(sorted(allowed))})")
 
 

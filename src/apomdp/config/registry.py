@@ -35,7 +35,7 @@ from apomdp.core.strategies import (
     PosteriorSamplingFamily,
     RMaxFamily,
 )
-from apomdp.errors import ParseError, ValidationError
+from apomdp.errors import ParseError, ValidationError, did_you_mean
 from apomdp.formats.toml_file import parse_toml, read_toml_text
 from apomdp.simulation.scenarios import BUILTIN, Scenario, load_scenario, scenario_from_mapping
 from apomdp.simulation.users import (
@@ -117,8 +117,8 @@ def unknown_reward(name: object) -> ValidationError:
     """The error for a reward name that is not registered."""
     return ValidationError(
         "reward",
-        f"unknown reward {name!r} (choose from {', '.join(PAPER_REWARDS)}) "
-        f"or exploration strategy ({', '.join(STRATEGIES)})",
+        f"unknown reward {name!r} ({did_you_mean(name, [*PAPER_REWARDS, *STRATEGIES])}choose "
+        f"from {', '.join(PAPER_REWARDS)}) or exploration strategy ({', '.join(STRATEGIES)})",
     )
 
 
@@ -209,7 +209,10 @@ def mdp_solver(name: str, tolerance: float = 1e-3, max_iterations: int = 100) ->
         return ValueIteration(tolerance, max_iterations)
     if name == "pi":
         return PolicyIteration()
-    raise ValidationError("mdp_solver", f"unknown {name!r} (choose from {', '.join(MDP_SOLVERS)})")
+    raise ValidationError(
+        "mdp_solver",
+        f"unknown {name!r} ({did_you_mean(name, MDP_SOLVERS)}choose from {', '.join(MDP_SOLVERS)})",
+    )
 
 
 def planner(
@@ -225,7 +228,10 @@ def planner(
         from apomdp.solvers.sarsop import SARSOPSolver
 
         return SARSOPSolver(warm_start=warm_start, **sarsop)
-    raise ValidationError("solver", f"unknown solver {name!r} (choose from {', '.join(SOLVERS)})")
+    raise ValidationError(
+        "solver",
+        f"unknown solver {name!r} ({did_you_mean(name, SOLVERS)}choose from {', '.join(SOLVERS)})",
+    )
 
 
 def users(
@@ -255,7 +261,9 @@ def users(
         return ChangingUsers(drift=drift)
     if name == "abrupt":
         return ChangingUsers(change_at=change_at)
-    raise ValidationError("users", f"unknown {name!r} (choose from {', '.join(USERS)})")
+    raise ValidationError(
+        "users", f"unknown {name!r} ({did_you_mean(name, USERS)}choose from {', '.join(USERS)})"
+    )
 
 
 def schedule(replan_every: int) -> ReplanSchedule:
