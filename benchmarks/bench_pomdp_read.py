@@ -18,8 +18,9 @@ from pathlib import Path
 
 from apomdp.errors import ParseError
 from apomdp.formats import parse_pomdp, read_pomdp, write_pomdp
+from problems import BENCH
 
-DEFAULT_DIR = Path(__file__).resolve().parents[2] / "shared" / "benchmarks"
+DEFAULT_DIR = BENCH
 
 
 def best_of(repeat: int, fn: Callable[[], object]) -> float:

@@ -19,12 +19,11 @@ import argparse
 import json
 import os
 import platform
-from pathlib import Path
 
 from apomdp.formats.pomdp_file import read_pomdp
 from apomdp.solvers.sarsop import BoundsRecord, SARSOPSolver, compile_kernels
+from problems import BENCH
 
-BENCH = Path(__file__).resolve().parents[2] / "shared" / "benchmarks"
 MID_SIZE = {"Hallway.pomdp", "Hallway2.pomdp", "tiger-grid.POMDP", "RockSample_4_4.pomdp",
             "RockSample_5_5.pomdp"}  # fmt: skip
 

@@ -18,7 +18,8 @@ import sys
 import time
 from pathlib import Path
 
-BENCH = Path(__file__).resolve().parents[2] / "shared" / "benchmarks"
+from problems import BENCH
+
 APOMDP = [str(Path(sys.executable).with_name("apomdp"))]  # the console script a user runs
 SIM = ["simulate", "--scenario", "reduced", "--iterations", "100", "--seed", "0"]
 

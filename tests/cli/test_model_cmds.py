@@ -1,5 +1,4 @@
 import json
-import os
 import shutil
 import subprocess
 import sys
@@ -14,12 +13,8 @@ from apomdp.formats.policy_file import read_policy
 from apomdp.formats.pomdp_file import read_pomdp, write_pomdp
 from apomdp.simulation.pomdp_rollout import evaluate_policy
 from tests.models import tiger
+from tests.paths import BENCHMARKS
 
-BENCHMARKS = Path(
-    os.environ.get(
-        "APOMDP_BENCHMARKS", Path(__file__).resolve().parents[3] / "shared" / "benchmarks"
-    )
-)
 needs_benchmarks = pytest.mark.skipif(not BENCHMARKS.is_dir(), reason="benchmark folder missing")
 TIGER = BENCHMARKS / "Tiger.pomdp"
 # Tiger's QMDP value at b0 (by hand): V_MDP = 10 / 0.05 = 200, Q(b0, listen) = -1 + 0.95 * 200.

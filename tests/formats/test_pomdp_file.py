@@ -1,5 +1,4 @@
 import logging
-import os
 import re
 from pathlib import Path
 
@@ -11,16 +10,12 @@ from hypothesis import strategies as st
 from apomdp.core.model import TabularPOMDP
 from apomdp.errors import ParseError, ValidationError
 from apomdp.formats import PomdpFile, parse_pomdp, read_pomdp, write_pomdp
+from tests.paths import BENCHMARKS
 
 # --------------------------------------------------------------------------------------------
 # helpers
 # --------------------------------------------------------------------------------------------
 
-BENCHMARKS = Path(
-    os.environ.get(
-        "APOMDP_BENCHMARKS", Path(__file__).resolve().parents[3] / "shared" / "benchmarks"
-    )
-)
 needs_benchmarks = pytest.mark.skipif(not BENCHMARKS.is_dir(), reason="benchmark folder missing")
 
 BASE = """\

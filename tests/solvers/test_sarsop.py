@@ -1,6 +1,5 @@
 import json
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -14,8 +13,9 @@ from apomdp.solvers.pbvi import PBVISolver
 from apomdp.solvers.qmdp import QMDPSolver
 from apomdp.solvers.sarsop import SARSOPSolver, _cache, backup, bounds, prune, sample, tree
 from tests.models import tiger
+from tests.paths import BENCHMARKS
 
-BENCH = Path(__file__).resolve().parents[3] / "shared" / "benchmarks"
+BENCH = BENCHMARKS
 REFS = json.loads((BENCH / "references.json").read_text()) if BENCH.exists() else {}
 
 
