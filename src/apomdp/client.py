@@ -191,7 +191,9 @@ class Client:
         body = {"scenario": dict(spec) if isinstance(spec, Mapping) else spec, **config}
         return str(self._request("POST", "/v1/sessions", body)["id"])
 
-    def step(self, session_id: str, observation: Sequence[int] | Mapping[str, int]) -> StepReply:
+    def step(
+        self, session_id: str, observation: Sequence[int | str] | Mapping[str, int | str]
+    ) -> StepReply:
         """Report the user's observed state; get the next action.
 
         Parameters
@@ -199,8 +201,9 @@ class Client:
         session_id
             The session.
         observation
-            The 1-based level of every state variable: in the scenario's order, or by name
-            (``{"satisfaction": 2, "volume": 1, ...}``).
+            The 1-based level of every state variable (or, for a variable with level labels,
+            its label): in the scenario's order, or by name
+            (``{"satisfaction": 2, "volume": 1, "distance": "far"}``).
         """
         levels = dict(observation) if isinstance(observation, Mapping) else list(observation)
         d = self._request("POST", f"/v1/sessions/{session_id}/step", {"observation": levels})

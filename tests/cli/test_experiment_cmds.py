@@ -108,7 +108,8 @@ def test_run_then_rerun_then_plot(cli, tiny, tmp_path):
     out = tmp_path / "out"
     code, stdout, _ = cli("run", tiny, "--out", out, "--workers", "1")
     assert code == 0
-    assert "reduced QMDP ISVR t_c=1 n=10 seed=4" in stdout
+    assert "reduced QMDP ISVR t_c=1 iterations=10 seed=4" in stdout and " n=10" not in stdout
+    assert "top-value %" in stdout.splitlines()[0]
     assert "2 computed, 0 already stored, 0 unavailable, 0 skipped" in stdout
     for name in ("table1.md", "table1.csv", "timings.md", "timings.csv", "index.html"):
         assert (out / name).stat().st_size > 100, name

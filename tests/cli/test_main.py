@@ -1,4 +1,5 @@
 import json
+import re
 import shutil
 import subprocess
 import sys
@@ -26,10 +27,28 @@ def test_simulate_json_keys(capsys):
         "final_entropy",
         "true_impact",
         "trial_seconds",
+        "top_value_percent",
     ):
         assert len(data[key]) == 2
     assert data["wall_seconds"] > 0
     assert data["trials"] == 20 and data["reward"] == "msvr"
+    assert data["top_value_percent"][0] >= data["top3_percent"][0]
+
+
+def test_simulate_shows_the_top_value_share_beside_t3(capsys):
+    code, out, _ = run(capsys, "simulate", "--scenario", "real", *FAST)
+    assert code == 0
+    header, _, row = out.splitlines()[:3]
+    names = header.split()
+    assert names[:4] == ["Solver", "Reward", "iterations", "t_c"]
+    assert names.index("top-value") == names.index("t_3") + 1
+    _, out_json, _ = run(capsys, "simulate", "--scenario", "real", "--json", *FAST)
+    data = json.loads(out_json)
+    t3, top_value = data["top3_percent"][0], data["top_value_percent"][0]
+    # the real scenario: nine states tie for the best value; t_3 counts three of them
+    assert top_value > t3
+    assert f"{t3:.3f}%" in row and f"{top_value:.3f}%" in row
+    assert "ties included" in out
 
 
 def test_simulate_table_and_same_seed_same_numbers(capsys):
@@ -46,6 +65,46 @@ def test_table1_small(capsys):
     code, out, _ = run(capsys, "table1", "--trials", "10", "--iterations", "10", "--workers", "1")
     assert code == 0
     assert out.count("paper") >= 6 and "71.069%" in out
+    # 10 iterations is not the paper's setup: shown beside it, but not compared
+    assert out.count("not compared: the setup differs from the paper's") == 6
+    assert "Δ (SE)" not in out
+
+
+def test_table1_prints_the_verdict_and_the_differences_in_standard_errors(capsys):
+    from apomdp.experiments.paper import paper_row
+    from apomdp.report.tables import MATCH_SE
+
+    argv = ("table1", "--trials", "8", "--workers", "1")  # the paper's 100 iterations
+    code, out, _ = run(capsys, *argv)
+    assert code == 0
+    _, out_json, _ = run(capsys, *argv, "--json")
+    rows = json.loads(out_json)["rows"]
+    lines = out.splitlines()
+    header = lines[0]
+    assert header.rstrip().endswith("vs paper")
+    ours = [x for x in lines if x.startswith("ours ")]
+    deltas = [x for x in lines if x.startswith("Δ (SE) ")]
+    assert len(ours) == len(deltas) == len(rows) == 6
+    for row, ours_line, delta_line in zip(rows, ours, deltas, strict=True):
+        prow = paper_row("qmdp", row["reward"], int(row["replan"].split()[-1]))
+        vs = row["vs_paper"]
+        t3 = vs["top3_percent"]
+        # ours − paper, and its standard error sqrt(σ²/N + σ_paper²/1000), as reproduce does
+        assert t3["diff"] == pytest.approx(row["top3_percent"][0] - prow.top3_percent[0])
+        se = (row["top3_percent"][1] ** 2 / 8 + prow.top3_percent[1] ** 2 / 1000) ** 0.5
+        assert t3["se_diff"] == pytest.approx(se)
+        assert t3["z"] == pytest.approx(t3["diff"] / se)
+        assert f"{t3['diff']:+.3f} ({t3['z']:+.1f} SE)" in delta_line
+        ok = all(
+            abs(vs[m]["diff"]) <= MATCH_SE * vs[m]["se_diff"]
+            for m in ("top3_percent", "final_entropy")
+        )
+        if ok:
+            assert vs["verdict"] == "matches"
+        else:
+            assert re.fullmatch(r"differs: .+ SE\); tolerance 3 SE", vs["verdict"])
+        assert ours_line.rstrip().endswith(vs["verdict"])
+    assert "SE_diff" in out
 
 
 @pytest.mark.parametrize(
@@ -183,3 +242,24 @@ def test_entry_points_run_blas_on_one_thread_unless_told(module):
     env["OPENBLAS_NUM_THREADS"] = "3"
     out = subprocess.run([sys.executable, "-c", probe], env=env, capture_output=True, text=True)
     assert out.stdout.strip() == "3", out.stderr
+
+
+def test_every_option_of_every_verb_says_its_default():
+    import argparse
+
+    from apomdp.cli.main import build_parser
+
+    verbs = next(
+        a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction)
+    ).choices
+    switches = (argparse._StoreTrueAction, argparse._StoreConstAction, argparse._HelpAction)
+    silent = [
+        f"{verb} {action.option_strings[0]}"
+        for verb, parser in verbs.items()
+        for action in parser._actions
+        if action.option_strings
+        and not isinstance(action, switches)
+        and "default" not in (action.help or "")
+        and "required" not in (action.help or "")
+    ]
+    assert silent == []

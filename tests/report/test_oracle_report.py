@@ -17,7 +17,7 @@ from apomdp.experiments.oracle import Z95
 from apomdp.experiments.runner import LocalRunner
 from apomdp.report import build_report
 from apomdp.report.oracle import oracle_groups, short_names, true_values
-from apomdp.report.tables import ORACLE_COLUMNS, TABLE1_COLUMNS
+from apomdp.report.tables import ORACLE_COLUMNS
 from apomdp.simulation import episode
 from apomdp.storage.results import ResultStore, load_run
 
@@ -110,16 +110,35 @@ def test_conditions_without_an_oracle_show_a_dash(results):
     svr = csv_rows(report)["svr"]
     assert svr["oracle_id"] == "" and svr["regret_mean"] == "" and svr["top3_ratio_mean"] == ""
     md = report.table1_md.read_text()
-    header = next(line for line in md.splitlines() if line.startswith("| Scenario"))
+    header_line = next(line for line in md.splitlines() if line.startswith("| Scenario"))
+    header = [c.strip() for c in header_line.strip("|").split("|")]
     assert "t_3 / t_3(oracle) [95% CI]" in header and "Regret [95% CI]" in header
     svr_line = next(line for line in md.splitlines() if "| SVR |" in line)
     cells = [c.strip() for c in svr_line.strip("|").split("|")]
-    assert len(cells) == len(TABLE1_COLUMNS)
-    assert cells[TABLE1_COLUMNS.index("Regret [95% CI]")] == "—"
-    assert cells[TABLE1_COLUMNS.index("t_3 / t_3(oracle) [95% CI]")] == "—"
+    assert len(cells) == len(header)
+    assert cells[header.index("Regret [95% CI]")] == "—"
+    assert cells[header.index("t_3 / t_3(oracle) [95% CI]")] == "—"
     beb_line = next(line for line in md.splitlines() if "| BEB(" in line)
-    regret_cell = beb_line.strip("|").split("|")[TABLE1_COLUMNS.index("Regret [95% CI]")]
+    regret_cell = beb_line.strip("|").split("|")[header.index("Regret [95% CI]")]
     assert regret_cell.strip().count("[") == 1
+
+
+def test_the_oracle_tables_show_the_top_value_share_clipped_to_100_percent(results):
+    _, report = results
+    (group,) = report.groups
+    md = report.table1_md.read_text().split("## Against the oracle", 1)[1]
+    rows = [x.strip("|").split("|") for x in md.splitlines() if x.startswith("| ")]
+    header = [c.strip() for c in rows[0]]
+    assert header == list(ORACLE_COLUMNS)
+    assert header[3] == "Top-value % [95% CI]"
+    by_name = {r[0].strip().removesuffix(" (reference)"): r for r in rows[1:]}
+    for m in group.members:
+        top_value = m.condition.metrics()["top_value_percent"]
+        assert m.top_value is not None and m.top_value.mean == pytest.approx(np.mean(top_value))
+        assert by_name[m.name][3].strip().startswith(f"{np.mean(top_value):.3f}%")
+        for cell in (by_name[m.name][2], by_name[m.name][3]):  # t_3 and top-value intervals
+            low, high = (float(x) for x in cell.split("[")[1].rstrip(" ]").split(","))
+            assert 0.0 <= low <= high <= 100.0
 
 
 def test_one_comparison_table_per_group_sorted_by_t3(results):

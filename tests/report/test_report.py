@@ -80,7 +80,8 @@ def test_plot_rebuilds_everything_from_stored_results_only(results_dir, monkeypa
     assert not re.search(r'(src|href)="(https?:)?//', html)  # no external assets
     first = re.search(r'src="data:image/png;base64,([^"]+)"', html).group(1)
     assert base64.b64decode(first)[:4] == b"\x89PNG"
-    for needle in ("Table 1", "apomdp", "numpy", "python", "cores", "platform", "seed", "[[grid]]"):
+    needles = ("<h2>Results</h2>", "apomdp", "numpy", "python", "cores", "platform", "seed")
+    for needle in (*needles, "[[grid]]"):
         assert needle in html
     assert "report-tiny" in html and "paper&#x27;s Fig. 4" in html
 
@@ -107,7 +108,9 @@ def test_table1_beside_the_paper_with_the_stated_tolerance(results_dir):
     assert "trial_seconds" not in report.table1_csv.read_text()
     md = report.table1_md.read_text()
     assert "|Δt_3| ≤ 3·SE_diff and |ΔH| ≤ 3·SE_diff" in md
-    assert "71.069% ± 19.727" in md
+    # not the paper's own spec: the verdict, but the paper's values only in table1.csv
+    assert md.startswith("# Results\n") and "71.069" not in md
+    assert isvr["verdict"] in md
     timings = report.timings_md.read_text()
     assert "1477.554 ± 410.262" in timings  # the paper's seconds per trial, ISVR t_c = 1
 
@@ -145,8 +148,10 @@ def test_paper_rows_and_figures_only_for_the_papers_setup():
 def test_comparison_groups_pair_conditions_differing_in_one_factor(results_dir):
     path, _ = results_dir
     groups = comparison_groups(load_run(path).conditions)
-    assert [(f, len(m)) for f, _, m in groups] == [("reward", 2)]
-    assert groups[0][1].startswith("SVR vs ISVR (reduced QMDP n=100 t_c=1)")
+    assert [(g.factor, len(g.members)) for g in groups] == [("reward", 2)]
+    assert groups[0].title == "SVR vs ISVR (reduced QMDP iterations=100 t_c=1 seed=2)"
+    # the file name keeps the stored form (n=, without the shared settings)
+    assert groups[0].stem == "compare-reward-svr-vs-isvr-reduced-qmdp-n-100-t-c-1"
 
 
 def test_unavailable_rows_say_so(tmp_path):
@@ -176,7 +181,7 @@ def test_a_missing_matplotlib_is_a_clear_error(monkeypatch):
     monkeypatch.setitem(sys.modules, "matplotlib.backends.backend_agg", None)
     z = np.zeros(3)
     with pytest.raises(MissingExtraError, match=re.escape("pip install 'apomdp[report]'")):
-        condition_figure("x", SeriesStats(z, z, z, z, z, 1))
+        condition_figure("x", SeriesStats(z, z, z, z, z, z, z, 1))
 
 
 def test_the_package_imports_without_the_optional_extras():

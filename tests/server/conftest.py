@@ -119,3 +119,11 @@ def copy_db(src_path: Path, dst_path: Path) -> None:
     src.backup(dst)
     src.close()
     dst.close()
+
+
+@pytest.fixture
+def service(tmp_path: Path) -> Iterator[SessionService]:
+    """An in-process session service on a fresh SQLite file (closed after the test)."""
+    svc = SessionService(Store(tmp_path / "s.db"))
+    yield svc
+    svc.close(timeout=5)

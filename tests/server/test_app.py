@@ -15,12 +15,6 @@ from .conftest import ROOT
 TOKEN = "s3cret-token"
 
 
-@pytest.fixture
-def service(tmp_path):
-    svc = SessionService(Store(tmp_path / "s.db"))
-    yield svc
-    svc.close(timeout=5)
-
 
 @pytest.fixture
 def http(service):
@@ -67,14 +61,15 @@ def test_create_step_get_model_list_delete(http):
     assert http.get("/v1/health").json() == {"status": "ok"}
 
 
+NOT_A_LEVEL = "must be an integer level or a label (a string)"
 BAD_STEPS = [
     ({"observation": [1, 2]}, 422, "observation: expected 3 levels"),
     ({"observation": [1, 2, 2, 1]}, 422, "observation: expected 3 levels"),
     ({"observation": [1, 2, 4]}, 422, "observation.distance: must be in 1..3, got 4"),
     ({"observation": [0, 2, 2]}, 422, "observation.satisfaction: must be in 1..3, got 0"),
-    ({"observation": [1, True, 2]}, 422, "observation[1]: must be an integer, got true"),
-    ({"observation": [1, 2.0, 2]}, 422, "observation[1]: must be an integer, got 2.0"),
-    ({"observation": [1, "2", 2]}, 422, "observation[1]: must be an integer"),
+    ({"observation": [1, True, 2]}, 422, f"observation[1]: {NOT_A_LEVEL}, got true"),
+    ({"observation": [1, 2.0, 2]}, 422, f"observation[1]: {NOT_A_LEVEL}, got 2.0"),
+    ({"observation": [1, "2", 2]}, 422, "observation.volume: must be an integer, got '2'"),
     ({"observation": [1, None, 2]}, 422, "observation[1]: must be an integer"),
     ({"observation": "1 2 2"}, 422, "observation: must be a list"),
     ({"observation": [1, 2, 2], "mood": "happy"}, 422, "mood: unknown field"),
@@ -302,6 +297,9 @@ OPERATIONS = {
     ),
     ("/v1/sessions/{session_id}", "get"): ("getSession", "sessions", {"200", "401", "404", "503"}),
     ("/v1/sessions/{session_id}/model", "get"): ("getModel", "model", {"200", "401", "404", "503"}),
+    ("/v1/sessions/{session_id}/history", "get"): (
+        "getHistory", "sessions", {"200", "401", "404", "422", "503"}
+    ),
     ("/v1/sessions/{session_id}", "delete"): (
         "deleteSession", "sessions", {"204", "401", "404", "503"}
     ),
@@ -409,11 +407,11 @@ KNOWN = "(variables: satisfaction, volume, distance)"
         ),
         (
             {"satisfaction": 2, "volume": "2", "distance": 1},
-            'observation.volume: must be an integer, got "2"',
+            "observation.volume: must be an integer, got '2'",
         ),
         (
             {"satisfaction": 2, "volume": True, "distance": 1},
-            "observation.volume: must be an integer, got true",
+            f"observation.volume: {NOT_A_LEVEL}, got true",
         ),
         ({}, f"observation.satisfaction: required variable missing {KNOWN}"),
         ("high", "observation: must be a list of levels or an object of variable = level"),

@@ -88,13 +88,13 @@ def test_the_swagger_page_uses_no_online_validator(http):
     assert '"validatorUrl": null' in html
 
 
-def test_only_the_docs_the_schema_and_health_skip_the_token(tmp_path):
+def test_only_the_docs_the_schema_health_and_the_dashboard_shell_skip_the_token(tmp_path):
     svc = SessionService(Store(tmp_path / "s.db"))
     http = TestClient(create_app(svc, token=TOKEN))
     assert set(PUBLIC_PATHS) == {
         "/v1/health", "/openapi.json", "/docs", "/redoc", "/static/docs/swagger-ui-bundle.js",
         "/static/docs/swagger-ui.css", "/static/docs/redoc.standalone.js",
-        "/static/docs/favicon.png",
+        "/static/docs/favicon.png", "/ui", "/static/ui/dashboard.js", "/static/ui/dashboard.css",
     }  # fmt: skip
     for path in PUBLIC_PATHS:
         assert http.get(path).status_code == 200, path

@@ -1,7 +1,7 @@
 import sys
+import tomllib
 
 import pexpect
-import pytest
 
 from apomdp.cli.main import main as cli_main
 from apomdp.server import interact
@@ -33,12 +33,6 @@ class Terminal:
         return "\n".join(self.lines)
 
 
-@pytest.fixture
-def service(tmp_path):
-    svc = SessionService(Store(tmp_path / "s.db"))
-    yield svc
-    svc.close()
-
 
 def test_loop_validates_answers_learns_and_summarises(service):
     sid = service.create({"scenario": "real", "replan": "sync"})
@@ -55,25 +49,130 @@ def test_loop_validates_answers_learns_and_summarises(service):
     assert "'one' is not a level of volume" in term.text
     assert term.text.count("robot: ") == 2
     assert summary.steps == 2 and summary.steps_this_run == 2 and summary.samples == 1
+    assert summary.actions_this_run == 2 and summary.learned_this_run == 1
     assert summary.observed_cells == 1 and summary.top3_share == 0.0
+    # quit before reporting the state after the second action: it stays pending
+    assert summary.pending_action == status_action(service, sid)
+    assert "this run       2 states reported, 2 robot actions, 1 transitions learned" in term.text
     assert "summary of session" in term.text and f"--session {sid}" in term.text
     status = service.get(sid)
     assert status.last_observation == (1, 1, 1) and status.steps == 2
 
 
+def status_action(service, sid):
+    status = service.get(sid)
+    return status.actions[status.last_action]
+
+
 def test_iterations_eof_and_resume(service, tmp_path):
     sid = service.create({"scenario": "real", "replan": "sync"})
     first = Terminal(["3", "3", "3"] * 5)
-    assert interact.run(service, sid, iterations=2, read=first.read, write=first.write).steps == 2
-    assert first.answers == ["3", "3", "3"] * 3  # stopped after two actions
+    summary = interact.run(service, sid, iterations=2, read=first.read, write=first.write)
+    # two actions, then the state after the second: three reports, two transitions learned
+    assert summary.steps == 3 and summary.actions_this_run == 2 and summary.learned_this_run == 2
+    assert first.answers == ["3", "3", "3"] * 2
+    assert first.text.count("robot: ") == 2 and "robot's next action: " in first.text
+    pending = status_action(service, sid)
+    assert summary.pending_action == pending
     service.close()
     again = SessionService(Store(tmp_path / "s.db"))
     again.restore([sid])
     term = Terminal(["1", "2", "3"])  # then end of input
     summary = interact.run(again, sid, read=term.read, write=term.write)
-    assert "resuming after 2 steps" in term.text and "step 3: how is the user now?" in term.text
-    assert summary.steps == 3 and summary.steps_this_run == 1 and summary.samples == 2
+    assert (
+        "resuming after 3 steps at satisfaction=3, volume=3, distance=3; the robot's pending "
+        f"action is {pending}"
+    ) in term.text
+    assert f"step 4: how is the user after {pending}?" in term.text
+    assert (
+        f"  learned: satisfaction=3, volume=3, distance=3 --{pending}--> satisfaction=1, "
+        "volume=2, distance=3"
+    ) in term.lines
+    assert summary.steps == 4 and summary.steps_this_run == 1 and summary.samples == 3
+    assert summary.learned_this_run == 1 and summary.actions_this_run == 1
     again.close()
+
+
+def test_one_iteration_learns_the_one_transition(service):
+    sid = service.create({"scenario": "real", "replan": "sync"})
+    term = Terminal(["1", "1", "1", "3", "3", "3", "2", "2", "2"])
+    summary = interact.run(service, sid, iterations=1, read=term.read, write=term.write)
+    assert term.answers == ["2", "2", "2"]  # two reports: before and after the one action
+    assert summary.steps == 2 and summary.actions_this_run == 1
+    assert summary.samples == 1 and summary.learned_this_run == 1
+    first = term.lines[next(i for i, x in enumerate(term.lines) if x.startswith("robot: "))]
+    action = first.removeprefix("robot: ").split()[0]
+    a = service.get(sid).actions.index(action)
+    # flat index 9*(s-1) + 3*(v-1) + (d-1): (1, 1, 1) = 0 -> (3, 3, 3) = 26
+    assert service.model(sid).cells == ((a, 0, 26, 1),)
+    assert "this run       2 states reported, 1 robot actions, 1 transitions learned" in term.text
+
+
+def test_quitting_at_the_last_report_leaves_the_last_action_pending(service):
+    sid = service.create({"scenario": "real", "replan": "sync"})
+    term = Terminal(["1", "1", "1", "2", "2", "2", "q"])
+    summary = interact.run(service, sid, iterations=2, read=term.read, write=term.write)
+    assert summary.steps == 2 and summary.actions_this_run == 2 and summary.learned_this_run == 1
+    assert "robot's next action" not in term.text
+    assert summary.pending_action == status_action(service, sid)
+
+
+COMPANION = ROOT / "examples" / "companion.toml"
+
+
+def test_labels_as_answers_prompts_and_lines(service):
+    spec = tomllib.loads(COMPANION.read_text())
+    sid = service.create({"scenario": spec, "replan": "sync"})
+    term = Terminal(
+        ["3", "normal", "OK", "2", "loudest", "loud", "near", "q"]  # "OK": case-insensitive
+    )
+    summary = interact.run(service, sid, read=term.read, write=term.write)
+    assert term.prompts[:3] == [
+        "  satisfaction [1-3]: ",
+        "  volume [quiet/normal/loud or 1-3]: ",
+        "  distance [near/ok/far or 1-3]: ",
+    ]
+    assert (
+        "  'loudest' is not a level of volume: enter quiet, normal or loud, or a whole number "
+        "from 1 to 3 (or q to quit)"
+    ) in term.lines
+    robot = [x for x in term.lines if x.startswith("robot: ")]
+    assert robot[0].endswith("(user at satisfaction=3, volume=normal, distance=ok)")
+    assert robot[1].endswith("(user at satisfaction=2, volume=loud, distance=near)")
+    action = robot[0].removeprefix("robot: ").split()[0]
+    assert (
+        f"  learned: satisfaction=3, volume=normal, distance=ok --{action}--> satisfaction=2, "
+        "volume=loud, distance=near"
+    ) in term.lines
+    assert "  last state     satisfaction=2, volume=loud, distance=near" in term.text
+    assert summary.learned_this_run == 1
+    # (3, normal, ok) = 18 + 3 + 1 = 22 -> (2, loud, near) = 9 + 6 + 0 = 15
+    a = service.get(sid).actions.index(action)
+    assert service.model(sid).cells == ((a, 22, 15, 1),)
+    assert service.get(sid).last_observation == (2, 3, 1)
+
+
+def test_labels_and_numbers_are_the_same_answers(service):
+    spec = tomllib.loads(COMPANION.read_text())
+    by_label = service.create({"scenario": spec, "replan": "sync"})
+    by_number = service.create({"scenario": spec, "replan": "sync"})
+    one = Terminal(["1", "quiet", "far", "3", "normal", "ok"])
+    two = Terminal(["1", "1", "3", "3", "2", "2"])
+    a = interact.run(service, by_label, iterations=1, read=one.read, write=one.write)
+    b = interact.run(service, by_number, iterations=1, read=two.read, write=two.write)
+    assert service.model(by_label).cells == service.model(by_number).cells
+    assert a.last_state == b.last_state == "satisfaction=3, volume=normal, distance=ok"
+    assert a.pending_action == b.pending_action
+
+
+def test_a_label_that_is_a_quit_word_is_the_label(service):
+    spec = {"variables": {"answer": ["q", "r"]}, "actions": ["x", "y"], "values": "answer"}
+    sid = service.create({"scenario": spec, "replan": "sync"})
+    term = Terminal(["q", "r", "quit"])
+    summary = interact.run(service, sid, read=term.read, write=term.write)
+    assert term.prompts[0] == "  answer [q/r or 1-2]: "
+    assert summary.steps == 2 and summary.learned_this_run == 1
+    assert service.get(sid).last_observation == (2,)
 
 
 def spawn(args, **kw):
@@ -106,26 +205,56 @@ def test_interact_in_a_pseudo_terminal(tmp_path):
     assert child.match.group(1) in ("ask_question", "move_forward", "move_back", "volume_up")
     answer_state(child, (3, 1, 3))
     child.expect_exact("robot: ")
+    answer_state(child, (3, 2, 3))  # the state after the second action
+    child.expect_exact("robot's next action: ")
     child.expect_exact(f"summary of session {sid}")
-    child.expect(r"steps\s+2 \(2 in this run\)")
-    child.expect(r"counts learned 1 transitions")
+    child.expect(r"this run\s+3 states reported, 2 robot actions, 2 transitions learned")
+    child.expect(r"steps\s+3 \(3 in this run\)")
+    child.expect(r"counts learned 2 transitions")
     child.expect(pexpect.EOF)
     child.close()
     assert child.exitstatus == 0
 
     resumed = spawn(["--db", str(db), "--session", sid])
-    resumed.expect_exact("resuming after 2 steps")
-    answer_state(resumed, (3, 2, 3))
+    resumed.expect_exact("resuming after 3 steps")
+    answer_state(resumed, (3, 2, 2))
     resumed.expect_exact("robot: ")
     resumed.expect_exact("satisfaction [1-3]: ")
     resumed.sendline("q")
-    resumed.expect(r"steps\s+3 \(1 in this run\)")
+    resumed.expect(r"steps\s+4 \(1 in this run\)")
     resumed.expect(pexpect.EOF)
     resumed.close()
     assert resumed.exitstatus == 0
     svc = SessionService(Store(db))
     svc.restore()
-    assert svc.get(sid).steps == 3 and svc.model(sid).samples == 2
+    assert svc.get(sid).steps == 4 and svc.model(sid).samples == 3
+    svc.close()
+
+
+def test_interact_labelled_scenario_in_a_pseudo_terminal(tmp_path):
+    db = tmp_path / "people.db"
+    child = spawn(["--db", str(db), "--scenario", str(COMPANION), "--iterations", "1"])
+    child.expect(r"session ([0-9a-f]{32}) - scenario companion")
+    sid = child.match.group(1)
+    for prompt, answer in [
+        ("satisfaction [1-3]: ", "2"),
+        ("volume [quiet/normal/loud or 1-3]: ", "loud"),
+        ("distance [near/ok/far or 1-3]: ", "near"),
+        ("satisfaction [1-3]: ", "3"),
+        ("volume [quiet/normal/loud or 1-3]: ", "2"),
+        ("distance [near/ok/far or 1-3]: ", "ok"),
+    ]:
+        child.expect_exact(prompt)
+        child.sendline(answer)
+    child.expect_exact("--> satisfaction=3, volume=normal, distance=ok")
+    child.expect(r"this run\s+2 states reported, 1 robot actions, 1 transitions learned")
+    child.expect(pexpect.EOF)
+    child.close()
+    assert child.exitstatus == 0
+    svc = SessionService(Store(db))
+    svc.restore()
+    # (2, loud, near) = 9 + 6 + 0 = 15 -> (3, normal, ok) = 18 + 3 + 1 = 22
+    assert [c[1:] for c in svc.model(sid).cells] == [(15, 22, 1)]
     svc.close()
 
 

@@ -140,7 +140,8 @@ def test_keys_with_line_breaks_are_shown_escaped():
     with pytest.raises(ParseError) as info:
         scenario_from_mapping({"variables": {"\n": 0}, "actions": ["a"]}, "s.toml")
     assert str(info.value) == (
-        "s.toml.variables.\\n: must be an integer number of levels in 1..1000, got 0"
+        "s.toml.variables.\\n: must be an integer number of levels in 1..1000 or a list of "
+        "level labels, got 0"
     )
     with pytest.raises(ParseError) as info:
         scenario_from_mapping({"variables": {"x": 2}, "actions": ["a"], "e\x00\x85": 1}, "s")

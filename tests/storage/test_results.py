@@ -87,6 +87,9 @@ def test_save_writes_parquet_with_the_documented_schema(tmp_path, spec, results)
     assert np.array_equal(np.asarray(cols["rank"]), res.ranks.reshape(-1))
     trials = pq.read_table(store.trials_path(cid))
     assert trials.column_names == ["condition_id", "trial", *METRICS]
+    # a new metric is appended: the columns stored before it keep their place
+    first = ("cumulative_reward", "top3_percent", "final_entropy", "true_impact", "mean_value")
+    assert trials.column_names[2:] == [*first, "trial_seconds", "top_value_percent"]
     assert trials.num_rows == 6
     for m in METRICS:
         assert np.array_equal(trials.column(m).to_numpy(), res.metrics[m])

@@ -23,7 +23,7 @@ from apomdp.cli.progress import progress_bars
 from apomdp.cli.simulate_cmds import add_memory_option
 from apomdp.config.spec import ExperimentSpec, load_spec, paper_spec
 from apomdp.errors import ValidationError
-from apomdp.experiments.grid import Outcome, run_grid
+from apomdp.experiments.grid import Outcome, display_label, run_grid
 from apomdp.experiments.runner import MAX_WORKERS
 from apomdp.formats.files import check_output_dir
 
@@ -116,17 +116,19 @@ def _execute(spec: ExperimentSpec, args: argparse.Namespace, command: str, out: 
                 raise
     run_seconds = time.perf_counter() - t0
     report = build_report(out)
-    header = ["Condition", "R_c", "t_3 %", "H(T)"]
+    header = ["Condition", "R_c", "t_3 %", "top-value %", "H(T)"]
     versus = bool(report.groups)  # the oracle's columns only for specs with an oracle
     if versus:
         header += ["mean V", "t_3/oracle", "regret"]
     rows = []
     for r in report.rows:
         o = r.ours
+        top_value = o.get("top_value_percent") if o else None
         row = [
-            r.condition.label,
+            display_label(r.condition.label),
             f"{o['cumulative_reward'].mean:.3f}" if o else "-",
             f"{o['top3_percent'].mean:.3f}" if o else "-",
+            f"{top_value.mean:.3f}" if top_value else "-",
             f"{o['final_entropy'].mean:.3f}" if o else "-",
         ]
         if versus:
@@ -186,7 +188,7 @@ def _add_run_options(p: argparse.ArgumentParser, out_default: str | None) -> Non
             "--out",
             required=True,
             metavar="DIR",
-            help="results directory (created if missing; its parent must exist)",
+            help="results directory (created if missing; its parent must exist) (required)",
         )
     else:
         p.add_argument(
@@ -220,7 +222,7 @@ def _add_run_options(p: argparse.ArgumentParser, out_default: str | None) -> Non
         type=_positive,
         default=None,
         metavar="N",
-        help="override the number of trials of every condition",
+        help="override the number of trials of every condition (default: the spec's)",
     )
     add_memory_option(p)
     p.add_argument(

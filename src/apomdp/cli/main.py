@@ -1,8 +1,8 @@
 """``apomdp`` command line: the parser and the dispatch, nothing else.
 
-The verbs live in their own modules (``simulate_cmds``, ``model_cmds``, ``experiment_cmds``,
-``server_cmds``), each with a ``register`` function. Every library error becomes one line on
-stderr and exit code 2; nothing prints a traceback.
+The verbs live in their own modules (``simulate_cmds``, ``scenario_cmds``, ``model_cmds``,
+``experiment_cmds``, ``server_cmds``), each with a ``register`` function. Every library error
+becomes one line on stderr and exit code 2; nothing prints a traceback.
 """
 
 from __future__ import annotations
@@ -26,6 +26,7 @@ from apomdp.cli import (  # noqa: E402
     export_cmds,
     model_cmds,
     ros1_cmds,
+    scenario_cmds,
     server_cmds,
     simulate_cmds,
 )
@@ -82,6 +83,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
     simulate_cmds.register(sub)
+    scenario_cmds.register(sub)
     model_cmds.register(sub)
     experiment_cmds.register(sub)
     server_cmds.register(sub)

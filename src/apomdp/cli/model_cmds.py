@@ -275,7 +275,7 @@ def register(sub: Any) -> None:
         metavar="N",
         help="evaluate the policy by N simulated runs (mean ± 95%% CI); N x horizon x states "
         f"must be at most {MAX_SIMULATION_WORK:.0e} and N x (states + observations) at most "
-        f"{MAX_SIMULATION_CELLS} (checked before solving)",
+        f"{MAX_SIMULATION_CELLS} (checked before solving) (default: no simulation)",
     )
     p.add_argument(
         "--seed",
@@ -287,7 +287,7 @@ def register(sub: Any) -> None:
         "--policy-out",
         default=None,
         metavar="P",
-        help="write the policy (.policy: APPL XML; otherwise JSON)",
+        help="write the policy (.policy: APPL XML; otherwise JSON) (default: not written)",
     )
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.add_argument("--quiet", action="store_true", help="no progress line")

@@ -35,6 +35,8 @@ def _argtype(knob: Knob) -> Callable[[str], Any]:
 
 
 def _default_text(knob: Knob, value: Any) -> str:
+    if value is None and knob.unset:
+        return f" (default: {knob.unset})"
     if value is None or isinstance(knob.kind, Flag | Params) or value == ():
         return ""
     return f" (default: {value:g})" if isinstance(value, float) else f" (default: {value})"

@@ -26,18 +26,25 @@ def fmt(s: Summary, digits: int = 3, suffix: str = "") -> str:
 TABLE_HEADER = (
     "Solver",
     "Reward",
-    "n",
+    "iterations",
     "t_c",
     "Final R_c",
     "t (s)",
     "t_3",
+    "top-value",
     "Final H(T)",
     "True impact",
 )
 
+#: What the ``top-value`` column is (printed under the tables that have it).
+TOP_VALUE_LINE = (
+    "top-value: % of iterations in states whose V(s) is at least the third-best value, ties "
+    "included (t_3 counts exactly three states)"
+)
+
 
 def result_row(res: ConditionResult) -> list[str]:
-    """One Table 1 row for a result."""
+    """One Table 1 row for a result (columns of :data:`TABLE_HEADER`)."""
     c = res.condition
     s = res.summary()
     return [
@@ -48,6 +55,7 @@ def result_row(res: ConditionResult) -> list[str]:
         fmt(s["cumulative_reward"]),
         fmt(s["trial_seconds"], 5),
         fmt(s["top3_percent"], 3, "%"),
+        fmt(s["top_value_percent"], 3, "%"),
         fmt(s["final_entropy"]),
         fmt(s["true_impact"]),
     ]

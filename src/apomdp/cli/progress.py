@@ -6,6 +6,8 @@ import sys
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 
+from apomdp.experiments.grid import display_label
+
 ProgressFn = Callable[[int, int], None]
 
 
@@ -13,7 +15,8 @@ ProgressFn = Callable[[int, int], None]
 def progress_bars(enabled: bool | None = None) -> Iterator[Callable[[str], ProgressFn]]:
     """Yield a factory ``task(label) -> update(done, total)``.
 
-    Bars are drawn on stderr only if ``enabled`` (default: stderr is a terminal).
+    Bars are drawn on stderr only if ``enabled`` (default: stderr is a terminal); a
+    condition label's ``n=100`` reads ``iterations=100`` there.
     """
     show = sys.stderr.isatty() if enabled is None else enabled
     if not show:
@@ -42,7 +45,7 @@ def progress_bars(enabled: bool | None = None) -> Iterator[Callable[[str], Progr
     ) as bar:
 
         def factory(label: str) -> ProgressFn:
-            task = bar.add_task(label, total=None)
+            task = bar.add_task(display_label(label), total=None)
 
             def update(done: int, total: int) -> None:
                 bar.update(task, completed=done, total=total)

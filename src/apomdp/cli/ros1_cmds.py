@@ -19,7 +19,12 @@ from pathlib import Path
 from typing import Any
 
 from apomdp.cli.options import add_options, options_from_args, renamed
-from apomdp.cli.server_cmds import add_durable_option, add_session_bytes_option, scenario_spec
+from apomdp.cli.server_cmds import (
+    add_db_option,
+    add_durable_option,
+    add_session_bytes_option,
+    scenario_spec,
+)
 from apomdp.config.fields import Surface
 from apomdp.config.options import cli_name
 from apomdp.errors import ValidationError
@@ -150,13 +155,7 @@ def add_ros1_options(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--background", action="store_true", help="re-plan in the background (default: sync)"
     )
-    p.add_argument(
-        "--db",
-        default=None,
-        metavar="PATH",
-        help="SQLite session store (default: sessions.sqlite3 in the user data directory, as "
-        "for serve)",
-    )
+    add_db_option(p)
     p.add_argument(
         "--session",
         default=None,

@@ -72,6 +72,16 @@ def add_session_bytes_option(p: argparse.ArgumentParser) -> None:
     )
 
 
+def add_db_option(p: argparse.ArgumentParser) -> None:
+    """``--db`` of the verbs that run a session store."""
+    p.add_argument(
+        "--db",
+        default=None,
+        metavar="PATH",
+        help="SQLite session store (default: sessions.sqlite3 in the user data directory)",
+    )
+
+
 def add_durable_option(p: argparse.ArgumentParser) -> None:
     """``--durable`` of the verbs that run a session store."""
     p.add_argument(
@@ -87,12 +97,7 @@ def add_serve_options(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--port", type=_port, default=8000, help="TCP port; 0 picks a free one (default: 8000)"
     )
-    p.add_argument(
-        "--db",
-        default=None,
-        metavar="PATH",
-        help="SQLite session store (default: sessions.sqlite3 in the user data directory)",
-    )
+    add_db_option(p)
     p.add_argument(
         "--token",
         default=None,
@@ -266,14 +271,20 @@ def add_interact_options(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--background", action="store_true", help="re-plan in the background (default: sync)"
     )
-    p.add_argument("--db", default=None, metavar="PATH", help="SQLite session store")
+    add_db_option(p)
     add_session_bytes_option(p)
-    p.add_argument("--session", default=None, metavar="ID", help="resume this stored session")
+    p.add_argument(
+        "--session",
+        default=None,
+        metavar="ID",
+        help="resume this stored session (default: a new session)",
+    )
     p.add_argument(
         "--iterations",
         type=_positive,
         default=None,
-        help="stop after N robot actions (default: until q)",
+        help="stop after N robot actions, once the state after the last one is reported "
+        "(N + 1 states, N transitions learned; default: until q)",
     )
 
 
@@ -306,7 +317,9 @@ def register(subparsers: Any) -> None:
     )
     add_options(p, Surface.CLI)
     add_run_options(p, memory=False)
-    p.add_argument("--url", required=True, help="server base URL, e.g. http://127.0.0.1:8000")
+    p.add_argument(
+        "--url", required=True, help="server base URL, e.g. http://127.0.0.1:8000 (required)"
+    )
     p.add_argument("--token", default=None, help=f"bearer token (default: ${TOKEN_ENV})")
     p.add_argument(
         "--background",
@@ -319,9 +332,10 @@ def register(subparsers: Any) -> None:
     p = subparsers.add_parser(
         "interact",
         help="be the user at the terminal",
-        description="The real-user trial at a terminal: the program names the robot's "
-        "action, asks for the user's state variable by variable and learns; q quits. "
-        "Sessions are stored like server sessions and can be resumed with --session.",
+        description="The real-user trial at a terminal: the program asks for the user's state "
+        "variable by variable (a level number, or a label of a labelled variable), names the "
+        "robot's action and learns from the next state reported; q quits. Sessions are stored "
+        "like server sessions and can be resumed with --session.",
     )
     add_interact_options(p)
     p.set_defaults(func=cmd_interact)
@@ -348,6 +362,7 @@ def serve_main(argv: Sequence[str] | None = None) -> int:
 
 
 __all__ = [
+    "add_db_option",
     "add_durable_option",
     "add_interact_options",
     "add_serve_options",

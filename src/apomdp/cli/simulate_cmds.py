@@ -1,4 +1,4 @@
-"""``apomdp simulate``, ``apomdp table1`` and ``apomdp scenario``: one condition at a time."""
+"""``apomdp simulate`` and ``apomdp table1``: one condition at a time."""
 
 from __future__ import annotations
 
@@ -12,6 +12,7 @@ from apomdp.cli.argtypes import byte_size, int_in
 from apomdp.cli.options import add_options, condition_from_args, renamed
 from apomdp.cli.output import (
     TABLE_HEADER,
+    TOP_VALUE_LINE,
     oracle_json,
     oracle_lines,
     prepare_solvers,
@@ -21,7 +22,6 @@ from apomdp.cli.output import (
     strict_json,
 )
 from apomdp.cli.progress import progress_bars
-from apomdp.config import registry
 from apomdp.config.fields import Surface
 from apomdp.errors import ValidationError
 from apomdp.experiments.budget import default_budget
@@ -63,25 +63,36 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         print(
             f"\n{cond.trials} trials x {cond.iterations} iterations, "
             f"scenario {cond.scenario.name}, "
-            f"seed {cond.seed}, wall {res.wall_seconds:.2f} s"
+            f"seed {cond.seed}, wall {res.wall_seconds:.2f} s\n{TOP_VALUE_LINE}"
         )
     return 0
 
 
 def _paper_cells(solver: str, reward: str, t_c: int) -> list[str]:
+    """The published row in :data:`TABLE_HEADER`'s metric columns (``-``: not published)."""
     row = paper_row(solver, reward, t_c)
     if row is None:
-        return ["-"] * 4
+        return ["-"] * 6
     return [
         f"{row.cumulative_reward[0]:.3f} ± {row.cumulative_reward[1]:.3f}",
         f"{row.trial_seconds[0]:.3f} ± {row.trial_seconds[1]:.3f}",
         f"{row.top3_percent[0]:.3f}% ± {row.top3_percent[1]:.3f}",
+        "-",
         f"{row.final_entropy[0]:.3f} ± {row.final_entropy[1]:.3f}",
+        "-",
     ]
 
 
+#: The verdict of a row whose setup is not the paper's (other users, iterations, ...).
+NOT_COMPARED = "not compared: the setup differs from the paper's"
+
+
 def cmd_table1(args: argparse.Namespace) -> int:
-    """The paper's Table 1 (QMDP rows), ours beside the published ones."""
+    """The paper's Table 1 (QMDP rows), ours beside the published ones, with the verdict and
+    the differences in standard errors as ``reproduce`` reports them."""
+    from apomdp.experiments.grid import condition_params
+    from apomdp.report.tables import TOLERANCE_NOTE, compare_with_paper, diff_cell, published_row
+
     grid = [(reward, t_c) for reward in ("svr", "isvr", "msvr") for t_c in (1, 20)]
     conds = [
         condition_from_args(
@@ -99,9 +110,15 @@ def cmd_table1(args: argparse.Namespace) -> int:
             results.append(runner.run(c, bars(c.label)))
     wall = time.perf_counter() - t0
     solver = conds[0].solver_name
+    compared = []
+    for r in results:
+        comparable = published_row(condition_params(r.condition))
+        compared.append(
+            compare_with_paper(r.summary(), comparable) if comparable else ({}, NOT_COMPARED)
+        )
     if args.json:
         out = []
-        for (reward, t_c), r in zip(grid, results, strict=True):
+        for (reward, t_c), r, (diffs, verdict) in zip(grid, results, compared, strict=True):
             item = result_json(r)
             prow = paper_row(solver, reward, t_c)
             if prow is not None:
@@ -111,58 +128,39 @@ def cmd_table1(args: argparse.Namespace) -> int:
                     "top3_percent": list(prow.top3_percent),
                     "final_entropy": list(prow.final_entropy),
                 }
+            item["vs_paper"] = {
+                "verdict": verdict,
+                **{
+                    m: {"diff": d.delta, "se_diff": d.se, "z": d.z if d.se > 0 else None}
+                    for m, d in diffs.items()
+                },
+            }
             out.append(item)
         print(strict_json({"rows": out, "wall_seconds": wall}))
         return 0
     rows: list[list[str]] = []
-    for (reward, t_c), r in zip(grid, results, strict=True):
+    for (reward, t_c), r, (diffs, verdict) in zip(grid, results, compared, strict=True):
         ours = result_row(r)
-        paper = _paper_cells(solver, reward, t_c)
-        s = r.summary()
-        prow = paper_row(solver, reward, t_c)
-        rows.append(["ours", *ours])
-        rows.append(["paper", *ours[:4], *paper, "-"])
-        if prow is not None:
-            rows.append(
-                [
-                    "diff",
-                    "",
-                    "",
-                    "",
-                    "",
-                    f"{s['cumulative_reward'].mean - prow.cumulative_reward[0]:+.3f}",
-                    "",
-                    f"{s['top3_percent'].mean - prow.top3_percent[0]:+.3f} pp",
-                    f"{s['final_entropy'].mean - prow.final_entropy[0]:+.3f}",
-                    "",
-                ]
-            )
-    print(render_table(("", *TABLE_HEADER), rows))
+        rows.append(["ours", *ours, verdict])
+        rows.append(["paper", *ours[:4], *_paper_cells(solver, reward, t_c), ""])
+        if diffs:
+            delta = {m: str(diff_cell(d)) for m, d in diffs.items()}
+            metric_cells = [
+                delta["cumulative_reward"],
+                "",
+                delta["top3_percent"],
+                "",
+                delta["final_entropy"],
+                "",
+            ]
+            rows.append(["Δ (SE)", "", "", "", "", *metric_cells, ""])
+    print(render_table(("", *TABLE_HEADER, "vs paper"), rows))
     print(
         f"\nTable 1, QMDP rows: {conds[0].trials} trials x {conds[0].iterations} iterations on "
         f"'reduced', seed {conds[0].seed}; all six conditions in {wall:.2f} s wall "
-        f"(the paper's t is seconds per trial of the original Julia code)."
+        f"(the paper's t is seconds per trial of the original Julia code).\n"
+        f"{TOLERANCE_NOTE}\n{TOP_VALUE_LINE}."
     )
-    return 0
-
-
-def cmd_scenario(args: argparse.Namespace) -> int:
-    """Describe (and validate) a scenario."""
-    sc = registry.scenario(args.scenario)
-    info: dict[str, Any] = {
-        "name": sc.name,
-        "description": sc.description,
-        "variables": dict(zip(sc.space.variables, sc.space.levels, strict=True)),
-        "n_states": sc.n_states,
-        "actions": list(sc.actions.names),
-        "values": [v.label for v in sc.values] if sc.values else "random per trial (1..100)",
-        "weights": list(sc.weights),
-    }
-    if args.json:
-        print(strict_json(info))
-    else:
-        for k, v in info.items():
-            print(f"{k:12s} {v}")
     return 0
 
 
@@ -222,12 +220,13 @@ def checked(runner: LocalRunner, condition: Condition) -> Condition:
 
 
 def register(sub: Any) -> None:
-    """Add ``simulate``, ``table1`` and ``scenario`` to the main parser's sub-commands."""
+    """Add ``simulate`` and ``table1`` to the main parser's sub-commands."""
     p = sub.add_parser(
         "simulate",
         help="run one condition against simulated users",
-        description="Run n trials x n iterations of the αPOMDP loop for one "
-        "condition and print its Table 1 row (mu ± sigma).",
+        description="Run --trials trials of --iterations iterations each of the αPOMDP loop "
+        "for one condition and print its Table 1 row (mu ± sigma), with the top-value share "
+        "beside t_3.",
     )
     add_options(p, Surface.CLI)
     add_run_options(p)
@@ -244,17 +243,9 @@ def register(sub: Any) -> None:
         help="reproduce the QMDP rows of the paper's Table 1",
         description="Run the six QMDP conditions of Table 1 (SVR/ISVR/MSVR x "
         "t_c 1/20, reduced scenario) and print them beside the "
-        "published rows.",
+        "published rows, with the verdict and the differences in standard errors (as "
+        "'reproduce' reports them).",
     )
     add_options(p, Surface.CLI, exclude=TABLE1_FIXED)
     add_run_options(p)
     p.set_defaults(func=cmd_table1)
-
-    p = sub.add_parser(
-        "scenario",
-        help="describe and validate a scenario",
-        description="Print a built-in scenario or check a scenario .toml file.",
-    )
-    p.add_argument("scenario", help="reduced | full | real | path to a .toml file")
-    p.add_argument("--json", action="store_true", help="print JSON")
-    p.set_defaults(func=cmd_scenario)

@@ -98,6 +98,9 @@ class Knob:
         Command-line placeholder.
     session_default
         The session's default when it differs (``seed``: drawn at random when needed).
+    unset
+        What leaving it out means when its default is ``None``, for ``--help`` (``"the
+        scenario's"``).
     """
 
     name: str
@@ -109,6 +112,7 @@ class Knob:
     flag: str | None = None
     metavar: str | None = None
     session_default: Any = field(default=_SAME, repr=False)
+    unset: str | None = None
 
     def __post_init__(self) -> None:
         if self.session_default is _SAME:
@@ -226,11 +230,12 @@ KNOBS: tuple[Knob, ...] = (
     Knob("seed", Integer(0, 2**63 - 1), 0,
          "root seed; trial i uses SeedSequence(seed, spawn_key=(i,)) (sessions: of the random "
          "V(s) and of psrl / egreedy; drawn and recorded if needed and absent)",
-         session_default=None),
+         session_default=None, unset="drawn at random and recorded when needed"),
     Knob("values", ValuesSpec(), None,
-         "overrides the scenario's V(s): a linear expression such as '10*satisfaction - "
-         "2*volume', S numbers, or {functions, weights}; without values, a scenario with random "
-         "V(s) draws them from the seed", surfaces=SESSION_ONLY, metavar="EXPR"),
+         "overrides the scenario's V(s): an expression such as '10*satisfaction - "
+         "abs(volume - 2)' (docs/scenarios.md), S numbers, or {functions, weights}; without "
+         "values, a scenario with random V(s) draws them from the seed", surfaces=SESSION_ONLY,
+         metavar="EXPR", unset="the scenario's"),
     Knob("replan", Choice("re-planning mode", ("background", "sync")), "background",
          "background: replies never wait for a solve; sync: re-plan before replying (exactly "
          "reproducible)", surfaces=SESSION_ONLY),

@@ -321,8 +321,9 @@ class SpawnKey:
 
 @dataclass(frozen=True)
 class ValuesSpec:
-    """A session's value functions: a linear expression, ``S`` numbers, or
-    ``{"functions": [[...], ...], "weights": [...]}`` (checked against the scenario later)."""
+    """A session's value functions: an expression (:mod:`apomdp.core.expressions`), ``S``
+    numbers, or ``{"functions": [[...], ...], "weights": [...]}`` (checked against the scenario
+    later)."""
 
     def describe(self) -> str:
         """What is allowed."""

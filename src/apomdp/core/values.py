@@ -1,8 +1,9 @@
 """State-value functions ``V(s)`` (paper Sec. 3.2).
 
 A :class:`ValueFunction` is a vector over flat states. It can be built from an array, from a
-mapping ``{state tuple: value}``, or from a per-variable linear form such as
-``"10*satisfaction + 5*health"`` which is parsed by a small tokenizer (never ``eval``).
+mapping ``{state tuple: value}``, or from an expression in the variables' levels such as
+``"10*satisfaction + 5*health"`` or ``'10*(distance == "ok") - abs(volume - 2)'`` (the language
+of :mod:`apomdp.core.expressions`, parsed by our own parser, never ``eval``).
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from apomdp.core.expressions import parse_expression, quoted
 from apomdp.core.spaces import StateSpace
 from apomdp.errors import ParseError, ValidationError
 
@@ -185,18 +187,47 @@ class ValueFunction:
             v[space.index(state)] = float(value)
         if np.any(np.isnan(v)):
             missing = space.state(int(np.flatnonzero(np.isnan(v))[0]))
-            raise ValidationError("values", f"no value for state {missing} and no default given")
+            raise ValidationError(
+                "values", f"no value for state {space.format_state(missing)} and no default given"
+            )
         return cls(v, label)
 
     @classmethod
     def from_expression(cls, space: StateSpace, expr: str, field: str = "values") -> ValueFunction:
-        """From a linear form in the variables' levels, e.g. ``"10*satisfaction + 5*health"``."""
-        const, coefs = parse_linear_form(expr, space.variables, field)
-        grid = space.grid().astype(np.float64)
-        v = np.full(space.n_states, const)
-        for name, c in coefs.items():
-            v += c * grid[:, space.variable_index(name)]
-        return cls(v, expr.strip())
+        """From an expression in the variables' levels (and labels), evaluated at every state.
+
+        The language is :mod:`apomdp.core.expressions`' (``"10*satisfaction + 5*health"``,
+        ``'10*(distance == "ok") + 3*satisfaction - abs(volume - 2)'``). A linear form
+        (:func:`parse_linear_form`) is computed as it always was (constant first, then each
+        variable's coefficient times its level, in order of first appearance), so that the
+        values of such expressions stay bit for bit what they were.
+
+        Raises
+        ------
+        ParseError
+            For a syntax error, an unknown name or label (naming ``field``, with the position).
+        ValidationError
+            Naming ``field``, the expression and the first state where it divides by zero or
+            is not a finite number.
+        """
+        try:
+            const, coefs = parse_linear_form(expr, space.variables, field)
+        except ParseError:
+            values = parse_expression(expr, space, field).evaluate()
+        else:
+            grid = space.grid().astype(np.float64)
+            values = np.full(space.n_states, const)
+            with np.errstate(over="ignore", invalid="ignore"):
+                for name, c in coefs.items():
+                    values += c * grid[:, space.variable_index(name)]
+            if not np.all(np.isfinite(values)):
+                first = space.state(int(np.flatnonzero(~np.isfinite(values))[0]))
+                raise ValidationError(
+                    field,
+                    f"{quoted(expr)} overflows (is not a finite number) at "
+                    f"{space.format_state(first)}",
+                )
+        return cls(values, expr.strip())
 
 
 def normalized_weights(weights: ArrayLike, field: str = "weights") -> FloatArray:

@@ -16,6 +16,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+import re
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -202,6 +203,19 @@ DERIVED_KNOBS = frozenset(("beta", "weight_per_bit"))
 def canonical_json(params: dict[str, Any]) -> str:
     """Key-sorted, whitespace-free JSON of a parameter mapping."""
     return json.dumps(params, sort_keys=True, separators=(",", ":"), allow_nan=False)
+
+
+def display_label(label: str) -> str:
+    """A condition label as a reader sees it: ``n=100`` reads ``iterations=100``.
+
+    Stored labels, and the file names and ids made from them, keep the short ``n=`` form.
+
+    Parameters
+    ----------
+    label
+        E.g. ``"reduced QMDP ISVR t_c=1 n=100"`` (:func:`condition_label`).
+    """
+    return re.sub(r"(?<!\S)n=(?=\d)", "iterations=", label)
 
 
 def condition_label(condition: Condition) -> str:

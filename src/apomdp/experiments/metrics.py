@@ -4,10 +4,15 @@ Definitions (DESIGN.md §4):
 
 - ``R_c`` (Eq. 14): sum over iterations of the model reward ``R(s, a)`` at the time of acting,
   bonus included;
-- ``t_3`` (Eq. 15): share of the ``n`` visited states (the state before each action) that are
-  among the 3 highest-valued states, in percent. States are ranked by the sum of the ``V_k`` in
-  effect at that step; ties are broken towards the higher flat index, as the original plotter's
-  reverse sort did;
+- ``t_3`` (Eq. 15): share of the visited states (the state before each of the trial's
+  iterations) that are among the 3 highest-valued states, in percent. States are ranked by the
+  sum of the ``V_k`` in effect at that step; ties are broken towards the higher flat index, as
+  the original plotter's reverse sort did;
+- top-value share (``top_value_percent``, not in the paper): share of the visited states whose
+  value (the same sum of the ``V_k``) is at least the third-largest value of that step, ties
+  included, in percent. It equals ``t_3`` unless the third-largest value is shared by a state
+  ranked below the top 3; then (scenario ``real``: nine states share the best value) ``t_3``
+  counts only the three states the tie rule picks, this counts every tied state;
 - final ``H(T)`` (Eq. 16): mean row entropy before the last sample is integrated;
 - true impact: ``sum_i V(s_{i+1}) - V(s_i)`` under the weighted value the agent optimises,
   without any bonus;
@@ -22,11 +27,11 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from apomdp.simulation.episode import EpisodeBatch
+from apomdp.simulation.episode import EpisodeBatch, top_value_mask
 
 FloatArray = NDArray[np.float64]
 
-#: Metric names, in table order.
+#: Metric names, in storage order (a new metric goes last, so stored columns keep their place).
 METRICS = (
     "cumulative_reward",
     "top3_percent",
@@ -34,11 +39,21 @@ METRICS = (
     "true_impact",
     "mean_value",
     "trial_seconds",
+    "top_value_percent",
 )
 
 
+def _top_values(batch: EpisodeBatch) -> NDArray[np.bool_]:
+    """Per step, whether the state's value is at least the third-largest (ties included)."""
+    if batch.top_values is not None:
+        return batch.top_values
+    # a batch that does not record it keeps its initial value functions for the whole trial
+    top_of = top_value_mask(batch.values.sum(axis=1))
+    return np.take_along_axis(top_of, batch.states[:, :-1], axis=1)
+
+
 def trial_metrics(batch: EpisodeBatch) -> dict[str, FloatArray]:
-    """Per-trial metrics of a batch, each an array of shape ``(B,)``."""
+    """Per-trial metrics of a batch, each an array of shape ``(B,)``, in :data:`METRICS` order."""
     return {
         "cumulative_reward": batch.rewards.sum(axis=1),
         "top3_percent": 100.0 * (batch.ranks < 3).mean(axis=1),
@@ -46,6 +61,7 @@ def trial_metrics(batch: EpisodeBatch) -> dict[str, FloatArray]:
         "true_impact": batch.impacts.sum(axis=1),
         "mean_value": batch.true_values.mean(axis=1),
         "trial_seconds": np.full(batch.n_trials, batch.seconds / batch.n_trials),
+        "top_value_percent": 100.0 * _top_values(batch).mean(axis=1),
     }
 
 

@@ -3,16 +3,22 @@
 Per condition, one PNG with three panels, as in the paper:
 
 (a) cumulative model reward over iterations: mean (dark blue) and ``μ ± 2σ`` over trials (cyan);
-(b) mean transition entropy ``H(T)`` over iterations, ``μ ± 2σ``;
+(b) mean transition entropy ``H(T)`` over iterations: mean and the 10th-90th percentile band
+    over trials (entropy is bounded, ``0 <= H <= log2 S``, and skewed near 0, where a
+    ``μ ± 2σ`` band would cross the bound; a percentile band never leaves the data's range);
 (c) average number of iterations spent in each state, by the state's value rank
-    (1 = most valuable).
+    (1 = most valuable); the legend gives ``t_3`` and the top-value share.
 
-Comparison PNGs put conditions that differ in one factor on the same axes: the reward
-(SVR vs ISVR vs MSVR), ``t_c`` and the solver (QMDP vs SARSOP, when both have results).
+Comparison PNGs put conditions that differ in one factor on the same axes (the reward, ``t_c``
+or the solver), one colour per condition from a colour-blind-safe palette (Okabe-Ito), with the
+same bands drawn as light fills edged by thin lines; every panel has a legend.
 
 Regret PNGs (specs with ``oracle = true``): one per oracle group
 (:mod:`apomdp.report.oracle`), one line per strategy, the mean cumulative regret over
 iterations with its 95 % band over trials, and the oracle's zero line.
+
+Every legend says what its bands are. Titles and labels say "iterations" where the stored
+labels (and the file names made from them) say ``n=``.
 
 Matplotlib (optional extra ``apomdp[report]``) is imported lazily and used through its
 object-oriented API with the Agg canvas, so no global backend state is touched.
@@ -22,16 +28,17 @@ from __future__ import annotations
 
 import io
 import re
+import textwrap
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
 
 from apomdp.errors import MissingExtraError
-from apomdp.experiments.grid import reward_label
+from apomdp.experiments.grid import display_label, reward_label
 from apomdp.report.oracle import GroupMember, OracleGroup, oracle_groups
 from apomdp.storage.results import StepSeries, StoredCondition, StoredRun
 
@@ -44,17 +51,33 @@ FloatArray = NDArray[np.float64]
 MEAN_COLOR = "#00008b"  # the paper's dark blue
 BAND_COLOR = "#00e5ee"  # its cyan
 ENTROPY_BAND = "#9ff3f7"  # "lighter background"
-#: Colours of the members of a comparison.
-PALETTE = ("#00008b", "#d1495b", "#2e933c", "#edae49", "#6a4c93", "#00798c")
-#: More colours (regret curves of many strategies), then line styles when they run out.
-WIDE_PALETTE = (
-    *PALETTE,
-    "#8c564b",
-    "#e377c2",
-    "#7f7f7f",
-    "#17becf",
+#: Colours of the members of a comparison: Okabe and Ito's colour-blind-safe palette (without
+#: its yellow, unreadable on white), then a grey and a brown.
+PALETTE = (
+    "#0072b2",  # blue
+    "#d55e00",  # vermillion
+    "#009e73",  # bluish green
+    "#e69f00",  # orange
+    "#cc79a7",  # reddish purple
+    "#56b4e9",  # sky blue
+    "#000000",  # black
+    "#7f7f7f",  # grey
+    "#8c564b",  # brown
 )
+#: The regret curves' colours (the oracle's zero line is dashed grey); line styles change when
+#: the colours run out.
+WIDE_PALETTE = PALETTE
 LINE_STYLES = ("-", "--", ":", "-.")
+#: The percentiles of the entropy band (H(T) is bounded below by 0 and above by log2 S).
+ENTROPY_PERCENTILES = (10, 90)
+ENTROPY_BAND_LABEL = "10th–90th percentile"
+REWARD_BAND_LABEL = "μ ± 2σ"
+#: More members than this: the legend goes beside the panel instead of inside it.
+INSIDE_LEGEND = 4
+#: A comparison with more members than this draws mean lines without bands.
+BANDED = 3
+#: Width in pixels of a panel of a 7.5-inch figure (see ``_new_figure``).
+AXES_PX = (7.28 - 0.82) * 100
 
 #: The paper's figures, keyed by (scenario, solver, reward, t_c, iterations).
 PAPER_FIGURES = {
@@ -92,32 +115,63 @@ class SeriesStats:
         Cumulative model reward after each iteration, ``(n,)``.
     entropy_mean, entropy_std
         Mean ``H(T)`` at each iteration, ``(n,)``.
+    entropy_low, entropy_high
+        Its :data:`ENTROPY_PERCENTILES` over trials at each iteration, ``(n,)``.
     rank_counts
         Average iterations per trial spent at each value rank, ``(S,)`` (index 0: best state).
     n_trials
         Number of trials.
+    top3_percent, top_value_percent
+        Mean ``t_3`` and top-value share (percent) over trials, for the legend (``None``: not
+        shown).
     """
 
     reward_mean: FloatArray
     reward_std: FloatArray
     entropy_mean: FloatArray
     entropy_std: FloatArray
+    entropy_low: FloatArray
+    entropy_high: FloatArray
     rank_counts: FloatArray
     n_trials: int
+    top3_percent: float | None = None
+    top_value_percent: float | None = None
 
 
-def series_stats(series: StepSeries, n_states: int) -> SeriesStats:
-    """Mean and standard deviation over trials of the stored series."""
+def series_stats(
+    series: StepSeries, n_states: int, metrics: dict[str, FloatArray] | None = None
+) -> SeriesStats:
+    """Mean, standard deviation and percentiles over trials of the stored series.
+
+    Parameters
+    ----------
+    series
+        The stored per-step series.
+    n_states
+        The scenario's state count (the ranks' range).
+    metrics
+        The stored per-trial metrics (for the mean ``t_3`` and top-value share in the legend).
+    """
     cum = np.cumsum(series.rewards, axis=1)
     n_trials = int(series.rewards.shape[0])
     counts = np.bincount(series.ranks.reshape(-1), minlength=n_states)[:n_states]
+    low, high = np.percentile(series.entropy, ENTROPY_PERCENTILES, axis=0)
+    metrics = metrics or {}
+
+    def mean_of(name: str) -> float | None:
+        return float(np.mean(metrics[name])) if name in metrics else None
+
     return SeriesStats(
         cum.mean(axis=0),
         cum.std(axis=0),
         series.entropy.mean(axis=0),
         series.entropy.std(axis=0),
+        np.asarray(low, dtype=np.float64),
+        np.asarray(high, dtype=np.float64),
         counts.astype(np.float64) / n_trials,
         n_trials,
+        mean_of("top3_percent"),
+        mean_of("top_value_percent"),
     )
 
 
@@ -147,15 +201,29 @@ def _png(fig: Figure) -> bytes:
     return buf.getvalue()
 
 
-def _new_figure(title: str) -> tuple[Figure, list[Axes]]:
+def _new_figure(title: str, legend_beside: bool = False) -> tuple[Figure, list[Axes]]:
+    """Three stacked panels; wider, with room on the right, when the legends go beside them."""
     figure_cls, canvas_cls = _mpl()
-    fig = figure_cls(figsize=(7.5, 9.0))
+    width = 10.0 if legend_beside else 7.5
+    fig = figure_cls(figsize=(width, 9.0))
     canvas_cls(fig)
     axes = list(fig.subplots(3, 1))
+    lines = _wrap(title)
     # fixed margins: several times faster than a constrained layout
-    fig.subplots_adjust(left=0.11, right=0.97, top=0.93, bottom=0.06, hspace=0.45)
-    fig.suptitle(title, fontsize=11)
+    fig.subplots_adjust(
+        left=0.82 / width,
+        right=(7.3 if legend_beside else 7.28) / width,
+        top=0.93 - 0.02 * (lines.count("\n")),
+        bottom=0.06,
+        hspace=0.45,
+    )
+    fig.suptitle(lines, fontsize=11)
     return fig, axes
+
+
+def _wrap(title: str, width: int = 78) -> str:
+    """A title on at most three lines."""
+    return "\n".join(textwrap.wrap(title, width, max_lines=3, placeholder=" …")) or title
 
 
 def _style(ax: Axes, title: str, xlabel: str, ylabel: str) -> None:
@@ -163,6 +231,41 @@ def _style(ax: Axes, title: str, xlabel: str, ylabel: str) -> None:
     ax.set_xlabel(xlabel)
     ax.set_ylabel(ylabel)
     ax.grid(True, alpha=0.3, linewidth=0.6)
+
+
+#: Where a panel's legend goes: in the panel (where it covers the fewest points), in one row
+#: above the panel's right side (beside its title), or beside the panel on the right.
+Placement = Literal["inside", "above", "beside"]
+
+
+def _legend(ax: Axes, where: Placement, extra: Sequence[Any] = ()) -> None:
+    """The panel's legend: its artists' labels, then ``extra`` handles."""
+    handles, labels = ax.get_legend_handles_labels()
+    handles = [*handles, *extra]
+    labels = [*labels, *(h.get_label() for h in extra)]
+    if where == "beside":
+        ax.legend(handles, labels, loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8,
+                  borderaxespad=0.0, frameon=False)  # fmt: skip
+    elif where == "above":
+        ax.legend(handles, labels, loc="lower right", bbox_to_anchor=(1.0, 1.0), fontsize=8,
+                  ncol=len(handles), frameon=False, borderaxespad=0.15, handlelength=1.6,
+                  columnspacing=1.0, handletextpad=0.5)  # fmt: skip
+    else:
+        ax.legend(handles, labels, loc="best", fontsize=8, framealpha=0.9)
+
+
+def _fits_above(title: str, labels: Sequence[str], axes_px: float) -> bool:
+    """Whether a panel title and a one-row legend of ``labels`` fit side by side above a panel
+    ``axes_px`` pixels wide (estimated from character counts at the fonts used)."""
+    legend = sum(5.6 * len(label) + 34.0 for label in labels)
+    return 7.2 * len(title) + legend + 24.0 <= axes_px
+
+
+def _band_key(label: str) -> Any:
+    """A grey legend entry saying what the shaded bands are."""
+    from matplotlib.patches import Patch
+
+    return Patch(facecolor="#d9d9d9", edgecolor="#8c8c8c", linewidth=0.7, label=f"band: {label}")
 
 
 def _mean_band(
@@ -179,10 +282,41 @@ def _mean_band(
     label: str,
     band_label: str | None = None,
     linestyle: str = "-",
+    edges: bool = False,
 ) -> None:
-    """A mean line over a shaded band (drawn first, so the line stays on top)."""
+    """A mean line over a shaded band (drawn first, so the line stays on top); ``edges`` also
+    outlines the band with thin lines of the line's colour (bands that overlap stay apart)."""
     ax.fill_between(x, low, high, color=band_color, alpha=band_alpha, linewidth=0, label=band_label)
+    if edges:
+        for y in (low, high):
+            ax.plot(x, y, color=color, linewidth=0.7, alpha=0.6, linestyle=(0, (3, 2)))
     ax.plot(x, mean, color=color, linestyle=linestyle, linewidth=width, label=label)
+
+
+def _same_as(names: Sequence[str], curves: Sequence[tuple[FloatArray, ...]]) -> list[str]:
+    """``names``, each followed by ``(same as <earlier name>)`` when its curves equal those of
+    an earlier member (e.g. QMDP and SARSOP on a fully observed user)."""
+    out = []
+    for k, name in enumerate(names):
+        twin = next(
+            (
+                names[j]
+                for j in range(k)
+                if all(np.array_equal(u, v) for u, v in zip(curves[j], curves[k], strict=True))
+            ),
+            None,
+        )
+        out.append(name if twin is None else f"{name} (same as {twin})")
+    return out
+
+
+def _share_text(stats: SeriesStats) -> str:
+    parts = []
+    if stats.top3_percent is not None:
+        parts.append(f"t_3 {stats.top3_percent:.1f} %")
+    if stats.top_value_percent is not None:
+        parts.append(f"top-value {stats.top_value_percent:.1f} %")
+    return f" ({', '.join(parts)})" if parts else ""
 
 
 def condition_figure(title: str, stats: SeriesStats) -> bytes:
@@ -192,19 +326,24 @@ def condition_figure(title: str, stats: SeriesStats) -> bytes:
     r, dr = stats.reward_mean, 2 * stats.reward_std
     _mean_band(
         a, x, r, r - dr, r + dr, color=MEAN_COLOR, band_color=BAND_COLOR, band_alpha=0.6,
-        width=1.8, label="mean", band_label="μ ± 2σ",
+        width=1.8, label="mean", band_label=REWARD_BAND_LABEL,
     )  # fmt: skip
-    a.legend(loc="upper left", fontsize=8)
+    _legend(a, "above")
     _style(a, "(a) Evolution of cumulative reward", "iteration", "cumulative reward R_c")
-    h, dh = stats.entropy_mean, 2 * stats.entropy_std
     _mean_band(
-        b, x, h, h - dh, h + dh, color=MEAN_COLOR, band_color=ENTROPY_BAND, band_alpha=0.8,
-        width=1.8, label="mean", band_label="μ ± 2σ",
+        b, x, stats.entropy_mean, stats.entropy_low, stats.entropy_high, color=MEAN_COLOR,
+        band_color=ENTROPY_BAND, band_alpha=0.8, width=1.8, label="mean",
+        band_label=ENTROPY_BAND_LABEL,
     )  # fmt: skip
-    b.legend(loc="upper right", fontsize=8)
+    _legend(b, "above")
     _style(b, "(b) Evolution of T entropy", "iteration", "mean H(T) (bits)")
     ranks = np.arange(1, stats.rank_counts.size + 1)
-    c.bar(ranks, stats.rank_counts, width=0.8 if ranks.size <= 30 else 1.0, color=MEAN_COLOR)
+    c.bar(
+        ranks, stats.rank_counts, width=0.8 if ranks.size <= 30 else 1.0, color=MEAN_COLOR,
+        label=f"mean over {stats.n_trials} trials{_share_text(stats)}",
+    )  # fmt: skip
+    c.set_ylim(0, max(float(stats.rank_counts.max(initial=0.0)), 1e-9) * 1.22)  # legend room
+    _legend(c, "inside")
     _style(
         c,
         "(c) Average iterations spent in each state according to rank",
@@ -217,28 +356,64 @@ def condition_figure(title: str, stats: SeriesStats) -> bytes:
 
 
 def comparison_figure(title: str, members: Sequence[tuple[str, SeriesStats]]) -> bytes:
-    """Several conditions on the same three panels (mean lines with ``μ ± 2σ`` bands)."""
-    fig, (a, b, c) = _new_figure(title)
+    """Several conditions on the same three panels, one colour each, a legend in every panel.
+
+    Mean lines; with at most :data:`BANDED` members, also bands (cumulative reward ``μ ± 2σ``,
+    entropy 10th-90th percentile) as light fills edged by thin lines (more bands than that only
+    hide each other: each condition's own figure has them). Legends sit in one row above each
+    panel, or beside the panels when they are too long for that.
+    """
+    banded = len(members) <= BANDED
+    names = _same_as(
+        [name for name, _ in members],
+        [(s.reward_mean, s.entropy_mean, s.rank_counts) for _, s in members],
+    )
+    what = "" if banded else ", mean over trials"
+    titles = (
+        f"(a) Cumulative reward{what}",
+        f"(b) T entropy{what}",
+        "(c) Iterations per state rank, mean over trials",
+    )
+    keys: list[list[Any]] = [[], [], []]
+    if banded:
+        keys = [[_band_key(REWARD_BAND_LABEL)], [_band_key(ENTROPY_BAND_LABEL)], []]
+    above = len(members) <= INSIDE_LEGEND and all(
+        _fits_above(t, [*names, *(k.get_label() for k in extra)], AXES_PX)
+        for t, extra in zip(titles, keys, strict=True)
+    )
+    where: Placement = "above" if above else "beside"
+    fig, (a, b, c) = _new_figure(title, not above)
     n_states = max(s.rank_counts.size for _, s in members)
     width = 0.8 / len(members)
-    for k, (name, s) in enumerate(members):
+    for k, (name, (_, s)) in enumerate(zip(names, members, strict=True)):
         color = PALETTE[k % len(PALETTE)]
+        # one line style per member too: identical curves stay visible, one dashed over the other
+        style = LINE_STYLES[k % len(LINE_STYLES)]
         x = np.arange(1, s.reward_mean.size + 1)
-        for ax, mean, std in ((a, s.reward_mean, s.reward_std), (b, s.entropy_mean, s.entropy_std)):
-            _mean_band(
-                ax, x, mean, mean - 2 * std, mean + 2 * std, color=color, band_color=color,
-                band_alpha=0.12, width=1.6, label=name,
-            )  # fmt: skip
+        r, dr = s.reward_mean, 2 * s.reward_std
+        for ax, mean, low, high in (
+            (a, r, r - dr, r + dr),
+            (b, s.entropy_mean, s.entropy_low, s.entropy_high),
+        ):
+            if banded:
+                _mean_band(
+                    ax, x, mean, low, high, color=color, band_color=color, band_alpha=0.08,
+                    width=1.7, label=name, linestyle=style, edges=True,
+                )  # fmt: skip
+            else:
+                ax.plot(x, mean, color=color, linestyle=style, linewidth=1.7, label=name)
         ranks = np.arange(1, s.rank_counts.size + 1)
         if n_states <= 30:
-            c.bar(ranks - 0.4 + width * (k + 0.5), s.rank_counts, width=width, color=color)
+            left = ranks - 0.4 + width * (k + 0.5)
+            c.bar(left, s.rank_counts, width=width, color=color, label=name)
         else:
-            c.step(ranks, s.rank_counts, where="mid", color=color, linewidth=1.2)
-    a.legend(loc="upper left", fontsize=8)
-    b.legend(loc="upper right", fontsize=8)
-    _style(a, "(a) Cumulative reward, mean and μ ± 2σ", "iteration", "cumulative reward R_c")
-    _style(b, "(b) T entropy, mean and μ ± 2σ", "iteration", "mean H(T) (bits)")
-    _style(c, "(c) Iterations per state rank", "state rank (1 = most valuable)", "iterations")
+            c.step(ranks, s.rank_counts, where="mid", color=color, linewidth=1.2,
+                   linestyle=style, label=name)  # fmt: skip
+    for ax, extra in zip((a, b, c), keys, strict=True):
+        _legend(ax, where, extra)
+    _style(a, titles[0], "iteration", "cumulative reward R_c")
+    _style(b, titles[1], "iteration", "mean H(T) (bits)")
+    _style(c, titles[2], "state rank (1 = most valuable)", "iterations per trial")
     if n_states <= 30:
         c.set_xticks(np.arange(1, n_states + 1))
     return _png(fig)
@@ -255,30 +430,32 @@ def regret_figure(title: str, members: Sequence[GroupMember]) -> bytes:
         The strategies (the group's oracle, if given, is drawn as the zero line).
     """
     figure_cls, canvas_cls = _mpl()
-    fig = figure_cls(figsize=(7.5, 4.8))
+    shown = [m for m in members if not m.reference]
+    beside = len(shown) > INSIDE_LEGEND
+    width = 10.0 if beside else 7.5
+    fig = figure_cls(figsize=(width, 4.8))
     canvas_cls(fig)
     ax = fig.subplots(1, 1)
-    fig.subplots_adjust(left=0.11, right=0.97, top=0.88, bottom=0.12)
-    fig.suptitle(title, fontsize=10)
+    fig.subplots_adjust(left=0.82 / width, right=7.28 / width, top=0.86, bottom=0.12)
+    fig.suptitle(_wrap(title, 90), fontsize=10)
     n = max((m.regret_mean.size for m in members), default=1)
     ax.axhline(0.0, color="#444444", linewidth=1.0, linestyle="--", label="oracle")
-    k = 0
-    for m in members:
-        if m.reference:
-            continue
+    names = _same_as([m.name for m in shown], [(m.regret_mean,) for m in shown])
+    for k, (m, name) in enumerate(zip(shown, names, strict=True)):
         color = WIDE_PALETTE[k % len(WIDE_PALETTE)]
         style = LINE_STYLES[(k // len(WIDE_PALETTE)) % len(LINE_STYLES)]
+        if name != m.name:  # a twin of an earlier curve: dashed over it, so both show
+            style = "--"
         x = np.arange(1, m.regret_mean.size + 1)
         _mean_band(
             ax, x, m.regret_mean, m.regret_low, m.regret_high, color=color, band_color=color,
-            band_alpha=0.15, width=1.6, label=m.name, linestyle=style,
+            band_alpha=0.10, width=1.6, label=name, linestyle=style,
         )  # fmt: skip
-        k += 1
     ax.set_xlim(1, max(n, 2))
-    ax.legend(loc="upper left", fontsize=8)
+    _legend(ax, "beside" if beside else "inside", [_band_key("95 % CI of the mean")])
     _style(
         ax,
-        "Cumulative regret (oracle's true V minus the strategy's), mean and 95 % CI",
+        "Cumulative regret (oracle's true V minus the strategy's): mean, band 95 % CI",
         "iteration",
         "cumulative regret",
     )
@@ -317,11 +494,40 @@ def _member_name(factor: str, c: StoredCondition) -> str:
     return str(v).upper()
 
 
-def comparison_groups(
-    conditions: Sequence[StoredCondition],
-) -> list[tuple[str, str, list[StoredCondition]]]:
-    """``(factor, title, members)`` for every set of >= 2 conditions differing in one factor."""
-    out = []
+#: How a comparison names the factor its members differ in (titles with many members).
+FACTOR_NAMES = {"reward": "rewards", "replan_every": "re-planning periods", "solver": "solvers"}
+
+
+@dataclass(frozen=True)
+class ComparisonGroup:
+    """Conditions differing in one factor only.
+
+    Attributes
+    ----------
+    factor
+        The parameter that varies (``"reward"``, ``"replan_every"``, ``"solver"``).
+    title
+        ``"<names> (<what they share>)"``, e.g. ``"SVR vs ISVR (reduced QMDP iterations=100
+        t_c=1)"``.
+    short_title
+        The figure's title: :attr:`title`, or with more than :data:`INSIDE_LEGEND` members
+        ``"<k> rewards (<what they share>)"`` (the legends name them).
+    stem
+        The PNG's name without ``.png`` (the stored ``n=`` form of the title: stable).
+    members
+        The conditions, in spec order.
+    """
+
+    factor: str
+    title: str
+    short_title: str
+    stem: str
+    members: list[StoredCondition]
+
+
+def comparison_groups(conditions: Sequence[StoredCondition]) -> list[ComparisonGroup]:
+    """Every set of >= 2 conditions differing in one factor only."""
+    out: list[ComparisonGroup] = []
     for factor, varying in FACTORS:
         groups: dict[str, list[StoredCondition]] = {}
         for c in conditions:
@@ -340,8 +546,34 @@ def comparison_groups(
             if factor != "replan_every":
                 fixed.append(f"t_c={t_c}")
             names = " vs ".join(_member_name(factor, m) for m in members)
-            out.append((factor, f"{names} ({' '.join(fixed)})", members))
+            stored = f"{names} ({' '.join(fixed)})"
+            extra = _shared_settings(members)
+            shared = display_label(" ".join([*fixed, *extra]))
+            short = (
+                f"{len(members)} {FACTOR_NAMES[factor]} ({shared})"
+                if len(members) > INSIDE_LEGEND
+                else f"{names} ({shared})"
+            )
+            stem = f"compare-{slug(factor)}-{slug(stored)}"
+            if extra and any(g.stem == stem for g in out):
+                # groups that differ only in a setting the stored form leaves out (users, t_V,
+                # ...): the later ones get it in their name, so no figure overwrites another
+                stem = f"{stem[:90]}-{slug(' '.join(extra))[:60]}"
+            out.append(ComparisonGroup(factor, f"{names} ({shared})", short, stem, members))
     return out
+
+
+def _shared_settings(members: Sequence[StoredCondition]) -> list[str]:
+    """The label words after ``n=<iterations>`` (non-default settings: users, ``t_V``,
+    ``acc``, learning, ...) that every member's label has."""
+
+    def after_n(label: str) -> list[str]:
+        words = label.split()
+        k = next((i for i, w in enumerate(words) if re.fullmatch(r"n=\d+", w)), len(words))
+        return words[k + 1 :]
+
+    rest = [after_n(m.label) for m in members]
+    return [w for w in rest[0] if all(w in r for r in rest[1:])]
 
 
 def write_figures(
@@ -366,33 +598,32 @@ def write_figures(
     out_dir.mkdir(parents=True, exist_ok=True)
     done = [c for c in run.conditions if c.complete]
     stats = {
-        c.id: series_stats(c.series(), int(c.scenario.get("n_states", c.params["n_states"])))
+        c.id: series_stats(
+            c.series(), int(c.scenario.get("n_states", c.params["n_states"])), c.metrics()
+        )
         for c in done
     }
     files: list[FigureFile] = []
     for c in done:
         ref = paper_figure(c.params)
         s = stats[c.id]
-        title = f"{c.label} — {s.n_trials} trials" + (f" (paper {ref})" if ref else "")
+        label = display_label(c.label)
+        title = f"{label} — {s.n_trials} trials" + (f" (paper {ref})" if ref else "")
         path = out_dir / f"{slug(c.label)}-{c.id}.png"
         path.write_bytes(condition_figure(title, s))
-        caption = f"{c.label}: {s.n_trials} trials × {c.params['iterations']} iterations" + (
-            f"; the paper's {ref}" if ref else ""
-        )
+        caption = f"{label}: {s.n_trials} trials" + (f"; the paper's {ref}" if ref else "")
         files.append(FigureFile(path, title, caption, "condition", (c.id,)))
-    for factor, title, members in comparison_groups(done):
-        path = out_dir / f"compare-{slug(factor)}-{slug(title)}.png"
-        path.write_bytes(
-            comparison_figure(title, [(_member_name(factor, m), stats[m.id]) for m in members])
-        )
-        files.append(
-            FigureFile(path, title, title, f"compare-{factor}", tuple(m.id for m in members))
-        )
+    for cg in comparison_groups(done):
+        path = out_dir / f"{cg.stem}.png"
+        named = [(_member_name(cg.factor, m), stats[m.id]) for m in cg.members]
+        path.write_bytes(comparison_figure(cg.short_title, named))
+        ids = tuple(m.id for m in cg.members)
+        files.append(FigureFile(path, cg.short_title, cg.title, f"compare-{cg.factor}", ids))
     for g in groups:
         shown = [m for m in g.members if not m.reference]
         if not shown:
             continue
-        title = f"Regret vs oracle: {g.title}"
+        title = f"Regret vs oracle: {display_label(g.title)}"
         path = out_dir / f"regret-{slug(g.title)}-{g.oracle.id}.png"
         path.write_bytes(regret_figure(title, g.members))
         caption = (

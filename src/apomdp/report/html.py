@@ -12,21 +12,24 @@ import time
 from collections.abc import Sequence
 from typing import Any
 
+from apomdp.experiments.grid import display_label
 from apomdp.report.figures import FigureFile
 from apomdp.report.oracle import OracleGroup
 from apomdp.report.tables import (
     ORACLE_COLUMNS,
-    ORACLE_NOTE,
     ORACLE_TABLE_NOTE,
-    TABLE1_COLUMNS,
     TIMING_COLUMNS,
-    TOLERANCE_NOTE,
+    Cell,
+    Column,
     Table1Row,
     TimingRow,
     group_heading,
+    is_paper_run,
+    main_table,
     oracle_cells,
     summary_line,
-    table1_cells,
+    table_heading,
+    table_notes,
     timing_cells,
 )
 from apomdp.storage.results import StoredRun
@@ -39,10 +42,21 @@ table { border-collapse: collapse; font-size: 0.82rem; margin: 0.8rem 0; }
 th, td { border: 1px solid #d6d6d6; padding: 0.25rem 0.45rem; text-align: right;
          white-space: nowrap; }
 th { background: #f2f4f8; } td.l, th.l { text-align: left; }
+table.main { font-size: 0.78rem; line-height: 1.25; }
+table.main th, table.main td { padding: 0.2rem 0.26rem; }
+table.main th { white-space: normal; text-align: center; }
+table.main td.verdict { white-space: normal; min-width: 4.5rem; max-width: 9.5rem; }
+table.main td.wrap { white-space: normal; min-width: 6rem; max-width: 12rem; }
+table.main td.blank { color: #777; }
+td .d { display: block; color: #5a5a5a; font-size: 0.92em; }
 tr.match td.verdict { background: #e3f6e5; } tr.differ td.verdict { background: #fde8e8; }
 tr.unavailable td { color: #777; background: #fafafa; }
-figure { display: inline-block; margin: 0.6rem; vertical-align: top; max-width: 640px; }
-figure img { max-width: 100%; border: 1px solid #e4e4e4; }
+.wide { overflow-x: auto; }
+figure { display: inline-block; margin: 0.6rem; vertical-align: top;
+         max-width: min(640px, calc(50% - 1.4rem)); }
+figure.full { max-width: min(1000px, calc(100% - 1.4rem)); }
+@media (max-width: 900px) { figure { max-width: calc(100% - 1.4rem); } }
+figure img { max-width: 100%; box-sizing: border-box; border: 1px solid #e4e4e4; }
 figcaption { font-size: 0.82rem; color: #444; }
 pre { background: #f6f8fa; padding: 0.8rem; overflow-x: auto; font-size: 0.8rem; }
 .note { font-size: 0.88rem; color: #333; max-width: 1000px; }
@@ -69,8 +83,6 @@ def _table(
         out.append(f'<tr class="{cls}">')
         for i, cell in enumerate(row):
             c = "l" if i < left else ""
-            if i == len(row) - 1 and header[-1] == "vs paper":
-                c = "l verdict"
             out.append(f'<td class="{c}">{_e(cell)}</td>')
         out.append("</tr>")
     out.append("</tbody></table>")
@@ -87,10 +99,63 @@ def _row_class(r: Table1Row) -> str:
     return ""
 
 
+def _cell_html(cell: Cell) -> str:
+    if not cell.detail:
+        return _e(cell.text)
+    return f'{_e(cell.text)}<span class="d">{_e(cell.detail)}</span>'
+
+
+def _main_table(
+    columns: Sequence[Column], cells: Sequence[Sequence[Cell]], classes: Sequence[str]
+) -> str:
+    """The main table: grouped columns under one spanning heading, details on a second line."""
+    grouped = any(c.group for c in columns)
+    top: list[str] = []
+    sub: list[str] = []
+    k = 0
+    while k < len(columns):
+        c = columns[k]
+        align = ' class="l"' if c.left else ""
+        if not c.group:
+            span = ' rowspan="2"' if grouped else ""
+            top.append(f"<th{span}{align}>{_e(c.heading)}</th>")
+            k += 1
+            continue
+        n = 1
+        while k + n < len(columns) and columns[k + n].group == c.group:
+            n += 1
+        top.append(f'<th colspan="{n}">{_e(c.group)}</th>')
+        sub += [f"<th>{_e(x.sub)}</th>" for x in columns[k : k + n]]
+        k += n
+    out = ['<div class="wide"><table class="main"><thead>', "<tr>", *top, "</tr>"]
+    if grouped:
+        out += ["<tr>", *sub, "</tr>"]
+    out.append("</thead><tbody>")
+    for row, cls in zip(cells, classes, strict=True):
+        out.append(f'<tr class="{cls}">')
+        for c, cell in zip(columns, row, strict=True):
+            names = [
+                *(["l"] if c.left else []),
+                *(["verdict"] if c.key == "verdict" else []),
+                *(["wrap"] if c.wrap else []),
+                *(["blank"] if cell.blank else []),
+            ]
+            attr = f' class="{" ".join(names)}"' if names else ""
+            out.append(f"<td{attr}>{_cell_html(cell)}</td>")
+        out.append("</tr>")
+    out.append("</tbody></table></div>")
+    return "".join(out)
+
+
 def _figure(f: FigureFile) -> str:
-    data = base64.b64encode(f.path.read_bytes()).decode("ascii")
+    """The figure, embedded; one wider than the usual 750 px (a legend beside its panels) gets
+    a row of its own so that its text stays readable."""
+    png = f.path.read_bytes()
+    data = base64.b64encode(png).decode("ascii")
+    width = int.from_bytes(png[16:20], "big") if png[12:16] == b"IHDR" else 0
+    cls = ' class="full"' if width > 800 else ""
     return (
-        f'<figure><img alt="{_e(f.title)}" src="data:image/png;base64,{data}">'
+        f'<figure{cls}><img alt="{_e(f.title)}" src="data:image/png;base64,{data}">'
         f"<figcaption>{_e(f.caption)}</figcaption></figure>"
     )
 
@@ -126,6 +191,7 @@ def render_index(
     spec = m.get("spec", {})
     runinfo = m.get("run", {})
     title = f"apomdp — {spec.get('name', 'results')}"
+    columns, cells = main_table(run, table_rows)
     by_grid: dict[str, list[FigureFile]] = {}
     labels = {c.id: c for c in run.conditions}
     for f in figures:
@@ -141,17 +207,17 @@ def render_index(
         f"<h1>{_e(title)}</h1>",
         f'<p class="note">{_e(spec.get("description", ""))}</p>',
         f'<p class="note">{_e(summary_line(run).replace("`", ""))}</p>',
-        "<h2>Table 1: ours beside the paper's</h2>",
-        '<p class="note">μ ± σ over trials; t_3 in percent, H(T) in bits; Δ = ours − paper '
-        "with its size in standard errors of the difference.</p>",
-        _table(
-            TABLE1_COLUMNS,
-            [table1_cells(r) for r in table_rows],
-            [_row_class(r) for r in table_rows],
-            left=3,
-        ),
-        f'<p class="note">{_e(TOLERANCE_NOTE)}</p>',
-        f'<p class="note">{_e(ORACLE_NOTE)}</p>',
+        f"<h2>{_e(table_heading(run))}</h2>",
+        '<p class="note">μ ± σ over trials (σ on the second line); t_3 and top-value in percent, '
+        "H(T) in bits"
+        + (
+            "; Δ = ours − paper, with its size in standard errors of the difference."
+            if is_paper_run(run)
+            else "."
+        )
+        + "</p>",
+        _main_table(columns, cells, [_row_class(r) for r in table_rows]),
+        *(f'<p class="note">{_e(note)}</p>' for note in table_notes(run, columns)),
     ]
     if groups:
         parts += ["<h2>Against the oracle</h2>", f'<p class="note">{_e(ORACLE_TABLE_NOTE)}</p>']
@@ -200,7 +266,7 @@ def render_index(
         "<h3>Conditions</h3>",
         _table(
             ("id", "grid", "label", "status"),
-            [(c.id, c.grid, c.label, c.status) for c in run.conditions],
+            [(c.id, c.grid, display_label(c.label), c.status) for c in run.conditions],
             left=4,
         ),
         "<h3>Spec</h3>",

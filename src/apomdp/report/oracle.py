@@ -116,6 +116,9 @@ class GroupMember:
         Mean true ``V`` per step (the ``mean_value`` metric): ``mu``, ``sigma`` over trials.
     regret_mean, regret_low, regret_high
         Cumulative regret after each iteration, ``(n,)``: mean and 95 % band over trials.
+    top_value
+        The condition's top-value share (percent, ``top_value_percent``) over all its trials:
+        mean and 95 % interval (``None`` for results stored before that metric existed).
     """
 
     condition: StoredCondition
@@ -129,6 +132,7 @@ class GroupMember:
     regret_mean: FloatArray
     regret_low: FloatArray
     regret_high: FloatArray
+    top_value: Interval | None = None
 
 
 @dataclass(frozen=True)
@@ -142,7 +146,9 @@ class OracleGroup:
     oracle
         The reference oracle condition.
     title
-        What the members share, e.g. ``"reduced, deterministic users, n=15, seed=3"``.
+        What the members share, e.g. ``"reduced, deterministic users, n=15, seed=3"`` (a stable
+        form, also in file names; :func:`~apomdp.experiments.grid.display_label` gives the form
+        shown to readers, ``iterations=15``).
     members
         Every complete condition with that key, the oracle included, in spec order.
     """
@@ -213,6 +219,7 @@ def _member(
     )
     band = regret_band(regret_curves(values[:pairs], oracle_values[:pairs]))
     mv = metrics["mean_value"]
+    top_value = metrics.get("top_value_percent")
     return GroupMember(
         c,
         name,
@@ -223,6 +230,7 @@ def _member(
         mean_interval(metrics["top3_percent"]),
         Summary(float(np.mean(mv)), float(np.std(mv)), int(mv.size)),
         *band,
+        None if top_value is None else mean_interval(top_value),
     )
 
 

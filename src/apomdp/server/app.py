@@ -13,7 +13,9 @@ offline at ``/docs`` and ``/redoc``, see :mod:`apomdp.server.docs`), calls
 Each operation documents exactly the error statuses it can answer, with example bodies. A
 request body is read as JSON whatever its ``Content-Type`` (``curl -d`` declares a form), except
 from a browser (see :class:`RequestGuard`). The token is not needed for ``/v1/health``, the
-docs pages and the schema (:data:`PUBLIC_PATHS`).
+docs pages, the schema and the live dashboard's pages and files, which hold no session data
+(:data:`PUBLIC_PATHS`, :data:`PUBLIC_PREFIXES`; the dashboard's script sends the token with
+its data requests, see :mod:`apomdp.server.dashboard`).
 
 Endpoints run on the server's thread pool (steps included, so that one heavy session cannot
 stall the event loop and with it every other request), so requests on different sessions run
@@ -35,7 +37,7 @@ import threading
 from collections.abc import Awaitable, Callable, MutableMapping
 from typing import Any
 
-from fastapi import Depends, FastAPI, Request
+from fastapi import Depends, FastAPI, Query, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse, Response
 from fastapi.security import HTTPBearer
@@ -44,9 +46,13 @@ from starlette.exceptions import HTTPException
 
 from apomdp import __version__
 from apomdp.errors import ApomdpError, ValidationError
+from apomdp.server.dashboard import PUBLIC_PATHS as UI_PATHS
+from apomdp.server.dashboard import PUBLIC_PREFIXES as UI_PREFIXES
+from apomdp.server.dashboard import HistoryResponse, history_json, install_dashboard
 from apomdp.server.docs import PUBLIC_PATHS as DOCS_PATHS
 from apomdp.server.docs import DocumentedApp, install_docs
 from apomdp.server.errors import LimitExceeded, NotFound, Unavailable
+from apomdp.server.history import HISTORY_PAGE, HISTORY_PAGE_MAX
 from apomdp.server.models import (
     ERROR_DOCS,
     TAGS,
@@ -76,8 +82,11 @@ DEFAULT_MAX_BODY = 1 << 20
 
 HEALTH_PATH = "/v1/health"
 #: The paths served without the bearer token: the health probe, the docs pages and their
-#: files, and the schema (none of them holds session data).
-PUBLIC_PATHS = frozenset({HEALTH_PATH, *DOCS_PATHS})
+#: files, the schema, and the dashboard's pages and files (none of them holds session data).
+PUBLIC_PATHS = frozenset({HEALTH_PATH, *DOCS_PATHS, *UI_PATHS})
+#: Prefixes of paths served without the token: a prefix and one more non-empty path segment
+#: (a session's dashboard page, the same static shell for any id).
+PUBLIC_PREFIXES = UI_PREFIXES
 
 #: Methods whose request body the app reads (the size limit and the JSON check apply to them).
 BODY_METHODS = frozenset({"POST", "PUT", "PATCH"})
@@ -115,9 +124,14 @@ def _path(loc: tuple[Any, ...]) -> str:
     return out or "body"
 
 
-def _message(err: dict[str, Any]) -> str:
+def _message(err: dict[str, Any], raw: bool = False) -> str:
     kind = err.get("type", "")
-    got = f", got {_json_repr(err.get('input'))}" if "input" in err else ""
+    given = err.get("input")
+    if raw:  # a query parameter: the text as sent
+        shown = str(given)
+        got = f", got {shown if len(shown) <= 40 else shown[:37] + '...'}"
+    else:
+        got = f", got {_json_repr(given)}" if "input" in err else ""
     ctx = err.get("ctx") or {}
     if kind == "missing":
         return "required field missing"
@@ -157,6 +171,8 @@ def describe_validation(errors: list[dict[str, Any]]) -> tuple[int, str]:
         err = (first.get("ctx") or {}).get("error", "decode error")
         where = f" at position {loc[1]}" if len(loc) > 1 else ""
         return 400, f"body: malformed JSON ({err}{where})"
+    if loc[:1] == ("query",) and len(loc) > 1:
+        return 422, f"{_path(loc[1:])}: {_message(first, raw=True)}"
     if loc[:1] != ("body",):
         return 422, f"{_path(loc)}: {_message(first)}"
     loc = loc[1:]
@@ -203,6 +219,9 @@ class RequestGuard:
         Largest accepted request body in bytes (413 beyond it).
     public
         Paths (below the ``root_path``) served without the token.
+    public_prefixes
+        Prefixes of such paths: a prefix followed by one non-empty path segment (no ``/``) is
+        served without the token.
     """
 
     def __init__(
@@ -211,11 +230,13 @@ class RequestGuard:
         token: str | None,
         max_body: int,
         public: frozenset[str] = frozenset(),
+        public_prefixes: tuple[str, ...] = (),
     ) -> None:
         self.app = app
         self.token = token.encode() if token else None
         self.max_body = int(max_body)
         self.public = public
+        self.public_prefixes = tuple(public_prefixes)
 
     async def _reject(self, send: Send, status: int, detail: str, auth: bool = False) -> None:
         body = json.dumps({"detail": detail}, separators=(",", ":")).encode()
@@ -230,7 +251,13 @@ class RequestGuard:
         root = str(scope.get("root_path", ""))
         if root and path.startswith(root):
             path = path[len(root) :]
-        return path in self.public
+        if path in self.public:
+            return True
+        for prefix in self.public_prefixes:
+            rest = path[len(prefix) :]
+            if path.startswith(prefix) and rest and "/" not in rest:
+                return True
+        return False
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         if scope["type"] != "http":
@@ -403,6 +430,7 @@ SESSION_LINKS = {
         ("step", "step"),
         ("status", "getSession"),
         ("model", "getModel"),
+        ("history", "getHistory"),
         ("end", "deleteSession"),
     )
 }
@@ -449,6 +477,17 @@ _STEP_ERRORS = {
 _READ_ERRORS = {
     503: ErrorDoc("Restoring stored sessions or shutting down; retry later", _not_ready())
 }
+_HISTORY_ERRORS = {
+    **_READ_ERRORS,
+    422: ErrorDoc(
+        "A query parameter is not an integer or out of range",
+        {
+            "since": "since: must be >= 0, got -1",
+            "limit": f"limit: must be <= {HISTORY_PAGE_MAX}, got 100000",
+            "type": "since: must be an integer, got ten",
+        },
+    ),
+}
 _DELETE_ERRORS = {
     503: ErrorDoc(
         ERROR_DOCS[503].description,
@@ -488,9 +527,16 @@ def create_app(
         docs_url=None,
         redoc_url=None,
     )
-    app.add_middleware(RequestGuard, token=token, max_body=max_body, public=PUBLIC_PATHS)
+    app.add_middleware(
+        RequestGuard,
+        token=token,
+        max_body=max_body,
+        public=PUBLIC_PATHS,
+        public_prefixes=PUBLIC_PREFIXES,
+    )
     _install_handlers(app)
     install_docs(app)
+    install_dashboard(app)
     # The token is checked by RequestGuard; the scheme only documents it (and gives /docs its
     # "Authorize" button). auto_error=False: it never refuses anything itself.
     bearer = HTTPBearer(
@@ -607,6 +653,34 @@ def create_app(
                 )
                 for f in m.factors
             ],
+        )
+
+    @app.get(
+        "/v1/sessions/{session_id}/history",
+        response_model=HistoryResponse,
+        responses=error_responses((401, 404, 422, 503), _HISTORY_ERRORS),
+        operation_id="getHistory",
+        tags=["sessions"],
+        dependencies=guarded,
+    )
+    def get_history(
+        session_id: str,
+        since: int = Query(
+            0, ge=0, description="return the steps after this one (0: from the first held)"
+        ),
+        limit: int = Query(
+            HISTORY_PAGE,
+            ge=0,
+            le=HISTORY_PAGE_MAX,
+            description="most steps returned (the oldest first; 0: only the figures)",
+        ),
+    ) -> Response:
+        """A session's figures now and its steps after `since`, from memory (the last
+        100,000 steps are held): what the live dashboard (`/ui`) polls."""
+        payload = history_json(service.history(session_id, since, limit))
+        return Response(
+            json.dumps(payload, separators=(",", ":"), allow_nan=False),
+            media_type="application/json",
         )
 
     @app.delete(

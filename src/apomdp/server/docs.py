@@ -17,16 +17,16 @@ statuses it declares (FastAPI adds a 422 of its own to every operation with a pa
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
 from fastapi import FastAPI, Request
 from fastapi.openapi.docs import get_redoc_html, get_swagger_ui_html
-from fastapi.responses import FileResponse, HTMLResponse
+from fastapi.responses import HTMLResponse
 
 from apomdp.errors import MissingExtraError
+from apomdp.server.assets import Asset, install_assets
 
 #: Where the files are served.
 ASSET_PREFIX = "/static/docs"
@@ -35,23 +35,10 @@ SWAGGER_PATH = "/docs"
 REDOC_PATH = "/redoc"
 
 
-@dataclass(frozen=True)
-class Asset:
-    """One file of the docs pages."""
-
-    name: str
-    media_type: str
-
-    @property
-    def url(self) -> str:
-        """Its path on this server."""
-        return f"{ASSET_PREFIX}/{self.name}"
-
-
-SWAGGER_JS = Asset("swagger-ui-bundle.js", "text/javascript; charset=utf-8")
-SWAGGER_CSS = Asset("swagger-ui.css", "text/css; charset=utf-8")
-REDOC_JS = Asset("redoc.standalone.js", "text/javascript; charset=utf-8")
-FAVICON = Asset("favicon.png", "image/png")
+SWAGGER_JS = Asset(ASSET_PREFIX, "swagger-ui-bundle.js", "text/javascript; charset=utf-8")
+SWAGGER_CSS = Asset(ASSET_PREFIX, "swagger-ui.css", "text/css; charset=utf-8")
+REDOC_JS = Asset(ASSET_PREFIX, "redoc.standalone.js", "text/javascript; charset=utf-8")
+FAVICON = Asset(ASSET_PREFIX, "favicon.png", "image/png")
 ASSETS = (SWAGGER_JS, SWAGGER_CSS, REDOC_JS, FAVICON)
 
 #: The paths served without the bearer token: the docs pages, their files and the schema.
@@ -78,16 +65,7 @@ def install_docs(app: FastAPI) -> None:
     and ``redoc_url=None``); none of them appears in the schema."""
     folder = asset_dir()
     title = app.title
-
-    def add_asset(asset: Asset) -> None:
-        path = folder / asset.name
-
-        @app.get(asset.url, include_in_schema=False)
-        def serve_asset() -> FileResponse:
-            return FileResponse(path, media_type=asset.media_type)
-
-    for asset in ASSETS:
-        add_asset(asset)
+    install_assets(app, ASSETS, lambda asset: (folder / asset.name).read_bytes())
 
     @app.get(SWAGGER_PATH, include_in_schema=False)
     def swagger(request: Request) -> HTMLResponse:

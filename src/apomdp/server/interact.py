@@ -1,10 +1,18 @@
 """A person at a terminal plays the user: the real-user trial without a robot.
 
-The loop: the program asks for the user's current state, variable by variable (re-asking on
-invalid input, ``q`` quits), reports it to the session — which learns the transition from the
-previous state and action — and says which action the robot takes, by name. At the end it shows
-a short summary. The session lives in the same SQLite store as server sessions, so it can be
-resumed (``--session ID``) and analysed like them.
+The loop: the program asks for the user's state, variable by variable (a level number or, for
+a labelled variable, its label; re-asking on invalid input, ``q`` quits), reports it to the
+session — which learns the transition from the previous state and action — and names the
+action the robot takes. With ``iterations = N`` the robot acts ``N`` times and the person
+reports ``N + 1`` states: the first one, then the state after every action, so that the last
+action's outcome is learned too. The session's answer to that last report (the robot's next
+action) is shown but not carried out in this run: it stays pending, and the first report of a
+resumed run (``--session ID``) is the state after it. Quitting (``q``, end of input, Ctrl-C)
+leaves the last action pending the same way. The summary says how many transitions this run
+learned.
+
+The session lives in the same SQLite store as server sessions, so it can be resumed and
+analysed like them.
 
 Input and output are injected (``read(prompt) -> str`` and ``write(line)``), so tests and other
 front ends can drive the loop without a terminal.
@@ -22,7 +30,7 @@ from apomdp.server.service import SessionService
 Reader = Callable[[str], str]
 Writer = Callable[[str], None]
 
-#: Answers that end the session loop.
+#: Answers that end the session loop (unless a variable has such a label).
 QUIT_WORDS = frozenset({"q", "quit", "exit"})
 
 
@@ -33,7 +41,33 @@ def _stdout(line: str) -> None:
 
 @dataclass(frozen=True)
 class InteractSummary:
-    """What the person did in this run and where the session stands."""
+    """What the person did in this run and where the session stands.
+
+    Attributes
+    ----------
+    session_id
+        The session.
+    steps_this_run
+        States reported in this run (each one a step of the session).
+    steps
+        The session's steps in all (its reported states).
+    top3_share
+        Share of the session's reported states among the 3 most valuable.
+    mean_entropy
+        Mean transition entropy ``H(T)`` of the learned model, in bits.
+    samples
+        Transitions the session has learned in all.
+    observed_cells
+        Distinct ``(s, a, s')`` cells observed (0 for a factored model).
+    actions_this_run
+        Robot actions carried out in this run (at most ``iterations``).
+    learned_this_run
+        Transitions learned in this run.
+    last_state
+        The last reported state, with labels (``None`` if none yet).
+    pending_action
+        The robot's action whose outcome is not reported yet (``None`` if none).
+    """
 
     session_id: str
     steps_this_run: int
@@ -42,6 +76,43 @@ class InteractSummary:
     mean_entropy: float
     samples: int
     observed_cells: int
+    actions_this_run: int = 0
+    learned_this_run: int = 0
+    last_state: str | None = None
+    pending_action: str | None = None
+
+
+def prompt_of(space: StateSpace, variable: int) -> str:
+    """The question for one variable: ``"  distance [near/ok/far or 1-3]: "``."""
+    name, n = space.variables[variable], space.levels[variable]
+    labels = space.labels[variable]
+    choices = f"{'/'.join(labels)} or 1-{n}" if labels else f"1-{n}"
+    return f"  {name} [{choices}]: "
+
+
+def level_of_answer(space: StateSpace, variable: int, answer: str) -> int | None:
+    """The level an answer names (a number ``1..n``, a label, or a label in another case
+    when that is unambiguous); ``None`` if it names none."""
+    n = space.levels[variable]
+    labels = space.labels[variable] or ()
+    if answer in labels:
+        return labels.index(answer) + 1
+    if answer.isascii() and answer.isdigit():
+        return int(answer) if 1 <= int(answer) <= n else None
+    folded = [k for k, x in enumerate(labels) if x.casefold() == answer.casefold()]
+    return folded[0] + 1 if len(folded) == 1 else None
+
+
+def _not_a_level(space: StateSpace, variable: int, answer: str) -> str:
+    name, n = space.variables[variable], space.levels[variable]
+    shown = repr(answer) if len(repr(answer)) <= 40 else repr(answer)[:37] + "..."
+    labels = space.labels[variable]
+    if labels:
+        named = ", ".join(labels[:-1]) + f" or {labels[-1]}" if len(labels) > 1 else labels[0]
+        what = f"enter {named}, or a whole number from 1 to {n}"
+    else:
+        what = f"enter a whole number from 1 to {n}"
+    return f"  {shown} is not a level of {name}: {what} (or q to quit)"
 
 
 def ask_state(
@@ -49,25 +120,25 @@ def ask_state(
 ) -> tuple[int, ...] | None:
     """Ask for each variable's level until the answers are valid; ``None`` if the person quits.
 
-    End of input and Ctrl-C count as quitting.
+    An answer is a level number or, for a labelled variable, one of its labels (see
+    :func:`level_of_answer`); a label equal to a quit word counts as the label. End of input
+    and Ctrl-C count as quitting.
     """
     levels = []
-    for name, n in zip(space.variables, space.levels, strict=True):
+    for v in range(space.n_variables):
         while True:
             try:
-                answer = read(f"  {name} [1-{n}]: ").strip()
+                answer = read(prompt_of(space, v)).strip()
             except (EOFError, KeyboardInterrupt):
                 write("")
                 return None
-            if answer.lower() in quit_words:
+            if answer.lower() in quit_words and answer not in (space.labels[v] or ()):
                 return None
-            if answer.isascii() and answer.isdigit() and 1 <= int(answer) <= n:
-                levels.append(int(answer))
+            level = level_of_answer(space, v, answer)
+            if level is not None:
+                levels.append(level)
                 break
-            write(
-                f"  {answer!r} is not a level of {name}: enter a whole number from 1 to {n} "
-                "(or q to quit)"
-            )
+            write(_not_a_level(space, v, answer))
     return tuple(levels)
 
 
@@ -87,45 +158,64 @@ def run(
     session_id
         The session to drive (new or resumed).
     iterations
-        Stop after this many robot actions in this run (``None``: until the person quits).
+        Stop after this many robot actions in this run, once the state after the last one
+        is reported (``None``: until the person quits).
     read, write
         Terminal input (``input``-like) and output (one line per call).
     """
     status = service.get(session_id)
     space = service.session(session_id).scenario.space
+    actions = status.actions
     write(
         f"session {session_id} - scenario {status.scenario} "
-        f"({', '.join(status.variables)}; actions: {', '.join(status.actions)})"
+        f"({', '.join(status.variables)}; actions: {', '.join(actions)})"
     )
+    pending = None if status.last_action is None else actions[status.last_action]
+    last = status.last_observation
     if status.steps:
-        last = status.last_action
-        did = status.actions[last] if last is not None else "nothing"
-        write(f"resuming after {status.steps} steps; the robot's last action was {did}")
-    write("Describe the user's current state, one variable at a time; q quits.")
-    done = 0
-    while iterations is None or done < iterations:
+        at = f" at {space.format_state(last)}" if last is not None else ""
+        did = f"the robot's pending action is {pending}" if pending else "no action pending"
+        write(f"resuming after {status.steps} steps{at}; {did}")
+    write("Describe the user's state, one variable at a time; q quits.")
+    samples_before = service.model(session_id).samples
+    reports = done = 0
+    while True:
+        final = iterations is not None and done >= iterations
         write("")
-        write(f"step {status.steps + done + 1}: how is the user now?")
+        after = f" after {pending}" if pending else ""
+        write(f"step {status.steps + reports + 1}: how is the user{after}?")
         obs = ask_state(space, read, write)
         if obs is None:
             break
         reply = service.step(session_id, list(obs))
-        write(f"robot: {reply.action_name}")
+        reports += 1
+        here = space.format_state(obs)
+        if pending is not None and last is not None:
+            write(f"  learned: {space.format_state(last)} --{pending}--> {here}")
+        last, pending = obs, reply.action_name
+        if final:
+            write(f"robot's next action: {reply.action_name} (not done: the run ends here)")
+            break
+        write(f"robot: {reply.action_name}  (user at {here})")
         write(
             f"  (policy v{reply.policy_version}, model reward {reply.reward:.3f}, "
             f"mean entropy {reply.mean_entropy:.3f} bits)"
         )
         done += 1
-    final = service.get(session_id)
+    end = service.get(session_id)
     model = service.model(session_id)
     summary = InteractSummary(
         session_id,
-        done,
-        final.steps,
-        final.top3_share,
-        final.mean_entropy,
-        final.samples,
+        reports,
+        end.steps,
+        end.top3_share,
+        end.mean_entropy,
+        end.samples,
         len(model.cells),
+        actions_this_run=done,
+        learned_this_run=model.samples - samples_before,
+        last_state=None if last is None else space.format_state(last),
+        pending_action=pending,
     )
     write("")
     write(format_summary(summary))
@@ -135,13 +225,20 @@ def run(
 def format_summary(s: InteractSummary) -> str:
     """The end-of-run summary, a few lines."""
     share = "-" if s.top3_share is None else f"{100 * s.top3_share:.1f}%"
-    return "\n".join(
-        [
-            f"summary of session {s.session_id}:",
-            f"  steps          {s.steps} ({s.steps_this_run} in this run)",
-            f"  top-3 share    {share} of the observed states were among the 3 most valuable",
-            f"  mean entropy   {s.mean_entropy:.3f} bits",
-            f"  counts learned {s.samples} transitions in {s.observed_cells} (s, a, s') cells",
-            f"  resume with    --session {s.session_id}",
-        ]
-    )
+    lines = [
+        f"summary of session {s.session_id}:",
+        f"  this run       {s.steps_this_run} states reported, {s.actions_this_run} robot "
+        f"actions, {s.learned_this_run} transitions learned",
+        f"  steps          {s.steps} ({s.steps_this_run} in this run)",
+    ]
+    if s.last_state is not None:
+        lines.append(f"  last state     {s.last_state}")
+    if s.pending_action is not None:
+        lines.append(f"  pending        {s.pending_action} (its outcome is the next report)")
+    lines += [
+        f"  top-3 share    {share} of the observed states were among the 3 most valuable",
+        f"  mean entropy   {s.mean_entropy:.3f} bits",
+        f"  counts learned {s.samples} transitions in {s.observed_cells} (s, a, s') cells",
+        f"  resume with    --session {s.session_id}",
+    ]
+    return "\n".join(lines)

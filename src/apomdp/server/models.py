@@ -12,9 +12,10 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Annotated, Any
 
-from pydantic import BaseModel, ConfigDict, Field, create_model
+from pydantic import BaseModel, ConfigDict, Field, PlainValidator, WithJsonSchema, create_model
+from pydantic_core import PydanticCustomError
 
 from apomdp.config.fields import Knob, Surface, knobs
 from apomdp.config.kinds import (
@@ -98,13 +99,35 @@ class CreatedResponse(BaseModel):
     id: str
 
 
+def _level(value: Any) -> int | str:
+    """A level as the request gives it: an integer, or a label (checked by the scenario)."""
+    if isinstance(value, bool) or not isinstance(value, int | str):
+        raise PydanticCustomError("level_type", "must be an integer level or a label (a string)")
+    return value
+
+
+#: One variable's observed level: an integer, or a label of a labelled variable (strict: no
+#: float, bool or null). One validator rather than ``int | str``, so that a wrong value gives
+#: one error at its position (``observation[1]``), not one per alternative.
+Level = Annotated[
+    int | str,
+    PlainValidator(_level),
+    WithJsonSchema({"anyOf": [{"type": "integer"}, {"type": "string"}]}),
+]
+
+
 class StepRequest(_Strict):
     """The user's observed state."""
 
-    observation: list[int] | dict[str, int] = Field(
-        description="the 1-based level of every state variable: a list in the scenario's order "
-        "(the session's `variables`), or an object naming each variable once",
-        examples=[[2, 1, 3], {"satisfaction": 2, "volume": 1, "distance": 3}],
+    observation: list[Level] | dict[str, Level] = Field(
+        description="the 1-based level of every state variable, or for a variable with level "
+        "labels its label: a list in the scenario's order (the session's `variables`), or an "
+        "object naming each variable once",
+        examples=[
+            [2, 1, 3],
+            {"satisfaction": 2, "volume": 1, "distance": 3},
+            {"satisfaction": 2, "volume": 1, "distance": "far"},
+        ],
     )
 
 

@@ -21,6 +21,7 @@ from apomdp.config.kinds import shown
 from apomdp.errors import ApomdpError, ValidationError
 from apomdp.server.config import SessionConfig
 from apomdp.server.errors import LimitExceeded, NotFound, Unavailable
+from apomdp.server.history import HISTORY_PAGE
 from apomdp.server.session import RESTORE_MAX_STATES, Session, restore_session
 from apomdp.server.setup import (
     DEFAULT_MAX_SESSION_BYTES,
@@ -30,7 +31,7 @@ from apomdp.server.setup import (
     with_seed,
 )
 from apomdp.server.store import Store, StoreError
-from apomdp.server.views import ModelSnapshot, SessionStatus, StepResult
+from apomdp.server.views import ModelSnapshot, SessionHistory, SessionStatus, StepResult
 
 logger = logging.getLogger(__name__)
 
@@ -214,7 +215,7 @@ class SessionService:
         return sid
 
     def step(
-        self, session_id: str, observation: Sequence[int] | Mapping[str, int]
+        self, session_id: str, observation: Sequence[int | str] | Mapping[str, int | str]
     ) -> StepResult:
         """One step of a session (see :meth:`Session.step`)."""
         return self._session(session_id).step(observation)
@@ -226,6 +227,11 @@ class SessionService:
     def model(self, session_id: str) -> ModelSnapshot:
         """A session's learned counts."""
         return self._session(session_id).model()
+
+    def history(self, session_id: str, since: int = 0, limit: int = HISTORY_PAGE) -> SessionHistory:
+        """A session's figures now and its steps after step ``since`` (see
+        :meth:`Session.history`)."""
+        return self._session(session_id).history(since, limit)
 
     def session(self, session_id: str) -> Session:
         """The live session object (for in-process users such as ``interact``)."""

@@ -20,6 +20,10 @@ snapshots and installs at the same points: a restored session has the same count
 policy and gives the same next action. (With a SARSOP ``timeout`` a re-solve may stop at a
 different point than the original did; the logged actions stay the truth, and differing
 replayed actions are counted in ``replay_mismatches``.)
+
+Every accepted step (and every replayed one) is also appended to the session's in-memory
+:class:`~apomdp.server.history.StepHistory`, which :meth:`Session.history` reads (the
+dashboard's data).
 """
 
 from __future__ import annotations
@@ -27,6 +31,7 @@ from __future__ import annotations
 import hashlib
 import itertools
 import logging
+import math
 import threading
 import time
 from collections.abc import Callable, Mapping, Sequence
@@ -43,9 +48,18 @@ from apomdp.core.learners import TransitionLearner
 from apomdp.core.values import ValueTables, state_ranks
 from apomdp.server.config import SessionConfig
 from apomdp.server.errors import NotFound
+from apomdp.server.history import HISTORY_PAGE, StepHistory
 from apomdp.server.setup import SessionSetup, resolve
 from apomdp.server.store import PlanRow, StepRow, Store, StoredSession, StoreError
-from apomdp.server.views import FactorTable, ModelSnapshot, SessionStatus, StepResult
+from apomdp.server.views import (
+    FactorTable,
+    ModelSnapshot,
+    SessionHistory,
+    SessionStatus,
+    StepRecord,
+    StepResult,
+    VariableInfo,
+)
 
 FloatArray = NDArray[np.float64]
 
@@ -109,7 +123,7 @@ class Session:
         self.scenario = setup.scenario
         self._store = store
         self._executor = executor
-        values, _ = setup.tables.arrays()
+        values, weights = setup.tables.arrays()
         self.agent = setup.build_agent()
         # In background mode a step draws only for an action rule; a sampled planning model
         # is drawn on the planner thread, and a rollback must not rewind that stream.
@@ -117,6 +131,9 @@ class Session:
             not config.background or self.agent.action_rule is not None
         )
         self._top = state_ranks(values.sum(axis=0)[None, :])[0] < 3
+        with np.errstate(all="ignore"):
+            self._true_value = weights @ values  # V_w(s) per flat state
+        self._history = StepHistory()
         self._lock = threading.Condition(threading.Lock())
         self.steps = 0
         self._top3 = 0
@@ -164,7 +181,7 @@ class Session:
         if self.closed:
             raise NotFound("session", f"no session {self.id!r}")
 
-    def step(self, observation: Sequence[int] | Mapping[str, int]) -> StepResult:
+    def step(self, observation: Sequence[int | str] | Mapping[str, int | str]) -> StepResult:
         """Accept the user's observed state and return the next action.
 
         The state is 1-based levels, in the scenario's variable order or by variable name
@@ -187,18 +204,21 @@ class Session:
             cp = self.agent.checkpoint(streams=self._step_draws)
             try:
                 action, reward, entropy, due = self._advance(state)
-                self._store.append_step(self.id, self.steps + 1, state, action, time.time())
+                at = time.time()
+                self._store.append_step(self.id, self.steps + 1, state, action, at)
             except BaseException:  # a failed solve or commit leaves no trace in the model
                 self.agent.restore(cp)
                 raise
             self._commit(state, action, due)
+            version = self.agent.policy_version
+            self._history.append(at, state, action, reward, entropy, version)
             if due and self.background:
                 self._request_plan()
             return StepResult(
                 action,
                 self.scenario.actions.name(action),
                 self.steps,
-                self.agent.policy_version,
+                version,
                 reward,
                 entropy,
             )
@@ -281,6 +301,10 @@ class Session:
             session's public methods) after each replayed step, before the plans installed
             after that step, with a :class:`ReplayedStep`.
 
+        Every replayed step is appended to the history (:meth:`history`) as the live step
+        was: the logged action and wall time, its reward, the entropy and the policy version
+        at acting time.
+
         Raises
         ------
         StoreError
@@ -307,8 +331,17 @@ class Session:
                 if action != row.action:
                     self.replay_mismatches += 1
                 self._commit(row.state, row.action, due)
+                result = self._replayed(row, action, reward, entropy)
+                self._history.append(
+                    row.at,
+                    row.state,
+                    row.action,
+                    result.reward,
+                    result.mean_entropy,
+                    result.policy_version,
+                )
                 if on_step is not None:
-                    on_step(self._replayed(row, action, reward, entropy))
+                    on_step(ReplayedStep(row, result, self))
                 while ei < len(events) and events[ei][0] == k:
                     if events[ei][1]:
                         assert pending is not None
@@ -330,11 +363,11 @@ class Session:
             if self.background and self._last_due > self._last_snapshot:
                 self._start_plan()  # a due re-plan was lost with the previous process
 
-    def _replayed(self, row: StepRow, action: int, reward: float, entropy: float) -> ReplayedStep:
-        """(lock held) What ``on_step`` gets for a replayed step (``action``: recomputed)."""
+    def _replayed(self, row: StepRow, action: int, reward: float, entropy: float) -> StepResult:
+        """(lock held) What a replayed step answered (``action``: recomputed)."""
         if action != row.action:  # the logged action is the truth: its reward
             reward = float(self.agent.reward_of(row.action))
-        result = StepResult(
+        return StepResult(
             row.action,
             self.scenario.actions.name(row.action),
             self.steps,
@@ -342,7 +375,6 @@ class Session:
             reward,
             entropy,
         )
-        return ReplayedStep(row, result, self)
 
     # ------------------------------------------------------------ inspection
     def status(self) -> SessionStatus:
@@ -378,6 +410,78 @@ class Session:
                 learning=self.setup.learning_options(),
                 solve=self.agent.plan_result.info(),
             )
+
+    def history(self, since: int = 0, limit: int = HISTORY_PAGE) -> SessionHistory:
+        """The session's figures now and its steps after step ``since``.
+
+        Parameters
+        ----------
+        since
+            Return the steps numbered above it (0: from the first held).
+        limit
+            Most steps returned (the oldest first); ask again from the last one for more.
+
+        Notes
+        -----
+        Only the copy of the asked-for steps is taken under the lock; the records are built
+        outside it, so a reader holds a step up by microseconds.
+        """
+        with self._lock:
+            self._check_open()
+            part = self._history.since(since, limit)
+            first = self._history.first
+            steps = self.steps
+            version = self.agent.policy_version
+            top3 = self._top3
+            entropy = self._history.last_entropy
+            if entropy is None:
+                entropy = float(self.agent.counts.mean_entropy())
+        sc = self.scenario
+        space = sc.space
+        names = sc.actions.names
+        flat = np.frombuffer(part.state, dtype=np.int64)
+        levels: list[list[int]] = space.levels_of(flat).tolist()
+        values: list[float] = self._true_value[flat].tolist()
+        records = tuple(
+            StepRecord(
+                step,
+                at,
+                tuple(obs),
+                a,
+                names[a],
+                reward,
+                entropy,
+                version,
+                v if math.isfinite(v) else None,
+            )
+            for step, at, obs, a, reward, entropy, version, v in zip(
+                range(part.first, part.first + len(part)),
+                part.at.tolist(),
+                levels,
+                part.action.tolist(),
+                part.reward.tolist(),
+                part.entropy.tolist(),
+                part.version.tolist(),
+                values,
+                strict=True,
+            )
+        )
+        return SessionHistory(
+            id=self.id,
+            scenario=sc.name,
+            reward=self.config.reward,
+            variables=tuple(
+                VariableInfo(name, n, labels)
+                for name, n, labels in zip(space.variables, space.levels, space.labels, strict=True)
+            ),
+            actions=names,
+            steps=steps,
+            policy_version=version,
+            mean_entropy=entropy,
+            top3_share=top3 / steps if steps else None,
+            first=first,
+            records=records,
+        )
 
     def model(self) -> ModelSnapshot:
         """The learned (effective) counts: flat cells, or a factored model's tables."""

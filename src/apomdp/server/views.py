@@ -114,3 +114,84 @@ class ModelSnapshot:
     cells: tuple[tuple[int, int, int, int | float], ...]
     effective_samples: float = 0.0
     factors: tuple[FactorTable, ...] = ()
+
+
+@dataclass(frozen=True)
+class VariableInfo:
+    """One state variable, as the dashboard shows it.
+
+    Attributes
+    ----------
+    name, levels
+        Its name and number of levels (``1..levels``).
+    labels
+        The names of its levels in level order, or ``None`` (levels shown as numbers).
+    """
+
+    name: str
+    levels: int
+    labels: tuple[str, ...] | None
+
+
+@dataclass(frozen=True)
+class StepRecord:
+    """One accepted step of a session's history.
+
+    Attributes
+    ----------
+    step
+        Its number (1-based).
+    at
+        Wall time it was accepted (seconds since the epoch).
+    observation
+        The user's observed state, 1-based levels in the scenario's variable order.
+    action, action_name
+        The action answered.
+    reward, mean_entropy, policy_version
+        As the step answered them (see :class:`StepResult`).
+    value
+        The true value ``V_w(s) = sum_k w_k V_k(s)`` of the observed state under the session's
+        value functions, or ``None`` if it is not a finite number.
+    """
+
+    step: int
+    at: float
+    observation: tuple[int, ...]
+    action: int
+    action_name: str
+    reward: float
+    mean_entropy: float
+    policy_version: int
+    value: float | None
+
+
+@dataclass(frozen=True)
+class SessionHistory:
+    """What :meth:`SessionService.history` reports: a session's figures now and its steps.
+
+    Attributes
+    ----------
+    id, scenario, reward
+        The session, its scenario's name and its reward scheme.
+    variables, actions
+        Its state variables (with their level labels) and action names.
+    steps, policy_version, mean_entropy, top3_share
+        Its progress now (as in :class:`SessionStatus`).
+    first
+        The oldest step the history holds (1, or later once it has dropped old steps;
+        ``steps + 1`` before the first step).
+    records
+        The steps asked for, in step order.
+    """
+
+    id: str
+    scenario: str
+    reward: str
+    variables: tuple[VariableInfo, ...]
+    actions: tuple[str, ...]
+    steps: int
+    policy_version: int
+    mean_entropy: float
+    top3_share: float | None
+    first: int
+    records: tuple[StepRecord, ...]

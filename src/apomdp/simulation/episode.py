@@ -32,6 +32,32 @@ from apomdp.solvers.mdp import PolicyIteration
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
+BoolArray = NDArray[np.bool_]
+
+
+def top_value_mask(rank_values: NDArray[np.floating], k: int = 3) -> BoolArray:
+    """States whose value is at least the ``k``-th largest value, ties included.
+
+    Unlike a top-``k`` by rank, every state tied with the ``k``-th best counts, so more than
+    ``k`` states can be marked (e.g. ``[5, 5, 5, 5, 1, 0]`` with ``k = 3`` marks states 0-3).
+
+    Parameters
+    ----------
+    rank_values
+        Values to rank states by, ``(B, S)`` (the sum of the ``V_k``, as :attr:`EpisodeBatch.
+        ranks`).
+    k
+        Which entry of the values sorted in decreasing order is the threshold (at most ``S``).
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(B, S)`` booleans.
+    """
+    v = np.asarray(rank_values, dtype=np.float64)
+    k = min(k, v.shape[1])
+    threshold = -np.partition(-v, k - 1, axis=1)[:, k - 1 : k]
+    return v >= threshold
 
 
 @dataclass(frozen=True, eq=False)
@@ -63,6 +89,11 @@ class EpisodeBatch:
         Number of re-plans per trial (same for the whole batch).
     seconds
         Wall time of the whole batch.
+    top_values
+        Whether ``s_i``'s value (the sum of the ``V_k`` in effect at step ``i``, as for
+        ``ranks``) is at least the third-largest value, ties included (:func:`top_value_mask`):
+        ``(B, n)``. ``None`` for a batch that does not record it, whose value functions must
+        then be ``values`` for the whole trial (never redrawn).
     """
 
     states: IntArray
@@ -76,6 +107,7 @@ class EpisodeBatch:
     weights: FloatArray
     replans: int
     seconds: float
+    top_values: BoolArray | None = None
 
     @property
     def n_trials(self) -> int:
@@ -209,10 +241,12 @@ def run_episodes(
     rewards = np.zeros((b, iterations))
     entropy = np.zeros((b, iterations))
     ranks = np.zeros((b, iterations), dtype=np.int64)
+    top_values = np.zeros((b, iterations), dtype=np.bool_)
     true_values = np.zeros((b, iterations))
     impacts = np.zeros((b, iterations))
     rows = np.arange(b)
     rank_of = state_ranks(values.sum(axis=1))
+    top_of = top_value_mask(values.sum(axis=1))
     objective = (weights[:, :, None] * values).sum(axis=1)
     true_reward = (
         np.broadcast_to(scenario.rewards, (b, n_s, n_a)) if scenario.rewards is not None else None
@@ -225,6 +259,7 @@ def run_episodes(
         entropy[:, i] = agent.counts.mean_entropy()
         nxt = user.step(state, action)
         ranks[:, i] = rank_of[rows, state]
+        top_values[:, i] = top_of[rows, state]
         if true_reward is None:
             true_values[:, i] = objective[rows, state]
             impacts[:, i] = objective[rows, nxt] - objective[rows, state]
@@ -236,6 +271,7 @@ def run_episodes(
         if value_period and (i + 1) % value_period == 0 and i + 1 < iterations:
             current = draw_random_functions(gens, family.n_functions, n_s)
             rank_of = state_ranks(current.sum(axis=1))
+            top_of = top_value_mask(current.sum(axis=1))
             objective = (weights[:, :, None] * current).sum(axis=1)
             agent.set_reward(build_scheme(family, scenario, current, weights, user))
         if on_step is not None:
@@ -253,4 +289,5 @@ def run_episodes(
         weights,
         agent.policy_version - 1,
         time.perf_counter() - t0,
+        top_values,
     )

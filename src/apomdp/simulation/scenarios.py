@@ -58,6 +58,8 @@ PAPER_ACTIONS = (
 MAX_SCENARIO_STATES = 2**14
 #: Most actions a scenario file may declare (the largest built-in has 8).
 MAX_SCENARIO_ACTIONS = 1_000
+#: Most levels of one variable in a scenario file.
+MAX_LEVELS = 1_000
 
 
 @dataclass(frozen=True, eq=False)
@@ -343,6 +345,12 @@ _TOP_KEYS = {"name", "description", "variables", "actions", "values", "parents"}
 _VALUE_KEYS = {"expression", "table", "weight"}
 
 
+def _shown(value: object) -> str:
+    """A value from the file as messages quote it (at most 40 characters)."""
+    text = repr(value)
+    return text if len(text) <= 40 else text[:37] + "..."
+
+
 def _require(cond: bool, field: str, message: str) -> None:
     if not cond:
         raise ParseError(field, message)
@@ -354,25 +362,25 @@ def scenario_from_mapping(data: Mapping[str, Any], source: str = "scenario") -> 
     Sizes are checked before anything is built: at most :data:`MAX_SCENARIO_STATES` flat
     states and :data:`MAX_SCENARIO_ACTIONS` actions.
 
-    The format::
+    The format (``docs/scenarios.md`` describes it in full)::
 
         name = "my-robot"                       # optional
         description = "..."                     # optional
         actions = ["ask_question", "joke"]      # action names, in index order
 
-        [variables]                             # name = number of levels, in order
-        satisfaction = 3
-        energy = 2
+        [variables]                             # in order; the first varies slowest
+        satisfaction = 3                        # a number of levels (1..3)
+        distance = ["near", "ok", "far"]        # or its levels' labels (levels 1, 2, 3)
 
         [[values]]                              # optional; omit for a random V(s) per trial
-        expression = "10*satisfaction + 5*energy"
+        expression = '10*(distance == "ok") + 3*satisfaction'   # apomdp.core.expressions
         weight = 1.0                            # optional, default 1
 
         [[values]]                              # a second function: MSVR combines them
-        table = [1, 2, 3, 4, 5, 6]              # or one number per state, in index order
+        table = [1, 2, 3, 4, 5, 6, 7, 8, 9]     # or one number per state, in index order
 
         [parents]                               # optional, for a factored model (--factored):
-        satisfaction = ["satisfaction", "energy"]  # next satisfaction depends on both; others
+        satisfaction = ["satisfaction", "distance"]  # next satisfaction depends on both; others
                                                 # depend on themselves only
 
     Raises
@@ -396,17 +404,35 @@ def scenario_from_mapping(data: Mapping[str, Any], source: str = "scenario") -> 
     _require(
         isinstance(variables, Mapping) and len(variables) > 0,
         f"{source}.variables",
-        "must be a table of name = number of levels, with at least one variable",
+        "must be a table of name = number of levels (or list of level labels), with at least "
+        "one variable",
     )
     assert isinstance(variables, Mapping)
     n_states = 1
     for k, v in variables.items():
-        _require(
-            isinstance(v, int) and not isinstance(v, bool) and 1 <= v <= 1000,
-            f"{source}.variables.{k}",
-            f"must be an integer number of levels in 1..1000, got {v!r}",
-        )
-        n_states *= v
+        where = f"{source}.variables.{k}"
+        if isinstance(v, list):
+            _require(
+                1 <= len(v) <= MAX_LEVELS,
+                where,
+                f"must list 1..{MAX_LEVELS} level labels, got {len(v):,}",
+            )
+            for j, x in enumerate(v):
+                _require(
+                    isinstance(x, str),
+                    f"{where}[{j}]",
+                    f"must be a level label (a string), got {_shown(x)}",
+                )
+            n = len(v)
+        else:
+            _require(
+                isinstance(v, int) and not isinstance(v, bool) and 1 <= v <= MAX_LEVELS,
+                where,
+                f"must be an integer number of levels in 1..{MAX_LEVELS} or a list of level "
+                f"labels, got {_shown(v)}",
+            )
+            n = v
+        n_states *= n
         _require(
             n_states <= MAX_SCENARIO_STATES,
             f"{source}.variables",
@@ -461,9 +487,15 @@ def scenario_from_mapping(data: Mapping[str, Any], source: str = "scenario") -> 
                 _require(
                     isinstance(item["expression"], str), f"{where}.expression", "must be a string"
                 )
-                functions.append(
-                    ValueFunction.from_expression(space, item["expression"], f"{where}.expression")
-                )
+                try:
+                    fn = ValueFunction.from_expression(
+                        space, item["expression"], f"{where}.expression"
+                    )
+                except ParseError:
+                    raise
+                except ValidationError as e:  # names the field already (a division by zero)
+                    raise ParseError(e.field, e.message) from None
+                functions.append(fn)
             else:
                 tbl = item["table"]
                 _require(

@@ -484,10 +484,20 @@ class StoredCondition:
         return self.root / STEPS_DIR / f"{self.id}.parquet"
 
     def metrics(self) -> dict[str, FloatArray]:
-        """Per-trial metric arrays (trial order), read from ``data/trials``."""
-        table = _read_table(self.trials_path(), ["trial", *METRICS])
+        """Per-trial metric arrays (trial order), read from ``data/trials``.
+
+        Results stored before a metric existed lack its column; that metric is then absent
+        from the mapping (every metric of :data:`~apomdp.experiments.metrics.METRICS` is
+        present for results stored by this version).
+        """
+        table = _read_table(self.trials_path())
         order = np.argsort(table.column("trial").to_numpy(), kind="stable")
-        return {m: np.asarray(table.column(m).to_numpy(), dtype=np.float64)[order] for m in METRICS}
+        names = set(table.column_names)
+        return {
+            m: np.asarray(table.column(m).to_numpy(), dtype=np.float64)[order]
+            for m in METRICS
+            if m in names
+        }
 
     def series(self) -> StepSeries:
         """Reward, entropy and rank series, read from ``data/steps``."""
