@@ -53,7 +53,7 @@ def test_loop_validates_answers_learns_and_summarises(service):
     assert summary.observed_cells == 1 and summary.top3_share == 0.0
     # quit before reporting the state after the second action: it stays pending
     assert summary.pending_action == status_action(service, sid)
-    assert "this run       2 states reported, 2 robot actions, 1 transitions learned" in term.text
+    assert "this run       2 states reported, 2 robot actions, 1 transition learned" in term.text
     assert "summary of session" in term.text and f"--session {sid}" in term.text
     status = service.get(sid)
     assert status.last_observation == (1, 1, 1) and status.steps == 2
@@ -105,7 +105,7 @@ def test_one_iteration_learns_the_one_transition(service):
     a = service.get(sid).actions.index(action)
     # flat index 9*(s-1) + 3*(v-1) + (d-1): (1, 1, 1) = 0 -> (3, 3, 3) = 26
     assert service.model(sid).cells == ((a, 0, 26, 1),)
-    assert "this run       2 states reported, 1 robot actions, 1 transitions learned" in term.text
+    assert "this run       2 states reported, 1 robot action, 1 transition learned" in term.text
 
 
 def test_quitting_at_the_last_report_leaves_the_last_action_pending(service):
@@ -247,7 +247,7 @@ def test_interact_labelled_scenario_in_a_pseudo_terminal(tmp_path):
         child.expect_exact(prompt)
         child.sendline(answer)
     child.expect_exact("--> satisfaction=3, volume=normal, distance=ok")
-    child.expect(r"this run\s+2 states reported, 1 robot actions, 1 transitions learned")
+    child.expect(r"this run\s+2 states reported, 1 robot action, 1 transition learned")
     child.expect(pexpect.EOF)
     child.close()
     assert child.exitstatus == 0

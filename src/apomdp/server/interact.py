@@ -222,13 +222,18 @@ def run(
     return summary
 
 
+def _many(n: int, what: str) -> str:
+    return f"{n} {what}{'' if n == 1 else 's'}"
+
+
 def format_summary(s: InteractSummary) -> str:
     """The end-of-run summary, a few lines."""
     share = "-" if s.top3_share is None else f"{100 * s.top3_share:.1f}%"
     lines = [
         f"summary of session {s.session_id}:",
-        f"  this run       {s.steps_this_run} states reported, {s.actions_this_run} robot "
-        f"actions, {s.learned_this_run} transitions learned",
+        f"  this run       {_many(s.steps_this_run, 'state')} reported, "
+        f"{_many(s.actions_this_run, 'robot action')}, "
+        f"{_many(s.learned_this_run, 'transition')} learned",
         f"  steps          {s.steps} ({s.steps_this_run} in this run)",
     ]
     if s.last_state is not None:
@@ -238,7 +243,8 @@ def format_summary(s: InteractSummary) -> str:
     lines += [
         f"  top-3 share    {share} of the observed states were among the 3 most valuable",
         f"  mean entropy   {s.mean_entropy:.3f} bits",
-        f"  counts learned {s.samples} transitions in {s.observed_cells} (s, a, s') cells",
+        f"  counts learned {_many(s.samples, 'transition')} in "
+        + _many(s.observed_cells, "(s, a, s') cell"),
         f"  resume with    --session {s.session_id}",
     ]
     return "\n".join(lines)
