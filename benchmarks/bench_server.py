@@ -34,6 +34,56 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 
 
+def process_cpu(pid: int) -> float:
+    """User + system CPU seconds of process ``pid`` and its threads (Linux /proc)."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def start_profile(pid: int, out: Path) -> subprocess.Popen[bytes] | None:
+    """py-spy sampling the server's threads into ``out`` (collapsed stacks), if installed."""
+    spy = Path(sys.executable).with_name("py-spy")
+    if not spy.exists():
+        print("--profile: py-spy is not installed (pip install py-spy); no profile")
+        return None
+    cmd = [str(spy), "record", "--pid", str(pid), "--format", "raw", "--output", str(out),
+           "--rate", "200", "--nonblocking"]  # fmt: skip
+    return subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
+
+def _frame(text: str) -> str:
+    """``function (file.py)`` of a py-spy frame ``function (path/file.py:line)``."""
+    where = text.rsplit("/", 1)[-1].rstrip(")").split(":")[0]
+    return f"{text.split(' (')[0]} ({where})"
+
+
+def print_profile(text: str, top: int = 16) -> None:
+    """Where the server's samples went: the share of samples whose stack holds each frame."""
+    if not text:
+        print("--profile: py-spy wrote nothing")
+        return
+    inclusive: dict[str, int] = {}
+    own: dict[str, int] = {}
+    total = 0
+    for line in text.splitlines():
+        stack, _, count = line.rpartition(" ")
+        n = int(count)
+        total += n
+        frames = [_frame(f) for f in stack.split(";")]
+        for f in set(frames):
+            inclusive[f] = inclusive.get(f, 0) + n
+        own[frames[-1]] = own.get(frames[-1], 0) + n
+    print(f"server profile: {total} samples of busy threads (py-spy); share of samples in")
+    shown = [
+        kv for kv in sorted(inclusive.items(), key=lambda kv: -kv[1]) if "bootstrap" not in kv[0]
+    ]
+    for frame, n in shown[:top]:
+        print(f"  {100 * n / total:5.1f}%  {frame}")
+    print("where they were (the innermost frame):")
+    for frame, n in sorted(own.items(), key=lambda kv: -kv[1])[:top]:
+        print(f"  {100 * n / total:5.1f}%  {frame}")
+
+
 def start_server(db: Path, extra: list[str]) -> tuple[subprocess.Popen[str], str]:
     cmd = [sys.executable, "-m", "apomdp.server", "--port", "0", "--db", str(db), *extra]
     proc = subprocess.Popen(
@@ -85,7 +135,19 @@ class Connection:
         self.writer.close()
 
 
-async def run_async(url: str, config: dict[str, object], clients: int, steps: int) -> dict:
+async def run_async(
+    url: str, config: dict[str, object], clients: int, steps: int, rate: float | None = None
+) -> dict:
+    """Every client steps its session; back to back, or (``rate``) at Poisson arrival times.
+
+    With ``rate`` (steps/s offered by all clients together) each client's steps arrive as a
+    Poisson process of rate ``rate / clients``; a step's latency runs from its arrival time,
+    so a step that waits for the previous reply of its robot counts that wait too.
+    """
+    start = asyncio.Event()
+    t_start = [0.0]
+    ready: list[int] = []
+
     async def client(i: int) -> tuple[str, list[float]]:
         conn = await Connection.open(url)
         status, created = await conn.request("POST", "/v1/sessions", config)
@@ -95,9 +157,17 @@ async def run_async(url: str, config: dict[str, object], clients: int, steps: in
         levels = list(info["variables"].values())  # type: ignore[index]
         rng = np.random.default_rng(i)
         obs = rng.integers(1, np.array(levels) + 1, size=(steps, len(levels))).tolist()
+        gaps = rng.exponential(clients / rate, size=steps) if rate else np.zeros(steps)
         lat = []
-        for o in obs:
-            t0 = time.perf_counter()
+        ready.append(i)
+        await start.wait()
+        due = t_start[0]
+        for o, gap in zip(obs, gaps, strict=True):
+            due += gap
+            now = time.perf_counter()
+            if rate and due > now:
+                await asyncio.sleep(due - now)
+            t0 = due if rate else time.perf_counter()
             status, reply = await conn.request(
                 "POST", f"/v1/sessions/{sid}/step", {"observation": o}
             )
@@ -106,8 +176,12 @@ async def run_async(url: str, config: dict[str, object], clients: int, steps: in
         conn.close()
         return sid, lat
 
-    t0 = time.perf_counter()
-    results = await asyncio.gather(*(client(i) for i in range(clients)))
+    tasks = [asyncio.ensure_future(client(i)) for i in range(clients)]
+    while len(ready) < clients:  # every session created before the clock starts
+        await asyncio.sleep(0.01)
+    t0 = t_start[0] = time.perf_counter()
+    start.set()
+    results = await asyncio.gather(*tasks)
     wall = time.perf_counter() - t0
     return {"wall": wall, "sessions": [r[0] for r in results], "lat": [r[1] for r in results]}
 
@@ -143,6 +217,13 @@ def run_httpx(url: str, config: dict[str, object], clients: int, steps: int) -> 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--clients", type=int, default=16, help="concurrent clients (default 16)")
+    ap.add_argument(
+        "--rate",
+        type=float,
+        default=None,
+        help="steps/s offered by all clients together, as Poisson arrivals (default: back to "
+        "back); e.g. --clients 64 --rate 600",
+    )
     ap.add_argument("--steps", type=int, default=2000, help="steps per client (default 2000)")
     ap.add_argument("--quick", action="store_true", help="4 clients x 200 steps")
     ap.add_argument("--scenario", default="full", help="scenario (default full)")
@@ -151,6 +232,12 @@ def main() -> None:
     ap.add_argument("--client", choices=("asyncio", "httpx"), default="asyncio")
     ap.add_argument("--url", default=None, help="use a running server instead of starting one")
     ap.add_argument("--server-arg", action="append", default=[], help="extra server option")
+    ap.add_argument(
+        "--profile",
+        action="store_true",
+        help="sample the server with py-spy during the load (pip install py-spy) and print "
+        "where its time goes",
+    )
     args = ap.parse_args()
     if args.quick:
         args.clients, args.steps = 4, 200
@@ -175,17 +262,31 @@ def main() -> None:
     print(
         f"{args.clients} clients x {args.steps} steps, scenario {args.scenario}, ISVR, "
         f"t_c = {args.replan_every}, {config['replan']} re-planning, {args.client} client"
+        + (f", {args.rate:g} steps/s offered (Poisson)" if args.rate else ", back to back")
     )
     tmp = tempfile.TemporaryDirectory()
     proc = None
     url = args.url
     if url is None:
         proc, url = start_server(Path(tmp.name) / "bench.sqlite3", args.server_arg)
+    spy = None
     try:
+        cpu0 = process_cpu(proc.pid) if proc is not None else None
+        own0 = os.times()
+        if args.profile and proc is not None:
+            spy = start_profile(proc.pid, Path(tmp.name) / "profile.txt")
         if args.client == "asyncio":
-            res = asyncio.run(run_async(url, config, args.clients, args.steps))
+            res = asyncio.run(run_async(url, config, args.clients, args.steps, args.rate))
         else:
             res = run_httpx(url, config, args.clients, args.steps)
+        cpu1 = process_cpu(proc.pid) if proc is not None else None
+        own1 = os.times()
+        profile = None
+        if spy is not None:
+            spy.send_signal(2)
+            spy.wait(60)
+            out = Path(tmp.name) / "profile.txt"
+            profile = out.read_text() if out.exists() else ""
         from apomdp.client import Client
 
         with Client(url) as c:
@@ -209,6 +310,23 @@ def main() -> None:
         f"background re-plans installed: {replans} ({replans / total:.2f} per step; "
         "coalesced when steps arrive faster than solves)"
     )
+    if cpu0 is not None and cpu1 is not None:
+        server_ms = (cpu1 - cpu0) / total * 1e3
+        client_ms = (own1.user + own1.system - own0.user - own0.system) / total * 1e3
+        cores = os.cpu_count() or 1
+        print(
+            f"CPU per step: server {server_ms:.2f} ms, load generator {client_ms:.2f} ms, on "
+            f"{cores} cores: at most {1e3 * cores / (server_ms + client_ms):.0f} "
+            f"steps/s if the server used every core (it is one Python process: the GIL "
+            f"keeps it near {1e3 / server_ms:.0f} steps/s)"
+        )
+        if not args.rate:
+            print(
+                f"{args.clients} clients back to back wait about clients / throughput = "
+                f"{args.clients / (total / res['wall']) * 1e3:.1f} ms per step (Little's law)"
+            )
+    if profile is not None:
+        print_profile(profile)
     print(f"target p99 < 20 ms: {'met' if p99 < 20 else 'NOT met'}")
 
 
