@@ -34,6 +34,35 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 
 
+def run_in_process(config: dict[str, object], clients: int, steps: int) -> tuple[float, float]:
+    """The same load without HTTP: ``clients`` threads stepping a :class:`SessionService`
+    directly. Returns (steps/s, CPU ms per step)."""
+    from apomdp.server.service import SessionService
+    from apomdp.server.store import Store
+
+    with tempfile.TemporaryDirectory() as tmp:
+        svc = SessionService(Store(Path(tmp) / "in-process.sqlite3"))
+        try:
+            sids = [svc.create({**config, "seed": i}) for i in range(clients)]
+            space = svc.session(sids[0]).scenario.space
+
+            def client(i: int) -> None:
+                rng = np.random.default_rng(i)
+                for k in rng.integers(0, space.n_states, steps):
+                    svc.step(sids[i], space.state(int(k)))
+
+            threads = [threading.Thread(target=client, args=(i,)) for i in range(clients)]
+            t0, c0 = time.perf_counter(), time.process_time()
+            for th in threads:
+                th.start()
+            for th in threads:
+                th.join()
+            wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+        finally:
+            svc.close()
+    return clients * steps / wall, cpu / (clients * steps) * 1e3
+
+
 def process_cpu(pid: int) -> float:
     """User + system CPU seconds of process ``pid`` and its threads (Linux /proc)."""
     fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
@@ -233,6 +262,12 @@ def main() -> None:
     ap.add_argument("--url", default=None, help="use a running server instead of starting one")
     ap.add_argument("--server-arg", action="append", default=[], help="extra server option")
     ap.add_argument(
+        "--in-process",
+        action="store_true",
+        help="also run the same load without HTTP (threads calling the session service), to "
+        "tell the HTTP stack's cost from the step's",
+    )
+    ap.add_argument(
         "--profile",
         action="store_true",
         help="sample the server with py-spy during the load (pip install py-spy) and print "
@@ -325,6 +360,15 @@ def main() -> None:
                 f"{args.clients} clients back to back wait about clients / throughput = "
                 f"{args.clients / (total / res['wall']) * 1e3:.1f} ms per step (Little's law)"
             )
+    if args.in_process:
+        from apomdp.cli.blas import limit_blas_threads
+
+        limit_blas_threads()
+        rate, cpu_ms = run_in_process(config, args.clients, args.steps)
+        print(
+            f"without HTTP (in process, {args.clients} threads): {rate:.0f} steps/s, "
+            f"{cpu_ms:.2f} ms CPU per step"
+        )
     if profile is not None:
         print_profile(profile)
     print(f"target p99 < 20 ms: {'met' if p99 < 20 else 'NOT met'}")
