@@ -76,7 +76,7 @@ def start_profile(pid: int, out: Path) -> subprocess.Popen[bytes] | None:
         print("--profile: py-spy is not installed (pip install py-spy); no profile")
         return None
     cmd = [str(spy), "record", "--pid", str(pid), "--format", "raw", "--output", str(out),
-           "--rate", "200", "--nonblocking"]  # fmt: skip
+           "--rate", "200", "--nonblocking", "--gil"]  # fmt: skip
     return subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
 
 
@@ -102,7 +102,7 @@ def print_profile(text: str, top: int = 16) -> None:
         for f in set(frames):
             inclusive[f] = inclusive.get(f, 0) + n
         own[frames[-1]] = own.get(frames[-1], 0) + n
-    print(f"server profile: {total} samples of busy threads (py-spy); share of samples in")
+    print(f"server profile: {total} samples of the thread holding the GIL (py-spy); share in")
     shown = [
         kv for kv in sorted(inclusive.items(), key=lambda kv: -kv[1]) if "bootstrap" not in kv[0]
     ]
