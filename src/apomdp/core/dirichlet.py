@@ -1,4 +1,5 @@
-"""Dirichlet helpers shared by the learners: information gain, posterior samples, ``x log2 x``.
+"""Dirichlet helpers shared by the learners: information gain, posterior samples, ``x log2 x``,
+and the Dirichlet-multinomial likelihood the population priors are fit by.
 
 Every learned row ``P(. | s, a)`` (flat counts) or factor row (factored counts) has the
 posterior ``Dir(alpha)`` with ``alpha = prior + counts``; these functions work on the last axis
@@ -78,3 +79,39 @@ def sample_dirichlet_rows(
 def xlog2x(x: FloatArray) -> FloatArray:
     """``x * log2(x)`` elementwise (all inputs here are strictly positive)."""
     return np.asarray(x * np.log2(x), dtype=np.float64)
+
+
+def check_population_counts(counts: ArrayLike, name: str, ndim: int) -> FloatArray:
+    """``counts`` as floats, with ``ndim`` axes, the last two equal, finite and ``>= 0``."""
+    n = np.asarray(counts, dtype=np.float64)
+    what = "(U, A, S, S)" if ndim == 4 else "(A, S, S)"
+    if n.ndim != ndim or n.shape[-1] != n.shape[-2] or 0 in n.shape:
+        raise ValidationError(name, f"must have a non-empty shape {what}, got {n.shape}")
+    if not np.all(np.isfinite(n)) or np.any(n < 0):
+        raise ValidationError(name, "must hold finite counts >= 0")
+    return n
+
+
+def check_positive(value: float, name: str) -> float:
+    """``value`` as a float, refused unless finite and ``> 0`` (naming ``name``)."""
+    v = float(value)
+    if not (np.isfinite(v) and v > 0):
+        raise ValidationError(name, f"must be a finite number > 0, got {value!r}")
+    return v
+
+
+def dirichlet_multinomial_log_pmf(n: FloatArray, alpha: FloatArray) -> FloatArray:
+    """``log DM(n | alpha)`` over the last axis (broadcasting); terms with ``n_j = 0`` vanish.
+
+    ``alpha`` may hold zeros in cells where ``n`` is zero (their terms are exactly 0).
+    """
+    from scipy.special import gammaln  # here: scipy costs ~0.2 s to import
+
+    n0 = n.sum(axis=-1)
+    a0 = alpha.sum(axis=-1)
+    seen = n > 0
+    safe = np.where(seen, alpha, 1.0)
+    cells = np.where(seen, gammaln(n + safe) - gammaln(safe) - gammaln(n + 1.0), 0.0)
+    with np.errstate(invalid="ignore"):
+        rows = np.where(n0 > 0, gammaln(n0 + 1.0) + gammaln(a0) - gammaln(n0 + a0), 0.0)
+    return np.asarray(rows + cells.sum(axis=-1), dtype=np.float64)
