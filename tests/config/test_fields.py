@@ -88,7 +88,7 @@ def test_an_option_that_cannot_apply_is_refused_everywhere(tmp_path, capsys):
     # Also: vi knobs without value iteration (auto would ignore them), users' knobs.
     for argv, needle in [
         (["--vi-max-iterations", "5"], "--vi-max-iterations: only applies to solver qmdp"),
-        (["--support", "2"], "--support: only applies to stochastic users"),
+        (["--support", "2"], "--support: only applies to stochastic or population users"),
         (["--precision", "0.1"], "--precision: only applies to solver sarsop"),
         (["--forgetting-mode", "global"], "--forgetting-mode: only applies with forgetting < 1"),
     ]:

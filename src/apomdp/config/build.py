@@ -56,7 +56,10 @@ def learning_of(o: Options) -> Learning:
 
 
 def users_of(o: Options, scenario: Scenario) -> UserModel:
-    """The simulated users (a benchmark MDP's own dynamics take the default's place)."""
+    """The simulated users (a benchmark MDP's own dynamics take the default's place).
+
+    A population's types are drawn from the condition's ``seed``.
+    """
     if scenario.is_mdp and o["users"] != "deterministic":
         raise ValidationError(
             "users",
@@ -74,6 +77,9 @@ def users_of(o: Options, scenario: Scenario) -> UserModel:
         o["noise_support"],
         o["drift"],
         o["change_at"],
+        types=o["types"],
+        type_noise=o["type_noise"],
+        population_seed=o["seed"],
     )
 
 

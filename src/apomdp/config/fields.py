@@ -173,13 +173,15 @@ KNOBS: tuple[Knob, ...] = (
          "each state variable is observed correctly with probability P, else as another "
          "level; below 1 the agent keeps an exact belief", surfaces=OFFLINE, metavar="P"),
     Knob("users", Choice("user model", _registry_names("USERS")), "deterministic",
-         "simulated users: the paper's deterministic ones, stochastic, noisy, drifting or "
-         "abrupt", surfaces=OFFLINE),
-    Knob("support", Integer(1), None, "stochastic users: next states per (s, a) (default: all)",
-         surfaces=OFFLINE, applies=Applies.when("users", "stochastic")),
+         "simulated users: the paper's deterministic ones, stochastic, noisy, drifting, "
+         "abrupt, or a population of user types", surfaces=OFFLINE),
+    Knob("support", Integer(1), None,
+         "stochastic users: next states per (s, a) (default: all); population: stochastic "
+         "types with that support (default: deterministic types)",
+         surfaces=OFFLINE, applies=Applies.when("users", "stochastic", "population")),
     Knob("concentration", Real(0.0, 1e6, lo_open=True), 1.0,
-         "stochastic users: Dirichlet concentration", surfaces=OFFLINE,
-         applies=Applies.when("users", "stochastic")),
+         "stochastic users and stochastic population types: Dirichlet concentration",
+         surfaces=OFFLINE, applies=Applies.when("users", "stochastic", "population")),
     Knob("noise_share", Real(0.0, 1.0), 0.3, "noisy users: share of random pairs",
          surfaces=OFFLINE, applies=Applies.when("users", "noisy")),
     Knob("noise_support", Integer(1), 3, "noisy users: states a random pair reacts into",
@@ -189,6 +191,12 @@ KNOBS: tuple[Knob, ...] = (
          applies=Applies.when("users", "drifting")),
     Knob("change_at", Integer(1), 50, "abrupt users: step of the change to a new user",
          surfaces=OFFLINE, applies=Applies.when("users", "abrupt")),
+    Knob("types", Integer(1, 10**6), 4,
+         "population users: number of user types, drawn from the seed and shared by all "
+         "trials", surfaces=OFFLINE, applies=Applies.when("users", "population")),
+    Knob("type_noise", Real(0.0, 1.0), 0.1,
+         "population users: share of each user's (s, a) pairs that react unlike its type",
+         surfaces=OFFLINE, applies=Applies.when("users", "population")),
     Knob("forgetting", Real(0.0, 1.0, lo_open=True), 1.0,
          "decay the counts by L at every sample; 1 = no forgetting", metavar="L"),
     Knob("forgetting_mode", Choice("forgetting mode", ("pair", "global")), "pair",

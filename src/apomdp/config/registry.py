@@ -37,6 +37,7 @@ from apomdp.core.strategies import (
 )
 from apomdp.errors import ParseError, ValidationError, did_you_mean
 from apomdp.formats.toml_file import parse_toml, read_toml_text
+from apomdp.simulation.population import PopulationUsers
 from apomdp.simulation.scenarios import BUILTIN, Scenario, load_scenario, scenario_from_mapping
 from apomdp.simulation.users import (
     ChangingUsers,
@@ -55,7 +56,7 @@ REWARDS = (*PAPER_REWARDS, *STRATEGIES)
 SESSION_REWARDS = tuple(r for r in REWARDS if r != "oracle")
 SOLVERS = ("qmdp", "sarsop")
 MDP_SOLVERS = ("auto", "vi", "pi")
-USERS = ("deterministic", "stochastic", "noisy", "drifting", "abrupt")
+USERS = ("deterministic", "stochastic", "noisy", "drifting", "abrupt", "population")
 
 
 @dataclass(frozen=True)
@@ -242,14 +243,22 @@ def users(
     noise_support: int = 3,
     drift: float = 0.01,
     change_at: int = 50,
+    types: int = 4,
+    type_noise: float = 0.1,
+    population_seed: int = 0,
 ) -> UserModel:
-    """``deterministic`` (the paper's), ``stochastic``, ``noisy``, ``drifting`` or ``abrupt``.
+    """``deterministic`` (the paper's), ``stochastic``, ``noisy``, ``drifting``, ``abrupt`` or
+    ``population``.
 
     ``stochastic``: ``support`` next states per pair (all) from ``Dir(concentration)``;
     ``noisy``: a share ``noise_share`` of the pairs react uniformly over ``noise_support``
     states; ``drifting``: each pair re-draws its destination with probability ``drift`` after
-    every step; ``abrupt``: a new random user after ``change_at`` steps. (Which knob applies to
-    which users is the option table's business, :mod:`apomdp.config.fields`.)
+    every step; ``abrupt``: a new random user after ``change_at`` steps; ``population``: each
+    user one of ``types`` types drawn from ``population_seed`` (deterministic, or stochastic
+    with ``support`` and ``concentration`` when ``support`` is given), with a share
+    ``type_noise`` of its pairs its own (:class:`~apomdp.simulation.population.PopulationUsers`).
+    (Which knob applies to which users is the option table's business,
+    :mod:`apomdp.config.fields`.)
     """
     if name == "deterministic":
         return DeterministicUsers()
@@ -261,6 +270,8 @@ def users(
         return ChangingUsers(drift=drift)
     if name == "abrupt":
         return ChangingUsers(change_at=change_at)
+    if name == "population":
+        return PopulationUsers(types, type_noise, support, concentration, population_seed)
     raise ValidationError(
         "users", f"unknown {name!r} ({did_you_mean(name, USERS)}choose from {', '.join(USERS)})"
     )

@@ -23,7 +23,9 @@ Every knob of the option table that is offered in specs is a key (:mod:`apomdp.c
 gives each one's range, default and meaning; defaults in brackets): ``users``
 [``"deterministic"``] with ``support`` [all states] and ``concentration`` [1.0] for
 ``"stochastic"`` users, ``"noisy"`` (``noise_share`` [0.3], ``noise_support`` [3]),
-``"drifting"`` (``drift`` [0.01]) and ``"abrupt"`` (``change_at`` [50]); ``discount`` [0.95],
+``"drifting"`` (``drift`` [0.01]), ``"abrupt"`` (``change_at`` [50]) and ``"population"``
+(``types`` [4], ``type_noise`` [0.1], stochastic types with ``support``, drawn from the
+``seed``); ``discount`` [0.95],
 ``prior`` [0.001], ``info_weight`` [the reward's: 0 for SVR, 1 otherwise]; learning:
 ``forgetting`` [1.0: none] with ``forgetting_mode`` [``"pair"``] or ``"global"``, ``window``
 [none] and ``factored`` [false] (parents from the scenario file's ``[parents]`` table, else

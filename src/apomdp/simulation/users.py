@@ -177,16 +177,9 @@ class StochasticUser(_PreDrawn):
             raise ValidationError("support", f"must be in 1..{n_states}, got {support}")
         if not concentration > 0:
             raise ValidationError("concentration", f"must be > 0, got {concentration}")
-        probs = []
-        for g in generators:
-            w = g.dirichlet(np.full(k, concentration), size=(n_states, n_actions))
-            p = np.zeros((n_states, n_actions, n_states))
-            if k == n_states:
-                p[:] = w
-            else:
-                idx = np.argsort(g.random((n_states, n_actions, n_states)), axis=-1)[..., :k]
-                np.put_along_axis(p, idx, w, axis=-1)
-            probs.append(p)
+        probs = [
+            dirichlet_rows(g, (n_states, n_actions), n_states, k, concentration) for g in generators
+        ]
         uniforms = np.stack([g.random(n_steps) for g in generators])
         return cls(np.stack(probs), uniforms)
 
@@ -210,6 +203,47 @@ class StochasticUser(_PreDrawn):
             cached = _sparse_rows(np.asarray(self.probabilities, dtype=np.float64))
             self._model = cached
         return cached
+
+
+def dirichlet_rows(
+    g: np.random.Generator,
+    shape: tuple[int, ...],
+    n_states: int,
+    support: int,
+    concentration: float,
+) -> FloatArray:
+    """Random reaction distributions, as :meth:`StochasticUser.random` draws them.
+
+    Each row is a Dirichlet(``concentration``) draw over ``support`` distinct random states
+    (all states when ``support == n_states``): first every row's weights, then (unless all
+    states) the random keys that choose every row's states.
+
+    Parameters
+    ----------
+    g
+        The generator to draw from.
+    shape
+        Shape of the rows (``(S, A)`` for a user's table).
+    n_states
+        Number of next states ``S``.
+    support
+        Next states per row, in ``1..n_states`` (not checked here).
+    concentration
+        Dirichlet parameter, ``> 0`` (not checked here).
+
+    Returns
+    -------
+    ndarray
+        ``P[..., s']``, shape ``(*shape, n_states)``.
+    """
+    w = g.dirichlet(np.full(support, concentration), size=shape)
+    p = np.zeros((*shape, n_states))
+    if support == n_states:
+        p[:] = w
+    else:
+        idx = np.argsort(g.random((*shape, n_states)), axis=-1)[..., :support]
+        np.put_along_axis(p, idx, w, axis=-1)
+    return p
 
 
 class UserModel(Protocol):
