@@ -51,8 +51,14 @@ from apomdp.server.dashboard import PUBLIC_PREFIXES as UI_PREFIXES
 from apomdp.server.dashboard import HistoryResponse, history_json, install_dashboard
 from apomdp.server.docs import PUBLIC_PATHS as DOCS_PATHS
 from apomdp.server.docs import DocumentedApp, install_docs
-from apomdp.server.errors import LimitExceeded, NotFound, Unavailable
+from apomdp.server.errors import Unavailable
+from apomdp.server.fast_step import FastStep, replay_body, step_json
 from apomdp.server.history import HISTORY_PAGE, HISTORY_PAGE_MAX
+from apomdp.server.http_errors import (
+    error_response,
+    internal_error_response,
+    library_error_response,
+)
 from apomdp.server.models import (
     ERROR_DOCS,
     TAGS,
@@ -72,7 +78,6 @@ from apomdp.server.models import (
     error_responses,
 )
 from apomdp.server.service import SessionService
-from apomdp.server.store import StoreError
 from apomdp.server.views import SessionStatus
 
 logger = logging.getLogger(__name__)
@@ -342,16 +347,7 @@ class RequestGuard:
                 return
             headers = [(k, v) for k, v in scope.get("headers", ()) if k != b"content-type"]
             scope = {**scope, "headers": [*headers, (b"content-type", b"application/json")]}
-        pending: Message | None = {"type": "http.request", "body": body, "more_body": False}
-
-        async def replay() -> Message:
-            nonlocal pending
-            if pending is not None:
-                message, pending = pending, None
-                return message
-            return await receive()
-
-        await self.app(scope, replay, send)
+        await self.app(scope, replay_body(body, receive), send)
 
 
 # ------------------------------------------------------------------------- app
@@ -382,15 +378,11 @@ def _status_response(s: SessionStatus) -> SessionResponse:
     )
 
 
-def _error(status: int, detail: str) -> JSONResponse:
-    return JSONResponse({"detail": detail}, status_code=status)
-
-
 def _install_handlers(app: FastAPI) -> None:
     async def on_request_validation(request: Request, exc: Exception) -> Response:
         assert isinstance(exc, RequestValidationError)
         status, detail = describe_validation(list(exc.errors()))
-        return _error(status, detail)
+        return error_response(status, detail)
 
     async def on_http(request: Request, exc: Exception) -> Response:
         assert isinstance(exc, HTTPException)
@@ -399,22 +391,11 @@ def _install_handlers(app: FastAPI) -> None:
         )
 
     async def on_apomdp(request: Request, exc: Exception) -> Response:
-        if isinstance(exc, NotFound):
-            return _error(404, str(exc))
-        if isinstance(exc, ValidationError):
-            return _error(422, str(exc))
-        if isinstance(exc, LimitExceeded):
-            return _error(429, str(exc))
-        if isinstance(exc, Unavailable):
-            return JSONResponse({"detail": str(exc)}, status_code=503, headers={"Retry-After": "1"})
-        if isinstance(exc, StoreError):
-            logger.error("%s %s: %s", request.method, request.url.path, exc)
-            return _error(503, str(exc))
-        return _error(400, str(exc))
+        assert isinstance(exc, ApomdpError)
+        return library_error_response(exc, request.method, request.url.path)
 
     async def on_other(request: Request, exc: Exception) -> Response:
-        logger.exception("%s %s failed", request.method, request.url.path, exc_info=exc)
-        return _error(500, "server: internal error")
+        return internal_error_response(exc, request.method, request.url.path)
 
     app.add_exception_handler(RequestValidationError, on_request_validation)
     app.add_exception_handler(HTTPException, on_http)
@@ -503,7 +484,10 @@ _HEALTH_ERRORS = {
 
 
 def create_app(
-    service: SessionService, token: str | None = None, max_body: int = DEFAULT_MAX_BODY
+    service: SessionService,
+    token: str | None = None,
+    max_body: int = DEFAULT_MAX_BODY,
+    fast_step: bool = True,
 ) -> FastAPI:
     """The FastAPI application serving ``service``.
 
@@ -517,6 +501,9 @@ def create_app(
         can send it).
     max_body
         Request-body limit in bytes.
+    fast_step
+        Answer well-formed steps without FastAPI's routing and validation
+        (:mod:`apomdp.server.fast_step`; the same replies, faster).
     """
     app = DocumentedApp(
         title="apomdp policy service",
@@ -527,6 +514,8 @@ def create_app(
         docs_url=None,
         redoc_url=None,
     )
+    if fast_step:  # inside RequestGuard (added after it, so outermost): token first
+        app.add_middleware(FastStep, service=service)
     app.add_middleware(
         RequestGuard,
         token=token,
@@ -601,19 +590,9 @@ def create_app(
         """
         # The levels as given, by position or by name: the state space checks and orders them.
         # Off the event loop: a heavy session's step must not stall the other requests.
+        # (A well-formed body seldom gets here: FastStep answers it with the same reply.)
         r = await run_in_threadpool(service.step, session_id, body.observation)
-        payload = {
-            "action": r.action,
-            "action_name": r.action_name,
-            "step": r.step,
-            "policy_version": r.policy_version,
-            "reward": r.reward,
-            "mean_entropy": r.mean_entropy,
-        }
-        return Response(
-            json.dumps(payload, separators=(",", ":"), allow_nan=False),
-            media_type="application/json",
-        )
+        return Response(step_json(r), media_type="application/json")
 
     @app.get(
         "/v1/sessions/{session_id}",
