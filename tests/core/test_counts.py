@@ -115,3 +115,50 @@ def test_copy_is_independent():
     c.record(0, 0, 1)
     assert snap.n_samples == 0
     assert c.n_samples == 1
+
+
+# ------------------------------------------- one sample: the fast path, bit for bit
+def _state(c):
+    return (
+        c._keys.copy(), c._counts.copy(), c._xlogx.copy(), c._tot.copy(),
+        c._visits.copy(), c._samples.copy(),
+    )  # fmt: skip
+
+
+@pytest.mark.parametrize("prior", [1e-3, 0.5])
+def test_one_sample_at_a_time_gives_the_batch_path_bits(prior):
+    rng = np.random.default_rng(11)
+    S, A = 7, 3
+    fast, slow = TransitionCounts(S, A, prior=prior), TransitionCounts(S, A, prior=prior)
+    for _ in range(400):
+        s, a, s2 = (int(x) for x in rng.integers(0, (S, A, S)))
+        w = float(rng.choice([1.0, 0.25, 0.0, 3.0]))
+        # 0-d arrays and ints take the fast path; 1-element arrays take check_samples
+        fast.record(np.array(s), np.array(a), s2, weight=w)
+        slow.record(np.array([s]), np.array([a]), np.array([s2]), weight=np.array([w]))
+        for x, y in zip(_state(fast), _state(slow), strict=True):
+            assert x.shape == y.shape and np.array_equal(x, y)
+    assert fast.n_observed_cells == slow.n_observed_cells > 0
+    assert np.array_equal(fast.entropy(), slow.entropy())
+    assert np.array_equal(
+        fast.expectation(np.arange(S, dtype=float)), slow.expectation(np.arange(S, dtype=float))
+    )
+
+
+@pytest.mark.parametrize(
+    ("args", "field"),
+    [
+        ((7, 0, 0), "state"),
+        ((0, 3, 0), "action"),
+        ((0, 0, -1), "next_state"),
+    ],
+)
+def test_a_bad_single_sample_is_refused_like_any_other(args, field):
+    c = TransitionCounts(7, 3)
+    with pytest.raises(ValidationError) as e:
+        c.record(*args)
+    assert e.value.field == field and c.n_observed_cells == 0
+    with pytest.raises(ValidationError, match="weight"):
+        c.record(0, 0, 0, weight=-1.0)
+    with pytest.raises(ValidationError, match="weight"):
+        c.record(0, 0, 0, weight=float("nan"))

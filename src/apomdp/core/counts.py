@@ -161,6 +161,18 @@ class TransitionCounts:
         ValidationError
             On an out-of-range index or a negative weight; nothing is recorded then.
         """
+        one = None if trial is not None or self._batched else self._one_sample(
+            state, action, next_state, weight
+        )
+        if one is not None:  # one sample of a single learner (a live session's step)
+            if one[3] == 0.0:
+                return
+            b, s, a, s2 = (np.array([v], dtype=np.int64) for v in (0, *one[:3]))
+            w = np.array([one[3]], dtype=np.float64)
+            self._before_record(b, s, a)
+            self._apply_one(*one)
+            self._after_record(b, s, a, s2, w)
+            return
         b, s, a, s2, w = check_samples(
             state, action, next_state, weight, trial, self._B, self._batched, self._S, self._A
         )
@@ -169,6 +181,56 @@ class TransitionCounts:
         self._before_record(b, s, a)
         self._apply(b, s, a, s2, w)
         self._after_record(b, s, a, s2, w)
+
+    def _one_sample(
+        self, state: ArrayLike, action: ArrayLike, next_state: ArrayLike, weight: ArrayLike
+    ) -> tuple[int, int, int, float] | None:
+        """``(s, a, s', w)`` if the arguments are one valid sample, else ``None`` (then
+        :func:`check_samples` takes them, and names what is wrong)."""
+        idx: list[int] = []
+        given: tuple[tuple[object, int], ...] = (
+            (state, self._S),
+            (action, self._A),
+            (next_state, self._S),
+        )
+        for v, hi in given:
+            if isinstance(v, np.ndarray) and v.ndim == 0 and v.dtype.kind in "iu":
+                v = int(v)
+            if not isinstance(v, int) or isinstance(v, bool) or not 0 <= v < hi:
+                return None
+            idx.append(v)
+        wt: object = weight
+        if type(wt) is not float and type(wt) is not int:
+            return None
+        w = float(wt)  # an int or a float, checked above
+        if not (w >= 0.0 and np.isfinite(w)):
+            return None
+        return idx[0], idx[1], idx[2], w
+
+    def _apply_one(self, s: int, a: int, s2: int, w: float) -> None:
+        """:meth:`_apply` of one sample ``(s, a, s', w > 0)`` of a single learner, with the same
+        arithmetic (hence the same bits) and none of the batch machinery."""
+        row = s * self._A + a
+        key = row * self._S + s2
+        pos = int(np.searchsorted(self._keys, key))
+        found = pos < self._keys.size and int(self._keys[pos]) == key
+        old = float(self._counts[pos]) if found else 0.0
+        new = old + w
+        c = self._prior
+        delta = xlog2x(np.array([c + new])) - xlog2x(np.array([c + old]))
+        flat_x = self._xlogx.reshape(-1)
+        flat_t = self._tot.reshape(-1)
+        flat_v = self._visits.reshape(-1)
+        flat_x[row] = flat_x[row] + delta[0]
+        flat_t[row] = flat_t[row] + w
+        flat_v[row] = flat_v[row] + w
+        if found:
+            self._counts[pos] = new
+        else:
+            self._keys = np.insert(self._keys, pos, key)
+            self._counts = np.insert(self._counts, pos, new)
+        self._samples[0] = self._samples[0] + w
+        self._derived = None
 
     def _before_record(self, b: IntArray, s: IntArray, a: IntArray) -> None:
         """Hook for subclasses, called with validated samples before they are added."""
