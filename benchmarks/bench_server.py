@@ -176,6 +176,7 @@ async def run_async(
     start = asyncio.Event()
     t_start = [0.0]
     ready: list[int] = []
+    spans: list[float] = []
 
     async def client(i: int) -> tuple[str, list[float]]:
         conn = await Connection.open(url)
@@ -187,6 +188,7 @@ async def run_async(
         rng = np.random.default_rng(i)
         obs = rng.integers(1, np.array(levels) + 1, size=(steps, len(levels))).tolist()
         gaps = rng.exponential(clients / rate, size=steps) if rate else np.zeros(steps)
+        spans.append(float(gaps.sum()))
         lat = []
         ready.append(i)
         await start.wait()
@@ -212,7 +214,12 @@ async def run_async(
     start.set()
     results = await asyncio.gather(*tasks)
     wall = time.perf_counter() - t0
-    return {"wall": wall, "sessions": [r[0] for r in results], "lat": [r[1] for r in results]}
+    return {
+        "wall": wall,
+        "span": max(spans) if rate else 0.0,
+        "sessions": [r[0] for r in results],
+        "lat": [r[1] for r in results],
+    }
 
 
 def run_httpx(url: str, config: dict[str, object], clients: int, steps: int) -> dict:
@@ -341,6 +348,11 @@ def main() -> None:
         f"steps {total} in {res['wall']:.2f} s: {total / res['wall']:.0f} steps/s; latency ms "
         f"p50 {p50:.2f}  p90 {p90:.2f}  p99 {p99:.2f}  max {lat.max():.2f}"
     )
+    if args.rate:
+        print(
+            f"the arrivals span {res['span']:.2f} s (the last robot's schedule): the server "
+            f"finished {res['wall'] - res['span']:.2f} s after the last arrival"
+        )
     print(
         f"background re-plans installed: {replans} ({replans / total:.2f} per step; "
         "coalesced when steps arrive faster than solves)"
