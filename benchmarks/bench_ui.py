@@ -7,8 +7,8 @@ two conditions, alternated over ``--rounds`` rounds:
 
 - ``without``: nothing else talks to the server;
 - ``with``: a dashboard poller does what open dashboard pages do: once a second
-  ``GET /v1/sessions`` (the list page) and, per session, ``GET /v1/sessions/{id}`` (the list's
-  row) and ``GET /v1/sessions/{id}/history?since=K`` (the session page, only the new steps),
+  ``GET /v1/sessions`` (the list page: one request, the list has every row's figures) and, per
+  session, ``GET /v1/sessions/{id}/history?since=K`` (the session page, only the new steps),
   and ``GET /v1/sessions/{id}/model`` every 2 s (the heatmap).
 
 Prints the step latency p50/p99 (at the clients) of both conditions, pooled over the rounds and
@@ -65,7 +65,6 @@ class Poller(threading.Thread):
             start = time.perf_counter()
             for s in self.get("/v1/sessions")["sessions"]:
                 sid = s["id"]
-                self.get(f"/v1/sessions/{sid}")
                 h = self.get(f"/v1/sessions/{sid}/history?since={self.since.get(sid, 0)}")
                 if h["records"]:
                     self.since[sid] = h["records"][-1]["step"]

@@ -55,7 +55,12 @@ def test_create_step_get_model_list_delete(http):
     assert info["top3_share"] == 0.0 and info["policy_version"] == 2 and info["mean_entropy"] > 0
     model = http.get(f"/v1/sessions/{sid}/model").json()
     assert model["cells"] == [[0, 4, 13, 1]] and model["n_states"] == 27 and model["prior"] == 0.001
-    assert [s["id"] for s in http.get("/v1/sessions").json()["sessions"]] == [sid]
+    (line,) = http.get("/v1/sessions").json()["sessions"]
+    # The list line has what the dashboard shows, equal to the full status's fields.
+    shown = ("reward", "steps", "policy_version", "last_action", "mean_entropy", "top3_share")
+    assert line["id"] == sid and {k: line[k] for k in shown} == {k: info[k] for k in shown}
+    assert line["last_action_name"] == info["actions"][info["last_action"]]
+    assert info["last_action_name"] == line["last_action_name"]
     assert http.delete(f"/v1/sessions/{sid}").status_code == 204
     assert http.get(f"/v1/sessions/{sid}").status_code == 404
     assert http.get("/v1/health").json() == {"status": "ok"}

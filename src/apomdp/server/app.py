@@ -351,27 +351,35 @@ class RequestGuard:
 
 
 # ------------------------------------------------------------------------- app
+def _summary_fields(s: SessionStatus) -> dict[str, Any]:
+    """The fields of a session's line in the list (also the start of its full status)."""
+    return {
+        "id": s.id,
+        "created": s.created,
+        "scenario": s.scenario,
+        "reward": s.reward,
+        "steps": s.steps,
+        "policy_version": s.policy_version,
+        "last_action": s.last_action,
+        "last_action_name": None if s.last_action is None else s.actions[s.last_action],
+        "mean_entropy": s.mean_entropy,
+        "top3_share": s.top3_share,
+    }
+
+
 def _status_response(s: SessionStatus) -> SessionResponse:
     return SessionResponse(
-        id=s.id,
-        created=s.created,
-        scenario=s.scenario,
-        steps=s.steps,
-        policy_version=s.policy_version,
+        **_summary_fields(s),
         config=s.config,
         variables=s.variables,
         actions=list(s.actions),
         n_states=s.n_states,
         samples=s.samples,
-        mean_entropy=s.mean_entropy,
-        top3_share=s.top3_share,
         policy_digest=s.policy_digest,
         replanning=s.replanning,
         last_observation=None if s.last_observation is None else list(s.last_observation),
-        last_action=s.last_action,
         replay_mismatches=s.replay_mismatches,
         values=ValueTablesModel.model_validate(s.values),
-        reward=s.reward,
         reward_params=s.reward_params,
         learning=s.learning,
         solve=s.solve,
@@ -563,14 +571,7 @@ def create_app(
         """All live sessions."""
         return SessionListResponse(
             sessions=[
-                SessionSummary(
-                    id=s.id,
-                    created=s.created,
-                    scenario=s.scenario,
-                    steps=s.steps,
-                    policy_version=s.policy_version,
-                )
-                for s in service.list()
+                SessionSummary(**_summary_fields(s)) for s in service.list()
             ]
         )
 

@@ -148,8 +148,15 @@ class SessionSummary(BaseModel):
     id: str
     created: float
     scenario: str
+    reward: str = Field(description="the reward scheme or exploration strategy")
     steps: int
     policy_version: int
+    last_action: int | None
+    last_action_name: str | None = Field(description="the last action's name (null: no step)")
+    mean_entropy: float
+    top3_share: float | None = Field(
+        description="share of steps whose observed state is among the 3 highest-valued"
+    )
 
 
 class SessionResponse(SessionSummary):
@@ -160,17 +167,11 @@ class SessionResponse(SessionSummary):
     actions: list[str]
     n_states: int
     samples: int = Field(description="transitions integrated (steps - 1, or 0)")
-    mean_entropy: float
-    top3_share: float | None = Field(
-        description="share of steps whose observed state is among the 3 highest-valued"
-    )
     policy_digest: str = Field(description="hash of the acting policy's alpha vectors")
     replanning: bool = Field(description="a background re-plan is running")
     last_observation: list[int] | None
-    last_action: int | None
     replay_mismatches: int = Field(description="restored actions that differ from the log")
     values: ValueTablesModel = Field(description="the effective value functions")
-    reward: str = Field(description="the reward scheme or exploration strategy")
     reward_params: dict[str, Any] = Field(
         description="its effective knobs (defaults and derived values included)"
     )

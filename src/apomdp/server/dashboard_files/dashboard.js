@@ -2,7 +2,7 @@
  *
  * Both pages are static shells; everything shown comes from the API, fetched with the
  * server's token (asked once, kept in this tab's sessionStorage, sent as a bearer token).
- *   /ui                 polls GET /v1/sessions and GET /v1/sessions/{id} every second;
+ *   /ui                 polls GET /v1/sessions every second;
  *   /ui/sessions/{id}   polls GET /v1/sessions/{id}/history?since=K every second (only the
  *                       steps it does not have yet), and GET /v1/sessions/{id}/model at most
  *                       every 2 s while steps come in.
@@ -181,16 +181,7 @@
     }
 
     async function tick() {
-      const list = await api("/v1/sessions");
-      const all = await Promise.all(
-        list.sessions.map((s) =>
-          api("/v1/sessions/" + encodeURIComponent(s.id)).catch((e) => {
-            if (e instanceof ApiError && e.status === 404) return null; // ended meanwhile
-            throw e;
-          })
-        )
-      );
-      const rows = all.filter((s) => s !== null);
+      const rows = (await api("/v1/sessions")).sessions; // one request: the list has it all
       clear(body);
       for (const s of rows) {
         const tr = el("tr", { "data-session": s.id });
@@ -202,7 +193,7 @@
         tr.appendChild(el("td", { class: "reward" }, s.reward));
         tr.appendChild(el("td", { class: "num steps" }, s.steps));
         tr.appendChild(el("td", { class: "num policy" }, s.policy_version));
-        const last = s.last_action === null ? "—" : s.actions[s.last_action];
+        const last = s.last_action_name === null ? "—" : s.last_action_name;
         tr.appendChild(el("td", { class: "action" }, last));
         tr.appendChild(el("td", { class: "num entropy" }, fmt(s.mean_entropy, 3)));
         tr.appendChild(el("td", { class: "num top3" }, pct(s.top3_share)));
