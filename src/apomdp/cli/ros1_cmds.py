@@ -112,12 +112,12 @@ def cmd_ros1(args: argparse.Namespace) -> int:
             stored = service.get(args.session).config
             differ = disagreements(stored, {k: config[k] for k in given})
             if differ:
-                flags = ", ".join("--background" if k == "replan" else cli_name(k) for k in differ)
+                flags = ["--background" if k == "replan" else cli_name(k) for k in differ]
                 raise ValidationError(
-                    flags.split(", ")[0],
+                    flags[0],
                     f"session {args.session!r} in {db} was created with a different "
-                    f"configuration ({flags}); leave these out to resume it, or pass a new "
-                    "--session",
+                    f"configuration ({', '.join(flags)}); leave these out to resume it, or pass "
+                    "a new --session",
                 )
             sid, resumed = args.session, True
         else:

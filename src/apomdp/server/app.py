@@ -34,7 +34,6 @@ import logging
 import signal
 import socket
 import threading
-from collections.abc import Awaitable, Callable, MutableMapping
 from typing import Any
 
 from fastapi import Depends, FastAPI, Query, Request
@@ -46,13 +45,14 @@ from starlette.exceptions import HTTPException
 
 from apomdp import __version__
 from apomdp.errors import ApomdpError, ValidationError
+from apomdp.server.asgi import ASGIApp, Message, Receive, Scope, Send, app_path, replay_body
 from apomdp.server.dashboard import PUBLIC_PATHS as UI_PATHS
 from apomdp.server.dashboard import PUBLIC_PREFIXES as UI_PREFIXES
 from apomdp.server.dashboard import HistoryResponse, history_json, install_dashboard
 from apomdp.server.docs import PUBLIC_PATHS as DOCS_PATHS
 from apomdp.server.docs import DocumentedApp, install_docs
 from apomdp.server.errors import Unavailable
-from apomdp.server.fast_step import FastStep, replay_body, step_json
+from apomdp.server.fast_step import FastStep, step_json
 from apomdp.server.history import HISTORY_PAGE, HISTORY_PAGE_MAX
 from apomdp.server.http_errors import (
     error_response,
@@ -103,11 +103,6 @@ NOT_JSON = "body: send a JSON object (Content-Type: application/json)"
 HEALTH_RESTORING = "service: restoring stored sessions; retry shortly"
 
 
-Scope = MutableMapping[str, Any]
-Message = MutableMapping[str, Any]
-Receive = Callable[[], Awaitable[Message]]
-Send = Callable[[Message], Awaitable[None]]
-ASGIApp = Callable[[Scope, Receive, Send], Awaitable[None]]
 
 
 # ------------------------------------------------------------- error messages
@@ -252,10 +247,7 @@ class RequestGuard:
         await send({"type": "http.response.body", "body": body})
 
     def _is_public(self, scope: Scope) -> bool:
-        path = str(scope.get("path", ""))
-        root = str(scope.get("root_path", ""))
-        if root and path.startswith(root):
-            path = path[len(root) :]
+        path = app_path(scope)
         if path in self.public:
             return True
         for prefix in self.public_prefixes:

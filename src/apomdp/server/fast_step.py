@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import json
 import re
-from collections.abc import Awaitable, Callable, MutableMapping
 from typing import Any
 
 from starlette.concurrency import run_in_threadpool
@@ -25,15 +24,10 @@ from starlette.exceptions import HTTPException
 from starlette.responses import JSONResponse
 
 from apomdp.errors import ApomdpError
+from apomdp.server.asgi import ASGIApp, Receive, Scope, Send, app_path, replay_body
 from apomdp.server.http_errors import internal_error_response, library_error_response
 from apomdp.server.service import SessionService
 from apomdp.server.views import StepResult
-
-Scope = MutableMapping[str, Any]
-Message = MutableMapping[str, Any]
-Receive = Callable[[], Awaitable[Message]]
-Send = Callable[[Message], Awaitable[None]]
-ASGIApp = Callable[[Scope, Receive, Send], Awaitable[None]]
 
 #: The step's path (the session id is one non-empty path segment).
 STEP_PATH = re.compile(r"/v1/sessions/(?P<session_id>[^/]+)/step")
@@ -95,11 +89,7 @@ class FastStep:
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         match = None
         if scope["type"] == "http" and scope.get("method") == "POST":
-            path = str(scope.get("path", ""))
-            root = str(scope.get("root_path", ""))
-            if root and path.startswith(root):
-                path = path[len(root) :]
-            match = STEP_PATH.fullmatch(path)
+            match = STEP_PATH.fullmatch(app_path(scope))
         if match is None:
             await self.app(scope, receive, send)
             return
@@ -137,17 +127,3 @@ class FastStep:
         ]
         await send({"type": "http.response.start", "status": 200, "headers": headers})
         await send({"type": "http.response.body", "body": content})
-
-
-def replay_body(body: bytes, receive: Receive) -> Receive:
-    """A ``receive`` that gives the already-read ``body`` first, then the client's messages."""
-    pending: Message | None = {"type": "http.request", "body": body, "more_body": False}
-
-    async def replay() -> Message:
-        nonlocal pending
-        if pending is not None:
-            message, pending = pending, None
-            return message
-        return await receive()
-
-    return replay
