@@ -17,8 +17,9 @@ import numpy as np
 from apomdp.agent.agent import AlphaPOMDPAgent, Planner
 from apomdp.agent.schedule import ReplanSchedule
 from apomdp.core.belief import PointBeliefSmoothing
-from apomdp.core.learners import Learning
+from apomdp.core.learners import Learning, TransitionLearner
 from apomdp.core.observation import FactoredObservationModel
+from apomdp.core.population_prior import PopulationPrior
 from apomdp.core.schemes import ModelShaping, RewardFamily, RewardScheme
 from apomdp.core.spaces import StateSpace
 from apomdp.core.updaters import BeliefUpdater, ExactObservation, NoisyObservation
@@ -109,6 +110,7 @@ def build_agent(
     scheme: RewardScheme,
     batch: int | None = None,
     rng: Sequence[np.random.Generator] | None = None,
+    prior: PopulationPrior | None = None,
 ) -> AlphaPOMDPAgent:
     """The agent of ``setup`` for one user (``batch=None``) or a batch of ``batch`` users.
 
@@ -123,11 +125,16 @@ def build_agent(
     rng
         One generator per user, for strategies that draw (see :meth:`AgentSetup.draws`);
         ignored otherwise.
+    prior
+        A population prior the users start from (:mod:`apomdp.core.population_prior`;
+        ``None``: the setup's flat learner). It needs the setup's flat learner, on the same
+        state and action counts, and replaces its uniform pseudo-count with its own floor.
 
     Raises
     ------
     ValidationError
-        If the strategy draws at random and no generators are given.
+        If the strategy draws at random and no generators are given, or ``prior`` does not fit
+        the setup.
     """
     draws = setup.draws(scheme)
     if draws.any and rng is None:
@@ -140,8 +147,27 @@ def build_agent(
         setup.schedule,
         setup.discount,
         updater=setup.updater(),
-        learner=setup.learning.build(setup.n_states, setup.n_actions, batch, setup.space),
+        learner=_learner(setup, batch, prior),
         batch=batch,
         action_rule=setup.reward.action_rule(),
         rng=rng if draws.any else None,
     )
+
+
+def _learner(
+    setup: AgentSetup, batch: int | None, prior: PopulationPrior | None
+) -> TransitionLearner:
+    """The setup's learner, or ``prior``'s (checked against the setup)."""
+    if prior is None:
+        return setup.learning.build(setup.n_states, setup.n_actions, batch, setup.space)
+    if not setup.learning.is_default:
+        raise ValidationError(
+            "population_prior", "needs the flat learner (no forgetting, window or factored model)"
+        )
+    if (prior.n_states, prior.n_actions) != (setup.n_states, setup.n_actions):
+        raise ValidationError(
+            "population_prior",
+            f"was fit on {prior.n_states} states and {prior.n_actions} actions, the setup has "
+            f"{setup.n_states} and {setup.n_actions}",
+        )
+    return prior.learner(batch)

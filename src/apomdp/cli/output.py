@@ -92,9 +92,42 @@ def result_json(res: ConditionResult) -> dict[str, Any]:
     learn = c.learning.describe()
     if learn:
         out["learning"] = learn
+    if c.waves:
+        out["population_prior"] = c.population_prior
+        out["wave"] = c.wave
     out.update({k: v.as_list() for k, v in res.summary().items()})
     out["wall_seconds"] = res.wall_seconds
     return out
+
+
+def wave_lines(waves: list[dict[str, Any]]) -> list[str]:
+    """The per-wave table of a population-prior run (see
+    :func:`~apomdp.experiments.waves.wave_metrics`)."""
+    oracle = bool(waves) and "oracle_top3_percent" in waves[0]
+    header = ["wave", "users", "prior", "t_3 %", "top-value %", "mean V"]
+    if oracle:
+        header += ["t_3(oracle) %", "t_3 / t_3(oracle)", "regret"]
+    rows = []
+    for w in waves:
+        p = w["prior"]
+        prior = "flat" if p is None else f"{p['kind']}, {p['types']} type(s), {p['users']} users"
+        row = [
+            str(w["wave"]),
+            f"{w['first_trial']}-{w['first_trial'] + w['users'] - 1}",
+            prior,
+            f"{w['top3_percent']:.2f}",
+            f"{w['top_value_percent']:.2f}",
+            f"{w['mean_value']:.2f}",
+        ]
+        if oracle:
+            ratio = w["top3_ratio"]
+            row += [
+                f"{w['oracle_top3_percent']:.2f}",
+                "-" if ratio is None else f"{ratio:.3f}",
+                f"{w['regret']:.1f}",
+            ]
+        rows.append(row)
+    return ["", "By wave:", render_table(header, rows)]
 
 
 def oracle_lines(cmp: OracleComparison) -> list[str]:

@@ -20,6 +20,7 @@ from apomdp.cli.output import (
     result_json,
     result_row,
     strict_json,
+    wave_lines,
 )
 from apomdp.cli.progress import progress_bars
 from apomdp.config.fields import Surface
@@ -28,7 +29,8 @@ from apomdp.experiments.budget import default_budget
 from apomdp.experiments.condition import Condition
 from apomdp.experiments.oracle import OracleComparison, compare, oracle_condition
 from apomdp.experiments.paper import paper_row
-from apomdp.experiments.runner import MAX_WORKERS, LocalRunner
+from apomdp.experiments.runner import MAX_WORKERS, ConditionResult, LocalRunner
+from apomdp.experiments.waves import wave_metrics
 
 #: Knobs ``table1`` fixes (the paper's scenario, rewards and ``t_c``).
 TABLE1_FIXED = ("scenario", "reward", "params", "replan_every")
@@ -38,6 +40,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     """Run one condition and print its Table 1 row (or JSON)."""
     cond = condition_from_args(args)
     cmp: OracleComparison | None = None
+    ores: ConditionResult | None = None
     runner = LocalRunner(args.workers, memory=args.max_memory)
     checked(runner, cond)
     with runner, progress_bars() as bars:
@@ -51,14 +54,19 @@ def cmd_simulate(args: argparse.Namespace) -> int:
                 ores.metrics["top3_percent"],
                 ores.true_values,
             )
+    by_wave = wave_metrics(res, ores) if cond.waves else None
     if args.json:
         out = result_json(res)
         if cmp is not None:
             out["oracle"] = oracle_json(cmp)
+        if by_wave is not None:
+            out["by_wave"] = by_wave
         print(strict_json(out))
     else:
         print(render_table(TABLE_HEADER, [result_row(res)]))
         for line in oracle_lines(cmp) if cmp is not None else []:
+            print(line)
+        for line in wave_lines(by_wave) if by_wave is not None else []:
             print(line)
         print(
             f"\n{cond.trials} trials x {cond.iterations} iterations, "

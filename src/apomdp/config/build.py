@@ -128,4 +128,6 @@ def condition(o: Options, scenario: Scenario, planner: Planner | None = None) ->
         value_period=o["value_period"],
         observation_accuracy=o["observation_accuracy"],
         learning=learning_of(o),
+        population_prior=o["population_prior"],
+        wave=o["wave"],
     )

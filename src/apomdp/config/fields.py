@@ -36,6 +36,7 @@ from apomdp.config.kinds import (
     SpawnKey,
     ValuesSpec,
 )
+from apomdp.core.population_prior import PRIOR_KINDS
 
 
 class Surface(StrEnum):
@@ -197,6 +198,16 @@ KNOBS: tuple[Knob, ...] = (
     Knob("type_noise", Real(0.0, 1.0), 0.1,
          "population users: share of each user's (s, a) pairs that react unlike its type",
          surfaces=OFFLINE, applies=Applies.when("users", "population")),
+    Knob("population_prior", Choice("population prior", PRIOR_KINDS), "none",
+         "none: every user from the flat prior (the paper); pooled: an empirical-Bayes "
+         "Dirichlet per (s, a) from the earlier users; mixture: latent user types fit from "
+         "the earlier users, the new user's type posterior updated every step",
+         surfaces=OFFLINE),
+    Knob("wave", Integer(1, 10**7), 50,
+         "population prior: users per wave; each wave's prior is fit from the users of the "
+         "earlier waves", surfaces=OFFLINE,
+         applies=Applies("with a population prior",
+                         lambda v: v.get("population_prior", "none") != "none")),
     Knob("forgetting", Real(0.0, 1.0, lo_open=True), 1.0,
          "decay the counts by L at every sample; 1 = no forgetting", metavar="L"),
     Knob("forgetting_mode", Choice("forgetting mode", ("pair", "global")), "pair",

@@ -328,15 +328,20 @@ class TransitionCounts:
         """``S * prior + sum_s' N[a, s, s']``, shape ``batch + (S, A)``."""
         return np.array(self._out(self._tot))
 
-    def counts(self) -> FloatArray:
-        """Dense ``N[a, s, s']`` without the prior, shape ``batch + (A, S, S)``."""
+    def _cell_tensor(self) -> FloatArray:
+        """Dense cell values above the uniform pseudo-count, ``batch + (A, S, S)`` (the
+        samples' counts; a :class:`~apomdp.core.prior_counts.PriorCounts` adds its prior)."""
         out = np.zeros((self._B, self._S, self._A, self._S))
         out.reshape(-1)[self._keys] = self._counts
         return np.ascontiguousarray(self._out(np.swapaxes(out, 1, 2)))
 
+    def counts(self) -> FloatArray:
+        """Dense ``N[a, s, s']`` without the prior, shape ``batch + (A, S, S)``."""
+        return self._cell_tensor()
+
     def probabilities(self) -> FloatArray:
         """Dense ``T[a, s, s'] = P(s' | s, a)`` (Eq. 13 with the prior), ``batch + (A, S, S)``."""
-        n = self.counts()
+        n = self._cell_tensor()
         tot = np.swapaxes(self._out(self._tot), -1, -2)[..., None]
         return np.asarray((n + self._prior) / tot, dtype=np.float64)
 
@@ -418,7 +423,7 @@ class TransitionCounts:
             Sampled models ``batch + (A, S, S)``.
         """
         sample = sample_dirichlet_rows(
-            self.counts().reshape(self._B, self._A, self._S, self._S),
+            self._cell_tensor().reshape(self._B, self._A, self._S, self._S),
             pseudo_count,
             generators,
             self._B,

@@ -84,6 +84,7 @@ def fit_pooled_prior(
     min_users: int = 2,
     grid_points: int = 49,
     refine_iterations: int = 40,
+    borrow: bool = False,
 ) -> PooledPrior:
     r"""Empirical-Bayes Dirichlet prior ``Dir(alpha * m)`` of every row ``(a, s)``.
 
@@ -117,6 +118,12 @@ def fit_pooled_prior(
         towards its own frequencies), and the row gets the flat ``fallback``.
     grid_points, refine_iterations
         Search effort (``>= 3`` and ``>= 0``).
+    borrow
+        A row with samples whose dispersion is not identified (too few users with two
+        samples) keeps its pooled mean and borrows the strength of the fitted rows (their
+        geometric median; ``S * fallback`` if none is fitted), instead of the flat fallback: the
+        mean is identified by single samples, only the dispersion is not. Rows without samples
+        stay flat either way.
 
     Returns
     -------
@@ -181,8 +188,14 @@ def fit_pooled_prior(
     strength = np.exp(log_s)
     strength = np.where(log_s <= grid[0], lo_s, np.where(log_s >= grid[-1], hi_s, strength))
 
-    strength = np.where(fitted, strength, n_s * fallback)
-    pseudo = np.where(fitted[:, None], np.maximum(strength[:, None] * m, fallback), fallback)
+    informed = fitted
+    if borrow:
+        informed = tot[:, 0] > 0
+        m = np.where(informed[:, None], pooled / np.where(tot > 0, tot, 1.0), 1.0 / n_s)
+        shared = float(np.exp(np.median(np.log(strength[fitted])))) if fitted.any() else None
+        strength = np.where(fitted, strength, n_s * fallback if shared is None else shared)
+    strength = np.where(informed, strength, n_s * fallback)
+    pseudo = np.where(informed[:, None], np.maximum(strength[:, None] * m, fallback), fallback)
     loglik = dirichlet_multinomial_log_pmf(n, pseudo[None]).sum(axis=0)
     shape2, shape3 = (n_a, n_s), (n_a, n_s, n_s)
     return PooledPrior(

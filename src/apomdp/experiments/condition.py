@@ -9,6 +9,7 @@ from apomdp.agent.schedule import Every, ReplanSchedule
 from apomdp.agent.setup import AgentSetup
 from apomdp.core.belief import PointBeliefSmoothing
 from apomdp.core.learners import Learning
+from apomdp.core.population_prior import check_kind
 from apomdp.core.schemes import RewardFamily
 from apomdp.errors import ValidationError
 from apomdp.simulation.episode import scenario_users
@@ -51,6 +52,13 @@ class Condition:
     learning
         How the agent learns ``T``: the prior pseudo-count (paper: 1e-3), forgetting, a window,
         a factored model (parents default to the scenario's). Default: the paper's flat counts.
+    population_prior
+        ``"none"`` (the paper: every user learnt from the flat prior), ``"pooled"`` or
+        ``"mixture"``: users arrive in waves of ``wave`` trials, and before each wave the new
+        users' prior is fit from the finished users' counts
+        (:mod:`apomdp.core.population_prior`, :mod:`apomdp.experiments.waves`).
+    wave
+        Users per wave (``>= 1``; only with a population prior).
     """
 
     scenario: Scenario
@@ -66,6 +74,8 @@ class Condition:
     value_period: int = 0
     observation_accuracy: float = 1.0
     learning: Learning = field(default_factory=Learning)
+    population_prior: str = "none"
+    wave: int = 50
 
     def __post_init__(self) -> None:
         if self.scenario.is_mdp:
@@ -80,6 +90,19 @@ class Condition:
             raise ValidationError(
                 "value_period", f"must be an integer >= 0, got {self.value_period}"
             )
+        check_kind(self.population_prior)
+        if isinstance(self.wave, bool) or not isinstance(self.wave, int) or self.wave < 1:
+            raise ValidationError("wave", f"must be an integer >= 1, got {self.wave!r}")
+        if self.population_prior != "none":
+            if not self.learning.is_default:
+                raise ValidationError(
+                    "population_prior",
+                    "needs the flat learner (no forgetting, window or factored model)",
+                )
+            if self.observation_accuracy < 1.0:
+                raise ValidationError(
+                    "population_prior", "needs exact observation (observation_accuracy 1)"
+                )
         self.setup  # noqa: B018 - validates discount, observation accuracy and the learner
 
     @property
@@ -107,9 +130,15 @@ class Condition:
         return self.learning.prior
 
     @property
+    def waves(self) -> bool:
+        """Whether users arrive in waves with a population prior."""
+        return self.population_prior != "none"
+
+    @property
     def label(self) -> str:
         """E.g. ``"reduced QMDP ISVR t_c=every 1"``."""
-        return (
+        text = (
             f"{self.scenario.name} {self.solver_name.upper()} {self.reward.name.upper()} "
             f"t_c={self.schedule.describe()}"
         )
+        return f"{text} prior={self.population_prior}" if self.waves else text

@@ -150,8 +150,9 @@ def condition_params(condition: Condition) -> dict[str, Any]:
     ``replan_every`` (``t_c``; 0 = never), ``schedule``, ``value_period`` (``t_V(s)``),
     ``observation_accuracy``, ``trials``, ``iterations``, ``seed``, ``users``, ``discount``,
     ``prior``, ``smoothing``; and, only when they are not the paper's (so that the ids of the
-    paper's conditions never change), ``reward_params`` (an exploration strategy's knobs) and
-    ``learning`` (forgetting, window, factored model).
+    paper's conditions never change), ``reward_params`` (an exploration strategy's knobs),
+    ``learning`` (forgetting, window, factored model) and ``population_prior`` (its kind and
+    wave size).
     """
     c = condition
     planner_desc = planner_description(c.planner)
@@ -183,6 +184,8 @@ def condition_params(condition: Condition) -> dict[str, Any]:
     learn = c.learning.describe()
     if learn:
         out["learning"] = learn
+    if c.waves:
+        out["population_prior"] = {"kind": c.population_prior, "wave": int(c.wave)}
     return out
 
 

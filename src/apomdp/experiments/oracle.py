@@ -69,6 +69,7 @@ def oracle_condition(condition: Condition) -> Condition:
         planner=QMDPSolver(),
         schedule=Every(1),
         learning=Learning(prior=condition.learning.prior),
+        population_prior="none",
     )
 
 

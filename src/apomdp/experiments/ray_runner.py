@@ -24,6 +24,7 @@ from apomdp.experiments.budget import default_budget, trials_per_batch
 from apomdp.experiments.condition import Condition
 from apomdp.experiments.grid import ProgressFn
 from apomdp.experiments.runner import MAX_CHUNK, ConditionResult, chunks, merge, run_chunk
+from apomdp.experiments.waves import Wave, run_waves
 from apomdp.simulation.episode import EpisodeBatch
 
 #: Seconds between progress messages a task sends to the driver.
@@ -50,7 +51,9 @@ class _Counter:
         return self.done
 
 
-def _chunk_task(condition: Condition, start: int, stop: int, counter: Any) -> EpisodeBatch:
+def _chunk_task(
+    condition: Condition, start: int, stop: int, counter: Any, wave: Wave | None = None
+) -> EpisodeBatch:
     """Body of one Ray task: one vectorised batch, reporting progress now and then."""
     pending = 0
     last = time.monotonic()
@@ -63,7 +66,7 @@ def _chunk_task(condition: Condition, start: int, stop: int, counter: Any) -> Ep
             counter.add.remote(pending)
             pending, last = 0, now
 
-    batch = run_chunk(condition, start, stop, tick)
+    batch = run_chunk(condition, start, stop, tick, wave)
     if pending:
         counter.add.remote(pending)
     return batch
@@ -163,13 +166,23 @@ class RayRunner:
         """
         if self._ray is None:
             raise ValidationError("runner", "use RayRunner as a context manager (with ...)")
-        ray = self._ray
         t0 = time.perf_counter()
+        if condition.waves:
+            self.check(condition)
+            batches, waves = run_waves(condition, self._batches, progress)
+            return merge(condition, batches, time.perf_counter() - t0, waves)
+        return merge(condition, self._batches(condition, None, progress), time.perf_counter() - t0)
+
+    def _batches(
+        self, condition: Condition, wave: Wave | None, progress: ProgressFn | None
+    ) -> list[EpisodeBatch]:
+        """Every trial of ``condition`` (of ``wave``) as Ray tasks, in trial order."""
+        ray = self._ray
         total = condition.trials * condition.iterations
         parts = chunks(condition.trials, self._cpus, self.check(condition))
         counter = self._counter.remote()
         cref = ray.put(condition)
-        refs = [self._task.remote(cref, a, b, counter) for a, b in parts]
+        refs = [self._task.remote(cref, a, b, counter, wave) for a, b in parts]
         try:
             pending = list(refs)
             while pending:
@@ -185,4 +198,4 @@ class RayRunner:
             ray.kill(counter)
         if progress is not None:
             progress(total, total)
-        return merge(condition, batches, time.perf_counter() - t0)
+        return list(batches)

@@ -7,6 +7,7 @@ identical for any chunking and any number of workers.
 
 from __future__ import annotations
 
+import functools
 import itertools
 import os
 import time
@@ -22,13 +23,13 @@ from apomdp.experiments.budget import default_budget, trials_per_batch
 from apomdp.experiments.condition import Condition
 from apomdp.experiments.metrics import Summary, summarize, trial_metrics
 from apomdp.experiments.sharing import WorkerPool, chunk_size, run_shared, small_job, worker_tick
+from apomdp.experiments.waves import Wave, run_waves
 from apomdp.simulation.episode import EpisodeBatch, run_episodes
 
 FloatArray = NDArray[np.float64]
 
 #: Default upper bound on trials per vectorised batch.
 MAX_CHUNK = 500
-
 
 
 def trial_seeds(seed: int, start: int, stop: int) -> list[np.random.SeedSequence]:
@@ -50,17 +51,24 @@ def chunks(n_trials: int, workers: int, max_chunk: int = MAX_CHUNK) -> list[tupl
 
 
 def run_chunk(
-    condition: Condition, start: int, stop: int, on_step: Callable[[int], None] = worker_tick
+    condition: Condition,
+    start: int,
+    stop: int,
+    on_step: Callable[[int], None] = worker_tick,
+    wave: Wave | None = None,
 ) -> EpisodeBatch:
-    """Run trials ``start..stop-1`` of ``condition`` as one batch."""
+    """Run trials ``start..stop-1`` of ``condition`` as one batch (of ``wave``: its trials
+    ``wave.first_trial + start ..``, from its prior)."""
+    first = 0 if wave is None else wave.first_trial
     return run_episodes(
         condition.setup,
         condition.scenario,
         condition.iterations,
-        trial_seeds(condition.seed, start, stop),
+        trial_seeds(condition.seed, first + start, first + stop),
         users=condition.users,
         value_period=condition.value_period,
         on_step=on_step,
+        prior=None if wave is None else wave.prior,
     )
 
 
@@ -80,6 +88,9 @@ class ConditionResult:
         Per-trial value functions.
     wall_seconds
         Wall time of the whole condition.
+    waves
+        With a population prior: each wave's description (:meth:`~apomdp.experiments.waves.
+        Wave.describe`); empty otherwise.
     """
 
     condition: Condition
@@ -94,13 +105,19 @@ class ConditionResult:
     values: FloatArray
     weights: FloatArray
     wall_seconds: float
+    waves: tuple[dict[str, Any], ...] = ()
 
     def summary(self) -> dict[str, Summary]:
         """``mu`` and ``sigma`` of every metric."""
         return summarize(self.metrics)
 
 
-def merge(condition: Condition, batches: Sequence[EpisodeBatch], wall: float) -> ConditionResult:
+def merge(
+    condition: Condition,
+    batches: Sequence[EpisodeBatch],
+    wall: float,
+    waves: Sequence[Wave] = (),
+) -> ConditionResult:
     """Concatenate chunk results (in trial order) and compute the metrics."""
     per = [trial_metrics(b) for b in batches]
     metrics = {k: np.concatenate([m[k] for m in per]) for k in per[0]}
@@ -121,6 +138,7 @@ def merge(condition: Condition, batches: Sequence[EpisodeBatch], wall: float) ->
         cat("values"),
         cat("weights"),
         wall,
+        tuple(w.describe() for w in waves),
     )
 
 
@@ -194,6 +212,27 @@ class LocalRunner:
         """
         t0 = time.perf_counter()
         per_batch = self.check(condition)
+        if condition.waves:
+            batches, waves = run_waves(condition, self._wave, progress)
+            return merge(condition, batches, time.perf_counter() - t0, waves)
+        return merge(
+            condition, self._batches(condition, per_batch, progress), time.perf_counter() - t0
+        )
+
+    def _wave(
+        self, condition: Condition, wave: Wave, progress: Callable[[int, int], None] | None
+    ) -> list[EpisodeBatch]:
+        return self._batches(condition, self.check(condition), progress, wave)
+
+    def _batches(
+        self,
+        condition: Condition,
+        per_batch: int,
+        progress: Callable[[int, int], None] | None,
+        wave: Wave | None = None,
+    ) -> list[EpisodeBatch]:
+        """Every trial of ``condition`` (of ``wave``), the batches in trial order."""
+        run = run_chunk if wave is None else functools.partial(run_chunk, wave=wave)
         if self.workers == 1 or condition.trials == 1 or small_job(condition):
             total = condition.trials * condition.iterations
             done = 0
@@ -205,13 +244,11 @@ class LocalRunner:
                     progress(done, total)
 
             parts = chunks(condition.trials, 1, per_batch)
-            batches = [run_chunk(condition, a, b, local_tick) for a, b in parts]
-            return merge(condition, batches, time.perf_counter() - t0)
+            return [run(condition, a, b, local_tick) for a, b in parts]
         if self._pool is None:  # started now, in the background: this process works meanwhile
             self._pool = WorkerPool(self.workers - 1)
         chunk = chunk_size(condition.trials, self.workers, per_batch)
-        batches = run_shared(condition, self._pool, chunk, per_batch, run_chunk, progress)
-        return merge(condition, batches, time.perf_counter() - t0)
+        return run_shared(condition, self._pool, chunk, per_batch, run, progress)
 
 
 def run_condition(

@@ -21,6 +21,7 @@ from numpy.typing import NDArray
 
 from apomdp.agent.setup import AgentSetup, build_agent
 from apomdp.core.exploration import TrueModelReward
+from apomdp.core.population_prior import PopulationPrior
 from apomdp.core.schemes import RewardFamily, RewardScheme
 from apomdp.core.transitions import DenseTransitions
 from apomdp.core.values import state_ranks
@@ -175,6 +176,7 @@ def run_episodes(
     users: UserModel | None = None,
     value_period: int = 0,
     on_step: Callable[[int], None] | None = None,
+    prior: PopulationPrior | None = None,
 ) -> EpisodeBatch:
     """Run ``len(seeds)`` independent trials of ``iterations`` steps, vectorised.
 
@@ -197,6 +199,8 @@ def run_episodes(
         functions (same weights); 0 keeps them. Only for scenarios with random values.
     on_step
         Optional callable ``f(n_trials)`` invoked after every step (progress reporting).
+    prior
+        A population prior every user's learner starts from (``None``: the setup's flat prior).
 
     Returns
     -------
@@ -234,7 +238,7 @@ def run_episodes(
 
     scheme = build_scheme(family, scenario, values, weights, user)
     rng = [strategy_generator(ss) for ss in seeds] if setup.draws(scheme).any else None
-    agent = build_agent(setup, scheme, b, rng)
+    agent = build_agent(setup, scheme, b, rng, prior)
     agent.start(seen(state, 0))
     states = np.zeros((b, iterations + 1), dtype=np.int64)
     actions = np.zeros((b, iterations), dtype=np.int64)
