@@ -254,9 +254,20 @@ def test_registry_users_and_learning_options():
         check_options({"users": "deterministic", "noise_share": 0.2}, Surface.SPEC)
     with pytest.raises(ValidationError, match="change_at: only applies to abrupt users"):
         check_options({"users": "drifting", "change_at": 3}, Surface.SPEC)
-    learn = build.learning_of(
-        check_options({"prior": 1e-2, "forgetting": 0.7, "forgetting_mode": "global"}, Surface.SPEC)
-    )
+    knobs = {"prior": 1e-2, "forgetting": 0.7, "forgetting_mode": "global"}
+    learn = build.learning_of(check_options(knobs, Surface.SPEC), registry.scenario("reduced"))
     assert learn == Learning(1e-2, 0.7, "global")
+    full = registry.scenario("full")
+    both = check_options({"factored": True, "effects": True}, Surface.SPEC)
+    learn = build.learning_of(both, full)
+    assert learn == Learning(factored=True, effects=full.effects)
+    assert learn.describe() == {"factored": True, "effects": [list(e) for e in full.effects]}
+    with pytest.raises(ValidationError, match="effects: scenario 'reduced' declares no"):
+        build.learning_of(
+            check_options({"factored": True, "effects": True}, Surface.SPEC),
+            registry.scenario("reduced"),
+        )
+    with pytest.raises(ValidationError, match="effects: only applies with --factored"):
+        check_options({"effects": True}, Surface.SPEC)
     with pytest.raises(ValidationError, match="forgetting_mode: unknown forgetting mode 'row'"):
         check_options({"forgetting": 0.5, "forgetting_mode": "row"}, Surface.SPEC)

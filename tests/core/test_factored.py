@@ -247,3 +247,71 @@ def test_factored_counts_validate():
     with pytest.raises(ValidationError, match="weight"):
         c.record(0, 0, 1, weight=-1.0)
     assert math.isclose(float(c.mean_entropy()), 3 * math.log2(3))
+
+
+# --- Effects: rows of variables an action keeps are known -------------------------------------
+EFFECT_SPACE = StateSpace(("x", "y"), (3, 2))  # flat s = 2*x + y (0-based levels)
+
+
+def test_effects_pin_the_rows_of_the_variables_an_action_keeps():
+    # Action 0 changes x only, action 1 both, action 2 nothing; x's parents are (x, y).
+    fc = FactoredCounts(
+        EFFECT_SPACE, 3, parents=((0, 1), (1,)), prior=1.0, effects=((0,), (1, 0), ())
+    )
+    assert fc.effects == ((0,), (0, 1), ())
+    fc.record([0, 5, 3], [0, 1, 2], [2, 0, 3])  # (x=0,y=0) a0 -> (1,0); (2,1) a1 -> (0,0)
+    fx, fy = fc.factors()
+    # y under a0 and a2, x under a2: all mass on the current level, whatever was counted.
+    np.testing.assert_array_equal(fy[0], [[1, 0], [0, 1]])
+    np.testing.assert_array_equal(fy[2], [[1, 0], [0, 1]])
+    # x's configuration is 2*x + y: its level is c // 2.
+    np.testing.assert_array_equal(fx[2], np.eye(3)[[0, 0, 1, 1, 2, 2]])
+    # Learned rows are the Dirichlet means: x under a0 at (0, 0) saw level 1 once.
+    np.testing.assert_allclose(fx[0, 0], [1 / 4, 2 / 4, 1 / 4])
+    np.testing.assert_allclose(fx[0, 1], [1 / 3] * 3)
+    np.testing.assert_allclose(fy[1, 1], [2 / 3, 1 / 3])  # y=1 under a1 went to 0
+    # do_nothing is the identity and has nothing left to learn.
+    np.testing.assert_array_equal(fc.dense()[2], np.eye(6))
+    h = fc.entropy()
+    np.testing.assert_array_equal(h[:, 2], 0.0)
+    # Under a0, only x is uncertain: entropy of x's row (y's row is known).
+    np.testing.assert_allclose(h[0, 0], -(2 * 0.25 * np.log2(0.25) + 0.5 * np.log2(0.5)))
+    v = fc.visits()
+    assert np.all(np.isinf(v[:, 2]))
+    np.testing.assert_array_equal(v[:, 0], [1, 0, 0, 0, 0, 0])  # x's row counts only
+    np.testing.assert_array_equal(v[:, 1], [0, 0, 0, 0, 0, 1])  # min over x's and y's rows
+    ig = fc.information_gain()
+    np.testing.assert_array_equal(ig[:, 2], 0.0)
+    gx = dirichlet_information_gain(np.array([[1.0, 2.0, 1.0]]))[0]
+    assert ig[0, 0] == pytest.approx(gx)
+    sample = fc.posterior_sample(1.0, [np.random.default_rng(0)])
+    np.testing.assert_array_equal(sample.dense()[2], np.eye(6))
+    np.testing.assert_array_equal(sample.factors()[1][0], [[1, 0], [0, 1]])
+    copy = fc.copy()
+    np.testing.assert_array_equal(copy.dense(), fc.dense())
+    assert copy.effects == fc.effects
+
+
+def test_without_effects_the_learner_is_unchanged():
+    a = FactoredCounts(EFFECT_SPACE, 3, parents=((0, 1), (1,)))
+    b = FactoredCounts(EFFECT_SPACE, 3, parents=((0, 1), (1,)), effects=((0, 1),) * 3)
+    for fc in (a, b):
+        fc.record([0, 5, 3], [0, 1, 2], [2, 0, 3])
+    assert a.effects is None
+    np.testing.assert_array_equal(a.dense(), b.dense())
+    np.testing.assert_array_equal(a.visits(), b.visits())
+    np.testing.assert_array_equal(a.information_gain(), b.information_gain())
+
+
+@pytest.mark.parametrize(
+    ("parents", "effects", "field", "needle"),
+    [
+        (None, ((0,), ()), "effects", "need one entry per action (3), got 2"),
+        (None, ((0,), (), (2,)), "effects[2]", "variable indices must be in 0..1"),
+        (((0,), (0,)), ((0,), (), ()), "effects[0]", "keeps variable 1, which is not among"),
+    ],
+)
+def test_effects_are_checked(parents, effects, field, needle):
+    with pytest.raises(ValidationError) as e:
+        FactoredCounts(EFFECT_SPACE, 3, parents=parents, effects=effects)
+    assert e.value.field == field and needle in e.value.message

@@ -70,6 +70,7 @@ def test_mixture_finds_the_types_and_a_new_user_is_recognised():
         assert p[b, 1, 1, (1 + k + 2) % S] > 0.95
     assert prior.describe() == {
         "kind": "mixture",
+        "factored": False,
         "users": 40,
         "types": 2,
         "weights": [0.5, 0.5],

@@ -116,7 +116,7 @@ def test_oracle_of_a_population_condition_has_no_prior():
     [
         ({"population_prior": "types"}, "population_prior"),
         ({"wave": 0}, "wave"),
-        ({"learning": Learning(factored=True)}, "population_prior"),
+        ({"learning": Learning(window=5)}, "population_prior"),
         ({"learning": Learning(forgetting=0.9)}, "population_prior"),
         ({"observation_accuracy": 0.9}, "population_prior"),
     ],
@@ -125,3 +125,12 @@ def test_condition_refuses_what_a_population_prior_cannot_do(kw, field):
     with pytest.raises(ValidationError) as e:
         cond(**kw)
     assert e.value.field == field
+
+
+def test_a_factored_learner_gets_a_factored_prior(monkeypatch):
+    c = cond(learning=Learning(factored=True), trials=20)
+    one = run_condition(c, workers=1)
+    assert one.waves[1]["prior"]["factored"] is True
+    monkeypatch.setattr(runner_module, "small_job", lambda _c: False)
+    with LocalRunner(workers=2, max_chunk=4) as r:
+        same(one, r.run(c))

@@ -17,6 +17,7 @@ import numpy as np
 from apomdp.agent.agent import AlphaPOMDPAgent, Planner
 from apomdp.agent.schedule import ReplanSchedule
 from apomdp.core.belief import PointBeliefSmoothing
+from apomdp.core.factored import check_parents
 from apomdp.core.learners import Learning, TransitionLearner
 from apomdp.core.observation import FactoredObservationModel
 from apomdp.core.population_prior import PopulationPrior
@@ -127,8 +128,9 @@ def build_agent(
         ignored otherwise.
     prior
         A population prior the users start from (:mod:`apomdp.core.population_prior`;
-        ``None``: the setup's flat learner). It needs the setup's flat learner, on the same
-        state and action counts, and replaces its uniform pseudo-count with its own floor.
+        ``None``: the setup's learner). It must have been fit for the setup's learner (flat or
+        factored with the same parents; no forgetting or window), on the same state and action
+        counts, and replaces the learner's uniform pseudo-count with its own floor.
 
     Raises
     ------
@@ -160,9 +162,19 @@ def _learner(
     """The setup's learner, or ``prior``'s (checked against the setup)."""
     if prior is None:
         return setup.learning.build(setup.n_states, setup.n_actions, batch, setup.space)
-    if not setup.learning.is_default:
+    learning = setup.learning
+    if learning.forgetting != 1.0 or learning.window is not None:
+        raise ValidationError("population_prior", "needs a learner without forgetting or a window")
+    if prior.factored != learning.factored or (
+        prior.layout is not None
+        and (
+            prior.layout.parents != check_parents(setup.space, learning.parents)
+            or prior.layout.effects != learning.effects
+        )
+    ):
         raise ValidationError(
-            "population_prior", "needs the flat learner (no forgetting, window or factored model)"
+            "population_prior",
+            "was fit for another learner (flat or factored, with the same parents and effects)",
         )
     if (prior.n_states, prior.n_actions) != (setup.n_states, setup.n_actions):
         raise ValidationError(

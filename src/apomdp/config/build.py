@@ -44,22 +44,34 @@ def planner_of(o: Options) -> Planner:
     return registry.planner(o["solver"], warm_start=o["warm_start"], **sarsop)
 
 
-def learning_of(o: Options) -> Learning:
-    """The learner of ``prior``, ``forgetting``, ``forgetting_mode``, ``window``, ``factored``."""
+def learning_of(o: Options, scenario: Scenario) -> Learning:
+    """The learner of ``prior``, ``forgetting``, ``forgetting_mode``, ``window``, ``factored``
+    and ``effects`` (the scenario's ``[effects]``, which it must declare)."""
+    effects = None
+    if o.get("effects", False):
+        if scenario.effects is None:
+            raise ValidationError(
+                "effects", f"scenario {scenario.name!r} declares no [effects] to assume"
+            )
+        effects = scenario.effects
     return Learning(
         prior=o["prior"],
         forgetting=o["forgetting"],
         forgetting_mode=o["forgetting_mode"],
         window=o["window"],
         factored=o["factored"],
+        effects=effects,
     )
 
 
 def users_of(o: Options, scenario: Scenario) -> UserModel:
     """The simulated users (a benchmark MDP's own dynamics take the default's place).
 
-    A population's types are drawn from the condition's ``seed``.
+    A population's types are drawn from the condition's ``seed``; they are structured when the
+    scenario declares its actions' ``effects``.
     """
+    from apomdp.simulation.population import PopulationStructure
+
     if scenario.is_mdp and o["users"] != "deterministic":
         raise ValidationError(
             "users",
@@ -80,6 +92,7 @@ def users_of(o: Options, scenario: Scenario) -> UserModel:
         types=o["types"],
         type_noise=o["type_noise"],
         population_seed=o["seed"],
+        structure=PopulationStructure.of(scenario),
     )
 
 
@@ -94,7 +107,7 @@ def setup(o: Options, scenario: Scenario, planner: Planner | None = None) -> Age
         planner if planner is not None else planner_of(o),
         registry.schedule(o["replan_every"]),
         o["discount"],
-        learning_of(o),
+        learning_of(o, scenario),
         observation_accuracy=o.get("observation_accuracy", 1.0),
     )
 
@@ -127,7 +140,7 @@ def condition(o: Options, scenario: Scenario, planner: Planner | None = None) ->
         discount=s.discount,
         value_period=o["value_period"],
         observation_accuracy=o["observation_accuracy"],
-        learning=learning_of(o),
+        learning=learning_of(o, scenario),
         population_prior=o["population_prior"],
         wave=o["wave"],
     )

@@ -218,6 +218,10 @@ KNOBS: tuple[Knob, ...] = (
     Knob("factored", Flag(), False,
          "learn one factor per state variable (parents from the scenario's [parents], else "
          "each variable its own)"),
+    Knob("effects", Flag(), False,
+         "factored: assume the scenario's [effects] (a variable an action does not change "
+         "keeps its level, so it needs no learning)",
+         applies=Applies("with --factored", lambda v: bool(v.get("factored", False)))),
     Knob("discount", Real(0.0, 1.0, hi_open=True), 0.95, "discount factor gamma"),
     Knob("prior", Real(0.0, 1e6, lo_open=True), 1e-3, "pseudo-count per transition cell"),
     Knob("info_weight", Real(0.0, 1e6), None,

@@ -37,7 +37,7 @@ from apomdp.core.strategies import (
 )
 from apomdp.errors import ParseError, ValidationError, did_you_mean
 from apomdp.formats.toml_file import parse_toml, read_toml_text
-from apomdp.simulation.population import PopulationUsers
+from apomdp.simulation.population import PopulationStructure, PopulationUsers
 from apomdp.simulation.scenarios import BUILTIN, Scenario, load_scenario, scenario_from_mapping
 from apomdp.simulation.users import (
     ChangingUsers,
@@ -246,6 +246,7 @@ def users(
     types: int = 4,
     type_noise: float = 0.1,
     population_seed: int = 0,
+    structure: PopulationStructure | None = None,
 ) -> UserModel:
     """``deterministic`` (the paper's), ``stochastic``, ``noisy``, ``drifting``, ``abrupt`` or
     ``population``.
@@ -256,8 +257,9 @@ def users(
     every step; ``abrupt``: a new random user after ``change_at`` steps; ``population``: each
     user one of ``types`` types drawn from ``population_seed`` (deterministic, or stochastic
     with ``support`` and ``concentration`` when ``support`` is given), with a share
-    ``type_noise`` of its pairs its own (:class:`~apomdp.simulation.population.PopulationUsers`).
-    (Which knob applies to which users is the option table's business,
+    ``type_noise`` of its pairs its own (:class:`~apomdp.simulation.population.PopulationUsers`;
+    with a ``structure``, the types change only what each action affects; other users ignore
+    it). (Which knob applies to which users is the option table's business,
     :mod:`apomdp.config.fields`.)
     """
     if name == "deterministic":
@@ -271,7 +273,9 @@ def users(
     if name == "abrupt":
         return ChangingUsers(change_at=change_at)
     if name == "population":
-        return PopulationUsers(types, type_noise, support, concentration, population_seed)
+        return PopulationUsers(
+            types, type_noise, support, concentration, population_seed, structure
+        )
     raise ValidationError(
         "users", f"unknown {name!r} ({did_you_mean(name, USERS)}choose from {', '.join(USERS)})"
     )

@@ -38,9 +38,10 @@ FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
 
-def _check_parents(
+def check_parents(
     space: StateSpace, parents: Sequence[Sequence[int]] | None
 ) -> tuple[tuple[int, ...], ...]:
+    """Parent variable indices per variable, sorted (``None``: each variable itself only)."""
     n = space.n_variables
     if parents is None:
         return tuple((v,) for v in range(n))
@@ -78,6 +79,56 @@ def parents_from_names(
     for name in mapping:
         space.variable_index(name)
     return tuple(out)
+
+
+def _check_effects(
+    space: StateSpace,
+    n_actions: int,
+    parents: tuple[tuple[int, ...], ...],
+    effects: Sequence[Sequence[int]],
+) -> tuple[tuple[int, ...], ...]:
+    """Sorted variable indices per action; a variable some action keeps must be its own parent
+    (its next level is then its current one, a function of the parent configuration)."""
+    n = space.n_variables
+    if len(effects) != n_actions:
+        raise ValidationError(
+            "effects", f"need one entry per action ({n_actions}), got {len(effects)}"
+        )
+    out = []
+    for a, vs in enumerate(effects):
+        idx = sorted({int(v) for v in vs})
+        if any(v < 0 or v >= n for v in idx):
+            raise ValidationError(f"effects[{a}]", f"variable indices must be in 0..{n - 1}")
+        for v in range(n):
+            if v not in idx and v not in parents[v]:
+                raise ValidationError(
+                    f"effects[{a}]",
+                    f"action {a} keeps variable {v}, which is not among its own parents",
+                )
+        out.append(tuple(idx))
+    return tuple(out)
+
+
+def _kept_rows(
+    st: _Structure, effects: tuple[tuple[int, ...], ...]
+) -> list[tuple[NDArray[np.bool_], FloatArray] | None]:
+    """Per variable: which rows ``(a, c)`` are known to keep the level, and those rows.
+
+    ``None`` for a variable every action may change; else a mask ``(A, C_v)`` and the
+    one-hot rows ``(C_v, L_v)`` putting all mass on the variable's level in configuration
+    ``c`` (rows of configurations a mask leaves out are unused).
+    """
+    out: list[tuple[NDArray[np.bool_], FloatArray] | None] = []
+    for v, ps in enumerate(st.parents):
+        kept = np.array([v not in e for e in effects], dtype=bool)
+        if not kept.any():
+            out.append(None)
+            continue
+        inner = int(np.prod([st.levels[p] for p in ps[ps.index(v) + 1 :]], dtype=np.int64))
+        level = (np.arange(st.n_configs[v]) // inner) % st.levels[v]
+        mask = np.repeat(kept[:, None], st.n_configs[v], axis=1)
+        out.append((mask, np.eye(st.levels[v])[level]))
+    return out
 
 
 class _Structure:
@@ -124,7 +175,7 @@ class FactoredTransitions:
         factors: Sequence[FloatArray],
         parents: Sequence[Sequence[int]] | None = None,
     ) -> None:
-        self._st = _Structure(space, _check_parents(space, parents))
+        self._st = _Structure(space, check_parents(space, parents))
         tabs = [np.asarray(f, dtype=np.float64) for f in factors]
         if len(tabs) != space.n_variables:
             raise ValidationError("factors", f"need {space.n_variables} tables, got {len(tabs)}")
@@ -307,6 +358,13 @@ class FactoredCounts(FactoredTransitions):
         ``None`` for one learner, ``B`` for a batch.
     forgetting, forgetting_mode, window
         As :class:`~apomdp.core.learners.Learning` (applied to the factor rows).
+    effects
+        ``None`` (default): every action may change every variable. Else, for every action,
+        the variables it may change (as :attr:`~apomdp.simulation.scenarios.Scenario.effects`):
+        the rows ``F_v[a, c, .]`` of a variable ``a`` does not change are known to keep ``v``'s
+        level (all mass on it, whatever the counts), so they need no learning: their entropy
+        and information gain are 0 and their :meth:`visits` infinite, and posterior samples
+        keep them. Every variable some action keeps must be among its own parents.
     """
 
     def __init__(
@@ -319,6 +377,7 @@ class FactoredCounts(FactoredTransitions):
         forgetting: float = 1.0,
         forgetting_mode: ForgettingMode | str = ForgettingMode.PAIR,
         window: int | None = None,
+        effects: Sequence[Sequence[int]] | None = None,
     ) -> None:
         if n_actions < 1:
             raise ValidationError("n_actions", f"must be >= 1, got {n_actions}")
@@ -330,7 +389,13 @@ class FactoredCounts(FactoredTransitions):
             raise ValidationError("forgetting", f"must be in (0, 1], got {forgetting!r}")
         if window is not None and window < 1:
             raise ValidationError("window", f"must be an integer >= 1, got {window!r}")
-        self._st = _Structure(space, _check_parents(space, parents))
+        self._st = _Structure(space, check_parents(space, parents))
+        self._effects = (
+            None
+            if effects is None
+            else _check_effects(space, int(n_actions), self._st.parents, effects)
+        )
+        self._kept = None if self._effects is None else _kept_rows(self._st, self._effects)
         self._batched = batch is not None
         self._B = int(batch) if batch is not None else 1
         self._A = int(n_actions)
@@ -352,14 +417,35 @@ class FactoredCounts(FactoredTransitions):
     def _tabs(self) -> list[FloatArray]:
         if self._tabs_cache is None:
             c = self._prior
-            self._tabs_cache = [
-                (n + c) / (n.sum(axis=-1, keepdims=True) + n.shape[-1] * c) for n in self._counts
-            ]
+            self._tabs_cache = self._pin(
+                [
+                    (n + c) / (n.sum(axis=-1, keepdims=True) + n.shape[-1] * c)
+                    for n in self._evidence()
+                ]
+            )
         return self._tabs_cache
 
     @_tabs.setter
     def _tabs(self, value: list[FloatArray]) -> None:  # pragma: no cover - never assigned
         raise AttributeError("the tables of a FactoredCounts are derived from its counts")
+
+    def _evidence(self) -> list[FloatArray]:
+        """What the factor rows' Dirichlets count above the uniform pseudo-count: the samples
+        (a :class:`~apomdp.core.factored_prior.FactoredPriorCounts` adds its prior)."""
+        return self._counts
+
+    def _pin(self, tabs: list[FloatArray]) -> list[FloatArray]:
+        """``tabs`` with the rows known from the effects set to "keeps its level" (in place)."""
+        for v, kept in enumerate(self._kept or ()):
+            if kept is not None:
+                mask, rows = kept
+                tabs[v][:, mask] = rows[np.nonzero(mask)[1]]
+        return tabs
+
+    @property
+    def effects(self) -> tuple[tuple[int, ...], ...] | None:
+        """The variables each action may change (``None``: every variable)."""
+        return self._effects
 
     @property
     def prior(self) -> float:
@@ -439,11 +525,16 @@ class FactoredCounts(FactoredTransitions):
         return h if self._batched else float(h[0])
 
     def visits(self) -> FloatArray:
-        """``n(s, a)``: the smallest sample count among the factor rows that predict ``(s, a)``."""
+        """``n(s, a)``: the smallest sample count among the factor rows that predict ``(s, a)``
+        (rows known from the effects count as infinitely visited)."""
         st = self._st
         out = np.full((self._B, self._A, self.n_states), np.inf)
         for v, n in enumerate(self._counts):
-            out = np.minimum(out, n.sum(axis=-1)[:, :, st.config_of[v]])
+            rows = n.sum(axis=-1)
+            kept = self._kept[v] if self._kept is not None else None
+            if kept is not None:
+                rows[:, kept[0]] = np.inf
+            out = np.minimum(out, rows[:, :, st.config_of[v]])
         return np.asarray(self._out(np.ascontiguousarray(np.swapaxes(out, 1, 2))))
 
     def information_gain(self) -> FloatArray:
@@ -452,8 +543,12 @@ class FactoredCounts(FactoredTransitions):
         """
         st = self._st
         out = np.zeros((self._B, self._A, self.n_states))
-        for v, n in enumerate(self._counts):
-            out += dirichlet_information_gain(n + self._prior)[:, :, st.config_of[v]]
+        for v, n in enumerate(self._evidence()):
+            gain = dirichlet_information_gain(n + self._prior)
+            kept = self._kept[v] if self._kept is not None else None
+            if kept is not None:
+                gain[:, kept[0]] = 0.0
+            out += gain[:, :, st.config_of[v]]
         return np.asarray(self._out(np.ascontiguousarray(np.swapaxes(out, 1, 2))))
 
     def posterior_sample(
@@ -465,23 +560,28 @@ class FactoredCounts(FactoredTransitions):
             raise ValidationError(
                 "generators", f"need one per learner ({self._B}), got {len(generators)}"
             )
-        tabs: list[FloatArray] = [np.empty_like(n) for n in self._counts]
+        evidence = self._evidence()
+        tabs: list[FloatArray] = [np.empty_like(n) for n in evidence]
         for b, g in enumerate(generators):
-            for v, n in enumerate(self._counts):
+            for v, n in enumerate(evidence):
                 tabs[v][b] = sample_dirichlet_rows(n[b : b + 1], pseudo_count, [g], 1)[0]
-        return FactoredTransitions._trusted(self._st, tabs, self._batched)
+        return FactoredTransitions._trusted(self._st, self._pin(tabs), self._batched)
 
     # ------------------------------------------------------------------ misc
     def copy(self) -> FactoredCounts:
         """An independent snapshot of the learning state."""
-        new = FactoredCounts.__new__(FactoredCounts)
+        new = type(self).__new__(type(self))
         new.__dict__.update(self.__dict__)
         new._counts = [n.copy() for n in self._counts]
         new._samples = self._samples.copy()
         new._step = self._step.copy()
         new._hist = list(self._hist)
         new._tabs_cache = None
+        self._copy_extra(new)
         return new
+
+    def _copy_extra(self, new: FactoredCounts) -> None:
+        """Hook: subclasses copy their own mutable state into ``new``."""
 
     def subset(self, trials: IntArray) -> FactoredTransitions:
         """The current models of ``trials`` (as fixed tables)."""

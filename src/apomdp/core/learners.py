@@ -113,6 +113,10 @@ class Learning:
     parents
         For a factored model: the parents of each variable as variable indices (``None``: each
         variable depends on itself only).
+    effects
+        For a factored model: the variables each action may change (a scenario's
+        ``[effects]``); a variable an action does not change is known to keep its level (see
+        :class:`~apomdp.core.factored.FactoredCounts`). ``None``: nothing is assumed.
     """
 
     prior: float = DEFAULT_PRIOR
@@ -121,6 +125,7 @@ class Learning:
     window: int | None = None
     factored: bool = False
     parents: tuple[tuple[int, ...], ...] | None = None
+    effects: tuple[tuple[int, ...], ...] | None = None
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.prior) and self.prior > 0):
@@ -136,6 +141,8 @@ class Learning:
             raise ValidationError("window", "a window and forgetting < 1 exclude each other")
         if self.parents is not None and not self.factored:
             raise ValidationError("parents", "only apply to a factored model")
+        if self.effects is not None and not self.factored:
+            raise ValidationError("effects", "only apply to a factored model")
 
     @property
     def is_default(self) -> bool:
@@ -154,6 +161,8 @@ class Learning:
             out["factored"] = True
             if self.parents is not None:
                 out["parents"] = [list(p) for p in self.parents]
+            if self.effects is not None:
+                out["effects"] = [list(e) for e in self.effects]
         return out
 
     def with_default_parents(self, parents: tuple[tuple[int, ...], ...] | None) -> Learning:
@@ -184,6 +193,7 @@ class Learning:
                 forgetting=self.forgetting,
                 forgetting_mode=self.forgetting_mode,
                 window=self.window,
+                effects=self.effects,
             )
         if self.window is not None:
             return WindowedCounts(n_states, n_actions, self.window, self.prior, batch)

@@ -29,6 +29,7 @@ type is not ruled out outright by one transition its users never made.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -36,6 +37,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from apomdp.core.counts import DEFAULT_PRIOR
+from apomdp.core.factored_prior import FactoredMixtureCounts, FactoredPriorCounts, FactorLayout
 from apomdp.core.mixture_prior import fit_mixture_prior
 from apomdp.core.pooled_prior import fit_pooled_prior
 from apomdp.core.prior_counts import MixtureCounts, PriorCounts
@@ -125,6 +127,10 @@ class PopulationPrior:
         Type weights ``(K,)``.
     users
         How many earlier users it was fit from.
+    layout
+        ``None`` for flat counts (cells ``(s * A + a) * S + s'``); for a factored learner its
+        :class:`~apomdp.core.factored_prior.FactorLayout`, the cells being factor cells in
+        layout order.
     """
 
     kind: str
@@ -136,14 +142,28 @@ class PopulationPrior:
     alpha: FloatArray | None
     weights: FloatArray
     users: int
+    layout: FactorLayout | None = None
+
+    @property
+    def factored(self) -> bool:
+        """Whether it is a prior on a factored learner's factor cells."""
+        return self.layout is not None
 
     @property
     def n_types(self) -> int:
         """Number of types ``K`` (1 for ``pooled``)."""
         return int(self.type_base.shape[0])
 
-    def learner(self, batch: int | None = None) -> PriorCounts:
+    def learner(self, batch: int | None = None) -> PriorCounts | FactoredPriorCounts:
         """A fresh learner for ``batch`` new users (``None``: one)."""
+        if self.layout is not None:
+            dense = np.zeros((self.n_types, self.layout.n_cells))
+            dense[:, self.keys] = self.type_base
+            if self.alpha is None:
+                return FactoredPriorCounts(self.layout, dense[0], self.floor, batch)
+            return FactoredMixtureCounts(
+                self.layout, dense, self.alpha, self.weights, self.floor, batch
+            )
         if self.alpha is None:
             return PriorCounts(
                 self.n_states, self.n_actions, self.keys, self.type_base[0], self.floor, batch
@@ -163,6 +183,7 @@ class PopulationPrior:
         """Plain data: kind, users, types and their weights, support size."""
         return {
             "kind": self.kind,
+            "factored": self.factored,
             "users": int(self.users),
             "types": self.n_types,
             "weights": [float(w) for w in self.weights],
@@ -177,15 +198,17 @@ def fit_population_prior(
     prior: float = DEFAULT_PRIOR,
     max_types: int = 5,
     max_strength: float = 1e4,
+    layout: FactorLayout | None = None,
 ) -> PopulationPrior | None:
-    """Fit the ``kind`` prior to earlier users' counts ``N[u, a, s, s']``.
+    """Fit the ``kind`` prior to earlier users' counts ``N[u, a, s, s']`` (or factor counts).
 
     Parameters
     ----------
     kind
         One of :data:`PRIOR_KINDS`; ``"none"`` returns ``None`` (the flat prior).
     counts
-        ``(U, A, S, S)`` counts of the earlier users (``U >= 1``).
+        ``(U, A, S, S)`` counts of the earlier users (``U >= 1``); with ``layout``, their factor
+        counts ``(U, n_cells)`` (:meth:`~apomdp.core.factored_prior.FactorLayout.user_counts`).
     rng
         Source of the mixture's EM initialisations (unused for ``pooled``).
     prior
@@ -194,6 +217,9 @@ def fit_population_prior(
         ``mixture``: largest number of types tried.
     max_strength
         Cap on a row's fitted strength (users that agree perfectly fit ``alpha -> inf``).
+    layout
+        For a factored learner: its factor layout (then every factor row ``(v, a, c)`` is one
+        row of the fits, padded with empty columns to the most levels of any variable).
 
     Returns
     -------
@@ -207,16 +233,28 @@ def fit_population_prior(
         raise ValidationError("prior", f"must be a finite number > 0, got {prior!r}")
     floor = FLOOR_SHARE * float(prior)
     n4 = np.asarray(counts, dtype=np.float64)
-    if n4.ndim != 4 or n4.shape[0] < 1:
-        raise ValidationError("counts", f"must have shape (U >= 1, A, S, S), got {n4.shape}")
-    n_users, n_a, n_s, _ = n4.shape
+    to_cells: Callable[[FloatArray], FloatArray]
+    if layout is not None:
+        if n4.ndim != 2 or n4.shape[0] < 1 or n4.shape[1] != layout.n_cells:
+            raise ValidationError(
+                "counts", f"must have shape (U >= 1, {layout.n_cells}), got {n4.shape}"
+            )
+        n4 = layout.as_square(n4)
+        n_s, n_a = layout.space.n_states, layout.n_actions
+        to_cells = layout.from_square
+    else:
+        if n4.ndim != 4 or n4.shape[0] < 1:
+            raise ValidationError("counts", f"must have shape (U >= 1, A, S, S), got {n4.shape}")
+        n_a, n_s = n4.shape[1], n4.shape[2]
+        to_cells = _key_order
+    n_users = n4.shape[0]
     if kind == "pooled":
         pooled = fit_pooled_prior(n4, fallback=floor, max_strength=max_strength, borrow=True)
-        extra = _key_order(pooled.pseudo_counts) - floor
+        extra = to_cells(pooled.pseudo_counts) - floor
         keys = np.flatnonzero(extra > 0)
         return PopulationPrior(
             "pooled", n_s, n_a, float(floor), keys.astype(np.int64),
-            extra[keys][None, :], None, np.ones(1), n_users,
+            extra[keys][None, :], None, np.ones(1), n_users, layout,
         )  # fmt: skip
     mix = fit_mixture_prior(n4, rng, max_types=max_types)
     labels = np.argmax(mix.responsibilities, axis=1)
@@ -224,18 +262,18 @@ def fit_population_prior(
     members = [m for m in members if m.size]
     alpha = np.stack(
         [
-            _key_order(
+            to_cells(
                 fit_pooled_prior(
                     n4[m], fallback=floor, max_strength=max_strength, borrow=True
                 ).pseudo_counts
             )
             for m in members
         ]
-    )  # (K, S*A*S): each type's pooled prior over its own users
+    )  # (K, cells): each type's pooled prior over its own users
     weights = np.array([m.size for m in members], dtype=np.float64) / n_users
     extra = alpha - floor
     keys = np.flatnonzero((extra > 0).any(axis=0))
     return PopulationPrior(
         "mixture", n_s, n_a, float(floor), keys.astype(np.int64),
-        np.maximum(extra[:, keys], 0.0), alpha, weights, n_users,
+        np.maximum(extra[:, keys], 0.0), alpha, weights, n_users, layout,
     )  # fmt: skip

@@ -49,6 +49,15 @@ def _check_base(values: ArrayLike, shape: tuple[int, ...], name: str) -> FloatAr
     return v
 
 
+def mix_types(posterior: FloatArray, type_base: FloatArray) -> FloatArray:
+    """``sum_k posterior[b, k] * type_base[k]``, ``(B, n)``, type after type: every learner's
+    row is the same whatever the batch (a matrix product's blocking depends on the shapes)."""
+    out = posterior[:, :1] * type_base[0]
+    for k in range(1, type_base.shape[0]):
+        out = out + posterior[:, k : k + 1] * type_base[k]
+    return np.asarray(out, dtype=np.float64)
+
+
 class PriorCounts(TransitionCounts):
     """Flat counts whose cells start at ``c + B[a, s, s']`` (a population prior).
 
@@ -203,7 +212,7 @@ class MixtureCounts(PriorCounts):
             log_w = np.log(w)
         n_learners = 1 if batch is None else int(batch)
         self._log_post: FloatArray = np.repeat(log_w[None, :], n_learners, axis=0)
-        base = self._posterior() @ tb
+        base = mix_types(self._posterior(), tb)
         super().__init__(n_states, n_actions, k_keys, base if batch else base[0], prior, batch)
 
     @property
@@ -250,7 +259,7 @@ class MixtureCounts(PriorCounts):
         np.add.at(self._log_post, ukeys // block, d_cell.T)
         np.add.at(self._log_post, urows // (n_s * n_a), -d_row.T)
         super()._after_record(b, s, a, s2, w)
-        self._base = self._posterior() @ self._type_base
+        self._base = mix_types(self._posterior(), self._type_base)
         self._rebuild()
 
     def _copy_extra(self, new: TransitionCounts) -> None:

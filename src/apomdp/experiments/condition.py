@@ -94,10 +94,9 @@ class Condition:
         if isinstance(self.wave, bool) or not isinstance(self.wave, int) or self.wave < 1:
             raise ValidationError("wave", f"must be an integer >= 1, got {self.wave!r}")
         if self.population_prior != "none":
-            if not self.learning.is_default:
+            if self.learning.forgetting != 1.0 or self.learning.window is not None:
                 raise ValidationError(
-                    "population_prior",
-                    "needs the flat learner (no forgetting, window or factored model)",
+                    "population_prior", "needs a learner without forgetting or a window"
                 )
             if self.observation_accuracy < 1.0:
                 raise ValidationError(

@@ -4,8 +4,9 @@ With a population prior (``Condition.population_prior`` ``pooled`` or ``mixture`
 condition's trials are users arriving in order. They are cut into waves of ``wave`` users;
 wave ``w`` holds trials ``w * wave .. (w + 1) * wave - 1`` and runs in parallel like any
 batch of trials. Before it starts, the prior is fit from the transition counts of every user
-of the earlier waves (:func:`~apomdp.core.population_prior.fit_population_prior`; the mixture's
-EM draws from :func:`prior_generator`). The first wave has no earlier users and learns from the
+of the earlier waves (:func:`~apomdp.core.population_prior.fit_population_prior`, on flat
+counts, or on factor counts for a factored learner; the mixture's EM draws from
+:func:`prior_generator`). The first wave has no earlier users and learns from the
 flat prior, as the paper's users do.
 
 Each trial still draws its user, values and streams from ``SeedSequence(seed,
@@ -22,6 +23,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from apomdp.core.factored_prior import FactorLayout
 from apomdp.core.population_prior import PopulationPrior, fit_population_prior, user_counts
 from apomdp.errors import ValidationError
 from apomdp.experiments.condition import Condition
@@ -112,6 +114,12 @@ def run_waves(
         raise ValidationError("population_prior", "this condition has no population prior")
     total = condition.trials * condition.iterations
     n_s, n_a = condition.scenario.n_states, condition.scenario.n_actions
+    learning = condition.setup.learning
+    layout = (
+        FactorLayout(condition.scenario.space, n_a, learning.parents, learning.effects)
+        if learning.factored
+        else None
+    )
     batches: list[EpisodeBatch] = []
     waves: list[Wave] = []
     finished: list[np.ndarray] = []
@@ -123,6 +131,7 @@ def run_waves(
                 np.concatenate(finished),
                 prior_generator(condition.seed, index),
                 prior=condition.prior,
+                layout=layout,
             )
         wave = Wave(index, start, prior)
         done_before = start * condition.iterations
@@ -134,7 +143,12 @@ def run_waves(
         part = list(run_wave(wave_condition(condition, start, stop), wave, tick))
         batches.extend(part)
         waves.append(wave)
-        finished.extend(user_counts(b.states, b.actions, n_s, n_a) for b in part)
+        finished.extend(
+            user_counts(b.states, b.actions, n_s, n_a)
+            if layout is None
+            else layout.user_counts(b.states, b.actions)
+            for b in part
+        )
     if progress is not None:
         progress(total, total)
     return batches, waves

@@ -30,7 +30,7 @@ from numpy.typing import NDArray
 from apomdp.core.spaces import ActionSpace, StateSpace
 from apomdp.core.transitions import check_stochastic
 from apomdp.core.values import ValueFunction
-from apomdp.errors import ParseError, ValidationError
+from apomdp.errors import ParseError, ValidationError, did_you_mean
 from apomdp.formats.toml_file import parse_toml, read_toml_text
 
 FloatArray = NDArray[np.float64]
@@ -89,6 +89,11 @@ class Scenario:
     parents
         For a factored model: the parent variable indices of every variable (``None``: each
         variable depends on itself only).
+    effects
+        For every action, the indices of the variables it may change (``None``: every action
+        may change every variable). Structured population users
+        (:class:`~apomdp.simulation.population.PopulationUsers`) keep every other variable at
+        its level.
     """
 
     name: str
@@ -101,6 +106,7 @@ class Scenario:
     dynamics: FloatArray | None = None
     start: FloatArray | None = None
     parents: tuple[tuple[int, ...], ...] | None = None
+    effects: tuple[tuple[int, ...], ...] | None = None
 
     def __post_init__(self) -> None:
         s, a = self.space.n_states, self.actions.n_actions
@@ -136,6 +142,8 @@ class Scenario:
             object.__setattr__(
                 self, "parents", tuple(tuple(sorted({int(q) for q in ps})) for ps in self.parents)
             )
+        if self.effects is not None:
+            object.__setattr__(self, "effects", check_effects(self.effects, self.space, a))
         if len(self.weights) != len(self.values):
             raise ValidationError(
                 "weights", f"{len(self.weights)} weights for {len(self.values)} functions"
@@ -174,6 +182,45 @@ class Scenario:
         return np.stack([v.values for v in self.values])
 
 
+def check_effects(effects: Any, space: StateSpace, n_actions: int) -> tuple[tuple[int, ...], ...]:
+    """``effects`` as sorted, deduplicated variable indices per action.
+
+    Parameters
+    ----------
+    effects
+        One sequence of variable indices per action.
+    space
+        The state space (its variables are the valid indices).
+    n_actions
+        Number of actions.
+
+    Raises
+    ------
+    ValidationError
+        ``effects`` (one line) for a wrong number of entries or an index out of range.
+    """
+    n = space.n_variables
+    try:
+        entries = [list(e) for e in effects]
+    except TypeError:
+        raise ValidationError(
+            "effects", "must be one list of variable indices per action"
+        ) from None
+    if len(entries) != n_actions:
+        raise ValidationError(
+            "effects", f"need one entry per action ({n_actions}), got {len(entries)}"
+        )
+    out = []
+    for a, e in enumerate(entries):
+        for q in e:
+            if isinstance(q, bool) or not isinstance(q, int | np.integer) or not 0 <= q < n:
+                raise ValidationError(
+                    "effects", f"action {a}: variable indices must be in 0..{n - 1}, got {q!r}"
+                )
+        out.append(tuple(sorted({int(q) for q in e})))
+    return tuple(out)
+
+
 def _paper_space(n_vars: int) -> StateSpace:
     return StateSpace(PAPER_VARIABLES[:n_vars], (3,) * n_vars)
 
@@ -188,10 +235,36 @@ def reduced() -> Scenario:
     )
 
 
+#: What each of the paper's actions may change in the ``full`` scenario (:data:`PAPER_ACTIONS`
+#: -> variable names of :data:`PAPER_VARIABLES`): every action but ``do_nothing`` may change the
+#: user's satisfaction, and the one variable it physically acts on; no action changes the time of
+#: day.
+FULL_EFFECTS = {
+    "ask_question": ("satisfaction",),
+    "move_forward": ("satisfaction", "distance"),
+    "move_back": ("satisfaction", "distance"),
+    "volume_up": ("satisfaction", "volume"),
+    "volume_down": ("satisfaction", "volume"),
+    "give_food": ("satisfaction", "health"),
+    "give_candy": ("satisfaction", "health"),
+    "do_nothing": (),
+}
+
+
 def full() -> Scenario:
-    """S1-S5, A1-A8 (243 states, 8 actions), random ``V(s)`` per trial."""
+    """S1-S5, A1-A8 (243 states, 8 actions), random ``V(s)`` per trial.
+
+    Its ``effects`` are :data:`FULL_EFFECTS` (they structure population users only; no
+    learner reads them, so the paper's users and results are unchanged).
+    """
+    space = _paper_space(5)
+    effects = tuple(tuple(space.variable_index(v) for v in FULL_EFFECTS[a]) for a in PAPER_ACTIONS)
     return Scenario(
-        "full", _paper_space(5), ActionSpace(PAPER_ACTIONS), description="paper Sec. 4.1, Fig. 7"
+        "full",
+        space,
+        ActionSpace(PAPER_ACTIONS),
+        description="paper Sec. 4.1, Fig. 7",
+        effects=effects,
     )
 
 
@@ -341,7 +414,7 @@ def builtin(name: str) -> Scenario:
         ) from None
 
 
-_TOP_KEYS = {"name", "description", "variables", "actions", "values", "parents"}
+_TOP_KEYS = {"name", "description", "variables", "actions", "values", "parents", "effects"}
 _VALUE_KEYS = {"expression", "table", "weight"}
 
 
@@ -382,6 +455,10 @@ def scenario_from_mapping(data: Mapping[str, Any], source: str = "scenario") -> 
         [parents]                               # optional, for a factored model (--factored):
         satisfaction = ["satisfaction", "distance"]  # next satisfaction depends on both; others
                                                 # depend on themselves only
+
+        [effects]                               # optional: what each action may change
+        joke = ["mood"]                         # joke changes mood only; an action left out
+        wait = []                               # may change every variable, [] none
 
     Raises
     ------
@@ -542,9 +619,55 @@ def scenario_from_mapping(data: Mapping[str, Any], source: str = "scenario") -> 
                 _require(x in space.variables, where, f"unknown parent variable {x!r}")
             found[var] = tuple(space.variable_index(x) for x in plist)
         parents = tuple(found.get(v, (i,)) for i, v in enumerate(space.variables))
+    effects = _effects_from(data.get("effects"), space, action_space, source)
     return Scenario(
-        name, space, action_space, tuple(functions), tuple(weights), desc, parents=parents
+        name,
+        space,
+        action_space,
+        tuple(functions),
+        tuple(weights),
+        desc,
+        parents=parents,
+        effects=effects,
     )
+
+
+def _effects_from(
+    raw: Any, space: StateSpace, actions: ActionSpace, source: str
+) -> tuple[tuple[int, ...], ...] | None:
+    """The ``[effects]`` table as variable indices per action (``None`` when absent)."""
+    if raw is None:
+        return None
+    _require(
+        isinstance(raw, Mapping),
+        f"{source}.effects",
+        "must be a table of action = [variables it may change]",
+    )
+    assert isinstance(raw, Mapping)
+    found: dict[str, tuple[int, ...]] = {}
+    for act, vlist in raw.items():
+        where = f"{source}.effects.{act}"
+        _require(
+            act in actions.names,
+            where,
+            f"unknown action {act!r} ({did_you_mean(act, actions.names)}actions: "
+            f"{', '.join(actions.names)})",
+        )
+        _require(
+            isinstance(vlist, list) and all(isinstance(x, str) for x in vlist),
+            where,
+            f"must be a list of variable names, got {_shown(vlist)}",
+        )
+        for x in vlist:
+            _require(
+                x in space.variables,
+                where,
+                f"unknown variable {x!r} ({did_you_mean(x, space.variables)}variables: "
+                f"{', '.join(space.variables)})",
+            )
+        found[act] = tuple(space.variable_index(x) for x in vlist)
+    every = tuple(range(space.n_variables))
+    return tuple(found.get(a, every) for a in actions.names)
 
 
 def load_scenario(spec: str) -> Scenario:
