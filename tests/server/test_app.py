@@ -308,13 +308,17 @@ OPERATIONS = {
     ("/v1/sessions/{session_id}", "delete"): (
         "deleteSession", "sessions", {"204", "401", "404", "503"}
     ),
+    ("/v1/populations/{name}", "get"): (
+        "getPopulation", "populations", {"200", "401", "404", "422", "503"}
+    ),
     ("/v1/health", "get"): ("health", "health", {"200", "503"}),
 }  # fmt: skip
 
 
 def test_each_operation_documents_exactly_its_errors_with_examples(http):
     spec = http.get("/openapi.json").json()
-    assert [t["name"] for t in spec["tags"]] == ["sessions", "steps", "model", "health"]
+    tags = ["sessions", "steps", "model", "populations", "health"]
+    assert [t["name"] for t in spec["tags"]] == tags
     assert all(len(t["description"]) > 20 for t in spec["tags"])
     found = {(p, m): op for p, ops in spec["paths"].items() for m, op in ops.items()}
     assert set(found) == set(OPERATIONS)

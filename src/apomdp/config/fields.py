@@ -34,6 +34,7 @@ from apomdp.config.kinds import (
     Real,
     ScenarioRef,
     SpawnKey,
+    Text,
     ValuesSpec,
 )
 from apomdp.core.population_prior import PRIOR_KINDS
@@ -202,7 +203,7 @@ KNOBS: tuple[Knob, ...] = (
          "none: every user from the flat prior (the paper); pooled: an empirical-Bayes "
          "Dirichlet per (s, a) from the earlier users; mixture: latent user types fit from "
          "the earlier users, the new user's type posterior updated every step",
-         surfaces=OFFLINE),
+         session_default=None, unset="mixture in a population, else none"),
     Knob("wave", Integer(1, 10**7), 50,
          "population prior: users per wave; each wave's prior is fit from the users of the "
          "earlier waves", surfaces=OFFLINE,
@@ -265,6 +266,10 @@ KNOBS: tuple[Knob, ...] = (
     Knob("spawn_key", SpawnKey(), (),
          "spawn key of the session's SeedSequence(seed, spawn_key); [i] gives the streams of "
          "trial i of 'apomdp simulate --seed SEED'", surfaces=SESSION_ONLY),
+    Knob("population", Text(), None,
+         "join this named population of sessions (1 to 64 letters, digits, '_', '.' or '-'): "
+         "the session's prior is fit from the population's sessions as of its creation (see "
+         "population_prior)", surfaces=SESSION_ONLY, metavar="NAME", unset="none"),
 )  # fmt: skip
 
 #: The knobs by name.

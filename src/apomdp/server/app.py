@@ -34,7 +34,7 @@ import logging
 import signal
 import socket
 import threading
-from typing import Any
+from typing import Any, Literal
 
 from fastapi import Depends, FastAPI, Query, Request
 from fastapi.exceptions import RequestValidationError
@@ -69,7 +69,11 @@ from apomdp.server.models import (
     FactorModel,
     HealthResponse,
     ModelResponse,
+    PopulationResponse,
+    PopulationSessionModel,
+    PriorDescription,
     SessionListResponse,
+    SessionPopulationModel,
     SessionResponse,
     SessionSummary,
     StepRequest,
@@ -78,7 +82,7 @@ from apomdp.server.models import (
     error_responses,
 )
 from apomdp.server.service import SessionService
-from apomdp.server.views import SessionStatus
+from apomdp.server.views import PopulationSummary, SessionPopulation, SessionStatus
 
 logger = logging.getLogger(__name__)
 
@@ -359,6 +363,32 @@ def _summary_fields(s: SessionStatus) -> dict[str, Any]:
     }
 
 
+def _population_model(p: SessionPopulation | None) -> SessionPopulationModel | None:
+    if p is None:
+        return None
+    return SessionPopulationModel(
+        name=p.name,
+        kind=p.kind,
+        members=p.members,
+        member_steps=p.member_steps,
+        prior=None if p.prior is None else PriorDescription(**p.prior),
+        type_posterior=None if p.type_posterior is None else list(p.type_posterior),
+        digest=p.digest,
+    )
+
+
+def _population_response(p: PopulationSummary) -> PopulationResponse:
+    return PopulationResponse(
+        name=p.name,
+        n_states=p.n_states,
+        n_actions=p.n_actions,
+        sessions=[PopulationSessionModel(id=sid, steps=n) for sid, n in p.sessions],
+        samples=p.samples,
+        kind=p.kind,
+        next_prior=None if p.next_prior is None else PriorDescription(**p.next_prior),
+    )
+
+
 def _status_response(s: SessionStatus) -> SessionResponse:
     return SessionResponse(
         **_summary_fields(s),
@@ -375,6 +405,7 @@ def _status_response(s: SessionStatus) -> SessionResponse:
         reward_params=s.reward_params,
         learning=s.learning,
         solve=s.solve,
+        population=_population_model(s.population),
     )
 
 
@@ -435,6 +466,10 @@ _CREATE_ERRORS = {
             "range": "replan_every: must be an integer >= 0, got -2",
             "scenario": "scenario: unknown scenario 'moon' (built-in: reduced, full, real, "
             "riverswim, sixarms, chain, or a .toml file)",
+            "population": "population: must be 1 to 64 letters, digits, '_', '.' or '-' "
+            "(starting with a letter or digit), got 'ward 3'",
+            "population_prior": "population_prior: only applies to sessions in a population "
+            "(give population)",
         },
     ),
     503: ErrorDoc(
@@ -467,6 +502,14 @@ _HISTORY_ERRORS = {
             "limit": f"limit: must be <= {HISTORY_PAGE_MAX}, got 100000",
             "type": "since: must be an integer, got ten",
         },
+    ),
+}
+_POPULATION_ERRORS = {
+    **_READ_ERRORS,
+    404: ErrorDoc("No such population", {"population": "population: no population 'ward-9'"}),
+    422: ErrorDoc(
+        "The query parameter prior is not a prior kind",
+        {"prior": "prior: input should be 'mixture', 'pooled' or 'none', got uniform"},
     ),
 }
 _DELETE_ERRORS = {
@@ -654,6 +697,26 @@ def create_app(
             json.dumps(payload, separators=(",", ":"), allow_nan=False),
             media_type="application/json",
         )
+
+    @app.get(
+        "/v1/populations/{name}",
+        response_model=PopulationResponse,
+        responses=error_responses((401, 404, 422, 503), _POPULATION_ERRORS),
+        operation_id="getPopulation",
+        tags=["populations"],
+        dependencies=guarded,
+    )
+    def get_population(
+        name: str,
+        prior: Literal["mixture", "pooled", "none"] = Query(
+            "mixture", description="the kind of the new session's prior to preview"
+        ),
+    ) -> PopulationResponse:
+        """A population's sessions (ids and steps), their transitions, and what a session
+        joining now would start from: the kind, the number of user types found, their
+        weights. The preview is fit on demand (seed 0) and cached until a session of the
+        population steps again; a fit costs what a new session's creation does."""
+        return _population_response(service.population(name, prior))
 
     @app.delete(
         "/v1/sessions/{session_id}",

@@ -2,8 +2,9 @@
 
 The fields are those of :mod:`apomdp.config.fields` offered on the session surface (scenario,
 reward and its ``params``, solver and its knobs, ``replan_every``, ``values``, ``replan``,
-``seed``, ``spawn_key``, the model and learner knobs); each is checked by the table's kind and
-refused where it does not apply, with the same message as on the command line. The stored
+``seed``, ``spawn_key``, ``population`` and ``population_prior``, the model and learner knobs);
+each is checked by the table's kind and refused where it does not apply, with the same message
+as on the command line. The stored
 form (:meth:`SessionConfig.to_json`) keeps exactly what was given (plus what the service
 pinned: a drawn seed, tuned defaults), so a restart rebuilds the same session even after
 defaults change.
@@ -67,6 +68,14 @@ class SessionConfig:
                 f"{reward} plans on the simulated user's true dynamics, which a session does not "
                 f"have (choose from {', '.join(registry.SESSION_REWARDS)})",
             )
+        if options["population"] is not None:
+            from apomdp.server.populations import check_population_name
+
+            check_population_name(options["population"])
+        elif options["population_prior"] is not None:
+            raise ValidationError(
+                "population_prior", "only applies to sessions in a population (give population)"
+            )
         config = cls(options)
         config.family()  # knobs that contradict each other
         return config
@@ -90,6 +99,20 @@ class SessionConfig:
         """The root seed (``None``: not given, drawn when needed)."""
         seed = self.options["seed"]
         return None if seed is None else int(seed)
+
+    @property
+    def population(self) -> str | None:
+        """The population the session joins (``None``: none)."""
+        name = self.options["population"]
+        return None if name is None else str(name)
+
+    @property
+    def population_prior(self) -> str:
+        """The population prior's kind: as given, ``mixture`` in a population, else ``none``."""
+        kind = self.options["population_prior"]
+        if kind is not None:
+            return str(kind)
+        return "none" if self.population is None else "mixture"
 
     @property
     def params(self) -> dict[str, float]:

@@ -60,16 +60,25 @@ def _annotation(knob: Knob) -> Any:
     return types[type(kind)]
 
 
+#: Schema keywords of session fields beyond their kind's (a population's name: as a session id).
+FIELD_SCHEMAS: dict[str, dict[str, Any]] = {
+    "population": {"pattern": "^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$", "maxLength": 64},
+}
+
+
 def _field(knob: Knob) -> Any:
     required = knob.session_default is None and isinstance(knob.kind, ScenarioRef)
     default = knob.session_default
     help_text = knob.help
     if default not in (None, ()) and not isinstance(knob.kind, Params):
         help_text += f" (default: {default})"
+    elif default is None and knob.unset and not required:
+        help_text += f" (default: {knob.unset})"
+    extra = {**knob.kind.schema(), **FIELD_SCHEMAS.get(knob.name, {})}
     return Field(
         ... if required else None,
         description=f"{help_text}; {knob.kind.describe()}",
-        json_schema_extra=knob.kind.schema() or None,
+        json_schema_extra=extra or None,
     )
 
 
@@ -159,6 +168,34 @@ class SessionSummary(BaseModel):
     )
 
 
+class PriorDescription(BaseModel):
+    """A fitted population prior."""
+
+    kind: str = Field(description="pooled or mixture")
+    factored: bool = Field(False, description="fit on a factored learner's factor cells")
+    users: int = Field(description="sessions it was fit from")
+    types: int = Field(description="user types found (1 for pooled)")
+    weights: list[float] = Field(description="the types' weights (sum 1)")
+    prior_cells: int = Field(description="transition cells some member made (the support)")
+
+
+class SessionPopulationModel(BaseModel):
+    """A session's population and the prior it started from."""
+
+    name: str
+    kind: str = Field(description="the prior: none (joined without using it), pooled, mixture")
+    members: int = Field(
+        description="sessions the prior was fit from, as of this session's creation (0: the "
+        "flat prior)"
+    )
+    member_steps: int = Field(description="their steps used, in all (each one's first n)")
+    prior: PriorDescription | None = Field(description="the fitted prior (null: flat)")
+    type_posterior: list[float] | None = Field(
+        description="mixture: the posterior over the types now, P(k | this session's counts)"
+    )
+    digest: str | None = Field(description="hash of the prior's arrays (null: flat)")
+
+
 class SessionResponse(SessionSummary):
     """A session's configuration and progress."""
 
@@ -183,6 +220,31 @@ class SessionResponse(SessionSummary):
         "max_iterations, max_alpha_vectors), seconds, and the solver's figures (SARSOP: lower, "
         "upper, gap at the root belief; QMDP: the MDP's iterations and residual)",
         examples=[{"solver": "qmdp", "stopped": "converged", "seconds": 0.002}],
+    )
+    population: SessionPopulationModel | None = Field(
+        None, description="the population the session joined and its prior (null: none)"
+    )
+
+
+class PopulationSessionModel(BaseModel):
+    """One session of a population."""
+
+    id: str
+    steps: int
+
+
+class PopulationResponse(BaseModel):
+    """A population: its sessions, and the prior a session created now would start from."""
+
+    name: str
+    n_states: int
+    n_actions: int
+    sessions: list[PopulationSessionModel] = Field(description="its sessions, oldest first")
+    samples: int = Field(description="their transitions, in all (steps - 1 each)")
+    kind: str = Field(description="the kind asked for (query prior)")
+    next_prior: PriorDescription | None = Field(
+        description="what a new session of that kind would start from (fit with seed 0); "
+        "null: the flat prior (no session has a transition yet, or prior=none)"
     )
 
 
@@ -307,6 +369,10 @@ TAGS: list[dict[str, Any]] = [
     {"name": "sessions", "description": "Start, list, inspect and end sessions (one per user)."},
     {"name": "steps", "description": "Report the user's observed state; get the next action."},
     {"name": "model", "description": "What a session has learned: its transition counts."},
+    {
+        "name": "populations",
+        "description": "Named groups of sessions: a new session's prior is fit from them.",
+    },
     {"name": "health", "description": "Liveness and readiness probe (no token needed)."},
 ]
 

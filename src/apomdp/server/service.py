@@ -3,6 +3,8 @@
 This is the domain layer of the robot side; it knows nothing about HTTP, ROS or terminals.
 Every session and every step is written to the store before any reply; :meth:`SessionService.
 restore` rebuilds sessions from the store after a restart (see :mod:`apomdp.server.session`).
+A session may join a population, whose sessions its prior is fit from when it is created
+(:mod:`apomdp.server.populations`).
 """
 
 from __future__ import annotations
@@ -17,11 +19,19 @@ from collections.abc import Iterable, Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
+from apomdp.agent.memory import agent_memory, human
 from apomdp.config.kinds import shown
 from apomdp.errors import ApomdpError, ValidationError
 from apomdp.server.config import SessionConfig
 from apomdp.server.errors import LimitExceeded, NotFound, Unavailable
 from apomdp.server.history import HISTORY_PAGE
+from apomdp.server.populations import (
+    DEFAULT_KIND,
+    PopulationPreviews,
+    check_learner,
+    join,
+    prior_bytes,
+)
 from apomdp.server.session import RESTORE_MAX_STATES, Session, restore_session
 from apomdp.server.setup import (
     DEFAULT_MAX_SESSION_BYTES,
@@ -31,7 +41,13 @@ from apomdp.server.setup import (
     with_seed,
 )
 from apomdp.server.store import Store, StoreError
-from apomdp.server.views import ModelSnapshot, SessionHistory, SessionStatus, StepResult
+from apomdp.server.views import (
+    ModelSnapshot,
+    PopulationSummary,
+    SessionHistory,
+    SessionStatus,
+    StepResult,
+)
 
 logger = logging.getLogger(__name__)
 
@@ -105,6 +121,7 @@ class SessionService:
         self._closed = False
         self._restoring: tuple[int, int] | None = None
         self.restore_errors: dict[str, str] = {}
+        self._previews = PopulationPreviews(store)
 
     # ---------------------------------------------------------------- helpers
     def _check_ready(self) -> None:
@@ -192,12 +209,21 @@ class SessionService:
         ValidationError
             Naming the offending field, or ``session`` if ``session_id`` is taken (nothing
             is recorded then).
+
+        Notes
+        -----
+        In a population, the prior is fit here, from the population's stored sessions as they
+        are now (:func:`~apomdp.server.populations.join`), and recorded with the session in
+        one transaction; the kind left out is recorded as ``mixture``.
         """
         cfg = config if isinstance(config, SessionConfig) else SessionConfig.from_mapping(config)
         if session_id is not None:
             check_session_id(session_id)
         cfg = pin_defaults(with_seed(cfg))
+        if cfg.population is not None and "population_prior" not in cfg.options.given:
+            cfg = cfg.replace(population_prior=DEFAULT_KIND)
         setup = resolve(cfg, max_states=self.max_states, max_bytes=self.max_session_bytes)
+        check_learner(cfg.population_prior, setup.agent.learning.is_default)
         with self._lock:
             self._check_ready()
             if len(self._sessions) >= self.max_sessions:
@@ -207,9 +233,25 @@ class SessionService:
             ):
                 raise ValidationError("session", f"{session_id!r} exists already")
         sid = session_id if session_id is not None else uuid.uuid4().hex
+        membership, prior = None, None
+        if cfg.population is not None:
+            sc = setup.scenario
+            membership, prior = join(
+                self.store, cfg.population, cfg.population_prior, sc.n_states, sc.n_actions,
+                cfg.seed, tuple(cfg["spawn_key"]), float(cfg["prior"]),
+            )  # fmt: skip
+            if prior is not None and self.max_session_bytes is not None:
+                need = agent_memory(setup.agent).total + prior_bytes(prior)
+                if need > self.max_session_bytes:
+                    raise ValidationError(
+                        "population_prior",
+                        f"with its {prior.kind} prior ({prior.n_types} types) the session needs "
+                        f"about {human(need)}; this service allows {human(self.max_session_bytes)}"
+                        " per session (--max-session-bytes)",
+                    )
         created = time.time()
-        session = Session(sid, cfg, setup, created, self.store, self._executor)
-        self.store.create_session(sid, cfg.to_json(), setup.tables.to_json(), created)
+        session = Session(sid, cfg, setup, created, self.store, self._executor, membership, prior)
+        self.store.create_session(sid, cfg.to_json(), setup.tables.to_json(), created, membership)
         with self._lock:
             self._sessions[sid] = session
         return sid
@@ -232,6 +274,23 @@ class SessionService:
         """A session's figures now and its steps after step ``since`` (see
         :meth:`Session.history`)."""
         return self._session(session_id).history(since, limit)
+
+    def population(self, name: str, kind: str = DEFAULT_KIND) -> PopulationSummary:
+        """A population's sessions and the prior of kind ``kind`` a new session would start
+        from now (see :class:`~apomdp.server.populations.PopulationPreviews`).
+
+        Raises
+        ------
+        NotFound
+            If no stored session is in population ``name``.
+        ValidationError
+            Naming ``prior`` for an unknown kind.
+        """
+        if kind not in ("none", "pooled", "mixture"):
+            raise ValidationError("prior", f"unknown {kind!r} (choose from none, pooled, mixture)")
+        with self._lock:
+            self._check_ready()
+        return self._previews.summary(name, kind)
 
     def session(self, session_id: str) -> Session:
         """The live session object (for in-process users such as ``interact``)."""

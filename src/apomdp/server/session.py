@@ -21,6 +21,11 @@ policy and gives the same next action. (With a SARSOP ``timeout`` a re-solve may
 different point than the original did; the logged actions stay the truth, and differing
 replayed actions are counted in ``replay_mismatches``.)
 
+A session in a population (:mod:`apomdp.server.populations`) starts from the population prior
+recorded at its creation (a :class:`~apomdp.core.prior_counts.PriorCounts` or
+:class:`~apomdp.core.prior_counts.MixtureCounts` learner); :func:`restore_session` rebuilds
+that prior from the record before replaying the steps.
+
 Every accepted step (and every replayed one) is also appended to the session's in-memory
 :class:`~apomdp.server.history.StepHistory`, which :meth:`Session.history` reads (the
 dashboard's data).
@@ -41,25 +46,31 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from apomdp.agent.agent import PlanResult
+from apomdp.agent.agent import AlphaPOMDPAgent, PlanResult
+from apomdp.agent.setup import build_agent
 from apomdp.core.counts import TransitionCounts
 from apomdp.core.factored import FactoredCounts
 from apomdp.core.learners import TransitionLearner
+from apomdp.core.population_prior import PopulationPrior
+from apomdp.core.prior_counts import MixtureCounts
 from apomdp.core.values import ValueTables, state_ranks
 from apomdp.server.config import SessionConfig
 from apomdp.server.errors import NotFound
 from apomdp.server.history import HISTORY_PAGE, StepHistory
+from apomdp.server.populations import check_learner, prior_digest, restored_prior
 from apomdp.server.setup import SessionSetup, resolve
-from apomdp.server.store import PlanRow, StepRow, Store, StoredSession, StoreError
+from apomdp.server.store import Membership, PlanRow, StepRow, Store, StoredSession, StoreError
 from apomdp.server.views import (
     FactorTable,
     ModelSnapshot,
     SessionHistory,
+    SessionPopulation,
     SessionStatus,
     StepRecord,
     StepResult,
     VariableInfo,
 )
+from apomdp.simulation.draws import strategy_generator
 
 FloatArray = NDArray[np.float64]
 
@@ -68,6 +79,17 @@ logger = logging.getLogger(__name__)
 
 def _count(x: float) -> int | float:
     return int(x) if float(x).is_integer() else float(x)
+
+
+def _agent(setup: SessionSetup, prior: PopulationPrior | None) -> AlphaPOMDPAgent:
+    """The session's agent, its learner starting from ``prior`` (``None``: the flat one)."""
+    if prior is None:
+        return setup.build_agent()
+    rng = None
+    if setup.draws.any:
+        assert setup.seeds is not None
+        rng = [strategy_generator(setup.seeds)]
+    return build_agent(setup.agent, setup.scheme(), None, rng, prior=prior)
 
 
 @dataclass(frozen=True, eq=False)
@@ -105,6 +127,9 @@ class Session:
     """One user's live model: agent, lock, step log and background planner.
 
     Built by :class:`SessionService`; every public method is thread-safe.
+
+    ``membership`` is the session's population record (``None``: in no population) and
+    ``prior`` the population prior its learner starts from (``None``: the flat prior).
     """
 
     def __init__(
@@ -115,6 +140,8 @@ class Session:
         created: float,
         store: Store,
         executor: Executor,
+        membership: Membership | None = None,
+        prior: PopulationPrior | None = None,
     ) -> None:
         self.id = session_id
         self.config = config
@@ -124,7 +151,12 @@ class Session:
         self._store = store
         self._executor = executor
         values, weights = setup.tables.arrays()
-        self.agent = setup.build_agent()
+        if membership is not None:
+            check_learner(membership.kind, setup.agent.learning.is_default)
+        self.membership = membership
+        self.prior = prior
+        self._prior_digest = prior_digest(prior)
+        self.agent = _agent(setup, prior)
         # In background mode a step draws only for an action rule; a sampled planning model
         # is drawn on the planner thread, and a rollback must not rewind that stream.
         self._step_draws = self.agent.rng is not None and (
@@ -409,7 +441,27 @@ class Session:
                 reward_params=self.setup.reward_params(),
                 learning=self.setup.learning_options(),
                 solve=self.agent.plan_result.info(),
+                population=self._population(),
             )
+
+    def _population(self) -> SessionPopulation | None:
+        """(lock held) The session's population and prior, for its status."""
+        m = self.membership
+        if m is None:
+            return None
+        c = self.agent.counts
+        posterior = None
+        if isinstance(c, MixtureCounts):
+            posterior = tuple(float(x) for x in c.type_posterior())
+        return SessionPopulation(
+            name=m.population,
+            kind=m.kind,
+            members=len(m.members),
+            member_steps=sum(n for _, n in m.members),
+            prior=None if self.prior is None else self.prior.describe(),
+            type_posterior=posterior,
+            digest=self._prior_digest,
+        )
 
     def history(self, since: int = 0, limit: int = HISTORY_PAGE) -> SessionHistory:
         """The session's figures now and its steps after step ``since``.
@@ -532,7 +584,8 @@ def restore_session(
     on_step: Callable[[ReplayedStep], None] | None = None,
     max_states: int = RESTORE_MAX_STATES,
 ) -> Session:
-    """A stored session rebuilt: a fresh session replaying its logs (see :meth:`Session.replay`).
+    """A stored session rebuilt: a fresh session replaying its logs (see :meth:`Session.replay`),
+    its learner starting from the population prior it recorded (if any).
 
     Parameters
     ----------
@@ -553,6 +606,12 @@ def restore_session(
     config = SessionConfig.from_mapping(stored.config)
     tables = ValueTables.from_json(stored.values)
     setup = resolve(config, tables, max_states=max_states, max_bytes=None)
-    session = Session(stored.id, config, setup, stored.created, store, executor)
+    membership = stored.membership
+    if (membership is None) != (config.population is None) or (
+        membership is not None and membership.population != config.population
+    ):
+        raise StoreError(f"db: session {stored.id} has a population record unlike its config")
+    prior = restored_prior(membership)
+    session = Session(stored.id, config, setup, stored.created, store, executor, membership, prior)
     session.replay(stored.steps, stored.plans, on_step)
     return session

@@ -10,7 +10,17 @@ What is stored per session is the minimum that reproduces it exactly:
 - ``plans``: for background re-planning, one row per *installed* plan: the step after which
   its snapshot was taken and the step after which it replaced the acting policy. A replay
   re-plans at the same snapshots and installs at the same points, so it reproduces the same
-  policies and actions bit for bit.
+  policies and actions bit for bit;
+- ``memberships`` (schema 2): a session that joined a population, with the population prior
+  it starts from, fitted at its creation and stored as fitted (the arrays of
+  :func:`~apomdp.server.populations.prior_to_json`), so a restart rebuilds the same learner
+  without re-fitting and whatever happened to the members since;
+- ``prior_members`` (schema 2): the sessions that prior was fit from and how many of their
+  steps (their first ``steps``), in fit order: what the fit used, for the record.
+
+Schema versions: 1 had the first three tables; 2 adds the last two. A version-1 database is
+upgraded in place when opened (the new tables are created empty: no stored session is in a
+population), and stays readable; a newer version is refused.
 
 Durability: the database runs in WAL mode. Each step is one ``INSERT`` in autocommit mode, i.e.
 one committed transaction, before the service replies. With ``synchronous=NORMAL`` (the
@@ -33,10 +43,13 @@ from typing import Any
 from apomdp.errors import ApomdpError
 
 #: Version of the schema below (``PRAGMA user_version``).
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
 
 #: The tables of a session database.
-TABLES = ("sessions", "steps", "plans")
+TABLES = ("sessions", "steps", "plans", "memberships", "prior_members")
+
+#: The tables every schema version has (a database without one of them is damaged).
+TABLES_BY_VERSION = {1: TABLES[:3], 2: TABLES}
 
 #: File name of the default database inside the user data directory.
 DEFAULT_DB_NAME = "sessions.sqlite3"
@@ -61,6 +74,23 @@ CREATE TABLE IF NOT EXISTS plans (
     seq       INTEGER NOT NULL,
     snapshot  INTEGER NOT NULL,
     installed INTEGER NOT NULL,
+    PRIMARY KEY (session, seq)
+) WITHOUT ROWID;
+CREATE TABLE IF NOT EXISTS memberships (
+    session    TEXT PRIMARY KEY REFERENCES sessions(id) ON DELETE CASCADE,
+    population TEXT NOT NULL,
+    kind       TEXT NOT NULL,
+    n_states   INTEGER NOT NULL,
+    n_actions  INTEGER NOT NULL,
+    seed       INTEGER,
+    prior      TEXT
+) WITHOUT ROWID;
+CREATE INDEX IF NOT EXISTS memberships_population ON memberships (population);
+CREATE TABLE IF NOT EXISTS prior_members (
+    session TEXT NOT NULL REFERENCES sessions(id) ON DELETE CASCADE,
+    seq     INTEGER NOT NULL,
+    member  TEXT NOT NULL,
+    steps   INTEGER NOT NULL,
     PRIMARY KEY (session, seq)
 ) WITHOUT ROWID;
 """
@@ -98,8 +128,49 @@ class PlanRow:
 
 
 @dataclass(frozen=True)
+class Membership:
+    """A session's population and the prior it starts from.
+
+    Attributes
+    ----------
+    population
+        The population's name.
+    kind
+        The prior the session uses: ``none`` (it only joined), ``pooled`` or ``mixture``.
+    n_states, n_actions
+        The shape of the session's model (every session of a population has the same).
+    seed
+        Root seed of the prior fit's stream (``None``: nothing was fitted).
+    prior
+        The fitted prior as plain data (``None``: the flat prior, e.g. the population's first
+        session, or kind ``none``).
+    members
+        ``(session id, steps)`` of the sessions the prior was fit from, in fit order: each
+        one's first ``steps`` steps (the members may have gone on, or been deleted, since).
+    """
+
+    population: str
+    kind: str
+    n_states: int
+    n_actions: int
+    seed: int | None = None
+    prior: dict[str, Any] | None = None
+    members: tuple[tuple[str, int], ...] = ()
+
+
+@dataclass(frozen=True)
+class MemberSteps:
+    """A population's session as the store holds it: its id and its steps' states and
+    actions, in step order."""
+
+    id: str
+    states: tuple[int, ...]
+    actions: tuple[int, ...]
+
+
+@dataclass(frozen=True)
 class StoredSession:
-    """Everything stored about one session, steps and plans in order."""
+    """Everything stored about one session, steps and plans in order (and its population)."""
 
     id: str
     config: dict[str, Any]
@@ -107,6 +178,7 @@ class StoredSession:
     created: float
     steps: tuple[StepRow, ...]
     plans: tuple[PlanRow, ...]
+    membership: Membership | None = None
 
 
 class Store:
@@ -152,7 +224,8 @@ class Store:
                 for r in self._db.execute("SELECT name FROM sqlite_master WHERE type = 'table'")
             }
             if version >= 1 or tables & set(TABLES):  # an existing session database
-                missing = [t for t in TABLES if t not in tables]
+                need = TABLES_BY_VERSION.get(version, TABLES_BY_VERSION[1])
+                missing = [t for t in need if t not in tables]
                 if missing:
                     raise StoreError(
                         f"db: {self.path} has no table {missing[0]!r} (damaged?); refusing to "
@@ -191,14 +264,36 @@ class Store:
 
     # ------------------------------------------------------------------ writes
     def create_session(
-        self, session_id: str, config: dict[str, Any], values: dict[str, Any], created: float
+        self,
+        session_id: str,
+        config: dict[str, Any],
+        values: dict[str, Any],
+        created: float,
+        membership: Membership | None = None,
     ) -> None:
-        """Record a new session (one committed transaction)."""
+        """Record a new session, with its population membership and the prior's members if
+        any (one committed transaction: all of it or nothing)."""
         with self._guard("create the session") as db:
+            db.execute("BEGIN IMMEDIATE")
             db.execute(
                 "INSERT INTO sessions (id, config, vals, created) VALUES (?, ?, ?, ?)",
                 (session_id, json.dumps(config), json.dumps(values), created),
             )
+            if membership is not None:
+                m = membership
+                db.execute(
+                    "INSERT INTO memberships (session, population, kind, n_states, n_actions, "
+                    "seed, prior) VALUES (?, ?, ?, ?, ?, ?, ?)",
+                    (
+                        session_id, m.population, m.kind, m.n_states, m.n_actions, m.seed,
+                        None if m.prior is None else json.dumps(m.prior, allow_nan=False),
+                    ),
+                )  # fmt: skip
+                db.executemany(
+                    "INSERT INTO prior_members (session, seq, member, steps) VALUES (?, ?, ?, ?)",
+                    [(session_id, k, mid, n) for k, (mid, n) in enumerate(m.members)],
+                )
+            db.execute("COMMIT")
 
     def append_step(self, session_id: str, step: int, state: int, action: int, at: float) -> None:
         """Append one accepted step; committed when this returns."""
@@ -222,6 +317,8 @@ class Store:
             db.execute("BEGIN IMMEDIATE")
             db.execute("DELETE FROM steps WHERE session = ?", (session_id,))
             db.execute("DELETE FROM plans WHERE session = ?", (session_id,))
+            db.execute("DELETE FROM prior_members WHERE session = ?", (session_id,))
+            db.execute("DELETE FROM memberships WHERE session = ?", (session_id,))
             gone = db.execute("DELETE FROM sessions WHERE id = ?", (session_id,)).rowcount
             db.execute("COMMIT")
             return bool(gone)
@@ -254,11 +351,83 @@ class Store:
                     (session_id,),
                 )
             )
+            member_row = db.execute(
+                "SELECT population, kind, n_states, n_actions, seed, prior FROM memberships "
+                "WHERE session = ?",
+                (session_id,),
+            ).fetchone()
+            members = tuple(
+                (str(mid), int(n))
+                for mid, n in db.execute(
+                    "SELECT member, steps FROM prior_members WHERE session = ? ORDER BY seq",
+                    (session_id,),
+                )
+            )
         try:
             config, values = json.loads(row[1]), json.loads(row[2])
+            membership = None
+            if member_row is not None:
+                pop, kind, n_s, n_a, seed, prior = member_row
+                membership = Membership(
+                    str(pop), str(kind), int(n_s), int(n_a),
+                    None if seed is None else int(seed),
+                    None if prior is None else json.loads(prior), members,
+                )  # fmt: skip
         except json.JSONDecodeError as e:
             raise StoreError(f"db: session {session_id} has a corrupt record: {e}") from None
-        return StoredSession(row[0], config, values, float(row[3]), steps, plans)
+        return StoredSession(row[0], config, values, float(row[3]), steps, plans, membership)
+
+    def population(self, name: str) -> list[tuple[str, int]]:
+        """``(session id, steps)`` of every stored session in population ``name``, oldest
+        first (empty for an unknown population)."""
+        with self._guard("read the population") as db:
+            return [
+                (str(sid), int(n))
+                for sid, n in db.execute(
+                    "SELECT m.session, COALESCE((SELECT MAX(step) FROM steps "
+                    "WHERE session = m.session), 0) FROM memberships m JOIN sessions s "
+                    "ON s.id = m.session WHERE m.population = ? ORDER BY s.created, s.id",
+                    (name,),
+                )
+            ]
+
+    def population_shape(self, name: str) -> tuple[int, int] | None:
+        """``(n_states, n_actions)`` of population ``name``'s sessions (``None``: it has
+        none)."""
+        with self._guard("read the population") as db:
+            row = db.execute(
+                "SELECT n_states, n_actions FROM memberships WHERE population = ? LIMIT 1",
+                (name,),
+            ).fetchone()
+        return None if row is None else (int(row[0]), int(row[1]))
+
+    def population_steps(self, name: str) -> list[MemberSteps]:
+        """Every stored session of population ``name`` with its steps, oldest first, as one
+        consistent read (no step is committed in between)."""
+        with self._guard("read the population") as db:
+            db.execute("BEGIN")
+            try:
+                ids = [
+                    str(r[0])
+                    for r in db.execute(
+                        "SELECT m.session FROM memberships m JOIN sessions s ON s.id = m.session "
+                        "WHERE m.population = ? ORDER BY s.created, s.id",
+                        (name,),
+                    )
+                ]
+                out = []
+                for sid in ids:
+                    rows = db.execute(
+                        "SELECT state, action FROM steps WHERE session = ? ORDER BY step", (sid,)
+                    ).fetchall()
+                    out.append(
+                        MemberSteps(
+                            sid, tuple(int(r[0]) for r in rows), tuple(int(r[1]) for r in rows)
+                        )
+                    )
+            finally:
+                db.execute("COMMIT")
+            return out
 
     def load_all(self) -> list[StoredSession]:
         """Every stored session, oldest first."""

@@ -37,11 +37,74 @@ class StepResult:
 
 
 @dataclass(frozen=True)
+class SessionPopulation:
+    """A session's population and the prior it started from.
+
+    Attributes
+    ----------
+    name
+        The population.
+    kind
+        The prior's kind: ``none`` (joined without using it), ``pooled`` or ``mixture``.
+    members
+        How many sessions the prior was fit from (0: the flat prior).
+    member_steps
+        Their steps used, in all.
+    prior
+        The prior's description (kind, users, types, weights, prior_cells), ``None`` for the
+        flat prior.
+    type_posterior
+        A mixture's posterior over the types now, ``P(k | N)`` (``None`` otherwise).
+    digest
+        A short hash of the prior's arrays (``None`` for the flat prior).
+    """
+
+    name: str
+    kind: str
+    members: int
+    member_steps: int
+    prior: dict[str, Any] | None
+    type_posterior: tuple[float, ...] | None
+    digest: str | None
+
+
+@dataclass(frozen=True)
+class PopulationSummary:
+    """What :meth:`SessionService.population` reports.
+
+    Attributes
+    ----------
+    name
+        The population.
+    n_states, n_actions
+        Its sessions' model shape.
+    sessions
+        ``(id, steps)`` of its stored sessions, oldest first.
+    samples
+        Their transitions, in all (``steps - 1`` each).
+    kind
+        The kind of :attr:`next_prior`.
+    next_prior
+        What a session created now would start from (its description), ``None``: the flat
+        prior (no session has a transition yet, or kind ``none``).
+    """
+
+    name: str
+    n_states: int
+    n_actions: int
+    sessions: tuple[tuple[str, int], ...]
+    samples: int
+    kind: str
+    next_prior: dict[str, Any] | None
+
+
+@dataclass(frozen=True)
 class SessionStatus:
     """What :meth:`SessionService.get` reports about a session.
 
     ``solve`` describes the solve of the acting policy (``solver``, ``stopped``, ``seconds``
-    and the solver's own figures: SARSOP's root bounds, QMDP's MDP residual).
+    and the solver's own figures: SARSOP's root bounds, QMDP's MDP residual); ``population``
+    the session's population and prior (``None``: it is in none).
     """
 
     id: str
@@ -66,6 +129,7 @@ class SessionStatus:
     reward_params: dict[str, Any] = field(default_factory=dict)
     learning: dict[str, Any] = field(default_factory=dict)
     solve: dict[str, Any] = field(default_factory=dict)
+    population: SessionPopulation | None = None
 
 
 @dataclass(frozen=True)
