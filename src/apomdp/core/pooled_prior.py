@@ -22,7 +22,6 @@ from apomdp.core.counts import DEFAULT_PRIOR
 from apomdp.core.dirichlet import (
     check_population_counts,
     check_positive,
-    dirichlet_multinomial_log_pmf,
 )
 from apomdp.errors import ValidationError
 
@@ -69,10 +68,46 @@ class PooledPrior:
         return float(self.log_likelihood.sum())
 
 
-def _profile(n: FloatArray, m: FloatArray, log_s: FloatArray) -> FloatArray:
-    """``L(s) = sum_u log DM(n_u | s * m)`` per row; ``n`` ``(U, R, S)``, ``m`` ``(R, S)``."""
-    alpha = np.exp(log_s)[:, None] * m
-    return np.asarray(dirichlet_multinomial_log_pmf(n, alpha[None]).sum(axis=0), dtype=np.float64)
+class _Samples:
+    """The users' non-zero cells and non-empty rows of ``n`` ``(U, R, S)``, for log-likelihoods
+    that cost what the samples do, not ``U * R * S`` (a term with ``n = 0`` is exactly 0)."""
+
+    def __init__(self, n: FloatArray) -> None:
+        from scipy.special import gammaln  # here: scipy costs ~0.2 s to import
+
+        self.n_rows = n.shape[1]
+        _, r, j = np.nonzero(n)
+        self.cell_row, self.cell_col = r, j
+        self.cell_n = n[np.nonzero(n)]
+        n0 = n.sum(axis=2)
+        _, rr = np.nonzero(n0)
+        self.row = rr
+        self.row_n = n0[np.nonzero(n0)]
+        self.const = np.bincount(r, gammaln(self.cell_n + 1.0), self.n_rows) - np.bincount(
+            rr, gammaln(self.row_n + 1.0), self.n_rows
+        )
+
+    def log_likelihood(self, alpha_cells: FloatArray, alpha_rows: FloatArray) -> FloatArray:
+        """``sum_u log DM(n_u[r] | alpha[r])`` per row ``r``, from ``alpha`` at the non-zero
+        cells (aligned with them) and the rows' totals ``alpha_0`` ``(R,)``."""
+        from scipy.special import gammaln
+
+        a0 = alpha_rows[self.row]
+        cells = gammaln(self.cell_n + alpha_cells) - gammaln(alpha_cells)
+        rows = gammaln(a0) - gammaln(self.row_n + a0)
+        out = (
+            np.bincount(self.cell_row, cells, self.n_rows)
+            + np.bincount(self.row, rows, self.n_rows)
+            - self.const
+        )
+        return np.asarray(out, dtype=np.float64)
+
+
+def _profile(samples: _Samples, m: FloatArray, log_s: FloatArray) -> FloatArray:
+    """``L(s) = sum_u log DM(n_u | s * m)`` per row (``m`` ``(R, S)`` sums to 1 per row)."""
+    s = np.exp(log_s)
+    alpha = s[samples.cell_row] * m[samples.cell_row, samples.cell_col]
+    return samples.log_likelihood(alpha, s)
 
 
 def fit_pooled_prior(
@@ -165,21 +200,22 @@ def fit_pooled_prior(
     # Coarse grid in log alpha, vectorised over rows.
     grid = np.linspace(np.log(lo_s), np.log(hi_s), int(grid_points))
     n_rows = n_a * n_s
-    vals = np.stack([_profile(n, m, np.full(n_rows, g)) for g in grid])  # (G, R)
+    samples = _Samples(n)
+    vals = np.stack([_profile(samples, m, np.full(n_rows, g)) for g in grid])  # (G, R)
     best = np.argmax(vals, axis=0)
     a = grid[np.maximum(best - 1, 0)]
     b = grid[np.minimum(best + 1, grid.size - 1)]
     # Golden-section search on [a, b] (the maximum's bracket on the grid).
     c = b - _INV_PHI * (b - a)
     d = a + _INV_PHI * (b - a)
-    fc, fd = _profile(n, m, c), _profile(n, m, d)
+    fc, fd = _profile(samples, m, c), _profile(samples, m, d)
     for _ in range(int(refine_iterations)):
         left = fc >= fd  # the maximum is in [a, d]
         a, b = np.where(left, a, c), np.where(left, d, b)
         c_new = np.where(left, b - _INV_PHI * (b - a), d)
         d_new = np.where(left, c, a + _INV_PHI * (b - a))
         c, d = c_new, d_new
-        f_new = _profile(n, m, np.where(left, c, d))
+        f_new = _profile(samples, m, np.where(left, c, d))
         fc, fd = np.where(left, f_new, fd), np.where(left, fc, f_new)
     cand = np.stack([grid[best], c, d, np.full(n_rows, grid[0]), np.full(n_rows, grid[-1])])
     cand_f = np.stack([vals[best, np.arange(n_rows)], fc, fd, vals[0], vals[-1]])
@@ -196,7 +232,9 @@ def fit_pooled_prior(
         strength = np.where(fitted, strength, n_s * fallback if shared is None else shared)
     strength = np.where(informed, strength, n_s * fallback)
     pseudo = np.where(informed[:, None], np.maximum(strength[:, None] * m, fallback), fallback)
-    loglik = dirichlet_multinomial_log_pmf(n, pseudo[None]).sum(axis=0)
+    loglik = samples.log_likelihood(
+        pseudo[samples.cell_row, samples.cell_col], pseudo.sum(axis=1)
+    )
     shape2, shape3 = (n_a, n_s), (n_a, n_s, n_s)
     return PooledPrior(
         pseudo_counts=np.asarray(pseudo.reshape(shape3), dtype=np.float64),
