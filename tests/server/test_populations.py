@@ -14,8 +14,10 @@ from fastapi.testclient import TestClient
 
 from apomdp.client import Client
 from apomdp.core.counts import TransitionCounts
+from apomdp.core.factored_prior import FactoredMixtureCounts, FactorLayout
 from apomdp.core.population_prior import fit_population_prior, user_counts
 from apomdp.core.prior_counts import MixtureCounts, PriorCounts
+from apomdp.core.spaces import StateSpace
 from apomdp.errors import ValidationError
 from apomdp.server.app import create_app
 from apomdp.server.populations import prior_from_json, prior_generator, prior_to_json
@@ -23,6 +25,7 @@ from apomdp.server.service import SessionService
 from apomdp.server.store import SCHEMA_VERSION, Store
 
 REDUCED = (3, 3)  # the reduced scenario's levels: 9 states, 3 actions
+REDUCED_SPACE = StateSpace(("satisfaction", "volume"), REDUCED)
 
 
 def walk(svc, sid, rng, n):
@@ -171,6 +174,47 @@ def test_the_stored_prior_round_trips_exactly(make):
     assert (p.kind, p.floor, p.users) == (q.kind, q.floor, q.users)
 
 
+def test_a_factored_session_gets_a_prior_on_its_factor_cells_and_restores_it(make, tmp_path):
+    svc = make("f.db")
+    rng = np.random.default_rng(5)
+    members = []
+    for _ in range(3):
+        sid = population_session(svc, factored=True)
+        walk(svc, sid, rng, 30)
+        members.append(sid)
+    c = population_session(svc, factored=True, spawn_key=[1])
+    learner = svc.session(c).agent.counts
+    assert isinstance(learner, FactoredMixtureCounts)
+    layout = FactorLayout(REDUCED_SPACE, 3)
+    factor_counts = []
+    for sid in members:
+        st, ac = trajectory(svc, sid)
+        factor_counts.append(layout.user_counts([st], [ac[:-1]])[0])
+    expected = fit_population_prior(
+        "mixture", np.stack(factor_counts), prior_generator(11, (1,)), layout=layout
+    )
+    reference = expected.learner()
+    for got, want in zip(learner.factors(), reference.factors(), strict=True):
+        np.testing.assert_array_equal(got, want)
+    np.testing.assert_array_equal(learner.type_posterior(), reference.type_posterior())
+    assert svc.get(c).population.prior == expected.describe()
+    walk(svc, c, rng, 10)
+    before = svc.session(c).agent.counts.copy()
+    svc.close()
+    again = SessionService(Store(tmp_path / "f.db"))
+    try:
+        assert again.restore() == 4 and again.restore_errors == {}
+        after = again.session(c).agent.counts
+        for got, want in zip(after.factors(), before.factors(), strict=True):
+            np.testing.assert_array_equal(got, want)
+        np.testing.assert_array_equal(after.type_posterior(), before.type_posterior())
+    finally:
+        again.close()
+    # a factored prior is not a flat learner's, and the record says which it is
+    with pytest.raises(ValidationError, match=r"population\.prior: was fit for another learner"):
+        prior_from_json(prior_to_json(expected))
+
+
 @pytest.fixture
 def http(service):
     return TestClient(create_app(service))
@@ -197,8 +241,8 @@ def http(service):
         ),
         (
             {"population": "w", "window": 5},
-            "population_prior: mixture needs the flat learner (no forgetting, window or "
-            "factored model); use none to join the population without its prior",
+            "population_prior: mixture needs a learner without forgetting or a window; use "
+            "none to join the population without its prior",
         ),
     ],
 )

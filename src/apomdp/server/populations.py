@@ -43,7 +43,10 @@ from numpy.typing import NDArray
 
 from apomdp.config.kinds import shown
 from apomdp.core.counts import DEFAULT_PRIOR
+from apomdp.core.factored_prior import FactorLayout
+from apomdp.core.learners import Learning
 from apomdp.core.population_prior import PopulationPrior, fit_population_prior, user_counts
+from apomdp.core.spaces import StateSpace
 from apomdp.errors import ValidationError
 from apomdp.experiments.waves import PRIOR_SPAWN_KEY
 from apomdp.server.errors import NotFound
@@ -91,7 +94,10 @@ def prior_generator(seed: int, spawn_key: Sequence[int] = ()) -> np.random.Gener
 
 
 def member_counts(
-    members: Sequence[MemberSteps], n_states: int, n_actions: int
+    members: Sequence[MemberSteps],
+    n_states: int,
+    n_actions: int,
+    layout: FactorLayout | None = None,
 ) -> tuple[FloatArray, tuple[tuple[str, int], ...]]:
     """The transition counts of the members that have any, and who they are.
 
@@ -101,29 +107,51 @@ def member_counts(
         Sessions with their steps (as :meth:`Store.population_steps` returns them).
     n_states, n_actions
         The population's ``S`` and ``A``.
+    layout
+        For a factored learner, its factor layout (then the counts are factor counts).
 
     Returns
     -------
     tuple
         ``N[u, a, s, s']`` of every session with at least two steps (``(U, A, S, S)``, ``U``
-        possibly 0), and their ``(id, steps)`` in the same order.
+        possibly 0; with ``layout``, ``(U, n_cells)``), and their ``(id, steps)`` in the same
+        order.
     """
     used = [m for m in members if len(m.states) >= 2]
-    out = np.zeros((len(used), n_actions, n_states, n_states))
+    shape = (n_actions, n_states, n_states) if layout is None else (layout.n_cells,)
+    out = np.zeros((len(used), *shape))
     for u, m in enumerate(used):
         states = np.asarray(m.states, dtype=np.int64)[None, :]
         actions = np.asarray(m.actions[:-1], dtype=np.int64)[None, :]
-        out[u] = user_counts(states, actions, n_states, n_actions)[0]
+        out[u] = (
+            user_counts(states, actions, n_states, n_actions)[0]
+            if layout is None
+            else layout.user_counts(states, actions)[0]
+        )
     return out, tuple((m.id, len(m.states)) for m in used)
 
 
+def layout_of(learning: Learning, space: StateSpace, n_actions: int) -> FactorLayout | None:
+    """The factor layout a factored learner's prior lives on (``None``: a flat learner)."""
+    if not learning.factored:
+        return None
+    return FactorLayout(space, n_actions, learning.parents, learning.effects)
+
+
 def fit(
-    kind: str, counts: FloatArray, seed: int, spawn_key: Sequence[int] = (), prior: float = 1e-3
+    kind: str,
+    counts: FloatArray,
+    seed: int,
+    spawn_key: Sequence[int] = (),
+    prior: float = 1e-3,
+    layout: FactorLayout | None = None,
 ) -> PopulationPrior | None:
     """The ``kind`` prior of ``counts`` (``None``: kind ``none``, or no member)."""
     if kind == "none" or counts.shape[0] == 0:
         return None
-    return fit_population_prior(kind, counts, prior_generator(seed, spawn_key), prior=prior)
+    return fit_population_prior(
+        kind, counts, prior_generator(seed, spawn_key), prior=prior, layout=layout
+    )
 
 
 # ------------------------------------------------------------------ records
@@ -132,15 +160,9 @@ def prior_to_json(p: PopulationPrior) -> dict[str, Any]:
 
     A mixture's per-type Dirichlet ``alpha_k`` is stored on the prior's cells only, with the
     one value every other cell has (the floor) — or whole, should the cells off the support
-    ever differ.
-
-    Raises
-    ------
-    ValidationError
-        For a prior on a factored learner's cells (sessions in a population use the flat one).
+    ever differ (a factored learner's few factor cells are always stored whole). A factored
+    prior's layout is not stored: it is the session's learner's (:func:`layout_of`).
     """
-    if getattr(p, "layout", None) is not None:
-        raise ValidationError("population_prior", "a factored learner's prior is not stored")
     out: dict[str, Any] = {
         "format": PRIOR_FORMAT,
         "kind": p.kind,
@@ -152,7 +174,11 @@ def prior_to_json(p: PopulationPrior) -> dict[str, Any]:
         "weights": p.weights.tolist(),
         "users": int(p.users),
     }
-    if p.alpha is not None:
+    if p.layout is not None:
+        out["factored"] = True
+    if p.alpha is not None and p.layout is not None:
+        out["alpha_dense"] = p.alpha.tolist()
+    elif p.alpha is not None:
         off = np.ones(p.alpha.shape[1], dtype=bool)
         off[p.keys] = False
         rest = p.alpha[:, off]
@@ -164,17 +190,21 @@ def prior_to_json(p: PopulationPrior) -> dict[str, Any]:
     return out
 
 
-def prior_from_json(data: dict[str, Any]) -> PopulationPrior:
-    """The prior :func:`prior_to_json` stored.
+def prior_from_json(data: dict[str, Any], layout: FactorLayout | None = None) -> PopulationPrior:
+    """The prior :func:`prior_to_json` stored (``layout``: the session's factor layout, for a
+    factored learner's prior).
 
     Raises
     ------
     ValidationError
-        If the record is not such a prior (naming ``population.prior``).
+        If the record is not such a prior, or is a factored one without a factored learner
+        (naming ``population.prior``).
     """
     where = "population.prior"
     if not isinstance(data, dict) or data.get("format") != PRIOR_FORMAT:
         raise ValidationError(where, f"is not a stored prior of format {PRIOR_FORMAT}")
+    if bool(data.get("factored", False)) != (layout is not None):
+        raise ValidationError(where, "was fit for another learner (flat or factored)")
     try:
         n_s, n_a = int(data["n_states"]), int(data["n_actions"])
         keys = np.asarray(data["keys"], dtype=np.int64).reshape(-1)
@@ -190,7 +220,7 @@ def prior_from_json(data: dict[str, Any]) -> PopulationPrior:
                 alpha[:, keys] = on_keys
         prior = PopulationPrior(
             str(data["kind"]), n_s, n_a, float(data["floor"]), keys, type_base, alpha, weights,
-            int(data["users"]),
+            int(data["users"]), layout,
         )  # fmt: skip
         prior.learner()  # checks the arrays' shapes and ranges
     except (KeyError, TypeError, ValueError, IndexError) as e:
@@ -219,13 +249,13 @@ def prior_bytes(p: PopulationPrior) -> int:
 
 
 # ------------------------------------------------------------------- joining
-def check_learner(kind: str, flat: bool) -> None:
-    """Refuse a fitted prior on a learner other than the flat one (``flat``: it is)."""
-    if kind != "none" and not flat:
+def check_learner(kind: str, learning: Learning) -> None:
+    """Refuse a fitted prior on a learner that forgets or keeps a window."""
+    if kind != "none" and (learning.forgetting != 1.0 or learning.window is not None):
         raise ValidationError(
             "population_prior",
-            f"{kind} needs the flat learner (no forgetting, window or factored model); use "
-            "none to join the population without its prior",
+            f"{kind} needs a learner without forgetting or a window; use none to join the "
+            "population without its prior",
         )
 
 
@@ -238,6 +268,7 @@ def join(
     seed: int | None,
     spawn_key: Sequence[int],
     prior: float,
+    layout: FactorLayout | None = None,
 ) -> tuple[Membership, PopulationPrior | None]:
     """A new session's membership of population ``name`` and the prior it starts from.
 
@@ -255,6 +286,8 @@ def join(
         The session's spawn key.
     prior
         The session's pseudo-count ``c`` (the prior's floor is a hundredth of it).
+    layout
+        A factored learner's factor layout (:func:`layout_of`; ``None``: flat).
 
     Raises
     ------
@@ -270,21 +303,24 @@ def join(
         )
     if kind == "none":
         return Membership(name, kind, n_states, n_actions), None
-    counts, members = member_counts(store.population_steps(name), n_states, n_actions)
+    counts, members = member_counts(store.population_steps(name), n_states, n_actions, layout)
     if not members:  # the first session of its population: the flat prior
         return Membership(name, kind, n_states, n_actions), None
     fit_seed = int(seed) if seed is not None else secrets.randbits(63)
-    fitted = fit(kind, counts, fit_seed, spawn_key, prior)
+    fitted = fit(kind, counts, fit_seed, spawn_key, prior, layout)
     assert fitted is not None
     record = Membership(name, kind, n_states, n_actions, fit_seed, prior_to_json(fitted), members)
     return record, fitted
 
 
-def restored_prior(m: Membership | None) -> PopulationPrior | None:
-    """The prior a stored membership recorded (``None``: the flat prior)."""
+def restored_prior(
+    m: Membership | None, layout: FactorLayout | None = None
+) -> PopulationPrior | None:
+    """The prior a stored membership recorded (``None``: the flat prior; ``layout``: the
+    session's factor layout, for a factored learner)."""
     if m is None or m.prior is None:
         return None
-    p = prior_from_json(m.prior)
+    p = prior_from_json(m.prior, layout)
     if (p.n_states, p.n_actions) != (m.n_states, m.n_actions):
         raise ValidationError("population.prior", "does not fit the session's model")
     return p

@@ -30,6 +30,7 @@ from apomdp.server.populations import (
     PopulationPreviews,
     check_learner,
     join,
+    layout_of,
     prior_bytes,
 )
 from apomdp.server.session import RESTORE_MAX_STATES, Session, restore_session
@@ -223,7 +224,7 @@ class SessionService:
         if cfg.population is not None and "population_prior" not in cfg.options.given:
             cfg = cfg.replace(population_prior=DEFAULT_KIND)
         setup = resolve(cfg, max_states=self.max_states, max_bytes=self.max_session_bytes)
-        check_learner(cfg.population_prior, setup.agent.learning.is_default)
+        check_learner(cfg.population_prior, setup.agent.learning)
         with self._lock:
             self._check_ready()
             if len(self._sessions) >= self.max_sessions:
@@ -236,9 +237,10 @@ class SessionService:
         membership, prior = None, None
         if cfg.population is not None:
             sc = setup.scenario
+            layout = layout_of(setup.agent.learning, sc.space, sc.n_actions)
             membership, prior = join(
                 self.store, cfg.population, cfg.population_prior, sc.n_states, sc.n_actions,
-                cfg.seed, tuple(cfg["spawn_key"]), float(cfg["prior"]),
+                cfg.seed, tuple(cfg["spawn_key"]), float(cfg["prior"]), layout,
             )  # fmt: skip
             if prior is not None and self.max_session_bytes is not None:
                 need = agent_memory(setup.agent).total + prior_bytes(prior)

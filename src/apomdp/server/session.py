@@ -57,7 +57,7 @@ from apomdp.core.values import ValueTables, state_ranks
 from apomdp.server.config import SessionConfig
 from apomdp.server.errors import NotFound
 from apomdp.server.history import HISTORY_PAGE, StepHistory
-from apomdp.server.populations import check_learner, prior_digest, restored_prior
+from apomdp.server.populations import check_learner, layout_of, prior_digest, restored_prior
 from apomdp.server.setup import SessionSetup, resolve
 from apomdp.server.store import Membership, PlanRow, StepRow, Store, StoredSession, StoreError
 from apomdp.server.views import (
@@ -152,7 +152,7 @@ class Session:
         self._executor = executor
         values, weights = setup.tables.arrays()
         if membership is not None:
-            check_learner(membership.kind, setup.agent.learning.is_default)
+            check_learner(membership.kind, setup.agent.learning)
         self.membership = membership
         self.prior = prior
         self._prior_digest = prior_digest(prior)
@@ -611,7 +611,8 @@ def restore_session(
         membership is not None and membership.population != config.population
     ):
         raise StoreError(f"db: session {stored.id} has a population record unlike its config")
-    prior = restored_prior(membership)
+    sc = setup.scenario
+    prior = restored_prior(membership, layout_of(setup.agent.learning, sc.space, sc.n_actions))
     session = Session(stored.id, config, setup, stored.created, store, executor, membership, prior)
     session.replay(stored.steps, stored.plans, on_step)
     return session
