@@ -9,11 +9,12 @@ targets, and the wall time, with the machine's core count:
 2. the same when users share nothing (``--types`` = number of users): ``mixture`` no worse
    than ``none`` by more than 1 point;
 3. full scenario with structured types (each action changes only what it acts on), factored
-   learner, 300 users x 300 iterations, ``t_c = 20``: ``t_3 / t_3(oracle)`` >= 0.5.
+   learner, 300 users x 300 iterations, ``t_c = 20``: ``t_3 / t_3(oracle)`` >= 0.5; and the same
+   with the learner trusting the scenario's ``[effects]`` (``--effects``).
 
 Usage::
 
-    python benchmarks/bench_population.py            # all three (about 10 minutes on 2 cores)
+    python benchmarks/bench_population.py            # all of it (about 20 minutes on 2 cores)
     python benchmarks/bench_population.py --skip-full
     python benchmarks/bench_population.py --users 400 --full-users 100   # quicker, noisier
 """
@@ -124,6 +125,12 @@ def main() -> None:
             print(
                 f"  target: t_3 / t_3(oracle) >= 0.5 (2nd half): {ratio:.3f} "
                 f"{'MET' if ratio >= 0.5 else 'NOT MET'}"
+            )
+            r = report(
+                "full, the same, the learner also trusting the scenario's [effects] (--effects)",
+                runner,
+                dict(full, effects=True),
+                ("none", "mixture"),
             )
     print(f"\ntotal {time.perf_counter() - t_start:.1f} s")
 

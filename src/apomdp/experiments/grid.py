@@ -239,7 +239,7 @@ def condition_label(condition: Condition) -> str:
     if c.users.describe() not in ("deterministic", "scenario dynamics"):
         parts.append(c.users.describe())
     for key, value in c.learning.describe().items():
-        parts.append(key if value is True else f"{key}={value}")
+        parts.append(key if value is True or key == "effects" else f"{key}={value}")
     default_beta = {"svr": 0.0, "isvr": 1.0, "msvr": 1.0}.get(c.reward.name)
     if default_beta is not None and c.reward.info_weight != default_beta:
         parts.append(f"beta={c.reward.info_weight:g}")
@@ -249,6 +249,8 @@ def condition_label(condition: Condition) -> str:
         parts.append(f"prior={c.prior:g}")
     if c.seed:
         parts.append(f"seed={c.seed}")
+    if c.waves:  # last, as the report's labels of stored results put it
+        parts.append(f"prior={c.population_prior}(wave={c.wave})")
     return " ".join(parts)
 
 

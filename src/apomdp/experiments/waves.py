@@ -19,7 +19,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -29,9 +29,6 @@ from apomdp.errors import ValidationError
 from apomdp.experiments.condition import Condition
 from apomdp.experiments.oracle import regret_curves
 from apomdp.simulation.episode import EpisodeBatch
-
-if TYPE_CHECKING:
-    from apomdp.experiments.runner import ConditionResult
 
 #: Spawn key prefix of the prior fits' streams (``"pop"``, ``"pri"`` in ASCII); the wave's
 #: index follows, so no trial ``(i,)``, strategy ``(i, 0)`` or population-type stream collides.
@@ -154,9 +151,27 @@ def run_waves(
     return batches, waves
 
 
-def wave_metrics(
-    result: ConditionResult, oracle: ConditionResult | None = None
-) -> list[dict[str, Any]]:
+class WaveResult(Protocol):
+    """What :func:`wave_metrics` reads of a run (a
+    :class:`~apomdp.experiments.runner.ConditionResult`)."""
+
+    @property
+    def metrics(self) -> dict[str, np.ndarray]:
+        """Per-trial metric arrays."""
+        ...
+
+    @property
+    def true_values(self) -> np.ndarray:
+        """True value per trial and step."""
+        ...
+
+    @property
+    def waves(self) -> tuple[dict[str, Any], ...]:
+        """Each wave's description."""
+        ...
+
+
+def wave_metrics(result: WaveResult, oracle: WaveResult | None = None) -> list[dict[str, Any]]:
     """Per wave: its users, ``t_3``, top-value share, mean true value; with the oracle's run on
     the same users, the oracle's ``t_3``, ``t_3 / t_3(oracle)`` and the mean final regret.
 

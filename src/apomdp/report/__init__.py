@@ -9,7 +9,11 @@ results directory:
 - ``timings.md``, ``timings.csv`` — seconds per trial and wall time;
 - ``figures/*.png`` — per condition, comparisons and regret curves against the oracle (see
   :mod:`apomdp.report.figures`);
-- ``index.html`` — everything on one self-contained page.
+- ``index.html`` — everything on one self-contained page;
+- ``learning.csv`` — for runs with a population prior, ``t_3`` and ``t_3 / t_3(oracle)`` per
+  wave of users and prior kind (see :mod:`apomdp.report.population`; ``table1.md`` and
+  ``index.html`` get a section "Learning across users" with a by-wave table and a figure per
+  group).
 
 For specs with ``oracle = true``, the tables carry ``t_3 / t_3(oracle)`` and the regret of
 every condition with an oracle, ``table1.md`` and ``index.html`` one compact table per oracle
@@ -29,6 +33,12 @@ from pathlib import Path
 from apomdp.report.figures import FigureFile, write_figures
 from apomdp.report.html import render_index
 from apomdp.report.oracle import OracleGroup, oracle_groups
+from apomdp.report.population import (
+    PopulationGroup,
+    learning_csv,
+    learning_markdown,
+    population_groups,
+)
 from apomdp.report.tables import (
     Table1Row,
     TimingRow,
@@ -58,6 +68,8 @@ class ReportFiles:
     rows: tuple[Table1Row, ...]
     timings: tuple[TimingRow, ...]
     groups: tuple[OracleGroup, ...] = ()
+    population: tuple[PopulationGroup, ...] = ()
+    learning_csv: Path | None = None
 
 
 def _write_text(path: Path, text: str) -> None:
@@ -84,6 +96,7 @@ def build_report(root: str | os.PathLike[str], figures: bool = True) -> ReportFi
     base = Path(root)
     run = load_run(base)
     groups = oracle_groups(run)
+    population = population_groups(run, groups)
     rows = table1_rows(run, groups)
     times = timing_rows(run)
     paths = {
@@ -93,21 +106,34 @@ def build_report(root: str | os.PathLike[str], figures: bool = True) -> ReportFi
         "timings_csv": base / "timings.csv",
         "index_html": base / "index.html",
     }
-    _write_text(paths["table1_md"], table1_markdown(run, rows, groups))
+    table_md = table1_markdown(run, rows, groups)
+    if population:
+        table_md += "\n" + learning_markdown(population) + "\n"
+    _write_text(paths["table1_md"], table_md)
+    learning_path = base / "learning.csv"
+    if population:
+        _write_text(learning_path, learning_csv(population))
+    else:
+        learning_path.unlink(missing_ok=True)
     _write_text(paths["table1_csv"], table1_csv(rows))
     _write_text(paths["timings_md"], timings_markdown(run, times))
     _write_text(paths["timings_csv"], timings_csv(times))
-    figs = write_figures(run, base / "figures", groups) if figures else []
+    figs = write_figures(run, base / "figures", groups, population) if figures else []
     report_versions: dict[str, str] = {}
     for dist in ("matplotlib", "pyarrow"):
         with contextlib.suppress(importlib.metadata.PackageNotFoundError):
             report_versions[dist] = importlib.metadata.version(dist)
-    _write_text(paths["index_html"], render_index(run, rows, times, figs, report_versions, groups))
+    _write_text(
+        paths["index_html"],
+        render_index(run, rows, times, figs, report_versions, groups, population),
+    )
     return ReportFiles(
         run,
         figures=tuple(figs),
         rows=tuple(rows),
         timings=tuple(times),
         groups=tuple(groups),
+        population=tuple(population),
+        learning_csv=learning_path if population else None,
         **paths,
     )

@@ -17,6 +17,12 @@ Regret PNGs (specs with ``oracle = true``): one per oracle group
 (:mod:`apomdp.report.oracle`), one line per strategy, the mean cumulative regret over
 iterations with its 95 % band over trials, and the oracle's zero line.
 
+Learning-across-users PNGs (conditions with a population prior, :mod:`apomdp.report.population`):
+one per group of conditions differing only in their prior, per wave of users (x: the wave's mid
+user index) the mean ``t_3 / t_3(oracle)`` over its users with a delta-method 95 % band, one
+line per prior kind (``none``, the paper's flat prior, in black), and below it ``t_3`` itself
+beside the oracle's; without an oracle, ``t_3`` per wave alone.
+
 Every legend says what its bands are. Titles and labels say "iterations" where the stored
 labels (and the file names made from them) say ``n=``.
 
@@ -40,6 +46,7 @@ from numpy.typing import NDArray
 from apomdp.errors import MissingExtraError
 from apomdp.experiments.grid import display_label, reward_label
 from apomdp.report.oracle import GroupMember, OracleGroup, oracle_groups
+from apomdp.report.population import FLAT, PopulationGroup, population_groups
 from apomdp.storage.results import StepSeries, StoredCondition, StoredRun
 
 if TYPE_CHECKING:
@@ -462,6 +469,81 @@ def regret_figure(title: str, members: Sequence[GroupMember]) -> bytes:
     return _png(fig)
 
 
+#: Colour and line style of each population prior kind (``none``: the paper's flat prior).
+PRIOR_STYLE = {FLAT: ("#000000", "--"), "pooled": (PALETTE[0], "-"), "mixture": (PALETTE[1], "-")}
+#: How a legend names a prior kind.
+PRIOR_NAMES = {FLAT: "none (flat prior, the paper's)"}
+#: What the learning figure's bands are.
+RATIO_BAND_LABEL = "95 % CI (delta method)"
+MEAN_BAND_LABEL = "95 % CI of the mean"
+
+
+def learning_figure(title: str, group: PopulationGroup) -> bytes:
+    """``t_3 / t_3(oracle)`` per wave of users, one line per prior kind, and ``t_3`` below it.
+
+    Parameters
+    ----------
+    title
+        The figure title.
+    group
+        The conditions differing only in their prior, measured wave by wave. Without an
+        oracle, a single panel shows ``t_3`` per wave (the axis label says so).
+    """
+    figure_cls, canvas_cls = _mpl()
+    versus = group.oracle is not None
+    width = 10.0  # the legends beside the panels: the lines stay uncovered
+    fig = figure_cls(figsize=(width, 8.4 if versus else 4.8))
+    canvas_cls(fig)
+    axes = list(fig.subplots(2, 1)) if versus else [fig.subplots(1, 1)]
+    fig.subplots_adjust(
+        left=0.82 / width, right=7.3 / width, top=0.9 if versus else 0.84,
+        bottom=0.07 if versus else 0.12, hspace=0.42,
+    )  # fmt: skip
+    fig.suptitle(_wrap(title, 90), fontsize=10)
+    x = np.array([w.mid for w in group.waves])
+
+    def draw(ax: Axes, value: Any) -> None:
+        for k, kind in enumerate(group.kinds):
+            color, style = PRIOR_STYLE.get(kind, (PALETTE[(k + 2) % len(PALETTE)], "-"))
+            ivs = [value(w, kind) for w in group.waves]
+            mean = np.array([iv.mean for iv in ivs], dtype=np.float64)
+            low = np.array([iv.low for iv in ivs], dtype=np.float64)
+            high = np.array([iv.high for iv in ivs], dtype=np.float64)
+            _mean_band(
+                ax, x, mean, low, high, color=color, band_color=color, band_alpha=0.12,
+                width=1.6, label=PRIOR_NAMES.get(kind, kind), linestyle=style,
+            )  # fmt: skip
+            ax.plot(x, mean, color=color, linestyle="none", marker="o", markersize=3.5)
+
+    xlabel = f"user index (mid user of each wave of {group.wave} users)"
+    last = group.users - 1
+    if versus:
+        a, b = axes
+        a.axhline(1.0, color="#7f7f7f", linewidth=1.0, linestyle=":", label="oracle (= 1)")
+        draw(a, lambda w, kind: w.ratio[kind])
+        _legend(a, "beside", [_band_key(RATIO_BAND_LABEL)])
+        _style(a, "(a) t_3 / t_3(oracle) per wave of users", xlabel, "t_3 / t_3(oracle)")
+        oracle = [w.oracle_top3 for w in group.waves]
+        b.plot(x, [o.mean if o else np.nan for o in oracle], color="#7f7f7f", linewidth=1.4,
+               linestyle=":", marker="s", markersize=3, label="oracle")  # fmt: skip
+        draw(b, lambda w, kind: w.top3[kind])
+        _legend(b, "beside", [_band_key(MEAN_BAND_LABEL)])
+        _style(b, "(b) t_3 per wave of users", xlabel, "t_3 % (mean over the wave's users)")
+    else:
+        (a,) = axes
+        draw(a, lambda w, kind: w.top3[kind])
+        _legend(a, "beside", [_band_key(MEAN_BAND_LABEL)])
+        _style(
+            a,
+            "t_3 per wave of users",
+            xlabel,
+            "t_3 % per wave (no oracle in this grid: no t_3 / t_3(oracle))",
+        )
+    for ax in axes:
+        ax.set_xlim(-0.5, max(last, 1) + 0.5)
+    return _png(fig)
+
+
 @dataclass(frozen=True)
 class FigureFile:
     """A written figure.
@@ -473,9 +555,10 @@ class FigureFile:
     title, caption
         For the report.
     kind
-        ``"condition"``, ``"compare-<factor>"`` or ``"regret"``.
+        ``"condition"``, ``"compare-<factor>"``, ``"regret"`` or ``"learning"``.
     ids
-        The conditions shown (for ``"regret"``: the oracle first).
+        The conditions shown (for ``"regret"``: the oracle first; for ``"learning"``: the
+        members in prior-kind order, then the oracle if any).
     """
 
     path: Path
@@ -577,9 +660,12 @@ def _shared_settings(members: Sequence[StoredCondition]) -> list[str]:
 
 
 def write_figures(
-    run: StoredRun, out_dir: Path, groups: Sequence[OracleGroup] | None = None
+    run: StoredRun,
+    out_dir: Path,
+    groups: Sequence[OracleGroup] | None = None,
+    population: Sequence[PopulationGroup] | None = None,
 ) -> list[FigureFile]:
-    """Write every condition, comparison and regret figure of a run into ``out_dir``.
+    """Write every condition, comparison, regret and learning figure of a run into ``out_dir``.
 
     Only conditions with stored results are drawn; stale PNGs in ``out_dir`` are removed.
 
@@ -592,9 +678,14 @@ def write_figures(
     groups
         The run's oracle groups (default: computed with
         :func:`~apomdp.report.oracle.oracle_groups`); one regret PNG each that has a strategy.
+    population
+        The run's population-prior groups (default: computed with
+        :func:`~apomdp.report.population.population_groups`); one learning PNG each.
     """
     if groups is None:
         groups = oracle_groups(run)
+    if population is None:
+        population = population_groups(run, groups)
     out_dir.mkdir(parents=True, exist_ok=True)
     done = [c for c in run.conditions if c.complete]
     stats = {
@@ -635,6 +726,21 @@ def write_figures(
                 path, title, caption, "regret", (g.oracle.id, *(m.condition.id for m in shown))
             )
         )
+    for pg in population:
+        title = f"Learning across users: {display_label(pg.title)}"
+        ids = pg.ids
+        path = out_dir / f"learning-{slug(pg.title)}-{ids[0]}.png"
+        path.write_bytes(learning_figure(title, pg))
+        what = (
+            "mean t_3 / t_3(oracle) over each wave's users (delta-method 95 % band), and t_3"
+            if pg.oracle is not None
+            else "mean t_3 over each wave's users (95 % band; no oracle in this grid)"
+        )
+        caption = (
+            f"{title}; {pg.users} users in waves of {pg.wave}; {what}, per prior "
+            f"({', '.join(pg.kinds)}; none is the paper's flat prior)"
+        )
+        files.append(FigureFile(path, title, caption, "learning", ids))
     keep = {f.path.name for f in files}
     for old in out_dir.glob("*.png"):
         if old.name not in keep:

@@ -15,6 +15,13 @@ from typing import Any
 from apomdp.experiments.grid import display_label
 from apomdp.report.figures import FigureFile
 from apomdp.report.oracle import OracleGroup
+from apomdp.report.population import (
+    LEARNING_NOTE,
+    PopulationGroup,
+    wave_columns,
+    wave_table,
+)
+from apomdp.report.population import group_heading as population_heading
 from apomdp.report.tables import (
     ORACLE_COLUMNS,
     ORACLE_TABLE_NOTE,
@@ -171,6 +178,7 @@ def render_index(
     figures: Sequence[FigureFile],
     report_versions: dict[str, str] | None = None,
     groups: Sequence[OracleGroup] = (),
+    population: Sequence[PopulationGroup] = (),
 ) -> str:
     """The HTML page (a string) for a run, its tables and its written figures.
 
@@ -186,6 +194,9 @@ def render_index(
         Versions of the report's own dependencies (shown when they differ from the run's).
     groups
         The run's oracle groups: a section with one table and regret figure each.
+    population
+        The run's population-prior groups: a section "Learning across users" with one
+        by-wave table and learning figure each.
     """
     m = run.manifest
     spec = m.get("spec", {})
@@ -199,6 +210,7 @@ def render_index(
             by_grid.setdefault(labels[f.ids[0]].grid or "conditions", []).append(f)
     compare = [f for f in figures if f.kind.startswith("compare")]
     regret = {f.ids[0]: f for f in figures if f.kind == "regret"}
+    learning = {f.ids: f for f in figures if f.kind == "learning"}
     parts = [
         "<!DOCTYPE html>",
         '<html lang="en"><head><meta charset="utf-8">',
@@ -228,6 +240,17 @@ def render_index(
             ]
             if g.oracle.id in regret:
                 parts.append(_figure(regret[g.oracle.id]))
+    if population:
+        parts += ["<h2>Learning across users</h2>", f'<p class="note">{_e(LEARNING_NOTE)}</p>']
+        for pg in population:
+            parts += [
+                f"<h3>{_e(population_heading(pg))}</h3>",
+                '<div class="wide">',
+                _table(wave_columns(pg), wave_table(pg), left=2),
+                "</div>",
+            ]
+            if pg.ids in learning:
+                parts.append(_figure(learning[pg.ids]))
     parts += [
         "<h2>Timings</h2>",
         '<p class="note">Ours: seconds per trial amortised over a vectorised batch; the '

@@ -445,6 +445,14 @@ def _users(p: dict[str, object]) -> Cell:
     return BLANK if users in ("deterministic", "scenario dynamics") else Cell(users)
 
 
+def _population_prior(p: dict[str, object]) -> Cell:
+    """``"mixture (wave 50)"`` for a population prior, blank for the flat prior."""
+    pop = p.get("population_prior")
+    if not isinstance(pop, dict):
+        return BLANK
+    return Cell(str(pop.get("kind")), f"(wave {pop.get('wave')})")
+
+
 #: The paper's entropy weight per reward, as the labels compare it.
 _DEFAULT_BETA = {"svr": 0.0, "isvr": 1.0, "msvr": 1.0}
 
@@ -545,6 +553,8 @@ def table1_columns(paper: bool) -> list[Column]:
                left=True),
         Column("reward", "Reward", param(reward_label), left=True),
         Column("users", "Users", lambda r: _users(r.condition.params), left=True, wrap=True),
+        Column("prior", "Population prior", lambda r: _population_prior(r.condition.params),
+               left=True),
         Column("iterations", "iterations",
                param(lambda p: str(p.get("iterations", "")))),
         Column("t_c", "t_c", param(_t_c)),
@@ -657,6 +667,12 @@ def table_notes(run: StoredRun, columns: Sequence[Column]) -> list[str]:
     ]
     if gone:
         notes.append("Columns left out, the same for every row: " + "; ".join(gone) + ".")
+    if "prior" in keys:
+        notes.append(
+            "Population prior: users arrive in waves of that many, each wave's learners "
+            "starting from a prior fit from the earlier users (pooled: one Dirichlet per (s, a); "
+            "mixture: user types); — : the paper's flat prior. See Learning across users."
+        )
     if keys & {"users", "t_v", "accuracy"}:
         notes.append(
             "— in Users, t_V(s) or obs. acc.: the paper's setting (deterministic users, V(s) "

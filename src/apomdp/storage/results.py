@@ -5,7 +5,8 @@ Layout of a results directory::
     manifest.json                     spec, seed, versions, machine, every condition + status
     data/steps/<id>.parquet           one row per trial-iteration of condition <id>
     data/trials/<id>.parquet          one row per trial: every metric of METRICS
-    data/conditions/<id>.json         what <id> is, file sizes and SHA-256 (written last)
+    data/conditions/<id>.json         what <id> is, file sizes and SHA-256 (written last);
+                                      with a population prior, also its users' waves
 
 ``<id>`` is :func:`condition_id`, a hash of :func:`~apomdp.experiments.grid.condition_params`,
 so the same condition always maps to the same files. Each file is written to a temporary name
@@ -24,6 +25,14 @@ ordered by trial, then iteration. Trial rows (``data/trials``): ``condition_id``
 one float64 column per metric of :data:`~apomdp.experiments.metrics.METRICS`; all trial files
 share one schema, so ``pandas.read_parquet("DIR/data/trials")`` reads every condition at once
 (the manifest says which ids belong to the current spec).
+
+A condition run with a population prior (``params["population_prior"]``) also stores, under
+``"waves"`` in its JSON, each wave's description (``{"wave", "first_trial", "prior"}``, see
+:attr:`~apomdp.experiments.runner.ConditionResult.waves`); results stored before waves existed
+have no such key, and read back as having no waves. Stored labels are read back with the
+population prior appended when the label does not name it (:func:`labelled`), e.g. ``"...
+prior=mixture(wave=50)"``; the paper's conditions have no population prior, and keep their
+labels.
 
 Needs the optional extra ``apomdp[report]`` (pyarrow); importing this module does not.
 """
@@ -85,6 +94,44 @@ def condition_id(condition: Condition) -> str:
 def params_id(params: Mapping[str, Any]) -> str:
     """The id of a parameter mapping (see :func:`condition_id`)."""
     return hashlib.sha256(canonical_json(dict(params)).encode("utf-8")).hexdigest()[:12]
+
+
+def population_prior_label(params: Mapping[str, Any]) -> str:
+    """``"prior=mixture(wave=50)"`` for a condition with a population prior, else ``""``.
+
+    Parameters
+    ----------
+    params
+        Condition parameters (:func:`~apomdp.experiments.grid.condition_params`); only
+        conditions with a population prior carry ``"population_prior"`` (``{"kind", "wave"}``).
+    """
+    pop = params.get("population_prior")
+    if not isinstance(pop, Mapping):
+        return ""
+    return f"prior={pop.get('kind')}(wave={pop.get('wave')})"
+
+
+def labelled(label: str, params: Mapping[str, Any]) -> str:
+    """``label`` with :func:`population_prior_label` appended, unless it already names the
+    prior (a word ``prior=<kind>...``)."""
+    extra = population_prior_label(params)
+    named = extra.split("(", 1)[0]
+    if not extra or any(w.startswith(named) for w in label.split()):
+        return label
+    return f"{label} {extra}"
+
+
+def _plain(obj: Any) -> Any:
+    """``obj`` with numpy scalars and arrays turned into JSON-ready Python values."""
+    if isinstance(obj, Mapping):
+        return {str(k): _plain(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_plain(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _plain(obj.tolist())
+    if isinstance(obj, np.generic):
+        return obj.item()
+    return obj
 
 
 def versions() -> dict[str, str]:
@@ -352,6 +399,8 @@ class ResultStore:
             "versions": versions(),
             "written": _now(),
         }
+        if result.waves:
+            meta["waves"] = _plain(list(result.waves))
         atomic_write_json(self.meta_path(cid), meta)
 
     def record(self, statuses: Sequence[EntryStatus], complete: bool) -> None:
@@ -451,7 +500,7 @@ class StoredCondition:
     root
         The results directory.
     id, label, grid, status, params, scenario
-        From the manifest.
+        From the manifest (the label with its population prior, :func:`labelled`).
     meta
         The per-condition JSON (``None`` unless the condition is complete).
     """
@@ -474,6 +523,17 @@ class StoredCondition:
     def wall_seconds(self) -> float | None:
         """Wall time of the run that produced the results."""
         return None if self.meta is None else float(self.meta["wall_seconds"])
+
+    @property
+    def waves(self) -> tuple[dict[str, Any], ...]:
+        """Each wave's description (``{"wave", "first_trial", "prior"}``), in order.
+
+        Empty without a population prior, for incomplete conditions and for results stored
+        before waves were recorded.
+        """
+        if self.meta is None:
+            return ()
+        return tuple(dict(w) for w in self.meta.get("waves") or ())
 
     def trials_path(self) -> Path:
         """Path of the per-trial Parquet file."""
@@ -556,7 +616,7 @@ def load_run(root: str | os.PathLike[str]) -> StoredRun:
             StoredCondition(
                 base,
                 str(c["id"]),
-                str(c["label"]),
+                labelled(str(c["label"]), dict(c["params"])),
                 str(c.get("grid", "")),
                 status,
                 dict(c["params"]),
