@@ -262,3 +262,21 @@ def test_resuming_an_unknown_session_is_one_line(tmp_path, capsys):
     assert cli_main(["interact", "--db", str(tmp_path / "x.db"), "--session", "nope"]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "session: no session 'nope' in" in err
+
+
+def test_a_session_in_a_population_says_what_prior_it_started_from(service):
+    first = service.create({"scenario": "reduced", "replan": "sync", "population": "ward"})
+    term = Terminal([])
+    interact.run(service, first, read=term.read, write=term.write)
+    assert term.lines[1] == "population ward: the flat prior (no members yet)"
+    for levels in ([1, 1], [2, 2], [3, 1], [1, 3], [2, 1]):
+        service.step(first, levels)
+    again = service.create({"scenario": "reduced", "replan": "sync", "population": "ward",
+                            "population_prior": "pooled"})  # fmt: skip
+    term = Terminal([])
+    interact.run(service, again, read=term.read, write=term.write)
+    assert term.lines[1] == "population ward: prior fit from 1 session (5 steps; pooled)"
+    none = service.create({"scenario": "reduced", "population": "ward", "population_prior": "none"})
+    term = Terminal([])
+    interact.run(service, none, read=term.read, write=term.write)
+    assert term.lines[1] == "population ward: joined without its prior"

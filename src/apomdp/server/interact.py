@@ -26,6 +26,7 @@ from dataclasses import dataclass
 
 from apomdp.core.spaces import StateSpace
 from apomdp.server.service import SessionService
+from apomdp.server.views import SessionPopulation
 
 Reader = Callable[[str], str]
 Writer = Callable[[str], None]
@@ -170,6 +171,8 @@ def run(
         f"session {session_id} - scenario {status.scenario} "
         f"({', '.join(status.variables)}; actions: {', '.join(actions)})"
     )
+    if status.population is not None:
+        write(population_line(status.population))
     pending = None if status.last_action is None else actions[status.last_action]
     last = status.last_observation
     if status.steps:
@@ -220,6 +223,23 @@ def run(
     write("")
     write(format_summary(summary))
     return summary
+
+
+def population_line(p: SessionPopulation) -> str:
+    """One line on a session's population and the prior it started from."""
+    if p.prior is None:
+        why = "joined without its prior" if p.kind == "none" else "the flat prior (no members yet)"
+        return f"population {p.name}: {why}"
+    types = int(p.prior.get("types", 1))
+    what = f"{p.kind}, {_many(types, 'type')}" if p.kind == "mixture" else p.kind
+    line = (
+        f"population {p.name}: prior fit from {_many(p.members, 'session')} "
+        f"({p.member_steps} steps; {what})"
+    )
+    if p.type_posterior is not None and len(p.type_posterior) > 1:
+        best = max(range(len(p.type_posterior)), key=lambda k: p.type_posterior[k])
+        line += f"; most likely type {best + 1} ({100 * p.type_posterior[best]:.0f}%)"
+    return line
 
 
 def _many(n: int, what: str) -> str:
