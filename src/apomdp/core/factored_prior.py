@@ -22,7 +22,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from apomdp.core.counts import DEFAULT_PRIOR
 from apomdp.core.factored import FactoredCounts, _Structure, check_parents
-from apomdp.core.prior_counts import mix_types
+from apomdp.core.prior_counts import TypePosterior
 from apomdp.core.spaces import StateSpace
 from apomdp.errors import ValidationError
 
@@ -206,40 +206,30 @@ class FactoredMixtureCounts(FactoredPriorCounts):
     ) -> None:
         tb = np.asarray(type_base, dtype=np.float64)
         al = np.asarray(alpha, dtype=np.float64)
-        w = np.asarray(weights, dtype=np.float64)
         if tb.ndim != 2 or tb.shape[1] != layout.n_cells:
             raise ValidationError(
                 "type_base", f"must have shape (K, {layout.n_cells}), got {tb.shape}"
             )
         if al.shape != tb.shape or not np.all(np.isfinite(al)) or np.any(al <= 0):
             raise ValidationError("alpha", f"must be {tb.shape} concentrations > 0")
-        if w.shape != (tb.shape[0],) or np.any(w < 0) or abs(float(w.sum()) - 1.0) > 1e-9:
-            raise ValidationError("weights", f"must be {tb.shape[0]} weights >= 0 summing to 1")
+        if np.asarray(weights).shape != (tb.shape[0],):
+            raise ValidationError("weights", f"must be {tb.shape[0]} weights")
+        self._types = TypePosterior(weights, 1 if batch is None else batch)
         self._type_base = tb
         self._alpha = layout.split(al)  # per variable (K, A, C_v, L_v)
-        with np.errstate(divide="ignore"):
-            log_w = np.log(w)
-        self._log_post: FloatArray = np.repeat(log_w[None, :], 1 if batch is None else batch, 0)
-        super().__init__(layout, mix_types(self._posterior(), tb), prior, batch)
+        super().__init__(layout, self._types.mix(tb), prior, batch)
 
     @property
     def n_types(self) -> int:
         """Number of types ``K``."""
-        return int(self._type_base.shape[0])
-
-    def _posterior(self) -> FloatArray:
-        lp = self._log_post
-        p = np.exp(lp - lp.max(axis=1, keepdims=True))
-        return np.asarray(p / p.sum(axis=1, keepdims=True), dtype=np.float64)
+        return self._types.n_types
 
     def type_posterior(self) -> FloatArray:
         """``P(k | N)`` of every learner, ``batch + (K,)``."""
-        p = self._posterior()
+        p = self._types.probabilities()
         return p if self._batched else p[0]
 
     def _add(self, b: IntArray, s: IntArray, a: IntArray, s2: IntArray, w: FloatArray) -> None:
-        from scipy.special import gammaln  # here: scipy costs ~0.2 s to import
-
         st = self._st
         nxt = st.grid[s2]
         for v, n in enumerate(self._counts):
@@ -248,22 +238,20 @@ class FactoredMixtureCounts(FactoredPriorCounts):
             cells = ((b * self._A + a) * n_c + cfg) * n_l + nxt[:, v]
             ucell, inv = np.unique(cells, return_inverse=True)
             uw = np.bincount(inv, weights=w, minlength=ucell.size)
-            before = n.reshape(-1)[ucell]
-            local = ucell % (self._A * n_c * n_l)
-            alpha = self._alpha[v].reshape(self.n_types, -1)[:, local]  # (K, m)
-            d_cell = gammaln(before + uw + alpha) - gammaln(before + alpha)
+            block = self._A * n_c * n_l
+            alpha = self._alpha[v].reshape(self.n_types, -1)
             rows = ucell // n_l
             urow, rinv = np.unique(rows, return_inverse=True)
             rw = np.bincount(rinv, weights=uw, minlength=urow.size)
             n0 = n.reshape(-1, n_l).sum(axis=1)[urow]
             a_rows = self._alpha[v].reshape(self.n_types, -1, n_l).sum(axis=2)
-            alpha0 = a_rows[:, urow % (self._A * n_c)]
-            d_row = gammaln(n0 + rw + alpha0) - gammaln(n0 + alpha0)
-            np.add.at(self._log_post, ucell // (self._A * n_c * n_l), d_cell.T)
-            np.add.at(self._log_post, urow // (self._A * n_c), -d_row.T)
+            self._types.add(
+                (ucell // block, n.reshape(-1)[ucell], uw, alpha[:, ucell % block]),
+                (urow // (self._A * n_c), n0, rw, a_rows[:, urow % (self._A * n_c)]),
+            )
         super()._add(b, s, a, s2, w)
-        self._set_base(mix_types(self._posterior(), self._type_base))
+        self._set_base(self._types.mix(self._type_base))
 
     def _copy_extra(self, new: FactoredCounts) -> None:
         assert isinstance(new, FactoredMixtureCounts)
-        new._log_post = self._log_post.copy()
+        new._types = self._types.copy()

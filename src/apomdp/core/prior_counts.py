@@ -20,6 +20,8 @@ information terms stop paying for exploration there.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -49,13 +51,70 @@ def _check_base(values: ArrayLike, shape: tuple[int, ...], name: str) -> FloatAr
     return v
 
 
-def mix_types(posterior: FloatArray, type_base: FloatArray) -> FloatArray:
-    """``sum_k posterior[b, k] * type_base[k]``, ``(B, n)``, type after type: every learner's
-    row is the same whatever the batch (a matrix product's blocking depends on the shapes)."""
-    out = posterior[:, :1] * type_base[0]
-    for k in range(1, type_base.shape[0]):
-        out = out + posterior[:, k : k + 1] * type_base[k]
-    return np.asarray(out, dtype=np.float64)
+#: Samples per changed cell or row: ``(learner, count before, weight added, alpha (K, m))``.
+Change = tuple[NDArray[Any], NDArray[Any], NDArray[Any], NDArray[Any]]
+
+
+class TypePosterior:
+    """The posteriors of a batch of learners over ``K`` user types, in log space.
+
+    ``log P(k | N) = log w_k + sum_rows log DM(N_row | alpha_k,row) + const`` (the multinomial
+    coefficient does not depend on ``k``). A sample changes one cell and one row, so
+    :meth:`add` adds ``lnG(n + w + alpha) - lnG(n + alpha)`` per changed cell and subtracts
+    the same for its row's totals: exact for any order and any weights.
+
+    Parameters
+    ----------
+    weights
+        Mixing weights ``w_k`` (``>= 0``, sum 1), the posterior before any sample.
+    n_learners
+        Learners in the batch.
+    """
+
+    def __init__(self, weights: ArrayLike, n_learners: int) -> None:
+        w = np.asarray(weights, dtype=np.float64)
+        if w.ndim != 1 or w.size < 1 or not np.all(np.isfinite(w)) or np.any(w < 0):
+            raise ValidationError("weights", "must be one or more finite weights >= 0")
+        if abs(float(w.sum()) - 1.0) > 1e-9:
+            raise ValidationError("weights", f"must sum to 1, got {float(w.sum())!r}")
+        with np.errstate(divide="ignore"):
+            log_w = np.log(w)
+        self.log: FloatArray = np.repeat(log_w[None, :], int(n_learners), axis=0)
+
+    @property
+    def n_types(self) -> int:
+        """Number of types ``K``."""
+        return int(self.log.shape[1])
+
+    def probabilities(self) -> FloatArray:
+        """``P(k | N)``, ``(B, K)``."""
+        top = self.log.max(axis=1, keepdims=True)
+        p = np.exp(self.log - top)
+        return np.asarray(p / p.sum(axis=1, keepdims=True), dtype=np.float64)
+
+    def add(self, cells: Change, rows: Change) -> None:
+        """Integrate samples, given per changed cell and per changed row as ``(learner,
+        count before, weight added, alpha of every type (K, m))``."""
+        from scipy.special import gammaln  # here: scipy costs ~0.2 s to import
+
+        for (learner, before, added, alpha), sign in ((cells, 1.0), (rows, -1.0)):
+            delta = gammaln(before + added + alpha) - gammaln(before + alpha)
+            np.add.at(self.log, learner, sign * delta.T)
+
+    def mix(self, type_base: FloatArray) -> FloatArray:
+        """``sum_k P(k | N)[b] * type_base[k]``, ``(B, n)``, type after type: every learner's
+        row is the same whatever the batch (a matrix product's blocking depends on shapes)."""
+        post = self.probabilities()
+        out = post[:, :1] * type_base[0]
+        for k in range(1, type_base.shape[0]):
+            out = out + post[:, k : k + 1] * type_base[k]
+        return np.asarray(out, dtype=np.float64)
+
+    def copy(self) -> TypePosterior:
+        """An independent copy."""
+        new = TypePosterior.__new__(TypePosterior)
+        new.log = self.log.copy()
+        return new
 
 
 class PriorCounts(TransitionCounts):
@@ -202,40 +261,28 @@ class MixtureCounts(PriorCounts):
         al = _check_base(alpha, (n_types, block), "alpha")
         if np.any(al <= 0):
             raise ValidationError("alpha", "must be > 0")
-        w = _check_base(weights, (n_types,), "weights")
-        if abs(float(w.sum()) - 1.0) > 1e-9:
-            raise ValidationError("weights", f"must sum to 1, got {float(w.sum())!r}")
+        if np.asarray(weights).shape != (n_types,):
+            raise ValidationError("weights", f"must be {n_types} weights")
+        self._types = TypePosterior(weights, 1 if batch is None else int(batch))
         self._type_base = tb
         self._alpha = al
         self._alpha_row = al.reshape(n_types, n_states * n_actions, n_states).sum(axis=2)
-        with np.errstate(divide="ignore"):
-            log_w = np.log(w)
-        n_learners = 1 if batch is None else int(batch)
-        self._log_post: FloatArray = np.repeat(log_w[None, :], n_learners, axis=0)
-        base = mix_types(self._posterior(), tb)
+        base = self._types.mix(tb)
         super().__init__(n_states, n_actions, k_keys, base if batch else base[0], prior, batch)
 
     @property
     def n_types(self) -> int:
         """Number of types ``K``."""
-        return int(self._type_base.shape[0])
-
-    def _posterior(self) -> FloatArray:
-        lp = self._log_post
-        top = lp.max(axis=1, keepdims=True)
-        p = np.exp(lp - top)
-        return np.asarray(p / p.sum(axis=1, keepdims=True), dtype=np.float64)
+        return self._types.n_types
 
     def type_posterior(self) -> FloatArray:
         """``P(k | N)`` of every learner, ``batch + (K,)``."""
-        p = self._posterior()
+        p = self._types.probabilities()
         return p if self._batched else p[0]
 
     def _after_record(
         self, b: IntArray, s: IntArray, a: IntArray, s2: IntArray, w: FloatArray
     ) -> None:
-        from scipy.special import gammaln  # here: scipy costs ~0.2 s to import
-
         n_s, n_a = self._S, self._A
         block = n_s * n_a * n_s
         cell = (s * n_a + a) * n_s + s2
@@ -248,21 +295,19 @@ class MixtureCounts(PriorCounts):
         found[inside] = own_keys[pos[inside]] == ukeys[inside]
         n_before = np.zeros(ukeys.size)
         n_before[found] = own_counts[pos[found]]
-        alpha = self._alpha[:, ukeys % block]  # (K, m)
-        d_cell = gammaln(n_before + uw + alpha) - gammaln(n_before + alpha)
         rows = b * (n_s * n_a) + s * n_a + a
         urows, rinv = np.unique(rows, return_inverse=True)
         rw = np.bincount(rinv, weights=w, minlength=urows.size)
         n0 = self._own._visits.reshape(-1)[urows]
-        alpha0 = self._alpha_row[:, urows % (n_s * n_a)]
-        d_row = gammaln(n0 + rw + alpha0) - gammaln(n0 + alpha0)
-        np.add.at(self._log_post, ukeys // block, d_cell.T)
-        np.add.at(self._log_post, urows // (n_s * n_a), -d_row.T)
+        self._types.add(
+            (ukeys // block, n_before, uw, self._alpha[:, ukeys % block]),
+            (urows // (n_s * n_a), n0, rw, self._alpha_row[:, urows % (n_s * n_a)]),
+        )
         super()._after_record(b, s, a, s2, w)
-        self._base = mix_types(self._posterior(), self._type_base)
+        self._base = self._types.mix(self._type_base)
         self._rebuild()
 
     def _copy_extra(self, new: TransitionCounts) -> None:
         super()._copy_extra(new)
         assert isinstance(new, MixtureCounts)
-        new._log_post = self._log_post.copy()
+        new._types = self._types.copy()

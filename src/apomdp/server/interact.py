@@ -236,9 +236,10 @@ def population_line(p: SessionPopulation) -> str:
         f"population {p.name}: prior fit from {_many(p.members, 'session')} "
         f"({p.member_steps} steps; {what})"
     )
-    if p.type_posterior is not None and len(p.type_posterior) > 1:
-        best = max(range(len(p.type_posterior)), key=lambda k: p.type_posterior[k])
-        line += f"; most likely type {best + 1} ({100 * p.type_posterior[best]:.0f}%)"
+    post = p.type_posterior
+    if post is not None and len(post) > 1:
+        best = max(range(len(post)), key=lambda k: post[k])
+        line += f"; most likely type {best + 1} ({100 * post[best]:.0f}%)"
     return line
 
 
