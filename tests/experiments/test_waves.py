@@ -134,3 +134,18 @@ def test_a_factored_learner_gets_a_factored_prior(monkeypatch):
     monkeypatch.setattr(runner_module, "small_job", lambda _c: False)
     with LocalRunner(workers=2, max_chunk=4) as r:
         same(one, r.run(c))
+
+
+def test_the_fits_between_waves_count_towards_the_memory_budget():
+    from apomdp.experiments.budget import FIT_COPIES, prior_fit_bytes
+    from apomdp.simulation.scenarios import full
+
+    c = cond(scenario=full(), trials=1000, iterations=3)
+    assert prior_fit_bytes(c) == 1000 * 8 * 243 * 243 * 8 * FIT_COPIES
+    assert prior_fit_bytes(cond(population_prior="none")) == 0
+    factored = cond(scenario=full(), trials=1000, iterations=3, learning=Learning(factored=True))
+    assert prior_fit_bytes(factored) == 1000 * 360 * 8 * FIT_COPIES
+    with pytest.raises(ValidationError) as e:
+        LocalRunner(workers=1, memory=2 << 30).check(c)
+    assert e.value.field == "population_prior" and "--factored" in str(e.value)
+    assert LocalRunner(workers=1, memory=2 << 30).check(factored) >= 1

@@ -46,8 +46,33 @@ def batch_memory(condition: Condition, batch: int) -> MemoryEstimate:
 
 
 def results_bytes(condition: Condition) -> int:
-    """The estimated memory of the finished condition's results (all trials' series)."""
-    return condition.trials * (condition.iterations + 1) * RESULT_WORDS * 8
+    """The estimated memory of the finished condition's results (all trials' series), and
+    with a population prior the finished users' counts and the fits between waves."""
+    return condition.trials * (condition.iterations + 1) * RESULT_WORDS * 8 + prior_fit_bytes(
+        condition
+    )
+
+
+#: Copies of the users' counts a population prior's fit holds at once (the stacked counts,
+#: the fit's float view and row sums, the mixture's k-means features and E-step products).
+FIT_COPIES = 4
+
+
+def prior_fit_bytes(condition: Condition) -> int:
+    """The finished users' counts a population prior is fit from, with the fit's working copies:
+    ``trials`` users of ``A * S**2`` cells (flat) or of the factor cells (factored); 0 without
+    a population prior."""
+    if not condition.waves:
+        return 0
+    sc = condition.scenario
+    learning = condition.setup.learning
+    if learning.factored:
+        from apomdp.core.factored_prior import FactorLayout
+
+        cells = FactorLayout(sc.space, sc.n_actions, learning.parents).n_cells
+    else:
+        cells = sc.n_actions * sc.n_states * sc.n_states
+    return condition.trials * cells * 8 * FIT_COPIES
 
 
 def trials_per_batch(
@@ -63,6 +88,15 @@ def trials_per_batch(
         trial does not fit (with the estimate and the budget).
     """
     results = results_bytes(condition)
+    fits = prior_fit_bytes(condition)
+    if fits and results > budget:
+        raise ValidationError(
+            "population_prior",
+            f"{condition.trials} users' counts of {condition.scenario.n_states} states x "
+            f"{condition.scenario.n_actions} actions: fitting the prior between waves needs "
+            f"about {human(fits)}, over the memory budget of {human(budget)} (--max-memory); "
+            "--factored learns and fits on far fewer cells",
+        )
     if results > budget:
         raise ValidationError(
             "trials",
@@ -80,12 +114,12 @@ def trials_per_batch(
             f"over the {human(per_worker)} a worker may use of the budget of {human(budget)} "
             "(--max-memory)",
         )
-    fits = 1
+    best = 1
     hi = min(largest, condition.trials)
-    while fits < hi:  # the estimate grows with the batch: the largest batch that fits
-        mid = (fits + hi + 1) // 2
+    while best < hi:  # the estimate grows with the batch: the largest batch that fits
+        mid = (best + hi + 1) // 2
         if batch_memory(condition, mid).total <= per_worker:
-            fits = mid
+            best = mid
         else:
             hi = mid - 1
-    return fits
+    return best
