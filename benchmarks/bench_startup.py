@@ -4,17 +4,35 @@ Each command runs as a fresh process (what a user types), ``--repeat`` times aft
 run (so the OS file cache and numba's on-disk cache are warm); the best and the median wall
 time are printed, with the targets of the issue.
 
-Run:  python benchmarks/bench_startup.py [--repeat 5]
+Two rows are about ``apomdp solve Tiger.pomdp --json``: warm (numba's cache built by the
+warm-up run) and cold (the first solve after a fresh install: ``NUMBA_CACHE_DIR`` pointed at a
+new empty directory for every run, so every kernel the solve needs is compiled); the cold row
+also says what the progress notes on stderr said. APPL's figure for Tiger is printed beside
+them: ``pomdpsol``'s wall time if it is on ``PATH`` (or ``$APPL_POMDPSOL``), otherwise its
+solve time from ``references.json``.
+
+Python's bytecode cache is used as an installed package has it (``pip`` compiles it): the runs
+write it under a temporary ``PYTHONPYCACHEPREFIX``, leaving the source tree alone, even when
+``PYTHONDONTWRITEBYTECODE`` is set; ``--no-bytecode`` measures without it (every module is
+compiled from source in every process).
+
+``--stages`` also times a warm solve's stages inside one process (importing the CLI, numba,
+numba's CPU target, loading the kernels, solving), the profile of what the warm row spends.
+
+Run:  python benchmarks/bench_startup.py [--repeat 5] [--cold-repeat 2] [--only solve] [--stages]
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import platform
+import shutil
 import statistics
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -22,10 +40,12 @@ from problems import BENCH
 
 APOMDP = [str(Path(sys.executable).with_name("apomdp"))]  # the console script a user runs
 SIM = ["simulate", "--scenario", "reduced", "--iterations", "100", "--seed", "0"]
+TIGER = BENCH / "Tiger.pomdp"
+SOLVE = ["solve", str(TIGER), "--json"]
 
 CASES: list[tuple[str, list[str], str]] = [
     ("apomdp --help", ["--help"], "<= 0.3 s"),
-    ("solve Tiger.pomdp --json", ["solve", str(BENCH / "Tiger.pomdp"), "--json"], "<= 0.5 s"),
+    ("solve Tiger.pomdp --json (warm cache)", SOLVE, "<= 0.5 s"),
     ("simulate 1000 trials, default workers", [*SIM, "--trials", "1000"], "<= 1 worker"),
     ("simulate 1000 trials, --workers 1", [*SIM, "--trials", "1000", "--workers", "1"], ""),
     ("simulate 50 trials, default workers", [*SIM, "--trials", "50"], "<= 1 worker"),
@@ -33,26 +53,160 @@ CASES: list[tuple[str, list[str], str]] = [
 ]
 
 
-def wall(argv: list[str]) -> float:
-    """Seconds until ``apomdp ARGV`` exits (it must succeed)."""
+def wall(argv: list[str], env: dict[str, str] | None = None) -> tuple[float, str]:
+    """Seconds until ``argv`` exits (it must succeed), and what it wrote on stderr."""
     t0 = time.perf_counter()
-    subprocess.run([*APOMDP, *argv], check=True, stdout=subprocess.DEVNULL)
-    return time.perf_counter() - t0
+    done = subprocess.run(
+        argv, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=env
+    )
+    return time.perf_counter() - t0, done.stderr
+
+
+def row(name: str, times: list[float], target: str) -> None:
+    """One line: the best and the median of ``times``."""
+    print(f"{name:42s} {min(times):7.3f}s {statistics.median(times):7.3f}s   {target}")
+
+
+def cold_solve(repeat: int, env: dict[str, str]) -> None:
+    """The Tiger solve with an empty numba cache each time: every kernel it needs compiles."""
+    times, notes = [], []
+    for _ in range(repeat):
+        cache = tempfile.mkdtemp(prefix="apomdp-numba-cold-")
+        try:
+            secs, err = wall([*APOMDP, *SOLVE], {**env, "NUMBA_CACHE_DIR": cache})
+        finally:
+            shutil.rmtree(cache, ignore_errors=True)
+        times.append(secs)
+        notes = [line for line in err.splitlines() if ": note: " in line]
+    row("solve Tiger.pomdp --json (cold cache)", times, "<= 10 s, saying what it does")
+    if notes:
+        print(f"{'':42s} stderr said ({len(notes)} notes): {notes[0].split(': note: ')[1]}")
+        print(f"{'':42s}   ... {notes[-1].split(': note: ')[1]}")
+    else:
+        print(f"{'':42s} stderr said nothing about compiling")
+
+
+#: A warm Tiger solve in stages, timed in a fresh process (what the warm solve row spends).
+STAGES_CODE = """
+import json, sys, time
+t = [time.perf_counter()]
+import apomdp.cli.main  # the CLI and its verbs (numpy, the formats, the output helpers)
+t.append(time.perf_counter())
+import numba
+t.append(time.perf_counter())
+import scipy.linalg.cython_blas  # numba's BLAS check imports it when its CPU target starts
+t.append(time.perf_counter())
+from numba.core.registry import cpu_target
+cpu_target.target_context.refresh()  # numba's typing and lowering registries
+t.append(time.perf_counter())
+from apomdp.solvers.sarsop import SARSOPSolver, compile_kernels
+t.append(time.perf_counter())
+compile_kernels()  # loads the SARSOP kernels from numba's cache
+t.append(time.perf_counter())
+from apomdp.formats.pomdp_file import read_pomdp
+SARSOPSolver(precision=1e-3).solve(read_pomdp(sys.argv[1]).model)
+t.append(time.perf_counter())
+print(json.dumps([b - a for a, b in zip(t, t[1:])]))
+"""
+STAGES = (
+    "import the CLI (apomdp.cli.main)",
+    "import numba",
+    "import scipy.linalg (numba's BLAS check)",
+    "numba CPU target registries",
+    "import apomdp.solvers.sarsop",
+    "load the SARSOP kernels (numba cache)",
+    "read Tiger.pomdp and solve",
+)
+
+
+def stages(repeat: int, env: dict[str, str]) -> None:
+    """Where a warm solve's time goes: each stage's best and median over ``repeat`` runs."""
+    runs, walls = [], []
+    argv = [sys.executable, "-c", STAGES_CODE, str(TIGER)]
+    for _ in range(repeat + 1):
+        t0 = time.perf_counter()
+        out = subprocess.run(argv, check=True, capture_output=True, text=True, env=env).stdout
+        walls.append(time.perf_counter() - t0)
+        runs.append(json.loads(out))
+    runs, walls = runs[1:], walls[1:]  # (the first run warms the caches)
+    print("warm solve in stages (a fresh process each run):")
+    for i, name in enumerate(STAGES):
+        row(f"  {name}", [r[i] for r in runs], "")
+    rest = [w - sum(r) for w, r in zip(walls, runs, strict=True)]
+    row("  interpreter start and exit (the rest)", rest, "")
+    row("  total", walls, "")
+
+
+def appl_reference(repeat: int) -> None:
+    """APPL SARSOP on Tiger: ``pomdpsol``'s wall time if installed, else references.json."""
+    sol = os.environ.get("APPL_POMDPSOL") or shutil.which("pomdpsol")
+    if sol:
+        with tempfile.TemporaryDirectory() as d:
+            argv = [sol, str(TIGER), "--precision", "1e-3", "--timeout", "60"]
+            argv += ["-o", str(Path(d) / "out.policy")]
+            wall(argv)
+            row("APPL pomdpsol Tiger.pomdp (wall)", [wall(argv)[0] for _ in range(repeat)], "")
+        return
+    ref = BENCH / "references.json"
+    if not ref.exists():
+        print("APPL: no pomdpsol on PATH or $APPL_POMDPSOL, no references.json")
+        return
+    tiger = json.loads(ref.read_text(encoding="utf-8")).get(TIGER.name, {})
+    final = tiger.get("final", {})
+    print(
+        f"APPL (references.json; pomdpsol not installed): Tiger to gap 1e-3 in "
+        f"{final.get('cpu_seconds', float('nan')):.2f} CPU-s of solving "
+        f"(process start not included), gap reached: {tiger.get('gap_1e-3_reached')}"
+    )
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--repeat", type=int, default=5, help="timed runs per command (default 5)")
+    ap.add_argument(
+        "--cold-repeat", type=int, default=2, help="cold-cache solves (default 2, ~15 s each)"
+    )
+    ap.add_argument(
+        "--only",
+        choices=("all", "solve"),
+        default="all",
+        help="'solve': the --help and solve rows only (no simulate rows)",
+    )
+    ap.add_argument(
+        "--no-bytecode", action="store_true", help="measure without Python's bytecode cache"
+    )
+    ap.add_argument(
+        "--stages", action="store_true", help="also time the warm solve's stages in-process"
+    )
     args = ap.parse_args()
+    env = dict(os.environ)
+    pyc = None
+    if args.no_bytecode:
+        env["PYTHONDONTWRITEBYTECODE"] = "1"
+    else:
+        env.pop("PYTHONDONTWRITEBYTECODE", None)
+        pyc = tempfile.mkdtemp(prefix="apomdp-pyc-")
+        env["PYTHONPYCACHEPREFIX"] = pyc
     print(
         f"machine: {platform.machine()}, {os.cpu_count()} cores, Python "
-        f"{platform.python_version()}; best and median of {args.repeat} runs after a warm-up"
+        f"{platform.python_version()}; best and median of {args.repeat} runs after a warm-up; "
+        f"bytecode cache {'off' if args.no_bytecode else 'on'}"
     )
     print(f"{'command':42s} {'best':>8s} {'median':>8s}   target")
-    for name, argv, target in CASES:
-        wall(argv)
-        times = [wall(argv) for _ in range(args.repeat)]
-        print(f"{name:42s} {min(times):7.3f}s {statistics.median(times):7.3f}s   {target}")
+    try:
+        for name, argv, target in CASES:
+            if args.only == "solve" and argv[0] == "simulate":
+                continue
+            wall([*APOMDP, *argv], env)
+            row(name, [wall([*APOMDP, *argv], env)[0] for _ in range(args.repeat)], target)
+            if argv is SOLVE:
+                if args.stages:
+                    stages(args.repeat, env)
+                cold_solve(args.cold_repeat, env)
+                appl_reference(args.repeat)
+    finally:
+        if pyc is not None:
+            shutil.rmtree(pyc, ignore_errors=True)
 
 
 if __name__ == "__main__":

@@ -1,5 +1,7 @@
 import json
-import time
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -310,25 +312,56 @@ def test_plan_info_reports_each_solve():
     assert two["seconds"] == sum(p.seconds for p in two_plan.results)
 
 
-def test_a_slow_kernel_load_is_announced_once(monkeypatch):
-    from apomdp.solvers.sarsop import solver
+def test_a_kernel_being_compiled_is_announced_and_a_loaded_one_is_not(monkeypatch):
+    import numba as nb
 
-    said = []
-    solve = solver.SARSOPSolver.solve
+    from apomdp.solvers.sarsop import _compiling, solver
 
-    def slow_solve(self, *args, **kwargs):  # a cold cache: compiling takes a while
-        time.sleep(0.5)
-        return solve(self, *args, **kwargs)
+    @nb.njit
+    def fresh(x):  # never compiled yet: announced as it compiles
+        return x + 1
 
-    monkeypatch.setattr(solver, "_compiled", False)
-    monkeypatch.setattr(solver, "COMPILE_NOTICE_AFTER", 0.1)
-    monkeypatch.setattr(solver.SARSOPSolver, "solve", slow_solve)
+    said: list[str] = []
+    with _compiling.announce_compiles(said.append, package=__name__):
+        fresh(1)
+        fresh(2)  # compiled already: nothing more said
+    assert said[0] == _compiling.COMPILE_NOTICE
+    assert said[1].startswith("compiling kernel 1: test_sarsop.fresh (")
+    assert said[2].startswith("compiled 1 kernel(s) in ")
+    assert len(said) == 3
+    said.clear()
+    with _compiling.announce_compiles(said.append, package=__name__):
+        fresh(3)
+    assert said == []  # ready: nothing to do, nothing said
+    # the solvers' kernels, once compiled (or loaded from the cache): nothing said
+    solver.compile_kernels()
+    solver.compile_kernels(solver="pbvi")
+    monkeypatch.setattr(solver, "_ready", set())
     solver.compile_kernels(said.append)
-    assert said == [solver.COMPILE_NOTICE]
-    monkeypatch.setattr(solver.SARSOPSolver, "solve", solve)
-    solver.compile_kernels(said.append)  # ready: nothing to do, nothing said
-    monkeypatch.setattr(solver, "_compiled", False)
-    monkeypatch.setattr(solver, "COMPILE_NOTICE_AFTER", 60.0)
-    solver.compile_kernels(said.append)  # loaded from the cache well within 60 s
-    time.sleep(0.05)
-    assert said == [solver.COMPILE_NOTICE]
+    solver.compile_kernels(said.append, solver="pbvi")
+    assert said == [] and solver._ready == {"sarsop", "pbvi"}
+    with pytest.raises(ValidationError, match="solver"):
+        solver.compile_kernels(solver="qmdp")
+
+
+def test_the_warmup_compiles_each_kernel_for_the_types_a_solve_passes():
+    # in a fresh process: warm up, solve, and no kernel has a second compiled version
+    code = """
+import numba as nb
+from apomdp.solvers.pbvi import PBVISolver
+from apomdp.solvers.sarsop import SARSOPSolver, _warmup, compile_kernels, tree
+from tests.models import tiger
+
+m = tiger()
+compile_kernels()
+compile_kernels(solver="pbvi")
+SARSOPSolver(max_iterations=50).solve(m)
+SARSOPSolver(max_iterations=5).solve(m, previous=SARSOPSolver(max_iterations=5).solve(m))
+PBVISolver(max_beliefs=8).solve(m)
+for name, (dispatcher, args) in _warmup.kernel_calls(tree.Workspace(m)).items():
+    assert dispatcher.signatures == [tuple(nb.typeof(a) for a in args)], name
+"""
+    subprocess.run([sys.executable, "-c", code], check=True, cwd=Path(__file__).parents[2])
+    from apomdp.solvers.sarsop import _warmup
+
+    assert "run_trials" not in _warmup.KERNELS["pbvi"]

@@ -120,7 +120,8 @@ def cmd_solve(args: argparse.Namespace) -> int:
     if args.solver in ("sarsop", "pbvi"):
         from apomdp.solvers.sarsop import compile_kernels
 
-        compile_kernels(None if args.quiet else notice("solve"))
+        # only this solver's kernels; each one numba has to compile is announced on stderr
+        compile_kernels(None if args.quiet else notice("solve"), args.solver)
     if args.solver == "sarsop":
         sarsop = SARSOPSolver(precision=args.precision, timeout=args.timeout)
         res = sarsop.solve(model, progress=line)

@@ -85,7 +85,7 @@ class PBVISolver:
         """Solve ``model``; the result has the same type as SARSOP's."""
         if not 0.0 <= model.discount < 1.0:
             raise ValidationError("discount", f"is {model.discount}; PBVI needs 0 <= discount < 1")
-        compile_kernels()
+        compile_kernels(solver="pbvi")
         t0 = time.perf_counter()
         deadline = None if self.timeout is None else t0 + self.timeout
         ws = Workspace(model)

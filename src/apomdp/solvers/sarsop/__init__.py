@@ -31,8 +31,11 @@ Modules, in the order of the algorithm:
 - :mod:`~apomdp.solvers.sarsop.results`: :class:`SARSOPResult`, :class:`BoundsRecord`,
   :class:`SARSOPPlan`.
 
-The inner loops are compiled with numba; the first call in a fresh environment compiles them (a
-few seconds), later processes load them from the on-disk cache.
+The inner loops are compiled with numba, each kernel on its first call and only the kernels a
+solver calls (:func:`compile_kernels`, :mod:`~apomdp.solvers.sarsop._warmup`); a fresh
+environment compiles them once (announced kernel by kernel, see
+:mod:`~apomdp.solvers.sarsop._compiling`), later processes load them from the on-disk cache.
+The exact MDP bound is plain numpy.
 """
 
 # first: the kernels' on-disk cache is keyed on every module of the package (see _cache)

@@ -299,7 +299,9 @@ def backup_lower(n, model, nodes, lower, caches, scratch, cnt):  # pragma: no co
         k = cnt[N_VECTORS]
         if k >= G.shape[0]:
             return False
-        G[k, :] = scratch.alpha
+        alpha = scratch.alpha
+        for s in range(alpha.shape[0]):  # (a loop: a slice assignment compiles its error path)
+            G[k, s] = alpha[s]
         G_act[k] = a
         cnt[N_VECTORS] = k + 1
     if val > nodes.lb[n]:

@@ -27,7 +27,7 @@ import time
 import numba as nb
 import numpy as np
 
-from apomdp.solvers.sarsop.state import EPS, FloatArray, Model
+from apomdp.solvers.sarsop.state import EPS, FloatArray, IntArray, Model
 
 #: Up to this many states the MDP is solved exactly (policy iteration) for the bounds.
 EXACT_MDP_MAX_STATES = 256
@@ -44,15 +44,28 @@ def argmax(x):  # pragma: no cover
     return best
 
 
+@nb.njit(cache=True, inline="always")
+def amax(x):  # pragma: no cover
+    """``x.max()`` of a non-empty 1-D array (the first NaN if any, as numpy's), without the
+    error path for an empty one that numba's ``max`` compiles."""
+    m = x[0]
+    if np.isnan(m):
+        return m
+    for i in range(1, x.shape[0]):
+        v = x[i]
+        if np.isnan(v):
+            return v
+        if v > m:
+            m = v
+    return m
+
+
 @nb.njit(cache=True)
-def blind(model, tol, max_iter):  # pragma: no cover
-    """Blind-policy lower bound ``alpha[a, s]``, iterated upwards from ``min R / (1 - gamma)``."""
-    r_t = np.ascontiguousarray(model.r.T)
+def blind(alpha, new, r_t, model, tol, max_iter):  # pragma: no cover
+    """Iterate the blind policies' values ``alpha[a, s]`` upwards, in place (see
+    :func:`blind_policy_vectors`), until no entry moves by more than ``tol``."""
     t_ptr, t_idx, t_val = model.t_ptr, model.t_idx, model.t_val
     gamma, n_s, n_a = model.gamma, model.n_s, model.n_a
-    alpha = np.full((n_a, n_s), r_t.min() / (1.0 - gamma))
-    new = np.empty_like(alpha)
-    scale = max(1.0, np.abs(r_t).max() / (1.0 - gamma))
     for _ in range(max_iter):
         diff = 0.0
         for a in range(n_a):
@@ -66,22 +79,27 @@ def blind(model, tol, max_iter):  # pragma: no cover
                 d = abs(v - alpha[a, s])
                 if d > diff:
                     diff = d
-        alpha[:, :] = new
-        if diff <= tol * scale:
+        for a in range(n_a):
+            for s in range(n_s):
+                alpha[a, s] = new[a, s]
+        if diff <= tol:
             break
-    return alpha
 
 
 @nb.njit(cache=True)
-def fib_step(q, model, out):  # pragma: no cover
-    """One application of the fast-informed-bound operator to ``q[s, a]`` (into ``out``)."""
+def fib_step(q, model, out, acc):  # pragma: no cover
+    """One application of the fast-informed-bound operator to ``q[s, a]`` (into ``out``).
+
+    ``acc`` is an ``(O, A)`` work buffer.
+    """
     r, z, t_ptr, t_idx, t_val = model.r, model.z, model.t_ptr, model.t_idx, model.t_val
     gamma, n_s, n_a, n_o = model.gamma, model.n_s, model.n_a, model.n_o
-    acc = np.empty((n_o, n_a))
     for a in range(n_a):
         for s in range(n_s):
             row = a * n_s + s
-            acc[:, :] = 0.0
+            for o in range(n_o):
+                for a2 in range(n_a):
+                    acc[o, a2] = 0.0
             for k in range(t_ptr[row], t_ptr[row + 1]):
                 sp = t_idx[k]
                 p = t_val[k]
@@ -101,14 +119,12 @@ def fib_step(q, model, out):  # pragma: no cover
 
 
 @nb.njit(cache=True)
-def fib(q0, model, tol, max_iter):  # pragma: no cover
-    """Iterate the FIB operator downwards from an upper bound ``q0`` (each iterate valid)."""
+def fib(q, new, acc, model, tol, max_iter):  # pragma: no cover
+    """Iterate the FIB operator downwards from an upper bound ``q``, in place (each iterate
+    valid), until no entry moves by more than ``tol``."""
     n_s, n_a = model.n_s, model.n_a
-    q = q0.copy()
-    new = np.empty_like(q)
-    scale = max(1.0, np.abs(q).max())
     for _ in range(max_iter):
-        fib_step(q, model, new)
+        fib_step(q, model, new, acc)
         diff = 0.0
         for s in range(n_s):
             for a in range(n_a):
@@ -119,53 +135,8 @@ def fib(q0, model, tol, max_iter):  # pragma: no cover
                 if d > diff:
                     diff = d
                 q[s, a] = v
-        if diff <= tol * scale:
+        if diff <= tol:
             break
-    return q
-
-
-@nb.njit(cache=True)
-def mdp_q(model, max_iter):  # pragma: no cover
-    """Exact ``Q[s, a]`` of the underlying MDP by policy iteration (dense evaluation)."""
-    r, t_ptr, t_idx, t_val = model.r, model.t_ptr, model.t_idx, model.t_val
-    gamma, n_s, n_a = model.gamma, model.n_s, model.n_a
-    pi = np.zeros(n_s, dtype=np.int64)
-    for s in range(n_s):
-        best = 0
-        for a in range(1, n_a):
-            if r[s, a] > r[s, best]:
-                best = a
-        pi[s] = best
-    q = np.zeros((n_s, n_a))
-    for _ in range(max_iter):
-        m = np.eye(n_s)
-        rhs = np.empty(n_s)
-        for s in range(n_s):
-            a = pi[s]
-            row = a * n_s + s
-            for k in range(t_ptr[row], t_ptr[row + 1]):
-                m[s, t_idx[k]] -= gamma * t_val[k]
-            rhs[s] = r[s, a]
-        v = np.linalg.solve(m, rhs)
-        changed = False
-        for s in range(n_s):
-            for a in range(n_a):
-                row = a * n_s + s
-                acc = 0.0
-                for k in range(t_ptr[row], t_ptr[row + 1]):
-                    acc += t_val[k] * v[t_idx[k]]
-                q[s, a] = r[s, a] + gamma * acc
-            cur = q[s, pi[s]]
-            best = pi[s]
-            for a in range(n_a):
-                if q[s, a] > q[s, best] + 1e-10 * (1.0 + abs(cur)):
-                    best = a
-            if best != pi[s]:
-                pi[s] = best
-                changed = True
-        if not changed:
-            break
-    return q
 
 
 @nb.njit(cache=True, inline="always")
@@ -252,22 +223,85 @@ def sawtooth_children(n, first, stop, model, upper, caches, scratch):  # pragma:
 
 # ----------------------------------------------------------------- initial bounds
 def blind_policy_vectors(model: Model) -> FloatArray:
-    """Blind-policy lower bound vectors ``(A, S)``."""
-    return np.asarray(blind(model, 1e-9, 5000), dtype=np.float64)
+    """Blind-policy lower bound vectors ``(A, S)``, iterated upwards from ``min R / (1 - gamma)``
+    (compiled: :func:`blind`)."""
+    r_t = np.ascontiguousarray(model.r.T)
+    gamma = model.gamma
+    alpha = np.full((model.n_a, model.n_s), float(r_t.min()) / (1.0 - gamma))
+    scale = max(1.0, float(np.abs(r_t).max()) / (1.0 - gamma))
+    blind(alpha, np.empty_like(alpha), r_t, model, 1e-9 * scale, 5000)
+    return alpha
+
+
+def _padded_csr(model: Model) -> tuple[IntArray, IntArray, FloatArray]:
+    """The CSR rows of ``T`` as ``(lengths, idx, val)``, ``idx[row, j]``/``val[row, j]`` the
+    ``j``-th entry of ``row`` (zeros past its length)."""
+    t_ptr = model.t_ptr
+    lengths = np.diff(t_ptr)
+    width = max(1, int(lengths.max(initial=0)))
+    rows = np.repeat(np.arange(lengths.shape[0]), lengths)
+    pos = np.arange(t_ptr[-1]) - t_ptr[rows]
+    idx = np.zeros((lengths.shape[0], width), dtype=np.int64)
+    val = np.zeros((lengths.shape[0], width))
+    idx[rows, pos] = model.t_idx
+    val[rows, pos] = model.t_val
+    return lengths, idx, val
+
+
+def _mdp_q(model: Model, max_iter: int) -> FloatArray:
+    """Exact ``Q[s, a]`` of the underlying MDP by policy iteration (dense evaluation).
+
+    Plain numpy, once per solve: milliseconds up to :data:`EXACT_MDP_MAX_STATES` states (9 ms
+    on Hallway2's 92, 0.7 ms compiled), where compiling ``np.linalg.solve`` took 3.6 s on a
+    cold cache. The numbers are a compiled loop's, bit for bit: each policy is evaluated with
+    LAPACK's ``dgesv`` (scipy's, the routine numba's ``np.linalg.solve`` calls) and each row's
+    successor sum runs over the row's entries in order.
+    """
+    from scipy.linalg import lapack  # imported already with numba (its BLAS check)
+
+    r, gamma, n_s, n_a = model.r, model.gamma, model.n_s, model.n_a
+    lengths, idx, val = _padded_csr(model)
+    states = np.arange(n_s)
+    pi = np.argmax(r, axis=1)  # the first best immediate reward
+    q = np.zeros((n_s, n_a))
+    for _ in range(max_iter):
+        rows = pi * n_s + states
+        m = np.eye(n_s)
+        for j in range(int(lengths[rows].max(initial=0))):
+            on = lengths[rows] > j
+            m[states[on], idx[rows[on], j]] -= gamma * val[rows[on], j]
+        _, _, v, info = lapack.dgesv(m, r[states, pi])
+        if info != 0:
+            raise np.linalg.LinAlgError("Matrix is singular to machine precision.")
+        acc = np.zeros(n_a * n_s)
+        for j in range(idx.shape[1]):
+            acc += val[:, j] * v[idx[:, j]]
+        q = np.ascontiguousarray(r + gamma * acc.reshape(n_a, n_s).T)
+        cur = q[states, pi]
+        tol = 1e-10 * (1.0 + np.abs(cur))
+        best = pi.copy()
+        for a in range(n_a):
+            best[q[:, a] > q[states, best] + tol] = a
+        if np.array_equal(best, pi):
+            break
+        pi = best
+    return q
 
 
 def exact_mdp_q(model: Model) -> FloatArray | None:
     """Exact ``Q`` of the underlying MDP for small models (``None`` above the size limit)."""
     if model.n_s > EXACT_MDP_MAX_STATES:
         return None
-    return np.asarray(mdp_q(model, 1000), dtype=np.float64)
+    return _mdp_q(model, 1000)
 
 
 def fast_informed_bound(model: Model, start: FloatArray, deadline: float | None) -> FloatArray:
     """Iterate the FIB operator down from the upper bound ``start`` until converged or late."""
     q = start
+    acc = np.empty((model.n_o, model.n_a))
     for _ in range(200):
-        new = fib(q, model, 1e-9, 25)
+        new = np.array(q, dtype=np.float64, order="C")
+        fib(new, np.empty_like(new), acc, model, 1e-9 * max(1.0, float(np.abs(new).max())), 25)
         done = float(np.abs(new - q).max()) <= 1e-9 * max(1.0, float(np.abs(q).max()))
         q = new
         if done or (deadline is not None and time.perf_counter() > deadline):
@@ -303,7 +337,7 @@ def initial_upper_bound(
         # q + r / (1 - gamma) is a fixed point bound (H shifts constants by gamma).
         q = previous_fib
         hq = np.empty_like(q)
-        fib_step(q, model, hq)
+        fib_step(q, model, hq, np.empty((model.n_o, model.n_a)))
         excess = max(0.0, float((hq - q).max()))
         start = q + excess / (1.0 - g)
     else:

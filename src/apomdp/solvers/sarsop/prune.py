@@ -80,7 +80,8 @@ def _keep_vectors(keep, lower):  # pragma: no cover
         if keep[k]:
             new_index[k] = j
             if j != k:
-                G[j, :] = G[k, :]
+                for s in range(G.shape[1]):  # (a loop: a slice copy compiles its error path)
+                    G[j, s] = G[k, s]
                 G_act[j] = G_act[k]
             j += 1
     before[k_end] = j

@@ -32,7 +32,7 @@ import numba as nb
 import numpy as np
 
 from apomdp.solvers.sarsop.backup import backup, refresh
-from apomdp.solvers.sarsop.bounds import argmax
+from apomdp.solvers.sarsop.bounds import amax, argmax
 from apomdp.solvers.sarsop.prune import prune
 from apomdp.solvers.sarsop.state import (
     CORNER_EPS,
@@ -116,13 +116,13 @@ def sample_path(
             refresh(n, model, nodes, lower, upper, caches, scratch, cnt)
         path[length] = n
         length += 1
-        n_lb = max(lb[n], qlb[n].max())
-        n_ub = min(ub[n], qub[n].max())
+        n_lb = max(lb[n], amax(qlb[n]))
+        n_ub = min(ub[n], amax(qub[n]))
         width = eps * gamma ** (-t)
         if deep_enough(n_lb, n_ub, lo, hi, width, params.kappa) or t >= params.max_depth:
             break
         a = argmax(qub[n])
-        q_lo = qlb[n].max()
+        q_lo = amax(qlb[n])
         o = choose_observation(n, a, width, gamma, caches)
         if o < 0:
             break
@@ -205,8 +205,8 @@ def run_trials(
         # (np.int64, np.bool_: typed like the callers' variables, so that numba compiles
         # one version of these kernels, not another for the literal constant)
         refresh(np.int64(0), model, nodes, lower, upper, caches, scratch, cnt)
-        root_lb = max(lb[0], qlb[0].max())
-        root_ub = min(ub[0], qub[0].max())
+        root_lb = max(lb[0], amax(qlb[0]))
+        root_ub = min(ub[0], amax(qub[0]))
         lb[0] = root_lb
         ub[0] = root_ub
         if root_ub - root_lb <= params.precision:

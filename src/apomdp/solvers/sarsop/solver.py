@@ -19,7 +19,6 @@ at the start, about every 0.2 s, on convergence and at the end.
 
 from __future__ import annotations
 
-import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -32,6 +31,8 @@ from apomdp.core.policy import AlphaVectorPolicy
 from apomdp.core.transitions import TransitionOperator
 from apomdp.errors import ValidationError
 from apomdp.solvers.mdp import PolicyIteration
+from apomdp.solvers.sarsop._compiling import COMPILE_NOTICE, announce_compiles
+from apomdp.solvers.sarsop._warmup import KERNELS, compile_kernels_named, tiny_pomdp
 from apomdp.solvers.sarsop.backup import root_bounds
 from apomdp.solvers.sarsop.bounds import (
     EXACT_MDP_MAX_STATES,
@@ -57,6 +58,7 @@ from apomdp.solvers.sarsop.tree import Workspace
 from apomdp.solvers.stopping import check_stall_rule
 
 __all__ = [
+    "COMPILE_NOTICE",
     "EXACT_MDP_MAX_STATES",
     "MAX_DEPTH",
     "BoundsRecord",
@@ -69,48 +71,43 @@ __all__ = [
 #: Largest number of trials in one compiled batch.
 MAX_BATCH = 1 << 16
 
-_compiled = False
+#: The solvers whose kernels this process has compiled or loaded (see :func:`compile_kernels`).
+_ready: set[str] = set()
 
 
-#: What :func:`compile_kernels` tells its ``notice`` when loading takes longer than
-#: :data:`COMPILE_NOTICE_AFTER` seconds (the kernels are being compiled, not loaded).
-COMPILE_NOTICE = (
-    "compiling the SARSOP kernels (once per installation and version, about 20 s on 2 cores; "
-    "later runs load them from numba's cache)"
-)
-COMPILE_NOTICE_AFTER = 1.0
+def compile_kernels(notice: Callable[[str], None] | None = None, solver: str = "sarsop") -> None:
+    """Compile (or load from numba's cache) the kernels ``solver`` calls, and only those.
 
-
-def compile_kernels(notice: Callable[[str], None] | None = None) -> None:
-    """Compile (or load from numba's cache) the kernels by solving a 2-state POMDP once.
-
-    :meth:`SARSOPSolver.solve` calls it before starting its clock, so compilation never eats
-    into a time limit.
+    They are compiled for the argument types every solve passes (those of a 2-state
+    workspace), without running them. :meth:`SARSOPSolver.solve` (and PBVI's) calls it before
+    starting its clock, so compilation never eats into a time limit. A PBVI solve never
+    compiles SARSOP's trials (see :data:`~apomdp.solvers.sarsop._warmup.KERNELS`).
 
     Parameters
     ----------
     notice
-        Called once with :data:`COMPILE_NOTICE` if the kernels are not ready within
-        :data:`COMPILE_NOTICE_AFTER` seconds (a cold cache), e.g. to tell a waiting user.
+        Called with :data:`~apomdp.solvers.sarsop._compiling.COMPILE_NOTICE` and then one line
+        per kernel as numba starts compiling it (a cold cache), e.g. to tell a waiting user;
+        nothing is said when the kernels load from the cache.
+    solver
+        ``"sarsop"`` or ``"pbvi"``: whose kernels.
+
+    Raises
+    ------
+    ValidationError
+        If ``solver`` is neither.
     """
-    global _compiled
-    if _compiled:
+    if solver in _ready:
         return
-    timer = None
-    if notice is not None:
-        timer = threading.Timer(COMPILE_NOTICE_AFTER, notice, (COMPILE_NOTICE,))
-        timer.daemon = True
-        timer.start()
+    if solver not in KERNELS:
+        raise ValidationError("solver", f"must be one of {', '.join(KERNELS)}, got {solver!r}")
+    _ready.add(solver)
     try:
-        t = np.broadcast_to(np.eye(2), (2, 2, 2)).copy()
-        z = np.full((2, 2, 2), 0.5)
-        z[0] = [[0.8, 0.2], [0.2, 0.8]]
-        tiny = TabularPOMDP(t, np.array([[0.0, 1.0], [1.0, 0.0]]), z, 0.9)
-        _compiled = True
-        SARSOPSolver(precision=1e-2, max_iterations=20).solve(tiny)
-    finally:
-        if timer is not None:
-            timer.cancel()
+        with announce_compiles(notice):
+            compile_kernels_named(KERNELS[solver], Workspace(tiny_pomdp()))
+    except BaseException:
+        _ready.discard(solver)
+        raise
 
 
 def _next_batch(batch: int, elapsed: float) -> int:
