@@ -82,3 +82,34 @@ def test_a_missing_ray_is_a_clear_error(monkeypatch):
     monkeypatch.setitem(sys.modules, "ray", None)
     with pytest.raises(MissingExtraError, match=re.escape("pip install 'apomdp[ray]'")):
         RayRunner().__enter__()
+
+
+POPULATION_SPEC = """
+name = "ray-population"
+seed = 5
+[[grid]]
+users = "population"
+types = 2
+population_prior = ["pooled", "mixture"]
+wave = 4
+trials = 10
+iterations = 12
+"""
+
+
+@pytest.mark.ray
+def test_ray_runs_waves_like_the_local_runner(ray):
+    from apomdp.experiments.ray_runner import RayRunner
+
+    spec = parse_spec(POPULATION_SPEC, "ray-population.toml")
+    calls = []
+    with RayRunner(max_chunk=3) as remote:
+        far = [remote.run(c, lambda d, t: calls.append((d, t))) for c in spec.conditions]
+    with LocalRunner(workers=1) as local:
+        near = [local.run(c) for c in spec.conditions]
+    for a, b in zip(far, near, strict=True):
+        same(a, b)
+        assert a.waves == b.waves and len(a.waves) == 3
+        assert a.waves[1]["prior"]["users"] == 4
+    assert calls[-1] == (10 * 12, 10 * 12)
+    assert all(0 <= d <= t for d, t in calls)
