@@ -387,3 +387,20 @@ def test_the_prior_counts_towards_the_session_memory_limit(make, tmp_path):
         population_session(tight)
     assert tight.store.session_ids() == [first]
     population_session(tight, population_prior="none")  # joins without the prior: fits
+
+
+def test_a_fit_too_large_for_a_creation_is_refused_naming_the_option(make, monkeypatch):
+    from apomdp.server import populations
+
+    svc = make()
+    rng = np.random.default_rng(6)
+    for _ in range(2):
+        walk(svc, population_session(svc), rng, 5)
+    # 2 members x 243 cells x 8 bytes x 4 copies = 15,552 bytes
+    monkeypatch.setattr(populations, "MAX_FIT_BYTES", 15_000)
+    with pytest.raises(ValidationError) as e:
+        population_session(svc)
+    assert e.value.field == "population_prior" and "factored" in str(e.value)
+    assert len(svc.list()) == 2  # nothing recorded
+    monkeypatch.setattr(populations, "MAX_FIT_BYTES", 15_552)
+    population_session(svc)

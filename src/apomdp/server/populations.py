@@ -41,6 +41,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from apomdp.agent.memory import human
 from apomdp.config.kinds import shown
 from apomdp.core.counts import DEFAULT_PRIOR
 from apomdp.core.factored_prior import FactorLayout
@@ -48,6 +49,7 @@ from apomdp.core.learners import Learning
 from apomdp.core.population_prior import PopulationPrior, fit_population_prior, user_counts
 from apomdp.core.spaces import StateSpace
 from apomdp.errors import ValidationError
+from apomdp.experiments.budget import FIT_COPIES
 from apomdp.experiments.waves import PRIOR_SPAWN_KEY
 from apomdp.server.errors import NotFound
 from apomdp.server.store import Membership, MemberSteps, Store
@@ -129,6 +131,32 @@ def member_counts(
             else layout.user_counts(states, actions)[0]
         )
     return out, tuple((m.id, len(m.states)) for m in used)
+
+
+#: Most memory a prior's fit may take at a session's creation (the members' counts and the
+#: fit's working copies, :data:`~apomdp.experiments.budget.FIT_COPIES` of them).
+MAX_FIT_BYTES = 1 << 30
+
+
+def check_fit_size(
+    members: int, n_states: int, n_actions: int, layout: FactorLayout | None
+) -> None:
+    """Refuse a fit whose members' counts would not fit :data:`MAX_FIT_BYTES`.
+
+    Raises
+    ------
+    ValidationError
+        Naming ``population_prior``, with the estimate and what would fit.
+    """
+    cells = n_actions * n_states * n_states if layout is None else layout.n_cells
+    need = members * cells * 8 * FIT_COPIES
+    if need > MAX_FIT_BYTES:
+        hint = "; a factored learner (factored) fits on far fewer cells" if layout is None else ""
+        raise ValidationError(
+            "population_prior",
+            f"fitting from {members} sessions of {n_states} states x {n_actions} actions needs "
+            f"about {human(need)}, over the {human(MAX_FIT_BYTES)} a creation may use{hint}",
+        )
 
 
 def layout_of(learning: Learning, space: StateSpace, n_actions: int) -> FactorLayout | None:
@@ -303,7 +331,9 @@ def join(
         )
     if kind == "none":
         return Membership(name, kind, n_states, n_actions), None
-    counts, members = member_counts(store.population_steps(name), n_states, n_actions, layout)
+    steps = store.population_steps(name)
+    check_fit_size(sum(len(m.states) >= 2 for m in steps), n_states, n_actions, layout)
+    counts, members = member_counts(steps, n_states, n_actions, layout)
     if not members:  # the first session of its population: the flat prior
         return Membership(name, kind, n_states, n_actions), None
     fit_seed = int(seed) if seed is not None else secrets.randbits(63)
