@@ -11,6 +11,8 @@ so that it costs little CPU next to the server on a small machine; ``--client ht
 threads with :class:`apomdp.client.Client` instead.
 
 Run:  python benchmarks/bench_server.py [--quick] [--clients 16] [--steps 2000]
+      python benchmarks/bench_server.py --clients 64 --rate 600 --steps 300
+      python benchmarks/bench_server.py --server-arg=--planner-threads=2   # threads, not processes
 """
 
 from __future__ import annotations
@@ -69,6 +71,21 @@ def process_cpu(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
+def children_cpu(pid: int) -> float:
+    """CPU seconds of the live child processes of ``pid`` (the planner worker processes) and
+    of its children already waited for (Linux /proc)."""
+    total = 0.0
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+            if int(fields[1]) == pid:
+                total += process_cpu(int(stat.parent.name))
+        except OSError:
+            continue
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return total + (int(fields[13]) + int(fields[14])) / os.sysconf("SC_CLK_TCK")
+
+
 def start_profile(pid: int, out: Path) -> subprocess.Popen[bytes] | None:
     """py-spy sampling the server's threads into ``out`` (collapsed stacks), if installed."""
     spy = Path(sys.executable).with_name("py-spy")
@@ -103,6 +120,11 @@ def print_profile(text: str, top: int = 16) -> None:
             inclusive[f] = inclusive.get(f, 0) + n
         own[frames[-1]] = own.get(frames[-1], 0) + n
     print(f"server profile: {total} samples of the thread holding the GIL (py-spy); share in")
+    planning = next((n for f, n in inclusive.items() if f.startswith("Session._plan_job ")), 0)
+    print(
+        f"  {100 * planning / total:5.1f}%  background re-planning (Session._plan_job: the "
+        "solves on threads, or only the hand-off to worker processes)"
+    )
     shown = [
         kv for kv in sorted(inclusive.items(), key=lambda kv: -kv[1]) if "bootstrap" not in kv[0]
     ]
@@ -305,6 +327,7 @@ def main() -> None:
         f"{args.clients} clients x {args.steps} steps, scenario {args.scenario}, ISVR, "
         f"t_c = {args.replan_every}, {config['replan']} re-planning, {args.client} client"
         + (f", {args.rate:g} steps/s offered (Poisson)" if args.rate else ", back to back")
+        + (f"; server options {' '.join(args.server_arg)}" if args.server_arg else "")
     )
     tmp = tempfile.TemporaryDirectory()
     proc = None
@@ -314,6 +337,7 @@ def main() -> None:
     spy = None
     try:
         cpu0 = process_cpu(proc.pid) if proc is not None else None
+        kids0 = children_cpu(proc.pid) if proc is not None else 0.0
         own0 = os.times()
         if args.profile and proc is not None:
             spy = start_profile(proc.pid, Path(tmp.name) / "profile.txt")
@@ -322,6 +346,7 @@ def main() -> None:
         else:
             res = run_httpx(url, config, args.clients, args.steps)
         cpu1 = process_cpu(proc.pid) if proc is not None else None
+        kids1 = children_cpu(proc.pid) if proc is not None else 0.0
         own1 = os.times()
         profile = None
         if spy is not None:
@@ -358,14 +383,17 @@ def main() -> None:
         "coalesced when steps arrive faster than solves)"
     )
     if cpu0 is not None and cpu1 is not None:
-        server_ms = (cpu1 - cpu0) / total * 1e3
+        main_ms = (cpu1 - cpu0) / total * 1e3
+        workers_ms = (kids1 - kids0) / total * 1e3
+        server_ms = main_ms + workers_ms
         client_ms = (own1.user + own1.system - own0.user - own0.system) / total * 1e3
         cores = os.cpu_count() or 1
         print(
-            f"CPU per step: server {server_ms:.2f} ms, load generator {client_ms:.2f} ms, on "
-            f"{cores} cores: at most {1e3 * cores / (server_ms + client_ms):.0f} "
-            f"steps/s if the server used every core (it is one Python process: the GIL "
-            f"keeps it near {1e3 / server_ms:.0f} steps/s)"
+            f"CPU per step: server {server_ms:.2f} ms (its main process {main_ms:.2f} ms, "
+            f"planner worker processes {workers_ms:.2f} ms), load generator {client_ms:.2f} ms; "
+            f"on {cores} cores: at most {1e3 * cores / (server_ms + client_ms):.0f} steps/s if "
+            f"the server used every core (the GIL keeps its main process near "
+            f"{1e3 / main_ms:.0f} steps/s)"
         )
         if not args.rate:
             print(

@@ -241,7 +241,7 @@ def slow_planning(monkeypatch, delay=0.003, gate=None):
 
 def test_background_replans_one_at_a_time_coalesce_and_swap_in(make, monkeypatch):
     peak = slow_planning(monkeypatch, delay=0.01)
-    svc = make()
+    svc = make(planner_threads=2)  # the patched solve runs in this process
     sid = svc.create({"scenario": "real", "replan": "background", "replan_every": 1})
     replies = walk(svc, sid, np.random.default_rng(2), 40)
     assert svc.wait_idle(10)
@@ -258,7 +258,7 @@ def test_background_replans_one_at_a_time_coalesce_and_swap_in(make, monkeypatch
 
 def test_background_restore_replays_the_same_plans(make, monkeypatch, tmp_path):
     slow_planning(monkeypatch, delay=0.004)
-    live = make("live.db")
+    live = make("live.db", planner_threads=2)  # the patched solve runs in this process
     sid = live.create({"scenario": "real", "replan": "background"})
     replies = walk(live, sid, np.random.default_rng(3), 60)
     assert live.wait_idle(10)
@@ -281,7 +281,7 @@ def test_background_restore_replays_the_same_plans(make, monkeypatch, tmp_path):
 def test_a_replan_lost_with_the_process_is_redone_on_restore(make, monkeypatch, tmp_path):
     gate = threading.Event()
     slow_planning(monkeypatch, delay=0.0, gate=gate)
-    live = make("live.db")
+    live = make("live.db", planner_threads=2)  # the patched solve runs in this process
     sid = live.create({"scenario": "real", "replan": "background"})
     walk(live, sid, np.random.default_rng(5), 4)  # first re-plan blocked: nothing installed
     copy_db(tmp_path / "live.db", tmp_path / "copy.db")

@@ -22,6 +22,7 @@ batch of one. Every user's trajectory is independent of the others in its batch,
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, Protocol
@@ -115,6 +116,89 @@ class AgentCheckpoint:
     state: dict[str, Any]
     counts: TransitionLearner
     streams: StreamState | None
+
+
+def _reward_matrix(
+    reward: RewardScheme, model: TransitionOperator, want: tuple[int, ...]
+) -> FloatArray:
+    """``reward``'s matrix on ``model``, checked to be of shape ``want``."""
+    r = reward.matrix(model)
+    if r.shape != want:
+        raise ValidationError("reward", f"produced shape {r.shape}, expected {want}")
+    return r
+
+
+def _solve(
+    planner: Planner,
+    shaping: ModelShaping | None,
+    model: TransitionOperator,
+    rewards: FloatArray,
+    discount: float,
+    previous: PlanResult | None,
+    observations: FloatArray | None,
+    belief: FloatArray,
+) -> PlanResult:
+    """One solve of ``model`` (warm-started from ``previous`` unless the scheme starts cold)."""
+    if shaping is not None and shaping.cold_start:
+        previous = None
+    if observations is None:
+        return planner.plan(model, rewards, discount, previous)
+    return planner.plan(model, rewards, discount, previous, observations, belief)
+
+
+@dataclass(frozen=True, eq=False)
+class PlanTask:
+    """Everything one re-plan of a snapshot needs (:meth:`AlphaPOMDPAgent.plan_task`).
+
+    It pickles (learners, reward schemes, planners and random streams do), so a worker process
+    can solve it: :meth:`run` is what :meth:`AlphaPOMDPAgent.plan_from` does.
+
+    Attributes
+    ----------
+    counts, rewards, previous
+        The snapshot: a copy of the learner, the rewards and the plan to warm-start from.
+    reward
+        The reward scheme (a :class:`~apomdp.core.schemes.ModelShaping` one plans on its own
+        model, drawn here from ``rng`` if it is stochastic).
+    planner, discount
+        The solver and ``gamma``.
+    observations, belief
+        The updater's ``Z[a, s', o]`` (``None``: exact observation) and the belief.
+    rng
+        The random streams drawn from (the agent's, or a detached copy).
+    shape
+        The shape of a reward matrix, ``(*batch, S, A)``.
+    """
+
+    counts: TransitionLearner
+    rewards: FloatArray
+    previous: PlanResult | None
+    reward: RewardScheme
+    planner: Planner
+    discount: float
+    observations: FloatArray | None
+    belief: FloatArray
+    rng: BatchRandom | None
+    shape: tuple[int, ...]
+
+    def run(self) -> PlanResult:
+        """Solve the snapshot (drawing from :attr:`rng` if the scheme plans on a sample)."""
+        shaping = self.reward if isinstance(self.reward, ModelShaping) else None
+        model: TransitionOperator = self.counts
+        rewards = self.rewards
+        if shaping is not None:
+            model = shaping.planning_model(self.counts, self.discount, self.rng)
+            rewards = _reward_matrix(self.reward, model, self.shape)
+        return _solve(
+            self.planner,
+            shaping,
+            model,
+            rewards,
+            self.discount,
+            self.previous,
+            self.observations,
+            self.belief,
+        )
 
 
 class AlphaPOMDPAgent:
@@ -328,11 +412,8 @@ class AlphaPOMDPAgent:
 
     # --------------------------------------------------------------- rewards
     def _reward_matrix(self, model: TransitionOperator | None = None) -> FloatArray:
-        r = self.reward.matrix(self.counts if model is None else model)
         want = (*self.batch_shape, self.n_states, self.n_actions)
-        if r.shape != want:
-            raise ValidationError("reward", f"produced shape {r.shape}, expected {want}")
-        return r
+        return _reward_matrix(self.reward, self.counts if model is None else model, want)
 
     def _model_for(self, counts: TransitionLearner, resample: bool) -> TransitionOperator:
         shaping = self._shaping
@@ -397,23 +478,60 @@ class AlphaPOMDPAgent:
         return self.counts.copy(), self.rewards.copy(), self.plan_result
 
     def plan_from(self, snapshot: tuple[TransitionLearner, FloatArray, PlanResult]) -> PlanResult:
-        """Solve a snapshot taken by :meth:`snapshot` (does not touch the agent)."""
+        """Solve a snapshot taken by :meth:`snapshot` (does not touch the agent).
+
+        A strategy that draws when planning (posterior sampling) draws from the agent's
+        random streams here.
+        """
+        return self.plan_task(snapshot).run()
+
+    def plan_task(
+        self, snapshot: tuple[TransitionLearner, FloatArray, PlanResult], detach: bool = False
+    ) -> PlanTask:
+        """What :meth:`plan_from` solves, as one object (see :class:`PlanTask`).
+
+        Parameters
+        ----------
+        snapshot
+            Taken by :meth:`snapshot`.
+        detach
+            Give the task copies of the random streams and of the belief, so that it can be
+            pickled and solved elsewhere (a worker process) while the agent goes on; the
+            task's streams then hold the advanced position after :meth:`PlanTask.run`.
+            Otherwise the task draws from the agent's own streams (as :meth:`plan_from`).
+        """
         counts, rewards, previous = snapshot
-        if self._shaping is None:
-            return self._plan(counts, rewards, previous)
-        model = self._model_for(counts, resample=True)
-        return self._plan(model, self._reward_matrix(model), previous)
+        rng = self.rng
+        belief = self.belief
+        if detach:
+            rng = copy.deepcopy(rng)
+            belief = belief.copy()
+        return PlanTask(
+            counts,
+            rewards,
+            previous,
+            self.reward,
+            self.planner,
+            self.discount,
+            self.updater.observations,
+            belief,
+            rng,
+            (*self.batch_shape, self.n_states, self.n_actions),
+        )
 
     def _plan(
         self, model: TransitionOperator, rewards: FloatArray, previous: PlanResult | None
     ) -> PlanResult:
-        shaping = self._shaping
-        if shaping is not None and shaping.cold_start:
-            previous = None
-        z = self.updater.observations
-        if z is None:
-            return self.planner.plan(model, rewards, self.discount, previous)
-        return self.planner.plan(model, rewards, self.discount, previous, z, self.belief)
+        return _solve(
+            self.planner,
+            self._shaping,
+            model,
+            rewards,
+            self.discount,
+            previous,
+            self.updater.observations,
+            self.belief,
+        )
 
     def install(self, result: PlanResult) -> None:
         """Make ``result`` the acting policy (an atomic reference swap) and bump the version."""

@@ -42,6 +42,16 @@ def _port(text: str) -> int:
 _positive = _int_at_least(1)
 
 
+def _non_negative_ms(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number >= 0, got {text!r}") from None
+    if not value >= 0 or value == float("inf"):
+        raise argparse.ArgumentTypeError(f"must be a number >= 0, got {text}")
+    return value
+
+
 def _token(args: argparse.Namespace) -> str | None:
     return args.token or os.environ.get(TOKEN_ENV) or None
 
@@ -112,12 +122,31 @@ def add_serve_options(p: argparse.ArgumentParser) -> None:
         help="largest request body (default: 1048576)",
     )
     add_session_bytes_option(p)
-    p.add_argument(
+    planners = p.add_mutually_exclusive_group()
+    planners.add_argument(
+        "--planner-processes",
+        type=_positive,
+        default=None,
+        metavar="N",
+        help="solve background re-plans in N worker processes, off the server's GIL (lower step "
+        "latency under load; each re-plan arrives a little later; default: threads)",
+    )
+    planners.add_argument(
         "--planner-threads",
         type=_positive,
         default=None,
         metavar="N",
-        help="threads for background re-planning (default: min(4, cores))",
+        help="threads of the server process for background re-planning (default: min(4, cores))",
+    )
+    p.add_argument(
+        "--planner-inline-ms",
+        type=_non_negative_ms,
+        default=None,
+        metavar="MS",
+        help="with planner processes, a session's re-plans expected (from its previous ones) to "
+        "take less CPU than this stay in the server's planner threads: shipping them would cost "
+        "about as much and make the policy staler (default: 0, ship every one; 2 keeps small "
+        "scenarios' policies as fresh as with threads)",
     )
     add_durable_option(p)
     p.add_argument(
@@ -140,7 +169,11 @@ def cmd_serve(args: argparse.Namespace) -> int:
     sock = bind(args.host, args.port)
     store = Store(db, durable=args.durable)
     service = SessionService(
-        store, planner_threads=args.planner_threads, max_session_bytes=args.max_session_bytes
+        store,
+        planner_threads=args.planner_threads,
+        max_session_bytes=args.max_session_bytes,
+        planner_processes=args.planner_processes,
+        **({} if args.planner_inline_ms is None else {"planner_inline_ms": args.planner_inline_ms}),
     )
     try:
         stored = len(store.session_ids())

@@ -25,6 +25,7 @@ from apomdp.errors import ApomdpError, ValidationError
 from apomdp.server.config import SessionConfig
 from apomdp.server.errors import LimitExceeded, NotFound, Unavailable
 from apomdp.server.history import HISTORY_PAGE
+from apomdp.server.plan_workers import INLINE_SECONDS, PlanWorkers
 from apomdp.server.populations import (
     DEFAULT_KIND,
     PopulationPreviews,
@@ -77,6 +78,47 @@ def check_session_id(session_id: str, field_name: str = "session") -> str:
     return session_id
 
 
+def default_threads(cores: int | None) -> int:
+    """The planner threads of a pool of threads by default: ``min(4, cores)``."""
+    return min(4, cores or 1)
+
+
+def default_planners(cores: int | None = None) -> tuple[int, int]:
+    """The planner pool used when neither size is given: ``(processes, threads)``.
+
+    ``min(4, cores)`` threads. Measured on 2 cores (``benchmarks/bench_server.py``, ``full``,
+    t_c = 1): one worker process instead gave 15 % more steps/s back to back and a p99 lower
+    by a fifth to a third at 600 steps/s (Poisson), but re-plans that come back 1 to 3 ms later,
+    which made the background policies of 100-step ``reduced`` trials clearly worse
+    (``apomdp conduct``: top-3 share 56-62 % instead of 75 %, offline 78 %). Worker processes
+    are therefore asked for (``planner_processes``), not the default.
+    """
+    n = cores if cores is not None else (os.cpu_count() or 1)
+    return 0, default_threads(n)
+
+
+def planner_pools(processes: int | None, threads: int | None) -> tuple[int, int]:
+    """``(processes, threads)`` of the planner pool, checked (one of them is 0).
+
+    Raises
+    ------
+    ValidationError
+        If a size is below 1, or both are given.
+    """
+    for name, n in (("planner_processes", processes), ("planner_threads", threads)):
+        if n is not None and (isinstance(n, bool) or not isinstance(n, int) or n < 1):
+            raise ValidationError(name, f"must be an integer >= 1, got {shown(n)}")
+    if processes is not None and threads is not None:
+        raise ValidationError(
+            "planner_processes", "give planner processes or planner threads, not both"
+        )
+    if processes is not None:
+        return processes, 0
+    if threads is not None:
+        return 0, threads
+    return default_planners()
+
+
 class SessionService:
     """Creates, steps, reports, deletes and restores sessions.
 
@@ -84,9 +126,16 @@ class SessionService:
     ----------
     store
         Where every session and step is written (before any reply).
+    planner_processes
+        Solve background re-plans in this many worker processes (``>= 1``; see
+        :mod:`apomdp.server.plan_workers`), off the service's GIL.
     planner_threads
-        Size of the shared pool running background re-plans (at most one per session at a
-        time); default ``min(4, cores)``.
+        Solve them instead on a pool of this many threads (``>= 1``) of the service's process.
+        Give at most one of the two; by default (neither) :func:`default_planners` decides.
+    planner_inline_ms
+        With worker processes, a session's re-plans expected to take less CPU than this
+        (milliseconds, from its previous ones) stay in the planner thread (0: ship all; see
+        :data:`~apomdp.server.plan_workers.INLINE_SECONDS`).
     max_states
         Largest scenario (in flat states) a new session may use.
     max_sessions
@@ -98,7 +147,8 @@ class SessionService:
     Notes
     -----
     Steps on one session are serialised by its lock; steps on different sessions run in
-    parallel (the store serialises only the short commits).
+    parallel (the store serialises only the short commits). Each session has at most one
+    background re-plan running at a time, whichever the pool.
     """
 
     def __init__(
@@ -108,14 +158,25 @@ class SessionService:
         max_states: int = DEFAULT_MAX_STATES,
         max_sessions: int = DEFAULT_MAX_SESSIONS,
         max_session_bytes: int = DEFAULT_MAX_SESSION_BYTES,
+        *,
+        planner_processes: int | None = None,
+        planner_inline_ms: float = INLINE_SECONDS * 1e3,
     ) -> None:
-        threads = planner_threads if planner_threads is not None else min(4, os.cpu_count() or 1)
-        if threads < 1:
-            raise ValidationError("planner_threads", f"must be >= 1, got {threads}")
+        processes, threads = planner_pools(planner_processes, planner_threads)
+        if not isinstance(planner_inline_ms, int | float) or not planner_inline_ms >= 0:
+            raise ValidationError(
+                "planner_inline_ms", f"must be a number >= 0, got {shown(planner_inline_ms)}"
+            )
         self.store = store
+        #: The worker processes solving background re-plans (``None``: threads do).
+        self.workers = PlanWorkers(processes, planner_inline_ms / 1e3) if processes else None
         self.max_states = int(max_states)
         self.max_session_bytes = int(max_session_bytes)
         self.max_sessions = int(max_sessions)
+        # With worker processes, these threads wait on the workers (or solve the cheap
+        # re-plans): as many as the thread pool would have, and one per worker at least.
+        if processes:
+            threads = max(processes, default_threads(os.cpu_count()))
         self._executor = ThreadPoolExecutor(threads, thread_name_prefix="apomdp-plan")
         self._sessions: dict[str, Session] = {}
         self._lock = threading.Lock()
@@ -187,7 +248,9 @@ class SessionService:
                 raise StoreError(f"db: session {sid} has a corrupt record (not JSON objects)")
             # A stored session was accepted when it was created: restore it whatever the limits.
             limit = max(self.max_states, RESTORE_MAX_STATES)
-            return restore_session(stored, self.store, self._executor, max_states=limit)
+            return restore_session(
+                stored, self.store, self._executor, max_states=limit, workers=self.workers
+            )
         except (ApomdpError, TypeError, ValueError, KeyError, OverflowError) as e:
             logger.error("session %s not restored: %s", sid, e)
             self.restore_errors[sid] = str(e)
@@ -252,7 +315,9 @@ class SessionService:
                         " per session (--max-session-bytes)",
                     )
         created = time.time()
-        session = Session(sid, cfg, setup, created, self.store, self._executor, membership, prior)
+        session = Session(
+            sid, cfg, setup, created, self.store, self._executor, membership, prior, self.workers
+        )
         self.store.create_session(sid, cfg.to_json(), setup.tables.to_json(), created, membership)
         with self._lock:
             self._sessions[sid] = session
@@ -339,9 +404,12 @@ class SessionService:
             self._check_ready()
 
     def close(self, timeout: float = 30.0) -> None:
-        """Refuse new requests, let running re-plans finish (and be logged), close the store."""
+        """Refuse new requests, let running re-plans finish (and be logged), stop the planner
+        pool (worker processes are waited for, and killed if they hang), close the store."""
         with self._lock:
             self._closed = True
         self.wait_idle(timeout)
+        if self.workers is not None:
+            self.workers.close()  # a solve still running is abandoned (not installed)
         self._executor.shutdown(wait=True, cancel_futures=True)
         self.store.close()

@@ -6,8 +6,9 @@ A robot reports the user's observed state (a tuple of 1-based levels) and gets t
    (learned, rewards refreshed);
 2. every ``t_c`` integrated samples (:meth:`AlphaPOMDPAgent.replan_due`) the POMDP is re-solved:
    with ``replan="sync"`` before answering (exactly reproducible), with ``"background"`` on a
-   worker thread while the current policy keeps answering; the new policy is swapped in
-   atomically (:meth:`~AlphaPOMDPAgent.install`) between two steps;
+   worker thread, or in a worker process (:mod:`apomdp.server.plan_workers`), while the current
+   policy keeps answering; the new policy is swapped in atomically
+   (:meth:`~AlphaPOMDPAgent.install`) between two steps;
 3. the action for this state is chosen, and the step is committed to the store *before* the
    reply. A step that fails (a solve, the commit) is undone with the agent's
    :meth:`~AlphaPOMDPAgent.checkpoint` / :meth:`~AlphaPOMDPAgent.restore`.
@@ -20,6 +21,15 @@ snapshots and installs at the same points: a restored session has the same count
 policy and gives the same next action. (With a SARSOP ``timeout`` a re-solve may stop at a
 different point than the original did; the logged actions stay the truth, and differing
 replayed actions are counted in ``replay_mismatches``.)
+
+With worker processes a re-plan is a detached :class:`~apomdp.agent.agent.PlanTask` taken under
+the lock right after the step that asked for it: a strategy that draws when planning (psrl)
+draws from a copy of the session's random streams, and the position the copy reached comes
+back with the plan and is installed with it. Only re-plans draw in background mode (a strategy
+drawing both when acting and when planning must be ``sync``), one at a time, in snapshot order,
+so the streams advance exactly as :meth:`Session.replay` advances them (it re-plans in process,
+at the logged snapshots); a re-plan that failed or was not installed leaves them untouched, as
+the replay (which never sees it) does.
 
 A session in a population (:mod:`apomdp.server.populations`) starts from the population prior
 recorded at its creation (a :class:`~apomdp.core.prior_counts.PriorCounts` or
@@ -46,17 +56,19 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from apomdp.agent.agent import AlphaPOMDPAgent, PlanResult
+from apomdp.agent.agent import AlphaPOMDPAgent, PlanResult, PlanTask
 from apomdp.agent.setup import build_agent
 from apomdp.core.counts import TransitionCounts
 from apomdp.core.factored import FactoredCounts
 from apomdp.core.learners import TransitionLearner
 from apomdp.core.population_prior import PopulationPrior
 from apomdp.core.prior_counts import MixtureCounts
+from apomdp.core.streams import StreamState
 from apomdp.core.values import ValueTables, state_ranks
 from apomdp.server.config import SessionConfig
 from apomdp.server.errors import NotFound
 from apomdp.server.history import HISTORY_PAGE, StepHistory
+from apomdp.server.plan_workers import SHIP_SMOOTHING, PlanWorkers, PlanWorkersClosed, solved
 from apomdp.server.populations import check_learner, layout_of, prior_digest, restored_prior
 from apomdp.server.setup import SessionSetup, resolve
 from apomdp.server.store import Membership, PlanRow, StepRow, Store, StoredSession, StoreError
@@ -130,6 +142,10 @@ class Session:
 
     ``membership`` is the session's population record (``None``: in no population) and
     ``prior`` the population prior its learner starts from (``None``: the flat prior).
+
+    Background re-plans run on ``executor``'s threads; with ``workers`` those threads hand
+    each solve to a worker process (:class:`~apomdp.server.plan_workers.PlanWorkers`) and
+    wait for it without holding the GIL.
     """
 
     def __init__(
@@ -142,6 +158,7 @@ class Session:
         executor: Executor,
         membership: Membership | None = None,
         prior: PopulationPrior | None = None,
+        workers: PlanWorkers | None = None,
     ) -> None:
         self.id = session_id
         self.config = config
@@ -150,6 +167,12 @@ class Session:
         self.scenario = setup.scenario
         self._store = store
         self._executor = executor
+        self._workers = workers if config.background else None
+        if self._workers is not None:
+            try:
+                self._workers.start()  # ready by the first re-plan
+            except OSError:  # retried on first use (and logged if it fails then)
+                logger.exception("session %s: planner processes not started", session_id)
         values, weights = setup.tables.arrays()
         if membership is not None:
             check_learner(membership.kind, setup.agent.learning)
@@ -158,7 +181,9 @@ class Session:
         self._prior_digest = prior_digest(prior)
         self.agent = _agent(setup, prior)
         # In background mode a step draws only for an action rule; a sampled planning model
-        # is drawn on the planner thread, and a rollback must not rewind that stream.
+        # is drawn on the planner thread (or in a worker process, from a copy of the streams
+        # whose advanced position comes back with the plan), and a rollback must not rewind
+        # that stream.
         self._step_draws = self.agent.rng is not None and (
             not config.background or self.agent.action_rule is not None
         )
@@ -176,6 +201,7 @@ class Session:
         self._plans = 0
         self._planning = False
         self._dirty = False
+        self._solve_seconds: float | None = None  # running mean of the CPU per re-plan
         self.closed = False
         self.replay_mismatches = 0
 
@@ -264,21 +290,54 @@ class Session:
             self._start_plan()
 
     def _start_plan(self) -> None:
-        """(lock held) Snapshot after the current step and solve it on the executor."""
+        """(lock held) Snapshot after the current step and solve it on the executor.
+
+        With worker processes the snapshot is detached (its own copy of the random streams
+        and of the belief) here, under the lock, so it is exactly the state after this step.
+        """
         snapshot = self.agent.snapshot()
+        job: PlanTask | tuple[TransitionLearner, FloatArray, PlanResult] = snapshot
+        if self._workers is not None:
+            job = self.agent.plan_task(snapshot, detach=True)
         self._planning = True
         self._dirty = False
         try:
-            self._executor.submit(self._plan_job, snapshot, self.steps)
+            self._executor.submit(self._plan_job, job, self.steps)
         except RuntimeError:  # the executor is shutting down
             self._planning = False
             self._lock.notify_all()
 
+    def _solve(
+        self, job: PlanTask | tuple[TransitionLearner, FloatArray, PlanResult]
+    ) -> tuple[PlanResult, StreamState | None]:
+        """(planner thread) Solve a job of :meth:`_start_plan`: a detached task in a worker
+        process, or here if it is cheaper than shipping it (then with the position its random
+        streams advanced to); a snapshot here, from the agent's own streams."""
+        if not isinstance(job, PlanTask):
+            return self.agent.plan_from(job), None
+        workers = self._workers
+        assert workers is not None
+        if workers.worth_shipping(self._solve_seconds):
+            reply = workers.solve(job)
+        else:
+            reply = workers.solve_here(job)
+        # one re-plan at a time per session: only this thread touches the running mean
+        if self._solve_seconds is None:
+            self._solve_seconds = reply.seconds
+        else:
+            self._solve_seconds += SHIP_SMOOTHING * (reply.seconds - self._solve_seconds)
+        return solved(reply)
+
     def _plan_job(
-        self, snapshot: tuple[TransitionLearner, FloatArray, PlanResult], snapshot_step: int
+        self, job: PlanTask | tuple[TransitionLearner, FloatArray, PlanResult], snapshot_step: int
     ) -> None:
         try:
-            result = self.agent.plan_from(snapshot)
+            result, streams = self._solve(job)
+        except PlanWorkersClosed:  # the service is shutting down
+            with self._lock:
+                self._planning = False
+                self._lock.notify_all()
+            return
         except Exception:
             logger.exception("session %s: background re-plan failed", self.id)
             with self._lock:
@@ -298,6 +357,9 @@ class Session:
                     self._planning = False
                     return
                 self.agent.install(result)
+                if streams is not None and self.agent.rng is not None and not self._step_draws:
+                    # the draws the solve made (from a copy: only re-plans draw then)
+                    self.agent.rng.set_state(streams)
                 self._plans = seq
                 self._last_snapshot = snapshot_step
                 if self._dirty:
@@ -583,6 +645,7 @@ def restore_session(
     executor: Executor,
     on_step: Callable[[ReplayedStep], None] | None = None,
     max_states: int = RESTORE_MAX_STATES,
+    workers: PlanWorkers | None = None,
 ) -> Session:
     """A stored session rebuilt: a fresh session replaying its logs (see :meth:`Session.replay`),
     its learner starting from the population prior it recorded (if any).
@@ -591,8 +654,8 @@ def restore_session(
     ----------
     stored
         The session as :meth:`Store.load` returned it.
-    store, executor
-        Where the rebuilt session commits and re-plans.
+    store, executor, workers
+        Where the rebuilt session commits and re-plans (see :class:`Session`).
     on_step
         Passed to :meth:`Session.replay`.
     max_states
@@ -613,6 +676,8 @@ def restore_session(
         raise StoreError(f"db: session {stored.id} has a population record unlike its config")
     sc = setup.scenario
     prior = restored_prior(membership, layout_of(setup.agent.learning, sc.space, sc.n_actions))
-    session = Session(stored.id, config, setup, stored.created, store, executor, membership, prior)
+    session = Session(
+        stored.id, config, setup, stored.created, store, executor, membership, prior, workers
+    )
     session.replay(stored.steps, stored.plans, on_step)
     return session
