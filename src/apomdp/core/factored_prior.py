@@ -22,7 +22,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from apomdp.core.counts import DEFAULT_PRIOR
 from apomdp.core.factored import FactoredCounts, _Structure, check_parents
-from apomdp.core.prior_counts import TypePosterior
+from apomdp.core.prior_counts import TypedLearner, TypePosterior
 from apomdp.core.spaces import StateSpace
 from apomdp.errors import ValidationError
 
@@ -175,7 +175,7 @@ class FactoredPriorCounts(FactoredCounts):
         return [n + b for n, b in zip(self._counts, self._base, strict=True)]
 
 
-class FactoredMixtureCounts(FactoredPriorCounts):
+class FactoredMixtureCounts(TypedLearner, FactoredPriorCounts):
     """Factored counts planned with a mixture of user types, the posterior updated per sample.
 
     Parameters
@@ -218,16 +218,6 @@ class FactoredMixtureCounts(FactoredPriorCounts):
         self._type_base = tb
         self._alpha = layout.split(al)  # per variable (K, A, C_v, L_v)
         super().__init__(layout, self._types.mix(tb), prior, batch)
-
-    @property
-    def n_types(self) -> int:
-        """Number of types ``K``."""
-        return self._types.n_types
-
-    def type_posterior(self) -> FloatArray:
-        """``P(k | N)`` of every learner, ``batch + (K,)``."""
-        p = self._types.probabilities()
-        return p if self._batched else p[0]
 
     def _add(self, b: IntArray, s: IntArray, a: IntArray, s2: IntArray, w: FloatArray) -> None:
         st = self._st

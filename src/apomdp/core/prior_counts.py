@@ -117,6 +117,23 @@ class TypePosterior:
         return new
 
 
+class TypedLearner:
+    """What a mixture learner reports of its :class:`TypePosterior` (``_types``)."""
+
+    _types: TypePosterior
+    _batched: bool
+
+    @property
+    def n_types(self) -> int:
+        """Number of types ``K``."""
+        return self._types.n_types
+
+    def type_posterior(self) -> FloatArray:
+        """``P(k | N)`` of every learner, ``batch + (K,)``."""
+        p = self._types.probabilities()
+        return p if self._batched else p[0]
+
+
 class PriorCounts(TransitionCounts):
     """Flat counts whose cells start at ``c + B[a, s, s']`` (a population prior).
 
@@ -208,7 +225,7 @@ class PriorCounts(TransitionCounts):
         new._own = self._own.copy()
 
 
-class MixtureCounts(PriorCounts):
+class MixtureCounts(TypedLearner, PriorCounts):
     """Counts planned with a mixture of user types, the type posterior updated every sample.
 
     Parameters
@@ -269,16 +286,6 @@ class MixtureCounts(PriorCounts):
         self._alpha_row = al.reshape(n_types, n_states * n_actions, n_states).sum(axis=2)
         base = self._types.mix(tb)
         super().__init__(n_states, n_actions, k_keys, base if batch else base[0], prior, batch)
-
-    @property
-    def n_types(self) -> int:
-        """Number of types ``K``."""
-        return self._types.n_types
-
-    def type_posterior(self) -> FloatArray:
-        """``P(k | N)`` of every learner, ``batch + (K,)``."""
-        p = self._types.probabilities()
-        return p if self._batched else p[0]
 
     def _after_record(
         self, b: IntArray, s: IntArray, a: IntArray, s2: IntArray, w: FloatArray
