@@ -43,9 +43,8 @@ def condition(**options: Any) -> Condition:
 
 def second_half(result: ConditionResult) -> slice:
     """The trials of the second half of the waves (all trials' second half without waves)."""
-    starts = [int(w["first_trial"]) for w in result.waves] or [0]
-    n_waves = max(len(starts), 2)
-    first = starts[n_waves // 2] if len(starts) >= 2 else result.condition.trials // 2
+    starts = [int(w["first_trial"]) for w in result.waves]
+    first = starts[len(starts) // 2] if len(starts) >= 2 else result.condition.trials // 2
     return slice(first, result.condition.trials)
 
 

@@ -217,6 +217,7 @@ class FactoredMixtureCounts(TypedLearner, FactoredPriorCounts):
         self._types = TypePosterior(weights, 1 if batch is None else batch)
         self._type_base = tb
         self._alpha = layout.split(al)  # per variable (K, A, C_v, L_v)
+        self._alpha_rows = [a.sum(axis=-1).reshape(a.shape[0], -1) for a in self._alpha]
         super().__init__(layout, self._types.mix(tb), prior, batch)
 
     def _add(self, b: IntArray, s: IntArray, a: IntArray, s2: IntArray, w: FloatArray) -> None:
@@ -233,8 +234,8 @@ class FactoredMixtureCounts(TypedLearner, FactoredPriorCounts):
             rows = ucell // n_l
             urow, rinv = np.unique(rows, return_inverse=True)
             rw = np.bincount(rinv, weights=uw, minlength=urow.size)
-            n0 = n.reshape(-1, n_l).sum(axis=1)[urow]
-            a_rows = self._alpha[v].reshape(self.n_types, -1, n_l).sum(axis=2)
+            n0 = n.reshape(-1, n_l)[urow].sum(axis=1)
+            a_rows = self._alpha_rows[v]
             self._types.add(
                 (ucell // block, n.reshape(-1)[ucell], uw, alpha[:, ucell % block]),
                 (urow // (self._A * n_c), n0, rw, a_rows[:, urow % (self._A * n_c)]),
