@@ -27,6 +27,8 @@ Modules, in the order of the algorithm:
 - :mod:`~apomdp.solvers.sarsop.sample`: the sampling trials;
 - :mod:`~apomdp.solvers.sarsop.backup`: point-based backup of both bounds, node refresh;
 - :mod:`~apomdp.solvers.sarsop.prune`: alpha-vector pruning, upper-bound point compaction;
+- :mod:`~apomdp.solvers.sarsop.warm`: a warm start's lower bound, the previous plan re-valued
+  under the new model;
 - :mod:`~apomdp.solvers.sarsop.solver`: :class:`SARSOPSolver` and the solve loop;
 - :mod:`~apomdp.solvers.sarsop.results`: :class:`SARSOPResult`, :class:`BoundsRecord`,
   :class:`SARSOPPlan`.

@@ -17,9 +17,9 @@ from apomdp.core.model import TabularPOMDP
 from apomdp.solvers.sarsop import backup, bounds, prune, sample, tree
 from apomdp.solvers.sarsop.state import MAX_DEPTH, TrialParams
 
-#: The kernels each solver calls from Python (SARSOP's trials call ``backup``, compiled with
-#: them; PBVI backs up node by node and never runs trials). Each also compiles the kernels it
-#: calls, if they are not compiled yet.
+#: The kernels each solver calls from Python (SARSOP backs up a warm start's re-used points
+#: node by node, then runs trials, which call ``backup`` too; PBVI never runs trials). Each
+#: also compiles the kernels it calls, if they are not compiled yet.
 KERNELS = {
     "sarsop": (
         "belief_hash",
@@ -29,6 +29,7 @@ KERNELS = {
         "refresh",
         "prune",
         "compact_points",
+        "backup",
         "run_trials",
     ),
     "pbvi": ("belief_hash", "table_add", "blind", "fib", "refresh", "backup", "prune"),

@@ -33,7 +33,7 @@ from apomdp.errors import ValidationError
 from apomdp.solvers.mdp import PolicyIteration
 from apomdp.solvers.sarsop._compiling import COMPILE_NOTICE, announce_compiles
 from apomdp.solvers.sarsop._warmup import KERNELS, compile_kernels_named, tiny_pomdp
-from apomdp.solvers.sarsop.backup import root_bounds
+from apomdp.solvers.sarsop.backup import backup_node, root_bounds
 from apomdp.solvers.sarsop.bounds import (
     EXACT_MDP_MAX_STATES,
     blind_policy_vectors,
@@ -55,6 +55,7 @@ from apomdp.solvers.sarsop.state import (
     FloatArray,
 )
 from apomdp.solvers.sarsop.tree import Workspace
+from apomdp.solvers.sarsop.warm import controller_vectors
 from apomdp.solvers.stopping import check_stall_rule
 
 __all__ = [
@@ -222,9 +223,10 @@ class SARSOPSolver:
             A previous result on a nearby model (same sizes; ignored without ``warm_start``).
             Its fast informed bound is made valid for the new model (shifted by its Bellman
             excess, then iterated a little), so the upper bound starts close instead of from
-            ``max R / (1 - gamma)``; everything else is recomputed on the new model and the
-            bounds stay certified. (Re-using the previous alpha vectors would not be: they are
-            plan values under the old model.)
+            ``max R / (1 - gamma)``. Its alpha vectors are plan values under the old model,
+            not bounds for the new one; their plan is re-valued under the new model instead
+            (a certified lower bound, :mod:`~apomdp.solvers.sarsop.warm`) and both bounds are
+            backed up at its beliefs before sampling. The bounds stay certified.
         progress
             Called with the root bounds now and then (about every 0.2 s and at the end).
 
@@ -244,9 +246,8 @@ class SARSOPSolver:
         deadline = None if self.timeout is None else t0 + self.timeout
         fib_deadline = None if self.timeout is None else t0 + self.fib_time_fraction * self.timeout
         ws = Workspace(model)
-        fib = self._initialise_bounds(
-            ws, model, previous if self.warm_start else None, fib_deadline
-        )
+        previous = previous if self.warm_start else None
+        fib = self._initialise_bounds(ws, model, previous, fib_deadline)
         history: list[BoundsRecord] = []
 
         def record() -> BoundsRecord:
@@ -321,11 +322,40 @@ class SARSOPSolver:
             blind = blind_policy_vectors(ws.model)
             for a in range(ws.n_a):
                 ws.add_vector(blind[a], a)
+        witnesses = self._warm_vectors(ws, model, previous)
         fib = initial_upper_bound(ws.model, prev_fib, fib_deadline, q_mdp)
         ws.upper.corner[:] = fib.max(axis=1)
         ws.add_node(np.asarray(model.b0, dtype=np.float64), 0)
+        # the previous tree's points, re-used: both bounds backed up there before sampling
+        for w in witnesses:
+            backup_node(ws, ws.add_node(w, 0))
         ws.cnt[N_VECTORS_PRUNED] = ws.cnt[N_VECTORS]
         return fib
+
+    def _warm_vectors(
+        self, ws: Workspace, model: TabularPOMDP, previous: SARSOPResult | None
+    ) -> FloatArray:
+        """Add the previous plan's certified values under ``model`` as lower-bound vectors
+        (:mod:`~apomdp.solvers.sarsop.warm`); returns their witness beliefs (none without a
+        usable ``previous``)."""
+        if (
+            previous is None
+            or previous.policy.n_states != ws.n_s
+            or previous.beliefs.shape[1:] != (ws.n_s,)
+            or previous.beliefs.shape[0] == 0
+            or int(previous.policy.actions.max()) >= ws.n_a
+        ):
+            return np.zeros((0, ws.n_s))
+        vectors, actions, witnesses = controller_vectors(
+            model,
+            previous.policy.alphas,
+            previous.policy.actions,
+            previous.beliefs,
+            self.precision,
+        )
+        for alpha, a in zip(vectors, actions, strict=True):
+            ws.add_vector(alpha, int(a))
+        return witnesses
 
     def _limit(self, ws: Workspace, deadline: float | None) -> StopReason | None:
         """The limit that stops the solve, if one does (the vector cap after pruning once more)."""
