@@ -2,8 +2,9 @@
 
 Initial lower bound
     The blind policies' values (always take ``a``): ``alpha_a = R[:, a] + gamma T_a alpha_a``,
-    iterated upwards from ``min R / (1 - gamma)`` (every iterate is a valid lower bound). When
-    the state is observed exactly, the MDP's ``Q[:, a]`` are exact vectors instead.
+    solved for exactly on small models, iterated upwards from ``min R / (1 - gamma)`` on
+    larger ones (every iterate is a valid lower bound). When the state is observed exactly,
+    the MDP's ``Q[:, a]`` are exact vectors instead.
 Initial upper bound
     The fast informed bound (Hauskrecht 2000):
     ``Q(s, a) = R(s, a) + gamma sum_o max_a' sum_s' T(s, a, s') Z(a, s', o) Q(s', a')``,
@@ -223,14 +224,64 @@ def sawtooth_children(n, first, stop, model, upper, caches, scratch):  # pragma:
 
 # ----------------------------------------------------------------- initial bounds
 def blind_policy_vectors(model: Model) -> FloatArray:
-    """Blind-policy lower bound vectors ``(A, S)``, iterated upwards from ``min R / (1 - gamma)``
-    (compiled: :func:`blind`)."""
+    """Blind-policy lower bound vectors ``(A, S)``.
+
+    Up to :data:`EXACT_MDP_MAX_STATES` states each policy's value is solved for exactly,
+    ``(I - gamma T_a) alpha_a = R_a`` (LAPACK, plain numpy), and certified by one more step
+    (:func:`certified_below`); larger models iterate upwards from ``min R / (1 - gamma)``
+    (compiled: :func:`blind`; every iterate is a valid bound). Iterating converges at the
+    rate ``gamma``: on aloha (``gamma = 0.999``) its 5000 iterations stop about 3 below the
+    exact values, which the trials then have to make up.
+    """
+    if model.n_s <= EXACT_MDP_MAX_STATES:
+        return _blind_exactly(model)
+    return _blind_iterated(model)
+
+
+def _blind_exactly(model: Model) -> FloatArray:
+    """The blind policies' exact values ``(A, S)``, certified (see :func:`blind_policy_vectors`)."""
+    from scipy.linalg import lapack  # imported already with numba (its BLAS check)
+
+    gamma, n_s, n_a = model.gamma, model.n_s, model.n_a
+    lengths, idx, val = _padded_csr(model)
+    states = np.arange(n_s)
+    alpha = np.empty((n_a, n_s))
+    for a in range(n_a):
+        rows = a * n_s + states
+        m = np.eye(n_s)
+        step = np.zeros(n_s)
+        for j in range(int(lengths[rows].max(initial=0))):
+            on = lengths[rows] > j
+            m[states[on], idx[rows[on], j]] -= gamma * val[rows[on], j]
+        _, _, v, info = lapack.dgesv(m, np.ascontiguousarray(model.r[:, a]))
+        if info != 0:  # cannot happen for gamma < 1; iterate instead
+            return _blind_iterated(model)
+        for j in range(idx.shape[1]):
+            step += val[rows, j] * v[idx[rows, j]]
+        alpha[a] = certified_below(v, model.r[:, a] + gamma * step, gamma)
+    return alpha
+
+
+def _blind_iterated(model: Model) -> FloatArray:
+    """The blind policies' values iterated upwards (see :func:`blind_policy_vectors`)."""
     r_t = np.ascontiguousarray(model.r.T)
     gamma = model.gamma
     alpha = np.full((model.n_a, model.n_s), float(r_t.min()) / (1.0 - gamma))
     scale = max(1.0, float(np.abs(r_t).max()) / (1.0 - gamma))
     blind(alpha, np.empty_like(alpha), r_t, model, 1e-9 * scale, 5000)
     return alpha
+
+
+def certified_below(v: FloatArray, bv: FloatArray, gamma: float) -> FloatArray:
+    """A certified lower bound on the fixed point of a monotone ``gamma``-contraction ``B``
+    (a fixed policy's or controller's backup), from ``v`` and ``bv = B v``.
+
+    With ``delta = max(v - B v, 0)``, ``w = v - delta / (1 - gamma)`` has ``B w = B v - gamma
+    delta / (1 - gamma) >= w``, so the fixed point is at least ``B w``, which is returned. (An
+    exact ``v`` up to rounding is shifted by a rounding-sized amount.)
+    """
+    delta = max(float(np.max(v - bv)), 0.0)
+    return np.asarray(bv - gamma * delta / (1.0 - gamma), dtype=np.float64)
 
 
 def _padded_csr(model: Model) -> tuple[IntArray, IntArray, FloatArray]:

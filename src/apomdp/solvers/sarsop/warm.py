@@ -17,12 +17,11 @@ Its value under the new model
     ``V_k(s) = R(s, a_k) + gamma sum_s' T(s, a_k, s') sum_o Z(a_k, s', o) V_succ(k, o)(s')``
     is the fixed point of the controller's backup ``B``, which is monotone and a
     ``gamma``-contraction. Small controllers are solved for it exactly (one linear solve);
-    larger ones iterate ``B`` from the old vectors. Either way the result is certified by the
-    iterates that follow, ``V_n+1 = B V_n``, with
-    ``delta = max(V_n - V_n+1, 0)`` (the most any entry fell), ``W = V_n - delta / (1 - gamma)``
-    satisfies ``B W = V_n+1 - gamma delta / (1 - gamma) >= W``, so by monotonicity
-    ``V >= B W >= W``: ``L = V_n+1 - gamma delta / (1 - gamma)`` is at most the controller's
-    value from each node in every state (no shift at all while the iterates only rise).
+    larger ones iterate ``B`` from the old vectors. Either way the result is certified by one
+    more step (:func:`~apomdp.solvers.sarsop.bounds.certified_below`): with ``V' = B V`` and
+    ``delta = max(V - V', 0)`` (the most any entry fell), ``L = V' - gamma delta / (1 -
+    gamma)`` is at most the controller's value from each node in every state (no shift at all
+    while the iterates only rise).
     Executing the controller from node ``k`` at belief ``b`` earns ``b . V_k >= b . L_k`` in
     expectation, and the optimum earns at least that: every ``L_k`` is a valid lower-bound
     vector for the new model, wherever it is read. The old vectors are close to ``V`` when the
@@ -37,6 +36,7 @@ from __future__ import annotations
 import numpy as np
 
 from apomdp.core.model import TabularPOMDP
+from apomdp.solvers.sarsop.bounds import certified_below
 from apomdp.solvers.sarsop.state import FloatArray, IntArray
 
 #: At most this many previous vectors (and their witness beliefs) seed a warm-started solve.
@@ -97,16 +97,13 @@ def controller_vectors(
     gamma = float(model.discount)
     if kept.size * n_s <= EXACT_UNKNOWNS:
         v = _value_exactly(t, z, r, gamma, acts, succ)
-    factor = gamma / (1.0 - gamma)
-    target = 0.1 * precision
-    shift = np.inf
-    for _ in range(WARM_ITERATIONS):
-        new = _evaluate_once(t, z, r, gamma, acts, succ, v)
-        shift = factor * max(float((v - new).max()), 0.0)
-        v = new
-        if shift <= target:
+    target = 0.1 * precision * (1.0 - gamma) / gamma
+    bv = _evaluate_once(t, z, r, gamma, acts, succ, v)
+    for _ in range(WARM_ITERATIONS - 1):
+        if float(np.max(v - bv)) <= target:  # the certificate's shift is small enough
             break
-    return v - shift, acts, witnesses
+        v, bv = bv, _evaluate_once(t, z, r, gamma, acts, succ, bv)
+    return certified_below(v, bv, gamma), acts, witnesses
 
 
 def _successors(
