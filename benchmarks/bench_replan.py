@@ -1,12 +1,15 @@
 """SARSOP re-plans inside the αPOMDP loop (issue 12, last row).
 
 Runs the reduced scenario with a noisy sensor (each variable read right with probability 0.9),
-ISVR, t_c = 5, SARSOP capped at ``--max-trials`` trials per re-plan, on one core, warm-started
-from the previous plan (the default) and cold (``warm_start=False``). Every SARSOP solve of the
-run is timed (CPU seconds of this process); prints the median and 90th percentile per re-plan,
-the mean root gap after each re-plan, and the run's t_3 (share of steps in the 3 best states).
+ISVR, t_c = 5, on one core, with SARSOP capped at 30 trials per re-plan (the issue's starting
+point) and at fewer, cold (``warm_start=False``) and warm-started from the previous plan (the
+default: the previous plan re-valued under the new model, and both bounds backed up at its
+beliefs first; :mod:`apomdp.solvers.sarsop.warm`). Every SARSOP solve of the run is timed (CPU
+seconds of this process); prints the median and 90th percentile per re-plan, the mean root gap
+after a re-plan, and the run's t_3 (share of steps in the 3 best states) with its 95 %
+interval over users.
 
-Run:  python benchmarks/bench_replan.py [--trials 20] [--max-trials 30]
+Run:  python benchmarks/bench_replan.py [--trials 20] [--caps 30 10 5]
 """
 
 from __future__ import annotations
@@ -33,8 +36,8 @@ from apomdp.solvers.sarsop import solver as sarsop_solver  # noqa: E402
 ISVR = StateValueFamily("isvr", 1, 1.0)
 
 
-def timed_run(planner: SARSOPSolver, trials: int) -> tuple[list[float], list[float], float]:
-    """CPU seconds and final gaps of every solve, and the run's mean t_3 (%)."""
+def timed_run(planner: SARSOPSolver, trials: int) -> tuple[list[float], list[float], float, float]:
+    """CPU seconds and final gaps of every solve, the run's mean t_3 (%) and its 95 % half-width."""
     seconds: list[float] = []
     gaps: list[float] = []
     solve = sarsop_solver.SARSOPSolver.solve
@@ -62,34 +65,35 @@ def timed_run(planner: SARSOPSolver, trials: int) -> tuple[list[float], list[flo
             res = runner.run(cond)
     finally:
         sarsop_solver.SARSOPSolver.solve = solve  # type: ignore[method-assign]
-    return seconds, gaps, float(res.summary()["top3_percent"].mean)
+    t3 = res.summary()["top3_percent"]
+    return seconds, gaps, float(t3.mean), 1.96 * float(t3.sem)
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--trials", type=int, default=20, help="simulated users (default 20)")
-    ap.add_argument("--max-trials", type=int, default=30, help="SARSOP trials per re-plan")
+    ap.add_argument(
+        "--caps", type=int, nargs="+", default=[30, 10, 5], help="SARSOP trials per re-plan"
+    )
     args = ap.parse_args()
     compile_kernels()
     print(
         f"machine: {platform.machine()}, {os.cpu_count()} cores (1 used), Python "
         f"{platform.python_version()}; reduced, noisy sensor 0.9, ISVR, t_c = 5, "
-        f"{args.trials} users x 100 steps, SARSOP max {args.max_trials} trials per re-plan"
+        f"{args.trials} users x 100 steps"
     )
-    head = ("solves", "median ms", "p90 ms", "mean gap", "t_3 %")
-    print(f"{'start':6s} " + " ".join(f"{h:>10s}" for h in head))
-    rows = (
-        ("cold", {"warm_start": False}),
-        ("warm", {}),
-    )
-    for name, knobs in rows:
-        planner = SARSOPSolver(max_iterations=args.max_trials, **knobs)
-        secs, gaps, t3 = timed_run(planner, args.trials)
-        ms = np.asarray(secs) * 1e3
-        print(
-            f"{name:6s} {len(ms):10d} {np.median(ms):10.1f} {np.percentile(ms, 90):10.1f} "
-            f"{np.mean(gaps):10.4f} {t3:10.2f}"
-        )
+    head = ("solves", "median ms", "p90 ms", "mean gap", "t_3 %", "95 % +-")
+    print(f"{'start':6s} {'trials':>6s} " + " ".join(f"{h:>10s}" for h in head))
+    for cap in args.caps:
+        for name, warm in (("cold", False), ("warm", True)):
+            planner = SARSOPSolver(max_iterations=cap, warm_start=warm)
+            secs, gaps, t3, half = timed_run(planner, args.trials)
+            ms = np.asarray(secs) * 1e3
+            print(
+                f"{name:6s} {cap:6d} {len(ms):10d} {np.median(ms):10.1f} "
+                f"{np.percentile(ms, 90):10.1f} {np.mean(gaps):10.4f} {t3:10.2f} {half:10.2f}",
+                flush=True,
+            )
 
 
 if __name__ == "__main__":

@@ -3,8 +3,10 @@
 For every problem in ``../shared/benchmarks/references.json`` this prints the bounds APPL reached
 after 1, 10 and 60 CPU-seconds and the time our solver needs to reach bounds at least as tight
 (lower >= APPL's lower and gap <= APPL's gap; for problems APPL solved, the time to close the
-gap to 1e-3 against APPL's), with the ratio. The kernels are compiled (or
-loaded from numba's cache) before the clock starts ("warm process").
+gap to 1e-3 against APPL's), with the ratio. Like APPL's, our times are CPU seconds of the
+process (read at each progress record, so to about 0.2 s on long solves, and exactly at the
+end). The kernels are compiled (or loaded from numba's cache) before the clock starts ("warm
+process"), and OpenBLAS runs one thread, as the CLI sets it.
 
 With ``--trace`` it also prints the root bounds, alpha vectors and beliefs at 5, 10, 20, 30, 45
 and 60 s (a solve whose sampling stops producing beliefs shows frozen rows), and each final
@@ -19,10 +21,22 @@ import argparse
 import json
 import os
 import platform
+import time
+from dataclasses import replace
 
-from apomdp.formats.pomdp_file import read_pomdp
-from apomdp.solvers.sarsop import BoundsRecord, SARSOPSolver, compile_kernels
-from problems import BENCH
+from apomdp.cli.blas import limit_blas_threads
+
+limit_blas_threads()  # as the CLI does, before numpy loads
+
+from apomdp.core.model import TabularPOMDP  # noqa: E402
+from apomdp.formats.pomdp_file import read_pomdp  # noqa: E402
+from apomdp.solvers.sarsop import (  # noqa: E402
+    BoundsRecord,
+    SARSOPResult,
+    SARSOPSolver,
+    compile_kernels,
+)
+from problems import BENCH  # noqa: E402
 
 MID_SIZE = {"Hallway.pomdp", "Hallway2.pomdp", "tiger-grid.POMDP", "RockSample_4_4.pomdp",
             "RockSample_5_5.pomdp"}  # fmt: skip
@@ -36,6 +50,20 @@ def first_time(history: list[BoundsRecord], lower: float | None, gap: float) -> 
         if ok_lower and rec.upper - rec.lower <= gap + 1e-9:
             return rec.seconds
     return None
+
+
+def solve_on_cpu_clock(
+    model: TabularPOMDP, budget: float
+) -> tuple[SARSOPResult, list[BoundsRecord]]:
+    """SARSOP to 1e-3 within ``budget`` s; its progress records timed in CPU seconds."""
+    history: list[BoundsRecord] = []
+    cpu0 = time.process_time()
+
+    def on_cpu_clock(rec: BoundsRecord) -> None:
+        history.append(replace(rec, seconds=time.process_time() - cpu0))
+
+    res = SARSOPSolver(precision=1e-3, timeout=budget).solve(model, progress=on_cpu_clock)
+    return res, history
 
 
 def main() -> None:
@@ -58,9 +86,7 @@ def main() -> None:
         if "final" not in ref or (args.only and name not in args.only):
             continue
         model = read_pomdp(BENCH / name).model
-        history: list[BoundsRecord] = []
-        solver = SARSOPSolver(precision=1e-3, timeout=args.budget)
-        res = solver.solve(model, progress=history.append)
+        res, history = solve_on_cpu_clock(model, args.budget)
         tag = " (mid-size)" if name in MID_SIZE else ""
         solved = bool(ref["gap_1e-3_reached"])
         for at in ("at_1s", "at_10s", "at_60s"):
@@ -76,7 +102,7 @@ def main() -> None:
             ratio = "-" if t is None else f"{t / max(appl_t, 0.01):6.2f}"
             print(
                 f"{name:26s} {at[3:]:>4s} {r['lower']:11.4f} {r['upper']:11.4f} {ours:>9s} "
-                f"{ratio:>6s}   [{res.lower:.4f}, {res.upper:.4f}] {res.seconds:.1f}s "
+                f"{ratio:>6s}   [{res.lower:.4f}, {res.upper:.4f}] {history[-1].seconds:.1f}s "
                 f"{res.stopped}{tag}"
             )
         if args.trace:

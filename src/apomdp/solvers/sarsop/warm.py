@@ -40,11 +40,11 @@ from apomdp.solvers.sarsop.bounds import certified_below
 from apomdp.solvers.sarsop.state import FloatArray, IntArray
 
 #: At most this many previous vectors (and their witness beliefs) seed a warm-started solve.
-WARM_VECTORS = 64
+WARM_VECTORS = 16
 
 #: Up to this many unknowns (nodes x states) the controller's values are solved for exactly
 #: (one LAPACK solve); beyond, they are iterated from the old vectors.
-EXACT_UNKNOWNS = 1024
+EXACT_UNKNOWNS = 512
 
 #: Iterations of the controller's evaluation at most (it stops earlier once the certified
 #: shift is below a tenth of the solve's precision).
