@@ -240,24 +240,14 @@ def blind_policy_vectors(model: Model) -> FloatArray:
 
 def _blind_exactly(model: Model) -> FloatArray:
     """The blind policies' exact values ``(A, S)``, certified (see :func:`blind_policy_vectors`)."""
-    from scipy.linalg import lapack  # imported already with numba (its BLAS check)
-
     gamma, n_s, n_a = model.gamma, model.n_s, model.n_a
-    lengths, idx, val = _padded_csr(model)
+    csr = _padded_csr(model)
     states = np.arange(n_s)
     alpha = np.empty((n_a, n_s))
     for a in range(n_a):
         rows = a * n_s + states
-        m = np.eye(n_s)
-        step = np.zeros(n_s)
-        for j in range(int(lengths[rows].max(initial=0))):
-            on = lengths[rows] > j
-            m[states[on], idx[rows[on], j]] -= gamma * val[rows[on], j]
-        _, _, v, info = lapack.dgesv(m, np.ascontiguousarray(model.r[:, a]))
-        if info != 0:  # cannot happen for gamma < 1; iterate instead
-            return _blind_iterated(model)
-        for j in range(idx.shape[1]):
-            step += val[rows, j] * v[idx[rows, j]]
+        v = _policy_value(csr, rows, np.ascontiguousarray(model.r[:, a]), gamma)
+        step = _expected(csr, v)[rows]
         alpha[a] = certified_below(v, model.r[:, a] + gamma * step, gamma)
     return alpha
 
@@ -299,6 +289,36 @@ def _padded_csr(model: Model) -> tuple[IntArray, IntArray, FloatArray]:
     return lengths, idx, val
 
 
+def _policy_value(
+    csr: tuple[IntArray, IntArray, FloatArray], rows: IntArray, reward: FloatArray, gamma: float
+) -> FloatArray:
+    """``v = (I - gamma T_pi)^-1 r`` for the policy whose rows of ``T`` (in the padded CSR of
+    :func:`_padded_csr`) are ``rows`` (one per state), by LAPACK's ``dgesv``."""
+    from scipy.linalg import lapack  # imported already with numba (its BLAS check)
+
+    lengths, idx, val = csr
+    n_s = rows.shape[0]
+    states = np.arange(n_s)
+    m = np.eye(n_s)
+    for j in range(int(lengths[rows].max(initial=0))):
+        on = lengths[rows] > j
+        m[states[on], idx[rows[on], j]] -= gamma * val[rows[on], j]
+    _, _, v, info = lapack.dgesv(m, reward)
+    if info != 0:
+        raise np.linalg.LinAlgError("Matrix is singular to machine precision.")
+    return np.asarray(v, dtype=np.float64)
+
+
+def _expected(csr: tuple[IntArray, IntArray, FloatArray], v: FloatArray) -> FloatArray:
+    """``sum_s' T(s, a, s') v(s')`` for every row ``a * S + s``, over each row's entries in
+    order."""
+    _, idx, val = csr
+    acc = np.zeros(idx.shape[0])
+    for j in range(idx.shape[1]):
+        acc += val[:, j] * v[idx[:, j]]
+    return acc
+
+
 def _mdp_q(model: Model, max_iter: int) -> FloatArray:
     """Exact ``Q[s, a]`` of the underlying MDP by policy iteration (dense evaluation).
 
@@ -308,26 +328,14 @@ def _mdp_q(model: Model, max_iter: int) -> FloatArray:
     LAPACK's ``dgesv`` (scipy's, the routine numba's ``np.linalg.solve`` calls) and each row's
     successor sum runs over the row's entries in order.
     """
-    from scipy.linalg import lapack  # imported already with numba (its BLAS check)
-
     r, gamma, n_s, n_a = model.r, model.gamma, model.n_s, model.n_a
-    lengths, idx, val = _padded_csr(model)
+    csr = _padded_csr(model)
     states = np.arange(n_s)
     pi = np.argmax(r, axis=1)  # the first best immediate reward
     q = np.zeros((n_s, n_a))
     for _ in range(max_iter):
-        rows = pi * n_s + states
-        m = np.eye(n_s)
-        for j in range(int(lengths[rows].max(initial=0))):
-            on = lengths[rows] > j
-            m[states[on], idx[rows[on], j]] -= gamma * val[rows[on], j]
-        _, _, v, info = lapack.dgesv(m, r[states, pi])
-        if info != 0:
-            raise np.linalg.LinAlgError("Matrix is singular to machine precision.")
-        acc = np.zeros(n_a * n_s)
-        for j in range(idx.shape[1]):
-            acc += val[:, j] * v[idx[:, j]]
-        q = np.ascontiguousarray(r + gamma * acc.reshape(n_a, n_s).T)
+        v = _policy_value(csr, pi * n_s + states, r[states, pi], gamma)
+        q = np.ascontiguousarray(r + gamma * _expected(csr, v).reshape(n_a, n_s).T)
         cur = q[states, pi]
         tol = 1e-10 * (1.0 + np.abs(cur))
         best = pi.copy()
