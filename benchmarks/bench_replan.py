@@ -7,7 +7,8 @@ default: the previous plan re-valued under the new model, and both bounds backed
 beliefs first; :mod:`apomdp.solvers.sarsop.warm`). Every SARSOP solve of the run is timed (CPU
 seconds of this process); prints the median and 90th percentile per re-plan, the mean root gap
 after a re-plan, and the run's t_3 (share of steps in the 3 best states) with its 95 %
-interval over users.
+interval over users, and the paired difference to the first row's t_3 (the same users, so the
+interval of the difference is much narrower than either's).
 
 Run:  python benchmarks/bench_replan.py [--trials 20] [--caps 30 10 5]
 """
@@ -36,8 +37,8 @@ from apomdp.solvers.sarsop import solver as sarsop_solver  # noqa: E402
 ISVR = StateValueFamily("isvr", 1, 1.0)
 
 
-def timed_run(planner: SARSOPSolver, trials: int) -> tuple[list[float], list[float], float, float]:
-    """CPU seconds and final gaps of every solve, the run's mean t_3 (%) and its 95 % half-width."""
+def timed_run(planner: SARSOPSolver, trials: int) -> tuple[list[float], list[float], np.ndarray]:
+    """CPU seconds and final gaps of every solve, and each user's t_3 (%)."""
     seconds: list[float] = []
     gaps: list[float] = []
     solve = sarsop_solver.SARSOPSolver.solve
@@ -65,8 +66,7 @@ def timed_run(planner: SARSOPSolver, trials: int) -> tuple[list[float], list[flo
             res = runner.run(cond)
     finally:
         sarsop_solver.SARSOPSolver.solve = solve  # type: ignore[method-assign]
-    t3 = res.summary()["top3_percent"]
-    return seconds, gaps, float(t3.mean), 1.96 * float(t3.sem)
+    return seconds, gaps, np.asarray(res.metrics["top3_percent"], dtype=np.float64)
 
 
 def main() -> None:
@@ -82,18 +82,27 @@ def main() -> None:
         f"{platform.python_version()}; reduced, noisy sensor 0.9, ISVR, t_c = 5, "
         f"{args.trials} users x 100 steps"
     )
-    head = ("solves", "median ms", "p90 ms", "mean gap", "t_3 %", "95 % +-")
+    head = ("solves", "median ms", "p90 ms", "mean gap", "t_3 %", "95 % +-", "paired d", "95 % +-")
     print(f"{'start':6s} {'trials':>6s} " + " ".join(f"{h:>10s}" for h in head))
+    reference = None  # each user's t_3 in the first row (paired differences against it)
     for cap in args.caps:
         for name, warm in (("cold", False), ("warm", True)):
             planner = SARSOPSolver(max_iterations=cap, warm_start=warm)
-            secs, gaps, t3, half = timed_run(planner, args.trials)
+            secs, gaps, t3 = timed_run(planner, args.trials)
+            reference = t3 if reference is None else reference
+            d = t3 - reference
             ms = np.asarray(secs) * 1e3
             print(
                 f"{name:6s} {cap:6d} {len(ms):10d} {np.median(ms):10.1f} "
-                f"{np.percentile(ms, 90):10.1f} {np.mean(gaps):10.4f} {t3:10.2f} {half:10.2f}",
+                f"{np.percentile(ms, 90):10.1f} {np.mean(gaps):10.4f} {t3.mean():10.2f} "
+                f"{half_width(t3):10.2f} {d.mean():+10.2f} {half_width(d):10.2f}",
                 flush=True,
             )
+
+
+def half_width(x: np.ndarray) -> float:
+    """The normal 95 % interval's half-width of the mean of ``x``."""
+    return 1.96 * float(x.std(ddof=1)) / float(np.sqrt(x.size)) if x.size > 1 else float("nan")
 
 
 if __name__ == "__main__":
