@@ -365,3 +365,35 @@ for name, (dispatcher, args) in _warmup.kernel_calls(tree.Workspace(m)).items():
     from apomdp.solvers.sarsop import _warmup
 
     assert "run_trials" not in _warmup.KERNELS["pbvi"]
+
+
+def test_a_backup_keeps_its_vector_only_for_a_gain_above_its_share_of_the_gap():
+    # Tiger with its blind vectors only (all worth -20 at these beliefs): one backup near a
+    # corner raises the bound there by about 10 (open the door). With a gain share far above
+    # that, a detached node's vector is dropped but the node's own bound still takes
+    # the backed-up value (a valid bound either way); the root keeps any gain, so the
+    # vectors' value at the root is the bound reported there.
+    from apomdp.solvers.sarsop.backup import backup_node
+    from apomdp.solvers.sarsop.bounds import blind_policy_vectors, lower_value
+    from apomdp.solvers.sarsop.state import N_VECTORS
+
+    for share, kept_detached in ((0.0, True), (1e6, False)):
+        ws = tree.Workspace(tiger(), gain_share=share)
+        for a, alpha in enumerate(blind_policy_vectors(ws.model)):
+            ws.add_vector(alpha, a)
+        ws.upper.corner[:] = 100.0
+        root = ws.add_node(np.array([0.97, 0.03]), 0)
+        other = ws.add_node(np.array([0.99, 0.01]), 0)
+        k0 = int(ws.cnt[N_VECTORS])
+        assert lower_value(ws.nodes.B[other], ws.lower.G, k0) == pytest.approx(-20.0)
+        backup_node(ws, other)
+        assert int(ws.cnt[N_VECTORS]) == k0 + int(kept_detached)
+        # rose either way: open the tiger-free door, 0.99 * 10 + 0.01 * (-100) = 8.9, then
+        # the blind -20: 8.9 + 0.95 * (-20) = -10.1
+        assert ws.nodes.lb[other] == pytest.approx(-10.1, abs=1e-9)
+        vectors_there = lower_value(ws.nodes.B[other], ws.lower.G, int(ws.cnt[N_VECTORS]))
+        assert (vectors_there == pytest.approx(ws.nodes.lb[other])) == kept_detached
+        backup_node(ws, root)
+        k = int(ws.cnt[N_VECTORS])
+        assert lower_value(ws.nodes.B[root], ws.lower.G, k) == pytest.approx(ws.nodes.lb[root])
+        assert ws.nodes.lb[root] > -13.0

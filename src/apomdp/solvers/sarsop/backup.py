@@ -15,7 +15,15 @@ Lower-bound backup (:func:`backup_lower`)
     With ``a = argmax_a Q_L(b, a)`` the new vector is
     ``alpha(s) = R(s, a) + gamma sum_s' T(s, a, s') sum_o Z(a, s', o) G[cbest[a, o], s']``
     (an impossible observation takes the vector best at ``b`` itself). It is kept if it
-    raises the lower bound at ``b``.
+    raises the lower bound at ``b`` by more than ``model.gain_share`` of the node's gap
+    ``min(ub[b], max_a Q_U(b, a)) - L(b)`` (any gain at the root). The node's own bound ``lb[b]`` takes the value
+    either way: ``b . alpha`` is a valid lower bound whether or not the vector is kept.
+    SARSOP's solves set the share to 1e-6. At ``gamma`` near 1 nearly every backup raises its
+    node's bound by a rounding-sized amount relative to the values, and each such vector
+    would become the node's best. On aloha (``gamma = 0.999``, values ~530) keeping only
+    the larger gains took the lower bound after 1 s from 532.2 to 534.2, and after 10 s from
+    532.8 to 534.9. The share is of the gap, so it vanishes as the gap closes and never stops
+    a solve short of its precision.
 Upper-bound backup (:func:`backup_upper`)
     ``V_U(b) = max_a Q_U(b, a)``; if it lowers ``ub[b]``, the node's point ``(b, V_U(b))``
     replaces its previous one (retired, ``p_delta = 0``, and compacted away later) and the
@@ -29,7 +37,7 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-from apomdp.solvers.sarsop.bounds import argmax, lower_value, sawtooth_children
+from apomdp.solvers.sarsop.bounds import amax, argmax, lower_value, sawtooth_children
 from apomdp.solvers.sarsop.state import (
     EPS,
     LINK_ACTION,
@@ -295,7 +303,10 @@ def backup_lower(n, model, nodes, lower, caches, scratch, cnt):  # pragma: no co
             break
     val = _backed_up_vector(n, a, fb, b, model, lower, caches, scratch)
     cur = lower_value(b, G, cnt[N_VECTORS])
-    if val > cur + 1e-12 * (1.0 + abs(val)):
+    gain = 0.0
+    if n != 0:  # the node's gap: its upper bound (refreshed Q_U) less its vectors' value
+        gain = model.gain_share * max(min(nodes.ub[n], amax(caches.qub[n])) - cur, 0.0)
+    if val > cur + 1e-12 * (1.0 + abs(val)) + gain:
         k = cnt[N_VECTORS]
         if k >= G.shape[0]:
             return False

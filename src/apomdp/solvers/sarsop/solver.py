@@ -72,6 +72,10 @@ __all__ = [
 #: Largest number of trials in one compiled batch.
 MAX_BATCH = 1 << 16
 
+#: A backed-up vector is kept only if it raises its node's lower bound by more than this share
+#: of the node's gap (any gain at the root; see :func:`~apomdp.solvers.sarsop.backup.backup_lower`).
+GAIN_SHARE = 1e-6
+
 #: The solvers whose kernels this process has compiled or loaded (see :func:`compile_kernels`).
 _ready: set[str] = set()
 
@@ -245,7 +249,7 @@ class SARSOPSolver:
         t0 = time.perf_counter()
         deadline = None if self.timeout is None else t0 + self.timeout
         fib_deadline = None if self.timeout is None else t0 + self.fib_time_fraction * self.timeout
-        ws = Workspace(model)
+        ws = Workspace(model, gain_share=GAIN_SHARE)
         previous = previous if self.warm_start else None
         fib = self._initialise_bounds(ws, model, previous, fib_deadline)
         history: list[BoundsRecord] = []

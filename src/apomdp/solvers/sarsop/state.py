@@ -112,7 +112,10 @@ STATUS_STALLED = 3
 
 
 class Model(NamedTuple):
-    """The POMDP: rewards, observation probabilities, CSR transitions, discount and sizes."""
+    """The POMDP: rewards, observation probabilities, CSR transitions, discount and sizes;
+    and ``gain_share``: a backed-up vector is kept only if it raises its node's lower bound
+    by more than this share of the node's gap (any gain at the root; see
+    :func:`~apomdp.solvers.sarsop.backup.backup_lower`)."""
 
     r: FloatArray
     z: FloatArray
@@ -124,6 +127,7 @@ class Model(NamedTuple):
     n_a: int
     n_o: int
     lipschitz: float
+    gain_share: float
 
 
 class Nodes(NamedTuple):

@@ -236,7 +236,7 @@ class Workspace:
         (``inf`` before the first trial; see :func:`~apomdp.solvers.sarsop.sample.stalled`).
     """
 
-    def __init__(self, model: TabularPOMDP, capacity: int = 256) -> None:
+    def __init__(self, model: TabularPOMDP, capacity: int = 256, gain_share: float = 0.0) -> None:
         self.n_s, self.n_a, self.n_o = model.n_states, model.n_actions, model.n_observations
         self.gamma = float(model.discount)
         s, a, o = self.n_s, self.n_a, self.n_o
@@ -252,6 +252,7 @@ class Workspace:
             n_a=a,
             n_o=o,
             lipschitz=float(np.ptp(model.rewards)) / (2.0 * (1.0 - self.gamma)),
+            gain_share=float(gain_share),
         )
         self.cnt = np.zeros(N_COUNTERS, dtype=np.int64)
         self.nodes = Nodes(
