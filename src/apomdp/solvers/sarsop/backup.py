@@ -16,8 +16,9 @@ Lower-bound backup (:func:`backup_lower`)
     ``alpha(s) = R(s, a) + gamma sum_s' T(s, a, s') sum_o Z(a, s', o) G[cbest[a, o], s']``
     (an impossible observation takes the vector best at ``b`` itself). It is kept if it
     raises the lower bound at ``b`` by more than ``model.gain_share`` of the node's gap
-    ``min(ub[b], max_a Q_U(b, a)) - L(b)`` (any gain at the root). The node's own bound ``lb[b]`` takes the value
-    either way: ``b . alpha`` is a valid lower bound whether or not the vector is kept.
+    ``min(ub[b], max_a Q_U(b, a)) - L(b)`` (any gain at the root). The node's own bound
+    ``lb[b]`` takes the value either way: ``b . alpha`` is a valid lower bound whether or not
+    the vector is kept.
     SARSOP's solves set the share to 1e-6. At ``gamma`` near 1 nearly every backup raises its
     node's bound by a rounding-sized amount relative to the values, and each such vector
     would become the node's best. On aloha (``gamma = 0.999``, values ~530) keeping only

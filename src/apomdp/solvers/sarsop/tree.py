@@ -222,6 +222,16 @@ def _grown(group: _Group, size: int) -> _Group:
 class Workspace:
     """The arrays a solve works on, grouped as the kernels take them, grown on demand.
 
+    Parameters
+    ----------
+    model
+        The POMDP.
+    capacity
+        Initial rows of the node, vector and point arrays.
+    gain_share
+        ``model.gain_share`` of the kernels (see :class:`~apomdp.solvers.sarsop.state.Model`;
+        0: keep every vector that raises its node's bound, as PBVI does).
+
     Attributes
     ----------
     model, nodes, lower, upper, caches, scratch
