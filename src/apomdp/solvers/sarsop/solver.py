@@ -345,7 +345,6 @@ class SARSOPSolver:
         if (
             previous is None
             or previous.policy.n_states != ws.n_s
-            or previous.beliefs.shape[1:] != (ws.n_s,)
             or previous.beliefs.shape[0] == 0
             or int(previous.policy.actions.max()) >= ws.n_a
         ):

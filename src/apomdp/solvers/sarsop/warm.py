@@ -91,7 +91,7 @@ def controller_vectors(
         return np.zeros((0, n_s)), np.zeros(0, dtype=np.int64), np.zeros((0, n_s))
     acts = np.asarray(actions, dtype=np.int64)[kept]
     witnesses = np.asarray(beliefs, dtype=np.float64)[first[order]]
-    v = g_old[kept].copy()
+    v = g_old[kept]  # (a copy: fancy indexing)
     t, z, r = model.transitions, model.Z, model.rewards
     succ = _successors(t, z, acts, witnesses, v)
     gamma = float(model.discount)
