@@ -1,5 +1,3 @@
-import argparse
-
 import pytest
 
 import apomdp.cli.main as main_mod
@@ -19,18 +17,8 @@ iterations = 10
 
 
 @pytest.fixture
-def cli(monkeypatch, capsys):
-    """``apomdp ...`` through the real ``main``, with the experiment verbs registered."""
-    original = main_mod.build_parser
-
-    def build():
-        parser = original()
-        sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
-        if "run" not in sub.choices:  # until cli/main.py calls register itself
-            experiment_cmds.register(sub)
-        return parser
-
-    monkeypatch.setattr(main_mod, "build_parser", build)
+def cli(capsys):
+    """``apomdp ...`` through the real ``main``."""
 
     def call(*argv):
         try:

@@ -263,3 +263,78 @@ def test_every_option_of_every_verb_says_its_default():
         and "required" not in (action.help or "")
     ]
     assert silent == []
+
+
+def test_each_verb_is_registered_by_the_module_the_table_names():
+    import argparse
+    import importlib
+
+    from apomdp.cli.main import VERBS, _Parser
+
+    for module in set(VERBS.values()):
+        sub = _Parser(prog="apomdp").add_subparsers()
+        importlib.import_module(f"apomdp.cli.{module}").register(sub)
+        assert {v for v, m in VERBS.items() if m == module} == set(sub.choices), module
+    every = build_parser_verbs(None)
+    assert list(every) == list(VERBS)  # --help lists them all, in the table's order
+    assert list(build_parser_verbs("solve")) == ["solve", "convert", "info"]
+    assert isinstance(every["simulate"], argparse.ArgumentParser)
+
+
+def build_parser_verbs(verb):
+    import argparse
+
+    from apomdp.cli.main import build_parser
+
+    parser = build_parser(verb)
+    return next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction)).choices
+
+
+def tiger_file(tmp_path):
+    from apomdp.formats.pomdp_file import write_pomdp
+    from tests.models import tiger
+
+    path = tmp_path / "tiger.pomdp"
+    path.write_text(write_pomdp(tiger()))
+    return path
+
+
+def test_solve_loads_no_simulator_and_a_mistyped_verb_still_gets_a_suggestion(tmp_path):
+    probe = (
+        "import sys\n"
+        "from apomdp.cli.main import main\n"
+        f"main(['info', {str(tiger_file(tmp_path))!r}])\n"
+        "assert 'apomdp.simulation.episode' not in sys.modules\n"
+        "assert 'apomdp.experiments.runner' not in sys.modules\n"
+        "assert 'apomdp.server.service' not in sys.modules\n"
+    )
+    subprocess.run([sys.executable, "-c", probe], check=True, capture_output=True)
+    exe = shutil.which("apomdp") or f"{sys.prefix}/bin/apomdp"
+    bad = subprocess.run([exe, "slove"], capture_output=True, text=True, timeout=60)
+    assert bad.returncode == 2 and "did you mean 'solve'" in bad.stderr, bad.stderr
+
+
+def test_the_console_script_exits_quickly_without_losing_output(tmp_path):
+    exe = shutil.which("apomdp") or f"{sys.prefix}/bin/apomdp"
+    out = tmp_path / "t.policy"
+    proc = subprocess.run(
+        [
+            exe,
+            "solve",
+            str(tiger_file(tmp_path)),
+            "--solver",
+            "qmdp",
+            "--policy-out",
+            str(out),
+            "--json",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert json.loads(proc.stdout)["solver"] == "qmdp"  # stdout flushed before the exit
+    assert out.read_text().rstrip().endswith("</Policy>")  # the file complete
+    usage = subprocess.run([exe, "solve"], capture_output=True, text=True, timeout=60)
+    assert usage.returncode == 2 and "required: file" in usage.stderr
+    assert subprocess.run([exe, "--version"], capture_output=True, timeout=60).returncode == 0

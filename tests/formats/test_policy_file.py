@@ -177,6 +177,12 @@ def test_model_name_with_xml_special_characters_round_trips(tmp_path):
     np.testing.assert_array_equal(read_policy(tmp_path / 'a&b<"c">.policy').alphas, pol.alphas)
 
 
+@pytest.mark.parametrize("name", ['a&b<"c">', "it's\n\ttabbed\r", "&amp; is not unescaped"])
+def test_model_name_reads_back_exactly_from_the_xml(name):
+    pol = AlphaVectorPolicy(np.array([[1.0, 2.0]]), np.array([0]))
+    assert ET.fromstring(policy_to_xml(pol, name)).get("model") == name
+
+
 def test_json_states_field_is_checked(tmp_path):
     (tmp_path / "p.json").write_text('{"states": 3, "actions": [0], "alphas": [[1, 2]]}')
     with pytest.raises(ParseError):

@@ -1,19 +1,24 @@
 """``apomdp`` command line: the parser and the dispatch, nothing else.
 
 The verbs live in their own modules (``simulate_cmds``, ``scenario_cmds``, ``model_cmds``,
-``experiment_cmds``, ``server_cmds``), each with a ``register`` function. Every library error
-becomes one line on stderr and exit code 2; nothing prints a traceback.
+``experiment_cmds``, ``server_cmds``, ``export_cmds``, ``ros1_cmds``), each with a ``register``
+function; :data:`VERBS` maps each verb to its module, which is imported only when needed.
+Every library error becomes one line on stderr and exit code 2; nothing prints a traceback.
 """
 
 from __future__ import annotations
 
 import argparse
+import atexit
+import contextlib
+import importlib
 import logging
 import os
 import re
 import sys
+import threading
 from collections.abc import Sequence
-from concurrent.futures.process import BrokenProcessPool
+from concurrent.futures import BrokenExecutor
 from typing import NoReturn
 
 from apomdp.cli.blas import limit_blas_threads
@@ -21,18 +26,29 @@ from apomdp.cli.blas import limit_blas_threads
 limit_blas_threads()  # before numpy loads (see apomdp.cli.blas)
 
 from apomdp import __version__  # noqa: E402
-from apomdp.cli import (  # noqa: E402
-    experiment_cmds,
-    export_cmds,
-    model_cmds,
-    ros1_cmds,
-    scenario_cmds,
-    server_cmds,
-    simulate_cmds,
-)
 from apomdp.errors import ApomdpError, did_you_mean  # noqa: E402
 
 EXIT_USAGE = 2
+
+#: The module of ``apomdp.cli`` that registers each verb, in the order of ``--help``. A
+#: command that starts with its verb imports that module alone (``solve`` loads no simulator,
+#: ``simulate`` no server); anything else (``--help``, a mistyped verb) imports them all.
+VERBS: dict[str, str] = {
+    "simulate": "simulate_cmds",
+    "table1": "simulate_cmds",
+    "scenario": "scenario_cmds",
+    "solve": "model_cmds",
+    "convert": "model_cmds",
+    "info": "model_cmds",
+    "run": "experiment_cmds",
+    "reproduce": "experiment_cmds",
+    "plot": "experiment_cmds",
+    "serve": "server_cmds",
+    "conduct": "server_cmds",
+    "interact": "server_cmds",
+    "export": "export_cmds",
+    "ros1": "ros1_cmds",
+}
 
 
 #: argparse's message for a value outside an option's choices.
@@ -73,8 +89,8 @@ class _Parser(argparse.ArgumentParser):
         self.exit(EXIT_USAGE, f"{self.prog}: error: {_suggest_choice(message)}\n")
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The full argument parser."""
+def build_parser(verb: str | None = None) -> argparse.ArgumentParser:
+    """The argument parser: of every verb, or only of ``verb`` if it is one (see :data:`VERBS`)."""
     parser = _Parser(
         prog="apomdp",
         description="αPOMDP: user-adaptive decision-making for social robots.",
@@ -82,19 +98,16 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"apomdp {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
-    simulate_cmds.register(sub)
-    scenario_cmds.register(sub)
-    model_cmds.register(sub)
-    experiment_cmds.register(sub)
-    server_cmds.register(sub)
-    export_cmds.register(sub)
-    ros1_cmds.register(sub)
+    modules = [VERBS[verb]] if verb in VERBS else list(dict.fromkeys(VERBS.values()))
+    for name in modules:
+        importlib.import_module(f"apomdp.cli.{name}").register(sub)
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``apomdp`` console script."""
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    parser = build_parser(argv[0] if argv else None)
     args, extras = parser.parse_known_args(argv)
     if extras:  # named by the verb's parser, which knows the options to suggest
         verbs = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
@@ -110,7 +123,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"apomdp {args.command}: interrupted", file=sys.stderr)
         return 130
-    except BrokenProcessPool:
+    except BrokenExecutor:  # a process pool's worker died (BrokenProcessPool)
         kept = "; finished conditions are kept" if args.command in ("run", "reproduce") else ""
         print(
             f"apomdp {args.command}: error: a worker process died (out of memory? try fewer "
@@ -125,5 +138,35 @@ def main(argv: Sequence[str] | None = None) -> int:
     return code
 
 
+def _exit_now(code: int) -> NoReturn:
+    """Exit with ``code``, skipping the interpreter's teardown when nothing else runs.
+
+    Freeing every module and object of a process that loaded numba and LLVM takes about 0.17 s,
+    a fifth of a small solve. When no other thread and no child process is alive, the output
+    is flushed and the ``atexit`` handlers run (what a normal exit does that matters), then the
+    process ends at once, as ``mypy`` does. Otherwise it exits normally.
+    """
+    mp = sys.modules.get("multiprocessing")  # not imported: no child processes
+    if threading.active_count() > 1 or (mp is not None and mp.active_children()):
+        sys.exit(code)
+    atexit._run_exitfuncs()
+    logging.shutdown()
+    for stream in (sys.stdout, sys.stderr):
+        with contextlib.suppress(OSError, ValueError):  # a closed pipe or stream
+            stream.flush()
+    os._exit(code)
+
+
+def run() -> NoReturn:
+    """Entry point of the ``apomdp`` console script: :func:`main`, then a quick exit."""
+    try:
+        code = main()
+    except SystemExit as done:  # --help, --version, usage errors
+        if done.code is None or isinstance(done.code, int):
+            _exit_now(done.code or 0)
+        raise
+    _exit_now(code)
+
+
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    run()

@@ -9,13 +9,15 @@ import json
 import math
 import sys
 from collections.abc import Callable, Iterable, Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from apomdp.errors import ValidationError
-from apomdp.experiments.metrics import Summary
-from apomdp.experiments.oracle import OracleComparison
-from apomdp.experiments.runner import ConditionResult
 from apomdp.formats.nested import find_leaf
+
+if TYPE_CHECKING:  # only annotations: `solve` and `--help` need not load the experiments
+    from apomdp.experiments.metrics import Summary
+    from apomdp.experiments.oracle import OracleComparison
+    from apomdp.experiments.runner import ConditionResult
 
 
 def fmt(s: Summary, digits: int = 3, suffix: str = "") -> str:

@@ -13,7 +13,6 @@ import os
 import xml.etree.ElementTree as ET
 from pathlib import Path
 from typing import Any
-from xml.sax.saxutils import quoteattr
 
 import numpy as np
 
@@ -21,13 +20,28 @@ from apomdp.core.policy import AlphaVectorPolicy
 from apomdp.errors import ParseError, ValidationError
 from apomdp.formats.files import open_input, write_text_atomic
 
+#: What an XML attribute value in double quotes must escape to read back as itself (the
+#: whitespace too: a parser turns a raw newline or tab into a space).
+_ATTRIBUTE_ESCAPES = str.maketrans(
+    {
+        "&": "&amp;",
+        "<": "&lt;",
+        ">": "&gt;",
+        '"': "&quot;",
+        "\n": "&#10;",
+        "\r": "&#13;",
+        "\t": "&#9;",
+    }
+)
+
 
 def policy_to_xml(policy: AlphaVectorPolicy, model_name: str = "") -> str:
     """APPL ``.policy`` XML text of an unbatched policy (``model_name`` is escaped)."""
     k, s = policy.alphas.shape
+    name = model_name.translate(_ATTRIBUTE_ESCAPES)
     lines = [
         '<?xml version="1.0" encoding="ISO-8859-1"?>',
-        f'<Policy version="0.1" type="value" model={quoteattr(model_name)} xmlns="">',
+        f'<Policy version="0.1" type="value" model="{name}" xmlns="">',
         f'<AlphaVector vectorLength="{s}" numObsValue="1" numVectors="{k}">',
     ]
     for alpha, act in zip(policy.alphas, policy.actions, strict=True):
