@@ -167,7 +167,8 @@ def test_pbvi_baseline_shares_the_backups():
 
 
 # ---------------------------------------------------------------------- stop rules
-TIGER_OPTIMUM = 19.371368  # Tiger (gamma 0.95) to 6 decimals; SARSOP's interval is 3e-10 wide
+# Tiger (gamma 0.95): SARSOP brackets it in [19.37136837489, 19.37136837502]
+TIGER_OPTIMUM = 19.3713683749
 
 
 def test_pbvi_stops_by_itself_when_its_bounds_stall():

@@ -144,11 +144,13 @@ def _exit_now(code: int) -> NoReturn:
     Freeing every module and object of a process that loaded numba and LLVM takes about 0.17 s,
     a fifth of a small solve. When no other thread and no child process is alive, the output
     is flushed and the ``atexit`` handlers run (what a normal exit does that matters), then the
-    process ends at once, as ``mypy`` does. Otherwise it exits normally.
+    process ends at once, as ``mypy`` does. Otherwise it exits normally, as it does under a
+    profiler or a debugger, and for ``python -m apomdp.cli.main``.
     """
     mp = sys.modules.get("multiprocessing")  # not imported: no child processes
-    if threading.active_count() > 1 or (mp is not None and mp.active_children()):
-        sys.exit(code)
+    others = threading.active_count() > 1 or (mp is not None and mp.active_children())
+    if others or sys.getprofile() is not None or sys.gettrace() is not None:
+        sys.exit(code)  # (a profiler or debugger reports at the normal exit)
     atexit._run_exitfuncs()
     logging.shutdown()
     for stream in (sys.stdout, sys.stderr):
@@ -169,4 +171,4 @@ def run() -> NoReturn:
 
 
 if __name__ == "__main__":  # pragma: no cover
-    run()
+    sys.exit(main())

@@ -28,7 +28,6 @@ KERNELS = {
         "fib",
         "refresh",
         "prune",
-        "compact_points",
         "backup",
         "run_trials",
     ),
@@ -60,7 +59,6 @@ def kernel_calls(ws: tree.Workspace) -> dict[str, tuple[Any, tuple[Any, ...]]]:
         "refresh": (backup.refresh, (0, *groups)),
         "backup": (backup.backup, (0, *groups)),
         "prune": (prune.prune, (m, ws.nodes, ws.lower, ws.caches, ws.cnt, False)),
-        "compact_points": (prune.compact_points, (ws.upper, ws.nodes, ws.caches, ws.cnt)),
         "run_trials": (sample.run_trials, trial_args),
     }
 

@@ -12,9 +12,10 @@ Vector pruning (:func:`prune`)
 Point compaction (:func:`compact_points`)
     A node's point is retired (``p_delta = 0``) when the node backs up a better one. Retired
     points are dropped and the rest renumbered once they are many (more than 64 and half of
-    all, checked between trial batches). Caches stay valid: a cached upper bound is a minimum
-    over points that were valid when folded (a retired point's value was a valid bound too),
-    and each node's count of folded points (``ubseen``) is mapped to the new numbering.
+    all, checked after each trial by :func:`~apomdp.solvers.sarsop.sample.run_trials`).
+    Caches stay valid: a cached upper bound is a minimum over points that were valid when
+    folded (a retired point's value was a valid bound too), and each node's count of folded
+    points (``ubseen``) is mapped to the new numbering.
 
 Array layouts are those of :mod:`apomdp.solvers.sarsop.state`.
 """
@@ -162,10 +163,3 @@ def compact_points(upper, nodes, caches, cnt):  # pragma: no cover
 def prune_vectors(ws: Workspace, with_children: bool = False) -> None:
     """Prune ``ws``'s alpha vectors (compiled); see :func:`prune`."""
     prune(ws.model, ws.nodes, ws.lower, ws.caches, ws.cnt, with_children)
-
-
-def compact_retired_points(ws: Workspace) -> None:
-    """Compact ``ws``'s upper-bound points if more than 64 and half of them are retired."""
-    cnt = ws.cnt
-    if cnt[N_RETIRED] > 64 and 2 * cnt[N_RETIRED] > cnt[N_POINTS]:
-        compact_points(ws.upper, ws.nodes, ws.caches, cnt)

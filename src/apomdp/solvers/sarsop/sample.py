@@ -18,7 +18,8 @@ At node ``b`` of depth ``t`` (``width = eps gamma^-t``) it
 
 Then every node of the path is backed up, deepest first (:mod:`apomdp.solvers.sarsop.backup`);
 a path ending next to a corner of the simplex backs up the corner too. After each trial the
-vectors are pruned once their number has grown by ``prune_growth``.
+vectors are pruned once their number has grown by ``prune_growth``, and the upper bound's
+retired points compacted once they are more than 64 and half of all.
 
 A batch of trials stops early when the root's gap is within the precision, or when it has not
 shrunk by more than ``stall_tolerance`` of itself for ``stall_trials`` trials (:func:`stalled`).
@@ -33,7 +34,7 @@ import numpy as np
 
 from apomdp.solvers.sarsop.backup import backup, refresh
 from apomdp.solvers.sarsop.bounds import amax, argmax
-from apomdp.solvers.sarsop.prune import prune
+from apomdp.solvers.sarsop.prune import compact_points, prune
 from apomdp.solvers.sarsop.state import (
     CORNER_EPS,
     EPS,
@@ -42,6 +43,7 @@ from apomdp.solvers.sarsop.state import (
     N_IMPROVED,
     N_NODES,
     N_POINTS,
+    N_RETIRED,
     N_TRIALS,
     N_VECTORS,
     N_VECTORS_PRUNED,
@@ -196,8 +198,10 @@ def run_trials(
 ):  # pragma: no cover
     """Run up to ``params.max_trials`` SARSOP trials; returns a ``STATUS_*`` code.
 
-    Each trial refreshes the root (converged or stalled: stop), samples a path, backs it up
-    and prunes the vectors if they have grown enough. Out of room, it returns ``STATUS_GROW``
+    Each trial refreshes the root (converged or stalled: stop), samples a path, backs it up,
+    prunes the vectors if they have grown enough and compacts the upper bound's points once
+    many are retired. (Both by counts, between trials: how trials are split into batches
+    never changes a solve.) Out of room, it returns ``STATUS_GROW``
     (a trial cut short leaves valid bounds; the caller grows the arrays and calls again).
     """
     lb, ub, qlb, qub = nodes.lb, nodes.ub, caches.qlb, caches.qub
@@ -224,6 +228,8 @@ def run_trials(
         n_vec = cnt[N_VECTORS]
         if n_vec > 64 and n_vec > (1.0 + params.prune_growth) * max(cnt[N_VECTORS_PRUNED], 1):
             prune(model, nodes, lower, caches, cnt, np.bool_(False))
+        if cnt[N_RETIRED] > 64 and 2 * cnt[N_RETIRED] > cnt[N_POINTS]:
+            compact_points(upper, nodes, caches, cnt)
     return STATUS_DONE
 
 
@@ -242,7 +248,7 @@ def sample_trials(
     ``stall_trials`` and ``stall_tolerance`` are those of :class:`TrialParams` (``None``: no
     stall rule).
     """
-    ws.ensure()
+    ws.ensure(2)  # only what a trial needs to start: growing never depends on batch bounds
     params = TrialParams(
         n,
         float(precision),

@@ -12,9 +12,10 @@
    (:mod:`~apomdp.solvers.sarsop.prune`).
 
 Step 2 runs compiled, in batches of trials sized to take ~20 ms (doubled below 10 ms, halved
-above 50 ms), so that the limits and the progress reports stay responsive; retired upper-bound
-points are compacted between batches. The root's bounds are recorded (:class:`BoundsRecord`)
-at the start, about every 0.2 s, on convergence and at the end.
+above 50 ms), so that the limits and the progress reports stay responsive. Batches change
+nothing else: a solve of ``n`` trials gives the same bits however they were batched. The root's
+bounds are recorded (:class:`BoundsRecord`) at the start, about every 0.2 s, on convergence and
+at the end.
 """
 
 from __future__ import annotations
@@ -40,7 +41,8 @@ from apomdp.solvers.sarsop.bounds import (
     exact_mdp_q,
     initial_upper_bound,
 )
-from apomdp.solvers.sarsop.prune import compact_retired_points, prune_vectors
+from apomdp.solvers.sarsop.controller import GRAPH_MAX_STATES, policy_graph_vectors
+from apomdp.solvers.sarsop.prune import prune_vectors
 from apomdp.solvers.sarsop.results import BoundsRecord, SARSOPPlan, SARSOPResult, StopReason
 from apomdp.solvers.sarsop.sample import sample_trials
 from apomdp.solvers.sarsop.state import (
@@ -75,6 +77,11 @@ MAX_BATCH = 1 << 16
 #: A backed-up vector is kept only if it raises its node's lower bound by more than this share
 #: of the node's gap (any gain at the root; see :func:`~apomdp.solvers.sarsop.backup.backup_lower`).
 GAIN_SHARE = 1e-6
+
+#: The value of the lower bound's plan from the root is added to the bound only if it raises
+#: the root's lower bound by more than this share of the root's gap (see
+#: :meth:`SARSOPSolver._value_policy_graph`).
+GRAPH_GAIN = 0.01
 
 #: The solvers whose kernels this process has compiled or loaded (see :func:`compile_kernels`).
 _ready: set[str] = set()
@@ -272,6 +279,8 @@ class SARSOPSolver:
 
         rec = record()
         batch = 1
+        # the trial count after which the lower bound's plan is valued next (1, 2, 4, ...)
+        graph_at = 1 if ws.n_s <= GRAPH_MAX_STATES else np.iinfo(np.int64).max
         last_report = time.perf_counter()
         stopped: StopReason | None = None
         while rec.upper - rec.lower > self.precision:
@@ -281,10 +290,17 @@ class SARSOPSolver:
             done = int(ws.cnt[N_TRIALS])
             t_batch = time.perf_counter()
             # sample trials: each samples a path, backs up along it and prunes if grown
-            status = self._trials(ws, self._batch_size(batch, done))
-            batch = _next_batch(batch, time.perf_counter() - t_batch)
-            if status in (STATUS_CONVERGED, STATUS_STALLED) or (
-                time.perf_counter() - last_report >= 0.2
+            n = max(1, min(self._batch_size(batch, done), graph_at - done))
+            status = self._trials(ws, n)
+            batch = _next_batch(n, time.perf_counter() - t_batch)  # (n: what was timed)
+            improved = False
+            if graph_at <= int(ws.cnt[N_TRIALS]) and status != STATUS_CONVERGED:
+                graph_at *= 2
+                improved = self._value_policy_graph(ws, model)
+            if (
+                improved
+                or status in (STATUS_CONVERGED, STATUS_STALLED)
+                or (time.perf_counter() - last_report >= 0.2)
             ):
                 last_report = time.perf_counter()
                 rec = record()
@@ -360,6 +376,22 @@ class SARSOPSolver:
             ws.add_vector(alpha, int(a))
         return witnesses
 
+    def _value_policy_graph(self, ws: Workspace, model: TabularPOMDP) -> bool:
+        """Add the certified value of the plan the lower bound executes from the root
+        (:func:`~apomdp.solvers.sarsop.controller.policy_graph_vectors`) if it raises the
+        root's lower bound; returns whether it did."""
+        k = int(ws.cnt[N_VECTORS])
+        root = ws.nodes.B[0]
+        vectors, actions = policy_graph_vectors(model, ws.lower.G[:k], ws.lower.G_act[:k], root)
+        value = float(vectors[0] @ root)
+        lower, upper = float(ws.nodes.lb[0]), float(ws.nodes.ub[0])
+        if not value > lower + GRAPH_GAIN * (upper - lower):
+            return False
+        for alpha, a in zip(vectors, actions, strict=True):
+            ws.add_vector(alpha, int(a))
+        ws.nodes.lb[0] = value
+        return True
+
     def _limit(self, ws: Workspace, deadline: float | None) -> StopReason | None:
         """The limit that stops the solve, if one does (the vector cap after pruning once more)."""
         now = time.perf_counter()
@@ -380,8 +412,7 @@ class SARSOPSolver:
         return min(batch, self.max_iterations - done)
 
     def _trials(self, ws: Workspace, n: int) -> int:
-        """Compact retired points, then run up to ``n`` trials; returns the batch's status."""
-        compact_retired_points(ws)
+        """Run up to ``n`` trials; returns the batch's status."""
         return sample_trials(
             ws,
             n,

@@ -14,18 +14,10 @@ The plan (a finite-state controller)
     new model, ``b_k^{a_k, o}``. Any rule for choosing successors gives a controller; this
     one follows the old plan where it was used.
 Its value under the new model
-    ``V_k(s) = R(s, a_k) + gamma sum_s' T(s, a_k, s') sum_o Z(a_k, s', o) V_succ(k, o)(s')``
-    is the fixed point of the controller's backup ``B``, which is monotone and a
-    ``gamma``-contraction. Small controllers are solved for it exactly (one linear solve);
-    larger ones iterate ``B`` from the old vectors. Either way the result is certified by one
-    more step (:func:`~apomdp.solvers.sarsop.bounds.certified_below`): with ``V' = B V`` and
-    ``delta = max(V - V', 0)`` (the most any entry fell), ``L = V' - gamma delta / (1 -
-    gamma)`` is at most the controller's value from each node in every state (no shift at all
-    while the iterates only rise).
-    Executing the controller from node ``k`` at belief ``b`` earns ``b . V_k >= b . L_k`` in
-    expectation, and the optimum earns at least that: every ``L_k`` is a valid lower-bound
-    vector for the new model, wherever it is read. The old vectors are close to ``V`` when the
-    model changed little, so a few iterations make the shift negligible.
+    is certified as :mod:`~apomdp.solvers.sarsop.controller` explains: small controllers are
+    solved for it exactly (one linear solve); larger ones iterate the controller's backup from
+    the old vectors, which are close to its value when the model changed little, so a few
+    iterations make the certificate's shift negligible.
 
 The witnesses are returned too: the solver backs up both bounds there first (the previous
 tree's points, re-used), before sampling.
@@ -37,6 +29,7 @@ import numpy as np
 
 from apomdp.core.model import TabularPOMDP
 from apomdp.solvers.sarsop.bounds import certified_below
+from apomdp.solvers.sarsop.controller import DENSE_UNKNOWNS, Controller
 from apomdp.solvers.sarsop.state import FloatArray, IntArray
 
 #: At most this many previous vectors (and their witness beliefs) seed a warm-started solve.
@@ -44,7 +37,7 @@ WARM_VECTORS = 16
 
 #: Up to this many unknowns (nodes x states) the controller's values are solved for exactly
 #: (one LAPACK solve); beyond, they are iterated from the old vectors.
-EXACT_UNKNOWNS = 512
+EXACT_UNKNOWNS = DENSE_UNKNOWNS
 
 #: Iterations of the controller's evaluation at most (it stops earlier once the certified
 #: shift is below a tenth of the solve's precision).
@@ -92,17 +85,16 @@ def controller_vectors(
     acts = np.asarray(actions, dtype=np.int64)[kept]
     witnesses = np.asarray(beliefs, dtype=np.float64)[first[order]]
     v = g_old[kept]  # (a copy: fancy indexing)
-    t, z, r = model.transitions, model.Z, model.rewards
-    succ = _successors(t, z, acts, witnesses, v)
-    gamma = float(model.discount)
+    ctl = Controller.on(model, acts, _successors(model.transitions, model.Z, acts, witnesses, v))
+    gamma = ctl.gamma
     if kept.size * n_s <= EXACT_UNKNOWNS:
-        v = _value_exactly(t, z, r, gamma, acts, succ)
+        v = ctl.value()
     target = 0.1 * precision * (1.0 - gamma) / gamma
-    bv = _evaluate_once(t, z, r, gamma, acts, succ, v)
+    bv = ctl.backup(v)
     for _ in range(WARM_ITERATIONS - 1):
         if float(np.max(v - bv)) <= target:  # the certificate's shift is small enough
             break
-        v, bv = bv, _evaluate_once(t, z, r, gamma, acts, succ, bv)
+        v, bv = bv, ctl.backup(bv)
     return certified_below(v, bv, gamma), acts, witnesses
 
 
@@ -118,43 +110,3 @@ def _successors(
         joint = pred[:, None, :] * z[a].T[None, :, :]  # (k, O, S'), unnormalised successors
         succ[rows] = (joint @ v.T).argmax(axis=2)  # an impossible o: node 0 (any is valid)
     return succ
-
-
-def _value_exactly(
-    t: FloatArray, z: FloatArray, r: FloatArray, gamma: float, acts: IntArray, succ: IntArray
-) -> FloatArray:
-    """The controller's values ``V[k, s]``, solving ``(I - gamma M) V = R`` (``M`` its
-    transitions between (node, state) pairs)."""
-    n_k, n_o = succ.shape
-    n_s = t.shape[1]
-    m = np.zeros((n_k, n_k, n_s, n_s))  # [k, j, s, s']: from (k, s) to (j, s')
-    for a in np.unique(acts):
-        rows = np.flatnonzero(acts == a)
-        # node k (action a) moves to succ[k, o] with T(s, a, s') Z(a, s', o)
-        flow = t[a][None, :, :] * z[a].T[:, None, :]  # (O, S, S')
-        for o in range(n_o):
-            np.add.at(m, (rows, succ[rows, o]), flow[o])
-    m = m.transpose(0, 2, 1, 3)
-    lhs = np.eye(n_k * n_s) - gamma * m.reshape(n_k * n_s, n_k * n_s)
-    rhs = r[:, acts].T.reshape(-1)
-    values = np.asarray(np.linalg.solve(lhs, rhs), dtype=np.float64)
-    return values.reshape(n_k, n_s)
-
-
-def _evaluate_once(
-    t: FloatArray,
-    z: FloatArray,
-    r: FloatArray,
-    gamma: float,
-    acts: IntArray,
-    succ: IntArray,
-    v: FloatArray,
-) -> FloatArray:
-    """One application of the controller's backup ``B`` to the node values ``v``."""
-    out = np.empty_like(v)
-    for a in np.unique(acts):
-        rows = np.flatnonzero(acts == a)
-        # h[k, s'] = sum_o Z(a, s', o) V_succ(k, o)(s')
-        h = np.einsum("po,kop->kp", z[a], v[succ[rows]])
-        out[rows] = r[:, a][None, :] + gamma * (h @ t[a].T)
-    return out
