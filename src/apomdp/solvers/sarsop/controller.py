@@ -162,9 +162,8 @@ class Controller:
         rows, cols, vals = self._transition_entries()
         rhs = np.ascontiguousarray(self.r[:, self.acts].T).reshape(-1)
         if n <= DENSE_UNKNOWNS:
-            lhs = np.eye(n)
-            np.add.at(lhs, (rows, cols), -self.gamma * vals)
-            values = np.linalg.solve(lhs, rhs)
+            m = np.bincount(rows * n + cols, weights=vals, minlength=n * n).reshape(n, n)
+            values = np.linalg.solve(np.eye(n) - self.gamma * m, rhs)
         else:  # scipy loads here only (numba has loaded scipy.linalg already)
             import scipy.sparse as sp
             from scipy.sparse.linalg import spsolve

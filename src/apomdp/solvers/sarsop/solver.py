@@ -9,7 +9,15 @@
    (``timeout``, ``max_iterations``, ``max_alpha_vectors``): *sample* a path down the tree
    (:mod:`~apomdp.solvers.sarsop.sample`), *back up* both bounds along it, deepest node first
    (:mod:`~apomdp.solvers.sarsop.backup`), and *prune* the vectors once their number has grown
-   (:mod:`~apomdp.solvers.sarsop.prune`).
+   (:mod:`~apomdp.solvers.sarsop.prune`);
+3. beyond the paper, after 1, 4, 16, ... trials (:data:`GRAPH_EVERY`): value the plan the
+   lower bound executes from the root exactly (its policy graph,
+   :mod:`~apomdp.solvers.sarsop.controller`) and add its certified vectors if they raise the
+   root's lower bound by more than :data:`GRAPH_GAIN` of the gap. Backups carry a plan's
+   long-run value to the root one step of lookahead per trial; the exact value of the plan's
+   cycles carries it at once (saci, discount 0.95, converges after 1 trial instead of 71).
+   Models with more than :data:`~apomdp.solvers.sarsop.controller.GRAPH_MAX_STATES` states
+   skip it.
 
 Step 2 runs compiled, in batches of trials sized to take ~20 ms (doubled below 10 ms, halved
 above 50 ms), so that the limits and the progress reports stay responsive. Batches change
@@ -82,6 +90,10 @@ GAIN_SHARE = 1e-6
 #: the root's lower bound by more than this share of the root's gap (see
 #: :meth:`SARSOPSolver._value_policy_graph`).
 GRAPH_GAIN = 0.01
+
+#: The lower bound's plan is valued after 1 trial, then each time the trials have grown this
+#: many times (1, 4, 16, ...: a few steps in a short re-plan, a handful in a long solve).
+GRAPH_EVERY = 4
 
 #: The solvers whose kernels this process has compiled or loaded (see :func:`compile_kernels`).
 _ready: set[str] = set()
@@ -279,7 +291,7 @@ class SARSOPSolver:
 
         rec = record()
         batch = 1
-        # the trial count after which the lower bound's plan is valued next (1, 2, 4, ...)
+        # the trial count after which the lower bound's plan is valued next (1, 4, 16, ...)
         graph_at = 1 if ws.n_s <= GRAPH_MAX_STATES else np.iinfo(np.int64).max
         last_report = time.perf_counter()
         stopped: StopReason | None = None
@@ -295,7 +307,7 @@ class SARSOPSolver:
             batch = _next_batch(n, time.perf_counter() - t_batch)  # (n: what was timed)
             improved = False
             if graph_at <= int(ws.cnt[N_TRIALS]) and status != STATUS_CONVERGED:
-                graph_at *= 2
+                graph_at *= GRAPH_EVERY
                 improved = self._value_policy_graph(ws, model)
             if (
                 improved
