@@ -247,11 +247,7 @@ def test_entry_points_run_blas_on_one_thread_unless_told(module):
 def test_every_option_of_every_verb_says_its_default():
     import argparse
 
-    from apomdp.cli.main import build_parser
-
-    verbs = next(
-        a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction)
-    ).choices
+    verbs = build_parser_verbs(None)
     switches = (argparse._StoreTrueAction, argparse._StoreConstAction, argparse._HelpAction)
     silent = [
         f"{verb} {action.option_strings[0]}"

@@ -83,8 +83,7 @@ def policy_graph(
     succ: list[list[int]] = []
     i = 0
     while i < len(vectors):
-        a = int(actions[vectors[i]])
-        joint = (witnesses[i] @ t[a])[None, :] * z[a].T  # (O, S'): unnormalised successors
+        joint = successors(t, z, int(actions[vectors[i]]), witnesses[i])
         p = joint.sum(axis=1)
         best = (joint @ g.T).argmax(axis=1)
         row = []
@@ -104,6 +103,12 @@ def policy_graph(
         succ.append(row)
         i += 1
     return np.asarray(vectors, dtype=np.int64), np.asarray(succ, dtype=np.int64)
+
+
+def successors(t: FloatArray, z: FloatArray, a: int, beliefs: FloatArray) -> FloatArray:
+    """The unnormalised successors ``P(s', o | b, a)`` of ``beliefs`` ``(..., S)`` under ``a``,
+    shape ``(..., O, S')`` (their sums over ``s'`` are the observations' probabilities)."""
+    return np.asarray((beliefs @ t[a])[..., None, :] * z[a].T, dtype=np.float64)
 
 
 def policy_graph_vectors(

@@ -29,7 +29,7 @@ import numpy as np
 
 from apomdp.core.model import TabularPOMDP
 from apomdp.solvers.sarsop.bounds import certified_below
-from apomdp.solvers.sarsop.controller import DENSE_UNKNOWNS, Controller
+from apomdp.solvers.sarsop.controller import DENSE_UNKNOWNS, Controller, successors
 from apomdp.solvers.sarsop.state import FloatArray, IntArray
 
 #: At most this many previous vectors (and their witness beliefs) seed a warm-started solve.
@@ -106,7 +106,6 @@ def _successors(
     succ = np.zeros((acts.size, n_o), dtype=np.int64)
     for a in np.unique(acts):
         rows = np.flatnonzero(acts == a)
-        pred = witnesses[rows] @ t[a]  # (k, S'): P(s' | b_k, a)
-        joint = pred[:, None, :] * z[a].T[None, :, :]  # (k, O, S'), unnormalised successors
+        joint = successors(t, z, int(a), witnesses[rows])  # (k, O, S')
         succ[rows] = (joint @ v.T).argmax(axis=2)  # an impossible o: node 0 (any is valid)
     return succ
