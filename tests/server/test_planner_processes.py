@@ -110,6 +110,27 @@ def test_processes_give_the_thread_replies_and_plan_log(make, name):
     assert (sa.policy_version, sa.policy_digest) == (sb.policy_version, sb.policy_digest)
     assert threads.model(a) == procs.model(b)
     assert procs.workers is not None and procs.workers.stats["tasks"] == len(plan_log(procs, b))
+    mirror = procs.session(b).mirror
+    assert mirror is not None and mirror.stats["full"] == 1
+    assert mirror.stats["delta"] == len(plan_log(procs, b)) - 1 > 0
+
+
+def test_a_worker_that_lost_the_mirror_gets_the_snapshot_in_full(make, caplog):
+    config = CONFIGS["psrl"]
+    threads = make("threads.db", planner_threads=1)
+    procs = shipping(make("procs.db", planner_processes=1))
+    a, b = threads.create(config), procs.create(config)
+    assert walk(threads, a, 1, 8) == walk(procs, b, 1, 8)
+    assert procs.workers is not None
+    (victim,) = procs.workers.pids()
+    os.kill(victim, signal.SIGKILL)  # its mirrors die with it
+    with caplog.at_level(logging.WARNING, logger="apomdp.server.plan_workers"):
+        assert walk(threads, a, 2, 8) == walk(procs, b, 2, 8)
+    assert plan_log(threads, a) == plan_log(procs, b)
+    assert threads.get(a).policy_digest == procs.get(b).policy_digest
+    mirror = procs.session(b).mirror
+    assert mirror is not None and mirror.stats["full"] == 2  # the first, and after the loss
+    assert mirror.stats["delta"] == len(plan_log(procs, b)) - 1  # the lost one was a delta
 
 
 @pytest.mark.parametrize("name", ["isvr-qmdp", "psrl"])
@@ -271,9 +292,10 @@ def test_what_is_shipped_per_replan_is_small(make):
     sent, back = stats["bytes_sent"] / stats["tasks"], stats["bytes_received"] / stats["tasks"]
     n = svc.session(sid).scenario.n_states * svc.session(sid).scenario.n_actions
     assert n == 243 * 8
-    # sparse counts + (S, A) row totals, rewards and the previous plan: far below the dense
-    # S x A x S tensor (3.8 MB)
-    assert sent < 160_000 and back < 60_000, (sent, back)
+    # The first re-plan ships the sparse counts, (S, A) row totals and the previous plan
+    # (about 80 KB), far below the dense S x A x S tensor (3.8 MB); the next 19 ship the
+    # samples learned since, and the belief (2 KB). A reply is the plan (Q and its vectors).
+    assert sent < 8_000 and back < 60_000, (sent, back)
 
 
 def test_close_stops_the_workers(make):

@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import copy
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from typing import Any, Protocol
 
 import numpy as np
@@ -37,7 +37,7 @@ from apomdp.core.policy import AlphaVectorPolicy
 from apomdp.core.schemes import ActionRule, ModelShaping, RewardScheme
 from apomdp.core.streams import BatchRandom, StreamState
 from apomdp.core.transitions import TransitionOperator
-from apomdp.core.updaters import BeliefUpdater, ExactObservation
+from apomdp.core.updaters import BeliefUpdater, ExactObservation, Samples
 from apomdp.errors import ValidationError
 
 FloatArray = NDArray[np.float64]
@@ -88,6 +88,7 @@ _STEP_STATE = (
     "reward",
     "rewards",
     "steps",
+    "last_samples",
     "policy_version",
     "plan_result",
     "belief",
@@ -156,7 +157,8 @@ class PlanTask:
     Attributes
     ----------
     counts, rewards, previous
-        The snapshot: a copy of the learner, the rewards and the plan to warm-start from.
+        The snapshot: a copy of the learner, the rewards (``None`` after pickling: recomputed
+        from the counts) and the plan to warm-start from.
     reward
         The reward scheme (a :class:`~apomdp.core.schemes.ModelShaping` one plans on its own
         model, drawn here from ``rng`` if it is stochastic).
@@ -171,7 +173,7 @@ class PlanTask:
     """
 
     counts: TransitionLearner
-    rewards: FloatArray
+    rewards: FloatArray | None
     previous: PlanResult | None
     reward: RewardScheme
     planner: Planner
@@ -181,6 +183,13 @@ class PlanTask:
     rng: BatchRandom | None
     shape: tuple[int, ...]
 
+    def __reduce__(self) -> tuple[Any, ...]:
+        # Pickled without the rewards: they are the scheme's matrix on the counts (or, for a
+        # scheme with its own model, not used), recomputed by ``run`` at the other end.
+        values = [getattr(self, f.name) for f in fields(self)]
+        values[1] = None
+        return (PlanTask, tuple(values))
+
     def run(self) -> PlanResult:
         """Solve the snapshot (drawing from :attr:`rng` if the scheme plans on a sample)."""
         shaping = self.reward if isinstance(self.reward, ModelShaping) else None
@@ -188,6 +197,8 @@ class PlanTask:
         rewards = self.rewards
         if shaping is not None:
             model = shaping.planning_model(self.counts, self.discount, self.rng)
+            rewards = _reward_matrix(self.reward, model, self.shape)
+        elif rewards is None:  # unpickled (the same bits as the agent's own)
             rewards = _reward_matrix(self.reward, model, self.shape)
         return _solve(
             self.planner,
@@ -297,10 +308,13 @@ class AlphaPOMDPAgent:
         self.updater: BeliefUpdater = updater if updater is not None else ExactObservation(n_states)
         self.action_rule = action_rule
         self.reward = reward
+        self._shaping_of: tuple[RewardScheme, ModelShaping | None] | None = None
         self.planner = planner
         self.schedule: ReplanSchedule = schedule if schedule is not None else Every(1)
         self.discount = float(discount)
         self.steps = 0
+        #: The samples the last :meth:`observe` recorded (``None`` before the first).
+        self.last_samples: Samples | None = None
         self.policy_version = 1
         self._model: TransitionOperator = self.counts
         self._refreshed_for: tuple[TransitionLearner, Any] | None = None
@@ -341,7 +355,12 @@ class AlphaPOMDPAgent:
 
     @property
     def _shaping(self) -> ModelShaping | None:
-        return self.reward if isinstance(self.reward, ModelShaping) else None
+        # The protocol check is slow (it inspects the class): cached per reward object.
+        seen = self._shaping_of
+        if seen is None or seen[0] is not self.reward:
+            shaping = self.reward if isinstance(self.reward, ModelShaping) else None
+            seen = self._shaping_of = (self.reward, shaping)
+        return seen[1]
 
     # ------------------------------------------------------------------ loop
     def start(self, observation: ArrayLike) -> None:
@@ -395,6 +414,7 @@ class AlphaPOMDPAgent:
         step = self.updater.update(self.counts, self.belief, self.observation, a, o)
         s = step.samples
         self.counts.record(s.state, s.action, s.next_state, weight=s.weight, trial=s.trial)
+        self.last_samples = s
         self.belief = step.belief
         self.observation = o
         self.steps += 1
@@ -405,6 +425,11 @@ class AlphaPOMDPAgent:
         return False
 
     def _check_actions(self, action: ArrayLike) -> IntArray:
+        given: object = action
+        if type(given) is int and not self.batch_shape:  # one user's action (a session)
+            if not 0 <= given < self.n_actions:
+                raise ValidationError("action", f"must be in 0..{self.n_actions - 1}")
+            return np.asarray(given, dtype=np.int64)
         a = np.asarray(action, dtype=np.int64)
         if a.shape != self.batch_shape or (a.size and (a.min() < 0 or a.max() >= self.n_actions)):
             raise ValidationError("action", f"must be in 0..{self.n_actions - 1}")
@@ -504,8 +529,7 @@ class AlphaPOMDPAgent:
         rng = self.rng
         belief = self.belief
         if detach:
-            rng = copy.deepcopy(rng)
-            belief = belief.copy()
+            belief, rng = self.detached()
         return PlanTask(
             counts,
             rewards,
@@ -518,6 +542,10 @@ class AlphaPOMDPAgent:
             rng,
             (*self.batch_shape, self.n_states, self.n_actions),
         )
+
+    def detached(self) -> tuple[FloatArray, BatchRandom | None]:
+        """Copies of the belief and of the random streams (what a detached task carries)."""
+        return self.belief.copy(), copy.deepcopy(self.rng)
 
     def _plan(
         self, model: TransitionOperator, rewards: FloatArray, previous: PlanResult | None

@@ -91,5 +91,8 @@ class PointBeliefSmoothing:
         """Belief(s) concentrated on flat ``state`` (shape ``batch``), ``batch + (S,)``."""
         s = np.asarray(state, dtype=np.int64)
         b = np.full((*s.shape, n_states), self.floor)
+        if s.ndim == 0:  # one user: the same array, without the batch indexing
+            b[int(s)] = self.mass
+            return np.asarray(b / b.sum(axis=-1, keepdims=True), dtype=np.float64)
         np.put_along_axis(b, s[..., None], self.mass, axis=-1)
         return np.asarray(b / b.sum(axis=-1, keepdims=True), dtype=np.float64)

@@ -46,6 +46,15 @@ class _Cells:
     next_state: IntArray
 
 
+def _inserted(arr: NDArray[Any], pos: int, value: float) -> NDArray[Any]:
+    """``np.insert(arr, pos, value)`` of one value into a 1-D array, without its generality."""
+    out = np.empty(arr.size + 1, dtype=arr.dtype)
+    out[:pos] = arr[:pos]
+    out[pos] = value
+    out[pos + 1 :] = arr[pos:]
+    return out
+
+
 class TransitionCounts:
     """Learned transition model ``N[a, s, s']`` with a uniform prior pseudo-count.
 
@@ -70,7 +79,7 @@ class TransitionCounts:
     _STATE_KEYS = frozenset(
         (
             *("_S", "_A", "_prior", "_batched", "_B", "_tot", "_xlogx", "_keys", "_counts"),
-            *("_samples", "_visits", "_derived"),
+            *("_samples", "_visits", "_derived", "_h"),
         )
     )
 
@@ -102,6 +111,7 @@ class TransitionCounts:
         self._samples = np.zeros(self._B, dtype=np.float64)
         self._visits = np.zeros(shape)
         self._derived: _Cells | None = None
+        self._h: FloatArray | None = None
 
     # ------------------------------------------------------------------ shape
     @property
@@ -227,10 +237,10 @@ class TransitionCounts:
         if found:
             self._counts[pos] = new
         else:
-            self._keys = np.insert(self._keys, pos, key)
-            self._counts = np.insert(self._counts, pos, new)
+            self._keys = _inserted(self._keys, pos, key)
+            self._counts = _inserted(self._counts, pos, new)
         self._samples[0] = self._samples[0] + w
-        self._derived = None
+        self._changed()
 
     def _before_record(self, b: IntArray, s: IntArray, a: IntArray) -> None:
         """Hook for subclasses, called with validated samples before they are added."""
@@ -268,7 +278,7 @@ class TransitionCounts:
         np.add.at(self._samples, b, w)
         if np.any(w < 0):
             self._drop_empty_cells()
-        self._derived = None
+        self._changed()
 
     def _drop_empty_cells(self) -> None:
         """Remove cells whose count fell to (about) zero after a removal."""
@@ -301,7 +311,12 @@ class TransitionCounts:
         self._xlogx.reshape(-1)[rows] = xl + unseen * float(xlog2x(np.array(c)))
         self._visits.reshape(-1)[rows] *= factor
         self._samples[:] = self._visits.reshape(self._B, -1).sum(axis=1)
+        self._changed()
+
+    def _changed(self) -> None:
+        """Forget what is derived from the counts (after any change to them)."""
         self._derived = None
+        self._h = None
 
     def _cells(self) -> _Cells:
         """The observed cells, decomposed (cached until the next :meth:`record`)."""
@@ -350,13 +365,17 @@ class TransitionCounts:
         return self.probabilities()
 
     def _entropy(self) -> FloatArray:
-        # H = log2(tot) - sum_j (c + n_j) log2(c + n_j) / tot; clipped at 0 against rounding.
-        h = np.maximum(np.log2(self._tot) - self._xlogx / self._tot, 0.0)
-        return np.asarray(h, dtype=np.float64)
+        """The row entropies ``(B, S, A)``, cached until the counts change (read-only)."""
+        if self._h is None:
+            # H = log2(tot) - sum_j (c + n_j) log2(c + n_j) / tot; clipped at 0 (rounding).
+            h = np.maximum(np.log2(self._tot) - self._xlogx / self._tot, 0.0)
+            h.setflags(write=False)
+            self._h = h
+        return self._h
 
     def entropy(self) -> FloatArray:
         """Entropy in bits of every row ``P(. | s, a)`` (Eq. 9), shape ``batch + (S, A)``."""
-        return np.asarray(self._out(self._entropy()), dtype=np.float64)
+        return np.array(self._out(self._entropy()), dtype=np.float64)
 
     def mean_entropy(self) -> FloatArray | float:
         """Mean row entropy ``H(T)`` over all ``(s, a)`` (Eq. 16)."""
@@ -498,7 +517,7 @@ class TransitionCounts:
         new.__dict__.update(self.__dict__)
         for name in ("_tot", "_xlogx", "_keys", "_counts", "_samples", "_visits"):
             setattr(new, name, getattr(self, name).copy())
-        new._derived = None
+        new._derived, new._h = None, None
         self._copy_extra(new)
         return new
 
@@ -532,7 +551,7 @@ class TransitionCounts:
         new._visits = self._visits[idx]
         new._keys = self._keys[take] % block + new_b * block
         new._counts = self._counts[take]
-        new._derived = None
+        new._derived, new._h = None, None
         return new
 
     def cells(self) -> tuple[IntArray, IntArray, IntArray, IntArray, FloatArray]:

@@ -197,7 +197,7 @@ class PriorCounts(TransitionCounts):
             np.bincount(rows, xlog2x(c + self._counts), n_rows)
             + (self._S - seen) * float(xlog2x(np.array(c)))
         ).reshape(self._B, self._S, self._A)
-        self._derived = None
+        self._changed()
 
     def prior_cells(self) -> tuple[IntArray, FloatArray]:
         """The prior's cells and their extra pseudo-counts ``(keys, base)`` (``base`` is

@@ -13,7 +13,7 @@ effective value ``V_w = sum_k w_k V_k``; :class:`StateValueReward` computes it t
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -54,6 +54,7 @@ class StateValueReward:
     values: FloatArray
     weights: FloatArray
     info_weight: float = 0.0
+    _effective: FloatArray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         v = np.array(self.values, dtype=np.float64)
@@ -66,16 +67,18 @@ class StateValueReward:
             raise ValidationError("values", "values and weights must be finite")
         if not np.isfinite(self.info_weight) or self.info_weight < 0:
             raise ValidationError("info_weight", f"must be >= 0, got {self.info_weight}")
-        for a in (v, w):
+        vw = np.asarray((w[..., :, None] * v).sum(axis=-2), dtype=np.float64)
+        for a in (v, w, vw):
             a.setflags(write=False)
         object.__setattr__(self, "values", v)
         object.__setattr__(self, "weights", w)
         object.__setattr__(self, "info_weight", float(self.info_weight))
+        object.__setattr__(self, "_effective", vw)
 
     @property
     def effective_values(self) -> FloatArray:
-        """``V_w(s) = sum_k w_k V_k(s)``, shape ``batch + (S,)``."""
-        return np.asarray((self.weights[..., :, None] * self.values).sum(axis=-2), dtype=np.float64)
+        """``V_w(s) = sum_k w_k V_k(s)``, shape ``batch + (S,)`` (read-only)."""
+        return self._effective
 
     def matrix(self, transitions: TransitionOperator) -> FloatArray:
         """``R[..., s, a]`` for the given transition model."""

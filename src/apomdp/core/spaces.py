@@ -309,9 +309,21 @@ class StateSpace:
             out.append(self._level(name, n, state[name], field_name, self._by_label[len(out)]))
         return tuple(out)
 
-    def index(self, state: Sequence[int | str] | Mapping[str, int | str]) -> int:
-        """Flat index of a factored state (1-based levels, in order or by name)."""
-        s = self.validate_state(state)
+    def index(
+        self, state: Sequence[int | str] | Mapping[str, int | str], field_name: str = "state"
+    ) -> int:
+        """Flat index of a factored state (1-based levels, in order or by name), checked as
+        :meth:`validate_state` checks it (``field_name`` names it in errors)."""
+        if type(state) is list or type(state) is tuple:  # the common case, in one pass
+            flat = 0
+            if len(state) == len(self._strides):
+                for v, n, st in zip(state, self.levels, self._strides, strict=True):
+                    if type(v) is not int or not 1 <= v <= n:
+                        break
+                    flat += (v - 1) * st
+                else:
+                    return flat
+        s = self.validate_state(state, field_name)
         return sum((v - 1) * st for v, st in zip(s, self._strides, strict=True))
 
     def state(self, index: int) -> tuple[int, ...]:

@@ -105,6 +105,8 @@ def _indices(observation: ArrayLike, batch_shape: tuple[int, ...], n: int) -> In
 
 def _take(rewards: FloatArray, state: IntArray, action: IntArray) -> FloatArray:
     """``R[..., s, a]`` at per-user ``state`` and ``action`` (shape ``batch``)."""
+    if rewards.ndim == 2:  # one user
+        return np.asarray(rewards[int(state), int(action)])
     row = np.take_along_axis(rewards, state[..., None, None], axis=-2)[..., 0, :]
     return np.asarray(np.take_along_axis(row, action[..., None], axis=-1)[..., 0])
 

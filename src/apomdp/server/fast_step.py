@@ -4,8 +4,10 @@
 small and almost always well formed: ``{"observation": [levels...]}`` or ``{"observation":
 {variable: level}}``, levels being integers or labels. :class:`FastStep`, an ASGI middleware
 inside the token and size checks of :class:`~apomdp.server.app.RequestGuard`, recognises such a
-body with a few type checks, calls :meth:`SessionService.step` on a worker thread (off the event
-loop, like the route) and answers with the same JSON. Anything else — malformed JSON, another
+body with a few type checks, calls :meth:`SessionService.step` and answers with the same JSON.
+The step runs on the event loop when it is quick (:meth:`SessionService.quick_step`: it only
+hands its re-plan to a worker process and commits without waiting for the disk), else on a
+worker thread like the route. Anything else — malformed JSON, another
 key, a float or a boolean level, another method or path — goes on untouched to the FastAPI
 route, whose validation gives the documented one-line errors; errors raised by the step itself
 (a level out of range, an unknown session, a shutdown) are answered by the same mapping the
@@ -113,7 +115,11 @@ class FastStep:
             return
         method, where = "POST", str(scope.get("path", ""))
         try:
-            r = await run_in_threadpool(self.service.step, match["session_id"], observation)
+            sid = match["session_id"]
+            if self.service.quick_step(sid):
+                r = self.service.step(sid, observation)
+            else:
+                r = await run_in_threadpool(self.service.step, sid, observation)
         except ApomdpError as e:
             await library_error_response(e, method, where)(scope, receive, send)
             return

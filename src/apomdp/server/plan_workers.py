@@ -28,7 +28,6 @@ from __future__ import annotations
 import logging
 import os
 import pickle
-import queue
 import signal
 import socket
 import subprocess
@@ -36,11 +35,13 @@ import sys
 import threading
 import time
 import traceback
+import zlib
 from dataclasses import dataclass
 from multiprocessing.connection import Connection
 
 from apomdp.agent.agent import PlanResult, PlanTask
 from apomdp.core.streams import StreamState
+from apomdp.server.plan_mirror import KeyedTask, MirrorCache, PlanDelta
 
 logger = logging.getLogger(__name__)
 
@@ -88,12 +89,16 @@ class WorkerReply:
         The traceback of a solve that raised (``None`` if it succeeded).
     seconds
         CPU seconds the solve took.
+    lost
+        The task was a :class:`~apomdp.server.plan_mirror.PlanDelta` whose mirror the worker
+        does not have (nothing was solved: ship the snapshot in full).
     """
 
     result: PlanResult | None
     streams: StreamState | None
     error: str | None = None
     seconds: float = 0.0
+    lost: bool = False
 
 
 def solve_task(task: PlanTask) -> WorkerReply:
@@ -117,6 +122,22 @@ def solve_task(task: PlanTask) -> WorkerReply:
         return WorkerReply(None, None, traceback.format_exc(), time.thread_time() - t0)
     streams = None if task.rng is None else task.rng.state()
     return WorkerReply(result, streams, None, time.thread_time() - t0)
+
+
+def solve_job(job: PlanTask | KeyedTask | PlanDelta, mirrors: MirrorCache) -> WorkerReply:
+    """Solve a task, or a session's re-plan against its mirror (see
+    :mod:`apomdp.server.plan_mirror`), keeping the mirror up to date."""
+    if isinstance(job, PlanTask):
+        return solve_task(job)
+    task = mirrors.task(job)
+    if task is None:
+        return WorkerReply(None, None, lost=True)
+    reply = solve_task(task)
+    if reply.result is None:
+        mirrors.forget(job.key)
+    else:
+        mirrors.solved(job, task, reply.result)
+    return reply
 
 
 def solved(reply: WorkerReply) -> tuple[PlanResult, StreamState | None]:
@@ -146,13 +167,14 @@ def worker_main(fd: int) -> None:
     except (EOFError, OSError):
         return
     sys.path[:] = path + [p for p in sys.path if p not in path]
+    mirrors = MirrorCache()
     while True:
         try:
             data = conn.recv_bytes()
         except (EOFError, OSError):
             return
         try:
-            reply = solve_task(pickle.loads(data))
+            reply = solve_job(pickle.loads(data), mirrors)
             out = pickle.dumps(reply, protocol=pickle.HIGHEST_PROTOCOL)
         except Exception:  # an unpicklable task or result
             out = pickle.dumps(WorkerReply(None, None, traceback.format_exc()))
@@ -258,10 +280,9 @@ class PlanWorkers:
         if not inline_seconds >= 0:
             raise ValueError(f"inline_seconds must be >= 0, got {inline_seconds}")
         self.processes = int(processes)
-        self._idle: queue.LifoQueue[_Worker] = queue.LifoQueue()  # the warmest first
         self._all = [_Worker(i) for i in range(self.processes)]
-        for w in reversed(self._all):
-            self._idle.put(w)
+        self._idle = list(reversed(self._all))  # a stack: the warmest last
+        self._free = threading.Condition(threading.Lock())
         self._lock = threading.Lock()
         self._closed = False
         #: Counters: tasks solved in workers, bytes pickled to and from them, workers
@@ -316,8 +337,12 @@ class PlanWorkers:
             self.stats["in_thread"] += 1
         return solve_task(task)
 
-    def solve(self, task: PlanTask) -> WorkerReply:
+    def solve(self, task: PlanTask | KeyedTask | PlanDelta) -> WorkerReply:
         """Solve ``task`` in a worker (see :func:`solved` for its plan and streams).
+
+        A session's re-plan (a :class:`~apomdp.server.plan_mirror.KeyedTask` or
+        :class:`~apomdp.server.plan_mirror.PlanDelta`) goes to the worker that keeps the
+        session's mirror; a delta that worker cannot apply comes back ``lost``.
 
         Raises
         ------
@@ -329,17 +354,31 @@ class PlanWorkers:
         t0 = time.thread_time()
         data = pickle.dumps(task, protocol=pickle.HIGHEST_PROTOCOL)
         cost = time.thread_time() - t0
-        worker = self._idle.get()
+        worker = self._take(None if isinstance(task, PlanTask) else task.key)
         try:
             out = self._exchange(worker, data)
         finally:
-            self._idle.put(worker)
+            with self._free:
+                self._idle.append(worker)
+                self._free.notify_all()
         t0 = time.thread_time()
         reply: WorkerReply = pickle.loads(out)
         cost += time.thread_time() - t0
         with self._lock:
             self.ship_seconds += SHIP_SMOOTHING * (cost - self.ship_seconds)
         return reply
+
+    def _take(self, key: str | None) -> _Worker:
+        """Wait for an idle worker: the warmest, or for a session's re-plan (``key``) the
+        one worker that keeps its mirror (chosen by the key, so always the same)."""
+        with self._free:
+            if key is None:
+                self._free.wait_for(lambda: bool(self._idle))
+                return self._idle.pop()
+            mine = self._all[zlib.crc32(key.encode()) % self.processes]
+            self._free.wait_for(lambda: mine in self._idle)
+            self._idle.remove(mine)
+            return mine
 
     def _exchange(self, worker: _Worker, data: bytes) -> bytes:
         """Send ``data`` to ``worker`` and read its reply; a dead worker is replaced once."""

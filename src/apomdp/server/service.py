@@ -329,6 +329,25 @@ class SessionService:
         """One step of a session (see :meth:`Session.step`)."""
         return self._session(session_id).step(observation)
 
+    def quick_step(self, session_id: str) -> bool:
+        """Whether a step of session ``session_id`` is quick enough to run on the caller's
+        event loop rather than on a worker thread.
+
+        It is when the step neither solves nor waits: the session re-plans in the background
+        on worker processes (a step only hands the re-plan over) and the store does not wait
+        for the disk at each commit (not ``durable``). A thread hop then costs more than the
+        step (the loop and the thread take turns on the GIL), so the fast path runs it in
+        place (:mod:`apomdp.server.fast_step`). Re-plans on threads of this process keep the
+        step on a thread too: the loop would wait for the GIL behind their solves.
+
+        Raises
+        ------
+        NotFound, Unavailable
+            As :meth:`step` does.
+        """
+        s = self._session(session_id)
+        return s.background and self.workers is not None and not self.store.durable
+
     def get(self, session_id: str) -> SessionStatus:
         """A session's status."""
         return self._session(session_id).status()

@@ -68,6 +68,7 @@ from apomdp.core.values import ValueTables, state_ranks
 from apomdp.server.config import SessionConfig
 from apomdp.server.errors import NotFound
 from apomdp.server.history import HISTORY_PAGE, StepHistory
+from apomdp.server.plan_mirror import KeyedTask, MirrorLink, PlanDelta
 from apomdp.server.plan_workers import SHIP_SMOOTHING, PlanWorkers, PlanWorkersClosed, solved
 from apomdp.server.populations import check_learner, layout_of, prior_digest, restored_prior
 from apomdp.server.setup import SessionSetup, resolve
@@ -85,6 +86,10 @@ from apomdp.server.views import (
 from apomdp.simulation.draws import strategy_generator
 
 FloatArray = NDArray[np.float64]
+
+#: A background re-plan: a snapshot solved on the planner thread, a detached task solved
+#: there, or a session's re-plan for its worker process (:mod:`apomdp.server.plan_mirror`).
+PlanJob = tuple[TransitionLearner, FloatArray, PlanResult] | PlanTask | KeyedTask | PlanDelta
 
 logger = logging.getLogger(__name__)
 
@@ -202,6 +207,8 @@ class Session:
         self._planning = False
         self._dirty = False
         self._solve_seconds: float | None = None  # running mean of the CPU per re-plan
+        #: What this session's worker process keeps of it (re-plans shipped as deltas).
+        self.mirror = MirrorLink(session_id) if self._workers is not None else None
         self.closed = False
         self.replay_mismatches = 0
 
@@ -256,7 +263,7 @@ class Session:
             failure during the step).
         """
         space = self.scenario.space
-        state = space.index(space.validate_state(observation, "observation"))
+        state = space.index(observation, "observation")
         with self._lock:
             self._check_open()
             cp = self.agent.checkpoint(streams=self._step_draws)
@@ -268,6 +275,9 @@ class Session:
                 self.agent.restore(cp)
                 raise
             self._commit(state, action, due)
+            if self.mirror is not None and self.steps > 1:  # the step learned a sample
+                assert self.agent.last_samples is not None
+                self.mirror.learned(self.agent.last_samples)
             version = self.agent.policy_version
             self._history.append(at, state, action, reward, entropy, version)
             if due and self.background:
@@ -295,10 +305,13 @@ class Session:
         With worker processes the snapshot is detached (its own copy of the random streams
         and of the belief) here, under the lock, so it is exactly the state after this step.
         """
-        snapshot = self.agent.snapshot()
-        job: PlanTask | tuple[TransitionLearner, FloatArray, PlanResult] = snapshot
-        if self._workers is not None:
-            job = self.agent.plan_task(snapshot, detach=True)
+        job: PlanJob
+        if self._workers is None:
+            job = self.agent.snapshot()
+        elif self.mirror is not None and self._workers.worth_shipping(self._solve_seconds):
+            job = self.mirror.job(self.agent)
+        else:
+            job = self.agent.plan_task(self.agent.snapshot(), detach=True)
         self._planning = True
         self._dirty = False
         try:
@@ -308,55 +321,61 @@ class Session:
             self._lock.notify_all()
 
     def _solve(
-        self, job: PlanTask | tuple[TransitionLearner, FloatArray, PlanResult]
-    ) -> tuple[PlanResult, StreamState | None]:
-        """(planner thread) Solve a job of :meth:`_start_plan`: a detached task in a worker
-        process, or here if it is cheaper than shipping it (then with the position its random
-        streams advanced to); a snapshot here, from the agent's own streams."""
-        if not isinstance(job, PlanTask):
-            return self.agent.plan_from(job), None
+        self, job: PlanJob, snapshot_step: int
+    ) -> tuple[PlanResult, StreamState | None, int]:
+        """(planner thread) Solve a job of :meth:`_start_plan`: a re-plan in this session's
+        worker process (then with the position its random streams advanced to), a detached
+        task here if that is cheaper than shipping it, or a snapshot here, from the agent's
+        own streams. Returns the plan, the streams' position and the snapshot's step (later
+        than ``snapshot_step`` if the worker had lost the session's mirror: the snapshot is
+        then taken again, in full)."""
+        if isinstance(job, tuple):
+            return self.agent.plan_from(job), None, snapshot_step
         workers = self._workers
         assert workers is not None
-        if workers.worth_shipping(self._solve_seconds):
-            reply = workers.solve(job)
-        else:
+        if isinstance(job, PlanTask):
             reply = workers.solve_here(job)
+        else:
+            reply = workers.solve(job)
+            if reply.lost:
+                assert self.mirror is not None
+                with self._lock:
+                    job = self.mirror.job(self.agent, full=True)
+                    snapshot_step = self.steps
+                reply = workers.solve(job)
         # one re-plan at a time per session: only this thread touches the running mean
         if self._solve_seconds is None:
             self._solve_seconds = reply.seconds
         else:
             self._solve_seconds += SHIP_SMOOTHING * (reply.seconds - self._solve_seconds)
-        return solved(reply)
+        result, streams = solved(reply)
+        return result, streams, snapshot_step
 
-    def _plan_job(
-        self, job: PlanTask | tuple[TransitionLearner, FloatArray, PlanResult], snapshot_step: int
-    ) -> None:
+    def _plan_job(self, job: PlanJob, snapshot_step: int) -> None:
         try:
-            result, streams = self._solve(job)
+            result, streams, snapshot_step = self._solve(job, snapshot_step)
         except PlanWorkersClosed:  # the service is shutting down
-            with self._lock:
-                self._planning = False
-                self._lock.notify_all()
+            self._not_installed()
             return
         except Exception:
             logger.exception("session %s: background re-plan failed", self.id)
-            with self._lock:
-                self._planning = False
-                self._lock.notify_all()
+            self._not_installed()
             return
         with self._lock:
             try:
                 if self.closed:
-                    self._planning = False
+                    self._not_installed(locked=True)
                     return
                 seq = self._plans + 1
                 try:
                     self._store.log_plan(self.id, seq, snapshot_step, self.steps)
                 except StoreError:
                     logger.exception("session %s: plan not installed", self.id)
-                    self._planning = False
+                    self._not_installed(locked=True)
                     return
                 self.agent.install(result)
+                if self.mirror is not None:
+                    self.mirror.installed(result)
                 if streams is not None and self.agent.rng is not None and not self._step_draws:
                     # the draws the solve made (from a copy: only re-plans draw then)
                     self.agent.rng.set_state(streams)
@@ -368,6 +387,17 @@ class Session:
                     self._planning = False
             finally:
                 self._lock.notify_all()
+
+    def _not_installed(self, locked: bool = False) -> None:
+        """A re-plan ended without a plan to install (the lock held if ``locked``)."""
+        if not locked:
+            with self._lock:
+                self._not_installed(locked=True)
+                self._lock.notify_all()
+            return
+        self._planning = False
+        if self.mirror is not None:
+            self.mirror.lost()
 
     def wait_idle(self, timeout: float | None = None) -> bool:
         """Wait until no background re-plan is running or pending; whether it is idle."""

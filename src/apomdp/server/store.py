@@ -202,6 +202,8 @@ class Store:
 
     def __init__(self, path: str | Path, durable: bool = False, timeout: float = 5.0) -> None:
         self.path = str(path)
+        #: Whether a commit waits for the disk (``synchronous=FULL``).
+        self.durable = bool(durable)
         self._lock = threading.Lock()
         self._closed = False
         try:
