@@ -2,11 +2,13 @@
 
 :class:`PlanWorkers` keeps ``N`` worker processes (fresh interpreters, so that they never inherit
 the service's threads, locks or SQLite handles), each behind its own socket. A session's
-background re-plan (:class:`~apomdp.agent.agent.PlanTask`: the learner copy, the rewards, the
-previous plan, the reward scheme, the planner and, for a strategy that draws when planning, a
-copy of the random streams) is pickled, sent to an idle worker, solved there by
-:func:`solve_task` and the result sent back with the streams' advanced position. The caller's
-thread waits on the socket without holding the GIL.
+background re-plan (:class:`~apomdp.agent.agent.PlanTask`: the learner copy, the previous plan,
+the reward scheme, the planner and, for a strategy that draws when planning, a copy of the
+random streams) is pickled, sent to the session's worker, solved there by :func:`solve_job` and
+the result sent back with the streams' advanced position. The worker keeps what it received
+as the session's mirror, so that the session's next re-plans ship only the samples learned
+since (:mod:`apomdp.server.plan_mirror`); a session always goes to the same worker (chosen by
+its id). The caller's thread waits on the socket without holding the GIL.
 
 Optionally (``inline_seconds``, default :data:`INLINE_SECONDS`: off) a cheap re-plan, judged
 from the session's previous ones (its first one is measured in the thread), is solved in the

@@ -173,10 +173,14 @@ class SessionService:
         self.max_states = int(max_states)
         self.max_session_bytes = int(max_session_bytes)
         self.max_sessions = int(max_sessions)
-        # With worker processes, these threads wait on the workers (or solve the cheap
-        # re-plans): as many as the thread pool would have, and one per worker at least.
+        # With worker processes, these threads carry the re-plans to the workers and wait for
+        # them: one per worker (a second one would only wait for the same worker, and wake
+        # whenever it is handed back: measured, p99 26 against 13 ms at 600 steps/s). Solving
+        # the cheap re-plans in place (planner_inline_ms) needs the thread pool's number.
         if processes:
-            threads = max(processes, default_threads(os.cpu_count()))
+            threads = processes
+            if planner_inline_ms > 0:
+                threads = max(processes, default_threads(os.cpu_count()))
         self._executor = ThreadPoolExecutor(threads, thread_name_prefix="apomdp-plan")
         self._sessions: dict[str, Session] = {}
         self._lock = threading.Lock()

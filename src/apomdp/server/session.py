@@ -23,7 +23,9 @@ different point than the original did; the logged actions stay the truth, and di
 replayed actions are counted in ``replay_mismatches``.)
 
 With worker processes a re-plan is a detached :class:`~apomdp.agent.agent.PlanTask` taken under
-the lock right after the step that asked for it: a strategy that draws when planning (psrl)
+the lock right after the step that asked for it — or, once the session's worker has a mirror of
+it, only the samples learned since (:mod:`apomdp.server.plan_mirror`), which stand for the same
+task bit for bit: a strategy that draws when planning (psrl)
 draws from a copy of the session's random streams, and the position the copy reached comes
 back with the plan and is installed with it. Only re-plans draw in background mode (a strategy
 drawing both when acting and when planning must be ``sync``), one at a time, in snapshot order,
