@@ -94,7 +94,8 @@ import apomdp.cli.main  # the CLI and its verbs (numpy, the formats, the output 
 t.append(time.perf_counter())
 import numba
 t.append(time.perf_counter())
-import scipy.linalg.cython_blas  # numba's BLAS check imports it when its CPU target starts
+from apomdp.cli.blas import preload_linalg
+preload_linalg()  # scipy's BLAS and LAPACK extensions without scipy.linalg (as `solve` does)
 t.append(time.perf_counter())
 from numba.core.registry import cpu_target
 cpu_target.target_context.refresh()  # numba's typing and lowering registries
@@ -111,7 +112,7 @@ print(json.dumps([b - a for a, b in zip(t, t[1:])]))
 STAGES = (
     "import the CLI (apomdp.cli.main)",
     "import numba",
-    "import scipy.linalg (numba's BLAS check)",
+    "scipy's BLAS and LAPACK extensions alone",
     "numba CPU target registries",
     "import apomdp.solvers.sarsop",
     "load the SARSOP kernels (numba cache)",

@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from apomdp.cli.argtypes import float_in, int_at_least, int_in
+from apomdp.cli.blas import preload_linalg
 from apomdp.cli.output import notice, strict_json
 from apomdp.core.model import TabularPOMDP
 from apomdp.errors import ValidationError
@@ -104,6 +105,7 @@ def _qmdp(model: TabularPOMDP, precision: float) -> SARSOPResult:
 
 def cmd_solve(args: argparse.Namespace) -> int:
     """Solve a ``.pomdp`` file and print the bounds (and optionally simulate the policy)."""
+    preload_linalg()
     from apomdp.solvers.pbvi import PBVISolver
     from apomdp.solvers.sarsop import SARSOPSolver
 

@@ -294,7 +294,7 @@ def _policy_value(
 ) -> FloatArray:
     """``v = (I - gamma T_pi)^-1 r`` for the policy whose rows of ``T`` (in the padded CSR of
     :func:`_padded_csr`) are ``rows`` (one per state), by LAPACK's ``dgesv``."""
-    from scipy.linalg import lapack  # imported already with numba (its BLAS check)
+    from scipy.linalg._flapack import dgesv  # scipy.linalg.lapack's (see apomdp.cli.blas)
 
     lengths, idx, val = csr
     n_s = rows.shape[0]
@@ -303,7 +303,7 @@ def _policy_value(
     for j in range(int(lengths[rows].max(initial=0))):
         on = lengths[rows] > j
         m[states[on], idx[rows[on], j]] -= gamma * val[rows[on], j]
-    _, _, v, info = lapack.dgesv(m, reward)
+    _, _, v, info = dgesv(m, reward)
     if info != 0:
         raise np.linalg.LinAlgError("Matrix is singular to machine precision.")
     return np.asarray(v, dtype=np.float64)
