@@ -138,6 +138,14 @@ def test_one_sample_at_a_time_gives_the_batch_path_bits(prior):
         slow.record(np.array([s]), np.array([a]), np.array([s2]), weight=np.array([w]))
         for x, y in zip(_state(fast), _state(slow), strict=True):
             assert x.shape == y.shape and np.array_equal(x, y)
+        # what is derived from the cells (kept, or updated in place, by the fast path)
+        v = rng.normal(size=S)
+        assert np.array_equal(fast.expectation(v), slow.expectation(v))
+        assert np.array_equal(fast.entropy(), slow.entropy())
+        assert fast.mean_entropy() == slow.mean_entropy()
+        kept, fresh = fast._cells(), fast.copy()._cells()
+        for name in ("rows", "cols", "trial", "state", "action", "next_state"):
+            assert np.array_equal(getattr(kept, name), getattr(fresh, name)), name
     assert fast.n_observed_cells == slow.n_observed_cells > 0
     assert np.array_equal(fast.entropy(), slow.entropy())
     assert np.array_equal(

@@ -46,7 +46,7 @@ class _Cells:
     next_state: IntArray
 
 
-def _inserted(arr: NDArray[Any], pos: int, value: float) -> NDArray[Any]:
+def _inserted(arr: NDArray[Any], pos: int, value: float | int) -> NDArray[Any]:
     """``np.insert(arr, pos, value)`` of one value into a 1-D array, without its generality."""
     out = np.empty(arr.size + 1, dtype=arr.dtype)
     out[:pos] = arr[:pos]
@@ -240,7 +240,17 @@ class TransitionCounts:
             self._keys = _inserted(self._keys, pos, key)
             self._counts = _inserted(self._counts, pos, new)
         self._samples[0] = self._samples[0] + w
-        self._changed()
+        d = self._derived
+        if d is not None and not found:  # a new cell: its parts go where its key went
+            self._derived = _Cells(
+                _inserted(d.rows, pos, row),
+                _inserted(d.cols, pos, s2),  # b * S + s', b = 0
+                _inserted(d.trial, pos, 0),
+                _inserted(d.state, pos, s),
+                _inserted(d.action, pos, a),
+                _inserted(d.next_state, pos, s2),
+            )
+        self._h = None  # (the cells' parts depend on the keys only)
 
     def _before_record(self, b: IntArray, s: IntArray, a: IntArray) -> None:
         """Hook for subclasses, called with validated samples before they are added."""
