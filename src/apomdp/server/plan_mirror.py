@@ -28,7 +28,7 @@ Either side can lose the thread, and then the next re-plan ships in full:
 from __future__ import annotations
 
 from collections import OrderedDict
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -119,33 +119,11 @@ class MirrorCache:
         counts: TransitionLearner = base.counts.copy()  # the mirror's stays as it was
         for s in job.samples:
             counts.record(s.state, s.action, s.next_state, weight=s.weight, trial=s.trial)
-        return PlanTask(
-            counts,
-            None,
-            base.previous,
-            base.reward,
-            base.planner,
-            base.discount,
-            base.observations,
-            job.belief,
-            job.rng,
-            base.shape,
-        )
+        return replace(base, counts=counts, belief=job.belief, rng=job.rng)
 
     def solved(self, job: KeyedTask | PlanDelta, task: PlanTask, result: PlanResult) -> None:
         """Make ``task``, with ``result`` as its previous plan, the mirror of ``job``'s session."""
-        mirrored = PlanTask(
-            task.counts,
-            None,
-            result,
-            task.reward,
-            task.planner,
-            task.discount,
-            task.observations,
-            task.belief,
-            None,
-            task.shape,
-        )
+        mirrored = replace(task, rewards=None, previous=result, rng=None)
         self._mirrors[job.key] = _Mirror(mirrored, job.position)
         self._mirrors.move_to_end(job.key)
         while len(self._mirrors) > self.capacity:
