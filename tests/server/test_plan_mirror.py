@@ -131,6 +131,12 @@ def test_a_broken_chain_ships_in_full():
     agent.set_reward(ISVR(np.linspace(10.0, 0.0, S)))
     assert isinstance(link.job(agent), KeyedTask)
     link.installed(agent.plan_result)
+    # another planner
+    agent.planner = QMDPSolver(warm_start=False)
+    assert isinstance(link.job(agent), KeyedTask)
+    link.installed(agent.plan_result)
+    assert isinstance(link.job(agent), PlanDelta)
+    link.installed(agent.plan_result)
     assert isinstance(link.job(agent, full=True), KeyedTask)
 
 

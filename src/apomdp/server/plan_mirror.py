@@ -16,9 +16,9 @@ task as a full snapshot, so the same plan (a test compares them).
 Either side can lose the thread, and then the next re-plan ships in full:
 
 - the session's side (:class:`MirrorLink`) only sends a delta while the agent still has the
-  learner object, the plan and the reward scheme the mirror was built from (a rolled-back
-  step replaces the learner; a plan that was not installed, or a new reward scheme, breaks
-  the chain too);
+  learner object, the plan, the reward scheme, the planner and the belief updater the mirror
+  was built from (a rolled-back step replaces the learner; a plan that was not installed, or
+  a new reward scheme, breaks the chain too);
 - the worker answers a delta whose mirror it does not have at that position (a fresh worker
   after a crash, a mirror evicted from its :data:`MIRRORS` most recent) with
   :attr:`WorkerReply.lost <apomdp.server.plan_workers.WorkerReply.lost>`, and the session ships
@@ -33,11 +33,11 @@ from dataclasses import dataclass, replace
 import numpy as np
 from numpy.typing import NDArray
 
-from apomdp.agent.agent import AlphaPOMDPAgent, PlanResult, PlanTask
+from apomdp.agent.agent import AlphaPOMDPAgent, Planner, PlanResult, PlanTask
 from apomdp.core.learners import TransitionLearner
 from apomdp.core.schemes import RewardScheme
 from apomdp.core.streams import BatchRandom
-from apomdp.core.updaters import Samples
+from apomdp.core.updaters import BeliefUpdater, Samples
 
 #: How many sessions' mirrors a worker keeps (the least recently used are dropped).
 MIRRORS = 256
@@ -140,7 +140,28 @@ class _Shipped:
 
     counts: TransitionLearner
     reward: RewardScheme
+    planner: Planner
+    updater: BeliefUpdater
+    discount: float
     position: int
+
+    @classmethod
+    def of(cls, agent: AlphaPOMDPAgent, position: int) -> _Shipped:
+        """What ``agent`` would build a mirror from now."""
+        return cls(
+            agent.counts, agent.reward, agent.planner, agent.updater, agent.discount, position
+        )
+
+    def still(self, agent: AlphaPOMDPAgent) -> bool:
+        """Whether ``agent`` still has the objects the mirror was built from (the learner
+        then only learned the samples noted since: a rolled-back step replaces it)."""
+        return (
+            self.counts is agent.counts
+            and self.reward is agent.reward
+            and self.planner is agent.planner
+            and self.updater is agent.updater
+            and self.discount == agent.discount
+        )
 
 
 class MirrorLink:
@@ -179,12 +200,11 @@ class MirrorLink:
         (and not ``full``), else a full detached snapshot."""
         m = self._mirror
         position = self.position
-        self._shipping = _Shipped(agent.counts, agent.reward, position)
+        self._shipping = _Shipped.of(agent, position)
         if (
             not full
             and m is not None
-            and m.counts is agent.counts
-            and m.reward is agent.reward
+            and m.still(agent)
             and self._result is agent.plan_result
             and m.position >= self._start
         ):
