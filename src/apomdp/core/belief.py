@@ -93,6 +93,6 @@ class PointBeliefSmoothing:
         b = np.full((*s.shape, n_states), self.floor)
         if s.ndim == 0:  # one user: the same array, without the batch indexing
             b[int(s)] = self.mass
-            return np.asarray(b / b.sum(axis=-1, keepdims=True), dtype=np.float64)
-        np.put_along_axis(b, s[..., None], self.mass, axis=-1)
+        else:
+            np.put_along_axis(b, s[..., None], self.mass, axis=-1)
         return np.asarray(b / b.sum(axis=-1, keepdims=True), dtype=np.float64)

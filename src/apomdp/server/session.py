@@ -356,24 +356,24 @@ class Session:
     def _plan_job(self, job: PlanJob, snapshot_step: int) -> None:
         try:
             result, streams, snapshot_step = self._solve(job, snapshot_step)
-        except PlanWorkersClosed:  # the service is shutting down
-            self._not_installed()
-            return
-        except Exception:
-            logger.exception("session %s: background re-plan failed", self.id)
-            self._not_installed()
+        except Exception as e:
+            if not isinstance(e, PlanWorkersClosed):  # (else the service is shutting down)
+                logger.exception("session %s: background re-plan failed", self.id)
+            with self._lock:
+                self._not_installed()
+                self._lock.notify_all()
             return
         with self._lock:
             try:
                 if self.closed:
-                    self._not_installed(locked=True)
+                    self._not_installed()
                     return
                 seq = self._plans + 1
                 try:
                     self._store.log_plan(self.id, seq, snapshot_step, self.steps)
                 except StoreError:
                     logger.exception("session %s: plan not installed", self.id)
-                    self._not_installed(locked=True)
+                    self._not_installed()
                     return
                 self.agent.install(result)
                 if self.mirror is not None:
@@ -390,13 +390,8 @@ class Session:
             finally:
                 self._lock.notify_all()
 
-    def _not_installed(self, locked: bool = False) -> None:
-        """A re-plan ended without a plan to install (the lock held if ``locked``)."""
-        if not locked:
-            with self._lock:
-                self._not_installed(locked=True)
-                self._lock.notify_all()
-            return
+    def _not_installed(self) -> None:
+        """(lock held) A re-plan ended without a plan to install."""
         self._planning = False
         if self.mirror is not None:
             self.mirror.lost()
