@@ -1,4 +1,5 @@
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -237,6 +238,45 @@ def test_kernel_caches_are_keyed_on_the_whole_package():
         locator = f._cache._impl.locator
         assert type(locator).__name__.startswith("SARSOP"), f
         assert locator.get_source_stamp() == _cache.package_stamp()
+        assert Path(locator.get_cache_path()).name == _cache.stamp_directory()
+
+
+_STALE_INDEX = r"""
+import pickle, sys
+from pathlib import Path
+import numba
+import numpy as np
+from apomdp.solvers.sarsop import _cache, tree
+
+# ("another stamp", {<a class this version lacks>: None}), pickled by hand (protocol 0)
+STALE = b"(Vanother stamp\n}(capomdp.solvers.sarsop.state\nRemovedInAnotherVersion\nNut."
+kernel = tree.belief_hash._cache._cache_file
+here = Path(kernel._index_path)
+assert here.parent.name == _cache.stamp_directory()
+stale = [here.parent.parent / here.name, here.parent.parent / "apomdp-0000000000000000" / here.name]
+for path in stale:  # another version's index: numba's header, then a type this one lacks
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "wb") as f:
+        pickle.dump(numba.__version__, f)
+        f.write(STALE)
+h = tree.belief_hash(np.array([0.25, 0.75]))
+print(h, here.exists(), all(p.read_bytes().endswith(STALE) for p in stale))
+"""
+
+
+def test_another_versions_cache_index_is_never_read(tmp_path):
+    # an upgrade leaves the old version's numba index files behind; numba unpickles an index
+    # (types included) before comparing stamps, so reading one that names a class this
+    # version lacks would raise. Each stamp has its own directory: the kernel compiles and
+    # caches in its own, and the stale indexes are left untouched.
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path)}
+    out = subprocess.run(
+        [sys.executable, "-c", _STALE_INDEX], env=env, capture_output=True, text=True, timeout=120
+    )
+    assert out.returncode == 0, out.stderr
+    h, cached, untouched = out.stdout.split()
+    assert int(h) == int(tree.belief_hash(np.array([0.25, 0.75])))
+    assert cached == "True" and untouched == "True"
 
 
 # ------------------------------------------------------------- benchmark references

@@ -7,6 +7,15 @@ running the old code. Importing this module registers cache locators that stamp 
 functions of this package with a hash of all the package's modules instead; functions
 elsewhere are left to numba's own locators.
 
+Each stamp also gets its own directory (``apomdp-<stamp>`` inside numba's cache directory).
+numba unpickles a cache index, types included, before it compares the stamp. An index
+written by another version of the package, left behind by an upgrade (pip removes the files
+it installed, not ``__pycache__``'s cache files) or by an edit, can name a class that no
+longer exists, and loading it then raises instead of recompiling. In its own directory,
+another version's index is never read. An old version's directory is small (1.5 MB for
+SARSOP's kernels) and is left in place, like ``.pyc`` files of other Python versions: a
+process of that version may still be running and write to it.
+
 This uses numba's cache-locator extension point (``CacheImpl._locator_classes``); if a numba
 version lacks it, the kernels are cached with numba's per-file stamps.
 """
@@ -40,12 +49,20 @@ def package_stamp() -> str:
     return _hash(files)
 
 
+def stamp_directory() -> str:
+    """The directory name, inside numba's cache directory, of this package's current cache."""
+    return f"apomdp-{package_stamp()[:16]}"
+
+
 def _package_locator(base: Any) -> Any:
     """``base`` (a numba locator class) for this package's functions, stamped by the package."""
 
     class PackageLocator(base):  # type: ignore[misc]
         def get_source_stamp(self) -> str:
             return package_stamp()
+
+        def get_cache_path(self) -> str:
+            return str(Path(super().get_cache_path()) / stamp_directory())
 
         @classmethod
         def from_function(cls, py_func: Any, py_file: str) -> Any:
