@@ -23,6 +23,7 @@ version lacks it, the kernels are cached with numba's per-file stamps.
 from __future__ import annotations
 
 import hashlib
+import os
 from functools import cache
 from pathlib import Path
 from typing import Any
@@ -33,7 +34,7 @@ _PACKAGE = Path(__file__).resolve().parent
 
 
 @cache
-def _hash(files: tuple[tuple[str, float, int], ...]) -> str:
+def _hash(files: tuple[tuple[str, int, int], ...]) -> str:
     h = hashlib.sha256()
     for name, _, _ in files:
         h.update(name.encode())
@@ -43,10 +44,13 @@ def _hash(files: tuple[tuple[str, float, int], ...]) -> str:
 
 def package_stamp() -> str:
     """SHA-256 of the package's Python modules (re-read when one changes on disk)."""
-    files = tuple(
-        (p.name, p.stat().st_mtime, p.stat().st_size) for p in sorted(_PACKAGE.glob("*.py"))
-    )
-    return _hash(files)
+    files = []
+    with os.scandir(_PACKAGE) as entries:  # one stat per module: called for every kernel
+        for entry in entries:
+            if entry.name.endswith(".py"):
+                st = entry.stat()
+                files.append((entry.name, st.st_mtime_ns, st.st_size))
+    return _hash(tuple(sorted(files)))
 
 
 def stamp_directory() -> str:
