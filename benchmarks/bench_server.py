@@ -10,9 +10,15 @@ The load generator is a lean asyncio HTTP/1.1 client (keep-alive, one connection
 so that it costs little CPU next to the server on a small machine; ``--client httpx`` uses
 threads with :class:`apomdp.client.Client` instead.
 
+``--compare SRC`` measures a change: it runs the same load against this checkout's server and
+against the one of source tree ``SRC`` (say ``git worktree add /tmp/base HEAD~1``), in
+``--pairs`` interleaved pairs, and prints the median of the paired differences. On a shared
+machine whose speed drifts, only such pairs tell code from machine state.
+
 Run:  python benchmarks/bench_server.py [--quick] [--clients 16] [--steps 2000]
       python benchmarks/bench_server.py --clients 64 --rate 600 --steps 300
       python benchmarks/bench_server.py --server-arg=--planner-threads=2   # threads, not processes
+      python benchmarks/bench_server.py --clients 16 --steps 500 --compare /tmp/base --pairs 6
 """
 
 from __future__ import annotations
@@ -20,6 +26,7 @@ from __future__ import annotations
 import argparse
 import asyncio
 import json
+import math
 import os
 import platform
 import re
@@ -135,10 +142,22 @@ def print_profile(text: str, top: int = 16) -> None:
         print(f"  {100 * n / total:5.1f}%  {frame}")
 
 
-def start_server(db: Path, extra: list[str]) -> tuple[subprocess.Popen[str], str]:
+def start_server(
+    db: Path, extra: list[str], src: Path | None = None
+) -> tuple[subprocess.Popen[str], str]:
+    """``python -m apomdp.server`` on a free port: this checkout's, or the package under
+    ``src/`` of the source tree ``src`` (another commit's worktree, for ``--compare``)."""
     cmd = [sys.executable, "-m", "apomdp.server", "--port", "0", "--db", str(db), *extra]
+    env = None
+    if src is not None:
+        env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(src / "src"), *sys.path])}
     proc = subprocess.Popen(
-        cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True
+        cmd,
+        cwd=src or ROOT,
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
     )
     assert proc.stderr is not None
     line = proc.stderr.readline()
@@ -272,68 +291,14 @@ def run_httpx(url: str, config: dict[str, object], clients: int, steps: int) -> 
     return {"wall": wall, "sessions": [o[0] for o in out], "lat": [o[1] for o in out]}
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
-    ap.add_argument("--clients", type=int, default=16, help="concurrent clients (default 16)")
-    ap.add_argument(
-        "--rate",
-        type=float,
-        default=None,
-        help="steps/s offered by all clients together, as Poisson arrivals (default: back to "
-        "back); e.g. --clients 64 --rate 600",
-    )
-    ap.add_argument("--steps", type=int, default=2000, help="steps per client (default 2000)")
-    ap.add_argument("--quick", action="store_true", help="4 clients x 200 steps")
-    ap.add_argument("--scenario", default="full", help="scenario (default full)")
-    ap.add_argument("--replan-every", type=int, default=1, help="t_c (default 1)")
-    ap.add_argument("--sync", action="store_true", help="sync re-planning instead of background")
-    ap.add_argument("--client", choices=("asyncio", "httpx"), default="asyncio")
-    ap.add_argument("--url", default=None, help="use a running server instead of starting one")
-    ap.add_argument("--server-arg", action="append", default=[], help="extra server option")
-    ap.add_argument(
-        "--in-process",
-        action="store_true",
-        help="also run the same load without HTTP (threads calling the session service), to "
-        "tell the HTTP stack's cost from the step's",
-    )
-    ap.add_argument(
-        "--profile",
-        action="store_true",
-        help="sample the server with py-spy during the load (pip install py-spy) and print "
-        "where its time goes",
-    )
-    args = ap.parse_args()
-    if args.quick:
-        args.clients, args.steps = 4, 200
-    config: dict[str, object] = {
-        "scenario": args.scenario,
-        "reward": "isvr",
-        "replan_every": args.replan_every,
-        "replan": "sync" if args.sync else "background",
-        "seed": 0,
-    }
-    try:
-        import httptools  # noqa: F401
-
-        parser = "httptools"
-    except ImportError:
-        parser = "h11"
-    print(
-        f"machine: {platform.machine()}, nproc {os.cpu_count()}, Python "
-        f"{platform.python_version()}, uvicorn HTTP parser {parser}, load average "
-        f"{os.getloadavg()[0]:.2f}"
-    )
-    print(
-        f"{args.clients} clients x {args.steps} steps, scenario {args.scenario}, ISVR, "
-        f"t_c = {args.replan_every}, {config['replan']} re-planning, {args.client} client"
-        + (f", {args.rate:g} steps/s offered (Poisson)" if args.rate else ", back to back")
-        + (f"; server options {' '.join(args.server_arg)}" if args.server_arg else "")
-    )
+def measure(args: argparse.Namespace, config: dict[str, object], src: Path | None = None) -> dict:
+    """One load run against a fresh server (of this checkout, or of source tree ``src``), or
+    against ``--url``; its figures (steps/s, latency percentiles in ms, CPU ms per step)."""
     tmp = tempfile.TemporaryDirectory()
     proc = None
     url = args.url
     if url is None:
-        proc, url = start_server(Path(tmp.name) / "bench.sqlite3", args.server_arg)
+        proc, url = start_server(Path(tmp.name) / "bench.sqlite3", args.server_arg, src)
     spy = None
     try:
         cpu0 = process_cpu(proc.pid) if proc is not None else None
@@ -368,25 +333,45 @@ def main() -> None:
     lat = np.concatenate([np.asarray(x) for x in res["lat"]]) * 1e3
     total = lat.size
     p50, p90, p99 = np.percentile(lat, [50, 90, 99])
-    replans = sum(v - 1 for v in versions)
+    m = {
+        "total": total,
+        "wall": res["wall"],
+        "span": res["span"] if args.rate else 0.0,
+        "steps_s": total / res["wall"],
+        "p50": p50,
+        "p90": p90,
+        "p99": p99,
+        "max": lat.max(),
+        "replans": sum(v - 1 for v in versions),
+        "profile": profile,
+    }
+    if cpu0 is not None and cpu1 is not None:
+        m["main_ms"] = (cpu1 - cpu0) / total * 1e3
+        m["workers_ms"] = (kids1 - kids0) / total * 1e3
+        m["client_ms"] = (own1.user + own1.system - own0.user - own0.system) / total * 1e3
+    return m
+
+
+def report(args: argparse.Namespace, m: dict) -> None:
+    """Print one run's figures (see :func:`measure`)."""
+    total = m["total"]
     print(
-        f"steps {total} in {res['wall']:.2f} s: {total / res['wall']:.0f} steps/s; latency ms "
-        f"p50 {p50:.2f}  p90 {p90:.2f}  p99 {p99:.2f}  max {lat.max():.2f}"
+        f"steps {total} in {m['wall']:.2f} s: {m['steps_s']:.0f} steps/s; latency ms "
+        f"p50 {m['p50']:.2f}  p90 {m['p90']:.2f}  p99 {m['p99']:.2f}  max {m['max']:.2f}"
     )
     if args.rate:
         print(
-            f"the arrivals span {res['span']:.2f} s (the last robot's schedule): the server "
-            f"finished {res['wall'] - res['span']:.2f} s after the last arrival"
+            f"the arrivals span {m['span']:.2f} s (the last robot's schedule): the server "
+            f"finished {m['wall'] - m['span']:.2f} s after the last arrival"
         )
+    replans = m["replans"]
     print(
         f"background re-plans installed: {replans} ({replans / total:.2f} per step; "
         "coalesced when steps arrive faster than solves)"
     )
-    if cpu0 is not None and cpu1 is not None:
-        main_ms = (cpu1 - cpu0) / total * 1e3
-        workers_ms = (kids1 - kids0) / total * 1e3
+    if "main_ms" in m:
+        main_ms, workers_ms, client_ms = m["main_ms"], m["workers_ms"], m["client_ms"]
         server_ms = main_ms + workers_ms
-        client_ms = (own1.user + own1.system - own0.user - own0.system) / total * 1e3
         cores = os.cpu_count() or 1
         print(
             f"CPU per step: server {server_ms:.2f} ms (its main process {main_ms:.2f} ms, "
@@ -398,8 +383,131 @@ def main() -> None:
         if not args.rate:
             print(
                 f"{args.clients} clients back to back wait about clients / throughput = "
-                f"{args.clients / (total / res['wall']) * 1e3:.1f} ms per step (Little's law)"
+                f"{args.clients / m['steps_s'] * 1e3:.1f} ms per step (Little's law)"
             )
+
+
+#: The figures ``--compare`` pairs, with their units.
+PAIRED = (("steps_s", "steps/s"), ("p50", "ms"), ("p99", "ms"), ("main_ms", "ms CPU"))
+
+
+def compare(args: argparse.Namespace, config: dict[str, object], other: Path) -> None:
+    """``--pairs`` runs of this checkout's server and of ``other``'s, interleaved (the order
+    alternates from pair to pair), and the median of the paired differences of each figure.
+
+    A shared machine's speed can drift by tens of percent within minutes; runs taken one
+    after the other then compare machine states, not code. Pairs of adjacent runs see the
+    same state, and alternating which goes first cancels a steady drift.
+    """
+    if not (other / "src" / "apomdp").is_dir():
+        raise SystemExit(f"--compare: {other} has no src/apomdp (give a source tree)")
+    rows = []
+    for k in range(args.pairs):
+        order = [("this", None), ("other", other)]
+        if k % 2:
+            order.reverse()
+        got = {name: measure(args, config, src) for name, src in order}
+        rows.append(got)
+        nan = float("nan")
+        cells = "  ".join(
+            f"{key} {got['this'].get(key, nan):.2f} vs {got['other'].get(key, nan):.2f}"
+            for key, _ in PAIRED
+        )
+        print(f"pair {k + 1} ({order[0][0]} first): this vs {other.name}: {cells}", flush=True)
+    print(f"median over {len(rows)} pairs of (this - {other}):")
+    for key, unit in PAIRED:
+        diffs = [r["this"][key] - r["other"][key] for r in rows if key in r["this"]]
+        if not diffs:
+            continue
+        base = float(np.median([r["other"][key] for r in rows]))
+        d = float(np.median(diffs))
+        wins = sum(x > 0 for x in diffs)
+        print(
+            f"  {key:8s} {d:+9.3f} {unit} ({100 * d / base:+.1f} % of {base:.3f}); this higher in "
+            f"{wins} of {len(diffs)} pairs (sign test p = {sign_test(wins, len(diffs)):.2f})"
+        )
+
+
+def sign_test(wins: int, n: int) -> float:
+    """Two-sided sign-test p-value of ``wins`` of ``n`` pairs going one way (ties count as
+    losses): how often pure noise splits pairs at least this unevenly."""
+    tail = min(wins, n - wins)
+    p = 2 * sum(math.comb(n, k) for k in range(tail + 1)) / 2**n
+    return min(1.0, p)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    ap.add_argument("--clients", type=int, default=16, help="concurrent clients (default 16)")
+    ap.add_argument(
+        "--rate",
+        type=float,
+        default=None,
+        help="steps/s offered by all clients together, as Poisson arrivals (default: back to "
+        "back); e.g. --clients 64 --rate 600",
+    )
+    ap.add_argument("--steps", type=int, default=2000, help="steps per client (default 2000)")
+    ap.add_argument("--quick", action="store_true", help="4 clients x 200 steps")
+    ap.add_argument("--scenario", default="full", help="scenario (default full)")
+    ap.add_argument("--replan-every", type=int, default=1, help="t_c (default 1)")
+    ap.add_argument("--sync", action="store_true", help="sync re-planning instead of background")
+    ap.add_argument("--client", choices=("asyncio", "httpx"), default="asyncio")
+    ap.add_argument("--url", default=None, help="use a running server instead of starting one")
+    ap.add_argument("--server-arg", action="append", default=[], help="extra server option")
+    ap.add_argument(
+        "--in-process",
+        action="store_true",
+        help="also run the same load without HTTP (threads calling the session service), to "
+        "tell the HTTP stack's cost from the step's",
+    )
+    ap.add_argument(
+        "--profile",
+        action="store_true",
+        help="sample the server with py-spy during the load (pip install py-spy) and print "
+        "where its time goes",
+    )
+    ap.add_argument(
+        "--compare",
+        metavar="SRC",
+        default=None,
+        help="also run the server of source tree SRC (e.g. a git worktree of another commit), "
+        "in interleaved pairs, and print the median paired differences",
+    )
+    ap.add_argument("--pairs", type=int, default=6, help="pairs of runs for --compare (6)")
+    args = ap.parse_args()
+    if args.compare is not None and args.url is not None:
+        raise SystemExit("--compare starts both servers itself: leave out --url")
+    if args.quick:
+        args.clients, args.steps = 4, 200
+    config: dict[str, object] = {
+        "scenario": args.scenario,
+        "reward": "isvr",
+        "replan_every": args.replan_every,
+        "replan": "sync" if args.sync else "background",
+        "seed": 0,
+    }
+    try:
+        import httptools  # noqa: F401
+
+        parser = "httptools"
+    except ImportError:
+        parser = "h11"
+    print(
+        f"machine: {platform.machine()}, nproc {os.cpu_count()}, Python "
+        f"{platform.python_version()}, uvicorn HTTP parser {parser}, load average "
+        f"{os.getloadavg()[0]:.2f}"
+    )
+    print(
+        f"{args.clients} clients x {args.steps} steps, scenario {args.scenario}, ISVR, "
+        f"t_c = {args.replan_every}, {config['replan']} re-planning, {args.client} client"
+        + (f", {args.rate:g} steps/s offered (Poisson)" if args.rate else ", back to back")
+        + (f"; server options {' '.join(args.server_arg)}" if args.server_arg else "")
+    )
+    if args.compare is not None:
+        compare(args, config, Path(args.compare))
+        return
+    m = measure(args, config)
+    report(args, m)
     if args.in_process:
         from apomdp.cli.blas import limit_blas_threads
 
@@ -409,9 +517,9 @@ def main() -> None:
             f"without HTTP (in process, {args.clients} threads): {rate:.0f} steps/s, "
             f"{cpu_ms:.2f} ms CPU per step"
         )
-    if profile is not None:
-        print_profile(profile)
-    print(f"target p99 < 20 ms: {'met' if p99 < 20 else 'NOT met'}")
+    if m["profile"] is not None:
+        print_profile(m["profile"])
+    print(f"target p99 < 20 ms: {'met' if m['p99'] < 20 else 'NOT met'}")
 
 
 if __name__ == "__main__":
