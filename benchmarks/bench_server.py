@@ -402,12 +402,14 @@ def compare(args: argparse.Namespace, config: dict[str, object], other: Path) ->
     if not (other / "src" / "apomdp").is_dir():
         raise SystemExit(f"--compare: {other} has no src/apomdp (give a source tree)")
     rows = []
+    firsts = []
     for k in range(args.pairs):
         order = [("this", None), ("other", other)]
         if k % 2:
             order.reverse()
         got = {name: measure(args, config, src) for name, src in order}
         rows.append(got)
+        firsts.append(order[0][0])
         nan = float("nan")
         cells = "  ".join(
             f"{key} {got['this'].get(key, nan):.2f} vs {got['other'].get(key, nan):.2f}"
@@ -425,6 +427,15 @@ def compare(args: argparse.Namespace, config: dict[str, object], other: Path) ->
         print(
             f"  {key:8s} {d:+9.3f} {unit} ({100 * d / base:+.1f} % of {base:.3f}); this higher in "
             f"{wins} of {len(diffs)} pairs (sign test p = {sign_test(wins, len(diffs)):.2f})"
+        )
+    if "main_ms" in rows[0]["this"]:
+        order_ms = [
+            r[first]["main_ms"] - r["other" if first == "this" else "this"]["main_ms"]
+            for r, first in zip(rows, firsts, strict=True)
+        ]
+        print(
+            f"  (the first run of a pair less the second, main process CPU: median "
+            f"{float(np.median(order_ms)):+.3f} ms; alternating the order cancels it)"
         )
 
 
