@@ -399,8 +399,6 @@ def compare(args: argparse.Namespace, config: dict[str, object], other: Path) ->
     after the other then compare machine states, not code. Pairs of adjacent runs see the
     same state, and alternating which goes first cancels a steady drift.
     """
-    if not (other / "src" / "apomdp").is_dir():
-        raise SystemExit(f"--compare: {other} has no src/apomdp (give a source tree)")
     rows = []
     firsts = []
     for k in range(args.pairs):
@@ -486,8 +484,13 @@ def main() -> None:
     )
     ap.add_argument("--pairs", type=int, default=6, help="pairs of runs for --compare (6)")
     args = ap.parse_args()
-    if args.compare is not None and args.url is not None:
-        raise SystemExit("--compare starts both servers itself: leave out --url")
+    if args.compare is not None:
+        if args.url is not None:
+            ap.error("--compare starts both servers itself: leave out --url")
+        if not (Path(args.compare) / "src" / "apomdp").is_dir():
+            ap.error(f"--compare: {args.compare} has no src/apomdp (give a source tree)")
+        if args.pairs < 1:
+            ap.error(f"--pairs: must be at least 1, got {args.pairs}")
     if args.quick:
         args.clients, args.steps = 4, 200
     config: dict[str, object] = {
