@@ -242,7 +242,7 @@ def test_kernel_caches_are_keyed_on_the_whole_package():
 
 
 _STALE_INDEX = r"""
-import pickle, sys
+import pickle
 from pathlib import Path
 import numba
 import numpy as np
