@@ -29,7 +29,8 @@ def accuracy_matrix(n_levels: int, accuracy: float) -> FloatArray:
     if n_levels == 1:
         return np.ones((1, 1))
     off = (1.0 - accuracy) / (n_levels - 1)
-    return np.full((n_levels, n_levels), off) + (accuracy - off) * np.eye(n_levels)
+    out: FloatArray = np.full((n_levels, n_levels), off) + (accuracy - off) * np.eye(n_levels)
+    return out
 
 
 @dataclass(frozen=True, eq=False)
