@@ -16,10 +16,19 @@ At node ``b`` of depth ``t`` (``width = eps gamma^-t``) it
   ``U(b) <= max(hi, L(b) + width)`` (going deeper would not help the root), at ``MAX_DEPTH``,
   or when no observation is possible.
 
-Then every node of the path is backed up, deepest first (:mod:`apomdp.solvers.sarsop.backup`);
-a path ending next to a corner of the simplex backs up the corner too. After each trial the
-vectors are pruned once their number has grown by ``prune_growth``, and the upper bound's
-retired points compacted once they are more than 64 and half of all.
+Each node below the root is backed up as the walk reaches it, before its action and
+observation are chosen, and when the walk ends every node of the path is backed up again,
+deepest first (:mod:`apomdp.solvers.sarsop.backup`); a path ending next to a corner of the
+simplex backs up the corner too. The paper backs up only on the way back; the reference
+implementation (APPL) also backs up each node on the way down, and so does this one. On the
+way down the new vectors and points reach the nodes further down the same path: at ``gamma``
+near 1 a walk comes back to the same few beliefs hundreds of times, and each pass round such a
+cycle is then one more step of value iteration on it, instead of a walk on bounds frozen at
+the trial's start. Measured on aloha (``gamma = 0.999``), 10 CPU-seconds: lower bound 534.13
+without the forward backups, 535.10 with them (APPL: 534.79; 535.07 after 60 s).
+
+After each trial the vectors are pruned once their number has grown by ``prune_growth``, and
+the upper bound's retired points compacted once they are more than 64 and half of all.
 
 A batch of trials stops early when the root's gap is within the precision, or when it has not
 shrunk by more than ``stall_tolerance`` of itself for ``stall_trials`` trials (:func:`stalled`).
@@ -102,7 +111,8 @@ def sample_path(
 ):  # pragma: no cover
     """Walk down from the (refreshed) root into ``scratch.path``; returns its length.
 
-    Children are created as the walk reaches them. Returns -1 if there is no room for one.
+    Children are created as the walk reaches them, and backed up there (see the module
+    docstring). Returns -1 if there is no room for one or for its backup.
     """
     lb, ub, child = nodes.lb, nodes.ub, nodes.child
     qlb, qub, path = caches.qlb, caches.qub, scratch.path
@@ -114,8 +124,10 @@ def sample_path(
     t = 0
     length = 0
     while True:
-        if length > 0:  # the root was refreshed above; a DAG path may come back to it
-            refresh(n, model, nodes, lower, upper, caches, scratch, cnt)
+        # (the root was refreshed above; a DAG path may come back to it.) Backing up
+        # refreshes n first; its successors stay in ``scratch`` for child_node below.
+        if length > 0 and not backup(n, model, nodes, lower, upper, caches, scratch, cnt):
+            return -1
         path[length] = n
         length += 1
         n_lb = max(lb[n], amax(qlb[n]))
@@ -131,7 +143,7 @@ def sample_path(
         lo, hi = target_levels(n, a, o, max(lo, q_lo), max(hi, q_lo + width), gamma, caches)
         c = child[n, a, o]
         if c < 0:
-            # ``joint`` still holds node n's successors (refreshed above)
+            # ``joint`` still holds node n's successors (backed up above)
             c = child_node(n, a, o, t, nodes, table, caches, scratch, cnt)
             if c < 0:
                 return -1
