@@ -313,6 +313,19 @@ def test_bounds_overlap_the_reference_on_hard_problems(name):
 
 
 @pytest.mark.skipif(not BENCH.exists(), reason="benchmark problems not available")
+def test_aloha_passes_the_references_10s_lower_bound_in_20_trials():
+    # gamma = 0.999: a trial is ~690 steps deep round a few beliefs. Backing up each node on the
+    # way down as well as on the way back (as APPL does) lifts the lower bound past APPL's
+    # 10-second one (534.785) in 20 trials; backing up only on the way back, 60 trials reached
+    # 533.81. Trials are counted, so this does not depend on the machine's speed.
+    model = read_pomdp(BENCH / "aloha.10.POMDP").model
+    res = SARSOPSolver(max_iterations=20, stall_iterations=None).solve(model)
+    assert res.iterations == 20
+    assert res.lower >= REFS["aloha.10.POMDP"]["at_10s"]["lower"]
+    _check_bracket("aloha.10.POMDP", res.lower, res.upper)
+
+
+@pytest.mark.skipif(not BENCH.exists(), reason="benchmark problems not available")
 def test_renormalised_4x4_matches_the_reference():
     model = read_pomdp(BENCH / "4x4.95.POMDP").model
     res = SARSOPSolver(precision=1e-3, timeout=60).solve(model)
