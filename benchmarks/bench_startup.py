@@ -165,7 +165,10 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--repeat", type=int, default=5, help="timed runs per command (default 5)")
     ap.add_argument(
-        "--cold-repeat", type=int, default=2, help="cold-cache solves (default 2, ~15 s each)"
+        "--cold-repeat",
+        type=int,
+        default=2,
+        help="cold-cache solves (default 2, ~15 s each; 0: no cold row)",
     )
     ap.add_argument(
         "--only",
@@ -180,6 +183,10 @@ def main() -> None:
         "--stages", action="store_true", help="also time the warm solve's stages in-process"
     )
     args = ap.parse_args()
+    if args.repeat < 1:
+        ap.error(f"--repeat must be at least 1, got {args.repeat}")
+    if args.cold_repeat < 0:
+        ap.error(f"--cold-repeat must be at least 0, got {args.cold_repeat}")
     env = dict(os.environ)
     pyc = None
     if args.no_bytecode:
@@ -203,7 +210,8 @@ def main() -> None:
             if argv is SOLVE:
                 if args.stages:
                     stages(args.repeat, env)
-                cold_solve(args.cold_repeat, env)
+                if args.cold_repeat:
+                    cold_solve(args.cold_repeat, env)
                 appl_reference(args.repeat)
     finally:
         if pyc is not None:
