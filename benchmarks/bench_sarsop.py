@@ -18,7 +18,6 @@ Run:  python benchmarks/bench_sarsop.py [--budget SECONDS] [--only NAME ...] [--
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import platform
 import time
@@ -36,7 +35,7 @@ from apomdp.solvers.sarsop import (  # noqa: E402
     SARSOPSolver,
     compile_kernels,
 )
-from problems import BENCH  # noqa: E402
+from problems import BENCH, references  # noqa: E402
 
 MID_SIZE = {"Hallway.pomdp", "Hallway2.pomdp", "tiger-grid.POMDP", "RockSample_4_4.pomdp",
             "RockSample_5_5.pomdp"}  # fmt: skip
@@ -72,7 +71,10 @@ def main() -> None:
     ap.add_argument("--only", nargs="*", default=None, help="problem files to run")
     ap.add_argument("--trace", action="store_true", help="print the bounds over time too")
     args = ap.parse_args()
-    refs = json.loads((BENCH / "references.json").read_text())
+    refs = references()
+    unknown = sorted(set(args.only or ()) - set(refs))
+    if unknown:
+        ap.error(f"--only: no reference for {', '.join(unknown)} (choose from {', '.join(refs)})")
     compile_kernels()
     print(
         f"machine: {platform.machine()}, {os.cpu_count()} cores, Python "
