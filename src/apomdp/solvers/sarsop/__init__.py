@@ -3,9 +3,9 @@
 The solver grows a belief tree rooted at the initial belief. Each *trial* walks down the tree,
 choosing the action with the best upper bound and the observation with the largest weighted
 excess gap, guided by SARSOP's target levels (selective deep sampling), until the node's bounds
-are tight enough for the root. It backs up both bounds at each node it reaches, and when it
-ends again along the whole path, in reverse (backing up on the way down too, as the reference
-implementation APPL does, lets the walk build on what it learnt higher up the same path):
+are tight enough for the root. It backs up both bounds at each node as it reaches it (as the
+reference implementation APPL does: the walk builds on what it learnt higher up the same path),
+and once it ends, again along the whole path in reverse:
 
 - the lower bound is a set of alpha vectors, initialised with the blind policy and extended by
   one point-based backup per node;

@@ -124,8 +124,8 @@ def sample_path(
     t = 0
     length = 0
     while True:
-        # (the root was refreshed above; a DAG path may come back to it.) Backing up
-        # refreshes n first; its successors stay in ``scratch`` for child_node below.
+        # every node but the first (the root, refreshed by the caller) is backed up, which
+        # refreshes it first and leaves its successors in ``scratch`` for child_node below
         if length > 0 and not backup(n, model, nodes, lower, upper, caches, scratch, cnt):
             return -1
         path[length] = n
