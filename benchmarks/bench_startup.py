@@ -7,9 +7,13 @@ time are printed, with the targets of the issue.
 Two rows are about ``apomdp solve Tiger.pomdp --json``: warm (numba's cache built by the
 warm-up run) and cold (the first solve after a fresh install: ``NUMBA_CACHE_DIR`` pointed at a
 new empty directory for every run, so every kernel the solve needs is compiled); the cold row
-also says what the progress notes on stderr said. APPL's figure for Tiger is printed beside
-them: ``pomdpsol``'s wall time if it is on ``PATH`` (or ``$APPL_POMDPSOL``), otherwise its
-solve time from ``references.json``.
+also says what the progress notes on stderr said. A third row is the real thing: a new virtual
+environment, ``pip install`` of this checkout (which builds the wheel and, through
+``hatch_build.py``, compiles the kernels into it), then the first ``apomdp solve`` in it; the
+install's own time is printed too. The cold row is then what a first solve costs where the
+wheel's kernels cannot be used (another CPU or numba, or ``APOMDP_PRECOMPILE=0``). APPL's
+figure for Tiger is printed beside them: ``pomdpsol``'s wall time if it is on ``PATH`` (or
+``$APPL_POMDPSOL``), otherwise its solve time from ``references.json``.
 
 Python's bytecode cache is used as an installed package has it (``pip`` compiles it): the runs
 write it under a temporary ``PYTHONPYCACHEPREFIX``, leaving the source tree alone, even when
@@ -19,7 +23,8 @@ compiled from source in every process).
 ``--stages`` also times a warm solve's stages inside one process (importing the CLI, numba,
 numba's CPU target, loading the kernels, solving), the profile of what the warm row spends.
 
-Run:  python benchmarks/bench_startup.py [--repeat 5] [--cold-repeat 2] [--only solve] [--stages]
+Run:  python benchmarks/bench_startup.py [--repeat 5] [--cold-repeat 2] [--install-repeat 1]
+          [--only solve] [--stages]
 """
 
 from __future__ import annotations
@@ -36,8 +41,10 @@ import tempfile
 import time
 from pathlib import Path
 
+import appl
 from problems import BENCH
 
+ROOT = Path(__file__).resolve().parents[1]  # the checkout, installed by the install row
 APOMDP = [str(Path(sys.executable).with_name("apomdp"))]  # the console script a user runs
 SIM = ["simulate", "--scenario", "reduced", "--iterations", "100", "--seed", "0"]
 TIGER = BENCH / "Tiger.pomdp"
@@ -84,6 +91,25 @@ def cold_solve(repeat: int, env: dict[str, str]) -> None:
         print(f"{'':42s}   ... {notes[-1].split(': note: ')[1]}")
     else:
         print(f"{'':42s} stderr said nothing about compiling")
+
+
+def fresh_install(repeat: int, env: dict[str, str]) -> None:
+    """``pip install`` of this checkout into a new virtualenv, then the first solve in it."""
+    installs, firsts, notes = [], [], []
+    for _ in range(repeat):
+        with tempfile.TemporaryDirectory(prefix="apomdp-install-") as d:
+            venv = Path(d) / "venv"
+            subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True)
+            clean = {k: v for k, v in env.items() if k != "NUMBA_CACHE_DIR"}
+            pip = [str(venv / "bin" / "pip"), "install", "-q", str(ROOT)]
+            installs.append(wall(pip, clean)[0])
+            secs, err = wall([str(venv / "bin" / "apomdp"), *SOLVE], clean)
+            firsts.append(secs)
+            notes = [line for line in err.splitlines() if ": note: " in line]
+    row("pip install . (new venv; compiles kernels)", installs, "")
+    row("first solve Tiger.pomdp --json after it", firsts, "<= 10 s")
+    said = notes[-1].split(": note: ")[1] if notes else "nothing about compiling"
+    print(f"{'':42s} stderr said: {said}")
 
 
 #: A warm Tiger solve in stages, timed in a fresh process (what the warm solve row spends).
@@ -140,7 +166,7 @@ def stages(repeat: int, env: dict[str, str]) -> None:
 
 def appl_reference(repeat: int) -> None:
     """APPL SARSOP on Tiger: ``pomdpsol``'s wall time if installed, else references.json."""
-    sol = os.environ.get("APPL_POMDPSOL") or shutil.which("pomdpsol")
+    sol = appl.pomdpsol()
     if sol:
         with tempfile.TemporaryDirectory() as d:
             argv = [sol, str(TIGER), "--precision", "1e-3", "--timeout", "60"]
@@ -171,6 +197,12 @@ def main() -> None:
         help="cold-cache solves (default 2, ~15 s each; 0: no cold row)",
     )
     ap.add_argument(
+        "--install-repeat",
+        type=int,
+        default=1,
+        help="fresh installs, each followed by a first solve (default 1, ~1 min; 0: none)",
+    )
+    ap.add_argument(
         "--only",
         choices=("all", "solve"),
         default="all",
@@ -187,6 +219,8 @@ def main() -> None:
         ap.error(f"--repeat must be at least 1, got {args.repeat}")
     if args.cold_repeat < 0:
         ap.error(f"--cold-repeat must be at least 0, got {args.cold_repeat}")
+    if args.install_repeat < 0:
+        ap.error(f"--install-repeat must be at least 0, got {args.install_repeat}")
     env = dict(os.environ)
     pyc = None
     if args.no_bytecode:
@@ -212,6 +246,8 @@ def main() -> None:
                     stages(args.repeat, env)
                 if args.cold_repeat:
                     cold_solve(args.cold_repeat, env)
+                if args.install_repeat:
+                    fresh_install(args.install_repeat, env)
                 appl_reference(args.repeat)
     finally:
         if pyc is not None:
