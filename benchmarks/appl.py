@@ -16,7 +16,7 @@ import shutil
 import subprocess
 import sys
 import tempfile
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
@@ -117,23 +117,15 @@ def run(executable: str, problem: Path, timeout: float, precision: float = 1e-3)
 def as_reference(result: ApplRun, timeout: float, solver: str) -> dict[str, Any]:
     """``result`` in the shape of a ``references.json`` entry: the last row at or before 1,
     10 and 60 CPU-s (the final row once the run has ended), the final row, and whether the
-    target precision was reached. A moment past ``timeout`` that the run did not reach by
-    converging is left out."""
-
-    def entry(row: ApplRow) -> dict[str, Any]:
-        return {
-            "cpu_seconds": row.cpu_seconds,
-            "lower": row.lower,
-            "upper": row.upper,
-            "alpha_vectors": row.alpha_vectors,
-        }
+    target precision was reached (each row also gives its trials). A moment past ``timeout``
+    that the run did not reach by converging is left out."""
 
     ref: dict[str, Any] = {"solver": solver}
     for at in BUDGETS:
         if at > timeout and not result.converged:
             continue
         seen = [r for r in result.rows if r.cpu_seconds <= at]
-        ref[f"at_{at}s"] = entry(seen[-1] if seen else result.rows[0])
-    ref["final"] = entry(result.rows[-1])
+        ref[f"at_{at}s"] = asdict(seen[-1] if seen else result.rows[0])
+    ref["final"] = asdict(result.rows[-1])
     ref["gap_1e-3_reached"] = result.converged
     return ref
