@@ -138,6 +138,9 @@ def test_table1_prints_the_verdict_and_the_differences_in_standard_errors(capsys
         (["solve", "x.pomdp", "--solver", "pbvii"], "(did you mean 'pbvi'? choose from 'sarsop'"),
         (["simulate", "--solver", "qmpd"], "unknown solver 'qmpd' (did you mean 'qmdp'? choose"),
         (["simulate", "--zzz"], "apomdp simulate: error: unrecognized arguments: --zzz\n"),
+        # An option of the verb given before it (the quick top-level parser hands it on).
+        (["--json", "simulate"], "unrecognized arguments: --json (--json: put it after the verb)"),
+        ([], "apomdp: error: the following arguments are required: COMMAND"),
     ],
 )
 def test_bad_input_exits_2_with_one_line(capsys, argv, needle):
@@ -188,6 +191,36 @@ def test_help(verb, capsys):
         main([verb, "--help"])
     assert e.value.code == 0
     assert "usage: apomdp" in capsys.readouterr().out
+
+
+def test_the_top_level_help_is_the_full_parsers_without_importing_a_verb(capsys):
+    from apomdp.cli.main import build_parser
+
+    with pytest.raises(SystemExit) as e:
+        main(["--help"])
+    assert e.value.code == 0
+    quick = capsys.readouterr().out
+    assert quick == build_parser().format_help()  # every verb module registered: the same text
+    assert "solve     solve a .pomdp file (SARSOP, QMDP or PBVI)" in quick
+    probe = (
+        "import sys\n"
+        "from apomdp.cli.main import main\n"
+        "try:\n"
+        "    main(['--help'])\n"
+        "except SystemExit:\n"
+        "    pass\n"
+        "heavy = sorted(m for m in sys.modules if m.split('.')[0] in ('numpy', 'scipy', 'numba')\n"
+        "               or m.startswith(('apomdp.cli.', 'apomdp.agent', 'apomdp.config')))\n"
+        "assert heavy == ['apomdp.cli.blas', 'apomdp.cli.main', 'apomdp.cli.verbs'], heavy\n"
+    )
+    done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+
+
+def test_version_answers_without_a_verb(capsys):
+    with pytest.raises(SystemExit) as e:
+        main(["--version"])
+    assert e.value.code == 0 and capsys.readouterr().out == "apomdp 0.1.0\n"
 
 
 def test_console_script_entry_point():

@@ -21,6 +21,7 @@ from apomdp.cli.argtypes import int_at_least, int_in
 from apomdp.cli.output import prepare_solvers, render_table
 from apomdp.cli.progress import progress_bars
 from apomdp.cli.simulate_cmds import add_memory_option
+from apomdp.cli.verbs import summary
 from apomdp.config.spec import ExperimentSpec, load_spec, paper_spec
 from apomdp.errors import ValidationError
 from apomdp.experiments.grid import Outcome, display_label, run_grid
@@ -245,7 +246,7 @@ def register(subparsers: Any) -> None:
     """
     p = subparsers.add_parser(
         "run",
-        help="run an experiment spec (TOML grid) into a results directory",
+        help=summary("run"),
         description="Expand the grids of SPEC.toml into conditions, run every condition that is "
         "not already stored in DIR (an interrupted run resumes), then write table1.md/.csv, "
         "timings, figures and index.html into DIR.",
@@ -256,7 +257,7 @@ def register(subparsers: Any) -> None:
 
     p = subparsers.add_parser(
         "reproduce",
-        help="reproduce the paper's simulations: Table 1 and Fig. 7",
+        help=summary("reproduce"),
         description="Run the paper's grid shipped with apomdp (reduced scenario: QMDP and "
         "SARSOP x SVR/ISVR/MSVR x t_c 1/20, 1000 trials x 100 iterations; full scenario: QMDP "
         "ISVR, t_c 200 and 1, 100 trials x 1000 iterations) and write the report into DIR. "
@@ -267,7 +268,7 @@ def register(subparsers: Any) -> None:
 
     p = subparsers.add_parser(
         "plot",
-        help="rebuild tables, figures and index.html from stored results",
+        help=summary("plot"),
         description="Rebuild table1.md/.csv, timings, figures and index.html of a results "
         "directory from its stored Parquet files (nothing is recomputed).",
     )

@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from apomdp.cli.argtypes import int_at_least
+from apomdp.cli.verbs import summary
 from apomdp.errors import ValidationError
 
 #: Library fields renamed to the verb's options in messages.
@@ -90,7 +91,7 @@ def register(subparsers: Any) -> None:
     """
     p = subparsers.add_parser(
         "export",
-        help="write a session or a simulated trial as an MCAP recording (Foxglove, ROS 2)",
+        help=summary("export"),
         description="Write what the robot did step by step as an MCAP file with ROS 2 "
         "message schemas: /apomdp/decision (observation, action, reward, mean entropy, policy "
         "version per step) and /apomdp/model (the learned model's summary whenever a new "

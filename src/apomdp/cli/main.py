@@ -19,36 +19,21 @@ import sys
 import threading
 from collections.abc import Sequence
 from concurrent.futures import BrokenExecutor
-from typing import NoReturn
+from typing import Any, NoReturn
 
 from apomdp.cli.blas import limit_blas_threads
 
 limit_blas_threads()  # before numpy loads (see apomdp.cli.blas)
 
 from apomdp import __version__  # noqa: E402
+from apomdp.cli.verbs import VERBS as _VERBS  # noqa: E402
 from apomdp.errors import ApomdpError, did_you_mean  # noqa: E402
 
 EXIT_USAGE = 2
 
-#: The module of ``apomdp.cli`` that registers each verb, in the order of ``--help``. A
-#: command that starts with its verb imports that module alone (``solve`` loads no simulator,
-#: ``simulate`` no server); anything else (``--help``, a mistyped verb) imports them all.
-VERBS: dict[str, str] = {
-    "simulate": "simulate_cmds",
-    "table1": "simulate_cmds",
-    "scenario": "scenario_cmds",
-    "solve": "model_cmds",
-    "convert": "model_cmds",
-    "info": "model_cmds",
-    "run": "experiment_cmds",
-    "reproduce": "experiment_cmds",
-    "plot": "experiment_cmds",
-    "serve": "server_cmds",
-    "conduct": "server_cmds",
-    "interact": "server_cmds",
-    "export": "export_cmds",
-    "ros1": "ros1_cmds",
-}
+#: The module of ``apomdp.cli`` that registers each verb, in the order of ``--help`` (see
+#: :mod:`apomdp.cli.verbs`, which also gives each verb's summary).
+VERBS: dict[str, str] = {verb: v.module for verb, v in _VERBS.items()}
 
 
 #: argparse's message for a value outside an option's choices.
@@ -75,7 +60,9 @@ def _unrecognized(parser: argparse.ArgumentParser, extras: Sequence[str]) -> str
         if word.startswith("--"):
             flag = word.split("=", 1)[0]
             near = did_you_mean(flag, options)
-            if near:
+            if flag in options:  # given before the verb (``apomdp --json solve``)
+                hints.append(f"{flag}: put it after the verb")
+            elif near:
                 hints.append(f"{flag}: {near.strip()}")
     text = f"unrecognized arguments: {' '.join(extras)}"
     return f"{text} ({'; '.join(hints)})" if hints else text
@@ -89,8 +76,8 @@ class _Parser(argparse.ArgumentParser):
         self.exit(EXIT_USAGE, f"{self.prog}: error: {_suggest_choice(message)}\n")
 
 
-def build_parser(verb: str | None = None) -> argparse.ArgumentParser:
-    """The argument parser: of every verb, or only of ``verb`` if it is one (see :data:`VERBS`)."""
+def _top_parser() -> tuple[argparse.ArgumentParser, Any]:
+    """The ``apomdp`` parser with no verb yet, and its subparsers object."""
     parser = _Parser(
         prog="apomdp",
         description="αPOMDP: user-adaptive decision-making for social robots.",
@@ -98,17 +85,40 @@ def build_parser(verb: str | None = None) -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"apomdp {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
+    return parser, sub
+
+
+def build_parser(verb: str | None = None) -> argparse.ArgumentParser:
+    """The argument parser: of every verb, or only of ``verb`` if it is one (see :data:`VERBS`)."""
+    parser, sub = _top_parser()
     modules = [VERBS[verb]] if verb in VERBS else list(dict.fromkeys(VERBS.values()))
     for name in modules:
         importlib.import_module(f"apomdp.cli.{name}").register(sub)
     return parser
 
 
+def summary_parser() -> argparse.ArgumentParser:
+    """The parser of ``apomdp --help``: every verb with its summary, none of its options.
+
+    It imports no verb module (their options load numpy, the agent and the registries), so
+    ``--help``, ``--version`` and a mistyped verb (with its suggestion) answer at once.
+    """
+    parser, sub = _top_parser()
+    for verb, v in _VERBS.items():
+        sub.add_parser(verb, help=v.summary, add_help=False)
+    return parser
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``apomdp`` console script."""
     argv = sys.argv[1:] if argv is None else list(argv)
-    parser = build_parser(argv[0] if argv else None)
-    args, extras = parser.parse_known_args(argv)
+    if argv and argv[0] in VERBS:
+        parser = build_parser(argv[0])
+        args, extras = parser.parse_known_args(argv)
+    else:  # --help, --version, no verb, a mistyped one: each ends in the summary parser
+        args, _ = summary_parser().parse_known_args(argv)
+        parser = build_parser(args.command)  # a verb after an option: parse it properly
+        args, extras = parser.parse_known_args(argv)
     if extras:  # named by the verb's parser, which knows the options to suggest
         verbs = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
         verb = verbs.choices[args.command]

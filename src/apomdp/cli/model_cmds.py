@@ -14,6 +14,7 @@ import numpy as np
 from apomdp.cli.argtypes import float_in, int_at_least, int_in
 from apomdp.cli.blas import preload_linalg
 from apomdp.cli.output import notice, strict_json
+from apomdp.cli.verbs import summary
 from apomdp.core.model import TabularPOMDP
 from apomdp.errors import ValidationError
 from apomdp.formats.files import check_output_file, write_text_atomic
@@ -252,7 +253,7 @@ def register(sub: Any) -> None:
     """Add the ``solve``, ``convert`` and ``info`` verbs to a subparsers object."""
     p = sub.add_parser(
         "solve",
-        help="solve a .pomdp file (SARSOP, QMDP or PBVI)",
+        help=summary("solve"),
         description="Solve a POMDP in Cassandra's .pomdp format, printing the bounds on the "
         "optimal value at the initial belief as they tighten.",
     )
@@ -298,7 +299,7 @@ def register(sub: Any) -> None:
 
     p = sub.add_parser(
         "convert",
-        help="read, validate and rewrite a .pomdp file canonically",
+        help=summary("convert"),
         description="Read a .pomdp file, validate it and write it in canonical form (converting "
         "the output again gives the same bytes).",
     )
@@ -308,7 +309,7 @@ def register(sub: Any) -> None:
 
     p = sub.add_parser(
         "info",
-        help="sizes, discount and checks of a .pomdp file",
+        help=summary("info"),
         description="Print the sizes, discount and checks of a .pomdp file.",
     )
     p.add_argument("file", help="the .pomdp file")

@@ -25,6 +25,7 @@ from apomdp.cli.server_cmds import (
     add_session_bytes_option,
     scenario_spec,
 )
+from apomdp.cli.verbs import summary
 from apomdp.config.fields import Surface
 from apomdp.config.options import cli_name
 from apomdp.errors import ValidationError
@@ -204,7 +205,7 @@ def register(subparsers: Any) -> None:
     """
     p = subparsers.add_parser(
         "ros1",
-        help="serve a session as a ROS 1 node (apomdp/get_action)",
+        help=summary("ros1"),
         description="A ROS 1 node that replaces the original αPOMDP policy_calculator: it "
         "serves NS/get_action (type apomdp/GetAction: uint16[] observation -> uint16 action; "
         "the observation is the user's state as 1-based levels in the scenario's variable "

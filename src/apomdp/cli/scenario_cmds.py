@@ -16,6 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from apomdp.cli.output import strict_json
+from apomdp.cli.verbs import summary
 from apomdp.config import registry
 from apomdp.core.values import state_ranks
 from apomdp.simulation.draws import RANDOM_VALUE_RANGE
@@ -203,7 +204,7 @@ def register(sub: Any) -> None:
 
     p = sub.add_parser(
         "scenario",
-        help="describe and validate a scenario",
+        help=summary("scenario"),
         description="Print a built-in scenario or check a scenario .toml file: its variables "
         "and labels, actions, parents and most and least valuable states (--json: also every "
         "value table, in flat state order). The format: docs/scenarios.md.",

@@ -19,6 +19,7 @@ from apomdp.cli.argtypes import byte_size
 from apomdp.cli.argtypes import int_at_least as _int_at_least
 from apomdp.cli.options import add_options, renamed
 from apomdp.cli.simulate_cmds import add_run_options
+from apomdp.cli.verbs import summary
 from apomdp.config import registry
 from apomdp.config.fields import Surface
 from apomdp.errors import ApomdpError, ValidationError
@@ -332,7 +333,7 @@ def register(subparsers: Any) -> None:
     """
     p = subparsers.add_parser(
         "serve",
-        help="run the policy service for robots (HTTP/JSON)",
+        help=summary("serve"),
         description="Serve αPOMDP sessions over HTTP/JSON: a robot reports its user's state "
         "and gets the next action; every step is stored in SQLite before the reply and "
         "sessions resume after a restart. OpenAPI docs at /docs.",
@@ -342,7 +343,7 @@ def register(subparsers: Any) -> None:
 
     p = subparsers.add_parser(
         "conduct",
-        help="play simulated users against a running server",
+        help=summary("conduct"),
         description="Run one condition like 'simulate', but each trial is a session on the "
         "server at --url, driven over HTTP; prints the same row (or JSON). Sync re-planning "
         "reproduces 'simulate' exactly for the same seed. --workers is the number of "
@@ -364,7 +365,7 @@ def register(subparsers: Any) -> None:
 
     p = subparsers.add_parser(
         "interact",
-        help="be the user at the terminal",
+        help=summary("interact"),
         description="The real-user trial at a terminal: the program asks for the user's state "
         "variable by variable (a level number, or a label of a labelled variable), names the "
         "robot's action and learns from the next state reported; q quits. Sessions are stored "

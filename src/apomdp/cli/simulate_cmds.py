@@ -23,6 +23,7 @@ from apomdp.cli.output import (
     wave_lines,
 )
 from apomdp.cli.progress import progress_bars
+from apomdp.cli.verbs import summary
 from apomdp.config.fields import Surface
 from apomdp.errors import ValidationError
 from apomdp.experiments.budget import default_budget
@@ -231,7 +232,7 @@ def register(sub: Any) -> None:
     """Add ``simulate`` and ``table1`` to the main parser's sub-commands."""
     p = sub.add_parser(
         "simulate",
-        help="run one condition against simulated users",
+        help=summary("simulate"),
         description="Run --trials trials of --iterations iterations each of the αPOMDP loop "
         "for one condition and print its Table 1 row (mu ± sigma), with the top-value share "
         "beside t_3.",
@@ -248,7 +249,7 @@ def register(sub: Any) -> None:
 
     p = sub.add_parser(
         "table1",
-        help="reproduce the QMDP rows of the paper's Table 1",
+        help=summary("table1"),
         description="Run the six QMDP conditions of Table 1 (SVR/ISVR/MSVR x "
         "t_c 1/20, reduced scenario) and print them beside the "
         "published rows, with the verdict and the differences in standard errors (as "
