@@ -26,7 +26,9 @@ Durability: the database runs in WAL mode. Each step is one ``INSERT`` in autoco
 one committed transaction, before the service replies. With ``synchronous=NORMAL`` (the
 default here) a committed transaction survives a crash or ``kill -9`` of the *process*; only an
 operating-system crash or power loss can lose the last transactions. ``durable=True`` selects
-``synchronous=FULL`` (an fsync per commit) for that case too, at a cost in latency.
+``synchronous=FULL`` (an fsync per commit) for that case too, at a cost in latency. The WAL is
+checkpointed into the database file by a thread of its own (:mod:`apomdp.server.checkpointer`),
+so no step's commit waits for a checkpoint's copy and sync.
 """
 
 from __future__ import annotations
@@ -41,6 +43,7 @@ from pathlib import Path
 from typing import Any
 
 from apomdp.errors import ApomdpError
+from apomdp.server.checkpointer import WalCheckpointer
 
 #: Version of the schema below (``PRAGMA user_version``).
 SCHEMA_VERSION = 2
@@ -193,6 +196,10 @@ class Store:
         crashes).
     timeout
         Seconds to wait for a lock held by another process.
+    background_checkpoints
+        Checkpoint the WAL in a thread of its own (:mod:`apomdp.server.checkpointer`), so a
+        step's commit does not wait 11-15 ms for one every ~800 steps. ``False``: SQLite's
+        automatic checkpoints only (for comparison).
 
     Raises
     ------
@@ -200,7 +207,13 @@ class Store:
         If the file cannot be opened or has a newer schema.
     """
 
-    def __init__(self, path: str | Path, durable: bool = False, timeout: float = 5.0) -> None:
+    def __init__(
+        self,
+        path: str | Path,
+        durable: bool = False,
+        timeout: float = 5.0,
+        background_checkpoints: bool = True,
+    ) -> None:
         self.path = str(path)
         #: Whether a commit waits for the disk (``synchronous=FULL``).
         self.durable = bool(durable)
@@ -233,8 +246,9 @@ class Store:
                         f"db: {self.path} has no table {missing[0]!r} (damaged?); refusing to "
                         "start on it: restore it from a backup, or use a new --db"
                     )
-            self._db.execute("PRAGMA journal_mode=WAL")
-            self._db.execute(f"PRAGMA synchronous={'FULL' if durable else 'NORMAL'}")
+            mode = str(self._db.execute("PRAGMA journal_mode=WAL").fetchone()[0])
+            synchronous = "FULL" if durable else "NORMAL"
+            self._db.execute(f"PRAGMA synchronous={synchronous}")
             self._db.execute("PRAGMA foreign_keys=ON")
             self._db.executescript(_SCHEMA)
             self._db.execute(f"PRAGMA user_version={SCHEMA_VERSION}")
@@ -244,6 +258,13 @@ class Store:
         except StoreError:
             self._db.close()
             raise
+        self._checkpointer: WalCheckpointer | None = None
+        if background_checkpoints and mode == "wal":
+            try:
+                self._checkpointer = WalCheckpointer(self.path, synchronous)
+            except sqlite3.Error as e:
+                self._db.close()
+                raise StoreError(f"db: cannot open {self.path} a second time: {e}") from None
 
     # ------------------------------------------------------------------ helpers
     @contextmanager
@@ -304,6 +325,8 @@ class Store:
                 "INSERT INTO steps (session, step, state, action, at) VALUES (?, ?, ?, ?, ?)",
                 (session_id, step, state, action, at),
             )
+            if self._checkpointer is not None:
+                self._checkpointer.wrote()
 
     def log_plan(self, session_id: str, seq: int, snapshot: int, installed: int) -> None:
         """Record an installed background plan; committed when this returns."""
@@ -312,6 +335,8 @@ class Store:
                 "INSERT INTO plans (session, seq, snapshot, installed) VALUES (?, ?, ?, ?)",
                 (session_id, seq, snapshot, installed),
             )
+            if self._checkpointer is not None:
+                self._checkpointer.wrote()
 
     def delete_session(self, session_id: str) -> bool:
         """Delete a session with its steps and plans; whether it existed."""
@@ -447,6 +472,8 @@ class Store:
             if self._closed:
                 return
             self._closed = True
+            if self._checkpointer is not None:
+                self._checkpointer.stop()
             with suppress(sqlite3.Error):
                 self._db.execute("PRAGMA wal_checkpoint(TRUNCATE)")
             self._db.close()
