@@ -6,6 +6,7 @@ import sys
 
 import pytest
 
+import apomdp
 from apomdp.cli.main import main
 
 FAST = ["--trials", "20", "--iterations", "15", "--workers", "1"]
@@ -220,7 +221,7 @@ def test_the_top_level_help_is_the_full_parsers_without_importing_a_verb(capsys)
 def test_version_answers_without_a_verb(capsys):
     with pytest.raises(SystemExit) as e:
         main(["--version"])
-    assert e.value.code == 0 and capsys.readouterr().out == "apomdp 0.1.0\n"
+    assert e.value.code == 0 and capsys.readouterr().out == f"apomdp {apomdp.__version__}\n"
 
 
 def test_console_script_entry_point():
