@@ -2,7 +2,6 @@
 
 import os
 import sqlite3
-import threading
 import time
 
 import pytest
@@ -56,10 +55,11 @@ def test_the_log_stays_bounded_under_steps_that_never_pause(tmp_path):
 def test_close_ends_the_thread_and_truncates_the_log(tmp_path):
     path = tmp_path / "s.db"
     store = Store(path)
+    assert not store._checkpointer.running  # started by the first commit: none yet
     _fill(store, 300)
-    assert any(t.name == "apomdp-checkpoint" for t in threading.enumerate())
+    assert store._checkpointer.running
     store.close()
-    assert not any(t.name == "apomdp-checkpoint" for t in threading.enumerate())
+    assert not store._checkpointer.running
     wal = path.with_name("s.db-wal")
     assert not wal.exists() or wal.stat().st_size == 0  # (SQLite deletes it at the last close)
     (s,) = [x for x in Store(path, background_checkpoints=False).load_all() if x.id == "s0"]
@@ -69,10 +69,22 @@ def test_close_ends_the_thread_and_truncates_the_log(tmp_path):
 @pytest.mark.parametrize("durable", [False, True])
 def test_the_thread_syncs_as_the_store_does(tmp_path, durable):
     store = Store(tmp_path / "s.db", durable=durable)
-    assert store._checkpointer is not None
+    _fill(store, 1)
+    assert store._checkpointer is not None and store._checkpointer._db is not None
     level = store._checkpointer._db.execute("PRAGMA synchronous").fetchone()[0]
     assert level == (2 if durable else 1)  # FULL, NORMAL
     store.close()
+
+
+def test_a_store_that_is_only_read_starts_no_thread(tmp_path):
+    path = tmp_path / "s.db"
+    store = Store(path)
+    _fill(store, 10)
+    store.close()
+    reader = Store(path)
+    assert len(reader.load_all()) == 4
+    assert not reader._checkpointer.running
+    reader.close()
 
 
 def test_an_in_memory_store_has_no_thread():

@@ -44,31 +44,53 @@ class WalCheckpointer:
     """
 
     def __init__(self, path: str, synchronous: str) -> None:
-        self._db = sqlite3.connect(path, isolation_level=None, check_same_thread=False)
-        self._db.execute(f"PRAGMA synchronous={synchronous}")
+        self._path = path
+        self._synchronous = synchronous
+        self._db: sqlite3.Connection | None = None
+        self._thread: threading.Thread | None = None
         self._wake = threading.Event()
         self._stop = threading.Event()
         self._writes = 0
         #: Checkpoints run so far (for tests and benchmarks).
         self.checkpoints = 0
-        self._thread = threading.Thread(target=self._run, name="apomdp-checkpoint", daemon=True)
-        self._thread.start()
 
     def wrote(self) -> None:
-        """Count one commit; every :data:`EVERY` wakes the thread (call under the store's lock)."""
+        """Count one commit; every :data:`EVERY` wakes the thread, which the first commit
+        starts (a store that is only read has none). Call it under the store's lock.
+
+        If the thread's connection cannot be opened, there is no thread: SQLite's automatic
+        checkpoints go on as without one, and the commit already made stands.
+        """
+        if self._thread is None and not self._stop.is_set():
+            try:
+                db = sqlite3.connect(self._path, isolation_level=None, check_same_thread=False)
+                db.execute(f"PRAGMA synchronous={self._synchronous}")
+            except sqlite3.Error:
+                self._stop.set()
+                return
+            self._db = db
+            self._thread = threading.Thread(
+                target=self._run, args=(db,), name="apomdp-checkpoint", daemon=True
+            )
+            self._thread.start()
         self._writes += 1
         if self._writes >= EVERY:
             self._writes = 0
             self._wake.set()
 
-    def _run(self) -> None:
+    @property
+    def running(self) -> bool:
+        """Whether the thread is alive."""
+        return self._thread is not None and self._thread.is_alive()
+
+    def _run(self, db: sqlite3.Connection) -> None:
         while True:
             self._wake.wait(IDLE_SECONDS)
             self._wake.clear()
             if self._stop.is_set():
                 break
             with suppress(sqlite3.Error):  # best effort: the writer's own checkpoint remains
-                self._db.execute("PRAGMA wal_checkpoint(PASSIVE)").fetchall()
+                db.execute("PRAGMA wal_checkpoint(PASSIVE)").fetchall()
                 self.checkpoints += 1
 
     def stop(self) -> None:
@@ -77,5 +99,7 @@ class WalCheckpointer:
             return
         self._stop.set()
         self._wake.set()
-        self._thread.join()
-        self._db.close()
+        if self._thread is not None:
+            self._thread.join()
+        if self._db is not None:
+            self._db.close()

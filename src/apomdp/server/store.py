@@ -260,11 +260,7 @@ class Store:
             raise
         self._checkpointer: WalCheckpointer | None = None
         if background_checkpoints and mode == "wal":
-            try:
-                self._checkpointer = WalCheckpointer(self.path, synchronous)
-            except sqlite3.Error as e:
-                self._db.close()
-                raise StoreError(f"db: cannot open {self.path} a second time: {e}") from None
+            self._checkpointer = WalCheckpointer(self.path, synchronous)
 
     # ------------------------------------------------------------------ helpers
     @contextmanager
