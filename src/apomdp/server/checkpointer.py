@@ -12,7 +12,8 @@ takes no lock a writer needs, so commits go on meanwhile (the sqlite3 module rel
 GIL while SQLite works). The committing connection keeps its automatic checkpoint, which
 still rewinds the log once it is 1000 pages long (a checkpoint that runs while commits keep
 arriving can never rewind it by itself); by then the background has copied nearly every
-page, so that checkpoint has little left to write and sync (at most ~2 ms instead of 11-15).
+page, so that checkpoint has little left to write and sync (2-5 ms measured, instead of
+11-15). The thread starts with the store's first commit: a store that is only read has none.
 
 Durability is unchanged: a checkpoint copies only committed transactions, and the thread's
 connection syncs as the store's does (``synchronous`` NORMAL or FULL).
