@@ -76,7 +76,7 @@ def row(name: str, times: list[float], target: str) -> None:
 
 def cold_solve(repeat: int, env: dict[str, str]) -> None:
     """The Tiger solve with an empty numba cache each time: every kernel it needs compiles."""
-    times, notes = [], []
+    times, err = [], ""
     for _ in range(repeat):
         cache = tempfile.mkdtemp(prefix="apomdp-numba-cold-")
         try:
@@ -84,32 +84,35 @@ def cold_solve(repeat: int, env: dict[str, str]) -> None:
         finally:
             shutil.rmtree(cache, ignore_errors=True)
         times.append(secs)
-        notes = [line for line in err.splitlines() if ": note: " in line]
     row("solve Tiger.pomdp --json (cold cache)", times, "<= 10 s, saying what it does")
+    print_notes(err)
+
+
+def print_notes(err: str) -> None:
+    """What the last run's progress notes on stderr said: the first and the last."""
+    notes = [line.split(": note: ", 1)[1] for line in err.splitlines() if ": note: " in line]
     if notes:
-        print(f"{'':42s} stderr said ({len(notes)} notes): {notes[0].split(': note: ')[1]}")
-        print(f"{'':42s}   ... {notes[-1].split(': note: ')[1]}")
+        print(f"{'':42s} stderr said ({len(notes)} notes): {notes[0]}")
+        print(f"{'':42s}   ... {notes[-1]}")
     else:
         print(f"{'':42s} stderr said nothing about compiling")
 
 
 def fresh_install(repeat: int, env: dict[str, str]) -> None:
     """``pip install`` of this checkout into a new virtualenv, then the first solve in it."""
-    installs, firsts, notes = [], [], []
+    installs, firsts, err = [], [], ""
+    clean = {k: v for k, v in env.items() if k != "NUMBA_CACHE_DIR"}  # numba's own cache
     for _ in range(repeat):
         with tempfile.TemporaryDirectory(prefix="apomdp-install-") as d:
             venv = Path(d) / "venv"
             subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True)
-            clean = {k: v for k, v in env.items() if k != "NUMBA_CACHE_DIR"}
             pip = [str(venv / "bin" / "pip"), "install", "-q", str(ROOT)]
             installs.append(wall(pip, clean)[0])
             secs, err = wall([str(venv / "bin" / "apomdp"), *SOLVE], clean)
             firsts.append(secs)
-            notes = [line for line in err.splitlines() if ": note: " in line]
     row("pip install . (new venv; compiles kernels)", installs, "")
     row("first solve Tiger.pomdp --json after it", firsts, "<= 10 s")
-    said = notes[-1].split(": note: ")[1] if notes else "nothing about compiling"
-    print(f"{'':42s} stderr said: {said}")
+    print_notes(err)
 
 
 #: A warm Tiger solve in stages, timed in a fresh process (what the warm solve row spends).

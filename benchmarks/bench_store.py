@@ -31,8 +31,8 @@ def append_latencies(path: Path, steps: int, background: bool) -> tuple[np.ndarr
     """Each append's seconds, the WAL's size in bytes at the end, and background checkpoints."""
     store = Store(path, background_checkpoints=background)
     ids = [f"s{k:02d}" for k in range(SESSIONS)]
-    with store._guard("set up") as db:  # bare sessions: only the steps table is measured
-        db.executemany("INSERT INTO sessions VALUES (?, '{}', '[]', 0.0)", [(i,) for i in ids])
+    for sid in ids:  # bare sessions: only the steps table is measured
+        store.create_session(sid, {}, {}, 0.0)
     out = np.empty(steps)
     for i in range(steps):
         t0 = time.perf_counter()
