@@ -23,8 +23,13 @@ compiled from source in every process).
 ``--stages`` also times a warm solve's stages inside one process (importing the CLI, numba,
 numba's CPU target, loading the kernels, solving), the profile of what the warm row spends.
 
+``simulate`` with the default workers and with ``--workers 1`` (the target: the default is
+never slower) run in ``--pairs`` pairs, the two back to back in alternating order; the median
+paired difference and the number of pairs in which the default was slower are printed, so that
+the verdict compares the settings and not the machine's drift.
+
 Run:  python benchmarks/bench_startup.py [--repeat 5] [--cold-repeat 2] [--install-repeat 1]
-          [--only solve] [--stages]
+          [--pairs 20] [--only solve|simulate] [--stages]
 """
 
 from __future__ import annotations
@@ -53,10 +58,15 @@ SOLVE = ["solve", str(TIGER), "--json"]
 CASES: list[tuple[str, list[str], str]] = [
     ("apomdp --help", ["--help"], "<= 0.3 s"),
     ("solve Tiger.pomdp --json (warm cache)", SOLVE, "<= 0.5 s"),
-    ("simulate 1000 trials, default workers", [*SIM, "--trials", "1000"], "<= 1 worker"),
-    ("simulate 1000 trials, --workers 1", [*SIM, "--trials", "1000", "--workers", "1"], ""),
-    ("simulate 50 trials, default workers", [*SIM, "--trials", "50"], "<= 1 worker"),
-    ("simulate 50 trials, --workers 1", [*SIM, "--trials", "50", "--workers", "1"], ""),
+]
+
+#: ``simulate`` with the default workers against ``--workers 1`` (the target: the default is
+#: never slower). The two run in pairs, back to back in alternating order, and the median
+#: paired difference is printed: this machine's speed drifts by tens of percent within
+#: minutes, so five runs of one after five of the other compare machine states, not settings.
+PAIRED: list[tuple[str, list[str]]] = [
+    ("simulate 1000 trials", [*SIM, "--trials", "1000"]),
+    ("simulate 50 trials", [*SIM, "--trials", "50"]),
 ]
 
 
@@ -72,6 +82,26 @@ def wall(argv: list[str], env: dict[str, str] | None = None) -> tuple[float, str
 def row(name: str, times: list[float], target: str) -> None:
     """One line: the best and the median of ``times``."""
     print(f"{name:42s} {min(times):7.3f}s {statistics.median(times):7.3f}s   {target}")
+
+
+def paired(name: str, argv: list[str], pairs: int, env: dict[str, str]) -> None:
+    """``argv`` with the default workers and with ``--workers 1``, ``pairs`` times each, the
+    two back to back in alternating order; their rows, then the median paired difference."""
+    cmds = ([*APOMDP, *argv], [*APOMDP, *argv, "--workers", "1"])
+    for cmd in cmds:  # warm-up
+        wall(cmd, env)
+    times: tuple[list[float], list[float]] = ([], [])
+    for i in range(pairs):
+        for k in (0, 1) if i % 2 == 0 else (1, 0):
+            times[k].append(wall(cmds[k], env)[0])
+    row(f"{name}, default workers", times[0], "<= 1 worker")
+    row(f"{name}, --workers 1", times[1], "")
+    diffs = [a - b for a, b in zip(*times, strict=True)]
+    slower = sum(d > 0 for d in diffs)
+    print(
+        f"{'':42s} default - --workers 1, paired: median {statistics.median(diffs) * 1e3:+.0f} "
+        f"ms; the default slower in {slower} of {pairs} pairs"
+    )
 
 
 def cold_solve(repeat: int, env: dict[str, str]) -> None:
@@ -206,10 +236,16 @@ def main() -> None:
         help="fresh installs, each followed by a first solve (default 1, ~1 min; 0: none)",
     )
     ap.add_argument(
+        "--pairs",
+        type=int,
+        default=20,
+        help="pairs of simulate runs, default workers and --workers 1 (default 20, ~1 min)",
+    )
+    ap.add_argument(
         "--only",
-        choices=("all", "solve"),
+        choices=("all", "solve", "simulate"),
         default="all",
-        help="'solve': the --help and solve rows only (no simulate rows)",
+        help="'solve': the --help and solve rows only; 'simulate': the simulate pairs only",
     )
     ap.add_argument(
         "--no-bytecode", action="store_true", help="measure without Python's bytecode cache"
@@ -224,6 +260,8 @@ def main() -> None:
         ap.error(f"--cold-repeat must be at least 0, got {args.cold_repeat}")
     if args.install_repeat < 0:
         ap.error(f"--install-repeat must be at least 0, got {args.install_repeat}")
+    if args.pairs < 1:
+        ap.error(f"--pairs must be at least 1, got {args.pairs}")
     env = dict(os.environ)
     pyc = None
     if args.no_bytecode:
@@ -234,14 +272,13 @@ def main() -> None:
         env["PYTHONPYCACHEPREFIX"] = pyc
     print(
         f"machine: {platform.machine()}, {os.cpu_count()} cores, Python "
-        f"{platform.python_version()}; best and median of {args.repeat} runs after a warm-up; "
+        f"{platform.python_version()}; best and median of {args.repeat} runs after a warm-up "
+        f"({args.pairs} pairs for simulate); "
         f"bytecode cache {'off' if args.no_bytecode else 'on'}"
     )
     print(f"{'command':42s} {'best':>8s} {'median':>8s}   target")
     try:
-        for name, argv, target in CASES:
-            if args.only == "solve" and argv[0] == "simulate":
-                continue
+        for name, argv, target in CASES if args.only != "simulate" else ():
             wall([*APOMDP, *argv], env)
             row(name, [wall([*APOMDP, *argv], env)[0] for _ in range(args.repeat)], target)
             if argv is SOLVE:
@@ -252,6 +289,8 @@ def main() -> None:
                 if args.install_repeat:
                     fresh_install(args.install_repeat, env)
                 appl_reference(args.repeat)
+        for name, argv in PAIRED if args.only != "solve" else ():
+            paired(name, argv, args.pairs, env)
     finally:
         if pyc is not None:
             shutil.rmtree(pyc, ignore_errors=True)
