@@ -16,6 +16,7 @@ from __future__ import annotations
 import argparse
 import os
 import platform
+import sqlite3
 import tempfile
 import time
 from pathlib import Path
@@ -55,7 +56,7 @@ def main() -> None:
         ap.error(f"--repeat must be at least 1, got {args.repeat}")
     print(
         f"machine: {platform.machine()}, {os.cpu_count()} cores, Python "
-        f"{platform.python_version()}, SQLite {__import__('sqlite3').sqlite_version}; "
+        f"{platform.python_version()}, SQLite {sqlite3.sqlite_version}; "
         f"{SESSIONS} sessions, {args.steps} steps per run, synchronous=NORMAL"
     )
     print(

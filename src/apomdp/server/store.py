@@ -275,6 +275,14 @@ class Store:
                     self._db.rollback()
                 raise StoreError(f"db: cannot {what}: {e}") from None
 
+    def _insert(self, what: str, sql: str, params: tuple[Any, ...]) -> None:
+        """One ``INSERT`` in autocommit, committed when this returns; counted for the
+        background checkpoints (the frequent writes: steps and plans)."""
+        with self._guard(what) as db:
+            db.execute(sql, params)
+            if self._checkpointer is not None:
+                self._checkpointer.wrote()
+
     @property
     def journal_mode(self) -> str:
         """The active journal mode (``"wal"`` unless the file system does not support it)."""
@@ -316,23 +324,19 @@ class Store:
 
     def append_step(self, session_id: str, step: int, state: int, action: int, at: float) -> None:
         """Append one accepted step; committed when this returns."""
-        with self._guard("record the step") as db:
-            db.execute(
-                "INSERT INTO steps (session, step, state, action, at) VALUES (?, ?, ?, ?, ?)",
-                (session_id, step, state, action, at),
-            )
-            if self._checkpointer is not None:
-                self._checkpointer.wrote()
+        self._insert(
+            "record the step",
+            "INSERT INTO steps (session, step, state, action, at) VALUES (?, ?, ?, ?, ?)",
+            (session_id, step, state, action, at),
+        )
 
     def log_plan(self, session_id: str, seq: int, snapshot: int, installed: int) -> None:
         """Record an installed background plan; committed when this returns."""
-        with self._guard("record the plan") as db:
-            db.execute(
-                "INSERT INTO plans (session, seq, snapshot, installed) VALUES (?, ?, ?, ?)",
-                (session_id, seq, snapshot, installed),
-            )
-            if self._checkpointer is not None:
-                self._checkpointer.wrote()
+        self._insert(
+            "record the plan",
+            "INSERT INTO plans (session, seq, snapshot, installed) VALUES (?, ?, ?, ?)",
+            (session_id, seq, snapshot, installed),
+        )
 
     def delete_session(self, session_id: str) -> bool:
         """Delete a session with its steps and plans; whether it existed."""
