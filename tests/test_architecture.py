@@ -22,7 +22,7 @@ LAYERS = (
     ("apomdp.simulation",),
     ("apomdp.experiments",),
     ("apomdp.config", "apomdp.storage", "apomdp.report", "apomdp.specs"),
-    ("apomdp.server", "apomdp.client"),
+    ("apomdp.server", "apomdp.client", "apomdp.studies"),
     ("apomdp.cli",),
 )
 

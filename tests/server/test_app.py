@@ -47,8 +47,13 @@ def test_create_step_get_model_list_delete(http):
         "policy_version",
         "reward",
         "mean_entropy",
+        "complete",
+        "explanation",
     }
     assert body["step"] == 1 and body["action_name"] == "ask_question"
+    why = body["explanation"]
+    assert why["suggested_action_name"] == "ask_question" and why["override"] is False
+    assert why["top"][0]["action_name"] == "ask_question" and body["complete"] is False
     http.post(f"/v1/sessions/{sid}/step", json={"observation": [2, 2, 2]})
     info = http.get(f"/v1/sessions/{sid}").json()
     assert info["steps"] == 2 and info["samples"] == 1 and info["config"]["replan"] == "sync"
@@ -291,6 +296,8 @@ def test_the_token_can_come_from_the_environment(monkeypatch):
 
 
 # ------------------------------------------------------ documented errors and tags
+_BODY = {"400", "401", "404", "409", "413", "415", "422", "503"}
+_BARE = {"401", "404", "409", "413", "415", "503"}
 #: (path, method) -> operation id, tag, and the statuses it documents (each it can answer).
 OPERATIONS = {
     ("/v1/sessions", "post"): (
@@ -298,7 +305,7 @@ OPERATIONS = {
     ),
     ("/v1/sessions", "get"): ("listSessions", "sessions", {"200", "401", "503"}),
     ("/v1/sessions/{session_id}/step", "post"): (
-        "step", "steps", {"200", "400", "401", "404", "413", "415", "422", "503"}
+        "step", "steps", {"200", "400", "401", "404", "409", "413", "415", "422", "503"}
     ),
     ("/v1/sessions/{session_id}", "get"): ("getSession", "sessions", {"200", "401", "404", "503"}),
     ("/v1/sessions/{session_id}/model", "get"): ("getModel", "model", {"200", "401", "404", "503"}),
@@ -306,18 +313,51 @@ OPERATIONS = {
         "getHistory", "sessions", {"200", "401", "404", "422", "503"}
     ),
     ("/v1/sessions/{session_id}", "delete"): (
-        "deleteSession", "sessions", {"204", "401", "404", "503"}
+        "deleteSession", "sessions", {"204", "401", "404", "409", "503"}
     ),
     ("/v1/populations/{name}", "get"): (
         "getPopulation", "populations", {"200", "401", "404", "422", "503"}
     ),
     ("/v1/health", "get"): ("health", "health", {"200", "503"}),
+    ("/v1/sessions/{session_id}/events", "get"): (
+        "getEvents", "operator", {"200", "401", "404", "503"}
+    ),
+    **{
+        ("/v1/sessions/{session_id}/" + path, "post"): (op, "operator", {"200", *codes})
+        for path, op, codes in (
+            ("annotations", "annotate", _BODY), ("pause", "pause", _BARE),
+            ("resume", "resume", _BARE), ("override", "override", _BODY),
+            ("override/cancel", "cancelOverride", _BARE), ("undo", "undo", _BARE),
+            ("exclude", "exclude", _BODY), ("include", "include", _BARE),
+            ("finish", "finish", _BODY),
+        )
+    },
+    ("/v1/studies", "post"): (
+        "createStudy", "studies", {"201", "400", "401", "409", "413", "415", "422", "503"}
+    ),
+    ("/v1/studies", "get"): ("listStudies", "studies", {"200", "401", "503"}),
+    ("/v1/studies/{name}", "get"): ("getStudy", "studies", {"200", "401", "404", "503"}),
+    ("/v1/studies/{name}/participants", "post"): (
+        "enrol", "studies", {"201", "400", "401", "404", "409", "413", "415", "422", "503"}
+    ),
+    ("/v1/studies/{name}/participants/{participant}", "get"): (
+        "getParticipant", "studies", {"200", "401", "404", "503"}
+    ),
+    ("/v1/studies/{name}/close", "post"): (
+        "closeStudy", "studies", {"200", "401", "404", "409", "503"}
+    ),
+    ("/v1/studies/{name}/answers", "post"): (
+        "importAnswers", "studies", {"200", "400", "401", "404", "413", "415", "422", "503"}
+    ),
+    ("/v1/studies/{name}/export", "get"): (
+        "exportStudy", "studies", {"200", "401", "404", "503"}
+    ),
 }  # fmt: skip
 
 
 def test_each_operation_documents_exactly_its_errors_with_examples(http):
     spec = http.get("/openapi.json").json()
-    tags = ["sessions", "steps", "model", "populations", "health"]
+    tags = ["sessions", "steps", "model", "operator", "studies", "populations", "health"]
     assert [t["name"] for t in spec["tags"]] == tags
     assert all(len(t["description"]) > 20 for t in spec["tags"])
     found = {(p, m): op for p, ops in spec["paths"].items() for m, op in ops.items()}

@@ -163,8 +163,9 @@ def test_history_reports_the_steps_after_since(http):
         assert rec["at"] > 1.7e9
     assert set(records[0]) == set(body["records"][0]) == {
         "step", "at", "observation", "action", "action_name", "reward", "mean_entropy",
-        "policy_version", "value",
+        "policy_version", "value", "override",
     }  # fmt: skip
+    assert not any(r["override"] for r in records)
     every = http.get(f"/v1/sessions/{sid}/history").json()["records"]
     assert [r["step"] for r in every] == [1, 2, 3] and every[1:] == records
     assert http.get(f"/v1/sessions/{sid}/history?since=3").json()["records"] == []

@@ -98,3 +98,27 @@ class AlphaVectorPolicy:
     def value(self, belief: ArrayLike) -> FloatArray:
         """``max_k alpha_k . b``."""
         return np.asarray(self._scores(belief).max(axis=-1), dtype=np.float64)
+
+    def action_values(self, belief: ArrayLike, n_actions: int) -> FloatArray:
+        """The value of each action at one policy's belief: ``Q(b, a) = max_{k: action_k = a}
+        alpha_k . b``, ``-inf`` for an action no vector has (shape ``(n_actions,)``).
+
+        The greedy action (:meth:`action`) is the first action of the highest value.
+
+        Raises
+        ------
+        ValidationError
+            For a batch of policies, or a vector's action outside ``0..n_actions-1``.
+        """
+        if self.actions.ndim != 1:
+            raise ValidationError("belief", "action values are for one policy, not a batch")
+        if n_actions < 1 or int(self.actions.max()) >= n_actions:
+            raise ValidationError(
+                "n_actions", f"must exceed every vector's action, got {n_actions}"
+            )
+        scores = self._scores(belief)
+        if self.actions.size == n_actions and np.array_equal(self.actions, np.arange(n_actions)):
+            return scores  # one vector per action, in order (QMDP)
+        out = np.full(n_actions, -np.inf)
+        np.maximum.at(out, self.actions, scores)
+        return out

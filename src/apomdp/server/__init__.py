@@ -25,23 +25,32 @@ each:
 ``python -m apomdp.server`` runs the server like ``apomdp serve``.
 """
 
-from apomdp.core.values import ValueTables
-from apomdp.server.config import SessionConfig
-from apomdp.server.errors import LimitExceeded, NotFound, Unavailable
-from apomdp.server.service import SessionService
-from apomdp.server.store import Store, StoreError, default_db_path
-from apomdp.server.views import SessionStatus, StepResult
+from __future__ import annotations
 
-__all__ = [
-    "LimitExceeded",
-    "NotFound",
-    "SessionConfig",
-    "SessionService",
-    "SessionStatus",
-    "StepResult",
-    "Store",
-    "StoreError",
-    "Unavailable",
-    "ValueTables",
-    "default_db_path",
-]
+from importlib import import_module
+from typing import Any
+
+#: Where each public name lives (imported on first use: importing a module of this package,
+#: e.g. :mod:`apomdp.server.config`, loads no other).
+_NAMES = {
+    "LimitExceeded": "apomdp.server.errors",
+    "NotFound": "apomdp.server.errors",
+    "Unavailable": "apomdp.server.errors",
+    "Conflict": "apomdp.server.errors",
+    "SessionConfig": "apomdp.server.config",
+    "SessionService": "apomdp.server.service",
+    "SessionStatus": "apomdp.server.views",
+    "StepResult": "apomdp.server.views",
+    "Store": "apomdp.server.store",
+    "StoreError": "apomdp.server.store",
+    "default_db_path": "apomdp.server.store",
+    "ValueTables": "apomdp.core.values",
+}
+
+__all__ = sorted(_NAMES)
+
+
+def __getattr__(name: str) -> Any:
+    if name not in _NAMES:
+        raise AttributeError(f"module 'apomdp.server' has no attribute {name!r}")
+    return getattr(import_module(_NAMES[name]), name)

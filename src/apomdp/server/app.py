@@ -52,7 +52,7 @@ from apomdp.server.dashboard import HistoryResponse, history_json, install_dashb
 from apomdp.server.docs import PUBLIC_PATHS as DOCS_PATHS
 from apomdp.server.docs import DocumentedApp, install_docs
 from apomdp.server.errors import Unavailable
-from apomdp.server.fast_step import FastStep, step_json
+from apomdp.server.fast_step import FastStep
 from apomdp.server.history import HISTORY_PAGE, HISTORY_PAGE_MAX
 from apomdp.server.http_errors import (
     error_response,
@@ -66,6 +66,7 @@ from apomdp.server.models import (
     CreatedResponse,
     CreateSessionRequest,
     ErrorDoc,
+    ExplanationModel,
     FactorModel,
     HealthResponse,
     ModelResponse,
@@ -81,8 +82,11 @@ from apomdp.server.models import (
     ValueTablesModel,
     error_responses,
 )
+from apomdp.server.operator_routes import operator_router
+from apomdp.server.payloads import explanation_json, operator_json, step_json
 from apomdp.server.service import SessionService
-from apomdp.server.views import PopulationSummary, SessionPopulation, SessionStatus
+from apomdp.server.study_routes import study_router
+from apomdp.server.views import Explanation, PopulationSummary, SessionPopulation, SessionStatus
 
 logger = logging.getLogger(__name__)
 
@@ -105,8 +109,6 @@ NOT_JSON = "body: send a JSON object (Content-Type: application/json)"
 
 #: What ``/v1/health`` answers (503) while stored sessions are being restored.
 HEALTH_RESTORING = "service: restoring stored sessions; retry shortly"
-
-
 
 
 # ------------------------------------------------------------- error messages
@@ -360,6 +362,9 @@ def _summary_fields(s: SessionStatus) -> dict[str, Any]:
         "last_action_name": None if s.last_action is None else s.actions[s.last_action],
         "mean_entropy": s.mean_entropy,
         "top3_share": s.top3_share,
+        "top_value_share": s.top_value_share,
+        "cumulative_reward": s.cumulative_reward,
+        "operator": operator_json(s.operator, s.actions),
     }
 
 
@@ -406,7 +411,14 @@ def _status_response(s: SessionStatus) -> SessionResponse:
         learning=s.learning,
         solve=s.solve,
         population=_population_model(s.population),
+        plan_age=s.plan_age,
+        explanation=_explanation_model(s.explanation),
     )
+
+
+def _explanation_model(why: Explanation | None) -> ExplanationModel | None:
+    data = explanation_json(why)
+    return None if data is None else ExplanationModel.model_validate(data)
 
 
 def _install_handlers(app: FastAPI) -> None:
@@ -470,6 +482,7 @@ _CREATE_ERRORS = {
             "(starting with a letter or digit), got 'ward 3'",
             "population_prior": "population_prior: only applies to sessions in a population "
             "(give population)",
+            "id": "session: 'alice' exists already",
         },
     ),
     503: ErrorDoc(
@@ -513,10 +526,17 @@ _POPULATION_ERRORS = {
     ),
 }
 _DELETE_ERRORS = {
+    409: ErrorDoc(
+        "The session belongs to a study (it is kept; exclude it instead)",
+        {
+            "study": "session: ward.P01.1 belongs to study ward and is kept; exclude it from "
+            "the analysis instead"
+        },
+    ),
     503: ErrorDoc(
         ERROR_DOCS[503].description,
         {**_not_ready(), "storage": "db: cannot delete the session: disk I/O error"},
-    )
+    ),
 }
 _HEALTH_ERRORS = {
     503: ErrorDoc(
@@ -577,6 +597,8 @@ def create_app(
         auto_error=False,
     )
     guarded = [Depends(bearer)] if token else []
+    app.include_router(operator_router(service, guarded))
+    app.include_router(study_router(service, guarded))
 
     @app.post(
         "/v1/sessions",
@@ -591,8 +613,10 @@ def create_app(
         dependencies=guarded,
     )
     def create_session(body: CreateSessionRequest) -> CreatedResponse:
-        """Start a session (one user's model)."""
-        return CreatedResponse(id=service.create(body.model_dump(exclude_unset=True)))
+        """Start a session (one user's model), under the id given or a random one."""
+        config = body.model_dump(exclude_unset=True)
+        session_id = config.pop("id", None)
+        return CreatedResponse(id=service.create(config, session_id=session_id))
 
     @app.get(
         "/v1/sessions",
@@ -605,15 +629,13 @@ def create_app(
     def list_sessions() -> SessionListResponse:
         """All live sessions."""
         return SessionListResponse(
-            sessions=[
-                SessionSummary(**_summary_fields(s)) for s in service.list()
-            ]
+            sessions=[SessionSummary(**_summary_fields(s)) for s in service.list()]
         )
 
     @app.post(
         "/v1/sessions/{session_id}/step",
         response_model=StepResponse,
-        responses=error_responses((400, 401, 404, 413, 415, 422, 503), _STEP_ERRORS),
+        responses=error_responses((400, 401, 404, 409, 413, 415, 422, 503), _STEP_ERRORS),
         operation_id="step",
         tags=["steps"],
         dependencies=guarded,
@@ -721,7 +743,7 @@ def create_app(
     @app.delete(
         "/v1/sessions/{session_id}",
         status_code=204,
-        responses=error_responses((401, 404, 503), _DELETE_ERRORS),
+        responses=error_responses((401, 404, 409, 503), _DELETE_ERRORS),
         operation_id="deleteSession",
         tags=["sessions"],
         dependencies=guarded,

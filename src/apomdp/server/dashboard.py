@@ -27,6 +27,8 @@ from fastapi.responses import HTMLResponse
 from pydantic import BaseModel, Field
 
 from apomdp.server.assets import Asset, install_assets
+from apomdp.server.models import ExplanationModel, OperatorModel
+from apomdp.server.payloads import explanation_json, operator_json
 from apomdp.server.views import SessionHistory
 
 UI_PATH = "/ui"
@@ -111,6 +113,7 @@ class HistoryRecord(BaseModel):
         description="true value V_w(s) = sum_k w_k V_k(s) of the observed state under the "
         "session's value functions (null if not a finite number)"
     )
+    override: bool = Field(False, description="an operator chose the action, not the policy")
 
 
 class HistoryResponse(BaseModel):
@@ -135,6 +138,15 @@ class HistoryResponse(BaseModel):
         description="the steps after `since`, at most `limit`; when fewer than `steps - since` "
         "come back, ask again from the last one"
     )
+    top_value_share: float | None = Field(
+        None, description="share of steps in states of at least the third-best value, ties included"
+    )
+    cumulative_reward: float = Field(0.0, description="R_c: the model rewards summed")
+    plan_age: int = Field(0, description="samples learned since the acting policy's model")
+    explanation: ExplanationModel | None = Field(
+        None, description="why the last step's action won (null: no step yet)"
+    )
+    operator: OperatorModel | None = Field(None, description="operator state and study")
 
 
 def history_json(h: SessionHistory) -> dict[str, Any]:
@@ -168,7 +180,13 @@ def history_json(h: SessionHistory) -> dict[str, Any]:
                 "mean_entropy": r.mean_entropy,
                 "policy_version": r.policy_version,
                 "value": r.value,
+                "override": r.override,
             }
             for r in h.records
         ],
+        "top_value_share": h.top_value_share,
+        "cumulative_reward": h.cumulative_reward,
+        "plan_age": h.plan_age,
+        "explanation": explanation_json(h.explanation),
+        "operator": operator_json(h.operator, h.actions),
     }

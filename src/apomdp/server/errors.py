@@ -22,6 +22,24 @@ class NotFound(ApomdpError):
         super().__init__(f"{field}: {message}")
 
 
+class Conflict(ApomdpError):
+    """The request is well formed but the state of a session or study refuses it now (HTTP 409):
+    a paused or complete session, a closed study, a participant enrolled twice.
+
+    Parameters
+    ----------
+    field
+        What refuses it (``"session"``, ``"study"``, ``"participant"``).
+    message
+        Why, and what would make it acceptable.
+    """
+
+    def __init__(self, field: str, message: str) -> None:
+        self.field = field
+        self.message = message
+        super().__init__(f"{field}: {message}")
+
+
 class Unavailable(ApomdpError):
     """The service is shutting down or a session's storage failed (HTTP 503)."""
 

@@ -28,24 +28,11 @@ from starlette.responses import JSONResponse
 from apomdp.errors import ApomdpError
 from apomdp.server.asgi import ASGIApp, Receive, Scope, Send, app_path, replay_body
 from apomdp.server.http_errors import internal_error_response, library_error_response
+from apomdp.server.payloads import step_json
 from apomdp.server.service import SessionService
-from apomdp.server.views import StepResult
 
 #: The step's path (the session id is one non-empty path segment).
 STEP_PATH = re.compile(r"/v1/sessions/(?P<session_id>[^/]+)/step")
-
-
-def step_json(r: StepResult) -> bytes:
-    """The reply body of a step (the ``StepResponse`` schema), strict JSON."""
-    payload = {
-        "action": r.action,
-        "action_name": r.action_name,
-        "step": r.step,
-        "policy_version": r.policy_version,
-        "reward": r.reward,
-        "mean_entropy": r.mean_entropy,
-    }
-    return json.dumps(payload, separators=(",", ":"), allow_nan=False).encode()
 
 
 def _level(value: object) -> bool:

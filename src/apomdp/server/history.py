@@ -1,7 +1,8 @@
 """A session's step history in memory: what the dashboard draws over time.
 
 Every accepted step appends one small record to :class:`StepHistory` (wall time, flat state,
-action, reward, mean entropy and policy version: 44 bytes in six typed arrays, a few array
+action, reward, mean entropy, policy version and whether an operator chose the action: 45 bytes
+in seven typed arrays, a few array
 appends on the step path); :meth:`Session.replay <apomdp.server.session.Session.replay>` fills
 it too, so a restarted server shows the whole history. Only the last :data:`HISTORY_LIMIT` steps
 are kept (the step log in the store keeps them all). A reader copies the slice it asks for
@@ -30,9 +31,10 @@ class HistorySlice:
     ----------
     first
         The step number of the first row (1-based).
-    at, state, action, reward, entropy, version
+    at, state, action, reward, entropy, version, override
         Per step: wall time, flat state, action index, reward ``R(s, a)``, mean entropy
-        ``H(T)`` and policy version, all at acting time.
+        ``H(T)`` and policy version, all at acting time, and whether an operator chose the
+        action (1) or the policy did (0).
     """
 
     first: int
@@ -42,6 +44,7 @@ class HistorySlice:
     reward: array[float]
     entropy: array[float]
     version: array[int]
+    override: array[int]
 
     def __len__(self) -> int:
         return len(self.state)
@@ -70,6 +73,7 @@ class StepHistory:
         self._reward: array[float] = array("d")
         self._entropy: array[float] = array("d")
         self._version: array[int] = array("q")
+        self._override: array[int] = array("b")
 
     @property
     def first(self) -> int:
@@ -97,6 +101,7 @@ class StepHistory:
         reward: float,
         entropy: float,
         version: int,
+        override: bool = False,
     ) -> None:
         """Record the next step (number :attr:`last` + 1)."""
         self._at.append(at)
@@ -105,6 +110,7 @@ class StepHistory:
         self._reward.append(reward)
         self._entropy.append(entropy)
         self._version.append(version)
+        self._override.append(int(override))
         if len(self._state) >= 2 * self.limit:
             drop = len(self._state) - self.limit
             for column in self._columns():
@@ -112,7 +118,10 @@ class StepHistory:
             self._first += drop
 
     def _columns(self) -> tuple[array[float] | array[int], ...]:
-        return (self._at, self._state, self._action, self._reward, self._entropy, self._version)
+        return (
+            self._at, self._state, self._action, self._reward, self._entropy, self._version,
+            self._override,
+        )  # fmt: skip
 
     def since(self, step: int, limit: int) -> HistorySlice:
         """Copies of the steps after ``step`` (the oldest held if it was dropped), at most
@@ -127,4 +136,5 @@ class StepHistory:
             self._reward[lo:hi],
             self._entropy[lo:hi],
             self._version[lo:hi],
+            self._override[lo:hi],
         )

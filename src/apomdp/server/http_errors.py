@@ -1,8 +1,9 @@
 """How the service's errors become HTTP replies: one mapping for every route and fast path.
 
 ``{"detail": "<field>: <message>"}`` with the status of the error's kind: unknown session 404,
-refused value 422, too many sessions 429, shutting down or restoring 503 (``Retry-After``),
-storage failure 503, any other library refusal 400; an unexpected failure is a logged 500.
+refused value 422, a paused or complete session or a closed study 409, too many sessions 429,
+shutting down or restoring 503 (``Retry-After``), storage failure 503, any other library
+refusal 400; an unexpected failure is a logged 500.
 """
 
 from __future__ import annotations
@@ -12,7 +13,7 @@ import logging
 from fastapi.responses import JSONResponse
 
 from apomdp.errors import ApomdpError, ValidationError
-from apomdp.server.errors import LimitExceeded, NotFound, Unavailable
+from apomdp.server.errors import Conflict, LimitExceeded, NotFound, Unavailable
 from apomdp.server.store import StoreError
 
 logger = logging.getLogger("apomdp.server.app")
@@ -29,6 +30,8 @@ def library_error_response(exc: ApomdpError, method: str, path: str) -> JSONResp
         return error_response(404, str(exc))
     if isinstance(exc, ValidationError):
         return error_response(422, str(exc))
+    if isinstance(exc, Conflict):
+        return error_response(409, str(exc))
     if isinstance(exc, LimitExceeded):
         return error_response(429, str(exc))
     if isinstance(exc, Unavailable):

@@ -83,8 +83,17 @@ def _field(knob: Knob) -> Any:
 
 
 def session_request_model() -> type[BaseModel]:
-    """The request model of ``POST /v1/sessions``, one field per session knob."""
+    """The request model of ``POST /v1/sessions``, one field per session knob, and the id."""
     fields: dict[str, Any] = {k.name: (_annotation(k), _field(k)) for k in knobs(Surface.SESSION)}
+    fields["id"] = (
+        str | None,
+        Field(
+            None,
+            description="the session's id, of the caller's choosing (default: 32 random hex "
+            "digits); 1 to 64 letters, digits, '_', '.' or '-', starting with a letter or digit",
+            json_schema_extra={"pattern": "^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$", "maxLength": 64},
+        ),
+    )
     return create_model(
         "CreateSessionRequest",
         __base__=_Strict,
@@ -140,6 +149,111 @@ class StepRequest(_Strict):
     )
 
 
+class RankedAction(BaseModel):
+    """An action and its value at the belief."""
+
+    action: int
+    action_name: str
+    value: float = Field(description="Q(b, a): the best alpha vector of the action at the belief")
+
+
+class ExplanationModel(BaseModel):
+    """Why the action won."""
+
+    suggested_action: int = Field(description="the policy's own action")
+    suggested_action_name: str
+    override: bool = Field(description="an operator's action was taken instead of the policy's")
+    value_impact: float = Field(
+        description="expected value impact of the action taken, sum P(s'|s,a) V(s') - V(s) under "
+        "the learned model (the SVR term)"
+    )
+    info_bonus: float = Field(
+        description="what the reward scheme adds to it (ISVR's entropy term, a count bonus): "
+        "reward - value_impact"
+    )
+    top: list[RankedAction] = Field(description="the best actions at the belief, best first")
+
+
+class StudyLinkModel(BaseModel):
+    """A session's place in a user study."""
+
+    study: str
+    participant: str
+    condition: str
+    position: int = Field(description="the participant's n-th session (1-based)")
+
+
+class OperatorModel(BaseModel):
+    """A session's operator state and progress."""
+
+    paused: bool = Field(description="steps are refused (409) until resumed")
+    pending_override: int | None = Field(
+        description="the action the next step answers instead of the policy's (null: none)"
+    )
+    pending_override_name: str | None
+    excluded: str | None = Field(description="why it is excluded from analysis (null: included)")
+    finished: str | None = Field(description="why an operator ended it (null: not ended by hand)")
+    complete: bool = Field(description="it takes no more steps (length reached or finished)")
+    active_seconds: float = Field(description="first to last step, pauses excluded")
+    study: StudyLinkModel | None = Field(description="its study (null: none)")
+    max_steps: int | None = Field(description="the study's session length in steps")
+    max_minutes: float | None = Field(description="the study's session length in active minutes")
+
+
+class EventModel(BaseModel):
+    """Something an operator did to a session."""
+
+    seq: int = Field(description="its number in the session, from 1")
+    at: float = Field(description="wall time, seconds since the epoch")
+    step: int = Field(description="the session's steps when it happened")
+    kind: str = Field(
+        description="annotation, pause, resume, override, cancel_override, undo, exclude, "
+        "include or finish"
+    )
+    detail: dict[str, Any] = Field(
+        description="annotation: text; override: action, action_name; undo: step, "
+        "observation, action_name; exclude, finish: reason"
+    )
+
+
+class EventResponse(BaseModel):
+    """The event recorded and the session's operator state after it."""
+
+    event: EventModel
+    operator: OperatorModel
+
+
+class EventsResponse(BaseModel):
+    """A session's operator events, in order, and its operator state."""
+
+    events: list[EventModel]
+    operator: OperatorModel
+
+
+class AnnotationRequest(_Strict):
+    """A note on the session now."""
+
+    text: str = Field(description="1 to 2000 characters", examples=["participant laughed"])
+
+
+class OverrideRequest(_Strict):
+    """The action the next step answers instead of the policy's."""
+
+    action: int | str = Field(description="an action's name or index", examples=["volume_up"])
+
+
+class ReasonRequest(_Strict):
+    """Why (excluding or ending a session)."""
+
+    reason: str = Field(description="1 to 2000 characters", examples=["participant left early"])
+
+
+class FinishRequest(_Strict):
+    """Ending a session early."""
+
+    reason: str | None = Field(None, description="why (default: ended by the operator)")
+
+
 class StepResponse(BaseModel):
     """The robot's next action."""
 
@@ -149,6 +263,10 @@ class StepResponse(BaseModel):
     policy_version: int = Field(description="version of the policy that chose the action")
     reward: float = Field(description="model reward R(s, a) of the action, at acting time")
     mean_entropy: float = Field(description="mean transition entropy H(T), at acting time")
+    complete: bool = Field(
+        False, description="the session is complete after this step (its study length reached)"
+    )
+    explanation: ExplanationModel | None = Field(None, description="why the action won")
 
 
 class SessionSummary(BaseModel):
@@ -164,8 +282,16 @@ class SessionSummary(BaseModel):
     last_action_name: str | None = Field(description="the last action's name (null: no step)")
     mean_entropy: float
     top3_share: float | None = Field(
-        description="share of steps whose observed state is among the 3 highest-valued"
+        description="share of steps whose observed state is among the 3 highest-ranked (ties "
+        "broken by state index: the paper's t_3)"
     )
+    top_value_share: float | None = Field(
+        None,
+        description="share of steps whose state's value is at least the third-best value, ties "
+        "included (with V = 10 * satisfaction: every state of the best satisfaction)",
+    )
+    cumulative_reward: float = Field(0.0, description="R_c: the model rewards summed")
+    operator: OperatorModel | None = Field(None, description="operator state and study")
 
 
 class PriorDescription(BaseModel):
@@ -223,6 +349,10 @@ class SessionResponse(SessionSummary):
     )
     population: SessionPopulationModel | None = Field(
         None, description="the population the session joined and its prior (null: none)"
+    )
+    plan_age: int = Field(0, description="samples learned since the acting policy's model")
+    explanation: ExplanationModel | None = Field(
+        None, description="why the last step's action won (null: no step yet)"
     )
 
 
@@ -312,6 +442,14 @@ ERROR_DOCS: dict[int, ErrorDoc] = {
         {"token": "authorization: missing or invalid bearer token"},
     ),
     404: ErrorDoc("No such session", {"session": "session: no session '0f3c9a'"}),
+    409: ErrorDoc(
+        "The session's or study's state refuses it now",
+        {
+            "paused": "session: ward.P01.1 is paused by the operator; retry after resume",
+            "complete": "session: ward.P01.1 is complete after 40 steps: its length (40 steps) "
+            "is reached",
+        },
+    ),
     413: ErrorDoc(
         "Request body over the size limit",
         {"size": "body: larger than the limit of 1048576 bytes"},
@@ -369,6 +507,16 @@ TAGS: list[dict[str, Any]] = [
     {"name": "sessions", "description": "Start, list, inspect and end sessions (one per user)."},
     {"name": "steps", "description": "Report the user's observed state; get the next action."},
     {"name": "model", "description": "What a session has learned: its transition counts."},
+    {
+        "name": "operator",
+        "description": "What an operator does to a live session: annotate, pause and resume, "
+        "override the next action, undo the last step, exclude it, end it.",
+    },
+    {
+        "name": "studies",
+        "description": "User studies: create from a study file, enrol participants (conditions "
+        "and order by the design), follow, close, import questionnaire answers, export.",
+    },
     {
         "name": "populations",
         "description": "Named groups of sessions: a new session's prior is fit from them.",

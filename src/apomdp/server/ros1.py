@@ -119,7 +119,6 @@ class NodeNames:
         object.__setattr__(self, "namespace", namespace)
 
 
-
 def decision_fields(
     session_id: str, observation: Sequence[int], variables: Sequence[str], r: StepResult
 ) -> dict[str, Any]:

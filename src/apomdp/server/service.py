@@ -23,7 +23,7 @@ from apomdp.agent.memory import agent_memory, human
 from apomdp.config.kinds import shown
 from apomdp.errors import ApomdpError, ValidationError
 from apomdp.server.config import SessionConfig
-from apomdp.server.errors import LimitExceeded, NotFound, Unavailable
+from apomdp.server.errors import Conflict, LimitExceeded, NotFound, Unavailable
 from apomdp.server.history import HISTORY_PAGE
 from apomdp.server.plan_workers import INLINE_SECONDS, PlanWorkers
 from apomdp.server.populations import (
@@ -34,7 +34,13 @@ from apomdp.server.populations import (
     layout_of,
     prior_bytes,
 )
-from apomdp.server.session import RESTORE_MAX_STATES, Session, restore_session
+from apomdp.server.session import (
+    RESTORE_MAX_STATES,
+    NewLiveSession,
+    Session,
+    StudyBinding,
+    restore_session,
+)
 from apomdp.server.setup import (
     DEFAULT_MAX_SESSION_BYTES,
     DEFAULT_MAX_STATES,
@@ -42,7 +48,8 @@ from apomdp.server.setup import (
     resolve,
     with_seed,
 )
-from apomdp.server.store import Store, StoreError
+from apomdp.server.store import NewSession, Store, StoreError, insert_session
+from apomdp.server.studies import StudyRegistry
 from apomdp.server.views import (
     ModelSnapshot,
     PopulationSummary,
@@ -52,6 +59,7 @@ from apomdp.server.views import (
 )
 
 logger = logging.getLogger(__name__)
+
 
 #: Most sessions one service keeps.
 DEFAULT_MAX_SESSIONS = 10_000
@@ -188,6 +196,8 @@ class SessionService:
         self._restoring: tuple[int, int] | None = None
         self.restore_errors: dict[str, str] = {}
         self._previews = PopulationPreviews(store)
+        #: The user studies whose sessions this service runs.
+        self.studies = StudyRegistry(self)
 
     # ---------------------------------------------------------------- helpers
     def _check_ready(self) -> None:
@@ -225,6 +235,7 @@ class SessionService:
         with self._lock:
             self._restoring = (0, len(wanted))
         try:
+            self.studies.restore()
             for k, sid in enumerate(wanted):
                 with self._lock:
                     if self._closed:
@@ -252,10 +263,12 @@ class SessionService:
                 raise StoreError(f"db: session {sid} has a corrupt record (not JSON objects)")
             # A stored session was accepted when it was created: restore it whatever the limits.
             limit = max(self.max_states, RESTORE_MAX_STATES)
+            study = None if stored.study is None else self.studies.binding(stored.study)
             return restore_session(
-                stored, self.store, self._executor, max_states=limit, workers=self.workers
-            )
-        except (ApomdpError, TypeError, ValueError, KeyError, OverflowError) as e:
+                stored, self.store, self._executor, max_states=limit, workers=self.workers,
+                study=study,
+            )  # fmt: skip
+        except (ApomdpError, TypeError, ValueError, KeyError, OverflowError) as e:  # NotFound too
             logger.error("session %s not restored: %s", sid, e)
             self.restore_errors[sid] = str(e)
             return None
@@ -283,6 +296,26 @@ class SessionService:
         In a population, the prior is fit here, from the population's stored sessions as they
         are now (:func:`~apomdp.server.populations.join`), and recorded with the session in
         one transaction; the kind left out is recorded as ``mixture``.
+        """
+        new = self.prepare(config, session_id)
+        with self.store.transaction("create the session") as db:
+            insert_session(db, new.row)
+        self.add([new])
+        return new.session.id
+
+    def prepare(
+        self,
+        config: SessionConfig | Mapping[str, Any],
+        session_id: str | None = None,
+        study: StudyBinding | None = None,
+    ) -> NewLiveSession:
+        """A session checked and built but not yet recorded or served (see :meth:`create`):
+        record its ``row`` (:func:`~apomdp.server.store.insert_session`), then :meth:`add` it.
+
+        Raises
+        ------
+        ValidationError, LimitExceeded, Unavailable
+            As :meth:`create` does; nothing is recorded.
         """
         cfg = config if isinstance(config, SessionConfig) else SessionConfig.from_mapping(config)
         if session_id is not None:
@@ -320,12 +353,18 @@ class SessionService:
                     )
         created = time.time()
         session = Session(
-            sid, cfg, setup, created, self.store, self._executor, membership, prior, self.workers
-        )
-        self.store.create_session(sid, cfg.to_json(), setup.tables.to_json(), created, membership)
+            sid, cfg, setup, created, self.store, self._executor, membership, prior, self.workers,
+            study,
+        )  # fmt: skip
+        link = None if study is None else study.link
+        row = NewSession(sid, cfg.to_json(), setup.tables.to_json(), created, membership, link)
+        return NewLiveSession(session, row)
+
+    def add(self, sessions: Sequence[NewLiveSession]) -> None:
+        """Serve sessions of :meth:`prepare` whose rows are recorded."""
         with self._lock:
-            self._sessions[sid] = session
-        return sid
+            for new in sessions:
+                self._sessions[new.session.id] = new.session
 
     def step(
         self, session_id: str, observation: Sequence[int | str] | Mapping[str, int | str]
@@ -387,8 +426,20 @@ class SessionService:
         return self._session(session_id)
 
     def delete(self, session_id: str) -> None:
-        """End a session and delete it from the store (it stays deleted after a restart)."""
+        """End a session and delete it from the store (it stays deleted after a restart).
+
+        Raises
+        ------
+        Conflict
+            For a session of a study (its data belongs to the study: exclude it instead).
+        """
         s = self._session(session_id)
+        if s.study is not None:
+            raise Conflict(
+                "session",
+                f"{session_id} belongs to study {s.study.link.study} and is kept; exclude it from "
+                "the analysis instead",
+            )
         with s._lock:
             s._check_open()
             self.store.delete_session(session_id)

@@ -65,19 +65,34 @@ from apomdp.core.factored import FactoredCounts
 from apomdp.core.learners import TransitionLearner
 from apomdp.core.population_prior import PopulationPrior
 from apomdp.core.prior_counts import MixtureCounts
+from apomdp.core.rewards import StateValueReward
 from apomdp.core.streams import StreamState
 from apomdp.core.values import ValueTables, state_ranks
 from apomdp.server.config import SessionConfig
-from apomdp.server.errors import NotFound
+from apomdp.server.errors import Conflict, NotFound
+from apomdp.server.events import OperatorState
 from apomdp.server.history import HISTORY_PAGE, StepHistory
+from apomdp.server.operator import OperatorActions
 from apomdp.server.plan_mirror import KeyedTask, MirrorLink, PlanDelta
 from apomdp.server.plan_workers import SHIP_SMOOTHING, PlanWorkers, PlanWorkersClosed, solved
 from apomdp.server.populations import check_learner, layout_of, prior_digest, restored_prior
 from apomdp.server.setup import SessionSetup, resolve
-from apomdp.server.store import Membership, PlanRow, StepRow, Store, StoredSession, StoreError
+from apomdp.server.store import (
+    Membership,
+    NewSession,
+    PlanRow,
+    StepDetail,
+    StepRow,
+    Store,
+    StoredSession,
+    StoreError,
+    StudyLink,
+)
 from apomdp.server.views import (
+    Explanation,
     FactorTable,
     ModelSnapshot,
+    OperatorView,
     SessionHistory,
     SessionPopulation,
     SessionStatus,
@@ -86,6 +101,8 @@ from apomdp.server.views import (
     VariableInfo,
 )
 from apomdp.simulation.draws import strategy_generator
+from apomdp.simulation.episode import top_value_mask
+from apomdp.studies.length import SessionLength
 
 FloatArray = NDArray[np.float64]
 
@@ -109,6 +126,41 @@ def _agent(setup: SessionSetup, prior: PopulationPrior | None) -> AlphaPOMDPAgen
         assert setup.seeds is not None
         rng = [strategy_generator(setup.seeds)]
     return build_agent(setup.agent, setup.scheme(), None, rng, prior=prior)
+
+
+#: How many of the best actions a decision's explanation lists.
+EXPLAINED_ACTIONS = 3
+
+
+@dataclass(frozen=True)
+class StudyBinding:
+    """A session's place in a user study, as the live session needs it.
+
+    Attributes
+    ----------
+    link
+        Study, participant, condition and position.
+    length
+        When the session is complete.
+    gate
+        Raises :class:`~apomdp.server.errors.Conflict` when the session may not step now (its
+        study is closed, or an earlier session of the participant is not complete).
+    """
+
+    link: StudyLink
+    length: SessionLength
+    gate: Callable[[], None]
+
+
+@dataclass(frozen=True)
+class Decision:
+    """What :meth:`Session._advance` decided for one step."""
+
+    action: int
+    reward: float
+    entropy: float
+    due: bool
+    explanation: Explanation
 
 
 @dataclass(frozen=True, eq=False)
@@ -142,7 +194,7 @@ class ReplayedStep:
         return self._session._model_snapshot()
 
 
-class Session:
+class Session(OperatorActions):
     """One user's live model: agent, lock, step log and background planner.
 
     Built by :class:`SessionService`; every public method is thread-safe.
@@ -166,8 +218,14 @@ class Session:
         membership: Membership | None = None,
         prior: PopulationPrior | None = None,
         workers: PlanWorkers | None = None,
+        study: StudyBinding | None = None,
+        operator: OperatorState | None = None,
     ) -> None:
         self.id = session_id
+        #: The session's place in a study (``None``: in none).
+        self.study = study
+        #: What operators did to it (annotations, pauses, overrides, exclusion).
+        self.operator = operator if operator is not None else OperatorState()
         self.config = config
         self.setup = setup
         self.created = created
@@ -186,32 +244,46 @@ class Session:
         self.membership = membership
         self.prior = prior
         self._prior_digest = prior_digest(prior)
-        self.agent = _agent(setup, prior)
+        self._top = state_ranks(values.sum(axis=0)[None, :])[0] < 3
+        self._top_valued = top_value_mask(values.sum(axis=0)[None, :])[0]
+        with np.errstate(all="ignore"):
+            self._true_value = weights @ values  # V_w(s) per flat state
+        self._lock = threading.Condition(threading.Lock())
+        self._planning = False
+        self._solve_seconds: float | None = None  # running mean of the CPU per re-plan
+        #: Bumped when the model is rebuilt (an undo): a re-plan started before is dropped.
+        self._epoch = 0
+        self.closed = False
+        self._fresh()
+
+    def _fresh(self) -> None:
+        """(lock held, or in the constructor) A new agent and empty logs: the session before
+        its first step."""
+        self.agent = _agent(self.setup, self.prior)
         # In background mode a step draws only for an action rule; a sampled planning model
         # is drawn on the planner thread (or in a worker process, from a copy of the streams
         # whose advanced position comes back with the plan), and a rollback must not rewind
         # that stream.
         self._step_draws = self.agent.rng is not None and (
-            not config.background or self.agent.action_rule is not None
+            not self.config.background or self.agent.action_rule is not None
         )
-        self._top = state_ranks(values.sum(axis=0)[None, :])[0] < 3
-        with np.errstate(all="ignore"):
-            self._true_value = weights @ values  # V_w(s) per flat state
         self._history = StepHistory()
-        self._lock = threading.Condition(threading.Lock())
         self.steps = 0
         self._top3 = 0
+        self._top_value_steps = 0
+        self._reward_sum = 0.0
+        self._first_at: float | None = None
+        self._last_at: float | None = None
         self._last_state: int | None = None
         self._last_action: int | None = None
+        self._last_explanation: Explanation | None = None
+        self._plan_samples = 0  # the samples the acting policy was solved on
         self._last_due = 0
         self._last_snapshot = 0
         self._plans = 0
-        self._planning = False
         self._dirty = False
-        self._solve_seconds: float | None = None  # running mean of the CPU per re-plan
         #: What this session's worker process keeps of it (re-plans shipped as deltas).
-        self.mirror = MirrorLink(session_id) if self._workers is not None else None
-        self.closed = False
+        self.mirror = MirrorLink(self.id) if self._workers is not None else None
         self.replay_mismatches = 0
 
     @property
@@ -220,33 +292,94 @@ class Session:
         return self.config.background
 
     # ------------------------------------------------------------------- core
-    def _advance(self, state: int) -> tuple[int, float, float, bool]:
-        """Learn the pending transition into ``state``, re-plan (sync), choose the action.
-
-        Returns the action, its reward, the mean entropy and whether a re-plan became due.
-        """
+    def _advance(self, state: int, override: int | None = None) -> Decision:
+        """Learn the pending transition into ``state``, re-plan (sync), choose the action
+        (``override``'s, if given, instead of the policy's) and explain it."""
         due = False
         if self._last_action is None:
             self.agent.start(state)
         else:
-            self.agent.observe(self._last_action, state, replan=not self.background)
+            replanned = self.agent.observe(self._last_action, state, replan=not self.background)
             due = self.agent.replan_due()
-        action = int(self.agent.act())
+            if replanned:
+                self._plan_samples = int(self.agent.steps)
+        suggested = int(self.agent.act())
+        action = suggested if override is None else override
         reward = float(self.agent.reward_of(action))
         entropy = float(self.agent.counts.mean_entropy())
-        return action, reward, entropy, due
+        q = self.agent.policy.action_values(self.agent.belief, self.scenario.n_actions).tolist()
+        order = sorted(range(len(q)), key=lambda a: -q[a])[:EXPLAINED_ACTIONS]  # stable: ties
+        top = tuple((a, q[a]) for a in order if math.isfinite(q[a]))
+        impact = self._impact(state, action, reward)
+        names = self.scenario.actions.names
+        why = Explanation(top, suggested, override is not None, impact, reward - impact, names)
+        return Decision(action, reward, entropy, due, why)
 
-    def _commit(self, state: int, action: int, due: bool) -> None:
+    def _impact(self, state: int, action: int, reward: float) -> float:
+        """(lock held) The expected value impact ``sum_s' P(s'|s,a) V(s') - V(s)`` of
+        ``action`` at ``state`` under the learned model (``reward``: its ``R(s, a)``)."""
+        agent = self.agent
+        scheme = agent.reward
+        if isinstance(scheme, StateValueReward) and agent.model is agent.counts:
+            # SVR, ISVR, MSVR on the learned model: R = impact + info_weight * H, H cached
+            if not scheme.info_weight:
+                return reward
+            return reward - scheme.info_weight * float(agent.counts.entropy()[state, action])
+        v = self._true_value
+        with np.errstate(all="ignore"):
+            return float(agent.counts.expectation(v)[state, action] - v[state])
+
+    def _commit(self, state: int, d: Decision, at: float) -> None:
         self.steps += 1
+        if self._first_at is None:
+            self._first_at = at
+        self._last_at = at
         self._last_state = state
-        self._last_action = action
+        self._last_action = d.action
+        self._last_explanation = d.explanation
         self._top3 += int(self._top[state])
-        if due:
+        self._top_value_steps += int(self._top_valued[state])
+        self._reward_sum += d.reward
+        if d.due:
             self._last_due = self.steps
 
     def _check_open(self) -> None:
         if self.closed:
             raise NotFound("session", f"no session {self.id!r}")
+
+    def _last_step(self) -> tuple[tuple[int, ...], str] | None:
+        """(lock held) The last step's state (levels) and action name (``None``: no step)."""
+        if self._last_state is None or self._last_action is None:
+            return None
+        state = self.scenario.space.state(self._last_state)
+        return state, self.scenario.actions.name(self._last_action)
+
+    @property
+    def complete(self) -> bool:
+        """Whether the session takes no more steps: its study length is reached, or an
+        operator finished it."""
+        if self.operator.finished is not None:
+            return True
+        return self.study is not None and self.study.length.reached(
+            self.steps, self.active_seconds()
+        )
+
+    def active_seconds(self) -> float:
+        """Seconds from the first step to the last, pauses excluded (0 before two steps)."""
+        return self.operator.active_seconds(self._first_at, self._last_at)
+
+    def _check_accepting(self) -> None:
+        """(lock held) Refuse a step of a paused or complete session, or one its study holds
+        back."""
+        if self.operator.paused:
+            raise Conflict("session", f"{self.id} is paused by the operator; retry after resume")
+        if self.complete:
+            why = self.operator.finished
+            if why is None and self.study is not None:
+                why = f"its length ({self.study.length.describe()}) is reached"
+            raise Conflict("session", f"{self.id} is complete after {self.steps} steps: {why}")
+        if self.study is not None:
+            self.study.gate()
 
     def step(self, observation: Sequence[int | str] | Mapping[str, int | str]) -> StepResult:
         """Accept the user's observed state and return the next action.
@@ -264,34 +397,52 @@ class Session:
             If the step could not be committed (the model is rolled back, as after any
             failure during the step).
         """
+        started = time.perf_counter()
         space = self.scenario.space
         state = space.index(observation, "observation")
         with self._lock:
             self._check_open()
+            self._check_accepting()
             cp = self.agent.checkpoint(streams=self._step_draws)
+            plan_samples = self._plan_samples
             try:
-                action, reward, entropy, due = self._advance(state)
+                d = self._advance(state, self.operator.pending_override(self.steps))
                 at = time.time()
-                self._store.append_step(self.id, self.steps + 1, state, action, at)
+                why = d.explanation
+                detail = StepDetail(
+                    d.reward, why.value_impact, why.info_bonus, d.entropy,
+                    self.agent.policy_version, time.perf_counter() - started, why.suggested,
+                    why.override, why.top,
+                )  # fmt: skip
+                self._store.append_step(self.id, self.steps + 1, state, d.action, at, detail)
             except BaseException:  # a failed solve or commit leaves no trace in the model
                 self.agent.restore(cp)
+                self._plan_samples = plan_samples
                 raise
-            self._commit(state, action, due)
+            self._commit(state, d, at)
             if self.mirror is not None and self.steps > 1:  # the step learned a sample
                 assert self.agent.last_samples is not None
                 self.mirror.learned(self.agent.last_samples)
             version = self.agent.policy_version
-            self._history.append(at, state, action, reward, entropy, version)
-            if due and self.background:
-                self._request_plan()
-            return StepResult(
-                action,
-                self.scenario.actions.name(action),
-                self.steps,
-                version,
-                reward,
-                entropy,
+            self._history.append(
+                at, state, d.action, d.reward, d.entropy, version, d.explanation.override
             )
+            if d.due and self.background:
+                self._request_plan()
+            return self._result(d, version)
+
+    def _result(self, d: Decision, version: int) -> StepResult:
+        """(lock held) The reply to the step just committed."""
+        return StepResult(
+            d.action,
+            self.scenario.actions.name(d.action),
+            self.steps,
+            version,
+            d.reward,
+            d.entropy,
+            d.explanation,
+            self.complete,
+        )
 
     # ------------------------------------------------------- background plans
     def _request_plan(self) -> None:
@@ -317,7 +468,7 @@ class Session:
         self._planning = True
         self._dirty = False
         try:
-            self._executor.submit(self._plan_job, job, self.steps)
+            self._executor.submit(self._plan_job, job, self.steps, self._epoch)
         except RuntimeError:  # the executor is shutting down
             self._planning = False
             self._lock.notify_all()
@@ -353,7 +504,7 @@ class Session:
         result, streams = solved(reply)
         return result, streams, snapshot_step
 
-    def _plan_job(self, job: PlanJob, snapshot_step: int) -> None:
+    def _plan_job(self, job: PlanJob, snapshot_step: int, epoch: int) -> None:
         try:
             result, streams, snapshot_step = self._solve(job, snapshot_step)
         except Exception as e:
@@ -365,8 +516,10 @@ class Session:
             return
         with self._lock:
             try:
-                if self.closed:
+                if self.closed or epoch != self._epoch:  # ended, or rebuilt by an undo
                     self._not_installed()
+                    if self._dirty and not self.closed:
+                        self._start_plan()
                     return
                 seq = self._plans + 1
                 try:
@@ -383,6 +536,7 @@ class Session:
                     self.agent.rng.set_state(streams)
                 self._plans = seq
                 self._last_snapshot = snapshot_step
+                self._plan_samples = max(0, snapshot_step - 1)
                 if self._dirty:
                     self._start_plan()
                 else:
@@ -431,6 +585,16 @@ class Session:
         StoreError
             If the logs are inconsistent.
         """
+        with self._lock:
+            self._replay(steps, plans, on_step)
+
+    def _replay(
+        self,
+        steps: Sequence[StepRow],
+        plans: Sequence[PlanRow],
+        on_step: Callable[[ReplayedStep], None] | None = None,
+    ) -> None:
+        """(lock held) :meth:`replay`'s work."""
         events: list[tuple[int, bool]] = []  # (after step, is_install), in the true order
         for p in plans:
             events.append((p.snapshot, False))
@@ -442,60 +606,60 @@ class Session:
         n = self.scenario.n_states
         pending: PlanResult | None = None
         ei = 0
-        with self._lock:
-            for k, row in enumerate(steps, start=1):
-                if row.step != k or not 0 <= row.state < n:
-                    raise StoreError(f"db: session {self.id} has a corrupt step {row.step}")
-                if not 0 <= row.action < self.scenario.n_actions:
-                    raise StoreError(f"db: session {self.id} has a corrupt step {row.step}")
-                action, reward, entropy, due = self._advance(row.state)
-                if action != row.action:
-                    self.replay_mismatches += 1
-                self._commit(row.state, row.action, due)
-                result = self._replayed(row, action, reward, entropy)
-                self._history.append(
-                    row.at,
-                    row.state,
-                    row.action,
-                    result.reward,
-                    result.mean_entropy,
-                    result.policy_version,
-                )
-                if on_step is not None:
-                    on_step(ReplayedStep(row, result, self))
-                while ei < len(events) and events[ei][0] == k:
-                    if events[ei][1]:
-                        assert pending is not None
-                        self.agent.install(pending)
-                        self._plans += 1
-                        pending = None
-                    else:
-                        pending = self.agent.plan_from(self.agent.snapshot())
-                        self._last_snapshot = k
-                    ei += 1
-            if ei < len(events):
-                raise StoreError(f"db: session {self.id} has plans logged after its last step")
-            if self.replay_mismatches:
-                logger.warning(
-                    "session %s: %d replayed actions differ from the log",
-                    self.id,
-                    self.replay_mismatches,
-                )
-            if self.background and self._last_due > self._last_snapshot:
-                self._start_plan()  # a due re-plan was lost with the previous process
+        for k, row in enumerate(steps, start=1):
+            if row.step != k or not 0 <= row.state < n:
+                raise StoreError(f"db: session {self.id} has a corrupt step {row.step}")
+            if not 0 <= row.action < self.scenario.n_actions:
+                raise StoreError(f"db: session {self.id} has a corrupt step {row.step}")
+            overridden = row.detail is not None and row.detail.override
+            d = self._advance(row.state, row.action if overridden else None)
+            logged = row.detail.suggested if row.detail is not None else row.action
+            if d.explanation.suggested != logged:
+                self.replay_mismatches += 1
+            if d.action != row.action:  # the logged action is the truth
+                d = self._taken(d, row.state, row.action)
+            self._commit(row.state, d, row.at)
+            result = self._result(d, self.agent.policy_version)
+            self._history.append(
+                row.at, row.state, row.action, d.reward, d.entropy, result.policy_version,
+                overridden,
+            )  # fmt: skip
+            if on_step is not None:
+                on_step(ReplayedStep(row, result, self))
+            while ei < len(events) and events[ei][0] == k:
+                if events[ei][1]:
+                    assert pending is not None
+                    self.agent.install(pending)
+                    self._plans += 1
+                    self._plan_samples = max(0, self._last_snapshot - 1)
+                    pending = None
+                else:
+                    pending = self.agent.plan_from(self.agent.snapshot())
+                    self._last_snapshot = k
+                ei += 1
+        if ei < len(events):
+            raise StoreError(f"db: session {self.id} has plans logged after its last step")
+        if self.replay_mismatches:
+            logger.warning(
+                "session %s: %d replayed actions differ from the log",
+                self.id,
+                self.replay_mismatches,
+            )
+        if self.background and self._last_due > self._last_snapshot:
+            self._request_plan()  # a due re-plan was lost with the previous process (or undone)
 
-    def _replayed(self, row: StepRow, action: int, reward: float, entropy: float) -> StepResult:
-        """(lock held) What a replayed step answered (``action``: recomputed)."""
-        if action != row.action:  # the logged action is the truth: its reward
-            reward = float(self.agent.reward_of(row.action))
-        return StepResult(
-            row.action,
-            self.scenario.actions.name(row.action),
-            self.steps,
-            self.agent.policy_version,
-            reward,
-            entropy,
-        )
+    def _taken(self, d: Decision, state: int, action: int) -> Decision:
+        """(lock held) ``d`` with the logged ``action`` (a replayed re-solve that stopped
+        elsewhere chose another): its reward and explanation."""
+        reward = float(self.agent.reward_of(action))
+        impact = self._impact(state, action, reward)
+        why = d.explanation
+        return Decision(
+            action, reward, d.entropy, d.due,
+            Explanation(
+                why.top, why.suggested, why.override, impact, reward - impact, why.actions
+            ),
+        )  # fmt: skip
 
     # ------------------------------------------------------------ inspection
     def status(self) -> SessionStatus:
@@ -531,7 +695,28 @@ class Session:
                 learning=self.setup.learning_options(),
                 solve=self.agent.plan_result.info(),
                 population=self._population(),
+                top_value_share=self._top_value_steps / self.steps if self.steps else None,
+                cumulative_reward=self._reward_sum,
+                plan_age=int(self.agent.steps) - self._plan_samples,
+                explanation=self._last_explanation,
+                operator=self._operator_view(),
             )
+
+    def _operator_view(self) -> OperatorView:
+        """(lock held) The operator state and progress."""
+        op = self.operator
+        b = self.study
+        return OperatorView(
+            paused=op.paused,
+            pending_override=op.pending_override(self.steps),
+            excluded=op.excluded,
+            finished=op.finished,
+            complete=self.complete,
+            active_seconds=self.active_seconds(),
+            study=None if b is None else b.link,
+            max_steps=None if b is None else b.length.steps,
+            max_minutes=None if b is None else b.length.minutes,
+        )
 
     def _population(self) -> SessionPopulation | None:
         """(lock held) The session's population and prior, for its status."""
@@ -574,6 +759,11 @@ class Session:
             steps = self.steps
             version = self.agent.policy_version
             top3 = self._top3
+            top_value = self._top_value_steps
+            reward_sum = self._reward_sum
+            plan_age = int(self.agent.steps) - self._plan_samples
+            explanation = self._last_explanation
+            operator = self._operator_view()
             entropy = self._history.last_entropy
             if entropy is None:
                 entropy = float(self.agent.counts.mean_entropy())
@@ -594,8 +784,9 @@ class Session:
                 entropy,
                 version,
                 v if math.isfinite(v) else None,
+                bool(o),
             )
-            for step, at, obs, a, reward, entropy, version, v in zip(
+            for step, at, obs, a, reward, entropy, version, v, o in zip(
                 range(part.first, part.first + len(part)),
                 part.at.tolist(),
                 levels,
@@ -604,6 +795,7 @@ class Session:
                 part.entropy.tolist(),
                 part.version.tolist(),
                 values,
+                part.override.tolist(),
                 strict=True,
             )
         )
@@ -622,6 +814,11 @@ class Session:
             top3_share=top3 / steps if steps else None,
             first=first,
             records=records,
+            top_value_share=top_value / steps if steps else None,
+            cumulative_reward=reward_sum,
+            plan_age=plan_age,
+            explanation=explanation,
+            operator=operator,
         )
 
     def model(self) -> ModelSnapshot:
@@ -661,6 +858,15 @@ class Session:
         )
 
 
+@dataclass(frozen=True)
+class NewLiveSession:
+    """A session built but not yet recorded or served: the live object and its store row (see
+    :meth:`SessionService.prepare <apomdp.server.service.SessionService.prepare>`)."""
+
+    session: Session
+    row: NewSession
+
+
 #: Largest scenario a stored session is rebuilt with: it was accepted when it was created, so
 #: it is restored whatever the service's present limits.
 RESTORE_MAX_STATES = 10_000_000
@@ -673,6 +879,7 @@ def restore_session(
     on_step: Callable[[ReplayedStep], None] | None = None,
     max_states: int = RESTORE_MAX_STATES,
     workers: PlanWorkers | None = None,
+    study: StudyBinding | None = None,
 ) -> Session:
     """A stored session rebuilt: a fresh session replaying its logs (see :meth:`Session.replay`),
     its learner starting from the population prior it recorded (if any).
@@ -687,6 +894,8 @@ def restore_session(
         Passed to :meth:`Session.replay`.
     max_states
         Largest scenario rebuilt (default :data:`RESTORE_MAX_STATES`).
+    study
+        Its place in a study (the caller resolves ``stored.study``; ``None``: none).
 
     Raises
     ------
@@ -703,8 +912,13 @@ def restore_session(
         raise StoreError(f"db: session {stored.id} has a population record unlike its config")
     sc = setup.scenario
     prior = restored_prior(membership, layout_of(setup.agent.learning, sc.space, sc.n_actions))
+    try:
+        operator = OperatorState.replay(stored.events)
+    except (KeyError, TypeError, ValueError) as e:
+        raise StoreError(f"db: session {stored.id} has a corrupt event: {e}") from None
     session = Session(
-        stored.id, config, setup, stored.created, store, executor, membership, prior, workers
-    )
+        stored.id, config, setup, stored.created, store, executor, membership, prior, workers,
+        study, operator,
+    )  # fmt: skip
     session.replay(stored.steps, stored.plans, on_step)
     return session

@@ -18,9 +18,17 @@ What is stored per session is the minimum that reproduces it exactly:
 - ``prior_members`` (schema 2): the sessions that prior was fit from and how many of their
   steps (their first ``steps``), in fit order: what the fit used, for the record.
 
-Schema versions: 1 had the first three tables; 2 adds the last two. A version-1 database is
-upgraded in place when opened (the new tables are created empty: no stored session is in a
-population), and stays readable; a newer version is refused.
+- schema 3: each step's figures as it answered them (:class:`StepDetail`: the reward and its
+  parts, the entropy, the policy version, the decision's latency, the policy's own action when
+  an operator overrode it, and the decision's explanation), so an export reads them without a
+  replay; ``session_events``: what an operator did to a session (annotations, pauses, overrides,
+  undone steps, exclusions, an early end); and the user studies (:mod:`apomdp.server.study_store`:
+  ``studies``, ``study_participants``, ``study_sessions``, ``study_answers``).
+
+Schema versions: 1 had the first three tables; 2 adds ``memberships`` and ``prior_members``; 3
+adds the step figures and the events and study tables. An older database is upgraded in place
+when opened (the new tables are created empty, the steps it holds have no figures: a restore
+recomputes them), and stays readable; a newer version is refused.
 
 Durability: the database runs in WAL mode. Each step is one ``INSERT`` in autocommit mode, i.e.
 one committed transaction, before the service replies. With ``synchronous=NORMAL`` (the
@@ -46,13 +54,23 @@ from apomdp.errors import ApomdpError
 from apomdp.server.checkpointer import WalCheckpointer
 
 #: Version of the schema below (``PRAGMA user_version``).
-SCHEMA_VERSION = 2
+SCHEMA_VERSION = 3
 
 #: The tables of a session database.
-TABLES = ("sessions", "steps", "plans", "memberships", "prior_members")
+TABLES = (
+    "sessions", "steps", "plans", "memberships", "prior_members", "session_events", "studies",
+    "study_participants", "study_sessions", "study_answers",
+)  # fmt: skip
 
 #: The tables every schema version has (a database without one of them is damaged).
-TABLES_BY_VERSION = {1: TABLES[:3], 2: TABLES}
+TABLES_BY_VERSION = {1: TABLES[:3], 2: TABLES[:5], 3: TABLES}
+
+#: The columns schema 3 adds to ``steps`` (with their SQL types), in order.
+STEP_DETAIL_COLUMNS = (
+    ("reward", "REAL"), ("impact", "REAL"), ("bonus", "REAL"), ("entropy", "REAL"),
+    ("version", "INTEGER"), ("latency", "REAL"), ("suggested", "INTEGER"), ("override", "INTEGER"),
+    ("explanation", "TEXT"),
+)  # fmt: skip
 
 #: File name of the default database inside the user data directory.
 DEFAULT_DB_NAME = "sessions.sqlite3"
@@ -96,7 +114,62 @@ CREATE TABLE IF NOT EXISTS prior_members (
     steps   INTEGER NOT NULL,
     PRIMARY KEY (session, seq)
 ) WITHOUT ROWID;
+CREATE TABLE IF NOT EXISTS session_events (
+    session TEXT NOT NULL REFERENCES sessions(id) ON DELETE CASCADE,
+    seq     INTEGER NOT NULL,
+    at      REAL NOT NULL,
+    step    INTEGER NOT NULL,
+    kind    TEXT NOT NULL,
+    detail  TEXT NOT NULL,
+    PRIMARY KEY (session, seq)
+) WITHOUT ROWID;
+CREATE TABLE IF NOT EXISTS studies (
+    name    TEXT PRIMARY KEY,
+    spec    TEXT NOT NULL,
+    created REAL NOT NULL,
+    closed  REAL
+) WITHOUT ROWID;
+CREATE TABLE IF NOT EXISTS study_participants (
+    study       TEXT NOT NULL REFERENCES studies(name),
+    participant TEXT NOT NULL,
+    seq         INTEGER NOT NULL,
+    slot        INTEGER NOT NULL,
+    enrolled    REAL NOT NULL,
+    replaces    TEXT,
+    PRIMARY KEY (study, participant)
+) WITHOUT ROWID;
+CREATE TABLE IF NOT EXISTS study_sessions (
+    session     TEXT PRIMARY KEY REFERENCES sessions(id),
+    study       TEXT NOT NULL,
+    participant TEXT NOT NULL,
+    condition   TEXT NOT NULL,
+    position    INTEGER NOT NULL
+) WITHOUT ROWID;
+CREATE INDEX IF NOT EXISTS study_sessions_study ON study_sessions (study, participant, position);
+CREATE TABLE IF NOT EXISTS study_answers (
+    study         TEXT NOT NULL REFERENCES studies(name),
+    questionnaire TEXT NOT NULL,
+    participant   TEXT NOT NULL,
+    position      INTEGER NOT NULL,
+    answers       TEXT NOT NULL,
+    at            REAL NOT NULL,
+    PRIMARY KEY (study, questionnaire, participant, position)
+) WITHOUT ROWID;
 """
+
+
+_STEP_INSERT = (
+    "INSERT INTO steps (session, step, state, action, at, "
+    + ", ".join(c for c, _ in STEP_DETAIL_COLUMNS)
+    + ") VALUES (?, ?, ?, ?, ?, "
+    + ", ".join("?" for _ in STEP_DETAIL_COLUMNS)
+    + ")"
+)
+_STEP_SELECT = (
+    "SELECT step, state, action, at, "
+    + ", ".join(c for c, _ in STEP_DETAIL_COLUMNS)
+    + " FROM steps WHERE session = ? ORDER BY step"
+)
 
 
 class StoreError(ApomdpError):
@@ -111,13 +184,92 @@ def default_db_path() -> Path:
 
 
 @dataclass(frozen=True)
+class StepDetail:
+    """A step's figures as it answered them (schema 3).
+
+    Attributes
+    ----------
+    reward
+        The model reward ``R(s, a)`` of the action taken, at acting time.
+    impact, bonus
+        Its parts: the expected value impact ``sum_s' P(s'|s,a) V(s') - V(s)`` under the learned
+        model, and what the reward adds to it (ISVR's entropy term, a count bonus, ...).
+    entropy
+        The mean transition entropy ``H(T)`` at acting time.
+    version
+        The version of the policy that chose the action.
+    latency
+        Seconds the decision took (learning, re-planning when due and choosing; not the
+        commit).
+    suggested
+        The policy's own action (the action taken unless ``override``).
+    override
+        Whether an operator chose the action taken instead.
+    top
+        The best actions at the belief, ``(action, value)`` best first (the explanation).
+    """
+
+    reward: float
+    impact: float
+    bonus: float
+    entropy: float
+    version: int
+    latency: float
+    suggested: int
+    override: bool = False
+    top: tuple[tuple[int, float], ...] = ()
+
+    def columns(self) -> tuple[Any, ...]:
+        """The values of :data:`STEP_DETAIL_COLUMNS`, in order."""
+        top = "[" + ",".join(f"[{a},{v!r}]" for a, v in self.top) + "]"  # finite: valid JSON
+        return (self.reward, self.impact, self.bonus, self.entropy, self.version, self.latency,
+                self.suggested, int(self.override), top)  # fmt: skip
+
+
+def _detail(row: tuple[Any, ...]) -> StepDetail | None:
+    """A :class:`StepDetail` from its columns (``None``: a step stored before schema 3)."""
+    if row[0] is None:
+        return None
+    top = tuple((int(a), float(v)) for a, v in json.loads(row[8] or "[]"))
+    return StepDetail(
+        float(row[0]), float(row[1]), float(row[2]), float(row[3]), int(row[4]), float(row[5]),
+        int(row[6]), bool(row[7]), top,
+    )  # fmt: skip
+
+
+@dataclass(frozen=True)
 class StepRow:
-    """One accepted step: observed flat ``state``, the ``action`` taken, wall time ``at``."""
+    """One accepted step: observed flat ``state``, the ``action`` taken, wall time ``at``, and
+    (schema 3) the figures it answered with."""
 
     step: int
     state: int
     action: int
     at: float
+    detail: StepDetail | None = None
+
+
+@dataclass(frozen=True)
+class EventRow:
+    """Something an operator did to a session, in order (``seq``), at wall time ``at``, after
+    step ``step``: its ``kind`` (see :mod:`apomdp.server.events`) and its details."""
+
+    seq: int
+    at: float
+    step: int
+    kind: str
+    detail: dict[str, Any]
+
+
+@dataclass(frozen=True)
+class StudyLink:
+    """A session's place in a user study: the participant's ``position``-th session (1-based),
+    run under ``condition``."""
+
+    study: str
+    participant: str
+    condition: str
+    position: int
 
 
 @dataclass(frozen=True)
@@ -182,6 +334,50 @@ class StoredSession:
     steps: tuple[StepRow, ...]
     plans: tuple[PlanRow, ...]
     membership: Membership | None = None
+    events: tuple[EventRow, ...] = ()
+    study: StudyLink | None = None
+
+
+@dataclass(frozen=True)
+class NewSession:
+    """A session to record: its id, configuration, value functions, creation time, population
+    membership and place in a study (see :meth:`Store.create_sessions`)."""
+
+    id: str
+    config: dict[str, Any]
+    values: dict[str, Any]
+    created: float
+    membership: Membership | None = None
+    study: StudyLink | None = None
+
+
+def insert_session(db: sqlite3.Connection, new: NewSession) -> None:
+    """(inside a transaction) Insert a new session with its membership and study link."""
+    db.execute(
+        "INSERT INTO sessions (id, config, vals, created) VALUES (?, ?, ?, ?)",
+        (new.id, json.dumps(new.config), json.dumps(new.values), new.created),
+    )
+    m = new.membership
+    if m is not None:
+        db.execute(
+            "INSERT INTO memberships (session, population, kind, n_states, n_actions, seed, "
+            "prior) VALUES (?, ?, ?, ?, ?, ?, ?)",
+            (
+                new.id, m.population, m.kind, m.n_states, m.n_actions, m.seed,
+                None if m.prior is None else json.dumps(m.prior, allow_nan=False),
+            ),
+        )  # fmt: skip
+        db.executemany(
+            "INSERT INTO prior_members (session, seq, member, steps) VALUES (?, ?, ?, ?)",
+            [(new.id, k, mid, n) for k, (mid, n) in enumerate(m.members)],
+        )
+    link = new.study
+    if link is not None:
+        db.execute(
+            "INSERT INTO study_sessions (session, study, participant, condition, position) "
+            "VALUES (?, ?, ?, ?, ?)",
+            (new.id, link.study, link.participant, link.condition, link.position),
+        )
 
 
 class Store:
@@ -251,6 +447,10 @@ class Store:
             self._db.execute(f"PRAGMA synchronous={synchronous}")
             self._db.execute("PRAGMA foreign_keys=ON")
             self._db.executescript(_SCHEMA)
+            have = {str(r[1]) for r in self._db.execute("PRAGMA table_info(steps)")}
+            for column, sql_type in STEP_DETAIL_COLUMNS:
+                if column not in have:
+                    self._db.execute(f"ALTER TABLE steps ADD COLUMN {column} {sql_type}")
             self._db.execute(f"PRAGMA user_version={SCHEMA_VERSION}")
         except sqlite3.Error as e:
             self._db.close()
@@ -283,6 +483,20 @@ class Store:
             if self._checkpointer is not None:
                 self._checkpointer.wrote()
 
+    @contextmanager
+    def transaction(self, what: str) -> Iterator[sqlite3.Connection]:
+        """The connection inside one transaction, committed when the block ends (all of it or
+        nothing: rolled back if it raises); ``what`` names the operation in errors."""
+        with self._guard(what) as db:
+            db.execute("BEGIN IMMEDIATE")
+            try:
+                yield db
+            except BaseException:
+                if db.in_transaction:
+                    db.rollback()
+                raise
+            db.execute("COMMIT")
+
     @property
     def journal_mode(self) -> str:
         """The active journal mode (``"wal"`` unless the file system does not support it)."""
@@ -300,35 +514,56 @@ class Store:
     ) -> None:
         """Record a new session, with its population membership and the prior's members if
         any (one committed transaction: all of it or nothing)."""
-        with self._guard("create the session") as db:
-            db.execute("BEGIN IMMEDIATE")
-            db.execute(
-                "INSERT INTO sessions (id, config, vals, created) VALUES (?, ?, ?, ?)",
-                (session_id, json.dumps(config), json.dumps(values), created),
-            )
-            if membership is not None:
-                m = membership
-                db.execute(
-                    "INSERT INTO memberships (session, population, kind, n_states, n_actions, "
-                    "seed, prior) VALUES (?, ?, ?, ?, ?, ?, ?)",
-                    (
-                        session_id, m.population, m.kind, m.n_states, m.n_actions, m.seed,
-                        None if m.prior is None else json.dumps(m.prior, allow_nan=False),
-                    ),
-                )  # fmt: skip
-                db.executemany(
-                    "INSERT INTO prior_members (session, seq, member, steps) VALUES (?, ?, ?, ?)",
-                    [(session_id, k, mid, n) for k, (mid, n) in enumerate(m.members)],
-                )
-            db.execute("COMMIT")
+        with self.transaction("create the session") as db:
+            insert_session(db, NewSession(session_id, config, values, created, membership))
 
-    def append_step(self, session_id: str, step: int, state: int, action: int, at: float) -> None:
-        """Append one accepted step; committed when this returns."""
-        self._insert(
-            "record the step",
-            "INSERT INTO steps (session, step, state, action, at) VALUES (?, ?, ?, ?, ?)",
-            (session_id, step, state, action, at),
-        )
+    def append_step(
+        self,
+        session_id: str,
+        step: int,
+        state: int,
+        action: int,
+        at: float,
+        detail: StepDetail | None = None,
+    ) -> None:
+        """Append one accepted step (with its figures); committed when this returns."""
+        if detail is None:
+            self._insert(
+                "record the step",
+                "INSERT INTO steps (session, step, state, action, at) VALUES (?, ?, ?, ?, ?)",
+                (session_id, step, state, action, at),
+            )
+            return
+        self._insert("record the step", _STEP_INSERT, (session_id, step, state, action, at,
+                                                        *detail.columns()))  # fmt: skip
+
+    def append_event(self, session_id: str, event: EventRow) -> None:
+        """Record an operator's event on a session; committed when this returns."""
+        with self._guard("record the event") as db:
+            db.execute(
+                "INSERT INTO session_events (session, seq, at, step, kind, detail) "
+                "VALUES (?, ?, ?, ?, ?, ?)",
+                (session_id, event.seq, event.at, event.step, event.kind,
+                 json.dumps(event.detail, allow_nan=False)),
+            )  # fmt: skip
+
+    def undo_step(self, session_id: str, step: int, event: EventRow) -> None:
+        """Delete a session's last step ``step`` with the plans installed after it, and record
+        ``event`` (the undo), in one committed transaction."""
+        with self.transaction("undo the step") as db:
+            last = db.execute(
+                "SELECT MAX(step) FROM steps WHERE session = ?", (session_id,)
+            ).fetchone()[0]
+            if last != step:
+                raise StoreError(f"db: session {session_id}'s last step is {last}, not {step}")
+            db.execute("DELETE FROM steps WHERE session = ? AND step = ?", (session_id, step))
+            db.execute("DELETE FROM plans WHERE session = ? AND installed >= ?", (session_id, step))
+            db.execute(
+                "INSERT INTO session_events (session, seq, at, step, kind, detail) "
+                "VALUES (?, ?, ?, ?, ?, ?)",
+                (session_id, event.seq, event.at, event.step, event.kind,
+                 json.dumps(event.detail, allow_nan=False)),
+            )  # fmt: skip
 
     def log_plan(self, session_id: str, seq: int, snapshot: int, installed: int) -> None:
         """Record an installed background plan; committed when this returns."""
@@ -346,6 +581,7 @@ class Store:
             db.execute("DELETE FROM plans WHERE session = ?", (session_id,))
             db.execute("DELETE FROM prior_members WHERE session = ?", (session_id,))
             db.execute("DELETE FROM memberships WHERE session = ?", (session_id,))
+            db.execute("DELETE FROM session_events WHERE session = ?", (session_id,))
             gone = db.execute("DELETE FROM sessions WHERE id = ?", (session_id,)).rowcount
             db.execute("COMMIT")
             return bool(gone)
@@ -365,12 +601,19 @@ class Store:
             if row is None:
                 return None
             steps = tuple(
-                StepRow(int(k), int(s), int(a), float(t))
-                for k, s, a, t in db.execute(
-                    "SELECT step, state, action, at FROM steps WHERE session = ? ORDER BY step",
-                    (session_id,),
-                )
+                StepRow(int(r[0]), int(r[1]), int(r[2]), float(r[3]), _detail(r[4:]))
+                for r in db.execute(_STEP_SELECT, (session_id,))
             )
+            event_rows = db.execute(
+                "SELECT seq, at, step, kind, detail FROM session_events WHERE session = ? "
+                "ORDER BY seq",
+                (session_id,),
+            ).fetchall()
+            link_row = db.execute(
+                "SELECT study, participant, condition, position FROM study_sessions "
+                "WHERE session = ?",
+                (session_id,),
+            ).fetchone()
             plans = tuple(
                 PlanRow(int(q), int(s), int(i))
                 for q, s, i in db.execute(
@@ -400,9 +643,18 @@ class Store:
                     None if seed is None else int(seed),
                     None if prior is None else json.loads(prior), members,
                 )  # fmt: skip
+            events = tuple(
+                EventRow(int(q), float(t), int(k), str(kind), json.loads(d))
+                for q, t, k, kind, d in event_rows
+            )
         except json.JSONDecodeError as e:
             raise StoreError(f"db: session {session_id} has a corrupt record: {e}") from None
-        return StoredSession(row[0], config, values, float(row[3]), steps, plans, membership)
+        link = None
+        if link_row is not None:
+            link = StudyLink(str(link_row[0]), str(link_row[1]), str(link_row[2]), int(link_row[3]))
+        return StoredSession(
+            row[0], config, values, float(row[3]), steps, plans, membership, events, link
+        )
 
     def population(self, name: str) -> list[tuple[str, int]]:
         """``(session id, steps)`` of every stored session in population ``name``, oldest

@@ -9,6 +9,41 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
+from apomdp.server.store import StudyLink
+
+
+@dataclass(frozen=True)
+class Explanation:
+    """Why a decision's action won.
+
+    Attributes
+    ----------
+    top
+        The best actions at the belief and their values ``Q(b, a) = max_{k: a_k = a}
+        alpha_k . b``, ``(action, value)`` best first (ties: the lower action first, as the
+        policy breaks them).
+    suggested
+        The policy's action (the first of ``top``, unless an action rule such as epsilon-greedy
+        chose another).
+    override
+        Whether an operator's action was taken instead of ``suggested``.
+    value_impact
+        The expected value impact of the action taken, ``sum_s' P(s'|s,a) V(s') - V(s)`` under
+        the learned model (the SVR term).
+    info_bonus
+        What the reward scheme adds to it: ``R(s, a) - value_impact`` (ISVR's entropy term, a
+        count bonus, R-MAX's optimism; 0 for SVR).
+    actions
+        The scenario's action names, in index order.
+    """
+
+    top: tuple[tuple[int, float], ...]
+    suggested: int
+    override: bool
+    value_impact: float
+    info_bonus: float
+    actions: tuple[str, ...] = ()
+
 
 @dataclass(frozen=True)
 class StepResult:
@@ -26,6 +61,11 @@ class StepResult:
         Model reward ``R(s, a)`` of the action at this state, at the time of acting.
     mean_entropy
         Mean transition entropy ``H(T)`` of the model at the time of acting.
+    explanation
+        Why the action won (``None`` only for results built by hand).
+    complete
+        Whether the session is complete after this step (a study session's length reached):
+        further steps are refused.
     """
 
     action: int
@@ -34,6 +74,8 @@ class StepResult:
     policy_version: int
     reward: float
     mean_entropy: float
+    explanation: Explanation | None = None
+    complete: bool = False
 
 
 @dataclass(frozen=True)
@@ -99,12 +141,52 @@ class PopulationSummary:
 
 
 @dataclass(frozen=True)
+class OperatorView:
+    """A session's operator state and progress, as the console shows it.
+
+    Attributes
+    ----------
+    paused
+        Whether steps are refused until the operator resumes.
+    pending_override
+        The action the next step will answer instead of the policy's (``None``: none).
+    excluded
+        Why the session is excluded from analysis (``None``: included).
+    finished
+        Why the operator ended it early (``None``: not ended by hand).
+    complete
+        Whether it takes no more steps (length reached or finished).
+    active_seconds
+        Seconds from its first step to its last, pauses excluded.
+    study
+        Its study, participant, condition and position (``None``: in no study).
+    max_steps, max_minutes
+        The study's session length (``None``: no such limit).
+    """
+
+    paused: bool = False
+    pending_override: int | None = None
+    excluded: str | None = None
+    finished: str | None = None
+    complete: bool = False
+    active_seconds: float = 0.0
+    study: StudyLink | None = None
+    max_steps: int | None = None
+    max_minutes: float | None = None
+
+
+@dataclass(frozen=True)
 class SessionStatus:
     """What :meth:`SessionService.get` reports about a session.
 
     ``solve`` describes the solve of the acting policy (``solver``, ``stopped``, ``seconds``
     and the solver's own figures: SARSOP's root bounds, QMDP's MDP residual); ``population``
-    the session's population and prior (``None``: it is in none).
+    the session's population and prior (``None``: it is in none). ``top3_share`` counts the
+    steps in the 3 highest-ranked states (ties broken by state index, the paper's ``t_3``),
+    ``top_value_share`` those whose value is at least the third-best value, ties included (with
+    ``V = 10 * satisfaction`` every state of the best satisfaction). ``cumulative_reward`` is
+    ``R_c``; ``plan_age`` the samples learned since the acting policy's model; ``explanation``
+    the last decision's; ``operator`` the pause, override, exclusion and study state.
     """
 
     id: str
@@ -130,6 +212,11 @@ class SessionStatus:
     learning: dict[str, Any] = field(default_factory=dict)
     solve: dict[str, Any] = field(default_factory=dict)
     population: SessionPopulation | None = None
+    top_value_share: float | None = None
+    cumulative_reward: float = 0.0
+    plan_age: int = 0
+    explanation: Explanation | None = None
+    operator: OperatorView = field(default_factory=OperatorView)
 
 
 @dataclass(frozen=True)
@@ -216,6 +303,8 @@ class StepRecord:
     value
         The true value ``V_w(s) = sum_k w_k V_k(s)`` of the observed state under the session's
         value functions, or ``None`` if it is not a finite number.
+    override
+        Whether an operator chose the action instead of the policy.
     """
 
     step: int
@@ -227,6 +316,7 @@ class StepRecord:
     mean_entropy: float
     policy_version: int
     value: float | None
+    override: bool = False
 
 
 @dataclass(frozen=True)
@@ -246,6 +336,8 @@ class SessionHistory:
         ``steps + 1`` before the first step).
     records
         The steps asked for, in step order.
+    top_value_share, cumulative_reward, plan_age, explanation, operator
+        As in :class:`SessionStatus`.
     """
 
     id: str
@@ -259,3 +351,8 @@ class SessionHistory:
     top3_share: float | None
     first: int
     records: tuple[StepRecord, ...]
+    top_value_share: float | None = None
+    cumulative_reward: float = 0.0
+    plan_age: int = 0
+    explanation: Explanation | None = None
+    operator: OperatorView = field(default_factory=OperatorView)

@@ -1,0 +1,2 @@
+"""User studies with people: study files, counterbalancing, questionnaires, statistics, export
+and report."""
