@@ -16,6 +16,7 @@ Every 4xx reply raises :class:`RequestRejected` (or its subclasses :class:`Unaut
 
 from __future__ import annotations
 
+import builtins
 import os
 import socket
 from collections.abc import Mapping, Sequence
@@ -67,7 +68,12 @@ class ConnectionFailed(ClientError):
 
 @dataclass(frozen=True)
 class StepReply:
-    """The server's answer to a step (see the ``StepResponse`` schema)."""
+    """The server's answer to a step (see the ``StepResponse`` schema).
+
+    ``complete``: the session takes no more steps (its study length is reached);
+    ``explanation``: why the action won (the best actions with their values, the value impact
+    and information bonus, the policy's own action and whether an operator overrode it).
+    """
 
     action: int
     action_name: str
@@ -75,6 +81,8 @@ class StepReply:
     policy_version: int
     reward: float
     mean_entropy: float
+    complete: bool = False
+    explanation: dict[str, Any] | None = None
 
 
 class Client:
@@ -214,6 +222,8 @@ class Client:
             int(d["policy_version"]),
             float(d["reward"]),
             float(d["mean_entropy"]),
+            bool(d.get("complete", False)),
+            d.get("explanation"),
         )
 
     def get(self, session_id: str) -> dict[str, Any]:
@@ -235,6 +245,122 @@ class Client:
     def list(self) -> list[dict[str, Any]]:
         """Summaries of all sessions."""
         out: list[dict[str, Any]] = self._request("GET", "/v1/sessions")["sessions"]
+        return out
+
+    def history(self, session_id: str, since: int = 0, limit: int = 1000) -> dict[str, Any]:
+        """The session's figures now and its steps after step ``since`` (what the dashboard
+        polls)."""
+        out: dict[str, Any] = self._request(
+            "GET", f"/v1/sessions/{session_id}/history?since={int(since)}&limit={int(limit)}"
+        )
+        return out
+
+    # ------------------------------------------------------------- operator
+    def _operate(self, session_id: str, action: str, body: Any = None) -> dict[str, Any]:
+        out: dict[str, Any] = self._request("POST", f"/v1/sessions/{session_id}/{action}", body)
+        return out
+
+    def events(self, session_id: str) -> dict[str, Any]:
+        """The session's operator events (``events``) and operator state (``operator``)."""
+        out: dict[str, Any] = self._request("GET", f"/v1/sessions/{session_id}/events")
+        return out
+
+    def annotate(self, session_id: str, text: str) -> dict[str, Any]:
+        """A timestamped note on the session now; returns the event and the operator state."""
+        return self._operate(session_id, "annotations", {"text": text})
+
+    def pause(self, session_id: str) -> dict[str, Any]:
+        """Refuse the session's steps until :meth:`resume`."""
+        return self._operate(session_id, "pause")
+
+    def resume(self, session_id: str) -> dict[str, Any]:
+        """Accept the session's steps again."""
+        return self._operate(session_id, "resume")
+
+    def override(self, session_id: str, action: int | str) -> dict[str, Any]:
+        """Make the next step answer ``action`` (a name or an index) instead of the policy's."""
+        return self._operate(session_id, "override", {"action": action})
+
+    def cancel_override(self, session_id: str) -> dict[str, Any]:
+        """Drop the pending override."""
+        return self._operate(session_id, "override/cancel")
+
+    def undo(self, session_id: str) -> dict[str, Any]:
+        """Remove the session's last step (a mistyped state): the model rolls back exactly."""
+        return self._operate(session_id, "undo")
+
+    def exclude(self, session_id: str, reason: str) -> dict[str, Any]:
+        """Mark the session excluded from its study's analysis."""
+        return self._operate(session_id, "exclude", {"reason": reason})
+
+    def include(self, session_id: str) -> dict[str, Any]:
+        """Take an excluded session back into the analysis."""
+        return self._operate(session_id, "include")
+
+    def finish(self, session_id: str, reason: str | None = None) -> dict[str, Any]:
+        """End the session now (it takes no more steps)."""
+        return self._operate(session_id, "finish", {"reason": reason})
+
+    # -------------------------------------------------------------- studies
+    def create_study(self, study: str | os.PathLike[str]) -> dict[str, Any]:
+        """Create a study from its file (a path), checked here first; a scenario file it names
+        is read here and sent with it.
+
+        Raises
+        ------
+        ValidationError
+            Naming the file's key, before any request.
+        """
+        from apomdp.studies.spec import load_study  # here: the client stays light to import
+
+        spec = load_study(study)
+        scenario = spec.scenario if isinstance(spec.scenario, Mapping) else None
+        out: dict[str, Any] = self._request(
+            "POST", "/v1/studies", {"source": spec.source, "scenario": scenario}
+        )
+        return out
+
+    def studies(self) -> builtins.list[dict[str, Any]]:
+        """One line per study."""
+        out: builtins.list[dict[str, Any]] = self._request("GET", "/v1/studies")["studies"]
+        return out
+
+    def study(self, name: str) -> dict[str, Any]:
+        """A study's status: participants, conditions, progress, who is next."""
+        out: dict[str, Any] = self._request("GET", f"/v1/studies/{name}")
+        return out
+
+    def enrol(self, name: str, participant: str, replaces: str | None = None) -> dict[str, Any]:
+        """Enrol a participant; returns its conditions, sessions and the session to run."""
+        body = {"participant": participant, "replaces": replaces}
+        out: dict[str, Any] = self._request("POST", f"/v1/studies/{name}/participants", body)
+        return out
+
+    def participant(self, name: str, participant: str) -> dict[str, Any]:
+        """A participant's conditions, sessions and the session to run next."""
+        out: dict[str, Any] = self._request("GET", f"/v1/studies/{name}/participants/{participant}")
+        return out
+
+    def close_study(self, name: str) -> dict[str, Any]:
+        """Close a study (no more participants or steps)."""
+        out: dict[str, Any] = self._request("POST", f"/v1/studies/{name}/close")
+        return out
+
+    def import_answers(
+        self,
+        name: str,
+        csv_text: str,
+        questionnaire: str | None = None,
+        source: str = "answers.csv",
+    ) -> dict[str, Any]:
+        """Import questionnaire answers (CSV text); all or nothing."""
+        body = {"questionnaire": questionnaire, "csv": csv_text, "source": source}
+        out: dict[str, Any] = self._request("POST", f"/v1/studies/{name}/answers", body)
+        return out
+
+    def export_study(self, name: str) -> dict[str, Any]:
+        """The study's stored file and tidy tables (see :mod:`apomdp.studies.export`)."""
+        out: dict[str, Any] = self._request("GET", f"/v1/studies/{name}/export")
         return out
 
     def health(self) -> bool:

@@ -37,6 +37,7 @@ VERBS: dict[str, Verb] = {
         "export_cmds", "write a session or a simulated trial as an MCAP recording (Foxglove, ROS 2)"
     ),
     "ros1": Verb("ros1_cmds", "serve a session as a ROS 1 node (apomdp/get_action)"),
+    "study": Verb("study_cmds", "run a user study: participants, conditions, answers, report"),
 }
 
 

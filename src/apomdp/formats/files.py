@@ -22,7 +22,7 @@ from typing import Any, BinaryIO
 
 from apomdp.errors import ValidationError
 
-__all__ = ["check_output_dir", "check_output_file", "write_text_atomic"]
+__all__ = ["check_output_dir", "check_output_file", "write_bytes_atomic", "write_text_atomic"]
 
 
 def _reason(exc: OSError) -> str:
@@ -195,13 +195,19 @@ def check_output_dir(path: str | os.PathLike[str], field: str) -> Path:
 
 
 def write_text_atomic(path: str | os.PathLike[str], text: str, field: str) -> None:
-    """Write ``text`` (UTF-8) to ``path`` through a temporary file and a rename.
+    """Write ``text`` (UTF-8) to ``path`` through a temporary file and a rename (see
+    :func:`write_bytes_atomic`)."""
+    write_bytes_atomic(path, text.encode("utf-8"), field)
+
+
+def write_bytes_atomic(path: str | os.PathLike[str], data: bytes, field: str) -> None:
+    """Write ``data`` to ``path`` through a temporary file and a rename.
 
     Parameters
     ----------
     path
         The destination file (replaced if it exists; a symbolic link's target is replaced).
-    text
+    data
         The content.
     field
         The option or argument named in an error.
@@ -214,7 +220,6 @@ def write_text_atomic(path: str | os.PathLike[str], text: str, field: str) -> No
     p = check_output_file(path, field)
     if p.is_symlink():  # write through the link (replacing the link itself would break it)
         p = check_output_file(p.resolve(), field)
-    data = text.encode("utf-8")
     tmp: Path | None = None
     try:
         tmp, fd = _temporary(p)

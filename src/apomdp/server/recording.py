@@ -91,13 +91,7 @@ def load_stored(db: str | Path, session_id: str) -> StoredSession:
         If the session is not stored there.
     """
     path = Path(db)
-    if not path.exists():
-        raise StoreError(f"db: no session database at {path}")
-    if not path.is_file():
-        raise StoreError(f"db: {path} is not a file")
-    if path.stat().st_size == 0:  # Store would make it a new, empty database
-        raise StoreError(f"db: {path} is empty, not a session database")
-    store = Store(path)
+    store = Store.existing(path)
     try:
         stored = store.load(session_id)
     finally:

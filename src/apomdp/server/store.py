@@ -462,6 +462,24 @@ class Store:
         if background_checkpoints and mode == "wal":
             self._checkpointer = WalCheckpointer(self.path, synchronous)
 
+    @classmethod
+    def existing(cls, path: str | Path) -> Store:
+        """The session database at ``path``, which must exist (never created empty).
+
+        Raises
+        ------
+        StoreError
+            If ``path`` is missing, not a file, empty, or not a session database.
+        """
+        p = Path(path)
+        if not p.exists():
+            raise StoreError(f"db: no session database at {p}")
+        if not p.is_file():
+            raise StoreError(f"db: {p} is not a file")
+        if p.stat().st_size == 0:  # it would become a new, empty database
+            raise StoreError(f"db: {p} is empty, not a session database")
+        return cls(p)
+
     # ------------------------------------------------------------------ helpers
     @contextmanager
     def _guard(self, what: str) -> Iterator[sqlite3.Connection]:

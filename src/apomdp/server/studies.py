@@ -30,7 +30,6 @@ from apomdp.server.errors import Conflict, NotFound
 from apomdp.server.session import NewLiveSession, Session, StudyBinding
 from apomdp.server.store import Store, StudyLink, insert_session
 from apomdp.server.study_store import (
-    StoredAnswers,
     StoredParticipant,
     close_study,
     insert_participant,
@@ -38,6 +37,7 @@ from apomdp.server.study_store import (
     load_studies,
     save_answers,
 )
+from apomdp.studies.answers import checked_answers
 from apomdp.studies.instruments import AnswerRow
 from apomdp.studies.spec import PARTICIPANT_ID, StudySpec, check_name, parse_study, study_from_json
 
@@ -341,7 +341,7 @@ class StudyRegistry:
             study.closed = at
         return self.get(name)
 
-    def save_answers(self, name: str, questionnaire: str, rows: Sequence[AnswerRow]) -> int:
+    def save_answers(self, name: str, questionnaire: str | None, rows: Sequence[AnswerRow]) -> int:
         """Store checked questionnaire answers (all in one transaction); returns how many
         replaced earlier answers.
 
@@ -353,22 +353,8 @@ class StudyRegistry:
         with self._lock:
             study = self._study(name)
             q = study.spec.questionnaire(questionnaire)
-            now = time.time()
-            stored = []
-            for r in rows:
-                p = study.participants.get(r.participant)
-                if p is None:
-                    raise ValidationError(
-                        "participant", f"{r.participant} is not enrolled in {name}"
-                    )
-                if q.per == "session" and not 1 <= r.position <= len(p.sessions):
-                    raise ValidationError(
-                        "order",
-                        f"{r.participant} has sessions 1..{len(p.sessions)}, got {r.position}",
-                    )
-                stored.append(
-                    StoredAnswers(q.name, r.participant, r.position, dict(r.answers), now)
-                )
+            sessions = {p: len(x.sessions) for p, x in study.participants.items()}
+            stored = checked_answers(name, q, rows, sessions)
             return save_answers(self._service.store, name, q.name, stored)
 
     # ----------------------------------------------------------------- views

@@ -48,15 +48,19 @@ from __future__ import annotations
 import csv
 import io
 import math
+import os
+import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from datetime import UTC, datetime
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from apomdp.core.values import ValueTables
-from apomdp.errors import ValidationError
+from apomdp.errors import MissingExtraError, ValidationError
+from apomdp.formats.files import check_output_dir, write_bytes_atomic
 from apomdp.server.config import SessionConfig
 from apomdp.server.events import OperatorState
 from apomdp.server.setup import scenario_of
@@ -155,26 +159,49 @@ class StudyData:
     closed: float | None
     steps: Table
     participants: Table
+    answers: tuple[StoredAnswers, ...] = ()
+
+    def answers_table(self, questionnaire: str) -> Table:
+        """The raw answer sheets of one questionnaire: participant, order (0: once per
+        participant) and one column per item, as imported."""
+        q = self.spec.questionnaire(questionnaire)
+        rows = tuple(
+            (a.participant, a.position, *(a.answers.get(i) for i in q.instrument.items))
+            for a in self.answers
+            if a.questionnaire == q.name
+        )
+        return Table(("participant", "order", *q.instrument.items), rows)
 
     def to_json(self) -> dict[str, Any]:
-        """The service's export reply: the stored study and both tables."""
+        """The service's export reply: the stored study, both tables and the answers."""
         return {
             "study": self.spec.to_json(),
             "created": self.created,
             "closed": self.closed,
             "steps": self.steps.to_json(),
             "participants": self.participants.to_json(),
-        }
+            "answers": [
+                {"questionnaire": a.questionnaire, "participant": a.participant,
+                 "order": a.position, "answers": a.answers, "at": a.at}
+                for a in self.answers
+            ],
+        }  # fmt: skip
 
     @classmethod
     def from_json(cls, data: Mapping[str, Any]) -> StudyData:
         """The export reply read back."""
+        answers = tuple(
+            StoredAnswers(str(a["questionnaire"]), str(a["participant"]), int(a["order"]),
+                          {str(k): int(v) for k, v in a["answers"].items()}, float(a["at"]))
+            for a in data.get("answers", ())
+        )  # fmt: skip
         return cls(
             study_from_json(data["study"]),
             float(data["created"]),
             None if data.get("closed") is None else float(data["closed"]),
             Table.from_json(data["steps"]),
             Table.from_json(data["participants"]),
+            answers,
         )
 
 
@@ -300,7 +327,8 @@ def study_data(store: Store, name: str) -> StudyData:
         rows = _session_rows(spec, stored, spec.length)
         step_rows += rows.steps
         summaries.append(rows.summary)
-    scores = _scores(spec, load_answers(store, name))
+    answers = load_answers(store, name)
+    scores = _scores(spec, answers)
     scales = _scale_columns(spec)
     per = {q.name: q.per for q in spec.questionnaires}
     participant_rows = []
@@ -320,6 +348,7 @@ def study_data(store: Store, name: str) -> StudyData:
         found.closed,
         Table((*STEP_HEAD, *variables, *STEP_TAIL), tuple(step_rows)),
         Table((*PARTICIPANT_COLUMNS, *(c for c, _, _ in scales)), tuple(participant_rows)),
+        tuple(answers),
     )
 
 
@@ -333,3 +362,73 @@ def _enrolled(study: StoredStudy, participant: str) -> int:
 def _space_names(spec: StudySpec) -> tuple[str, ...]:
     sc = scenario_of(SessionConfig.from_mapping({"scenario": spec.scenario}))
     return sc.space.variables
+
+
+#: What an export folder holds, and the README written into it.
+EXPORT_README = """# {name}: exported study data
+
+Written by apomdp {version} on {when} from {where}.
+
+- `steps.csv`, `steps.parquet`: one row per step of every session of the study;
+- `participants.csv`, `participants.parquet`: one row per participant and session;
+- `answers_<questionnaire>.csv`: the questionnaires' answer sheets as imported (raw answers);
+- `study.toml`: the study file as the service accepted it (seed {seed}).
+
+The columns are described in the documentation of `apomdp.studies.export` (docs/studies.md);
+both tables load as they are with `pandas.read_csv` / `pandas.read_parquet` and R's `read.csv` /
+`arrow::read_parquet`.
+"""
+
+
+def _parquet(table: Table) -> bytes:
+    try:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+    except ImportError:
+        raise MissingExtraError("pyarrow", "report", "writing Parquet files") from None
+    columns = {name: table.column(name) for name in table.columns}
+    out = io.BytesIO()
+    pq.write_table(pa.table(columns), out)
+    return out.getvalue()
+
+
+def write_export(data: StudyData, out: str | os.PathLike[str], where: str) -> list[Path]:
+    """Write a study's export folder (created if needed); returns the files written.
+
+    Every file is written atomically; ``where`` (the service's URL or the database) is noted in
+    the README.
+
+    Raises
+    ------
+    ValidationError
+        Naming ``--out`` if the folder cannot be written.
+    MissingExtraError
+        Without pyarrow (``pip install 'apomdp[report]'``).
+    """
+    from apomdp import __version__
+
+    folder = check_output_dir(out, "--out")
+    folder.mkdir(exist_ok=True)
+    blobs = {
+        "steps.parquet": _parquet(data.steps),
+        "participants.parquet": _parquet(data.participants),
+        "steps.csv": data.steps.to_csv().encode(),
+        "participants.csv": data.participants.to_csv().encode(),
+        "study.toml": data.spec.source.encode(),
+        **{
+            f"answers_{q.name}.csv": data.answers_table(q.name).to_csv().encode()
+            for q in data.spec.questionnaires
+        },
+        "README.md": EXPORT_README.format(
+            name=data.spec.name,
+            version=__version__,
+            when=utc(time.time()),
+            where=where,
+            seed=data.spec.seed,
+        ).encode(),
+    }
+    written = []
+    for name, blob in blobs.items():
+        write_bytes_atomic(folder / name, blob, "--out")
+        written.append(folder / name)
+    return written
