@@ -9,3 +9,10 @@ string action_name
 float64 reward           # model reward R(s, a) of the action at acting time
 float64 mean_entropy     # mean transition entropy H(T) at acting time
 uint32 policy_version    # version of the policy that chose the action (1 = the initial one)
+bool override            # an operator chose the action instead of the policy
+uint16 suggested_action  # the policy's own action
+float64 value_impact     # expected value impact sum P(s'|s,a) V(s') - V(s) (the SVR term)
+float64 info_bonus       # what the reward scheme adds to it (ISVR's entropy term, ...)
+string[] top_actions     # why: the best actions at the belief, best first
+float64[] top_values     # their values Q(b, a)
+bool complete            # the session is complete after this step (no more steps)

@@ -286,13 +286,13 @@ def test_serve_option_errors_are_one_line(tmp_path, capsys):
 def test_the_token_can_come_from_the_environment(monkeypatch):
     import argparse
 
-    from apomdp.cli.server_cmds import _token
+    from apomdp.cli.server_cmds import token_of
 
     monkeypatch.setenv("APOMDP_TOKEN", "from-env")
-    assert _token(argparse.Namespace(token=None)) == "from-env"
-    assert _token(argparse.Namespace(token="flag")) == "flag"
+    assert token_of(argparse.Namespace(token=None)) == "from-env"
+    assert token_of(argparse.Namespace(token="flag")) == "flag"
     monkeypatch.setenv("APOMDP_TOKEN", "")
-    assert _token(argparse.Namespace(token=None)) is None
+    assert token_of(argparse.Namespace(token=None)) is None
 
 
 # ------------------------------------------------------ documented errors and tags

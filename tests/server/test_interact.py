@@ -1,3 +1,4 @@
+import io
 import sys
 import tomllib
 
@@ -258,10 +259,21 @@ def test_interact_labelled_scenario_in_a_pseudo_terminal(tmp_path):
     svc.close()
 
 
-def test_resuming_an_unknown_session_is_one_line(tmp_path, capsys):
-    assert cli_main(["interact", "--db", str(tmp_path / "x.db"), "--session", "nope"]) == 2
+def test_a_new_session_name_creates_it_and_then_resumes_it(tmp_path, capsys, monkeypatch):
+    db = str(tmp_path / "x.db")
+    monkeypatch.setattr("sys.stdin", io.StringIO("1\n2\n3\nq\n"))
+    assert cli_main(["interact", "--db", db, "--session", "alice", "--reward", "svr"]) == 0
+    assert "session alice - scenario real" in capsys.readouterr().out
+    monkeypatch.setattr("sys.stdin", io.StringIO("q\n"))
+    assert cli_main(["interact", "--db", db, "--session", "alice"]) == 0
+    out = capsys.readouterr().out
+    assert "resuming after 1 steps at satisfaction=1, volume=2, distance=3" in out
+    # resuming with options is refused: they belong to the stored session
+    assert cli_main(["interact", "--db", db, "--session", "alice", "--reward", "isvr"]) == 2
     err = capsys.readouterr().err
-    assert err.count("\n") == 1 and "session: no session 'nope' in" in err
+    assert err.count("\n") == 1 and "--session: resumes a stored session" in err
+    assert cli_main(["interact", "--db", db, "--session", "bad id"]) == 2
+    assert "--session: must be 1 to 64" in capsys.readouterr().err
 
 
 def test_a_session_in_a_population_says_what_prior_it_started_from(service):

@@ -337,3 +337,86 @@ def test_the_example_launch_file_starts_the_node_with_roslaunch(
         assert service.restore(["erin"]) == 1 and service.get("erin").steps == 4
     finally:
         service.close()
+
+
+STUDY = """
+name = "robot-lab"
+scenario = "real"
+seed = 4
+[design]
+kind = "between"
+participants = 2
+[session]
+steps = 5
+[conditions.isvr]
+reward = "isvr"
+replan_every = 2
+"""
+
+
+def test_a_participants_session_through_the_node_as_a_client_of_the_running_service(
+    master: Master, tmp_path: Path
+) -> None:
+    """The node serves P01's study session from a real server process (which alone owns the
+    store): same actions as in process, each decision explained, the service sees every step,
+    and a step past the session's length is a service error."""
+    from apomdp.client import Client
+
+    from .conftest import start_server
+
+    srv = start_server(tmp_path / "service.sqlite3")
+    try:
+        with Client(srv.url) as c:
+            c._request("POST", "/v1/studies", {"source": STUDY})
+            sid = c.enrol("robot-lab", "P01")["next_session"]
+        cmd = [sys.executable, "-m", "apomdp.cli.main", "ros1", "--url", srv.url,
+               "--study", "robot-lab", "--participant", "P01"]  # fmt: skip
+        proc = subprocess.Popen(cmd, env=master.env, cwd=ROOT, stdout=subprocess.DEVNULL,
+                                stderr=subprocess.PIPE, text=True)  # fmt: skip
+        node = Node(proc)
+        ready = threading.Event()
+
+        def drain() -> None:
+            assert proc.stderr is not None
+            for line in proc.stderr:
+                node.lines.append(line)
+                if "apomdp ros1: ready" in line:
+                    ready.set()
+            ready.set()
+
+        threading.Thread(target=drain, daemon=True).start()
+        assert ready.wait(90) and proc.poll() is None, "".join(node.lines)
+        assert "participant P01 of study robot-lab" in "".join(node.lines)
+        try:
+            got = call(master, OBSERVATIONS[:6], listen="/apomdp/policy_calculator")
+        finally:
+            assert stop(node) == 0
+        replies = got["replies"]
+        assert (
+            replies[5]["error"].endswith("(5 steps) is reached'")
+            and "complete" in replies[5]["error"]
+        )
+        # the same session in process, stepped alike
+        twin = SessionService(Store(tmp_path / "twin.sqlite3"))
+        try:
+            twin.studies.create(STUDY)
+            tid = twin.studies.enrol("robot-lab", "P01").next_session
+            want = [twin.step(tid, tuple(o)) for o in OBSERVATIONS[:5]]
+        finally:
+            twin.close()
+        assert replies[:5] == [r.action for r in want]
+        decisions = got["decisions"]
+        assert [d["step"] for d in decisions] == [1, 2, 3, 4, 5]
+        for d, r in zip(decisions, want, strict=True):
+            assert r.explanation is not None
+            assert d["top_actions"][0] == r.action_name and not d["override"]
+            assert d["value_impact"] == r.explanation.value_impact
+            assert d["top_values"] == [v for _, v in r.explanation.top]
+        assert [d["complete"] for d in decisions] == [False] * 4 + [True]
+        with Client(srv.url) as c:
+            p = c.participant("robot-lab", "P01")
+            assert p["state"] == "done" and p["sessions"][0]["steps"] == 5
+            assert c.get(sid)["steps"] == 5
+    finally:
+        srv.proc.kill()
+        srv.proc.wait(10)

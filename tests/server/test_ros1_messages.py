@@ -85,6 +85,7 @@ def test_our_messages_md5_and_wire_round_trip(name: str) -> None:
         "uint32[]": [0, 70000],
         "float64[]": [1.5, 2.0],
         "string[]": ["satisfaction", "volume"],
+        "bool": True,
     }
     fields = {f: values[t] for f, t in zip(cls.__slots__, cls._slot_types, strict=True)}
     buf = io.BytesIO()
@@ -117,7 +118,16 @@ def test_decision_and_model_fields_are_the_services_figures(tmp_path: Path) -> N
             "reward": r.reward,
             "mean_entropy": r.mean_entropy,
             "policy_version": r.policy_version,
+            "override": False,
+            "suggested_action": r.action,
+            "value_impact": r.explanation.value_impact,
+            "info_bonus": r.explanation.info_bonus,
+            "top_actions": [r.explanation.actions[a] for a, _ in r.explanation.top],
+            "top_values": [v for _, v in r.explanation.top],
+            "complete": False,
         }
+        assert d["top_actions"][0] == r.action_name and len(d["top_values"]) == 3
+        assert d["reward"] == d["value_impact"] + d["info_bonus"]
         status, model = service.get(sid), service.model(sid)
         m = model_fields(status, model)
         # Three transitions learned between flat states (first variable slowest: (2, 1, 1) is

@@ -79,27 +79,61 @@ def _session_config(args: argparse.Namespace) -> tuple[dict[str, Any], set[str]]
     return config, given
 
 
-def cmd_ros1(args: argparse.Namespace) -> int:
-    """Serve ``<namespace>/get_action`` until the node is shut down."""
-    from apomdp.server.ros1 import NodeNames, PolicyNode, rospy_available, start_node
-    from apomdp.server.service import SessionService, check_session_id
-    from apomdp.server.store import Store, StoreError, default_db_path
+def _names(args: argparse.Namespace) -> Any:
+    from apomdp.server.ros1 import NodeNames
 
     namespace = args.namespace
     if namespace is None and os.environ.get("ROS_NAMESPACE"):  # set by roslaunch's ns=
         namespace = os.environ["ROS_NAMESPACE"]
     given_names = {"node": args.node_name, "namespace": namespace}
     try:
-        names = NodeNames(**{k: v for k, v in given_names.items() if v is not None})
+        return NodeNames(**{k: v for k, v in given_names.items() if v is not None})
     except ValidationError as e:
         raise ValidationError(
             "--node-name" if e.field == "node" else "--namespace", e.message
         ) from None
 
+
+def _serve(port: Any, args: argparse.Namespace, names: Any, how: str, where: str) -> None:
+    """Register the node and answer calls until it is shut down."""
+    from apomdp.server.ros1 import PolicyNode, start_node
+
+    master = args.master_uri or os.environ.get("ROS_MASTER_URI", "http://localhost:11311")
+    print(f"apomdp ros1: registering with the ROS master at {master}", file=sys.stderr)
+    rospy = start_node(names, args.master_uri, args.remappings)
+    node = PolicyNode(port, rospy, names)
+    print(
+        f"apomdp ros1: ready: serving {node.server.resolved_name} for session "
+        f"{port.session_id} ({how}; {where}); decisions on {node.decisions.resolved_name}",
+        file=sys.stderr,
+        flush=True,
+    )
+    rospy.spin()
+
+
+def cmd_ros1(args: argparse.Namespace) -> int:
+    """Serve ``<namespace>/get_action`` until the node is shut down."""
+    from apomdp.cli.server_cmds import check_front_end
+    from apomdp.server.ros1 import rospy_available
+    from apomdp.server.service import check_session_id
+
+    names = _names(args)
     config, given = _session_config(args)
+    check_front_end(
+        args, tuple(sorted(cli_name(k) for k in given - {"replan"})) if args.study else ()
+    )
+    if args.study is not None and args.background:
+        raise ValidationError("--background", "a study session re-plans as its study says")
     if args.session is not None:
         check_session_id(args.session, "--session")
     rospy_available()
+    if args.url is not None:
+        _ros1_remote(args, names, config, given)
+        return 0
+    from apomdp.server.ports import LocalPort
+    from apomdp.server.service import SessionService
+    from apomdp.server.store import Store, StoreError, default_db_path
+
     db = Path(args.db) if args.db else default_db_path()
     service = SessionService(
         Store(db, durable=args.durable), planner_threads=1, max_session_bytes=args.max_session_bytes
@@ -128,22 +162,33 @@ def cmd_ros1(args: argparse.Namespace) -> int:
                 if e.field == "session":
                     raise ValidationError("--session", e.message) from None
                 raise renamed(e) from None
-        master = args.master_uri or os.environ.get("ROS_MASTER_URI", "http://localhost:11311")
-        print(f"apomdp ros1: registering with the ROS master at {master}", file=sys.stderr)
-        rospy = start_node(names, args.master_uri, args.remappings)
-        node = PolicyNode(service, sid, rospy, names)
         steps = service.get(sid).steps
         how = f"resumed at step {steps}" if resumed else "new"
-        print(
-            f"apomdp ros1: ready: serving {node.server.resolved_name} for session {sid} ({how}; "
-            f"db {db}); decisions on {node.decisions.resolved_name}",
-            file=sys.stderr,
-            flush=True,
-        )
-        rospy.spin()
+        _serve(LocalPort(service, sid), args, names, how, f"db {db}")
     finally:
         service.close()
     return 0
+
+
+def _ros1_remote(
+    args: argparse.Namespace, names: Any, config: dict[str, Any], given: set[str]
+) -> None:
+    """``ros1 --url``: the session lives on a running service."""
+    from apomdp.cli.server_cmds import remote_session, token_of
+    from apomdp.client import Client
+    from apomdp.server.ports import RemotePort
+
+    with Client(args.url, token_of(args)) as client:
+        if args.study is not None:
+            port = RemotePort.participant(client, args.study, args.participant)
+            how = f"participant {args.participant} of study {args.study}"
+        else:
+            sid, resumed = remote_session(client, args, config, given)
+            port = RemotePort(client, sid)
+            how = "resumed" if resumed else "new"
+        status = port.status()
+        how += f", at step {status.steps}" if status.steps else ""
+        _serve(port, args, names, how, f"service {args.url}")
 
 
 def add_ros1_options(p: argparse.ArgumentParser) -> None:
@@ -152,11 +197,14 @@ def add_ros1_options(p: argparse.ArgumentParser) -> None:
     The node's names default to :class:`~apomdp.server.ros1.NodeNames`' (not imported here:
     ``--help`` stays light).
     """
+    from apomdp.cli.server_cmds import add_front_end_options
+
     add_options(p, Surface.SESSION, ROS1_FIXED, ROS1_DEFAULTS)
     p.add_argument(
         "--background", action="store_true", help="re-plan in the background (default: sync)"
     )
     add_db_option(p)
+    add_front_end_options(p)
     p.add_argument(
         "--session",
         default=None,

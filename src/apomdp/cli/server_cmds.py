@@ -53,7 +53,8 @@ def _non_negative_ms(text: str) -> float:
     return value
 
 
-def _token(args: argparse.Namespace) -> str | None:
+def token_of(args: argparse.Namespace) -> str | None:
+    """The bearer token: ``--token``, else ``$APOMDP_TOKEN`` (``None``: none)."""
     return args.token or os.environ.get(TOKEN_ENV) or None
 
 
@@ -164,7 +165,7 @@ def cmd_serve(args: argparse.Namespace) -> int:
     from apomdp.server.service import SessionService
     from apomdp.server.store import Store, default_db_path
 
-    token = _token(args)
+    token = token_of(args)
     check_exposure(args.host, token)
     db = Path(args.db) if args.db else default_db_path()
     sock = bind(args.host, args.port)
@@ -224,7 +225,7 @@ def cmd_conduct(args: argparse.Namespace) -> int:
         raise renamed(e) from None
     spec = scenario_spec(options["scenario"])
     workers = args.workers or (os.cpu_count() or 1)
-    with Client(args.url, _token(args), max_connections=workers) as client:
+    with Client(args.url, token_of(args), max_connections=workers) as client:
         client.health()
         with progress_bars() as bars:
             res = conduct(
@@ -250,41 +251,113 @@ def cmd_conduct(args: argparse.Namespace) -> int:
 
 
 # -------------------------------------------------------------------- interact
+def check_front_end(args: argparse.Namespace, verb_options: tuple[str, ...]) -> None:
+    """Check the front-end options of ``interact`` and ``ros1``: ``--study`` and
+    ``--participant`` together, only with ``--url``, and not with ``--session`` or session
+    knobs (a study session's configuration comes from its study)."""
+    if args.url is not None and getattr(args, "db", None) is not None:
+        raise ValidationError("--db", "the service at --url owns its store; leave --db out")
+    study, person = args.study is not None, args.participant is not None
+    if study != person:
+        raise ValidationError(
+            "--study" if person else "--participant", "give --study and --participant together"
+        )
+    if not study:
+        return
+    if args.url is None:
+        raise ValidationError(
+            "--study", "serves a participant's session of a running service: give its --url"
+        )
+    if args.session is not None:
+        raise ValidationError(
+            "--session", "the study names the participant's session; leave it out"
+        )
+    if verb_options:
+        raise ValidationError(
+            verb_options[0], "a study session's configuration comes from its study; leave it out"
+        )
+
+
+def _given_knobs(
+    args: argparse.Namespace, fixed: tuple[str, ...], defaults: dict[str, Any]
+) -> list[str]:
+    from apomdp.cli.options import options_from_args
+
+    given = options_from_args(args, Surface.SESSION, fixed, defaults).given
+    return sorted(f"--{k.replace('_', '-')}" for k in given)
+
+
+def remote_session(
+    client: Any, args: argparse.Namespace, config: dict[str, Any], given: set[str]
+) -> tuple[str, bool]:
+    """The session ``interact``/``ros1`` serve on a running service: ``--session`` resumed when
+    the service has it (its options must agree), else created (under that id); returns the id
+    and whether it was resumed."""
+    from apomdp.cli.ros1_cmds import disagreements
+    from apomdp.client import SessionNotFound
+    from apomdp.config.options import cli_name
+
+    if args.session is not None:
+        try:
+            stored = client.get(args.session)["config"]
+        except SessionNotFound:
+            pass
+        else:
+            differ = disagreements(stored, {k: config[k] for k in given})
+            if differ:
+                flags = ["--background" if k == "replan" else cli_name(k) for k in differ]
+                raise ValidationError(
+                    flags[0],
+                    f"session {args.session!r} on {args.url} was created with a different "
+                    f"configuration ({', '.join(flags)}); leave these out to resume it",
+                )
+            return str(args.session), True
+    from apomdp.client import RequestRejected
+
+    knobs = {k: v for k, v in config.items() if k != "scenario"}
+    if args.session is not None:
+        knobs["id"] = args.session
+    try:
+        return str(client.create_session(config["scenario"], **knobs)), False
+    except RequestRejected as e:
+        field, _, message = e.message.partition(": ")
+        raise renamed(ValidationError(field, message)) from None
+
+
 def cmd_interact(args: argparse.Namespace) -> int:
     """Play the user at the terminal."""
+    check_front_end(args, tuple(_given_knobs(args, INTERACT_FIXED, INTERACT_DEFAULTS))
+                    if args.study else ())  # fmt: skip
+    if args.url is not None:
+        return _interact_remote(args)
     from apomdp.cli.options import options_from_args
     from apomdp.server import interact
-    from apomdp.server.errors import NotFound
-    from apomdp.server.service import SessionService
+    from apomdp.server.service import SessionService, check_session_id
     from apomdp.server.store import Store, StoreError, default_db_path
 
     db = Path(args.db) if args.db else default_db_path()
+    options = options_from_args(args, Surface.SESSION, INTERACT_FIXED, INTERACT_DEFAULTS)
     if args.session:
-        given = options_from_args(args, Surface.SESSION, INTERACT_FIXED, INTERACT_DEFAULTS).given
-        if given - {"scenario"}:
-            raise ValidationError(
-                "--session",
-                "resumes a stored session with its own configuration; leave out "
-                + ", ".join(sorted(f"--{k.replace('_', '-')}" for k in given - {"scenario"})),
-            )
+        check_session_id(args.session, "--session")
     service = SessionService(Store(db), planner_threads=1, max_session_bytes=args.max_session_bytes)
     try:
-        if args.session:
+        if args.session and args.session in service.store.session_ids():
+            if options.given - {"scenario"}:
+                raise ValidationError(
+                    "--session",
+                    "resumes a stored session with its own configuration; leave out "
+                    + ", ".join(_given_knobs(args, INTERACT_FIXED, INTERACT_DEFAULTS)),
+                )
             service.restore([args.session])
             if args.session in service.restore_errors:
                 raise StoreError(service.restore_errors[args.session])
-            try:
-                service.get(args.session)
-            except NotFound:
-                raise NotFound("session", f"no session {args.session!r} in {db}") from None
             sid = args.session
         else:
-            options = options_from_args(args, Surface.SESSION, INTERACT_FIXED, INTERACT_DEFAULTS)
             config = options.given_values()
             config["scenario"] = scenario_spec(options["scenario"])
             config["replan"] = "background" if args.background else "sync"
             try:
-                sid = service.create(config)
+                sid = service.create(config, session_id=args.session)
             except ValidationError as e:
                 raise renamed(e) from None
         interact.run(service, sid, args.iterations)
@@ -293,10 +366,75 @@ def cmd_interact(args: argparse.Namespace) -> int:
     return 0
 
 
+def _interact_remote(args: argparse.Namespace) -> int:
+    """``interact --url``: the session lives on a running service."""
+    from apomdp.cli.options import options_from_args
+    from apomdp.client import Client
+    from apomdp.server import interact
+    from apomdp.server.ports import RemotePort
+
+    waited: list[str] = []
+
+    def wait(message: str) -> None:
+        if not waited:
+            print("the operator has paused the session; waiting until it is resumed (Ctrl-C "
+                  "quits)", flush=True)  # fmt: skip
+        waited.append(message)
+
+    with Client(args.url, token_of(args)) as client:
+        if args.study is None:
+            options = options_from_args(args, Surface.SESSION, INTERACT_FIXED, INTERACT_DEFAULTS)
+            config = options.given_values()
+            config["scenario"] = scenario_spec(options["scenario"])
+            config["replan"] = "background" if args.background else "sync"
+            sid, _ = remote_session(client, args, config, set(options.given))
+            interact.run(RemotePort(client, sid, wait), iterations=args.iterations)
+            return 0
+        while True:
+            port = RemotePort.participant(client, args.study, args.participant, wait=wait)
+            interact.run(port, iterations=args.iterations)
+            nxt = client.participant(args.study, args.participant)["next_session"]
+            if nxt is None or nxt == port.session_id or args.iterations is not None:
+                return 0
+            try:
+                answer = input(f"\nnext: session {nxt}; press Enter to start it, q to stop: ")
+            except (EOFError, KeyboardInterrupt):
+                return 0
+            if answer.strip().lower() in ("q", "quit", "exit"):
+                return 0
+
+
 #: Session knobs ``interact`` does not offer as options (``--background`` picks ``replan``).
 INTERACT_FIXED = ("replan", "spawn_key")
 #: Where ``interact``'s defaults differ from the service's.
 INTERACT_DEFAULTS = {"scenario": "real"}
+
+
+def add_front_end_options(p: argparse.ArgumentParser) -> None:
+    """``--url``, ``--token``, ``--study`` and ``--participant`` of ``interact`` and ``ros1``."""
+    p.add_argument(
+        "--url",
+        default=None,
+        help="serve a session of the running service at URL (e.g. http://127.0.0.1:8000), which "
+        "owns the store (the operator's console then sees it) (default: a store of this "
+        "process, --db)",
+    )
+    p.add_argument(
+        "--token", default=None, help=f"the service's bearer token (default: ${TOKEN_ENV})"
+    )
+    p.add_argument(
+        "--study",
+        default=None,
+        metavar="STUDY",
+        help="with --participant and --url: run the participant's next session of this study "
+        "(default: none)",
+    )
+    p.add_argument(
+        "--participant",
+        default=None,
+        metavar="ID",
+        help="the study's participant whose sessions to run (default: none)",
+    )
 
 
 def add_interact_options(p: argparse.ArgumentParser) -> None:
@@ -311,8 +449,9 @@ def add_interact_options(p: argparse.ArgumentParser) -> None:
         "--session",
         default=None,
         metavar="ID",
-        help="resume this stored session (default: a new session)",
+        help="resume this stored session, or create it under this id (default: a new session)",
     )
+    add_front_end_options(p)
     p.add_argument(
         "--iterations",
         type=_positive,

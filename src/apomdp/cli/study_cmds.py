@@ -21,24 +21,22 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
 from apomdp.cli.argtypes import int_at_least
+from apomdp.cli.server_cmds import TOKEN_ENV
 from apomdp.cli.verbs import summary
 from apomdp.errors import ValidationError
 
-#: The environment variable of the bearer token (as ``serve`` and ``conduct``).
-TOKEN_ENV = "APOMDP_TOKEN"
-
 
 def _client(args: argparse.Namespace) -> Any:
+    from apomdp.cli.server_cmds import token_of
     from apomdp.client import Client
 
-    return Client(args.url, args.token or os.environ.get(TOKEN_ENV) or None)
+    return Client(args.url, token_of(args))
 
 
 @contextmanager

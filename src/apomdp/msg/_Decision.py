@@ -9,7 +9,7 @@ import struct
 
 
 class Decision(genpy.Message):
-  _md5sum = "13714cb9be051fbeb9e1366435b6319a"
+  _md5sum = "677df14031b7a7d010badf74d4667c37"
   _type = "apomdp/Decision"
   _has_header = False  # flag to mark the presence of a Header object
   _full_text = """# One decision of an apomdp session: the user's observed state and the action chosen for it.
@@ -23,9 +23,16 @@ string action_name
 float64 reward           # model reward R(s, a) of the action at acting time
 float64 mean_entropy     # mean transition entropy H(T) at acting time
 uint32 policy_version    # version of the policy that chose the action (1 = the initial one)
+bool override            # an operator chose the action instead of the policy
+uint16 suggested_action  # the policy's own action
+float64 value_impact     # expected value impact sum P(s'|s,a) V(s') - V(s) (the SVR term)
+float64 info_bonus       # what the reward scheme adds to it (ISVR's entropy term, ...)
+string[] top_actions     # why: the best actions at the belief, best first
+float64[] top_values     # their values Q(b, a)
+bool complete            # the session is complete after this step (no more steps)
 """
-  __slots__ = ['session_id','step','observation','variables','action','action_name','reward','mean_entropy','policy_version']
-  _slot_types = ['string','uint32','uint16[]','string[]','uint16','string','float64','float64','uint32']
+  __slots__ = ['session_id','step','observation','variables','action','action_name','reward','mean_entropy','policy_version','override','suggested_action','value_impact','info_bonus','top_actions','top_values','complete']
+  _slot_types = ['string','uint32','uint16[]','string[]','uint16','string','float64','float64','uint32','bool','uint16','float64','float64','string[]','float64[]','bool']
 
   def __init__(self, *args, **kwds):
     """
@@ -35,7 +42,7 @@ uint32 policy_version    # version of the policy that chose the action (1 = the 
     changes.  You cannot mix in-order arguments and keyword arguments.
 
     The available fields are:
-       session_id,step,observation,variables,action,action_name,reward,mean_entropy,policy_version
+       session_id,step,observation,variables,action,action_name,reward,mean_entropy,policy_version,override,suggested_action,value_impact,info_bonus,top_actions,top_values,complete
 
     :param args: complete set of field values, in .msg order
     :param kwds: use keyword arguments corresponding to message field names
@@ -62,6 +69,20 @@ uint32 policy_version    # version of the policy that chose the action (1 = the 
         self.mean_entropy = 0.
       if self.policy_version is None:
         self.policy_version = 0
+      if self.override is None:
+        self.override = False
+      if self.suggested_action is None:
+        self.suggested_action = 0
+      if self.value_impact is None:
+        self.value_impact = 0.
+      if self.info_bonus is None:
+        self.info_bonus = 0.
+      if self.top_actions is None:
+        self.top_actions = []
+      if self.top_values is None:
+        self.top_values = []
+      if self.complete is None:
+        self.complete = False
     else:
       self.session_id = ''
       self.step = 0
@@ -72,6 +93,13 @@ uint32 policy_version    # version of the policy that chose the action (1 = the 
       self.reward = 0.
       self.mean_entropy = 0.
       self.policy_version = 0
+      self.override = False
+      self.suggested_action = 0
+      self.value_impact = 0.
+      self.info_bonus = 0.
+      self.top_actions = []
+      self.top_values = []
+      self.complete = False
 
   def _get_types(self):
     """
@@ -114,7 +142,21 @@ uint32 policy_version    # version of the policy that chose the action (1 = the 
         length = len(_x)
       buff.write(struct.Struct('<I%ss'%length).pack(length, _x))
       _x = self
-      buff.write(_get_struct_2dI().pack(_x.reward, _x.mean_entropy, _x.policy_version))
+      buff.write(_get_struct_2dIBH2d().pack(_x.reward, _x.mean_entropy, _x.policy_version, _x.override, _x.suggested_action, _x.value_impact, _x.info_bonus))
+      length = len(self.top_actions)
+      buff.write(_struct_I.pack(length))
+      for val1 in self.top_actions:
+        length = len(val1)
+        if python3 or type(val1) == unicode:
+          val1 = val1.encode('utf-8')
+          length = len(val1)
+        buff.write(struct.Struct('<I%ss'%length).pack(length, val1))
+      length = len(self.top_values)
+      buff.write(_struct_I.pack(length))
+      pattern = '<%sd'%length
+      buff.write(struct.Struct(pattern).pack(*self.top_values))
+      _x = self.complete
+      buff.write(_get_struct_B().pack(_x))
     except struct.error as se: self._check_types(struct.error("%s: '%s' when writing '%s'" % (type(se), str(se), str(locals().get('_x', self)))))
     except TypeError as te: self._check_types(ValueError("%s: '%s' when writing '%s'" % (type(te), str(te), str(locals().get('_x', self)))))
 
@@ -176,8 +218,36 @@ uint32 policy_version    # version of the policy that chose the action (1 = the 
         self.action_name = str[start:end]
       _x = self
       start = end
-      end += 20
-      (_x.reward, _x.mean_entropy, _x.policy_version,) = _get_struct_2dI().unpack(str[start:end])
+      end += 39
+      (_x.reward, _x.mean_entropy, _x.policy_version, _x.override, _x.suggested_action, _x.value_impact, _x.info_bonus,) = _get_struct_2dIBH2d().unpack(str[start:end])
+      self.override = bool(self.override)
+      start = end
+      end += 4
+      (length,) = _struct_I.unpack(str[start:end])
+      self.top_actions = []
+      for i in range(0, length):
+        start = end
+        end += 4
+        (length,) = _struct_I.unpack(str[start:end])
+        start = end
+        end += length
+        if python3:
+          val1 = str[start:end].decode('utf-8', 'rosmsg')
+        else:
+          val1 = str[start:end]
+        self.top_actions.append(val1)
+      start = end
+      end += 4
+      (length,) = _struct_I.unpack(str[start:end])
+      pattern = '<%sd'%length
+      start = end
+      s = struct.Struct(pattern)
+      end += s.size
+      self.top_values = s.unpack(str[start:end])
+      start = end
+      end += 1
+      (self.complete,) = _get_struct_B().unpack(str[start:end])
+      self.complete = bool(self.complete)
       return self
     except struct.error as e:
       raise genpy.DeserializationError(e)  # most likely buffer underfill
@@ -219,7 +289,21 @@ uint32 policy_version    # version of the policy that chose the action (1 = the 
         length = len(_x)
       buff.write(struct.Struct('<I%ss'%length).pack(length, _x))
       _x = self
-      buff.write(_get_struct_2dI().pack(_x.reward, _x.mean_entropy, _x.policy_version))
+      buff.write(_get_struct_2dIBH2d().pack(_x.reward, _x.mean_entropy, _x.policy_version, _x.override, _x.suggested_action, _x.value_impact, _x.info_bonus))
+      length = len(self.top_actions)
+      buff.write(_struct_I.pack(length))
+      for val1 in self.top_actions:
+        length = len(val1)
+        if python3 or type(val1) == unicode:
+          val1 = val1.encode('utf-8')
+          length = len(val1)
+        buff.write(struct.Struct('<I%ss'%length).pack(length, val1))
+      length = len(self.top_values)
+      buff.write(_struct_I.pack(length))
+      pattern = '<%sd'%length
+      buff.write(self.top_values.tostring())
+      _x = self.complete
+      buff.write(_get_struct_B().pack(_x))
     except struct.error as se: self._check_types(struct.error("%s: '%s' when writing '%s'" % (type(se), str(se), str(locals().get('_x', self)))))
     except TypeError as te: self._check_types(ValueError("%s: '%s' when writing '%s'" % (type(te), str(te), str(locals().get('_x', self)))))
 
@@ -282,8 +366,36 @@ uint32 policy_version    # version of the policy that chose the action (1 = the 
         self.action_name = str[start:end]
       _x = self
       start = end
-      end += 20
-      (_x.reward, _x.mean_entropy, _x.policy_version,) = _get_struct_2dI().unpack(str[start:end])
+      end += 39
+      (_x.reward, _x.mean_entropy, _x.policy_version, _x.override, _x.suggested_action, _x.value_impact, _x.info_bonus,) = _get_struct_2dIBH2d().unpack(str[start:end])
+      self.override = bool(self.override)
+      start = end
+      end += 4
+      (length,) = _struct_I.unpack(str[start:end])
+      self.top_actions = []
+      for i in range(0, length):
+        start = end
+        end += 4
+        (length,) = _struct_I.unpack(str[start:end])
+        start = end
+        end += length
+        if python3:
+          val1 = str[start:end].decode('utf-8', 'rosmsg')
+        else:
+          val1 = str[start:end]
+        self.top_actions.append(val1)
+      start = end
+      end += 4
+      (length,) = _struct_I.unpack(str[start:end])
+      pattern = '<%sd'%length
+      start = end
+      s = struct.Struct(pattern)
+      end += s.size
+      self.top_values = numpy.frombuffer(str[start:end], dtype=numpy.float64, count=length)
+      start = end
+      end += 1
+      (self.complete,) = _get_struct_B().unpack(str[start:end])
+      self.complete = bool(self.complete)
       return self
     except struct.error as e:
       raise genpy.DeserializationError(e)  # most likely buffer underfill
@@ -292,12 +404,18 @@ _struct_I = genpy.struct_I
 def _get_struct_I():
     global _struct_I
     return _struct_I
-_struct_2dI = None
-def _get_struct_2dI():
-    global _struct_2dI
-    if _struct_2dI is None:
-        _struct_2dI = struct.Struct("<2dI")
-    return _struct_2dI
+_struct_2dIBH2d = None
+def _get_struct_2dIBH2d():
+    global _struct_2dIBH2d
+    if _struct_2dIBH2d is None:
+        _struct_2dIBH2d = struct.Struct("<2dIBH2d")
+    return _struct_2dIBH2d
+_struct_B = None
+def _get_struct_B():
+    global _struct_B
+    if _struct_B is None:
+        _struct_B = struct.Struct("<B")
+    return _struct_B
 _struct_H = None
 def _get_struct_H():
     global _struct_H

@@ -25,6 +25,9 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from apomdp.core.spaces import StateSpace
+from apomdp.errors import ValidationError
+from apomdp.server.errors import Conflict
+from apomdp.server.ports import LocalPort, SessionPort
 from apomdp.server.service import SessionService
 from apomdp.server.views import SessionPopulation
 
@@ -33,6 +36,10 @@ Writer = Callable[[str], None]
 
 #: Answers that end the session loop (unless a variable has such a label).
 QUIT_WORDS = frozenset({"q", "quit", "exit"})
+#: Answers that undo the last report (unless a variable has such a label).
+UNDO_WORDS = frozenset({"u", "undo"})
+#: What :func:`ask_state` returns for an undo.
+UNDO: tuple[int, ...] = ()
 
 
 def _stdout(line: str) -> None:
@@ -68,6 +75,9 @@ class InteractSummary:
         The last reported state, with labels (``None`` if none yet).
     pending_action
         The robot's action whose outcome is not reported yet (``None`` if none).
+    top_value_share
+        Share of the reported states whose value is at least the third-best value, ties
+        included (``None`` if none yet).
     """
 
     session_id: str
@@ -81,6 +91,7 @@ class InteractSummary:
     learned_this_run: int = 0
     last_state: str | None = None
     pending_action: str | None = None
+    top_value_share: float | None = None
 
 
 def prompt_of(space: StateSpace, variable: int) -> str:
@@ -119,11 +130,12 @@ def _not_a_level(space: StateSpace, variable: int, answer: str) -> str:
 def ask_state(
     space: StateSpace, read: Reader, write: Writer, quit_words: frozenset[str] = QUIT_WORDS
 ) -> tuple[int, ...] | None:
-    """Ask for each variable's level until the answers are valid; ``None`` if the person quits.
+    """Ask for each variable's level until the answers are valid; ``None`` if the person quits,
+    :data:`UNDO` if they ask to undo the last report.
 
     An answer is a level number or, for a labelled variable, one of its labels (see
-    :func:`level_of_answer`); a label equal to a quit word counts as the label. End of input
-    and Ctrl-C count as quitting.
+    :func:`level_of_answer`); a label equal to a quit or undo word counts as the label. End of
+    input and Ctrl-C count as quitting.
     """
     levels = []
     for v in range(space.n_variables):
@@ -133,6 +145,8 @@ def ask_state(
             except (EOFError, KeyboardInterrupt):
                 write("")
                 return None
+            if answer not in (space.labels[v] or ()) and answer.lower() in UNDO_WORDS:
+                return UNDO
             if answer.lower() in quit_words and answer not in (space.labels[v] or ()):
                 return None
             level = level_of_answer(space, v, answer)
@@ -144,33 +158,49 @@ def ask_state(
 
 
 def run(
-    service: SessionService,
-    session_id: str,
+    target: SessionService | SessionPort,
+    session_id: str | None = None,
     iterations: int | None = None,
     read: Reader = input,
     write: Writer = _stdout,
 ) -> InteractSummary:
-    """Run the terminal loop on an existing session of ``service``.
+    """Run the terminal loop on an existing session.
 
     Parameters
     ----------
-    service
-        The session service (in-process; no HTTP).
+    target
+        The session: a :class:`~apomdp.server.ports.SessionPort` (e.g. a running service's
+        session over HTTP), or a session service in this process with ``session_id``.
     session_id
-        The session to drive (new or resumed).
+        The session of ``target`` when it is a service.
     iterations
         Stop after this many robot actions in this run, once the state after the last one
-        is reported (``None``: until the person quits).
+        is reported (``None``: until the person quits, or the session is complete).
     read, write
         Terminal input (``input``-like) and output (one line per call).
+
+    Notes
+    -----
+    ``u`` at a prompt undoes the last report (a mistyped state): the model rolls back exactly
+    and the state after the previous action is asked again. A session that is complete (its
+    study's length reached) ends the run; one the operator paused waits (over HTTP) until it is
+    resumed.
     """
-    status = service.get(session_id)
-    space = service.session(session_id).scenario.space
+    if isinstance(target, SessionService):
+        if session_id is None:
+            raise ValidationError("session", "required with a session service")
+        port: SessionPort = LocalPort(target, session_id)
+    else:
+        port = target
+    status = port.status()
+    space = status.space
     actions = status.actions
     write(
-        f"session {session_id} - scenario {status.scenario} "
-        f"({', '.join(status.variables)}; actions: {', '.join(actions)})"
+        f"session {port.session_id} - scenario {status.scenario} "
+        f"({', '.join(space.variables)}; actions: {', '.join(actions)})"
     )
+    if status.study is not None:
+        write(f"study {status.study}")
     if status.population is not None:
         write(population_line(status.population))
     pending = None if status.last_action is None else actions[status.last_action]
@@ -179,36 +209,61 @@ def run(
         at = f" at {space.format_state(last)}" if last is not None else ""
         did = f"the robot's pending action is {pending}" if pending else "no action pending"
         write(f"resuming after {status.steps} steps{at}; {did}")
-    write("Describe the user's state, one variable at a time; q quits.")
-    samples_before = service.model(session_id).samples
+    write("Describe the user's state, one variable at a time; u undoes the last report, q quits.")
+    samples_before = port.model().samples
+    steps = status.steps
     reports = done = 0
     while True:
         final = iterations is not None and done >= iterations
         write("")
         after = f" after {pending}" if pending else ""
-        write(f"step {status.steps + reports + 1}: how is the user{after}?")
+        write(f"step {steps + 1}: how is the user{after}?")
         obs = ask_state(space, read, write)
         if obs is None:
             break
-        reply = service.step(session_id, list(obs))
-        reports += 1
+        if obs == UNDO:
+            if steps == 0:
+                write("  nothing to undo yet")
+                continue
+            port.undo()
+            now = port.status()
+            write(f"  undone: step {steps} is removed (the model is as before it)")
+            steps, last = now.steps, now.last_observation
+            pending = None if now.last_action is None else actions[now.last_action]
+            reports, done = max(0, reports - 1), max(0, done - 1)
+            continue
+        try:
+            reply = port.step(list(obs))
+        except Conflict as e:
+            write(f"  {e.message}")
+            break
+        steps, reports = reply.step, reports + 1
         here = space.format_state(obs)
         if pending is not None and last is not None:
             write(f"  learned: {space.format_state(last)} --{pending}--> {here}")
         last, pending = obs, reply.action_name
+        if reply.complete:
+            write(f"the session is complete after {reply.step} steps (the robot's "
+                  f"{reply.action_name} is not carried out); thank you")  # fmt: skip
+            break
         if final:
             write(f"robot's next action: {reply.action_name} (not done: the run ends here)")
             break
-        write(f"robot: {reply.action_name}  (user at {here})")
+        why = reply.explanation
+        if why is not None and why.override:
+            write(f"robot: {reply.action_name}  (the operator's choice; the policy suggested "
+                  f"{actions[why.suggested]}; user at {here})")  # fmt: skip
+        else:
+            write(f"robot: {reply.action_name}  (user at {here})")
         write(
             f"  (policy v{reply.policy_version}, model reward {reply.reward:.3f}, "
             f"mean entropy {reply.mean_entropy:.3f} bits)"
         )
         done += 1
-    end = service.get(session_id)
-    model = service.model(session_id)
+    end = port.status()
+    model = port.model()
     summary = InteractSummary(
-        session_id,
+        port.session_id,
         reports,
         end.steps,
         end.top3_share,
@@ -219,6 +274,7 @@ def run(
         learned_this_run=model.samples - samples_before,
         last_state=None if last is None else space.format_state(last),
         pending_action=pending,
+        top_value_share=end.top_value_share,
     )
     write("")
     write(format_summary(summary))
@@ -250,6 +306,7 @@ def _many(n: int, what: str) -> str:
 def format_summary(s: InteractSummary) -> str:
     """The end-of-run summary, a few lines."""
     share = "-" if s.top3_share is None else f"{100 * s.top3_share:.1f}%"
+    top = "-" if s.top_value_share is None else f"{100 * s.top_value_share:.1f}%"
     lines = [
         f"summary of session {s.session_id}:",
         f"  this run       {_many(s.steps_this_run, 'state')} reported, "
@@ -263,6 +320,7 @@ def format_summary(s: InteractSummary) -> str:
         lines.append(f"  pending        {s.pending_action} (its outcome is the next report)")
     lines += [
         f"  top-3 share    {share} of the observed states were among the 3 most valuable",
+        f"  top-valued     {top} had a value among the three best (ties counted)",
         f"  mean entropy   {s.mean_entropy:.3f} bits",
         f"  counts learned {_many(s.samples, 'transition')} in "
         + _many(s.observed_cells, "(s, a, s') cell"),

@@ -68,6 +68,7 @@ def summary_of(
 
 def decision_of(result: StepResult, observation: Sequence[int], time_ns: int) -> Decision:
     """A recording's decision of a step's reply and the observation it answered."""
+    why = result.explanation
     return Decision(
         step=result.step,
         observation=tuple(int(v) for v in observation),
@@ -77,6 +78,13 @@ def decision_of(result: StepResult, observation: Sequence[int], time_ns: int) ->
         mean_entropy=result.mean_entropy,
         policy_version=result.policy_version,
         time_ns=time_ns,
+        override=why is not None and why.override,
+        suggested_action=None if why is None else why.suggested,
+        value_impact=0.0 if why is None else why.value_impact,
+        info_bonus=0.0 if why is None else why.info_bonus,
+        top_actions=() if why is None else tuple(why.actions[a] for a, _ in why.top),
+        top_values=() if why is None else tuple(v for _, v in why.top),
+        complete=result.complete,
     )
 
 

@@ -29,12 +29,12 @@ import re
 import threading
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Protocol
 
 from apomdp.errors import ApomdpError, MissingExtraError, ValidationError
+from apomdp.server.ports import SessionPort
 from apomdp.server.recording import decision_of, summary_of
-from apomdp.server.service import SessionService
-from apomdp.server.views import ModelSnapshot, SessionStatus, StepResult
+from apomdp.server.views import ModelSnapshot, StepResult
 from apomdp.storage.recordings import decision_message, model_message
 
 logger = logging.getLogger(__name__)
@@ -127,7 +127,20 @@ def decision_fields(
     return decision_message(session_id, list(variables), decision_of(r, observation, 0))
 
 
-def model_fields(status: SessionStatus, model: ModelSnapshot) -> dict[str, Any]:
+class _Progress(Protocol):
+    """What a model summary needs of a session's status."""
+
+    @property
+    def id(self) -> str: ...
+    @property
+    def steps(self) -> int: ...
+    @property
+    def mean_entropy(self) -> float: ...
+    @property
+    def policy_version(self) -> int: ...
+
+
+def model_fields(status: _Progress, model: ModelSnapshot) -> dict[str, Any]:
     """The fields of one ``apomdp/ModelSummary`` message (see ``ros/msg/ModelSummary.msg``):
     those of the recordings' model summaries (:func:`~apomdp.storage.recordings.model_message`).
 
@@ -142,31 +155,28 @@ class PolicyNode:
 
     Parameters
     ----------
-    service
-        The session service (owned by the caller, who closes it).
-    session_id
-        The session the node serves.
+    session
+        The session the node serves: of a service in this process, or of a running service
+        over HTTP (:mod:`apomdp.server.ports`).
     rospy
         The ``rospy`` module (see :func:`load_rospy`).
     names
         Where the node lives (the node must already be initialised under these names).
     """
 
-    def __init__(
-        self, service: SessionService, session_id: str, rospy: Any, names: NodeNames
-    ) -> None:
+    def __init__(self, session: SessionPort, rospy: Any, names: NodeNames) -> None:
         from apomdp.msg import Decision, ModelSummary
         from apomdp.srv import GetAction, GetActionResponse
 
-        self.service = service
-        self.session_id = session_id
+        self.session = session
+        self.session_id = session.session_id
         self.names = names
         self._rospy = rospy
         self._response = GetActionResponse
         self._decision_type = Decision
         self._model_type = ModelSummary
-        status = service.get(session_id)
-        self._variables = list(status.variables)
+        status = session.status()
+        self._variables = list(status.space.variables)
         self._version = status.policy_version
         self._lock = threading.Lock()
         self.decisions = rospy.Publisher("~decision", Decision, queue_size=100)
@@ -176,19 +186,19 @@ class PolicyNode:
 
     def publish_model(self) -> None:
         """Publish the learned model's summary on ``~model`` (latched)."""
-        status = self.service.get(self.session_id)
-        fields = model_fields(status, self.service.model(self.session_id))
+        fields = model_fields(self.session.status(), self.session.model())
         self.models.publish(self._model_type(**fields))
 
     def handle(self, request: Any) -> Any:
         """Answer one ``GetAction`` call: learn, commit, publish, reply with the action.
 
-        A malformed observation (or any refusal of the service) is raised as a
-        ``rospy.ServiceException`` carrying the one-line message; nothing is learned then.
+        A malformed observation (or any refusal of the service: a complete or paused session)
+        is raised as a ``rospy.ServiceException`` carrying the one-line message; nothing is
+        learned then.
         """
         observation = tuple(int(v) for v in request.observation)
         try:
-            r = self.service.step(self.session_id, observation)
+            r = self.session.step(observation)
         except ApomdpError as e:
             raise self._rospy.ServiceException(str(e)) from None
         self.decisions.publish(

@@ -22,6 +22,13 @@ Two channels:
     float64 mean_entropy     # the mean transition entropy H(T) at acting time
     uint32 policy_version    # the version of the policy that chose the action (1 = initial;
                              # 0 = not recorded)
+    bool override            # an operator chose the action instead of the policy
+    uint16 suggested_action  # the policy's own action (the action, where not recorded)
+    float64 value_impact     # the action's expected value impact sum P(s'|s,a) V(s') - V(s)
+    float64 info_bonus       # what the reward adds to it (ISVR's entropy term, ...)
+    string[] top_actions     # the best actions at the belief, best first (empty: not recorded)
+    float64[] top_values     # their values Q(b, a)
+    bool complete            # the session is complete after this step
 
 ``/apomdp/model`` (:data:`MODEL_TYPE`), one message at the first step, one at every step acting
 with a new policy version, and one for the final model::
@@ -83,6 +90,13 @@ string action_name
 float64 reward
 float64 mean_entropy
 uint32 policy_version
+bool override
+uint16 suggested_action
+float64 value_impact
+float64 info_bonus
+string[] top_actions
+float64[] top_values
+bool complete
 """
 
 #: ``ros2msg`` text of :data:`MODEL_TYPE`.
@@ -128,6 +142,11 @@ class Decision:
         recorded).
     time_ns
         Log (and publish) time in nanoseconds.
+    override, suggested_action, value_impact, info_bonus, top_actions, top_values
+        Why the action won (see :class:`~apomdp.server.views.Explanation`); where it is not
+        recorded (a simulated trial): no override, the action itself, zeros and no actions.
+    complete
+        Whether the session is complete after this step.
     """
 
     step: int
@@ -138,6 +157,13 @@ class Decision:
     mean_entropy: float
     policy_version: int
     time_ns: int
+    override: bool = False
+    suggested_action: int | None = None
+    value_impact: float = 0.0
+    info_bonus: float = 0.0
+    top_actions: tuple[str, ...] = ()
+    top_values: tuple[float, ...] = ()
+    complete: bool = False
 
 
 @dataclass(frozen=True)
@@ -292,7 +318,17 @@ def decision_message(
         "reward": float(d.reward),
         "mean_entropy": float(d.mean_entropy),
         "policy_version": _check(d.policy_version, _UINT32, f"{where}.policy_version"),
-    }
+        "override": bool(d.override),
+        "suggested_action": _check(
+            d.action if d.suggested_action is None else d.suggested_action, _UINT16,
+            f"{where}.suggested_action",
+        ),
+        "value_impact": float(d.value_impact),
+        "info_bonus": float(d.info_bonus),
+        "top_actions": list(d.top_actions),
+        "top_values": [float(v) for v in d.top_values],
+        "complete": bool(d.complete),
+    }  # fmt: skip
 
 
 def model_message(session_id: str, m: ModelSummary, where: str = "model") -> dict[str, Any]:
