@@ -95,10 +95,14 @@ def test_only_the_docs_the_schema_health_and_the_dashboard_shell_skip_the_token(
         "/v1/health", "/openapi.json", "/docs", "/redoc", "/static/docs/swagger-ui-bundle.js",
         "/static/docs/swagger-ui.css", "/static/docs/redoc.standalone.js",
         "/static/docs/favicon.png", "/ui", "/static/ui/dashboard.js", "/static/ui/dashboard.css",
+        "/ui/studies",
     }  # fmt: skip
     for path in PUBLIC_PATHS:
         assert http.get(path).status_code == 200, path
-    for path in ("/v1/sessions", "/v1/sessions/x", "/v1/sessions/x/model", "/docs/x", "/static/"):
+    assert http.get("/ui/studies/ward").status_code == 200  # a study page: the same shell
+    for path in ("/v1/sessions", "/v1/sessions/x", "/v1/sessions/x/model", "/docs/x", "/static/",
+                 "/v1/studies", "/v1/studies/ward", "/v1/studies/ward/export",
+                 "/v1/sessions/x/events"):  # fmt: skip
         r = http.get(path)
         assert r.status_code == 401 and r.json() == {
             "detail": "authorization: missing or invalid bearer token"

@@ -51,7 +51,8 @@ def test_enrolment_assigns_conditions_by_the_design_and_names_the_sessions(servi
         assert link is not None and (link.study, link.participant) == ("ward", f"P{k + 1:02d}")
     view = service.studies.get("ward")
     assert sorted(p.conditions[0] for p in view.participants) == ["isvr", "isvr", "svr", "svr"]
-    assert view.next_participant == "P01" and view.counts == {"waiting": 4, "running": 0, "done": 0}
+    assert view.next_participant == "P01"
+    assert view.counts == {"waiting": 4, "running": 0, "done": 0, "replaced": 0}
     assert view.next_assignment == spec.assignment(4)
 
 
@@ -109,6 +110,13 @@ def test_a_replacement_takes_the_replaced_participants_slot(service):
         service.studies.enrol("ward", "P01c", replaces="P01")
     nxt = service.studies.enrol("ward", "P03")
     assert nxt.slot == 2  # the slots of participants who replace nobody: 0, 1, then 2
+    # the replaced participant is withdrawn: not next, and its session takes no step
+    replaced = service.studies.participant("ward", "P01")
+    assert replaced.state == "replaced" and replaced.next_session is None
+    with pytest.raises(Conflict, match=r"^participant: P01 is replaced in ward"):
+        service.step("ward.P01.1", [1, 1, 1])
+    view = service.studies.get("ward")
+    assert view.counts["replaced"] == 1 and view.next_participant == "P02"
 
 
 def test_study_sessions_cannot_be_deleted(service):

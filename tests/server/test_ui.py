@@ -143,17 +143,21 @@ def test_the_sessions_page_lists_every_session(driver, server):
     cells = [td.text for td in row.find_elements("css selector", "td")]
     assert cells == [
         a,
+        "—",  # study, participant, condition: not in a study
+        "—",
+        "—",
+        "running",
         "real",
         "isvr",
         "2",
         str(info["policy_version"]),
         last.action_name,
         f"{info['mean_entropy']:.3f}",
-        f"{100 * info['top3_share']:.1f} %",
+        f"{100 * info['top_value_share']:.1f} %",  # ties counted (not the paper's t_3)
     ]
     other = driver.find_element("css selector", f'#sessions tr[data-session="{b}"]')
-    assert [td.text for td in other.find_elements("css selector", "td")][1:6] == [
-        "reduced", "isvr", "0", "1", "—"
+    assert [td.text for td in other.find_elements("css selector", "td")][4:10] == [
+        "pending", "reduced", "isvr", "0", "1", "—"
     ]  # fmt: skip
     assert not driver.find_element("id", "auth").is_displayed()
     link = row.find_element("css selector", "a")

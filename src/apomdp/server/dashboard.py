@@ -1,16 +1,21 @@
-"""The live dashboard: ``/ui`` (the sessions) and ``/ui/sessions/{id}`` (one session, live).
+"""The live dashboard and operator console: ``/ui`` (the sessions), ``/ui/sessions/{id}`` (one
+session, live, with the operator's controls), ``/ui/studies`` (the studies) and
+``/ui/studies/{name}`` (one study: its participants, enrolment, closing).
 
 The pages are static shells (plain HTML, one small vanilla script and a style sheet, shipped in
 this package under ``dashboard_files/`` and served from this server: nothing is loaded from
 elsewhere, so they work offline). They hold no session data and are served without the token
 (:data:`PUBLIC_PATHS`, :data:`PUBLIC_PREFIXES`); the script fetches the data from the API,
-``GET /v1/sessions``, ``/v1/sessions/{id}``, ``/v1/sessions/{id}/history?since=K`` (polled
-every second, asking only for the steps it does not have) and ``/v1/sessions/{id}/model``,
-and draws the charts itself (inline SVG and a canvas). On a server with a token the page asks
-for it once, keeps it in the tab's ``sessionStorage`` and sends it as
-``Authorization: Bearer ...``; without the right token it shows no data.
+``GET /v1/sessions``, ``/v1/sessions/{id}/history?since=K`` (polled every second, asking only
+for the steps it does not have), ``/v1/sessions/{id}/events`` (at most every 2 s),
+``/v1/sessions/{id}/model``, ``/v1/studies`` and ``/v1/studies/{name}``, posts the operator's
+actions (``/v1/sessions/{id}/pause``, ``.../override``, ``.../undo``, ...,
+``/v1/studies/{name}/participants``, ``.../close``), and draws the charts itself (inline SVG
+and a canvas). On a server with a token the page asks for it once, keeps it in the tab's
+``sessionStorage`` and sends it as ``Authorization: Bearer ...``; without the right token it
+shows no data and can do nothing.
 
-The pages forbid inline scripts and every other origin (``Content-Security-Policy``).
+The pages forbid inline scripts and styles and every other origin (``Content-Security-Policy``).
 
 This module also holds the response model of ``GET /v1/sessions/{id}/history``
 (:class:`HistoryResponse`).
@@ -33,6 +38,8 @@ from apomdp.server.views import SessionHistory
 
 UI_PATH = "/ui"
 SESSION_PAGE = "/ui/sessions/{session_id}"
+STUDIES_PATH = "/ui/studies"
+STUDY_PAGE = "/ui/studies/{name}"
 ASSET_PREFIX = "/static/ui"
 
 #: Headers of every dashboard file: nothing from another origin, no inline script, no framing.
@@ -55,9 +62,9 @@ STYLE = Asset(ASSET_PREFIX, "dashboard.css", "text/css; charset=utf-8")
 ASSETS = (SCRIPT, STYLE)
 
 #: The dashboard's paths served without the token (its pages and files hold no data).
-PUBLIC_PATHS = frozenset({UI_PATH, *(a.url for a in ASSETS)})
-#: Prefixes of public paths: one more path segment (a session's page) is public too.
-PUBLIC_PREFIXES = ("/ui/sessions/",)
+PUBLIC_PATHS = frozenset({UI_PATH, STUDIES_PATH, *(a.url for a in ASSETS)})
+#: Prefixes of public paths: one more path segment (a session's or a study's page) is public too.
+PUBLIC_PREFIXES = ("/ui/sessions/", "/ui/studies/")
 
 
 def read_file(name: str) -> bytes:
@@ -69,6 +76,8 @@ def install_dashboard(app: FastAPI) -> None:
     """Add the dashboard pages and their files to ``app`` (none appears in the schema)."""
     index = read_file("index.html").decode()
     session = read_file("session.html").decode()
+    studies = read_file("studies.html").decode()
+    study = read_file("study.html").decode()
 
     def page(template: str, request: Request) -> HTMLResponse:
         root = html.escape(str(request.scope.get("root_path", "")), quote=True)
@@ -85,6 +94,15 @@ def install_dashboard(app: FastAPI) -> None:
         # The same shell for any id (the script reads it from the address): whether a
         # session exists is data, told only to a request with the token.
         return page(session, request)
+
+    @app.get(STUDIES_PATH, include_in_schema=False)
+    def studies_page(request: Request) -> HTMLResponse:
+        return page(studies, request)
+
+    @app.get(STUDY_PAGE, include_in_schema=False)
+    def study_page(request: Request, name: str) -> HTMLResponse:
+        # As for a session: the same shell for any name, whether the study exists is data.
+        return page(study, request)
 
 
 # ----------------------------------------------------------- history (the API)

@@ -102,8 +102,9 @@ class StudySessionView:
 class ParticipantView:
     """A participant: enrolment, assignment and progress.
 
-    ``state``: ``waiting`` (no session started), ``running`` or ``done`` (every session complete
-    or excluded); ``next_session``: the session to run next (``None``: done).
+    ``state``: ``waiting`` (no session started), ``running``, ``done`` (every session complete
+    or excluded) or ``replaced`` (another participant took its slot: withdrawn);
+    ``next_session``: the session to run next (``None``: done or replaced).
     """
 
     participant: str
@@ -141,8 +142,8 @@ class StudyView:
 
     @property
     def counts(self) -> dict[str, int]:
-        """Participants by state (``waiting``, ``running``, ``done``)."""
-        out = {"waiting": 0, "running": 0, "done": 0}
+        """Participants by state (``waiting``, ``running``, ``done``, ``replaced``)."""
+        out = {"waiting": 0, "running": 0, "done": 0, "replaced": 0}
         for p in self.participants:
             out[p.state] += 1
         return out
@@ -165,6 +166,10 @@ class _Study:
 
     def next_slot(self) -> int:
         return sum(1 for p in self.participants.values() if p.record.replaces is None)
+
+    def replaced(self) -> set[str]:
+        """The participants someone replaces (withdrawn: their sessions take no more steps)."""
+        return {p.record.replaces for p in self.participants.values() if p.record.replaces}
 
 
 class StudyRegistry:
@@ -203,6 +208,11 @@ class StudyRegistry:
         def gate() -> None:
             if study.closed is not None:
                 raise Conflict("study", f"{link.study} is closed: its sessions take no more steps")
+            if link.participant in study.replaced():
+                raise Conflict(
+                    "participant", f"{link.participant} is replaced in {link.study}: its sessions "
+                    "take no more steps",
+                )  # fmt: skip
             p = study.participants.get(link.participant)
             for sid in () if p is None else p.sessions[: link.position - 1]:
                 s = self._session(sid)
@@ -374,7 +384,7 @@ class StudyRegistry:
             sid, condition, position, status.steps, state, op.excluded, op.finished
         )
 
-    def _participant_view(self, p: _Participant) -> ParticipantView:
+    def _participant_view(self, p: _Participant, replaced: bool = False) -> ParticipantView:
         sessions = tuple(
             self._session_view(sid, c, k)
             for k, (sid, c) in enumerate(zip(p.sessions, p.conditions, strict=True), start=1)
@@ -382,6 +392,8 @@ class StudyRegistry:
         left = [s for s in sessions if s.state != "complete" and s.excluded is None]
         started = any(s.steps for s in sessions)
         state = "done" if not left else ("running" if started else "waiting")
+        if replaced and left:
+            state, left = "replaced", []
         r = p.record
         return ParticipantView(
             r.participant, r.seq, r.slot, r.enrolled, r.replaces, p.conditions, sessions, state,
@@ -395,16 +407,20 @@ class StudyRegistry:
             p = study.participants.get(participant)
             if p is None:
                 raise NotFound("participant", f"no participant {participant!r} in {name}")
-        return self._participant_view(p)
+            replaced = participant in study.replaced()
+        return self._participant_view(p, replaced)
 
     def get(self, name: str) -> StudyView:
         """A study's status."""
         with self._lock:
             study = self._study(name)
             participants = list(study.participants.values())
+            replaced = study.replaced()
             slot = study.next_slot()
         spec = study.spec
-        views = tuple(self._participant_view(p) for p in participants)
+        views = tuple(
+            self._participant_view(p, p.record.participant in replaced) for p in participants
+        )
         waiting = [p.participant for p in views if p.state == "waiting"]
         scenario = (
             spec.scenario

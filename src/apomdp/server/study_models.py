@@ -78,7 +78,7 @@ class ParticipantResponse(BaseModel):
     replaces: str | None
     conditions: list[str] = Field(description="the conditions, in session order")
     sessions: list[StudySessionModel]
-    state: str = Field(description="waiting, running or done")
+    state: str = Field(description="waiting, running, done or replaced (withdrawn)")
     next_session: str | None = Field(description="the session to run next (null: done)")
 
 
@@ -101,6 +101,7 @@ class StudyResponse(BaseModel):
     waiting: int = Field(description="participants enrolled whose sessions have not started")
     running: int
     done: int
+    replaced: int = Field(0, description="participants withdrawn: another took their slot")
     created: float
     closed: float | None = Field(description="wall time it was closed (null: open)")
     participants: list[ParticipantResponse] = Field(description="in enrolment order")
@@ -123,6 +124,7 @@ class StudySummary(BaseModel):
     waiting: int
     running: int
     done: int
+    replaced: int = 0
     closed: float | None
 
 

@@ -1,13 +1,18 @@
-/* apomdp live dashboard: vanilla JavaScript, no dependencies, no build step.
+/* apomdp live dashboard and operator console: vanilla JavaScript, no dependencies, no build.
  *
- * Both pages are static shells; everything shown comes from the API, fetched with the
+ * Every page is a static shell; everything shown comes from the API, fetched with the
  * server's token (asked once, kept in this tab's sessionStorage, sent as a bearer token).
  *   /ui                 polls GET /v1/sessions every second;
  *   /ui/sessions/{id}   polls GET /v1/sessions/{id}/history?since=K every second (only the
- *                       steps it does not have yet), and GET /v1/sessions/{id}/model at most
- *                       every 2 s while steps come in.
+ *                       steps it does not have yet, plus the last one it has, to notice an
+ *                       undo), GET /v1/sessions/{id}/events at most every 2 s (and right
+ *                       after an operator action), GET /v1/sessions/{id}/model at most every
+ *                       2 s while steps come in; its operator panel POSTs the actions;
+ *   /ui/studies         polls GET /v1/studies every second;
+ *   /ui/studies/{name}  polls GET /v1/studies/{name} every second; enrols and closes.
  * Charts are drawn here: inline SVG for the time series, a canvas for the model's heatmap.
  * Text from the server is only ever set as text (textContent), never parsed as HTML.
+ * A button stays disabled while its request runs, so a double click sends it once.
  */
 (function () {
   "use strict";
@@ -17,6 +22,7 @@
   const TOKEN_KEY = "apomdp.token";
   const POLL_MS = 1000;
   const MODEL_MS = 2000;
+  const EVENTS_MS = 2000;
   const SVG_NS = "http://www.w3.org/2000/svg";
   const RAMP = ["#f7fbff", "#c6dbef", "#6baed6", "#2171b5", "#08306b"]; // as in the CSS legend
   const UNSEEN = "#eceff3";
@@ -38,25 +44,43 @@
     }
   }
 
-  async function api(path) {
+  /** The error text of a reply body: its `detail` ("field: message"), whatever its shape. */
+  function detailOf(body, status) {
+    const d = body && body.detail;
+    if (typeof d === "string") return d;
+    if (d !== undefined && d !== null) return JSON.stringify(d);
+    return "HTTP " + status;
+  }
+
+  /** A JSON request to the API (GET, or POST of `body` as JSON), with the stored token. */
+  async function api(path, method, body) {
     const headers = { Accept: "application/json" };
     const token = storedToken();
     if (token) headers.Authorization = "Bearer " + token;
+    const init = { method: method || "GET", headers: headers, cache: "no-store", credentials: "omit" };
+    if (init.method !== "GET") {
+      headers["Content-Type"] = "application/json";
+      init.body = JSON.stringify(body === undefined ? {} : body);
+    }
     let r;
     try {
-      r = await fetch(ROOT + path, { headers: headers, cache: "no-store", credentials: "omit" });
+      r = await fetch(ROOT + path, init);
     } catch (e) {
       throw new ApiError(0, "server unreachable; retrying");
     }
-    let body = null;
+    let reply = null;
     try {
-      body = await r.json();
+      reply = await r.json();
     } catch (e) {
-      body = null;
+      reply = null;
     }
     if (r.status === 401) throw new AuthNeeded(token ? "refused" : "needed");
-    if (!r.ok) throw new ApiError(r.status, (body && body.detail) || "HTTP " + r.status);
-    return body;
+    if (!r.ok) throw new ApiError(r.status, detailOf(reply, r.status));
+    return reply;
+  }
+
+  function post(path, body) {
+    return api(path, "POST", body);
   }
 
   // --------------------------------------------------------------- small DOM
@@ -102,17 +126,104 @@
     s.classList.toggle("error", !!bad);
   }
 
+  /** A message next to a control: the outcome of an action, or its error (in red). */
+  function say(node, text, bad) {
+    node.textContent = text || "";
+    node.classList.toggle("error", !!bad);
+    node.classList.toggle("ok", !bad && !!text);
+  }
+
+  /** A small coloured label: `kind` picks its colour (a state name: running, paused, ...). */
+  function pill(text, kind) {
+    return el("span", { class: "pill " + (kind || text) }, text);
+  }
+
+  /** Seconds as m:ss (h:mm:ss from an hour on). */
+  function duration(seconds) {
+    const t = Math.max(0, Math.floor(seconds || 0));
+    const h = Math.floor(t / 3600);
+    const m = Math.floor((t % 3600) / 60);
+    const ss = String(t % 60).padStart(2, "0");
+    return h ? h + ":" + String(m).padStart(2, "0") + ":" + ss : m + ":" + ss;
+  }
+
+  function date(at) {
+    return new Date(at * 1000).toLocaleString();
+  }
+
+  /** A session's state as the study page names it: pending, running, paused or complete. */
+  function sessionState(op, steps) {
+    if (op && op.complete) return "complete";
+    if (op && op.paused) return "paused";
+    return steps ? "running" : "pending";
+  }
+
+  /** The last path segment of this page's address (a session id, a study name). */
+  function lastSegment() {
+    const parts = window.location.pathname.split("/");
+    return decodeURIComponent(parts[parts.length - 1] || "");
+  }
+
+  function link(href, text) {
+    return el("a", { href: ROOT + href }, text);
+  }
+
+  const sessionHref = (id) => "/ui/sessions/" + encodeURIComponent(id);
+  const studyHref = (name) => "/ui/studies/" + encodeURIComponent(name);
+
+  /** The header's links between the pages (the current one marked). */
+  function fillNav() {
+    const nav = $("nav");
+    if (!nav) return;
+    const here = { sessions: "/ui", session: "/ui", studies: "/ui/studies", study: "/ui/studies" }[PAGE];
+    for (const [href, text] of [["/ui", "sessions"], ["/ui/studies", "studies"]]) {
+      const a = link(href, text);
+      if (href === here) a.setAttribute("aria-current", "page");
+      nav.appendChild(a);
+    }
+  }
+
   // ------------------------------------------------------------- token & loop
+  /** The running page's loop: refresh() polls now; authFailed(e) handles an action's 401. */
+  let app = { refresh: () => {}, authFailed: () => {} };
+
+  /**
+   * Runs fn() (one request) with setBusy(true) meanwhile, so its buttons stay disabled and a
+   * double click sends it once. Its error's detail is shown in `msg`; a 401 asks for the
+   * token. Returns fn's result, or null when it failed.
+   */
+  async function act(setBusy, msg, fn) {
+    setBusy(true);
+    try {
+      const out = await fn();
+      if (msg) say(msg, "", false);
+      return out;
+    } catch (e) {
+      if (e instanceof AuthNeeded) {
+        app.authFailed(e);
+        return null;
+      }
+      if (!(e instanceof ApiError)) throw e;
+      if (msg) say(msg, e.message, true);
+      return null;
+    } finally {
+      setBusy(false);
+    }
+  }
+
   /** Runs page.tick() every POLL_MS; on a 401 wipes the page's data and asks for the token. */
   function startPage(page) {
     let timer = null;
     let running = false;
+    let ticking = false;
+    let again = false;
     const form = $("auth-form");
     const forget = $("forget");
 
     async function loop() {
       timer = null;
       if (!running) return;
+      ticking = true;
       try {
         await page.tick();
         setStatus("live · " + new Date().toLocaleTimeString());
@@ -123,8 +234,27 @@
         }
         if (!(e instanceof ApiError)) throw e;
         setStatus(e.message, true);
+      } finally {
+        ticking = false;
       }
-      if (running) timer = window.setTimeout(loop, POLL_MS);
+      if (!running) return;
+      if (again) {
+        again = false;
+        timer = window.setTimeout(loop, 0);
+      } else {
+        timer = window.setTimeout(loop, POLL_MS);
+      }
+    }
+
+    /** Poll now (after an action), or right after the poll under way. */
+    function refresh() {
+      if (!running) return;
+      if (ticking) {
+        again = true;
+        return;
+      }
+      if (timer !== null) window.clearTimeout(timer);
+      loop();
     }
 
     function start() {
@@ -136,6 +266,7 @@
 
     function stop() {
       running = false;
+      again = false;
       if (timer !== null) window.clearTimeout(timer);
       timer = null;
     }
@@ -167,42 +298,325 @@
       window.sessionStorage.removeItem(TOKEN_KEY);
       askToken(false);
     });
+    app = { refresh: refresh, authFailed: (e) => askToken(e.message === "refused") };
     start();
   }
 
   // ============================================================ sessions page
   function sessionsPage() {
     const body = document.querySelector("#sessions tbody");
+    let shown = null; // the JSON of the rows drawn (redrawn only when it changes)
 
     function wipe() {
+      shown = null;
       clear(body);
       $("count").textContent = "";
       $("content").hidden = true;
     }
 
+    /** The study cells of a session: study (a link), participant, condition (order). */
+    function studyCells(tr, op) {
+      const st = op && op.study;
+      const cell = el("td", { class: "study" }, st ? null : "—");
+      if (st) cell.appendChild(link(studyHref(st.study), st.study));
+      tr.appendChild(cell);
+      tr.appendChild(el("td", { class: "participant" }, st ? st.participant : "—"));
+      tr.appendChild(el("td", { class: "condition" }, st ? st.condition + " (" + st.position + ")" : "—"));
+    }
+
+    function stateCell(s) {
+      const state = sessionState(s.operator, s.steps);
+      const cell = el("td", { class: "state-cell", "data-state": state });
+      cell.appendChild(pill(state));
+      if (s.operator && s.operator.excluded !== null) {
+        const x = pill("excluded");
+        x.setAttribute("title", s.operator.excluded);
+        cell.appendChild(document.createTextNode(" "));
+        cell.appendChild(x);
+      }
+      return cell;
+    }
+
+    function row(s) {
+      const tr = el("tr", { "data-session": s.id });
+      const idCell = el("td", { class: "id" });
+      idCell.appendChild(link(sessionHref(s.id), s.id));
+      tr.appendChild(idCell);
+      studyCells(tr, s.operator);
+      tr.appendChild(stateCell(s));
+      tr.appendChild(el("td", { class: "scenario" }, s.scenario));
+      tr.appendChild(el("td", { class: "reward" }, s.reward));
+      tr.appendChild(el("td", { class: "num steps" }, s.steps));
+      tr.appendChild(el("td", { class: "num policy" }, s.policy_version));
+      const last = s.last_action_name === null ? "—" : s.last_action_name;
+      tr.appendChild(el("td", { class: "action" }, last));
+      tr.appendChild(el("td", { class: "num entropy" }, fmt(s.mean_entropy, 3)));
+      tr.appendChild(el("td", { class: "num top3" }, pct(s.top_value_share)));
+      return tr;
+    }
+
     async function tick() {
       const rows = (await api("/v1/sessions")).sessions; // one request: the list has it all
-      clear(body);
-      for (const s of rows) {
-        const tr = el("tr", { "data-session": s.id });
-        const link = el("a", { href: ROOT + "/ui/sessions/" + encodeURIComponent(s.id) }, s.id);
-        const idCell = el("td", { class: "id" });
-        idCell.appendChild(link);
-        tr.appendChild(idCell);
-        tr.appendChild(el("td", { class: "scenario" }, s.scenario));
-        tr.appendChild(el("td", { class: "reward" }, s.reward));
-        tr.appendChild(el("td", { class: "num steps" }, s.steps));
-        tr.appendChild(el("td", { class: "num policy" }, s.policy_version));
-        const last = s.last_action_name === null ? "—" : s.last_action_name;
-        tr.appendChild(el("td", { class: "action" }, last));
-        tr.appendChild(el("td", { class: "num entropy" }, fmt(s.mean_entropy, 3)));
-        tr.appendChild(el("td", { class: "num top3" }, pct(s.top3_share)));
-        body.appendChild(tr);
+      const json = JSON.stringify(rows);
+      if (json !== shown) {
+        shown = json;
+        clear(body);
+        for (const s of rows) body.appendChild(row(s));
       }
       $("count").textContent = "(" + rows.length + ")";
       $("empty").hidden = rows.length > 0;
       $("content").hidden = false;
     }
+
+    return { tick: tick, wipe: wipe };
+  }
+
+  // ============================================================= studies pages
+  function studiesPage() {
+    const body = document.querySelector("#studies tbody");
+    let shown = null;
+
+    function wipe() {
+      shown = null;
+      clear(body);
+      $("count").textContent = "";
+      $("content").hidden = true;
+    }
+
+    function row(st) {
+      const tr = el("tr", { "data-study": st.name });
+      const name = el("td", { class: "id" });
+      name.appendChild(link(studyHref(st.name), st.name));
+      tr.appendChild(name);
+      tr.appendChild(el("td", { class: "design" }, st.design));
+      tr.appendChild(el("td", { class: "conditions" }, st.conditions.join(", ")));
+      tr.appendChild(el("td", { class: "num enrolled" }, st.enrolled + " / " + st.planned));
+      tr.appendChild(el("td", { class: "num waiting" }, st.waiting));
+      tr.appendChild(el("td", { class: "num running" }, st.running));
+      tr.appendChild(el("td", { class: "num done" }, st.done));
+      const state = el("td", { class: "open-state" });
+      const closed = st.closed !== null;
+      state.appendChild(pill(closed ? "closed" : "open"));
+      if (closed) state.setAttribute("title", "closed " + date(st.closed));
+      tr.appendChild(state);
+      return tr;
+    }
+
+    async function tick() {
+      const rows = (await api("/v1/studies")).studies;
+      const json = JSON.stringify(rows);
+      if (json !== shown) {
+        shown = json;
+        clear(body);
+        for (const st of rows) body.appendChild(row(st));
+      }
+      $("count").textContent = "(" + rows.length + ")";
+      $("empty").hidden = rows.length > 0;
+      $("content").hidden = false;
+    }
+
+    return { tick: tick, wipe: wipe };
+  }
+
+  function studyPage() {
+    const name = lastSegment();
+    $("study-name").textContent = name;
+    document.title = "apomdp · study " + name;
+    const base = "/v1/studies/" + encodeURIComponent(name);
+    const body = document.querySelector("#participants tbody");
+    let study = null;
+    let shown = null;
+    let busy = false;
+
+    function wipe() {
+      study = null;
+      shown = null;
+      clear(body);
+      clear($("study-facts"));
+      clear($("enrol-replaces"));
+      for (const id of ["study-description", "study-next", "study-assignment", "count", "study-state"]) {
+        $(id).textContent = "";
+      }
+      for (const id of ["enrol-message", "close-message"]) say($(id), "", false);
+      $("close-confirm").hidden = true;
+      $("content").hidden = true;
+      $("missing").hidden = true;
+    }
+
+    function fact(dl, term, value) {
+      dl.appendChild(el("dt", {}, term));
+      dl.appendChild(el("dd", {}, value));
+    }
+
+    function drawAbout(s) {
+      $("study-description").textContent = s.description || "No description.";
+      $("study-description").classList.toggle("muted", !s.description);
+      const st = $("study-state");
+      st.className = "pill " + (s.closed === null ? "open" : "closed");
+      st.textContent = s.closed === null ? "open" : "closed " + date(s.closed);
+      const dl = $("study-facts");
+      clear(dl);
+      fact(dl, "Design", s.design === "within" ? "within subjects" : "between subjects");
+      fact(dl, "Conditions", s.conditions.join(", "));
+      fact(dl, "Sessions per participant", String(s.sessions_per_participant));
+      fact(dl, "Session length", s.length);
+      fact(dl, "Scenario", s.scenario);
+      fact(dl, "Seed", String(s.seed));
+      fact(dl, "Questionnaires", s.questionnaires.length ? s.questionnaires.join(", ") : "none");
+      fact(dl, "Participants", s.enrolled + " of " + s.planned + " planned enrolled · " +
+        s.waiting + " waiting · " + s.running + " running · " + s.done + " done");
+      fact(dl, "Created", date(s.created));
+    }
+
+    function drawNext(s) {
+      const next = $("study-next");
+      clear(next);
+      if (s.next_participant === null) {
+        next.textContent = "Nobody enrolled is waiting.";
+      } else {
+        const p = s.participants.find((q) => q.participant === s.next_participant);
+        next.appendChild(document.createTextNode("Next to run: "));
+        next.appendChild(el("strong", { id: "next-participant" }, s.next_participant));
+        if (p && p.next_session) {
+          next.appendChild(document.createTextNode(" · session "));
+          next.appendChild(link(sessionHref(p.next_session), p.next_session));
+        }
+      }
+      $("study-assignment").textContent =
+        s.closed !== null || !s.next_assignment.length
+          ? "Closed: no more enrolments."
+          : "The next participant enrolled gets: " + s.next_assignment.join(" → ");
+    }
+
+    /** One row per session; the participant's cells span its sessions' rows. */
+    function participantRows(p) {
+      const out = [];
+      const span = String(Math.max(1, p.sessions.length));
+      p.sessions.forEach((ss, k) => {
+        const tr = el("tr", { "data-participant": p.participant, "data-session": ss.id });
+        if (study.next_participant === p.participant) tr.classList.add("next");
+        if (k === 0) {
+          const who = el("td", { class: "participant", rowspan: span }, p.participant);
+          if (p.replaces !== null) who.appendChild(el("span", { class: "replaces" }, "replaces " + p.replaces));
+          tr.appendChild(who);
+          const state = el("td", { class: "pstate", rowspan: span, "data-state": p.state });
+          state.appendChild(pill(p.state));
+          tr.appendChild(state);
+        }
+        tr.appendChild(el("td", { class: "num order" }, ss.position));
+        const sc = el("td", { class: "id session" });
+        sc.appendChild(link(sessionHref(ss.id), ss.id));
+        tr.appendChild(sc);
+        tr.appendChild(el("td", { class: "condition" }, ss.condition));
+        const of = study.max_steps === null ? "" : " / " + study.max_steps;
+        tr.appendChild(el("td", { class: "num steps" }, ss.steps + of));
+        const state = el("td", { class: "sstate", "data-state": ss.state });
+        state.appendChild(pill(ss.state));
+        if (ss.finished !== null) state.appendChild(el("span", { class: "why-note" }, " finished: " + ss.finished));
+        tr.appendChild(state);
+        const ex = el("td", { class: "excluded" + (ss.excluded === null ? " muted" : "") }, ss.excluded === null ? "—" : ss.excluded);
+        tr.appendChild(ex);
+        out.push(tr);
+      });
+      return out;
+    }
+
+    /** The enrolled participants a new one may replace (keeping the choice made). */
+    function fillReplaces(s) {
+      const sel = $("enrol-replaces");
+      const keep = sel.value;
+      clear(sel);
+      sel.appendChild(el("option", { value: "" }, "nobody (a new slot)"));
+      for (const p of s.participants) sel.appendChild(el("option", { value: p.participant }, p.participant));
+      sel.value = s.participants.some((p) => p.participant === keep) ? keep : "";
+    }
+
+    function render() {
+      const closed = !study || study.closed !== null;
+      $("enrol-add").disabled = busy || closed;
+      $("enrol-id").disabled = closed;
+      $("enrol-replaces").disabled = closed;
+      $("close-study").disabled = busy || closed;
+      $("close-study").textContent = study && study.closed !== null ? "Closed" : "Close study…";
+      $("close-yes").disabled = busy;
+      if (closed) $("close-confirm").hidden = true;
+    }
+
+    function setBusy(b) {
+      busy = b;
+      render();
+    }
+
+    function draw(s) {
+      study = s;
+      const json = JSON.stringify(s);
+      if (json === shown) return;
+      shown = json;
+      drawAbout(s);
+      drawNext(s);
+      fillReplaces(s);
+      clear(body);
+      for (const p of s.participants) for (const tr of participantRows(p)) body.appendChild(tr);
+      $("count").textContent = "(" + s.participants.length + ")";
+      $("empty").hidden = s.participants.length > 0;
+      render();
+    }
+
+    async function tick() {
+      let s;
+      try {
+        s = await api(base);
+      } catch (e) {
+        if (e instanceof ApiError && e.status === 404) {
+          wipe();
+          $("missing-message").textContent = e.message;
+          $("missing").hidden = false;
+          return;
+        }
+        throw e;
+      }
+      $("missing").hidden = true;
+      $("content").hidden = false;
+      draw(s);
+    }
+
+    $("enrol-form").addEventListener("submit", async (ev) => {
+      ev.preventDefault();
+      if (busy) return;
+      const input = $("enrol-id");
+      const id = input.value.trim();
+      const msg = $("enrol-message");
+      if (!id) {
+        say(msg, "participant: enter an id", true);
+        return;
+      }
+      const replaces = $("enrol-replaces").value;
+      const request = replaces ? { participant: id, replaces: replaces } : { participant: id };
+      const p = await act(setBusy, msg, () => post(base + "/participants", request));
+      if (p === null) return;
+      input.value = "";
+      $("enrol-replaces").value = "";
+      const sessions = p.sessions.map((x) => x.id).join(", ");
+      const who = p.participant + (p.replaces ? " (replacing " + p.replaces + ")" : "");
+      say(msg, "Enrolled " + who + ": " + p.conditions.join(" → ") + " (" + sessions + ")", false);
+      app.refresh();
+    });
+    $("close-study").addEventListener("click", () => {
+      $("close-text").textContent =
+        "Close " + name + "? No more participants can enrol, and its sessions take no more steps.";
+      $("close-confirm").hidden = false;
+    });
+    $("close-no").addEventListener("click", () => {
+      $("close-confirm").hidden = true;
+    });
+    $("close-yes").addEventListener("click", async () => {
+      if (busy) return;
+      const s = await act(setBusy, $("close-message"), () => post(base + "/close"));
+      $("close-confirm").hidden = true;
+      if (s === null) return;
+      say($("close-message"), "Closed " + s.name + ".", false);
+      draw(s);
+    });
 
     return { tick: tick, wipe: wipe };
   }
@@ -374,34 +788,337 @@
     }
   }
 
+  // ========================================================= operator console
+  const EVENT_NAMES = {
+    annotation: "note",
+    pause: "pause",
+    resume: "resume",
+    override: "override",
+    cancel_override: "override cancelled",
+    undo: "undo",
+    exclude: "exclude",
+    include: "include",
+    finish: "finish",
+  };
+
+  /**
+   * The session page's operator panel, annotations and events. `view` gives the page's
+   * state: meta() (the latest history reply), last() (the last step's record) and
+   * labelled(obs) (a state by its labels).
+   */
+  function operatorConsole(base, view) {
+    let operator = null; // the latest operator state, from a poll or an action's reply
+    let events = [];
+    let eventsAt = 0; // when the events were last fetched (0: fetch at the next poll)
+    let epoch = 0; // bumped by every action: a poll started before it is not applied
+    let busy = false;
+    let noting = false;
+    let undoFor = null; // the step the open undo confirmation removes
+
+    function wipe() {
+      operator = null;
+      events = [];
+      eventsAt = 0;
+      undoFor = null;
+      clear(document.querySelector("#events tbody"));
+      clear($("op-action"));
+      for (const id of ["op-state", "op-pending-name", "op-excluded-reason", "events-count"]) {
+        $(id).textContent = "";
+      }
+      for (const id of ["op-message", "note-message"]) say($(id), "", false);
+      $("undo-confirm").hidden = true;
+      $("finish-confirm").hidden = true;
+    }
+
+    /** Once the actions are known: the override's choices. */
+    function setup(actions) {
+      const sel = $("op-action");
+      clear(sel);
+      actions.forEach((name) => sel.appendChild(el("option", { value: name }, name)));
+    }
+
+    function steps() {
+      const m = view.meta();
+      return m ? m.steps : 0;
+    }
+
+    /** Every control's label and whether it applies now (nothing runs twice while busy). */
+    function render() {
+      const op = operator;
+      if (!op) return;
+      const n = steps();
+      const state = sessionState(op, n);
+      const done = op.complete;
+      const st = $("op-state");
+      st.className = "pill " + state;
+      st.textContent = state;
+      $("op-excluded-pill").hidden = op.excluded === null;
+      const pause = $("op-pause");
+      pause.textContent = op.paused ? "Resume" : "Pause";
+      pause.classList.toggle("resume", op.paused);
+      pause.disabled = busy || done;
+      $("op-pause-note").textContent = done
+        ? "The session is complete: it takes no more steps."
+        : op.paused
+          ? "Paused: the robot's steps are refused (409) until you resume."
+          : "While paused the robot's steps are refused (409).";
+      $("op-action").disabled = busy || done;
+      $("op-override").disabled = busy || done;
+      const pending = op.pending_override !== null;
+      $("op-pending").hidden = !pending;
+      $("op-pending-name").textContent = pending ? op.pending_override_name : "";
+      $("op-cancel").disabled = busy || done;
+      $("op-undo").disabled = busy || done || n === 0;
+      // the confirmation names the step it removes: a new step (or another undo) voids it
+      if (undoFor !== null && (undoFor !== n || done)) closeUndo("The steps changed meanwhile: undo again if needed.");
+      $("undo-yes").disabled = busy;
+      const excluded = op.excluded !== null;
+      $("op-excluded").hidden = !excluded;
+      $("op-excluded-reason").textContent = excluded ? op.excluded : "";
+      $("op-reason").hidden = excluded;
+      $("op-exclude").hidden = excluded;
+      $("op-exclude").disabled = busy;
+      $("op-include").disabled = busy;
+      $("op-finish").disabled = busy || done;
+      $("op-finish-reason").disabled = done;
+      $("finish-yes").disabled = busy;
+      if (done) $("finish-confirm").hidden = true;
+      $("note-add").disabled = noting;
+    }
+
+    /** An operator state from a poll started at `at` (an epoch): dropped if an action came since. */
+    function polled(op, at) {
+      if (at !== epoch || busy) return;
+      operator = op;
+      render();
+    }
+
+    function setBusy(b) {
+      busy = b;
+      render();
+    }
+
+    /** POST an operator action; its reply's state is shown at once, then the page polls. */
+    async function run(path, body) {
+      const reply = await act(setBusy, $("op-message"), () => post(base + path, body));
+      epoch += 1;
+      if (reply === null) return null;
+      operator = reply.operator;
+      events.push(reply.event);
+      eventsAt = 0;
+      drawEvents();
+      render();
+      app.refresh();
+      return reply;
+    }
+
+    /** An action's outcome, next to the controls. */
+    function tell(text) {
+      say($("op-message"), text, false);
+    }
+
+    // --------------------------------------------------------------- events
+    function detailText(e) {
+      const d = e.detail || {};
+      switch (e.kind) {
+        case "annotation":
+          return d.text;
+        case "pause":
+          return "steps refused until resumed";
+        case "resume":
+          return "steps accepted again";
+        case "override":
+          return "the next step answers " + d.action_name;
+        case "cancel_override":
+          return "the next step answers the policy's action";
+        case "undo":
+          return "removed step " + d.step + ": " + view.labelled(d.observation) + " → " + d.action_name;
+        case "exclude":
+          return d.reason;
+        case "include":
+          return "back in the analysis";
+        case "finish":
+          return d.reason;
+        default:
+          return JSON.stringify(d);
+      }
+    }
+
+    function drawEvents() {
+      const body = document.querySelector("#events tbody");
+      clear(body);
+      for (const e of events.slice().reverse()) {
+        const tr = el("tr", { "data-seq": String(e.seq), "data-kind": e.kind });
+        tr.appendChild(el("td", { class: "time" }, clock(e.at)));
+        tr.appendChild(el("td", { class: "num step" }, e.step));
+        const kind = el("td", { class: "kind" });
+        kind.appendChild(pill(EVENT_NAMES[e.kind] || e.kind, "ev-" + e.kind));
+        tr.appendChild(kind);
+        tr.appendChild(el("td", { class: "detail" }, detailText(e)));
+        body.appendChild(tr);
+      }
+      if (!events.length) {
+        const tr = el("tr");
+        tr.appendChild(el("td", { colspan: "4", class: "muted" }, "No notes or operator actions yet."));
+        body.appendChild(tr);
+      }
+      $("events-count").textContent = "(" + events.length + ")";
+    }
+
+    /**
+     * At a poll started at `at` (mark()'s epoch then): the operator state of the history
+     * reply, and the events every EVENTS_MS (or at once after an action).
+     */
+    async function tick(op, at) {
+      polled(op, at);
+      const now = Date.now();
+      if (now - eventsAt < EVENTS_MS) return;
+      eventsAt = now;
+      const reply = await api(base + "/events");
+      if (at !== epoch) return; // an action's own reply is newer
+      const changed = JSON.stringify(reply.events) !== JSON.stringify(events);
+      events = reply.events;
+      if (changed || !document.querySelector("#events tbody").firstChild) drawEvents();
+      polled(reply.operator, at);
+    }
+
+    // ------------------------------------------------------------- controls
+    function closeUndo(text) {
+      undoFor = null;
+      $("undo-confirm").hidden = true;
+      if (text) say($("op-message"), text, false);
+    }
+
+    $("op-pause").addEventListener("click", async () => {
+      if (busy || !operator) return;
+      const resume = operator.paused;
+      const r = await run(resume ? "/resume" : "/pause");
+      if (r) tell(resume ? "Resumed: steps are accepted again." : "Paused: the robot's steps are refused.");
+    });
+    $("op-override").addEventListener("click", async () => {
+      if (busy) return;
+      const name = $("op-action").value;
+      const r = await run("/override", { action: name });
+      if (r) tell("The next step answers " + r.operator.pending_override_name + ".");
+    });
+    $("op-cancel").addEventListener("click", async () => {
+      if (busy) return;
+      if (await run("/override/cancel")) tell("Override cancelled: the policy chooses again.");
+    });
+    $("op-undo").addEventListener("click", () => {
+      const last = view.last();
+      if (!last) return;
+      undoFor = steps();
+      $("undo-text").textContent =
+        "Remove step " + last.step + " (" + view.labelled(last.observation) + " → " + last.action_name +
+        ")? The model goes back to before it; the robot reports that state again.";
+      $("undo-confirm").hidden = false;
+    });
+    $("undo-no").addEventListener("click", () => closeUndo(""));
+    $("undo-yes").addEventListener("click", async () => {
+      if (busy || undoFor === null) return;
+      const r = await run("/undo");
+      closeUndo("");
+      if (r) tell("Removed step " + r.event.detail.step + ".");
+    });
+    $("op-exclude").addEventListener("click", async () => {
+      if (busy) return;
+      const r = await run("/exclude", { reason: $("op-reason").value.trim() });
+      if (r) {
+        $("op-reason").value = "";
+        tell("Excluded from the analysis.");
+      }
+    });
+    $("op-include").addEventListener("click", async () => {
+      if (busy) return;
+      if (await run("/include")) tell("Included in the analysis again.");
+    });
+    $("op-finish").addEventListener("click", () => {
+      const reason = $("op-finish-reason").value.trim();
+      $("finish-text").textContent =
+        "End this session now" + (reason ? " (" + reason + ")" : "") + "? It takes no more steps.";
+      $("finish-confirm").hidden = false;
+    });
+    $("finish-no").addEventListener("click", () => {
+      $("finish-confirm").hidden = true;
+    });
+    $("finish-yes").addEventListener("click", async () => {
+      if (busy) return;
+      const reason = $("op-finish-reason").value.trim();
+      const r = await run("/finish", reason ? { reason: reason } : {});
+      $("finish-confirm").hidden = true;
+      if (r) {
+        $("op-finish-reason").value = "";
+        tell("Session ended: " + r.event.detail.reason + ".");
+      }
+    });
+    $("note-form").addEventListener("submit", async (ev) => {
+      ev.preventDefault();
+      if (noting) return;
+      const input = $("note-text");
+      const text = input.value.trim();
+      if (!text) return;
+      const setNoting = (b) => {
+        noting = b;
+        $("note-add").disabled = b;
+      };
+      const reply = await act(setNoting, $("note-message"), () => post(base + "/annotations", { text: text }));
+      epoch += 1;
+      if (reply === null) return;
+      if (input.value.trim() === text) input.value = "";
+      operator = reply.operator;
+      events.push(reply.event);
+      eventsAt = 0;
+      drawEvents();
+      render();
+      say($("note-message"), "Noted at step " + reply.event.step + ".", false);
+    });
+
+    return { wipe: wipe, setup: setup, tick: tick, mark: () => epoch };
+  }
+
   // ============================================================= session page
   function sessionPage() {
-    const parts = window.location.pathname.split("/");
-    const sid = decodeURIComponent(parts[parts.length - 1] || "");
+    const sid = lastSegment();
     $("session-id").textContent = sid;
     document.title = "apomdp · session " + sid;
     const base = "/v1/sessions/" + encodeURIComponent(sid);
     let meta = null; // the latest history reply (without its records)
     let records = [];
     let model = null;
-    let modelSteps = -1;
+    let modelKey = null;
     let modelAt = 0;
-    let drawn = -1;
+    let drawn = null;
+    let studyLine = null; // what the study line shows (rebuilt only when it changes)
+    const operator = operatorConsole(base, {
+      meta: () => meta,
+      last: () => (records.length ? records[records.length - 1] : null),
+      labelled: (obs) => labelledState(obs),
+    });
+
+    const CARDS = [
+      "card-steps", "card-state", "card-action", "card-reward", "card-cumreward", "card-entropy",
+      "card-plan-age", "card-policy", "card-top3", "card-value",
+    ];
 
     function wipe() {
       meta = null;
       records = [];
       model = null;
-      modelSteps = -1;
-      drawn = -1;
-      for (const id of ["chart-state", "chart-actions", "chart-entropy", "chart-value", "model-view"]) {
+      modelKey = null;
+      drawn = null;
+      for (const id of ["chart-state", "chart-actions", "chart-entropy", "chart-value", "model-view", "why-chart", "study-line"]) {
         clear($(id));
       }
       clear(document.querySelector("#recent tbody"));
       clear($("model-action"));
-      for (const id of ["card-steps", "card-policy", "card-action", "card-entropy", "card-top3", "card-value", "meta", "model-info"]) {
+      for (const id of [...CARDS, "meta", "model-info", "why-summary", "why-terms"]) {
         $(id).textContent = "";
       }
+      $("card-override").hidden = true;
+      $("study-line").hidden = true;
+      studyLine = null;
+      operator.wipe();
       $("content").hidden = true;
       $("missing").hidden = true;
     }
@@ -415,66 +1132,126 @@
       return obs.map((lv, v) => meta.variables[v].name + "=" + level(v, lv)).join(", ");
     }
 
+    /** A state by its variables' names and level labels: "satisfaction 2 · distance far". */
+    function labelledState(obs) {
+      if (!meta || !obs) return "—";
+      return obs.map((lv, v) => meta.variables[v].name + " " + level(v, lv)).join(" · ");
+    }
+
     function compactState(obs) {
       return obs.map((lv, v) => level(v, lv)).join("·");
     }
 
-    async function tick() {
-      let reply;
+    /**
+     * The history up to now. Asks from the step before the last one held: if that one comes
+     * back changed (an undo, then a new step; or a session made anew under this id), the
+     * steps held are dropped and fetched again.
+     */
+    async function fetchHistory() {
       for (;;) {
-        const since = records.length ? records[records.length - 1].step : 0;
-        try {
-          reply = await api(base + "/history?since=" + since);
-        } catch (e) {
-          if (e instanceof ApiError && e.status === 404) {
-            wipe();
-            $("missing-message").textContent = e.message;
-            $("missing").hidden = false;
-            return;
+        const last = records.length ? records[records.length - 1] : null;
+        const since = last ? last.step - 1 : 0;
+        const reply = await api(base + "/history?since=" + since);
+        let fresh = reply.records;
+        if (last) {
+          const head = fresh[0];
+          if (!head || head.step !== last.step || head.at !== last.at) {
+            records = [];
+            continue;
           }
-          throw e;
+          fresh = fresh.slice(1);
         }
-        if (reply.steps < since) {
-          records = []; // the session was ended and made anew under this id
-          continue;
+        records = records.concat(fresh);
+        if (!fresh.length || records[records.length - 1].step >= reply.steps) return reply;
+      }
+    }
+
+    async function tick() {
+      const at = operator.mark(); // an action answered during this poll outdates its state
+      let reply;
+      try {
+        reply = await fetchHistory();
+      } catch (e) {
+        if (e instanceof ApiError && e.status === 404) {
+          wipe();
+          $("missing-message").textContent = e.message;
+          $("missing").hidden = false;
+          return;
         }
-        records = records.concat(reply.records);
-        if (!reply.records.length || records[records.length - 1].step >= reply.steps) break;
+        throw e;
       }
       $("missing").hidden = true;
       const fresh = meta === null;
       meta = reply;
-      if (fresh) setupModelControls();
+      if (fresh) setupControls();
+      const last = records.length ? records[records.length - 1] : null;
+      const key = meta.steps + ":" + (last ? last.at : 0); // what the drawing shows
       const now = Date.now();
-      if (model === null || (modelSteps !== meta.steps && now - modelAt >= MODEL_MS)) {
+      if (model === null || (modelKey !== key && now - modelAt >= MODEL_MS)) {
         modelAt = now;
-        modelSteps = meta.steps;
+        modelKey = key;
         model = await api(base + "/model");
         drawModel();
       }
-      if (drawn !== meta.steps) {
-        drawn = meta.steps;
+      if (drawn !== key) {
+        drawn = key;
         $("content").hidden = false;
         drawAll();
       }
+      drawStudyLine();
+      await operator.tick(meta.operator, at);
     }
 
-    function setupModelControls() {
+    function setupControls() {
       const sel = $("model-action");
       clear(sel);
       meta.actions.forEach((name, a) => sel.appendChild(el("option", { value: String(a) }, name)));
       const big = meta.variables.reduce((n, v) => n * v.levels, 1) > 48;
       $("model-visited").checked = big;
+      operator.setup(meta.actions);
+    }
+
+    /** The session's place in its study: study, participant, condition, order, progress. */
+    function drawStudyLine() {
+      const line = $("study-line");
+      const op = meta.operator;
+      const st = op && op.study;
+      line.hidden = !st;
+      if (!st) return;
+      const shows = JSON.stringify([op, meta.steps]);
+      if (shows === studyLine) return; // (a link rebuilt under the pointer would lose a click)
+      studyLine = shows;
+      clear(line);
+      const add = (label, value, cls) => {
+        const item = el("span", { class: "item" + (cls ? " " + cls : "") });
+        item.appendChild(el("span", { class: "label" }, label));
+        if (typeof value === "string") item.appendChild(document.createTextNode(value));
+        else item.appendChild(value);
+        line.appendChild(item);
+      };
+      add("study ", link(studyHref(st.study), st.study), "study");
+      add("participant ", st.participant, "participant");
+      add("condition ", st.condition + " (" + st.position + ")", "condition");
+      const progress = op.max_steps === null ? meta.steps + " steps" : meta.steps + " / " + op.max_steps + " steps";
+      add("progress ", progress, "progress");
+      const active = duration(op.active_seconds) + (op.max_minutes === null ? "" : " / " + duration(op.max_minutes * 60));
+      add("active ", active, "active");
     }
 
     function drawAll() {
       const n = records.length;
       const last = n ? records[n - 1] : null;
       $("card-steps").textContent = String(meta.steps);
+      $("card-state").textContent = last ? labelledState(last.observation) : "—";
+      $("card-state").setAttribute("title", last ? stateText(last.observation) : "");
       $("card-policy").textContent = String(meta.policy_version);
       $("card-action").textContent = last ? last.action_name : "—";
+      $("card-override").hidden = !(last && last.override);
+      $("card-reward").textContent = last ? fmt(last.reward) : "—";
+      $("card-cumreward").textContent = n ? fmt(meta.cumulative_reward) : "—";
       $("card-entropy").textContent = fmt(meta.mean_entropy, 3);
-      $("card-top3").textContent = pct(meta.top3_share);
+      $("card-plan-age").textContent = String(meta.plan_age);
+      $("card-top3").textContent = pct(meta.top_value_share);
       let cum = 0;
       const cumulative = records.map((r) => (r.value === null ? null : (cum += r.value)));
       $("card-value").textContent = n ? fmt(cum) : "—";
@@ -491,6 +1268,69 @@
       lineChart($("chart-entropy"), xs, records.map((r) => r.mean_entropy), domain, "", "bits");
       lineChart($("chart-value"), xs, cumulative, domain, "value", "Σ V_w(s)");
       drawRecent();
+      drawWhy(last);
+    }
+
+    // ----------------------------------------------------------- why this action
+    function drawWhy(last) {
+      const exp = meta.explanation;
+      const summary = $("why-summary");
+      const box = $("why-chart");
+      clear(summary);
+      clear(box);
+      $("why-terms").textContent = "";
+      if (!exp || !last) {
+        summary.textContent = "No step yet: the first action is explained once the robot reports a state.";
+        summary.className = "why-summary muted";
+        return;
+      }
+      summary.className = "why-summary" + (exp.override ? " override" : "");
+      summary.appendChild(document.createTextNode("Step " + last.step + ": "));
+      summary.appendChild(el("strong", { class: "taken" }, last.action_name));
+      if (exp.override) {
+        summary.appendChild(document.createTextNode(" (operator override) · "));
+        summary.appendChild(el("span", { id: "why-suggested" }, "policy suggested " + exp.suggested_action_name));
+      } else {
+        summary.appendChild(document.createTextNode(" · the policy's choice at the belief"));
+      }
+      valueBars(box, exp.top, last.action, exp.suggested_action);
+      let terms =
+        "Of the action taken: value impact " + signed(exp.value_impact) + " + information bonus " +
+        signed(exp.info_bonus) + " = reward " + fmt(last.reward) + ".";
+      if (!exp.top.some((t) => t.action === last.action)) {
+        terms += " " + last.action_name + " is not among the " + exp.top.length + " best at the belief.";
+      }
+      $("why-terms").textContent = terms;
+    }
+
+    function signed(v) {
+      return (v > 0 ? "+" : "") + fmt(v);
+    }
+
+    /** The top actions' values at the belief as bars (best first), the taken one marked. */
+    function valueBars(box, top, taken, suggested) {
+      if (!top.length) return;
+      const rowH = 24;
+      const names = top.map((t) => t.action_name);
+      const m = { l: marginFor(names), r: 150, t: 4, b: 4 };
+      const f = frame(box, m.t + rowH * top.length + m.b);
+      const lo = Math.min(0, ...top.map((t) => t.value));
+      const hi = Math.max(0, ...top.map((t) => t.value));
+      const x = scale(lo, hi === lo ? lo + 1 : hi, m.l, f.width - m.r);
+      const best = top[0].value;
+      top.forEach((t, i) => {
+        const y = m.t + i * rowH;
+        const cls = "bar" + (t.action === taken ? " taken" : "") + (t.action === suggested ? " suggested" : "");
+        const g = svg("g", { class: "why-row", "data-action": t.action_name });
+        g.appendChild(svg("text", { x: m.l - 6, y: y + rowH / 2 + 4, "text-anchor": "end" }, truncate(t.action_name, 22)));
+        const x0 = Math.min(x(0), x(t.value));
+        g.appendChild(svg("rect", { class: cls, x: x0, y: y + 4, width: Math.max(1, Math.abs(x(t.value) - x(0))), height: rowH - 8, rx: 2 }));
+        const delta = i === 0 ? "best" : "Δ " + fmt(t.value - best);
+        const note = (t.action === suggested ? " · policy" : "") + (t.action === taken && t.action !== suggested ? " · taken" : "");
+        g.appendChild(svg("text", { class: "bar-label", x: f.width - m.r + 8, y: y + rowH / 2 + 4 }, fmt(t.value) + " (" + delta + ")" + note));
+        g.appendChild(svg("title", {}, t.action_name + ": " + t.value));
+        f.root.appendChild(g);
+      });
     }
 
     /** One lane per variable: its level at each step (labels where the scenario has them). */
@@ -638,7 +1478,13 @@
         tr.appendChild(el("td", { class: "num step" }, r.step));
         tr.appendChild(el("td", { class: "time" }, clock(r.at)));
         tr.appendChild(el("td", { class: "state" }, stateText(r.observation)));
-        tr.appendChild(el("td", { class: "action" }, r.action_name));
+        const action = el("td", { class: "action" }, r.action_name);
+        if (r.override) {
+          tr.classList.add("override");
+          action.appendChild(document.createTextNode(" "));
+          action.appendChild(pill("override"));
+        }
+        tr.appendChild(action);
         tr.appendChild(el("td", { class: "num" }, fmt(r.reward)));
         tr.appendChild(el("td", { class: "num" }, fmt(r.value)));
         tr.appendChild(el("td", { class: "num" }, fmt(r.mean_entropy, 3)));
@@ -963,5 +1809,7 @@
     return { tick: tick, wipe: wipe };
   }
 
-  startPage(PAGE === "session" ? sessionPage() : sessionsPage());
+  const PAGES = { sessions: sessionsPage, session: sessionPage, studies: studiesPage, study: studyPage };
+  fillNav();
+  startPage((PAGES[PAGE] || sessionsPage)());
 })();
