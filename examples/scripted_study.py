@@ -142,6 +142,7 @@ def local_service(db: Path) -> Iterator[str]:
 
 def run(study_file: Path, url: str, out: Path, participants: int | None, simulate: int) -> Path:
     """Run the study with scripted participants; returns the report's index page."""
+    out.mkdir(parents=True, exist_ok=True)
     with Client(url) as client:
         study = client.create_study(study_file)
         name = study["name"]
@@ -180,7 +181,6 @@ def main() -> int:
     parser.add_argument("--participants", type=int, default=None, help="default: the planned")
     parser.add_argument("--simulate", type=int, default=1000, help="simulated users per condition")
     args = parser.parse_args()
-    args.out.mkdir(parents=True, exist_ok=True)
     started = time.perf_counter()
     if args.url is None:
         with tempfile.TemporaryDirectory() as tmp, local_service(Path(tmp) / "study.db") as url:

@@ -7,8 +7,8 @@ from pathlib import Path
 
 import pytest
 
+from apomdp.cli.front_ends import disagreements
 from apomdp.cli.main import main
-from apomdp.cli.ros1_cmds import disagreements
 from apomdp.server.ros1 import ROSPY_HINT, NodeNames
 
 HAVE_ROSPY = importlib.util.find_spec("rospy") is not None

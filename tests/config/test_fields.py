@@ -135,7 +135,8 @@ def test_a_knob_declared_once_appears_on_every_surface(monkeypatch):
 
 def test_the_request_schema_documents_every_session_knob():
     props = session_request_model().model_json_schema()["properties"]
-    assert set(props) == {k.name for k in knobs(Surface.SESSION)}
+    # every session knob, and the session's id (not a knob: it names the session)
+    assert set(props) == {k.name for k in knobs(Surface.SESSION)} | {"id"}
     for k in knobs(Surface.SESSION):
         assert props[k.name]["description"].startswith(k.help), k.name
         if isinstance(k.kind, Choice):

@@ -286,7 +286,7 @@ def test_serve_option_errors_are_one_line(tmp_path, capsys):
 def test_the_token_can_come_from_the_environment(monkeypatch):
     import argparse
 
-    from apomdp.cli.server_cmds import token_of
+    from apomdp.cli.front_ends import token_of
 
     monkeypatch.setenv("APOMDP_TOKEN", "from-env")
     assert token_of(argparse.Namespace(token=None)) == "from-env"

@@ -17,6 +17,7 @@ CHECKS = (
 )
 
 
+@pytest.mark.slow
 def test_no_server_errors_and_every_response_matches_the_schema(launch, tmp_path):
     st = shutil.which("st", path=str(Path(sys.executable).parent))
     if st is None:  # pragma: no cover - schemathesis is a test dependency

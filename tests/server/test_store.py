@@ -1,3 +1,4 @@
+import json
 import sqlite3
 
 import pytest
@@ -84,3 +85,66 @@ def test_default_path_is_in_the_user_data_dir(monkeypatch, tmp_path):
 
     monkeypatch.setattr(platformdirs, "user_data_dir", lambda name: str(tmp_path / name))
     assert default_db_path() == tmp_path / "apomdp" / "sessions.sqlite3"
+
+
+#: The session database of schema version 2 (apomdp before user studies), as it created it.
+SCHEMA_2 = """
+CREATE TABLE sessions (id TEXT PRIMARY KEY, config TEXT NOT NULL, vals TEXT NOT NULL,
+                       created REAL NOT NULL);
+CREATE TABLE steps (session TEXT NOT NULL REFERENCES sessions(id) ON DELETE CASCADE,
+                    step INTEGER NOT NULL, state INTEGER NOT NULL, action INTEGER NOT NULL,
+                    at REAL NOT NULL, PRIMARY KEY (session, step)) WITHOUT ROWID;
+CREATE TABLE plans (session TEXT NOT NULL REFERENCES sessions(id) ON DELETE CASCADE,
+                    seq INTEGER NOT NULL, snapshot INTEGER NOT NULL, installed INTEGER NOT NULL,
+                    PRIMARY KEY (session, seq)) WITHOUT ROWID;
+CREATE TABLE memberships (session TEXT PRIMARY KEY REFERENCES sessions(id) ON DELETE CASCADE,
+                          population TEXT NOT NULL, kind TEXT NOT NULL, n_states INTEGER NOT NULL,
+                          n_actions INTEGER NOT NULL, seed INTEGER, prior TEXT) WITHOUT ROWID;
+CREATE INDEX memberships_population ON memberships (population);
+CREATE TABLE prior_members (session TEXT NOT NULL REFERENCES sessions(id) ON DELETE CASCADE,
+                            seq INTEGER NOT NULL, member TEXT NOT NULL, steps INTEGER NOT NULL,
+                            PRIMARY KEY (session, seq)) WITHOUT ROWID;
+PRAGMA user_version=2;
+"""
+
+
+def test_a_session_stored_by_schema_2_restores_exactly_and_gains_the_new_tables(tmp_path):
+    from apomdp.server.service import SessionService
+
+    config = {"scenario": "real", "reward": "isvr", "replan_every": 2, "replan": "sync", "seed": 3}
+    live = SessionService(Store(tmp_path / "live.db"))
+    sid = live.create(config, session_id="old")
+    for obs in ([1, 1, 1], [2, 1, 1], [2, 2, 1], [3, 2, 1], [1, 3, 3]):
+        live.step(sid, obs)
+    stored = live.store.load(sid)
+    want = (live.get(sid).policy_digest, live.model(sid).cells, live.step(sid, [2, 2, 2]).action)
+    live.close()
+    assert stored is not None
+    db = sqlite3.connect(tmp_path / "v2.db")
+    db.executescript(SCHEMA_2)
+    db.execute(
+        "INSERT INTO sessions VALUES (?, ?, ?, ?)",
+        (sid, json.dumps(stored.config), json.dumps(stored.values), stored.created),
+    )
+    db.executemany(
+        "INSERT INTO steps VALUES (?, ?, ?, ?, ?)",
+        [(sid, r.step, r.state, r.action, r.at) for r in stored.steps],
+    )
+    db.commit()
+    db.close()
+    again = SessionService(Store(tmp_path / "v2.db"))
+    try:
+        assert again.restore() == 1 and again.restore_errors == {}
+        got = again.get(sid)
+        assert (got.policy_digest, again.model(sid).cells) == want[:2]
+        assert got.replay_mismatches == 0 and got.explanation is not None
+        assert again.step(sid, [2, 2, 2]).action == want[2]
+        rows = again.store.load(sid).steps  # type: ignore[union-attr]
+        assert [r.detail is None for r in rows] == [True] * 5 + [False]
+    finally:
+        again.close()
+    db = sqlite3.connect(tmp_path / "v2.db")
+    assert db.execute("PRAGMA user_version").fetchone()[0] == SCHEMA_VERSION == 3
+    tables = {r[0] for r in db.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
+    assert {"session_events", "studies", "study_participants", "study_sessions"} <= tables
+    db.close()

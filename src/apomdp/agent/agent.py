@@ -381,6 +381,22 @@ class AlphaPOMDPAgent:
         assert self.rng is not None
         return self.action_rule.choose(greedy, self.n_actions, self.rng)
 
+    def act_explained(self) -> tuple[int, FloatArray]:
+        """One user's :meth:`act`, and the value ``Q(b, a)`` of every action at the belief
+        (:meth:`AlphaVectorPolicy.action_values`), the policy's vectors scored once when it has
+        one vector per action (QMDP) and no action rule draws.
+
+        Raises
+        ------
+        ValidationError
+            For a batch of users.
+        """
+        policy = self.policy
+        values = policy.action_values(self.belief, self.n_actions)
+        if self.action_rule is None and policy.one_per_action(self.n_actions):
+            return int(np.argmax(values)), values  # the greedy vector's action, same tie-break
+        return int(self.act()), values
+
     def reward_of(self, action: ArrayLike) -> FloatArray:
         """The model reward of ``action`` now (what the paper's ``R_c`` accumulates): ``R(s, a)``
         at the observed state, or its expectation under the belief for a noisy observation."""

@@ -11,13 +11,12 @@ configuration (a different one is refused, naming the option).
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
-from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+from apomdp.cli.front_ends import add_front_end_options, check_front_end, disagreements
 from apomdp.cli.options import add_options, options_from_args, renamed
 from apomdp.cli.server_cmds import (
     add_db_option,
@@ -41,28 +40,6 @@ def _remapping(text: str) -> str:
     if not sep or not name or not value:
         raise argparse.ArgumentTypeError(f"expected a ROS remapping NAME:=VALUE, got {text!r}")
     return text
-
-
-def _normal(value: Any) -> Any:
-    return json.loads(json.dumps(value))
-
-
-def disagreements(stored: Mapping[str, Any], given: Mapping[str, Any]) -> list[str]:
-    """The given session knobs whose values differ from a stored session's configuration.
-
-    A mapping (``params``) agrees when every given key has the stored value (the stored one
-    also holds the defaults pinned at creation).
-    """
-    out = []
-    for key, value in given.items():
-        have = stored.get(key)
-        if isinstance(value, Mapping) and isinstance(have, Mapping):
-            same = all(_normal(have.get(k)) == _normal(v) for k, v in value.items())
-        else:
-            same = _normal(have) == _normal(value)
-        if not same:
-            out.append(key)
-    return out
 
 
 def _session_config(args: argparse.Namespace) -> tuple[dict[str, Any], set[str]]:
@@ -113,7 +90,6 @@ def _serve(port: Any, args: argparse.Namespace, names: Any, how: str, where: str
 
 def cmd_ros1(args: argparse.Namespace) -> int:
     """Serve ``<namespace>/get_action`` until the node is shut down."""
-    from apomdp.cli.server_cmds import check_front_end
     from apomdp.server.ros1 import rospy_available
     from apomdp.server.service import check_session_id
 
@@ -174,7 +150,7 @@ def _ros1_remote(
     args: argparse.Namespace, names: Any, config: dict[str, Any], given: set[str]
 ) -> None:
     """``ros1 --url``: the session lives on a running service."""
-    from apomdp.cli.server_cmds import remote_session, token_of
+    from apomdp.cli.front_ends import remote_session, token_of
     from apomdp.client import Client
     from apomdp.server.ports import RemotePort
 
@@ -197,8 +173,6 @@ def add_ros1_options(p: argparse.ArgumentParser) -> None:
     The node's names default to :class:`~apomdp.server.ros1.NodeNames`' (not imported here:
     ``--help`` stays light).
     """
-    from apomdp.cli.server_cmds import add_front_end_options
-
     add_options(p, Surface.SESSION, ROS1_FIXED, ROS1_DEFAULTS)
     p.add_argument(
         "--background", action="store_true", help="re-plan in the background (default: sync)"

@@ -17,15 +17,19 @@ from typing import Any, NoReturn
 
 from apomdp.cli.argtypes import byte_size
 from apomdp.cli.argtypes import int_at_least as _int_at_least
+from apomdp.cli.front_ends import (
+    TOKEN_ENV,
+    add_front_end_options,
+    check_front_end,
+    remote_session,
+    token_of,
+)
 from apomdp.cli.options import add_options, renamed
 from apomdp.cli.simulate_cmds import add_run_options
 from apomdp.cli.verbs import summary
 from apomdp.config import registry
 from apomdp.config.fields import Surface
 from apomdp.errors import ApomdpError, ValidationError
-
-#: Environment variable holding the bearer token (when ``--token`` is not given).
-TOKEN_ENV = "APOMDP_TOKEN"
 
 EXIT_USAGE = 2
 
@@ -51,11 +55,6 @@ def _non_negative_ms(text: str) -> float:
     if not value >= 0 or value == float("inf"):
         raise argparse.ArgumentTypeError(f"must be a number >= 0, got {text}")
     return value
-
-
-def token_of(args: argparse.Namespace) -> str | None:
-    """The bearer token: ``--token``, else ``$APOMDP_TOKEN`` (``None``: none)."""
-    return args.token or os.environ.get(TOKEN_ENV) or None
 
 
 def scenario_spec(text: str) -> str | dict[str, Any]:
@@ -251,33 +250,6 @@ def cmd_conduct(args: argparse.Namespace) -> int:
 
 
 # -------------------------------------------------------------------- interact
-def check_front_end(args: argparse.Namespace, verb_options: tuple[str, ...]) -> None:
-    """Check the front-end options of ``interact`` and ``ros1``: ``--study`` and
-    ``--participant`` together, only with ``--url``, and not with ``--session`` or session
-    knobs (a study session's configuration comes from its study)."""
-    if args.url is not None and getattr(args, "db", None) is not None:
-        raise ValidationError("--db", "the service at --url owns its store; leave --db out")
-    study, person = args.study is not None, args.participant is not None
-    if study != person:
-        raise ValidationError(
-            "--study" if person else "--participant", "give --study and --participant together"
-        )
-    if not study:
-        return
-    if args.url is None:
-        raise ValidationError(
-            "--study", "serves a participant's session of a running service: give its --url"
-        )
-    if args.session is not None:
-        raise ValidationError(
-            "--session", "the study names the participant's session; leave it out"
-        )
-    if verb_options:
-        raise ValidationError(
-            verb_options[0], "a study session's configuration comes from its study; leave it out"
-        )
-
-
 def _given_knobs(
     args: argparse.Namespace, fixed: tuple[str, ...], defaults: dict[str, Any]
 ) -> list[str]:
@@ -285,43 +257,6 @@ def _given_knobs(
 
     given = options_from_args(args, Surface.SESSION, fixed, defaults).given
     return sorted(f"--{k.replace('_', '-')}" for k in given)
-
-
-def remote_session(
-    client: Any, args: argparse.Namespace, config: dict[str, Any], given: set[str]
-) -> tuple[str, bool]:
-    """The session ``interact``/``ros1`` serve on a running service: ``--session`` resumed when
-    the service has it (its options must agree), else created (under that id); returns the id
-    and whether it was resumed."""
-    from apomdp.cli.ros1_cmds import disagreements
-    from apomdp.client import SessionNotFound
-    from apomdp.config.options import cli_name
-
-    if args.session is not None:
-        try:
-            stored = client.get(args.session)["config"]
-        except SessionNotFound:
-            pass
-        else:
-            differ = disagreements(stored, {k: config[k] for k in given})
-            if differ:
-                flags = ["--background" if k == "replan" else cli_name(k) for k in differ]
-                raise ValidationError(
-                    flags[0],
-                    f"session {args.session!r} on {args.url} was created with a different "
-                    f"configuration ({', '.join(flags)}); leave these out to resume it",
-                )
-            return str(args.session), True
-    from apomdp.client import RequestRejected
-
-    knobs = {k: v for k, v in config.items() if k != "scenario"}
-    if args.session is not None:
-        knobs["id"] = args.session
-    try:
-        return str(client.create_session(config["scenario"], **knobs)), False
-    except RequestRejected as e:
-        field, _, message = e.message.partition(": ")
-        raise renamed(ValidationError(field, message)) from None
 
 
 def cmd_interact(args: argparse.Namespace) -> int:
@@ -408,33 +343,6 @@ def _interact_remote(args: argparse.Namespace) -> int:
 INTERACT_FIXED = ("replan", "spawn_key")
 #: Where ``interact``'s defaults differ from the service's.
 INTERACT_DEFAULTS = {"scenario": "real"}
-
-
-def add_front_end_options(p: argparse.ArgumentParser) -> None:
-    """``--url``, ``--token``, ``--study`` and ``--participant`` of ``interact`` and ``ros1``."""
-    p.add_argument(
-        "--url",
-        default=None,
-        help="serve a session of the running service at URL (e.g. http://127.0.0.1:8000), which "
-        "owns the store (the operator's console then sees it) (default: a store of this "
-        "process, --db)",
-    )
-    p.add_argument(
-        "--token", default=None, help=f"the service's bearer token (default: ${TOKEN_ENV})"
-    )
-    p.add_argument(
-        "--study",
-        default=None,
-        metavar="STUDY",
-        help="with --participant and --url: run the participant's next session of this study "
-        "(default: none)",
-    )
-    p.add_argument(
-        "--participant",
-        default=None,
-        metavar="ID",
-        help="the study's participant whose sessions to run (default: none)",
-    )
 
 
 def add_interact_options(p: argparse.ArgumentParser) -> None:

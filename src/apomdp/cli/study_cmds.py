@@ -27,13 +27,12 @@ from pathlib import Path
 from typing import Any
 
 from apomdp.cli.argtypes import int_at_least
-from apomdp.cli.server_cmds import TOKEN_ENV
+from apomdp.cli.front_ends import TOKEN_ENV, token_of
 from apomdp.cli.verbs import summary
 from apomdp.errors import ValidationError
 
 
 def _client(args: argparse.Namespace) -> Any:
-    from apomdp.cli.server_cmds import token_of
     from apomdp.client import Client
 
     return Client(args.url, token_of(args))

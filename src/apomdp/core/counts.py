@@ -387,6 +387,19 @@ class TransitionCounts:
         """Entropy in bits of every row ``P(. | s, a)`` (Eq. 9), shape ``batch + (S, A)``."""
         return np.array(self._out(self._entropy()), dtype=np.float64)
 
+    def row_entropy(self, state: int) -> FloatArray:
+        """The entropies ``H(P(. | state, a))`` of one state's rows of a single learner,
+        ``(A,)`` (what :meth:`entropy` holds at ``[state]``, without copying the rest).
+
+        Raises
+        ------
+        ValidationError
+            For a batch of learners.
+        """
+        if self._batched:
+            raise ValidationError("state", "row_entropy is for a single learner, not a batch")
+        return np.array(self._entropy()[0, int(state)], dtype=np.float64)
+
     def mean_entropy(self) -> FloatArray | float:
         """Mean row entropy ``H(T)`` over all ``(s, a)`` (Eq. 16)."""
         h = self._entropy().reshape(self._B, -1).mean(axis=1)

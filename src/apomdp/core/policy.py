@@ -99,6 +99,12 @@ class AlphaVectorPolicy:
         """``max_k alpha_k . b``."""
         return np.asarray(self._scores(belief).max(axis=-1), dtype=np.float64)
 
+    def one_per_action(self, n_actions: int) -> bool:
+        """Whether vector ``k`` is the vector of action ``k`` for every action (a QMDP policy):
+        then the greedy vector's action is the action of the highest value, ties to the lower."""
+        ac = self.actions
+        return ac.ndim == 1 and ac.size == n_actions and ac.tolist() == list(range(n_actions))
+
     def action_values(self, belief: ArrayLike, n_actions: int) -> FloatArray:
         """The value of each action at one policy's belief: ``Q(b, a) = max_{k: action_k = a}
         alpha_k . b``, ``-inf`` for an action no vector has (shape ``(n_actions,)``).
@@ -117,8 +123,8 @@ class AlphaVectorPolicy:
                 "n_actions", f"must exceed every vector's action, got {n_actions}"
             )
         scores = self._scores(belief)
-        if self.actions.size == n_actions and np.array_equal(self.actions, np.arange(n_actions)):
-            return scores  # one vector per action, in order (QMDP)
+        if self.one_per_action(n_actions):
+            return scores
         out = np.full(n_actions, -np.inf)
         np.maximum.at(out, self.actions, scores)
         return out

@@ -7,7 +7,9 @@ dashboard's history, the ROS node's decisions — builds them here, so a field i
 
 from __future__ import annotations
 
+import functools
 import json
+import math
 from collections.abc import Sequence
 from typing import Any
 
@@ -74,9 +76,35 @@ def step_payload(r: StepResult) -> dict[str, Any]:
     }
 
 
+@functools.lru_cache(maxsize=4096)
+def _string(text: str) -> str:
+    return json.dumps(text)
+
+
 def step_json(r: StepResult) -> bytes:
-    """:func:`step_payload` as strict JSON bytes."""
-    return json.dumps(step_payload(r), separators=(",", ":"), allow_nan=False).encode()
+    """:func:`step_payload` as strict JSON bytes: ``json.dumps`` of it with no spaces, written
+    out by hand (the step's reply is the service's most frequent; this takes a fifth of the
+    time); a number that is not finite falls back to ``json.dumps``, which refuses it."""
+    why = r.explanation
+    numbers: tuple[float, ...] = (r.reward, r.mean_entropy)
+    if why is not None:
+        numbers += (why.value_impact, why.info_bonus, *(v for _, v in why.top))
+    if why is None or not all(math.isfinite(x) for x in numbers):
+        return json.dumps(step_payload(r), separators=(",", ":"), allow_nan=False).encode()
+    names = why.actions
+    top = ",".join(
+        f'{{"action":{a},"action_name":{_string(names[a])},"value":{v!r}}}' for a, v in why.top
+    )
+    text = (
+        f'{{"action":{r.action},"action_name":{_string(r.action_name)},"step":{r.step},'
+        f'"policy_version":{r.policy_version},"reward":{r.reward!r},'
+        f'"mean_entropy":{r.mean_entropy!r},"complete":{"true" if r.complete else "false"},'
+        f'"explanation":{{"suggested_action":{why.suggested},'
+        f'"suggested_action_name":{_string(names[why.suggested])},'
+        f'"override":{"true" if why.override else "false"},"value_impact":{why.value_impact!r},'
+        f'"info_bonus":{why.info_bonus!r},"top":[{top}]}}}}'
+    )
+    return text.encode()
 
 
 def event_json(e: EventRow) -> dict[str, Any]:

@@ -54,6 +54,7 @@ import time
 from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import Executor
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -152,9 +153,8 @@ class StudyBinding:
     gate: Callable[[], None]
 
 
-@dataclass(frozen=True)
-class Decision:
-    """What :meth:`Session._advance` decided for one step."""
+class Decision(NamedTuple):
+    """What :meth:`Session._advance` decided for one step (a named tuple: made every step)."""
 
     action: int
     reward: float
@@ -303,11 +303,11 @@ class Session(OperatorActions):
             due = self.agent.replan_due()
             if replanned:
                 self._plan_samples = int(self.agent.steps)
-        suggested = int(self.agent.act())
+        suggested, values = self.agent.act_explained()
         action = suggested if override is None else override
         reward = float(self.agent.reward_of(action))
         entropy = float(self.agent.counts.mean_entropy())
-        q = self.agent.policy.action_values(self.agent.belief, self.scenario.n_actions).tolist()
+        q = values.tolist()
         order = sorted(range(len(q)), key=lambda a: -q[a])[:EXPLAINED_ACTIONS]  # stable: ties
         top = tuple((a, q[a]) for a in order if math.isfinite(q[a]))
         impact = self._impact(state, action, reward)
@@ -324,7 +324,12 @@ class Session(OperatorActions):
             # SVR, ISVR, MSVR on the learned model: R = impact + info_weight * H, H cached
             if not scheme.info_weight:
                 return reward
-            return reward - scheme.info_weight * float(agent.counts.entropy()[state, action])
+            counts = agent.counts
+            if isinstance(counts, TransitionCounts):
+                h = float(counts.row_entropy(state)[action])
+            else:
+                h = float(counts.entropy()[state, action])
+            return reward - scheme.info_weight * h
         v = self._true_value
         with np.errstate(all="ignore"):
             return float(agent.counts.expectation(v)[state, action] - v[state])

@@ -48,7 +48,7 @@ from collections.abc import Iterator
 from contextlib import contextmanager, suppress
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 from apomdp.errors import ApomdpError
 from apomdp.server.checkpointer import WalCheckpointer
@@ -183,9 +183,8 @@ def default_db_path() -> Path:
     return Path(platformdirs.user_data_dir("apomdp")) / DEFAULT_DB_NAME
 
 
-@dataclass(frozen=True)
-class StepDetail:
-    """A step's figures as it answered them (schema 3).
+class StepDetail(NamedTuple):
+    """A step's figures as it answered them (schema 3; a named tuple: one is made every step).
 
     Attributes
     ----------
@@ -221,7 +220,7 @@ class StepDetail:
 
     def columns(self) -> tuple[Any, ...]:
         """The values of :data:`STEP_DETAIL_COLUMNS`, in order."""
-        top = "[" + ",".join(f"[{a},{v!r}]" for a, v in self.top) + "]"  # finite: valid JSON
+        top = str([list(t) for t in self.top])  # ints and finite floats: valid JSON
         return (self.reward, self.impact, self.bonus, self.entropy, self.version, self.latency,
                 self.suggested, int(self.override), top)  # fmt: skip
 
