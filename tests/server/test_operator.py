@@ -238,3 +238,27 @@ def test_the_explanation_equals_an_independent_computation(service):
     assert why.value_impact == pytest.approx(impact[s, last.action], abs=1e-9)
     assert why.info_bonus == pytest.approx(bonus[s, last.action], abs=1e-9)
     assert last.reward == pytest.approx(r[s, last.action], abs=1e-9)
+
+
+def test_undo_while_background_replans_run_keeps_the_log_and_the_model_in_step(tmp_path: Path):
+    """Re-plans on a thread while steps are undone: a re-plan started before an undo is
+    dropped, and the live model is the one the log rebuilds."""
+    db = tmp_path / "s.db"
+    svc = SessionService(Store(db), planner_threads=1)
+    sid = svc.create({"scenario": "full", "reward": "isvr", "replan": "background", "seed": 2})
+    rng = np.random.default_rng(0)
+    for k in range(30):
+        svc.step(sid, [int(x) for x in rng.integers(1, 4, size=5)])
+        if k % 7 == 6:
+            svc.session(sid).undo()
+    assert svc.wait_idle(30)
+    live = (svc.get(sid).steps, svc.model(sid).cells)
+    assert live[0] == 30 - 4
+    svc.close()
+    again = SessionService(Store(db))
+    try:
+        again.restore()
+        assert (again.get(sid).steps, again.model(sid).cells) == live
+        assert [e.kind for e in again.session(sid).events()] == ["undo"] * 4
+    finally:
+        again.close()
