@@ -190,26 +190,13 @@ def cmd_close(args: argparse.Namespace) -> int:
     return 0
 
 
-def _read_text(path: str, field: str) -> str:
-    from apomdp.formats.files import open_input
-
-    try:
-        with open_input(path) as f:
-            raw = f.read(64 << 20)
-        return raw.decode("utf-8-sig")
-    except FileNotFoundError:
-        raise ValidationError(field, f"file not found: {path}") from None
-    except (OSError, UnicodeDecodeError) as e:
-        reason = e.strerror if isinstance(e, OSError) and e.strerror else str(e)
-        raise ValidationError(field, f"cannot read {path}: {reason}") from None
-
-
 def cmd_answers(args: argparse.Namespace) -> int:
     """Import questionnaire answers; print each scale's Cronbach's alpha."""
+    from apomdp.formats.files import read_text_file
     from apomdp.studies.analysis import reliability
 
     _source(args)
-    text = _read_text(args.file, "FILE")
+    text = read_text_file(args.file, "FILE", 64 << 20)
     name = Path(args.file).name
     if args.url is not None:
         with _client(args) as c:

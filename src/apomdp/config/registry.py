@@ -319,13 +319,7 @@ def scenario_spec(spec: str | os.PathLike[str]) -> str | dict[str, Any]:
     if isinstance(spec, str) and not path.is_file() and path.suffix.lower() != ".toml":
         return spec
     where = os.fspath(spec)
-    try:
-        text = read_toml_text(path, "scenario")
-    except FileNotFoundError:
-        raise ValidationError("scenario", f"file not found: {where}") from None
-    except (OSError, UnicodeDecodeError) as e:
-        reason = e.strerror if isinstance(e, OSError) and e.strerror else str(e)
-        raise ValidationError("scenario", f"cannot read {where}: {reason}") from None
+    text = read_toml_text(path, "scenario")
     try:
         data = parse_toml(text, where)
         scenario_from_mapping(data, source=path.name)

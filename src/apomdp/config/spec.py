@@ -437,12 +437,7 @@ def load_spec(path: str | os.PathLike[str]) -> ExperimentSpec:
         If the file cannot be read; :class:`SpecError` if it is invalid.
     """
     p = Path(path)
-    try:
-        text = read_toml_text(p, "spec")
-    except FileNotFoundError:
-        raise ValidationError("spec", f"file not found: {path}") from None
-    except (OSError, UnicodeDecodeError) as e:
-        raise ValidationError("spec", f"cannot read {path}: {e}") from None
+    text = read_toml_text(p, "spec")
     return parse_spec(text, p.name, p.parent)
 
 

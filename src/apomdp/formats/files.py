@@ -22,7 +22,13 @@ from typing import Any, BinaryIO
 
 from apomdp.errors import ValidationError
 
-__all__ = ["check_output_dir", "check_output_file", "write_bytes_atomic", "write_text_atomic"]
+__all__ = [
+    "check_output_dir",
+    "check_output_file",
+    "read_text_file",
+    "write_bytes_atomic",
+    "write_text_atomic",
+]
 
 
 def _reason(exc: OSError) -> str:
@@ -112,6 +118,30 @@ def open_input(path: str | os.PathLike[str], wait: float | None = None) -> Binar
     except BaseException:
         os.close(fd)
         raise
+
+
+def read_text_file(path: str | os.PathLike[str], field: str, max_bytes: int) -> str:
+    """The UTF-8 text of a file of at most ``max_bytes`` bytes (a byte-order mark dropped),
+    read without hanging on a named pipe (:func:`open_input`).
+
+    Raises
+    ------
+    ValidationError
+        Naming ``field``: ``file not found: PATH``, ``cannot read PATH: REASON`` (a folder, no
+        permission, not UTF-8), or ``PATH is larger than N MiB``.
+    """
+    where = os.fspath(path)
+    try:
+        with open_input(path) as f:
+            raw = f.read(max_bytes + 1)
+        if len(raw) > max_bytes:
+            raise ValidationError(field, f"{where} is larger than {max_bytes / 2**20:g} MiB")
+        return raw.decode("utf-8-sig")
+    except FileNotFoundError:
+        raise ValidationError(field, f"file not found: {where}") from None
+    except (OSError, UnicodeDecodeError) as e:
+        reason = e.strerror if isinstance(e, OSError) and e.strerror else str(e)
+        raise ValidationError(field, f"cannot read {where}: {reason}") from None
 
 
 def check_output_file(path: str | os.PathLike[str], field: str) -> Path:

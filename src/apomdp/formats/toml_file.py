@@ -14,8 +14,8 @@ import re
 import tomllib
 from typing import Any
 
-from apomdp.errors import ParseError, ValidationError
-from apomdp.formats.files import open_input
+from apomdp.errors import ParseError
+from apomdp.formats.files import read_text_file
 from apomdp.formats.nested import find_leaf
 
 __all__ = ["MAX_TOML_BYTES", "MAX_TOML_NESTING", "parse_toml", "read_toml_text"]
@@ -99,14 +99,7 @@ def read_toml_text(path: str | os.PathLike[str], field: str) -> str:
     Raises
     ------
     ValidationError
-        Naming ``field`` if the file is larger (or endless, like ``/dev/zero``).
-    OSError, UnicodeDecodeError
-        If it cannot be read or is not UTF-8 (for the caller to word).
+        Naming ``field``, if the file is missing, unreadable or larger (or endless, like
+        ``/dev/zero``): see :func:`~apomdp.formats.files.read_text_file`.
     """
-    with open_input(path) as f:
-        raw = f.read(MAX_TOML_BYTES + 1)
-    if len(raw) > MAX_TOML_BYTES:
-        raise ValidationError(
-            field, f"{os.fspath(path)} is larger than {MAX_TOML_BYTES // 2**20} MiB"
-        )
-    return raw.decode("utf-8")
+    return read_text_file(path, field, MAX_TOML_BYTES)

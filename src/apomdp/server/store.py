@@ -350,6 +350,15 @@ class NewSession:
     study: StudyLink | None = None
 
 
+def _insert_event(db: sqlite3.Connection, session_id: str, event: EventRow) -> None:
+    db.execute(
+        "INSERT INTO session_events (session, seq, at, step, kind, detail) "
+        "VALUES (?, ?, ?, ?, ?, ?)",
+        (session_id, event.seq, event.at, event.step, event.kind,
+         json.dumps(event.detail, allow_nan=False)),
+    )  # fmt: skip
+
+
 def insert_session(db: sqlite3.Connection, new: NewSession) -> None:
     """(inside a transaction) Insert a new session with its membership and study link."""
     db.execute(
@@ -557,12 +566,7 @@ class Store:
     def append_event(self, session_id: str, event: EventRow) -> None:
         """Record an operator's event on a session; committed when this returns."""
         with self._guard("record the event") as db:
-            db.execute(
-                "INSERT INTO session_events (session, seq, at, step, kind, detail) "
-                "VALUES (?, ?, ?, ?, ?, ?)",
-                (session_id, event.seq, event.at, event.step, event.kind,
-                 json.dumps(event.detail, allow_nan=False)),
-            )  # fmt: skip
+            _insert_event(db, session_id, event)
 
     def undo_step(self, session_id: str, step: int, event: EventRow) -> None:
         """Delete a session's last step ``step`` with the plans installed after it, and record
@@ -575,12 +579,7 @@ class Store:
                 raise StoreError(f"db: session {session_id}'s last step is {last}, not {step}")
             db.execute("DELETE FROM steps WHERE session = ? AND step = ?", (session_id, step))
             db.execute("DELETE FROM plans WHERE session = ? AND installed >= ?", (session_id, step))
-            db.execute(
-                "INSERT INTO session_events (session, seq, at, step, kind, detail) "
-                "VALUES (?, ?, ?, ?, ?, ?)",
-                (session_id, event.seq, event.at, event.step, event.kind,
-                 json.dumps(event.detail, allow_nan=False)),
-            )  # fmt: skip
+            _insert_event(db, session_id, event)
 
     def log_plan(self, session_id: str, seq: int, snapshot: int, installed: int) -> None:
         """Record an installed background plan; committed when this returns."""

@@ -685,10 +685,5 @@ def load_scenario(spec: str) -> Scenario:
     path = Path(spec)
     if path.suffix.lower() != ".toml":
         return builtin(spec)  # raises the "unknown scenario" message
-    try:
-        text = read_toml_text(path, "scenario")
-    except FileNotFoundError:
-        raise ValidationError("scenario", f"file not found: {spec}") from None
-    except (OSError, UnicodeDecodeError) as e:
-        raise ValidationError("scenario", f"cannot read {spec}: {e}") from None
+    text = read_toml_text(path, "scenario")
     return scenario_from_mapping(parse_toml(text, spec), source=path.name)

@@ -271,13 +271,7 @@ def load_study(path: str | os.PathLike[str]) -> StudySpec:
         Naming the file (and its key) for anything wrong with it.
     """
     where = os.fspath(path)
-    try:
-        text = read_toml_text(path, "study")
-    except FileNotFoundError:
-        raise _fail("study", f"file not found: {where}") from None
-    except (OSError, UnicodeDecodeError) as e:
-        reason = e.strerror if isinstance(e, OSError) and e.strerror else str(e)
-        raise _fail("study", f"cannot read {where}: {reason}") from None
+    text = read_toml_text(path, "study")
     return parse_study(text, Path(where).name, base_dir=Path(where).resolve().parent)
 
 
