@@ -26,10 +26,14 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-from apomdp.cli.argtypes import int_at_least
+from apomdp.cli.argtypes import int_at_least, int_in
 from apomdp.cli.front_ends import TOKEN_ENV, token_of
 from apomdp.cli.verbs import summary
 from apomdp.errors import ValidationError
+
+
+#: Most simulated users per condition beside the people (the paper ran 1000 per condition).
+MAX_SIMULATED = 100_000
 
 
 def _client(args: argparse.Namespace) -> Any:
@@ -365,7 +369,7 @@ def register(subparsers: Any) -> None:
     p.add_argument("--out", required=True, metavar="DIR", help="the folder to write (required)")
     p.add_argument(
         "--simulate",
-        type=int_at_least(1),
+        type=int_in(1, MAX_SIMULATED),
         default=None,
         metavar="N",
         help="also run each condition with N simulated users, drawn beside the people",
