@@ -35,8 +35,8 @@ from apomdp.cli.blas import limit_blas_threads
 limit_blas_threads()  # as the CLI does, before numpy loads
 
 import appl  # noqa: E402
-from apomdp.core.model import TabularPOMDP  # noqa: E402
 from apomdp.formats.pomdp_file import read_pomdp  # noqa: E402
+from apomdp.problem.model import TabularPOMDP  # noqa: E402
 from apomdp.solvers.sarsop import (  # noqa: E402
     BoundsRecord,
     SARSOPResult,

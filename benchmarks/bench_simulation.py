@@ -22,9 +22,9 @@ from apomdp.cli.blas import limit_blas_threads
 limit_blas_threads()  # as the CLI does, before numpy loads
 
 from apomdp.agent.schedule import Every  # noqa: E402
-from apomdp.core.rewards import StateValueFamily  # noqa: E402
 from apomdp.experiments.condition import Condition  # noqa: E402
 from apomdp.experiments.runner import LocalRunner  # noqa: E402
+from apomdp.rewards.state_value import StateValueFamily  # noqa: E402
 from apomdp.simulation.scenarios import full, reduced  # noqa: E402
 from apomdp.solvers.mdp import ValueIteration  # noqa: E402
 from apomdp.solvers.qmdp import QMDPSolver  # noqa: E402

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from apomdp.core.model import TabularPOMDP
+from apomdp.problem.model import TabularPOMDP
 
 
 def tiger() -> TabularPOMDP:

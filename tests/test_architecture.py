@@ -16,8 +16,11 @@ SRC = Path(__file__).resolve().parents[1] / "src" / "apomdp"
 #: Layers, lowest first (DESIGN.md §2). A module may import its own layer and those below.
 LAYERS = (
     ("apomdp.errors", "apomdp.srv", "apomdp.msg"),  # srv, msg: generated ROS 1 messages
-    ("apomdp.core",),
-    ("apomdp.solvers", "apomdp.formats"),
+    ("apomdp.problem",),
+    ("apomdp.learning", "apomdp.beliefs"),
+    ("apomdp.priors", "apomdp.rewards"),
+    ("apomdp.exploration",),
+    ("apomdp.solvers", "apomdp.formats", "apomdp.policies"),
     ("apomdp.agent",),
     ("apomdp.simulation",),
     ("apomdp.experiments",),
@@ -124,9 +127,15 @@ def test_imports_point_down_the_layers():
     assert wrong == []
 
 
+#: The core: the packages of pure numpy models and algorithms (no I/O, no edges).
+CORE = ("problem", "learning", "beliefs", "priors", "rewards", "exploration")
+
+
 def test_the_core_does_no_io_and_knows_no_edges():
     forbidden = ("sqlite3", "fastapi", "matplotlib", "pyarrow", "argparse", "tomllib", "rich")
-    for path in (SRC / "core").rglob("*.py"):
+    paths = [p for package in CORE for p in (SRC / package).rglob("*.py")]
+    assert len(paths) > 25
+    for path in paths:
         tree = ast.parse(path.read_text(encoding="utf-8"))
         for node in ast.walk(tree):
             if isinstance(node, ast.Import | ast.ImportFrom):

@@ -26,20 +26,27 @@ if TYPE_CHECKING:  # the names, for type checkers; at run time they load on firs
     from apomdp.agent.agent import AlphaPOMDPAgent
     from apomdp.agent.schedule import Every, Growing, Never, from_period
     from apomdp.agent.setup import AgentSetup, build_agent
-    from apomdp.core.belief import PointBeliefSmoothing
-    from apomdp.core.counts import TransitionCounts
-    from apomdp.core.learners import Learning
-    from apomdp.core.model import TabularPOMDP
-    from apomdp.core.policy import AlphaVectorPolicy
-    from apomdp.core.rewards import ISVR, MSVR, SVR, FixedReward, StateValueFamily, StateValueReward
-    from apomdp.core.spaces import ActionSpace, StateSpace
-    from apomdp.core.transitions import DenseTransitions, TransitionOperator
-    from apomdp.core.updaters import ExactObservation, NoisyObservation
-    from apomdp.core.values import ValueFunction, ValueTables
+    from apomdp.beliefs.bayes import PointBeliefSmoothing
+    from apomdp.beliefs.updaters import ExactObservation, NoisyObservation
     from apomdp.errors import ApomdpError, ParseError, ValidationError
     from apomdp.experiments.condition import Condition
     from apomdp.experiments.runner import ConditionResult, run_condition
     from apomdp.formats.pomdp_file import read_pomdp, write_pomdp
+    from apomdp.learning.counts import TransitionCounts
+    from apomdp.learning.learners import Learning
+    from apomdp.policies.alpha_vectors import AlphaVectorPolicy
+    from apomdp.problem.model import TabularPOMDP
+    from apomdp.problem.spaces import ActionSpace, StateSpace
+    from apomdp.problem.transitions import DenseTransitions, TransitionOperator
+    from apomdp.problem.values import ValueFunction, ValueTables
+    from apomdp.rewards.state_value import (
+        ISVR,
+        MSVR,
+        SVR,
+        FixedReward,
+        StateValueFamily,
+        StateValueReward,
+    )
     from apomdp.simulation.scenarios import Scenario, load_scenario
     from apomdp.solvers.mdp import PolicyIteration, ValueIteration
     from apomdp.solvers.pbvi import PBVISolver
@@ -52,41 +59,41 @@ __version__ = "0.1.0"
 #: ``apomdp`` command that does not need a name) loads neither numpy's heavy parts, scipy nor the
 #: compiled kernels.
 _LAZY = {
-    "ActionSpace": "apomdp.core.spaces",
+    "ActionSpace": "apomdp.problem.spaces",
     "AgentSetup": "apomdp.agent.setup",
     "AlphaPOMDPAgent": "apomdp.agent.agent",
-    "AlphaVectorPolicy": "apomdp.core.policy",
+    "AlphaVectorPolicy": "apomdp.policies.alpha_vectors",
     "ApomdpError": "apomdp.errors",
     "Condition": "apomdp.experiments.condition",
     "ConditionResult": "apomdp.experiments.runner",
-    "DenseTransitions": "apomdp.core.transitions",
+    "DenseTransitions": "apomdp.problem.transitions",
     "Every": "apomdp.agent.schedule",
-    "ExactObservation": "apomdp.core.updaters",
-    "FixedReward": "apomdp.core.rewards",
+    "ExactObservation": "apomdp.beliefs.updaters",
+    "FixedReward": "apomdp.rewards.state_value",
     "Growing": "apomdp.agent.schedule",
-    "ISVR": "apomdp.core.rewards",
-    "Learning": "apomdp.core.learners",
-    "MSVR": "apomdp.core.rewards",
+    "ISVR": "apomdp.rewards.state_value",
+    "Learning": "apomdp.learning.learners",
+    "MSVR": "apomdp.rewards.state_value",
     "Never": "apomdp.agent.schedule",
-    "NoisyObservation": "apomdp.core.updaters",
+    "NoisyObservation": "apomdp.beliefs.updaters",
     "PBVISolver": "apomdp.solvers.pbvi",
     "ParseError": "apomdp.errors",
-    "PointBeliefSmoothing": "apomdp.core.belief",
+    "PointBeliefSmoothing": "apomdp.beliefs.bayes",
     "PolicyIteration": "apomdp.solvers.mdp",
     "QMDPSolver": "apomdp.solvers.qmdp",
     "SARSOPSolver": "apomdp.solvers.sarsop",
-    "SVR": "apomdp.core.rewards",
+    "SVR": "apomdp.rewards.state_value",
     "Scenario": "apomdp.simulation.scenarios",
-    "StateSpace": "apomdp.core.spaces",
-    "StateValueFamily": "apomdp.core.rewards",
-    "StateValueReward": "apomdp.core.rewards",
-    "TabularPOMDP": "apomdp.core.model",
-    "TransitionCounts": "apomdp.core.counts",
-    "TransitionOperator": "apomdp.core.transitions",
+    "StateSpace": "apomdp.problem.spaces",
+    "StateValueFamily": "apomdp.rewards.state_value",
+    "StateValueReward": "apomdp.rewards.state_value",
+    "TabularPOMDP": "apomdp.problem.model",
+    "TransitionCounts": "apomdp.learning.counts",
+    "TransitionOperator": "apomdp.problem.transitions",
     "ValidationError": "apomdp.errors",
-    "ValueFunction": "apomdp.core.values",
+    "ValueFunction": "apomdp.problem.values",
     "ValueIteration": "apomdp.solvers.mdp",
-    "ValueTables": "apomdp.core.values",
+    "ValueTables": "apomdp.problem.values",
     "build_agent": "apomdp.agent.setup",
     "from_period": "apomdp.agent.schedule",
     "load_scenario": "apomdp.simulation.scenarios",

@@ -3,10 +3,10 @@ import pytest
 
 from apomdp.agent.agent import AlphaPOMDPAgent
 from apomdp.agent.schedule import Every, Never
-from apomdp.core.counts import TransitionCounts
-from apomdp.core.rewards import ISVR, SVR
-from apomdp.core.updaters import NoisyObservation
+from apomdp.beliefs.updaters import NoisyObservation
 from apomdp.errors import ValidationError
+from apomdp.learning.counts import TransitionCounts
+from apomdp.rewards.state_value import ISVR, SVR
 from apomdp.solvers.qmdp import QMDPSolver
 
 

@@ -7,11 +7,11 @@ import pytest
 
 from apomdp.agent.schedule import Every
 from apomdp.agent.setup import build_agent
+from apomdp.beliefs.updaters import ExactObservation, NoisyObservation
 from apomdp.config import registry
-from apomdp.core.factored import FactoredCounts
-from apomdp.core.learners import Learning
-from apomdp.core.updaters import ExactObservation, NoisyObservation
 from apomdp.errors import ValidationError
+from apomdp.learning.factored import FactoredCounts
+from apomdp.learning.learners import Learning
 from apomdp.simulation.scenarios import reduced, scenario_from_mapping
 from apomdp.simulation.setup import agent_setup
 from apomdp.solvers.qmdp import QMDPSolver

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from apomdp.cli.main import main
-from apomdp.formats.policy_file import read_policy
 from apomdp.formats.pomdp_file import read_pomdp, write_pomdp
+from apomdp.policies.files import read_policy
 from apomdp.simulation.pomdp_rollout import evaluate_policy
 from tests.models import tiger
 from tests.paths import BENCHMARKS

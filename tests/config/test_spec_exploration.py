@@ -6,9 +6,10 @@ from apomdp.config import build, registry
 from apomdp.config.fields import BY_NAME, Surface
 from apomdp.config.options import check_options
 from apomdp.config.spec import SpecError, parse_spec
-from apomdp.core.learners import Learning
-from apomdp.core.rewards import StateValueFamily
-from apomdp.core.strategies import (
+from apomdp.errors import ParseError, ValidationError
+from apomdp.experiments.grid import condition_params
+from apomdp.experiments.oracle import oracle_key
+from apomdp.exploration.strategies import (
     CountBonusFamily,
     EpsilonGreedyFamily,
     InformationGainFamily,
@@ -16,9 +17,8 @@ from apomdp.core.strategies import (
     PosteriorSamplingFamily,
     RMaxFamily,
 )
-from apomdp.errors import ParseError, ValidationError
-from apomdp.experiments.grid import condition_params
-from apomdp.experiments.oracle import oracle_key
+from apomdp.learning.learners import Learning
+from apomdp.rewards.state_value import StateValueFamily
 from apomdp.simulation.users import ChangingUsers, NoisyUsers
 
 SPEC = """

@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
 
-from apomdp.core.values import state_ranks, top_k_mask
 from apomdp.experiments.metrics import summarize, trial_metrics
+from apomdp.problem.values import state_ranks, top_k_mask
 from apomdp.simulation.episode import EpisodeBatch
 
 

@@ -9,10 +9,6 @@ import pytest
 from apomdp.agent.agent import AlphaPOMDPAgent
 from apomdp.agent.schedule import Every
 from apomdp.config import registry
-from apomdp.core.exploration import TrueModelReward
-from apomdp.core.learners import Learning
-from apomdp.core.rewards import SVR, StateValueReward
-from apomdp.core.strategies import OracleFamily
 from apomdp.errors import ValidationError
 from apomdp.experiments.condition import Condition
 from apomdp.experiments.grid import condition_params
@@ -27,6 +23,10 @@ from apomdp.experiments.oracle import (
     regret_curves,
 )
 from apomdp.experiments.runner import run_chunk
+from apomdp.exploration.schemes import TrueModelReward
+from apomdp.exploration.strategies import OracleFamily
+from apomdp.learning.learners import Learning
+from apomdp.rewards.state_value import SVR, StateValueReward
 from apomdp.simulation.users import ChangingUsers, DeterministicUsers, StochasticUsers
 from apomdp.solvers.mdp import PolicyIteration
 from apomdp.solvers.qmdp import QMDPSolver

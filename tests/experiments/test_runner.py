@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 
 from apomdp.agent.schedule import Every
-from apomdp.core.rewards import StateValueFamily
 from apomdp.experiments.condition import Condition
 from apomdp.experiments.runner import LocalRunner, chunks
+from apomdp.rewards.state_value import StateValueFamily
 from apomdp.simulation.episode import run_episodes
 from apomdp.simulation.scenarios import real, reduced
 from apomdp.simulation.setup import agent_setup

@@ -3,10 +3,10 @@ from concurrent.futures import Future
 
 import pytest
 
-from apomdp.core.rewards import StateValueFamily
 from apomdp.experiments.condition import Condition
 from apomdp.experiments.runner import LocalRunner, run_chunk
 from apomdp.experiments.sharing import WorkerPool, chunk_size, run_shared, small_job
+from apomdp.rewards.state_value import StateValueFamily
 from apomdp.simulation.scenarios import reduced
 from tests.experiments.test_runner import same
 

@@ -3,15 +3,15 @@
 import numpy as np
 import pytest
 
-from apomdp.core.learners import Learning
-from apomdp.core.population_prior import fit_population_prior, user_counts
-from apomdp.core.rewards import StateValueFamily
 from apomdp.errors import ValidationError
 from apomdp.experiments import runner as runner_module
 from apomdp.experiments.condition import Condition
 from apomdp.experiments.oracle import oracle_condition, regret_curves
 from apomdp.experiments.runner import LocalRunner, run_condition
 from apomdp.experiments.waves import prior_generator, wave_bounds, wave_metrics
+from apomdp.learning.learners import Learning
+from apomdp.priors.population import fit_population_prior, user_counts
+from apomdp.rewards.state_value import StateValueFamily
 from apomdp.simulation.population import PopulationUsers
 from apomdp.simulation.scenarios import reduced
 

@@ -7,9 +7,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from apomdp.core.model import TabularPOMDP
 from apomdp.errors import ParseError, ValidationError
 from apomdp.formats import PomdpFile, parse_pomdp, read_pomdp, write_pomdp
+from apomdp.problem.model import TabularPOMDP
 from tests.paths import BENCHMARKS
 
 # --------------------------------------------------------------------------------------------

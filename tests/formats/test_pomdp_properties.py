@@ -17,9 +17,9 @@ import numpy as np
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from apomdp.core.model import TabularPOMDP
 from apomdp.errors import ParseError, ValidationError
 from apomdp.formats.pomdp_file import PomdpFile, parse_pomdp, write_pomdp
+from apomdp.problem.model import TabularPOMDP
 
 PROPERTY = settings(
     max_examples=100,

@@ -2,9 +2,9 @@
 
 from apomdp.agent.schedule import Every
 from apomdp.config import registry
-from apomdp.core.learners import Learning
 from apomdp.experiments.condition import Condition
 from apomdp.experiments.grid import condition_params
+from apomdp.learning.learners import Learning
 from apomdp.report.tables import published_row
 from apomdp.simulation.scenarios import reduced
 

@@ -6,8 +6,8 @@ import dataclasses
 
 import pytest
 
-from apomdp.core.spaces import StateSpace
 from apomdp.errors import ValidationError
+from apomdp.problem.spaces import StateSpace
 from apomdp.server.errors import NotFound
 from apomdp.server.history import StepHistory
 from apomdp.server.service import SessionService

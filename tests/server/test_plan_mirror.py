@@ -9,7 +9,7 @@ import pytest
 
 from apomdp.agent.agent import AlphaPOMDPAgent
 from apomdp.agent.schedule import Never
-from apomdp.core.rewards import ISVR
+from apomdp.rewards.state_value import ISVR
 from apomdp.server import plan_mirror
 from apomdp.server.plan_mirror import KeyedTask, MirrorCache, MirrorLink, PlanDelta
 from apomdp.server.plan_workers import solve_job

@@ -13,12 +13,12 @@ import pytest
 from fastapi.testclient import TestClient
 
 from apomdp.client import Client
-from apomdp.core.counts import TransitionCounts
-from apomdp.core.factored_prior import FactoredMixtureCounts, FactorLayout
-from apomdp.core.population_prior import fit_population_prior, user_counts
-from apomdp.core.prior_counts import MixtureCounts, PriorCounts
-from apomdp.core.spaces import StateSpace
 from apomdp.errors import ValidationError
+from apomdp.learning.counts import TransitionCounts
+from apomdp.priors.factored import FactoredMixtureCounts, FactorLayout
+from apomdp.priors.population import fit_population_prior, user_counts
+from apomdp.priors.prior_counts import MixtureCounts, PriorCounts
+from apomdp.problem.spaces import StateSpace
 from apomdp.server.app import create_app
 from apomdp.server.populations import prior_from_json, prior_generator, prior_to_json
 from apomdp.server.service import SessionService

@@ -7,8 +7,8 @@ import pytest
 from apomdp.agent.agent import AlphaPOMDPAgent
 from apomdp.agent.schedule import Every
 from apomdp.config import registry
-from apomdp.core.rewards import StateValueFamily
 from apomdp.errors import ValidationError
+from apomdp.rewards.state_value import StateValueFamily
 from apomdp.server.config import SessionConfig
 from apomdp.server.errors import LimitExceeded, NotFound, Unavailable
 from apomdp.server.store import StoreError

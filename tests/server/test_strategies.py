@@ -7,9 +7,9 @@ from fastapi.testclient import TestClient
 from apomdp.agent.schedule import Every
 from apomdp.config import registry
 from apomdp.config.registry import SESSION_REWARDS
-from apomdp.core.learners import Learning
 from apomdp.errors import ValidationError
 from apomdp.experiments.condition import Condition
+from apomdp.learning.learners import Learning
 from apomdp.server.app import create_app
 from apomdp.server.conductor import learning_fields, replan_period, reward_fields
 from apomdp.server.service import SessionService

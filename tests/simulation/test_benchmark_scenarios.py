@@ -4,10 +4,10 @@ import numpy as np
 import pytest
 
 from apomdp.agent.schedule import Every
-from apomdp.core.spaces import ActionSpace, StateSpace
-from apomdp.core.strategies import EpsilonGreedyFamily, OracleFamily
 from apomdp.errors import ValidationError
 from apomdp.experiments.runner import trial_seeds
+from apomdp.exploration.strategies import EpsilonGreedyFamily, OracleFamily
+from apomdp.problem.spaces import ActionSpace, StateSpace
 from apomdp.simulation.episode import optimal_values, run_episodes, scenario_users
 from apomdp.simulation.scenarios import (
     BUILTIN,

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from apomdp.core.spaces import ActionSpace, StateSpace
 from apomdp.errors import ParseError, ValidationError
+from apomdp.problem.spaces import ActionSpace, StateSpace
 from apomdp.simulation.scenarios import (
     BUILTIN,
     FULL_EFFECTS,

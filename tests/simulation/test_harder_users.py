@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from apomdp.core.counts import TransitionCounts
 from apomdp.errors import ValidationError
+from apomdp.learning.counts import TransitionCounts
 from apomdp.simulation.users import (
     ChangingUser,
     ChangingUsers,

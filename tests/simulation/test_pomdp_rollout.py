@@ -3,9 +3,9 @@ import math
 import numpy as np
 import pytest
 
-from apomdp.core.model import TabularPOMDP, identity_observations
-from apomdp.core.policy import AlphaVectorPolicy
 from apomdp.errors import ValidationError
+from apomdp.policies.alpha_vectors import AlphaVectorPolicy
+from apomdp.problem.model import TabularPOMDP, identity_observations
 from apomdp.simulation.pomdp_rollout import (
     MAX_SEED,
     MAX_SIMULATION_CELLS,

@@ -5,9 +5,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from apomdp.core.counts import TransitionCounts
-from apomdp.core.transitions import DenseTransitions
 from apomdp.errors import ValidationError
+from apomdp.learning.counts import TransitionCounts
+from apomdp.problem.transitions import DenseTransitions
 from apomdp.solvers.mdp import PolicyIteration, ValueIteration
 
 

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from apomdp.core.model import TabularPOMDP
+from apomdp.problem.model import TabularPOMDP
 from apomdp.solvers.mdp import PolicyIteration, ValueIteration
 from apomdp.solvers.qmdp import QMDPSolver
 from tests.models import tiger

@@ -7,10 +7,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from apomdp.core.model import TabularPOMDP, identity_observations
-from apomdp.core.transitions import DenseTransitions
 from apomdp.errors import ValidationError
 from apomdp.formats.pomdp_file import read_pomdp
+from apomdp.problem.model import TabularPOMDP, identity_observations
+from apomdp.problem.transitions import DenseTransitions
 from apomdp.solvers.mdp import PolicyIteration
 from apomdp.solvers.pbvi import PBVISolver
 from apomdp.solvers.qmdp import QMDPSolver

@@ -4,7 +4,7 @@ use of it during a solve)."""
 import numpy as np
 import pytest
 
-from apomdp.core.model import TabularPOMDP
+from apomdp.problem.model import TabularPOMDP
 from apomdp.solvers.sarsop import SARSOPSolver, controller
 from apomdp.solvers.sarsop import solver as solver_mod
 from apomdp.solvers.sarsop.controller import Controller, policy_graph, policy_graph_vectors

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from apomdp.core.model import TabularPOMDP
+from apomdp.problem.model import TabularPOMDP
 from apomdp.solvers.sarsop import SARSOPSolver, warm
 from apomdp.solvers.sarsop.warm import controller_vectors
 from tests.models import tiger

@@ -9,7 +9,7 @@ One loop for every way of observing the user::
         agent.observe(action, observation)        # learn, refresh the rewards, re-plan if due
 
 ``observe`` hands the observation to the agent's belief updater
-(:mod:`apomdp.core.updaters`): with the paper's exact observation it learns the sample
+(:mod:`apomdp.beliefs.updaters`): with the paper's exact observation it learns the sample
 ``(s, a, s')`` and the policy sees the smoothed point belief on ``s'``; with a noisy
 observation it learns the pair posterior as expected counts and keeps the exact belief. Then
 the rewards are refreshed from the new estimate and the POMDP is re-solved when the schedule
@@ -31,14 +31,14 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from apomdp.agent.schedule import Every, ReplanSchedule
-from apomdp.core.counts import DEFAULT_PRIOR, TransitionCounts
-from apomdp.core.learners import TransitionLearner
-from apomdp.core.policy import AlphaVectorPolicy
-from apomdp.core.schemes import ActionRule, ModelShaping, RewardScheme
-from apomdp.core.streams import BatchRandom, StreamState
-from apomdp.core.transitions import TransitionOperator
-from apomdp.core.updaters import BeliefUpdater, ExactObservation, Samples
+from apomdp.beliefs.updaters import BeliefUpdater, ExactObservation, Samples
 from apomdp.errors import ValidationError
+from apomdp.learning.counts import DEFAULT_PRIOR, TransitionCounts
+from apomdp.learning.learners import TransitionLearner
+from apomdp.learning.streams import BatchRandom, StreamState
+from apomdp.policies.alpha_vectors import AlphaVectorPolicy
+from apomdp.problem.transitions import TransitionOperator
+from apomdp.rewards.schemes import ActionRule, ModelShaping, RewardScheme
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -160,7 +160,7 @@ class PlanTask:
         The snapshot: a copy of the learner, the rewards (``None`` after pickling: recomputed
         from the counts) and the plan to warm-start from.
     reward
-        The reward scheme (a :class:`~apomdp.core.schemes.ModelShaping` one plans on its own
+        The reward scheme (a :class:`~apomdp.rewards.schemes.ModelShaping` one plans on its own
         model, drawn here from ``rng`` if it is stochastic).
     planner, discount
         The solver and ``gamma``.
@@ -220,7 +220,7 @@ class AlphaPOMDPAgent:
     n_states, n_actions
         Sizes of the flat state and action spaces.
     reward
-        The reward scheme (e.g. :func:`~apomdp.core.rewards.ISVR`); its arrays carry the same
+        The reward scheme (e.g. :func:`~apomdp.rewards.state_value.ISVR`); its arrays carry the same
         batch shape as the agent.
     planner
         The solver, e.g. :class:`~apomdp.solvers.qmdp.QMDPSolver`.
@@ -229,10 +229,10 @@ class AlphaPOMDPAgent:
     discount
         ``gamma`` (paper: 0.95).
     updater
-        How observations become beliefs and learned samples (:mod:`apomdp.core.updaters`);
+        How observations become beliefs and learned samples (:mod:`apomdp.beliefs.updaters`);
         default: the paper's exact observation with the original's smoothing.
     learner
-        The transition learner (e.g. built by :class:`~apomdp.core.learners.Learning`:
+        The transition learner (e.g. built by :class:`~apomdp.learning.learners.Learning`:
         forgetting, a window, a factored model); default: flat counts with ``prior``.
     prior
         Pseudo-count per cell of the default learner (paper: 1e-3); give it to the learner
@@ -240,7 +240,7 @@ class AlphaPOMDPAgent:
     batch
         ``None`` for one user, ``B`` for a batch.
     action_rule
-        Overrides the policy's action (e.g. :class:`~apomdp.core.exploration.EpsilonGreedy`);
+        Overrides the policy's action (e.g. :class:`~apomdp.exploration.schemes.EpsilonGreedy`);
         ``None``: act greedily.
     rng
         Random streams, one generator per user (or one :class:`BatchRandom`), for action rules
@@ -252,7 +252,7 @@ class AlphaPOMDPAgent:
     The initial policy is solved on construction, from the prior model (the original did so);
     the belief is uniform until :meth:`start`.
 
-    A reward scheme that implements :class:`~apomdp.core.schemes.ModelShaping` is planned
+    A reward scheme that implements :class:`~apomdp.rewards.schemes.ModelShaping` is planned
     (and its rewards computed) on its own model instead of the learned one: R-MAX's optimistic
     model and the oracle's true model are refreshed after every sample, a posterior sample
     only at re-plans. A scheme with ``cold_start`` is re-solved from scratch and its re-plans

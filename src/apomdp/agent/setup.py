@@ -16,15 +16,15 @@ import numpy as np
 
 from apomdp.agent.agent import AlphaPOMDPAgent, Planner
 from apomdp.agent.schedule import ReplanSchedule
-from apomdp.core.belief import PointBeliefSmoothing
-from apomdp.core.factored import check_parents
-from apomdp.core.learners import Learning, TransitionLearner
-from apomdp.core.observation import FactoredObservationModel
-from apomdp.core.population_prior import PopulationPrior
-from apomdp.core.schemes import ModelShaping, RewardFamily, RewardScheme
-from apomdp.core.spaces import StateSpace
-from apomdp.core.updaters import BeliefUpdater, ExactObservation, NoisyObservation
+from apomdp.beliefs.bayes import PointBeliefSmoothing
+from apomdp.beliefs.updaters import BeliefUpdater, ExactObservation, NoisyObservation
 from apomdp.errors import ValidationError
+from apomdp.learning.factored import check_parents
+from apomdp.learning.learners import Learning, TransitionLearner
+from apomdp.priors.population import PopulationPrior
+from apomdp.problem.observation import FactoredObservationModel
+from apomdp.problem.spaces import StateSpace
+from apomdp.rewards.schemes import ModelShaping, RewardFamily, RewardScheme
 
 
 @dataclass(frozen=True)
@@ -127,7 +127,7 @@ def build_agent(
         One generator per user, for strategies that draw (see :meth:`AgentSetup.draws`);
         ignored otherwise.
     prior
-        A population prior the users start from (:mod:`apomdp.core.population_prior`;
+        A population prior the users start from (:mod:`apomdp.priors.population`;
         ``None``: the setup's learner). It must have been fit for the setup's learner (flat or
         factored with the same parents; no forgetting or window), on the same state and action
         counts, and replaces the learner's uniform pseudo-count with its own floor.

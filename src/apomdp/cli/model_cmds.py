@@ -15,11 +15,11 @@ from apomdp.cli.argtypes import float_in, int_at_least, int_in
 from apomdp.cli.blas import preload_linalg
 from apomdp.cli.output import notice, strict_json
 from apomdp.cli.verbs import summary
-from apomdp.core.model import TabularPOMDP
 from apomdp.errors import ValidationError
 from apomdp.formats.files import check_output_file, write_text_atomic
-from apomdp.formats.policy_file import write_policy
 from apomdp.formats.pomdp_file import PomdpFile, read_pomdp, write_pomdp
+from apomdp.policies.files import write_policy
+from apomdp.problem.model import TabularPOMDP
 from apomdp.simulation.pomdp_rollout import (
     MAX_SEED,
     MAX_SIMULATION_CELLS,

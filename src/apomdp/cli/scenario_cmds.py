@@ -4,7 +4,7 @@ The text shows the variables with their level labels, the actions, the parents o
 model and, per value function, its most and least valuable states (with labels); a benchmark
 MDP shows its known rewards ``R(s, a)`` and its start state instead. ``--json`` adds the full
 value tables, one flat list per function in :meth:`StateSpace.index
-<apomdp.core.spaces.StateSpace.index>` order (the first variable varies slowest).
+<apomdp.problem.spaces.StateSpace.index>` order (the first variable varies slowest).
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ from numpy.typing import NDArray
 from apomdp.cli.output import strict_json
 from apomdp.cli.verbs import summary
 from apomdp.config import registry
-from apomdp.core.values import state_ranks
+from apomdp.problem.values import state_ranks
 from apomdp.simulation.draws import RANDOM_VALUE_RANGE
 from apomdp.simulation.scenarios import Scenario
 

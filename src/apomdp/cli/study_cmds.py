@@ -31,7 +31,6 @@ from apomdp.cli.front_ends import TOKEN_ENV, token_of
 from apomdp.cli.verbs import summary
 from apomdp.errors import ValidationError
 
-
 #: Most simulated users per condition beside the people (the paper ran 1000 per condition).
 MAX_SIMULATED = 100_000
 

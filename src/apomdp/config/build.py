@@ -11,10 +11,10 @@ from apomdp.agent.agent import Planner
 from apomdp.agent.setup import AgentSetup
 from apomdp.config import registry
 from apomdp.config.options import Options
-from apomdp.core.learners import Learning
-from apomdp.core.schemes import RewardFamily
 from apomdp.errors import ValidationError
 from apomdp.experiments.condition import Condition
+from apomdp.learning.learners import Learning
+from apomdp.rewards.schemes import RewardFamily
 from apomdp.simulation.scenarios import Scenario
 from apomdp.simulation.setup import agent_setup
 from apomdp.simulation.users import UserModel

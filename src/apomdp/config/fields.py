@@ -37,7 +37,7 @@ from apomdp.config.kinds import (
     Text,
     ValuesSpec,
 )
-from apomdp.core.population_prior import PRIOR_KINDS
+from apomdp.priors.population import PRIOR_KINDS
 
 
 class Surface(StrEnum):

@@ -13,8 +13,8 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, Protocol
 
-from apomdp.core.values import ValueTables
 from apomdp.errors import ValidationError, did_you_mean
+from apomdp.problem.values import ValueTables
 
 
 def shown(value: Any, limit: int = 40) -> str:
@@ -321,7 +321,7 @@ class SpawnKey:
 
 @dataclass(frozen=True)
 class ValuesSpec:
-    """A session's value functions: an expression (:mod:`apomdp.core.expressions`), ``S``
+    """A session's value functions: an expression (:mod:`apomdp.problem.expressions`), ``S``
     numbers, or ``{"functions": [[...], ...], "weights": [...]}`` (checked against the scenario
     later)."""
 

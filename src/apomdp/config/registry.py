@@ -1,9 +1,9 @@
 """The one place where names become library objects.
 
 Reward schemes are the paper's (``svr``, ``isvr``, ``msvr``) and the exploration strategies of
-:mod:`apomdp.core.strategies` (``rmax``, ``mbie-eb``, ``beb``, ``psrl``, ``isvr-ig``,
+:mod:`apomdp.exploration.strategies` (``rmax``, ``mbie-eb``, ``beb``, ``psrl``, ``isvr-ig``,
 ``egreedy``, ``oracle``). Their knobs are named in :data:`PARAMS`; a knob with a size is given
-in V units (points of ``V(s)``, see :mod:`apomdp.core.exploration`) and converted here with
+in V units (points of ``V(s)``, see :mod:`apomdp.exploration.schemes`) and converted here with
 the discount. Knobs not given take the value of :data:`TUNED_DEFAULTS`, chosen on held-out
 seeds for the paper's reduced scenario (``benchmarks/tune_exploration.py``).
 
@@ -23,11 +23,9 @@ from typing import Any
 from apomdp.agent.agent import Planner
 from apomdp.agent.schedule import ReplanSchedule, from_period
 from apomdp.config.kinds import Real
-from apomdp.core.bonuses import BEBBonus, MBIEBonus
-from apomdp.core.exploration import reward_units
-from apomdp.core.rewards import StateValueFamily
-from apomdp.core.schemes import RewardFamily
-from apomdp.core.strategies import (
+from apomdp.errors import ParseError, ValidationError, did_you_mean
+from apomdp.exploration.schemes import reward_units
+from apomdp.exploration.strategies import (
     CountBonusFamily,
     EpsilonGreedyFamily,
     InformationGainFamily,
@@ -35,8 +33,10 @@ from apomdp.core.strategies import (
     PosteriorSamplingFamily,
     RMaxFamily,
 )
-from apomdp.errors import ParseError, ValidationError, did_you_mean
 from apomdp.formats.toml_file import parse_toml, read_toml_text
+from apomdp.rewards.bonuses import BEBBonus, MBIEBonus
+from apomdp.rewards.schemes import RewardFamily
+from apomdp.rewards.state_value import StateValueFamily
 from apomdp.simulation.population import PopulationStructure, PopulationUsers
 from apomdp.simulation.scenarios import BUILTIN, Scenario, load_scenario, scenario_from_mapping
 from apomdp.simulation.users import (

@@ -40,7 +40,7 @@ iteration, ``drift`` to drifting users) applies to the conditions of its grid wh
 is left out of the others (so ``solver = ["qmdp", "sarsop"]`` with ``vi_tolerance`` is fine);
 a key that applies to no condition of its grid is an error, never silently ignored.
 
-Beyond the paper (see :mod:`apomdp.core.strategies`): ``reward`` may name an exploration
+Beyond the paper (see :mod:`apomdp.exploration.strategies`): ``reward`` may name an exploration
 strategy (``rmax``, ``mbie-eb``, ``beb``, ``psrl``, ``isvr-ig``, ``egreedy``, ``oracle``), whose
 knobs go in a ``params`` table keyed by the reward (``[grid.params]`` then
 ``rmax = { m = 2 }``, ``beb = { beta_v = 40 }``; missing knobs take the tuned defaults of

@@ -67,7 +67,7 @@ def prior_fit_bytes(condition: Condition) -> int:
     sc = condition.scenario
     learning = condition.setup.learning
     if learning.factored:
-        from apomdp.core.factored_prior import FactorLayout
+        from apomdp.priors.factored import FactorLayout
 
         cells = FactorLayout(sc.space, sc.n_actions, learning.parents).n_cells
     else:

@@ -7,11 +7,11 @@ from dataclasses import dataclass, field
 from apomdp.agent.agent import Planner
 from apomdp.agent.schedule import Every, ReplanSchedule
 from apomdp.agent.setup import AgentSetup
-from apomdp.core.belief import PointBeliefSmoothing
-from apomdp.core.learners import Learning
-from apomdp.core.population_prior import check_kind
-from apomdp.core.schemes import RewardFamily
+from apomdp.beliefs.bayes import PointBeliefSmoothing
 from apomdp.errors import ValidationError
+from apomdp.learning.learners import Learning
+from apomdp.priors.population import check_kind
+from apomdp.rewards.schemes import RewardFamily
 from apomdp.simulation.episode import scenario_users
 from apomdp.simulation.scenarios import Scenario
 from apomdp.simulation.setup import agent_setup
@@ -29,7 +29,7 @@ class Condition:
         Spaces and value functions.
     reward
         The reward family (SVR / ISVR / MSVR, or an exploration strategy of
-        :mod:`apomdp.core.strategies`).
+        :mod:`apomdp.exploration.strategies`).
     planner
         The solver (default QMDP); :attr:`solver_name` is its name.
     schedule
@@ -56,7 +56,7 @@ class Condition:
         ``"none"`` (the paper: every user learnt from the flat prior), ``"pooled"`` or
         ``"mixture"``: users arrive in waves of ``wave`` trials, and before each wave the new
         users' prior is fit from the finished users' counts
-        (:mod:`apomdp.core.population_prior`, :mod:`apomdp.experiments.waves`).
+        (:mod:`apomdp.priors.population`, :mod:`apomdp.experiments.waves`).
     wave
         Users per wave (``>= 1``; only with a population prior).
     """

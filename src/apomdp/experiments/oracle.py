@@ -1,6 +1,6 @@
 """The oracle baseline and the honest metrics measured against it.
 
-The oracle (:class:`~apomdp.core.exploration.OracleFamily`) plans on the simulated user's true
+The oracle (:class:`~apomdp.exploration.schemes.OracleFamily`) plans on the simulated user's true
 dynamics. Run on the same seeds as a strategy, trial ``i`` meets the same user, start state and
 value functions (the strategy's own random draws come from a separate stream), so per-trial
 differences are paired:
@@ -27,10 +27,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from apomdp.agent.schedule import Every
-from apomdp.core.learners import Learning
-from apomdp.core.strategies import OracleFamily
 from apomdp.errors import ValidationError
 from apomdp.experiments.condition import Condition
+from apomdp.exploration.strategies import OracleFamily
+from apomdp.learning.learners import Learning
 from apomdp.solvers.qmdp import QMDPSolver
 
 FloatArray = NDArray[np.float64]

@@ -4,7 +4,7 @@ With a population prior (``Condition.population_prior`` ``pooled`` or ``mixture`
 condition's trials are users arriving in order. They are cut into waves of ``wave`` users;
 wave ``w`` holds trials ``w * wave .. (w + 1) * wave - 1`` and runs in parallel like any
 batch of trials. Before it starts, the prior is fit from the transition counts of every user
-of the earlier waves (:func:`~apomdp.core.population_prior.fit_population_prior`, on flat
+of the earlier waves (:func:`~apomdp.priors.population.fit_population_prior`, on flat
 counts, or on factor counts for a factored learner; the mixture's EM draws from
 :func:`prior_generator`). The first wave has no earlier users and learns from the
 flat prior, as the paper's users do.
@@ -23,11 +23,11 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from apomdp.core.factored_prior import FactorLayout
-from apomdp.core.population_prior import PopulationPrior, fit_population_prior, user_counts
 from apomdp.errors import ValidationError
 from apomdp.experiments.condition import Condition
 from apomdp.experiments.oracle import regret_curves
+from apomdp.priors.factored import FactorLayout
+from apomdp.priors.population import PopulationPrior, fit_population_prior, user_counts
 from apomdp.simulation.episode import EpisodeBatch
 
 #: Spawn key prefix of the prior fits' streams (``"pop"``, ``"pri"`` in ASCII); the wave's

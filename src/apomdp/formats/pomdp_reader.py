@@ -18,8 +18,6 @@ from typing import cast
 import numpy as np
 from numpy.typing import NDArray
 
-from apomdp.core.model import TabularPOMDP
-from apomdp.core.transitions import ROW_SUM_TOLERANCE
 from apomdp.errors import ParseError, ValidationError
 from apomdp.formats.files import open_input
 from apomdp.formats.pomdp_syntax import (
@@ -39,6 +37,8 @@ from apomdp.formats.pomdp_syntax import (
     split_entries,
     split_fields,
 )
+from apomdp.problem.model import TabularPOMDP
+from apomdp.problem.transitions import ROW_SUM_TOLERANCE
 
 __all__ = [
     "MAX_BYTES",

@@ -5,9 +5,9 @@ Internal to :mod:`apomdp.formats.pomdp_file`, which re-exports :func:`write_pomd
 
 from __future__ import annotations
 
-from apomdp.core.model import TabularPOMDP
 from apomdp.errors import ValidationError
 from apomdp.formats.pomdp_syntax import RESERVED, TOKEN_RE
+from apomdp.problem.model import TabularPOMDP
 
 __all__ = ["write_pomdp"]
 

@@ -34,10 +34,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from apomdp.core.population_prior import PRIOR_KINDS
 from apomdp.experiments.grid import display_label
 from apomdp.experiments.oracle import Interval, mean_interval, ratio_interval
 from apomdp.experiments.waves import wave_bounds
+from apomdp.priors.population import PRIOR_KINDS
 from apomdp.report.oracle import OracleGroup, is_oracle, member_of
 from apomdp.storage.results import StoredCondition, StoredRun
 
@@ -132,7 +132,7 @@ class PopulationGroup:
     wave
         Users per wave.
     members
-        Per prior kind (in :data:`~apomdp.core.population_prior.PRIOR_KINDS` order), its stored
+        Per prior kind (in :data:`~apomdp.priors.population.PRIOR_KINDS` order), its stored
         condition.
     oracle
         The oracle on the same users (``None``: the grid has none).

@@ -44,7 +44,7 @@ _NAMES = {
     "Store": "apomdp.server.store",
     "StoreError": "apomdp.server.store",
     "default_db_path": "apomdp.server.store",
-    "ValueTables": "apomdp.core.values",
+    "ValueTables": "apomdp.problem.values",
 }
 
 __all__ = sorted(_NAMES)

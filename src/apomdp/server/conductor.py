@@ -32,16 +32,16 @@ import numpy as np
 
 from apomdp.agent.agent import Planner
 from apomdp.agent.schedule import Every, Never
+from apomdp.beliefs.bayes import PointBeliefSmoothing
 from apomdp.client import Client, ClientError
 from apomdp.config import build, registry
 from apomdp.config.fields import Surface
 from apomdp.config.options import check_options
-from apomdp.core.belief import PointBeliefSmoothing
-from apomdp.core.rewards import StateValueFamily
-from apomdp.core.values import state_ranks
 from apomdp.errors import ValidationError
 from apomdp.experiments.condition import Condition
 from apomdp.experiments.runner import ConditionResult, merge
+from apomdp.problem.values import state_ranks
+from apomdp.rewards.state_value import StateValueFamily
 from apomdp.simulation.draws import draw_values
 from apomdp.simulation.episode import EpisodeBatch
 from apomdp.solvers.mdp import PolicyIteration, ValueIteration

@@ -20,8 +20,8 @@ from apomdp.config import build, registry
 from apomdp.config.fields import Surface, knobs
 from apomdp.config.kinds import shown
 from apomdp.config.options import Options, check_options
-from apomdp.core.schemes import RewardFamily
 from apomdp.errors import ValidationError
+from apomdp.rewards.schemes import RewardFamily
 
 #: Session fields, in table order.
 CONFIG_KEYS = tuple(k.name for k in knobs(Surface.SESSION))

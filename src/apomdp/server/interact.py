@@ -24,8 +24,8 @@ import sys
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from apomdp.core.spaces import StateSpace
 from apomdp.errors import ValidationError
+from apomdp.problem.spaces import StateSpace
 from apomdp.server.errors import Conflict
 from apomdp.server.ports import LocalPort, SessionPort
 from apomdp.server.service import SessionService

@@ -34,10 +34,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from apomdp.agent.agent import AlphaPOMDPAgent, Planner, PlanResult, PlanTask
-from apomdp.core.learners import TransitionLearner
-from apomdp.core.schemes import RewardScheme
-from apomdp.core.streams import BatchRandom
-from apomdp.core.updaters import BeliefUpdater, Samples
+from apomdp.beliefs.updaters import BeliefUpdater, Samples
+from apomdp.learning.learners import TransitionLearner
+from apomdp.learning.streams import BatchRandom
+from apomdp.rewards.schemes import RewardScheme
 
 #: How many sessions' mirrors a worker keeps (the least recently used are dropped).
 MIRRORS = 256

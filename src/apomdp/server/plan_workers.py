@@ -42,7 +42,7 @@ from dataclasses import dataclass
 from multiprocessing.connection import Connection
 
 from apomdp.agent.agent import PlanResult, PlanTask
-from apomdp.core.streams import StreamState
+from apomdp.learning.streams import StreamState
 from apomdp.server.plan_mirror import KeyedTask, MirrorCache, PlanDelta
 
 logger = logging.getLogger(__name__)

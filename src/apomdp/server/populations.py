@@ -1,7 +1,7 @@
 """Populations of sessions: a new session's prior, fit from the sessions before it.
 
 A session may join a named population (``"population": "ward-3"``). When it is created, its
-prior is fit (:func:`~apomdp.core.population_prior.fit_population_prior`, ``population_prior``
+prior is fit (:func:`~apomdp.priors.population.fit_population_prior`, ``population_prior``
 ``pooled`` or ``mixture``, the default) from the transition counts of the population's stored
 sessions at that moment — running or not: the service has no "finished" state — as the
 simulator fits each wave's prior from the earlier waves' users
@@ -43,14 +43,14 @@ from numpy.typing import NDArray
 
 from apomdp.agent.memory import human
 from apomdp.config.kinds import shown
-from apomdp.core.counts import DEFAULT_PRIOR
-from apomdp.core.factored_prior import FactorLayout
-from apomdp.core.learners import Learning
-from apomdp.core.population_prior import PopulationPrior, fit_population_prior, user_counts
-from apomdp.core.spaces import StateSpace
 from apomdp.errors import ValidationError
 from apomdp.experiments.budget import FIT_COPIES
 from apomdp.experiments.waves import PRIOR_SPAWN_KEY
+from apomdp.learning.counts import DEFAULT_PRIOR
+from apomdp.learning.learners import Learning
+from apomdp.priors.factored import FactorLayout
+from apomdp.priors.population import PopulationPrior, fit_population_prior, user_counts
+from apomdp.problem.spaces import StateSpace
 from apomdp.server.errors import NotFound
 from apomdp.server.store import Membership, MemberSteps, Store
 from apomdp.server.views import PopulationSummary

@@ -18,8 +18,8 @@ from dataclasses import dataclass
 from typing import Any, Protocol
 
 from apomdp.client import Client, RequestRejected
-from apomdp.core.spaces import StateSpace
 from apomdp.errors import ValidationError
+from apomdp.problem.spaces import StateSpace
 from apomdp.server.errors import Conflict
 from apomdp.server.service import SessionService
 from apomdp.server.views import Explanation, ModelSnapshot, SessionPopulation, StepResult

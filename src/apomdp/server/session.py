@@ -34,8 +34,8 @@ at the logged snapshots); a re-plan that failed or was not installed leaves them
 the replay (which never sees it) does.
 
 A session in a population (:mod:`apomdp.server.populations`) starts from the population prior
-recorded at its creation (a :class:`~apomdp.core.prior_counts.PriorCounts` or
-:class:`~apomdp.core.prior_counts.MixtureCounts` learner); :func:`restore_session` rebuilds
+recorded at its creation (a :class:`~apomdp.priors.prior_counts.PriorCounts` or
+:class:`~apomdp.priors.prior_counts.MixtureCounts` learner); :func:`restore_session` rebuilds
 that prior from the record before replaying the steps.
 
 Every accepted step (and every replayed one) is also appended to the session's in-memory
@@ -61,14 +61,14 @@ from numpy.typing import NDArray
 
 from apomdp.agent.agent import AlphaPOMDPAgent, PlanResult, PlanTask
 from apomdp.agent.setup import build_agent
-from apomdp.core.counts import TransitionCounts
-from apomdp.core.factored import FactoredCounts
-from apomdp.core.learners import TransitionLearner
-from apomdp.core.population_prior import PopulationPrior
-from apomdp.core.prior_counts import MixtureCounts
-from apomdp.core.rewards import StateValueReward
-from apomdp.core.streams import StreamState
-from apomdp.core.values import ValueTables, state_ranks
+from apomdp.learning.counts import TransitionCounts
+from apomdp.learning.factored import FactoredCounts
+from apomdp.learning.learners import TransitionLearner
+from apomdp.learning.streams import StreamState
+from apomdp.priors.population import PopulationPrior
+from apomdp.priors.prior_counts import MixtureCounts
+from apomdp.problem.values import ValueTables, state_ranks
+from apomdp.rewards.state_value import StateValueReward
 from apomdp.server.config import SessionConfig
 from apomdp.server.errors import Conflict, NotFound
 from apomdp.server.events import OperatorState
@@ -390,7 +390,7 @@ class Session(OperatorActions):
         """Accept the user's observed state and return the next action.
 
         The state is 1-based levels, in the scenario's variable order or by variable name
-        (see :meth:`StateSpace.validate_state <apomdp.core.spaces.StateSpace.validate_state>`).
+        (see :meth:`StateSpace.validate_state <apomdp.problem.spaces.StateSpace.validate_state>`).
 
         Raises
         ------

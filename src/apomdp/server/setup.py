@@ -23,10 +23,10 @@ from apomdp.agent.agent import AlphaPOMDPAgent
 from apomdp.agent.memory import agent_memory, human
 from apomdp.agent.setup import AgentSetup, Draws, build_agent, draws_of
 from apomdp.config import build, registry
-from apomdp.core.rewards import StateValueFamily
-from apomdp.core.schemes import RewardFamily, RewardScheme
-from apomdp.core.values import ValueFunction, ValueTables
 from apomdp.errors import ValidationError
+from apomdp.problem.values import ValueFunction, ValueTables
+from apomdp.rewards.schemes import RewardFamily, RewardScheme
+from apomdp.rewards.state_value import StateValueFamily
 from apomdp.server.config import SessionConfig
 from apomdp.simulation.draws import draw_values, strategy_generator
 from apomdp.simulation.scenarios import (

@@ -20,12 +20,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from apomdp.agent.setup import AgentSetup, build_agent
-from apomdp.core.exploration import TrueModelReward
-from apomdp.core.population_prior import PopulationPrior
-from apomdp.core.schemes import RewardFamily, RewardScheme
-from apomdp.core.transitions import DenseTransitions
-from apomdp.core.values import state_ranks
 from apomdp.errors import ValidationError
+from apomdp.exploration.schemes import TrueModelReward
+from apomdp.priors.population import PopulationPrior
+from apomdp.problem.transitions import DenseTransitions
+from apomdp.problem.values import state_ranks
+from apomdp.rewards.schemes import RewardFamily, RewardScheme
 from apomdp.simulation.draws import draw_random_functions, draw_values, strategy_generator
 from apomdp.simulation.scenarios import Scenario
 from apomdp.simulation.users import DeterministicUsers, ScenarioUsers, SimulatedUser, UserModel

@@ -13,9 +13,9 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from apomdp.core.model import TabularPOMDP
-from apomdp.core.policy import AlphaVectorPolicy
 from apomdp.errors import ValidationError
+from apomdp.policies.alpha_vectors import AlphaVectorPolicy
+from apomdp.problem.model import TabularPOMDP
 
 FloatArray = NDArray[np.float64]
 

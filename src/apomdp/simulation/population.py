@@ -33,7 +33,7 @@ With a :class:`PopulationStructure` (a scenario that declares its actions' ``eff
 every variable outside ``effects(a)`` at its level, and sets each variable ``v`` in
 ``effects(a)`` from the levels of ``v``'s parents in ``s`` alone (``parents(v)``, by default
 ``(v,)``; a parent configuration is numbered in C order over the sorted parents, the first
-parent slowest, as in :mod:`apomdp.core.factored`). Write ``L_v`` for ``v``'s number of
+parent slowest, as in :mod:`apomdp.learning.factored`). Write ``L_v`` for ``v``'s number of
 levels and ``C_v`` for the product of its parents' ``L``. The population stream then draws,
 type 0 first, for every action ``a`` in order and every ``v`` in ``effects(a)`` in increasing
 order:

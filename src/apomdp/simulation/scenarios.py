@@ -27,11 +27,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from apomdp.core.spaces import ActionSpace, StateSpace
-from apomdp.core.transitions import check_stochastic
-from apomdp.core.values import ValueFunction
 from apomdp.errors import ParseError, ValidationError, did_you_mean
 from apomdp.formats.toml_file import parse_toml, read_toml_text
+from apomdp.problem.spaces import ActionSpace, StateSpace
+from apomdp.problem.transitions import check_stochastic
+from apomdp.problem.values import ValueFunction
 
 FloatArray = NDArray[np.float64]
 
@@ -446,7 +446,7 @@ def scenario_from_mapping(data: Mapping[str, Any], source: str = "scenario") -> 
         distance = ["near", "ok", "far"]        # or its levels' labels (levels 1, 2, 3)
 
         [[values]]                              # optional; omit for a random V(s) per trial
-        expression = '10*(distance == "ok") + 3*satisfaction'   # apomdp.core.expressions
+        expression = '10*(distance == "ok") + 3*satisfaction'   # apomdp.problem.expressions
         weight = 1.0                            # optional, default 1
 
         [[values]]                              # a second function: MSVR combines them

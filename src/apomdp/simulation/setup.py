@@ -11,11 +11,11 @@ from __future__ import annotations
 from apomdp.agent.agent import Planner
 from apomdp.agent.schedule import ReplanSchedule
 from apomdp.agent.setup import AgentSetup
-from apomdp.core.belief import PointBeliefSmoothing
-from apomdp.core.learners import Learning
-from apomdp.core.observation import FactoredObservationModel
-from apomdp.core.schemes import RewardFamily
+from apomdp.beliefs.bayes import PointBeliefSmoothing
 from apomdp.errors import ValidationError
+from apomdp.learning.learners import Learning
+from apomdp.problem.observation import FactoredObservationModel
+from apomdp.rewards.schemes import RewardFamily
 from apomdp.simulation.scenarios import Scenario
 
 
@@ -43,7 +43,7 @@ def agent_setup(
         The point belief of an exact observation (default: the original's).
     observation_accuracy
         Below 1, each state variable is read correctly with this probability
-        (:class:`~apomdp.core.observation.FactoredObservationModel`); 1 observes exactly.
+        (:class:`~apomdp.problem.observation.FactoredObservationModel`); 1 observes exactly.
     """
     if not 0.0 < observation_accuracy <= 1.0:
         raise ValidationError(

@@ -13,8 +13,8 @@ from typing import Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-from apomdp.core.transitions import SparseTransitions, TransitionOperator, check_stochastic
 from apomdp.errors import ValidationError
+from apomdp.problem.transitions import SparseTransitions, TransitionOperator, check_stochastic
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -92,7 +92,7 @@ class DeterministicUser:
         return out
 
     def true_model(self) -> SparseTransitions:
-        """One-hot rows as a :class:`~apomdp.core.transitions.SparseTransitions` (cached)."""
+        """One-hot rows as a :class:`~apomdp.problem.transitions.SparseTransitions` (cached)."""
         cached: SparseTransitions | None = self.__dict__.get("_model")
         if cached is None:
             cached = SparseTransitions.deterministic(self.table)
@@ -196,7 +196,7 @@ class StochasticUser(_PreDrawn):
         return np.ascontiguousarray(np.swapaxes(np.asarray(self.probabilities), 1, 2))
 
     def true_model(self) -> SparseTransitions:
-        """The distributions as a :class:`~apomdp.core.transitions.SparseTransitions` over
+        """The distributions as a :class:`~apomdp.problem.transitions.SparseTransitions` over
         each row's support (cached)."""
         cached: SparseTransitions | None = self.__dict__.get("_model")
         if cached is None:

@@ -14,8 +14,8 @@ from typing import Protocol
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from apomdp.core.transitions import TransitionOperator
 from apomdp.errors import ValidationError
+from apomdp.problem.transitions import TransitionOperator
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]

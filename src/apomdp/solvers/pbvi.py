@@ -18,9 +18,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from apomdp.core.model import TabularPOMDP
-from apomdp.core.policy import AlphaVectorPolicy
 from apomdp.errors import ValidationError
+from apomdp.policies.alpha_vectors import AlphaVectorPolicy
+from apomdp.problem.model import TabularPOMDP
 from apomdp.solvers.sarsop.backup import backup_node, refresh_node, root_bounds
 from apomdp.solvers.sarsop.bounds import blind_policy_vectors, initial_upper_bound
 from apomdp.solvers.sarsop.prune import prune_vectors

@@ -13,9 +13,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from apomdp.core.model import TabularPOMDP
-from apomdp.core.policy import AlphaVectorPolicy
-from apomdp.core.transitions import TransitionOperator
+from apomdp.policies.alpha_vectors import AlphaVectorPolicy
+from apomdp.problem.model import TabularPOMDP
+from apomdp.problem.transitions import TransitionOperator
 from apomdp.solvers.mdp import MDPSolution, MDPSolver, PolicyIteration, default_mdp_solver
 from apomdp.solvers.stopping import StopReason
 
@@ -123,5 +123,5 @@ class QMDPSolver:
         return QMDPResult(AlphaVectorPolicy.from_q(sol.q), sol, time.perf_counter() - t0, stopped)
 
     def solve(self, model: TabularPOMDP, previous: QMDPResult | None = None) -> QMDPResult:
-        """Solve a :class:`~apomdp.core.model.TabularPOMDP` (its observations are ignored)."""
+        """Solve a :class:`~apomdp.problem.model.TabularPOMDP` (its observations are ignored)."""
         return self.plan(model.operator, model.rewards, model.discount, previous)

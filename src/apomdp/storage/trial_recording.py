@@ -44,11 +44,11 @@ from numpy.typing import NDArray
 
 from apomdp.agent.schedule import Growing, ReplanSchedule, from_period
 from apomdp.config import registry
-from apomdp.core.counts import TransitionCounts
-from apomdp.core.forgetting import ForgettingMode
-from apomdp.core.learners import Learning
-from apomdp.core.schemes import ModelShaping
 from apomdp.errors import ValidationError
+from apomdp.learning.counts import TransitionCounts
+from apomdp.learning.forgetting import ForgettingMode
+from apomdp.learning.learners import Learning
+from apomdp.rewards.schemes import ModelShaping
 from apomdp.storage.recordings import Decision, ModelSummary, Recording
 from apomdp.storage.results import StoredCondition, StoredRun, _read_table, load_run
 

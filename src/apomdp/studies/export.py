@@ -58,9 +58,9 @@ from typing import Any
 
 import numpy as np
 
-from apomdp.core.values import ValueTables
 from apomdp.errors import MissingExtraError, ValidationError
 from apomdp.formats.files import check_output_dir, write_bytes_atomic
+from apomdp.problem.values import ValueTables
 from apomdp.server.config import SessionConfig
 from apomdp.server.events import OperatorState
 from apomdp.server.setup import scenario_of

@@ -34,7 +34,6 @@ from typing import Any
 
 import numpy as np
 
-from apomdp.core.rewards import StateValueFamily
 from apomdp.formats.files import check_output_dir, write_bytes_atomic
 from apomdp.report.figures import (
     BAND_COLOR,
@@ -48,6 +47,7 @@ from apomdp.report.figures import (
     slug,
 )
 from apomdp.report.html import _CSS, _dl, _e, _table
+from apomdp.rewards.state_value import StateValueFamily
 from apomdp.server.config import SessionConfig
 from apomdp.studies.analysis import (
     ComparisonRow,

@@ -13,7 +13,7 @@ from typing import Any
 import numba as nb
 import numpy as np
 
-from apomdp.core.model import TabularPOMDP
+from apomdp.problem.model import TabularPOMDP
 from apomdp.solvers.sarsop import backup, bounds, prune, sample, tree
 from apomdp.solvers.sarsop.state import MAX_DEPTH, TrialParams
 

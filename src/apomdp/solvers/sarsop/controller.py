@@ -35,7 +35,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from apomdp.core.model import TabularPOMDP
+from apomdp.problem.model import TabularPOMDP
 from apomdp.solvers.sarsop.bounds import certified_below
 from apomdp.solvers.sarsop.state import EPS, FloatArray, IntArray
 

@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from apomdp.core.policy import AlphaVectorPolicy
+from apomdp.policies.alpha_vectors import AlphaVectorPolicy
 from apomdp.solvers.mdp import MDPSolution
 from apomdp.solvers.sarsop.state import FloatArray
 from apomdp.solvers.stopping import STOP_REASONS, StopReason

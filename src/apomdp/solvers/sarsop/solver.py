@@ -35,10 +35,10 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike
 
-from apomdp.core.model import TabularPOMDP, identity_observations
-from apomdp.core.policy import AlphaVectorPolicy
-from apomdp.core.transitions import TransitionOperator
 from apomdp.errors import ValidationError
+from apomdp.policies.alpha_vectors import AlphaVectorPolicy
+from apomdp.problem.model import TabularPOMDP, identity_observations
+from apomdp.problem.transitions import TransitionOperator
 from apomdp.solvers.mdp import PolicyIteration
 from apomdp.solvers.sarsop._compiling import COMPILE_NOTICE, announce_compiles
 from apomdp.solvers.sarsop._warmup import KERNELS, compile_kernels_named, tiny_pomdp

@@ -27,7 +27,7 @@ import numpy as np
 from numba import types
 from numba.typed import Dict
 
-from apomdp.core.model import TabularPOMDP
+from apomdp.problem.model import TabularPOMDP
 from apomdp.solvers.sarsop.state import (
     BELIEF_FLOOR,
     LINK_ACTION,

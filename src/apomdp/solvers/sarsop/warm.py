@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from apomdp.core.model import TabularPOMDP
+from apomdp.problem.model import TabularPOMDP
 from apomdp.solvers.sarsop.bounds import certified_below
 from apomdp.solvers.sarsop.controller import DENSE_UNKNOWNS, Controller, successors
 from apomdp.solvers.sarsop.state import FloatArray, IntArray
