@@ -30,7 +30,7 @@ from apomdp.agent.schedule import Every  # noqa: E402
 from apomdp.experiments.condition import Condition  # noqa: E402
 from apomdp.experiments.runner import LocalRunner  # noqa: E402
 from apomdp.rewards.state_value import StateValueFamily  # noqa: E402
-from apomdp.simulation.scenarios import reduced  # noqa: E402
+from apomdp.scenarios import reduced  # noqa: E402
 from apomdp.solvers.sarsop import SARSOPSolver, compile_kernels  # noqa: E402
 from apomdp.solvers.sarsop import solver as sarsop_solver  # noqa: E402
 

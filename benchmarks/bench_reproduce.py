@@ -22,9 +22,9 @@ from pathlib import Path
 
 from apomdp.config.spec import paper_spec
 from apomdp.experiments.grid import Outcome, run_grid
+from apomdp.experiments.results import ResultStore
 from apomdp.experiments.runner import LocalRunner
 from apomdp.report import build_report
-from apomdp.storage.results import ResultStore
 
 
 def main() -> None:

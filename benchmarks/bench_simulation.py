@@ -25,7 +25,7 @@ from apomdp.agent.schedule import Every  # noqa: E402
 from apomdp.experiments.condition import Condition  # noqa: E402
 from apomdp.experiments.runner import LocalRunner  # noqa: E402
 from apomdp.rewards.state_value import StateValueFamily  # noqa: E402
-from apomdp.simulation.scenarios import full, reduced  # noqa: E402
+from apomdp.scenarios import full, reduced  # noqa: E402
 from apomdp.solvers.mdp import ValueIteration  # noqa: E402
 from apomdp.solvers.qmdp import QMDPSolver  # noqa: E402
 

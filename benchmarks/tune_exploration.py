@@ -23,7 +23,7 @@ from apomdp.agent.schedule import Every
 from apomdp.config import registry
 from apomdp.experiments.condition import Condition
 from apomdp.experiments.runner import LocalRunner
-from apomdp.simulation.scenarios import reduced
+from apomdp.scenarios import reduced
 from apomdp.solvers.qmdp import QMDPSolver
 
 #: The knob grid per strategy (V units where the knob has a size).

@@ -21,11 +21,11 @@ LAYERS = (
     ("apomdp.priors", "apomdp.rewards"),
     ("apomdp.exploration",),
     ("apomdp.solvers", "apomdp.formats", "apomdp.policies"),
-    ("apomdp.agent",),
+    ("apomdp.agent", "apomdp.scenarios"),
     ("apomdp.simulation",),
     ("apomdp.experiments",),
-    ("apomdp.config", "apomdp.storage", "apomdp.report", "apomdp.specs"),
-    ("apomdp.server", "apomdp.client", "apomdp.studies"),
+    ("apomdp.config", "apomdp.report", "apomdp.specs"),
+    ("apomdp.server", "apomdp.client", "apomdp.studies", "apomdp.recordings"),
     ("apomdp.cli",),
 )
 

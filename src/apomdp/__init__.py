@@ -47,7 +47,7 @@ if TYPE_CHECKING:  # the names, for type checkers; at run time they load on firs
         StateValueFamily,
         StateValueReward,
     )
-    from apomdp.simulation.scenarios import Scenario, load_scenario
+    from apomdp.scenarios import Scenario, load_scenario
     from apomdp.solvers.mdp import PolicyIteration, ValueIteration
     from apomdp.solvers.pbvi import PBVISolver
     from apomdp.solvers.qmdp import QMDPSolver
@@ -83,7 +83,7 @@ _LAZY = {
     "QMDPSolver": "apomdp.solvers.qmdp",
     "SARSOPSolver": "apomdp.solvers.sarsop",
     "SVR": "apomdp.rewards.state_value",
-    "Scenario": "apomdp.simulation.scenarios",
+    "Scenario": "apomdp.scenarios",
     "StateSpace": "apomdp.problem.spaces",
     "StateValueFamily": "apomdp.rewards.state_value",
     "StateValueReward": "apomdp.rewards.state_value",
@@ -96,7 +96,7 @@ _LAZY = {
     "ValueTables": "apomdp.problem.values",
     "build_agent": "apomdp.agent.setup",
     "from_period": "apomdp.agent.schedule",
-    "load_scenario": "apomdp.simulation.scenarios",
+    "load_scenario": "apomdp.scenarios",
     "read_pomdp": "apomdp.formats.pomdp_file",
     "run_condition": "apomdp.experiments.runner",
     "write_pomdp": "apomdp.formats.pomdp_file",

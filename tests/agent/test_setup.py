@@ -12,7 +12,7 @@ from apomdp.config import registry
 from apomdp.errors import ValidationError
 from apomdp.learning.factored import FactoredCounts
 from apomdp.learning.learners import Learning
-from apomdp.simulation.scenarios import reduced, scenario_from_mapping
+from apomdp.scenarios import reduced, scenario_from_mapping
 from apomdp.simulation.setup import agent_setup
 from apomdp.solvers.qmdp import QMDPSolver
 

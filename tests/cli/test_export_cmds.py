@@ -12,10 +12,10 @@ from mcap_ros2.decoder import DecoderFactory
 from apomdp.cli.main import main
 from apomdp.config.spec import parse_spec
 from apomdp.experiments.grid import run_grid
+from apomdp.experiments.results import ResultStore, condition_id
 from apomdp.experiments.runner import LocalRunner
 from apomdp.server.service import SessionService
 from apomdp.server.store import Store
-from apomdp.storage.results import ResultStore, condition_id
 
 ROOT = Path(__file__).resolve().parents[2]
 #: A place nobody may create files in, even root (sysfs).

@@ -13,7 +13,7 @@ from apomdp.errors import ValidationError
 from apomdp.experiments.budget import batch_memory, results_bytes, trials_per_batch
 from apomdp.experiments.condition import Condition
 from apomdp.experiments.runner import LocalRunner
-from apomdp.simulation.scenarios import reduced, scenario_from_mapping
+from apomdp.scenarios import reduced, scenario_from_mapping
 from apomdp.simulation.setup import agent_setup
 from apomdp.solvers.mdp import ValueIteration
 from apomdp.solvers.qmdp import QMDPSolver

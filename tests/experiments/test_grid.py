@@ -15,9 +15,9 @@ from apomdp.experiments.grid import (
     run_grid,
 )
 from apomdp.experiments.metrics import METRICS
+from apomdp.experiments.results import ResultStore, condition_id, read_manifest
 from apomdp.experiments.runner import LocalRunner
 from apomdp.report import build_report
-from apomdp.storage.results import ResultStore, condition_id, read_manifest
 
 SPEC = """
 name = "tiny"

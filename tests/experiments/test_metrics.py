@@ -45,7 +45,7 @@ def test_trial_metrics_hand_computed():
 
 
 def test_top_value_mask_counts_every_state_tied_with_the_third_best():
-    from apomdp.simulation.episode import top_value_mask
+    from apomdp.problem.values import top_value_mask
 
     v = np.array([[5.0, 5.0, 5.0, 5.0, 1.0, 0.0], [9.0, 8.0, 7.0, 7.0, 7.0, 1.0]])
     np.testing.assert_array_equal(
@@ -109,7 +109,7 @@ def test_top_values_follow_redrawn_value_functions():
     from apomdp.config import registry
     from apomdp.experiments.condition import Condition
     from apomdp.experiments.runner import run_chunk
-    from apomdp.simulation.episode import top_value_mask
+    from apomdp.problem.values import top_value_mask
 
     sc = registry.scenario("reduced")
     cond = Condition(sc, registry.reward_family("svr"), trials=4, iterations=40, value_period=5)

@@ -6,9 +6,9 @@ import pytest
 
 from apomdp.config.spec import parse_spec
 from apomdp.experiments.grid import run_grid
+from apomdp.experiments.results import ResultStore
 from apomdp.experiments.runner import LocalRunner
 from apomdp.report import build_report
-from apomdp.storage.results import ResultStore
 
 SPEC = """
 name = "ray-tiny"

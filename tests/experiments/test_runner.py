@@ -7,8 +7,8 @@ from apomdp.agent.schedule import Every
 from apomdp.experiments.condition import Condition
 from apomdp.experiments.runner import LocalRunner, chunks
 from apomdp.rewards.state_value import StateValueFamily
+from apomdp.scenarios import real, reduced
 from apomdp.simulation.episode import run_episodes
-from apomdp.simulation.scenarios import real, reduced
 from apomdp.simulation.setup import agent_setup
 from apomdp.simulation.users import StochasticUsers
 from apomdp.solvers.mdp import ValueIteration

@@ -7,7 +7,7 @@ from apomdp.experiments.condition import Condition
 from apomdp.experiments.runner import LocalRunner, run_chunk
 from apomdp.experiments.sharing import WorkerPool, chunk_size, run_shared, small_job
 from apomdp.rewards.state_value import StateValueFamily
-from apomdp.simulation.scenarios import reduced
+from apomdp.scenarios import reduced
 from tests.experiments.test_runner import same
 
 ISVR = StateValueFamily("isvr", 1, 1.0)

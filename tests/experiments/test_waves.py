@@ -12,8 +12,8 @@ from apomdp.experiments.waves import prior_generator, wave_bounds, wave_metrics
 from apomdp.learning.learners import Learning
 from apomdp.priors.population import fit_population_prior, user_counts
 from apomdp.rewards.state_value import StateValueFamily
+from apomdp.scenarios import reduced
 from apomdp.simulation.population import PopulationUsers
-from apomdp.simulation.scenarios import reduced
 
 ISVR = StateValueFamily("isvr", 1, 1.0)
 
@@ -137,8 +137,9 @@ def test_a_factored_learner_gets_a_factored_prior(monkeypatch):
 
 
 def test_the_fits_between_waves_count_towards_the_memory_budget():
-    from apomdp.experiments.budget import FIT_COPIES, prior_fit_bytes
-    from apomdp.simulation.scenarios import full
+    from apomdp.experiments.budget import prior_fit_bytes
+    from apomdp.priors.population import FIT_COPIES
+    from apomdp.scenarios import full
 
     c = cond(scenario=full(), trials=1000, iterations=3)
     assert prior_fit_bytes(c) == 1000 * 8 * 243 * 243 * 8 * FIT_COPIES

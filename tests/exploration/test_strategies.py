@@ -22,8 +22,8 @@ from apomdp.exploration.strategies import (
 from apomdp.learning.counts import TransitionCounts
 from apomdp.rewards.bonuses import BEBBonus, MBIEBonus, ShapedReward
 from apomdp.rewards.state_value import FixedReward, StateValueFamily
+from apomdp.scenarios import builtin
 from apomdp.simulation.episode import run_episodes
-from apomdp.simulation.scenarios import builtin
 from apomdp.simulation.setup import agent_setup
 from apomdp.solvers.qmdp import QMDPSolver
 

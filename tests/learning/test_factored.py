@@ -10,7 +10,7 @@ from apomdp.learning.counts import TransitionCounts
 from apomdp.learning.dirichlet import dirichlet_information_gain
 from apomdp.learning.factored import FactoredCounts, FactoredTransitions, parents_from_names
 from apomdp.problem.spaces import StateSpace
-from apomdp.simulation.scenarios import builtin
+from apomdp.scenarios import builtin
 from tests.operator_checks import check_operator_against_dense
 
 SPACE = StateSpace(("a", "b", "c"), (3, 3, 3))  # 27 states

@@ -12,11 +12,11 @@ import pytest
 
 from apomdp.config.spec import packaged_spec_text, parse_spec
 from apomdp.experiments.grid import condition_params, run_grid
+from apomdp.experiments.results import ResultStore, load_run
 from apomdp.experiments.runner import LocalRunner
 from apomdp.report import build_report
 from apomdp.report.population import population_groups, wave_columns, wave_table
 from apomdp.report.tables import main_table
-from apomdp.storage.results import ResultStore, load_run
 
 # 2 waves of 5 users; a grid with an oracle, and one without
 SPEC = """

@@ -16,6 +16,7 @@ from apomdp.config.spec import parse_spec
 from apomdp.experiments.grid import display_label, run_grid
 from apomdp.experiments.metrics import Summary
 from apomdp.experiments.oracle import Interval
+from apomdp.experiments.results import ResultStore, StepSeries, StoredCondition, load_run
 from apomdp.experiments.runner import LocalRunner
 from apomdp.report import build_report
 from apomdp.report.figures import _same_as, comparison_groups, series_stats
@@ -30,7 +31,6 @@ from apomdp.report.tables import (
     timing_cells,
     verdict_cell,
 )
-from apomdp.storage.results import ResultStore, StepSeries, StoredCondition, load_run
 
 # the paper's spec in miniature: its name makes it "the paper's own spec"
 PAPER = """

@@ -6,7 +6,7 @@ from apomdp.experiments.condition import Condition
 from apomdp.experiments.grid import condition_params
 from apomdp.learning.learners import Learning
 from apomdp.report.tables import published_row
-from apomdp.simulation.scenarios import reduced
+from apomdp.scenarios import reduced
 
 
 def _params(reward="isvr", knobs=None, **kw):

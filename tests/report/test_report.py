@@ -12,12 +12,12 @@ from apomdp.config.spec import parse_spec
 from apomdp.experiments import grid as grid_mod
 from apomdp.experiments import runner as runner_mod
 from apomdp.experiments.grid import run_grid
+from apomdp.experiments.results import ResultStore, condition_id, load_run
 from apomdp.experiments.runner import LocalRunner
 from apomdp.report import build_report
 from apomdp.report.figures import comparison_groups, paper_figure
 from apomdp.report.tables import Diff, _verdict, published_row
 from apomdp.simulation import episode
-from apomdp.storage.results import ResultStore, condition_id, load_run
 
 # 100 iterations on the reduced scenario with QMDP: comparable with the paper's rows
 SPEC = """
@@ -190,7 +190,7 @@ def test_the_package_imports_without_the_optional_extras():
     code = (
         "import sys\n"
         "for m in ('pyarrow', 'matplotlib', 'ray'): sys.modules[m] = None\n"
-        "import apomdp.cli.experiment_cmds, apomdp.report, apomdp.storage.results\n"
+        "import apomdp.cli.experiment_cmds, apomdp.report, apomdp.experiments.results\n"
         "import apomdp.experiments.ray_runner, apomdp.config.spec\n"
         "print('ok')\n"
     )

@@ -10,7 +10,7 @@ from apomdp.server.app import check_exposure, create_app, describe_validation, i
 from apomdp.server.service import SessionService
 from apomdp.server.store import Store, StoreError
 
-from .conftest import ROOT
+from tests.conftest import ROOT
 
 TOKEN = "s3cret-token"
 

@@ -25,12 +25,12 @@ from apomdp.config import registry
 from apomdp.errors import ValidationError
 from apomdp.experiments.condition import Condition
 from apomdp.experiments.runner import LocalRunner
+from apomdp.scenarios import reduced
 from apomdp.server.conductor import conduct
 from apomdp.server.service import SessionService
 from apomdp.server.store import Store
-from apomdp.simulation.scenarios import reduced
 
-from .conftest import start_server
+from tests.conftest import start_server
 
 TOKEN = "t0ken"
 

@@ -23,7 +23,7 @@ from apomdp.server.errors import Unavailable
 from apomdp.server.service import SessionService
 from apomdp.server.session import Session
 from apomdp.server.store import Store, StoreError
-from tests.server.conftest import ROOT
+from tests.conftest import ROOT
 
 #: The issue's request: 20,000 actions over a 200 x 100 state space, a 189 KB body that asked
 #: for tens of GB; refused by the scenario's own size limits (16,384 states, 1,000 actions).

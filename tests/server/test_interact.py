@@ -9,7 +9,7 @@ from apomdp.server import interact
 from apomdp.server.service import SessionService
 from apomdp.server.store import Store
 
-from .conftest import ROOT
+from tests.conftest import ROOT
 
 
 class Terminal:

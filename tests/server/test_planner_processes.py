@@ -20,7 +20,7 @@ from apomdp.server.plan_workers import PlanWorkers
 from apomdp.server.service import SessionService, default_planners, planner_pools
 from apomdp.server.store import Store
 
-from .conftest import ROOT, copy_db
+from tests.conftest import ROOT, copy_db
 
 
 class GatedPlanner:

@@ -362,7 +362,7 @@ def test_a_participants_session_through_the_node_as_a_client_of_the_running_serv
     and a step past the session's length is a service error."""
     from apomdp.client import Client
 
-    from .conftest import start_server
+    from tests.conftest import start_server
 
     srv = start_server(tmp_path / "service.sqlite3")
     try:

@@ -12,10 +12,10 @@ from pathlib import Path
 import pytest
 
 from apomdp.errors import ValidationError
+from apomdp.recordings.mcap import DECISION_MSG, MODEL_MSG
 from apomdp.server.ros1 import NodeNames, decision_fields, model_fields
 from apomdp.server.service import SessionService
 from apomdp.server.store import Store
-from apomdp.storage.recordings import DECISION_MSG, MODEL_MSG
 
 ROOT = Path(__file__).resolve().parents[2]
 GENPY = Path("/usr/lib/genpy")

@@ -9,16 +9,16 @@ from apomdp.agent.schedule import Every
 from apomdp.config import registry
 from apomdp.errors import ValidationError
 from apomdp.rewards.state_value import StateValueFamily
+from apomdp.scenarios import reduced
+from apomdp.scenarios.draws import draw_values
 from apomdp.server.config import SessionConfig
 from apomdp.server.errors import LimitExceeded, NotFound, Unavailable
 from apomdp.server.store import StoreError
-from apomdp.simulation.draws import draw_values
 from apomdp.simulation.episode import run_episodes
-from apomdp.simulation.scenarios import reduced
 from apomdp.simulation.setup import agent_setup
 from apomdp.simulation.users import DeterministicUsers
 from apomdp.solvers.qmdp import QMDPSolver
-from tests.server.conftest import copy_db
+from tests.conftest import copy_db
 
 MSVR = StateValueFamily("msvr", 3, 1.0)
 

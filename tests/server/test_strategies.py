@@ -10,17 +10,17 @@ from apomdp.config.registry import SESSION_REWARDS
 from apomdp.errors import ValidationError
 from apomdp.experiments.condition import Condition
 from apomdp.learning.learners import Learning
+from apomdp.scenarios import reduced
+from apomdp.scenarios.draws import draw_values
 from apomdp.server.app import create_app
 from apomdp.server.conductor import learning_fields, replan_period, reward_fields
 from apomdp.server.service import SessionService
 from apomdp.server.store import Store, StoreError
-from apomdp.simulation.draws import draw_values
 from apomdp.simulation.episode import run_episodes
-from apomdp.simulation.scenarios import reduced
 from apomdp.simulation.setup import agent_setup
 from apomdp.simulation.users import DeterministicUsers
 from apomdp.solvers.qmdp import QMDPSolver
-from tests.server.conftest import copy_db
+from tests.conftest import copy_db
 
 
 def observations(seed, n, levels=3):

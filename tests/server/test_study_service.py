@@ -16,7 +16,7 @@ from apomdp.client import Client, RequestRejected
 from apomdp.server.service import SessionService
 from apomdp.server.store import Store
 
-from .conftest import ROOT, ServerProcess
+from tests.conftest import ROOT, ServerProcess
 
 STUDY = """
 name = "lab"

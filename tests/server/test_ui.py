@@ -18,7 +18,7 @@ import pytest
 
 from apomdp.client import Client
 
-from .conftest import ServerProcess, start_server
+from tests.conftest import ServerProcess, start_server
 
 CHROMIUM = "/usr/bin/chromium"
 CHROMEDRIVER = "/usr/bin/chromedriver"

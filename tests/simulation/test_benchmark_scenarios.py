@@ -8,8 +8,7 @@ from apomdp.errors import ValidationError
 from apomdp.experiments.runner import trial_seeds
 from apomdp.exploration.strategies import EpsilonGreedyFamily, OracleFamily
 from apomdp.problem.spaces import ActionSpace, StateSpace
-from apomdp.simulation.episode import optimal_values, run_episodes, scenario_users
-from apomdp.simulation.scenarios import (
+from apomdp.scenarios import (
     BUILTIN,
     Scenario,
     builtin,
@@ -17,6 +16,7 @@ from apomdp.simulation.scenarios import (
     riverswim,
     sixarms,
 )
+from apomdp.simulation.episode import optimal_values, run_episodes, scenario_users
 from apomdp.simulation.setup import agent_setup
 from apomdp.simulation.users import NoisyUsers, ScenarioUsers
 from apomdp.solvers.qmdp import QMDPSolver

@@ -5,7 +5,7 @@ import pytest
 
 from apomdp.errors import ParseError, ValidationError
 from apomdp.problem.spaces import ActionSpace, StateSpace
-from apomdp.simulation.scenarios import (
+from apomdp.scenarios import (
     BUILTIN,
     FULL_EFFECTS,
     Scenario,

@@ -291,7 +291,7 @@ def test_structured_stochastic_types_and_users_spelled_out():
 
 
 def test_structured_users_on_the_full_scenario():
-    from apomdp.simulation.scenarios import full
+    from apomdp.scenarios import full
 
     st = PopulationStructure.of(full())
     assert st is not None and st.levels == (3,) * 5 and st.parents == tuple((v,) for v in range(5))

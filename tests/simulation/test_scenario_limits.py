@@ -7,7 +7,7 @@ import pytest
 
 from apomdp.errors import ParseError, ValidationError
 from apomdp.formats.toml_file import MAX_TOML_BYTES, MAX_TOML_NESTING
-from apomdp.simulation.scenarios import (
+from apomdp.scenarios import (
     BUILTIN,
     MAX_SCENARIO_ACTIONS,
     MAX_SCENARIO_STATES,

@@ -12,7 +12,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from apomdp.errors import ValidationError
-from apomdp.simulation.scenarios import MAX_SCENARIO_STATES, Scenario, scenario_from_mapping
+from apomdp.scenarios import MAX_SCENARIO_STATES, Scenario, scenario_from_mapping
 
 PROPERTY = settings(
     max_examples=300,

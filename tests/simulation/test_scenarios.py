@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from apomdp.errors import ParseError, ValidationError
-from apomdp.simulation.scenarios import (
+from apomdp.scenarios import (
     builtin,
     full,
     load_scenario,

@@ -85,8 +85,8 @@ def execute(spec: ExperimentSpec, args: argparse.Namespace, command: str) -> int
 
 
 def _execute(spec: ExperimentSpec, args: argparse.Namespace, command: str, out: Path) -> int:
+    from apomdp.experiments.results import ResultStore
     from apomdp.report import build_report
-    from apomdp.storage.results import ResultStore
 
     t0 = time.perf_counter()
     outcomes: list[Outcome] = []

@@ -1,12 +1,12 @@
 """``apomdp export``: a stored session, or one trial of a run, as an MCAP recording.
 
 - ``export SESSION_ID [--db PATH] --out FILE.mcap``: a session of the robot service's store,
-  replayed exactly as a restart does (:mod:`apomdp.server.recording`);
+  replayed exactly as a restart does (:mod:`apomdp.recordings.sessions`);
 - ``export DIR [--condition ID] [--trial N] --out FILE.mcap``: one simulated trial of an
-  ``apomdp run`` output (:mod:`apomdp.storage.trial_recording`).
+  ``apomdp run`` output (:mod:`apomdp.recordings.trials`).
 
 The file has ROS 2 message schemas (``/apomdp/decision`` and ``/apomdp/model``, see
-:mod:`apomdp.storage.recordings`), for Foxglove and the ROS 2 tools. :func:`register` adds the
+:mod:`apomdp.recordings.mcap`), for Foxglove and the ROS 2 tools. :func:`register` adds the
 verb to the main parser; errors are one line and exit code 2.
 """
 
@@ -34,7 +34,7 @@ def _recording(args: argparse.Namespace) -> Any:
     if source.is_dir():
         if args.db is not None:
             raise ValidationError("--db", f"applies to a session id; {source} is a directory")
-        from apomdp.storage.trial_recording import trial_recording
+        from apomdp.recordings.trials import trial_recording
 
         try:
             return trial_recording(source, args.condition, args.trial)
@@ -49,7 +49,7 @@ def _recording(args: argparse.Namespace) -> Any:
             raise ValidationError(
                 option, f"applies to a results directory; {args.source!r} is a session id"
             )
-    from apomdp.server.recording import session_recording
+    from apomdp.recordings.sessions import session_recording
     from apomdp.server.store import default_db_path
 
     db = Path(args.db) if args.db is not None else default_db_path()
@@ -63,7 +63,7 @@ def _many(n: int, one: str, many: str | None = None) -> str:
 def cmd_export(args: argparse.Namespace) -> int:
     """Write the recording and print what was written."""
     from apomdp.cli.output import notice, strict_json
-    from apomdp.storage.recordings import check_recording_path, write_recording
+    from apomdp.recordings.mcap import check_recording_path, write_recording
 
     check_recording_path(args.out, "--out")  # before any work
     recording = _recording(args)

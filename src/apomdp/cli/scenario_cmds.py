@@ -19,8 +19,8 @@ from apomdp.cli.output import strict_json
 from apomdp.cli.verbs import summary
 from apomdp.config import registry
 from apomdp.problem.values import state_ranks
-from apomdp.simulation.draws import RANDOM_VALUE_RANGE
-from apomdp.simulation.scenarios import Scenario
+from apomdp.scenarios import Scenario
+from apomdp.scenarios.draws import RANDOM_VALUE_RANGE
 
 #: How many best and worst states the text shows per value function.
 SHOWN_STATES = 3
@@ -200,7 +200,7 @@ def cmd_scenario(args: argparse.Namespace) -> int:
 
 def register(sub: Any) -> None:
     """Add ``scenario`` to the main parser's sub-commands."""
-    from apomdp.simulation.scenarios import BUILTIN
+    from apomdp.scenarios import BUILTIN
 
     p = sub.add_parser(
         "scenario",

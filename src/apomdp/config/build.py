@@ -15,7 +15,7 @@ from apomdp.errors import ValidationError
 from apomdp.experiments.condition import Condition
 from apomdp.learning.learners import Learning
 from apomdp.rewards.schemes import RewardFamily
-from apomdp.simulation.scenarios import Scenario
+from apomdp.scenarios import Scenario
 from apomdp.simulation.setup import agent_setup
 from apomdp.simulation.users import UserModel
 

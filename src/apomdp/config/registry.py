@@ -37,8 +37,8 @@ from apomdp.formats.toml_file import parse_toml, read_toml_text
 from apomdp.rewards.bonuses import BEBBonus, MBIEBonus
 from apomdp.rewards.schemes import RewardFamily
 from apomdp.rewards.state_value import StateValueFamily
+from apomdp.scenarios import BUILTIN, Scenario, load_scenario, scenario_from_mapping
 from apomdp.simulation.population import PopulationStructure, PopulationUsers
-from apomdp.simulation.scenarios import BUILTIN, Scenario, load_scenario, scenario_from_mapping
 from apomdp.simulation.users import (
     ChangingUsers,
     DeterministicUsers,
@@ -305,7 +305,7 @@ def scenario_spec(spec: str | os.PathLike[str]) -> str | dict[str, Any]:
     -------
     str or dict
         The name, or the file's parsed TOML (a scenario object, checked here like
-        :func:`~apomdp.simulation.scenarios.load_scenario` checks it).
+        :func:`~apomdp.scenarios.load_scenario` checks it).
 
     Raises
     ------

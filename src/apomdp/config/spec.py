@@ -81,7 +81,7 @@ from apomdp.experiments.condition import Condition
 from apomdp.experiments.grid import GridEntry, UnavailablePlanner, condition_params
 from apomdp.experiments.oracle import oracle_condition, oracle_key
 from apomdp.formats.toml_file import parse_toml, read_toml_text
-from apomdp.simulation.scenarios import BUILTIN, Scenario
+from apomdp.scenarios import BUILTIN, Scenario
 
 #: Solvers a spec may name: the registry's plus the paper's (which may be unavailable).
 PAPER_SOLVERS = ("qmdp", "sarsop")

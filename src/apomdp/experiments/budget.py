@@ -14,6 +14,7 @@ import os
 from apomdp.agent.memory import MemoryEstimate, agent_memory, human
 from apomdp.errors import ValidationError
 from apomdp.experiments.condition import Condition
+from apomdp.priors.population import FIT_COPIES
 
 #: Floats recorded per trial and iteration (states, actions, rewards, entropy, ranks, true
 #: values, impacts) plus the stored steps table and its conversion (about 3x).
@@ -51,11 +52,6 @@ def results_bytes(condition: Condition) -> int:
     return condition.trials * (condition.iterations + 1) * RESULT_WORDS * 8 + prior_fit_bytes(
         condition
     )
-
-
-#: Copies of the users' counts a population prior's fit holds at once (the stacked counts,
-#: the fit's float view and row sums, the mixture's k-means features and E-step products).
-FIT_COPIES = 4
 
 
 def prior_fit_bytes(condition: Condition) -> int:

@@ -12,8 +12,8 @@ from apomdp.errors import ValidationError
 from apomdp.learning.learners import Learning
 from apomdp.priors.population import check_kind
 from apomdp.rewards.schemes import RewardFamily
+from apomdp.scenarios import Scenario
 from apomdp.simulation.episode import scenario_users
-from apomdp.simulation.scenarios import Scenario
 from apomdp.simulation.setup import agent_setup
 from apomdp.simulation.users import DeterministicUsers, UserModel
 from apomdp.solvers.qmdp import QMDPSolver

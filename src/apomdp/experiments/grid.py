@@ -1,7 +1,7 @@
 """Run a list of experimental conditions with a runner, one after another, resumably.
 
 The grid runner knows nothing about files: it asks a :class:`ResultSink` (implemented by
-:class:`apomdp.storage.results.ResultStore`) whether a condition is already complete, hands it
+:class:`apomdp.experiments.results.ResultStore`) whether a condition is already complete, hands it
 each finished :class:`~apomdp.experiments.runner.ConditionResult`, and tells it the status of
 every condition after each change. A condition whose solver is not available (for instance
 SARSOP before it is implemented) is not run: it carries an :class:`UnavailablePlanner` and is
@@ -28,7 +28,7 @@ from apomdp.agent.schedule import Every, Never
 from apomdp.errors import ValidationError
 from apomdp.experiments.condition import Condition
 from apomdp.experiments.runner import ConditionResult
-from apomdp.simulation.scenarios import Scenario
+from apomdp.scenarios import Scenario
 
 ProgressFn = Callable[[int, int], None]
 #: ``bars(label) -> update(done, total)`` (the shape of :func:`apomdp.cli.progress.progress_bars`).
@@ -276,7 +276,7 @@ class EntryStatus:
 
 
 class ResultSink(Protocol):
-    """Where the grid puts its results (see :class:`apomdp.storage.results.ResultStore`)."""
+    """Where the grid puts its results (see :class:`apomdp.experiments.results.ResultStore`)."""
 
     def is_complete(self, entry: GridEntry) -> bool:
         """True if the entry's results are stored and match its parameters."""

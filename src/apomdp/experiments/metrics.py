@@ -27,7 +27,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from apomdp.simulation.episode import EpisodeBatch, top_value_mask
+from apomdp.problem.values import top_value_mask
+from apomdp.simulation.episode import EpisodeBatch
 
 FloatArray = NDArray[np.float64]
 

@@ -27,12 +27,13 @@ from apomdp.errors import ValidationError
 from apomdp.experiments.condition import Condition
 from apomdp.experiments.oracle import regret_curves
 from apomdp.priors.factored import FactorLayout
-from apomdp.priors.population import PopulationPrior, fit_population_prior, user_counts
+from apomdp.priors.population import (
+    PRIOR_SPAWN_KEY,
+    PopulationPrior,
+    fit_population_prior,
+    user_counts,
+)
 from apomdp.simulation.episode import EpisodeBatch
-
-#: Spawn key prefix of the prior fits' streams (``"pop"``, ``"pri"`` in ASCII); the wave's
-#: index follows, so no trial ``(i,)``, strategy ``(i, 0)`` or population-type stream collides.
-PRIOR_SPAWN_KEY = (0x706F70, 0x707269)
 
 
 @dataclass(frozen=True, eq=False)

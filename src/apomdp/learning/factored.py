@@ -360,7 +360,7 @@ class FactoredCounts(FactoredTransitions):
         As :class:`~apomdp.learning.learners.Learning` (applied to the factor rows).
     effects
         ``None`` (default): every action may change every variable. Else, for every action,
-        the variables it may change (as :attr:`~apomdp.simulation.scenarios.Scenario.effects`):
+        the variables it may change (as :attr:`~apomdp.scenarios.Scenario.effects`):
         the rows ``F_v[a, c, .]`` of a variable ``a`` does not change are known to keep ``v``'s
         level (all mass on it, whatever the counts), so they need no learning: their entropy
         and information gain are 0 and their :meth:`visits` infinite, and posterior samples

@@ -43,6 +43,15 @@ from apomdp.priors.mixture import fit_mixture_prior
 from apomdp.priors.pooled import fit_pooled_prior
 from apomdp.priors.prior_counts import MixtureCounts, PriorCounts
 
+#: Copies of the users' counts a population prior's fit holds at once (the stacked counts,
+#: the fit's float view and row sums, the mixture's k-means features and E-step products).
+FIT_COPIES = 4
+
+#: Spawn key prefix of the prior fits' streams (``"pop"``, ``"pri"`` in ASCII); a wave's
+#: index or a session's spawn key follows, so no trial ``(i,)``, strategy ``(i, 0)`` or
+#: population-type stream collides.
+PRIOR_SPAWN_KEY = (0x706F70, 0x707269)
+
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 

@@ -260,6 +260,31 @@ def top_k_mask(rank_values: NDArray[np.floating], k: int = 3) -> NDArray[np.bool
     return mask
 
 
+def top_value_mask(rank_values: NDArray[np.floating], k: int = 3) -> NDArray[np.bool_]:
+    """States whose value is at least the ``k``-th largest value, ties included.
+
+    Unlike a top-``k`` by rank, every state tied with the ``k``-th best counts, so more than
+    ``k`` states can be marked (e.g. ``[5, 5, 5, 5, 1, 0]`` with ``k = 3`` marks states 0-3).
+
+    Parameters
+    ----------
+    rank_values
+        Values to rank states by, ``(B, S)`` (the sum of the ``V_k``, as :attr:`EpisodeBatch.
+        ranks`).
+    k
+        Which entry of the values sorted in decreasing order is the threshold (at most ``S``).
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(B, S)`` booleans.
+    """
+    v = np.asarray(rank_values, dtype=np.float64)
+    k = min(k, v.shape[1])
+    threshold = -np.partition(-v, k - 1, axis=1)[:, k - 1 : k]
+    return v >= threshold
+
+
 def state_ranks(rank_values: NDArray[np.floating]) -> NDArray[np.int64]:
     """Rank (0 = most valuable) of every state, same tie rule as :func:`top_k_mask`."""
     v = np.asarray(rank_values, dtype=np.float64)

@@ -1,6 +1,6 @@
 """Reports from stored results: Table 1 (Markdown + CSV), timings, PNG figures, one HTML page.
 
-The report reads a results directory written by :class:`apomdp.storage.results.ResultStore`
+The report reads a results directory written by :class:`apomdp.experiments.results.ResultStore`
 and never simulates or recomputes a model quantity. :func:`build_report` writes, into the
 results directory:
 
@@ -30,6 +30,7 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
+from apomdp.experiments.results import StoredRun, atomic_write_bytes, load_run
 from apomdp.report.figures import FigureFile, write_figures
 from apomdp.report.html import render_index
 from apomdp.report.oracle import OracleGroup, oracle_groups
@@ -49,7 +50,6 @@ from apomdp.report.tables import (
     timings_csv,
     timings_markdown,
 )
-from apomdp.storage.results import StoredRun, atomic_write_bytes, load_run
 
 __all__ = ["ReportFiles", "build_report"]
 

@@ -45,9 +45,9 @@ from numpy.typing import NDArray
 
 from apomdp.errors import MissingExtraError
 from apomdp.experiments.grid import display_label, reward_label
+from apomdp.experiments.results import StepSeries, StoredCondition, StoredRun
 from apomdp.report.oracle import GroupMember, OracleGroup, oracle_groups
 from apomdp.report.population import FLAT, PopulationGroup, population_groups
-from apomdp.storage.results import StepSeries, StoredCondition, StoredRun
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes

@@ -13,6 +13,7 @@ from collections.abc import Sequence
 from typing import Any
 
 from apomdp.experiments.grid import display_label
+from apomdp.experiments.results import StoredRun
 from apomdp.report.figures import FigureFile
 from apomdp.report.oracle import OracleGroup
 from apomdp.report.population import (
@@ -39,7 +40,6 @@ from apomdp.report.tables import (
     table_notes,
     timing_cells,
 )
-from apomdp.storage.results import StoredRun
 
 _CSS = """
 body { font-family: system-ui, -apple-system, 'Segoe UI', sans-serif; margin: 2rem auto;

@@ -36,8 +36,8 @@ from apomdp.experiments.grid import display_label, reward_label
 from apomdp.experiments.metrics import Summary, summarize
 from apomdp.experiments.oracle import Interval
 from apomdp.experiments.paper import PaperRow, paper_row
+from apomdp.experiments.results import StoredCondition, StoredRun
 from apomdp.report.oracle import GroupMember, OracleGroup, member_of, oracle_groups
-from apomdp.storage.results import StoredCondition, StoredRun
 
 #: Rows within this many standard errors of the difference (t_3 and H) "match".
 MATCH_SE = 3.0

@@ -12,7 +12,7 @@ each:
 - :mod:`apomdp.server.service`: the session service (create, step, restore, delete);
 - :mod:`apomdp.server.views`, :mod:`apomdp.server.errors`: what it reports and how it fails;
 - :mod:`apomdp.server.store`: the SQLite write-ahead log that makes sessions survive restarts;
-- :mod:`apomdp.server.recording`: a stored session replayed into an MCAP recording
+- :mod:`apomdp.recordings.sessions`: a stored session replayed into an MCAP recording
   (``apomdp export``);
 - :mod:`apomdp.server.models` and :mod:`apomdp.server.app`: the FastAPI adapter
   (``apomdp serve``); :mod:`apomdp.server.docs`: its docs pages, served offline;

@@ -42,7 +42,7 @@ from apomdp.experiments.condition import Condition
 from apomdp.experiments.runner import ConditionResult, merge
 from apomdp.problem.values import state_ranks
 from apomdp.rewards.state_value import StateValueFamily
-from apomdp.simulation.draws import draw_values
+from apomdp.scenarios.draws import draw_values
 from apomdp.simulation.episode import EpisodeBatch
 from apomdp.solvers.mdp import PolicyIteration, ValueIteration
 from apomdp.solvers.qmdp import QMDPSolver

@@ -25,7 +25,7 @@ from apomdp.server.events import OperatorState, check_text
 from apomdp.server.store import EventRow, Store, StoreError
 
 if TYPE_CHECKING:
-    from apomdp.simulation.scenarios import Scenario
+    from apomdp.scenarios import Scenario
 
 
 class OperatorActions:

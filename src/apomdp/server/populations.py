@@ -20,7 +20,7 @@ is therefore allowed), or a later version whose fit differs. The members' first 
 and the seed reproduce the fit offline (:func:`member_counts`, :func:`prior_generator`).
 
 The fit's stream is ``SeedSequence(seed, spawn_key=(0x706F70, 0x707269, *spawn_key))``
-(:data:`~apomdp.experiments.waves.PRIOR_SPAWN_KEY` followed by the session's spawn key):
+(:data:`~apomdp.priors.population.PRIOR_SPAWN_KEY` followed by the session's spawn key):
 with ``spawn_key = [w]`` it is the stream of wave ``w``'s fit in ``apomdp simulate --seed
 seed``. ``seed`` is the session's seed, or one drawn at random and recorded.
 
@@ -44,12 +44,16 @@ from numpy.typing import NDArray
 from apomdp.agent.memory import human
 from apomdp.config.kinds import shown
 from apomdp.errors import ValidationError
-from apomdp.experiments.budget import FIT_COPIES
-from apomdp.experiments.waves import PRIOR_SPAWN_KEY
 from apomdp.learning.counts import DEFAULT_PRIOR
 from apomdp.learning.learners import Learning
 from apomdp.priors.factored import FactorLayout
-from apomdp.priors.population import PopulationPrior, fit_population_prior, user_counts
+from apomdp.priors.population import (
+    FIT_COPIES,
+    PRIOR_SPAWN_KEY,
+    PopulationPrior,
+    fit_population_prior,
+    user_counts,
+)
 from apomdp.problem.spaces import StateSpace
 from apomdp.server.errors import NotFound
 from apomdp.server.store import Membership, MemberSteps, Store
@@ -134,7 +138,7 @@ def member_counts(
 
 
 #: Most memory a prior's fit may take at a session's creation (the members' counts and the
-#: fit's working copies, :data:`~apomdp.experiments.budget.FIT_COPIES` of them).
+#: fit's working copies, :data:`~apomdp.priors.population.FIT_COPIES` of them).
 MAX_FIT_BYTES = 1 << 30
 
 

@@ -32,10 +32,10 @@ from dataclasses import dataclass
 from typing import Any, Protocol
 
 from apomdp.errors import ApomdpError, MissingExtraError, ValidationError
+from apomdp.recordings.mcap import decision_message, model_message
+from apomdp.recordings.sessions import decision_of, summary_of
 from apomdp.server.ports import SessionPort
-from apomdp.server.recording import decision_of, summary_of
 from apomdp.server.views import ModelSnapshot, StepResult
-from apomdp.storage.recordings import decision_message, model_message
 
 logger = logging.getLogger(__name__)
 
@@ -123,7 +123,7 @@ def decision_fields(
     session_id: str, observation: Sequence[int], variables: Sequence[str], r: StepResult
 ) -> dict[str, Any]:
     """The fields of one ``apomdp/Decision`` message (see ``ros/msg/Decision.msg``): those of
-    the recordings' decisions (:func:`~apomdp.storage.recordings.decision_message`)."""
+    the recordings' decisions (:func:`~apomdp.recordings.mcap.decision_message`)."""
     return decision_message(session_id, list(variables), decision_of(r, observation, 0))
 
 
@@ -142,7 +142,7 @@ class _Progress(Protocol):
 
 def model_fields(status: _Progress, model: ModelSnapshot) -> dict[str, Any]:
     """The fields of one ``apomdp/ModelSummary`` message (see ``ros/msg/ModelSummary.msg``):
-    those of the recordings' model summaries (:func:`~apomdp.storage.recordings.model_message`).
+    those of the recordings' model summaries (:func:`~apomdp.recordings.mcap.model_message`).
 
     The cells are the observed cells of the flat counts (none for a factored model).
     """

@@ -67,8 +67,9 @@ from apomdp.learning.learners import TransitionLearner
 from apomdp.learning.streams import StreamState
 from apomdp.priors.population import PopulationPrior
 from apomdp.priors.prior_counts import MixtureCounts
-from apomdp.problem.values import ValueTables, state_ranks
+from apomdp.problem.values import ValueTables, state_ranks, top_value_mask
 from apomdp.rewards.state_value import StateValueReward
+from apomdp.scenarios.draws import strategy_generator
 from apomdp.server.config import SessionConfig
 from apomdp.server.errors import Conflict, NotFound
 from apomdp.server.events import OperatorState
@@ -101,8 +102,6 @@ from apomdp.server.views import (
     StepResult,
     VariableInfo,
 )
-from apomdp.simulation.draws import strategy_generator
-from apomdp.simulation.episode import top_value_mask
 from apomdp.studies.length import SessionLength
 
 FloatArray = NDArray[np.float64]

@@ -2,7 +2,7 @@
 
 Value functions: a session's ``V(s)`` are the scenario's, or ``values`` when given. When the
 scenario has none (``reduced``, ``full``) and none are given, they are drawn like the
-simulator's (:func:`~apomdp.simulation.draws.draw_values`: integers 1..100, MSVR three functions
+simulator's (:func:`~apomdp.scenarios.draws.draw_values`: integers 1..100, MSVR three functions
 with weights ``rand(3)`` normalised) from ``Generator(PCG64(SeedSequence(seed, spawn_key)))``;
 a missing ``seed`` is drawn at random and recorded in the configuration. The effective functions
 are stored with the session, so a restart never re-draws them.
@@ -27,14 +27,14 @@ from apomdp.errors import ValidationError
 from apomdp.problem.values import ValueFunction, ValueTables
 from apomdp.rewards.schemes import RewardFamily, RewardScheme
 from apomdp.rewards.state_value import StateValueFamily
-from apomdp.server.config import SessionConfig
-from apomdp.simulation.draws import draw_values, strategy_generator
-from apomdp.simulation.scenarios import (
+from apomdp.scenarios import (
     MAX_SCENARIO_STATES,
     Scenario,
     builtin,
     scenario_from_mapping,
 )
+from apomdp.scenarios.draws import draw_values, strategy_generator
+from apomdp.server.config import SessionConfig
 
 #: Largest state space a session may use (the paper's biggest has 243 states; a scenario file
 #: may not declare more anyway).

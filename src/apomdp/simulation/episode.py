@@ -1,7 +1,7 @@
 """Run the αPOMDP loop against simulated users: one batch of independent trials.
 
 Each trial gets its own random generator (from its own ``SeedSequence``), laid out as
-:mod:`apomdp.simulation.draws` describes: a trial's whole history depends only on its seed,
+:mod:`apomdp.scenarios.draws` describes: a trial's whole history depends only on its seed,
 never on which other trials share its batch or process.
 
 For a benchmark MDP scenario (known ``R(s, a)``), the true value recorded per step is the
@@ -24,41 +24,16 @@ from apomdp.errors import ValidationError
 from apomdp.exploration.schemes import TrueModelReward
 from apomdp.priors.population import PopulationPrior
 from apomdp.problem.transitions import DenseTransitions
-from apomdp.problem.values import state_ranks
+from apomdp.problem.values import state_ranks, top_value_mask
 from apomdp.rewards.schemes import RewardFamily, RewardScheme
-from apomdp.simulation.draws import draw_random_functions, draw_values, strategy_generator
-from apomdp.simulation.scenarios import Scenario
+from apomdp.scenarios import Scenario
+from apomdp.scenarios.draws import draw_random_functions, draw_values, strategy_generator
 from apomdp.simulation.users import DeterministicUsers, ScenarioUsers, SimulatedUser, UserModel
 from apomdp.solvers.mdp import PolicyIteration
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 BoolArray = NDArray[np.bool_]
-
-
-def top_value_mask(rank_values: NDArray[np.floating], k: int = 3) -> BoolArray:
-    """States whose value is at least the ``k``-th largest value, ties included.
-
-    Unlike a top-``k`` by rank, every state tied with the ``k``-th best counts, so more than
-    ``k`` states can be marked (e.g. ``[5, 5, 5, 5, 1, 0]`` with ``k = 3`` marks states 0-3).
-
-    Parameters
-    ----------
-    rank_values
-        Values to rank states by, ``(B, S)`` (the sum of the ``V_k``, as :attr:`EpisodeBatch.
-        ranks`).
-    k
-        Which entry of the values sorted in decreasing order is the threshold (at most ``S``).
-
-    Returns
-    -------
-    numpy.ndarray
-        ``(B, S)`` booleans.
-    """
-    v = np.asarray(rank_values, dtype=np.float64)
-    k = min(k, v.shape[1])
-    threshold = -np.partition(-v, k - 1, axis=1)[:, k - 1 : k]
-    return v >= threshold
 
 
 @dataclass(frozen=True, eq=False)

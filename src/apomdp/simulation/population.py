@@ -29,7 +29,7 @@ So a user depends only on its own generator and the population seed, never on it
 Structured types
 ----------------
 With a :class:`PopulationStructure` (a scenario that declares its actions' ``effects``, see
-:attr:`~apomdp.simulation.scenarios.Scenario.effects`), a type's reaction to ``(s, a)`` keeps
+:attr:`~apomdp.scenarios.Scenario.effects`), a type's reaction to ``(s, a)`` keeps
 every variable outside ``effects(a)`` at its level, and sets each variable ``v`` in
 ``effects(a)`` from the levels of ``v``'s parents in ``s`` alone (``parents(v)``, by default
 ``(v,)``; a parent configuration is numbered in C order over the sorted parents, the first
@@ -86,7 +86,7 @@ from apomdp.simulation.users import (
 )
 
 if TYPE_CHECKING:
-    from apomdp.simulation.scenarios import Scenario
+    from apomdp.scenarios import Scenario
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]

@@ -16,7 +16,7 @@ from apomdp.errors import ValidationError
 from apomdp.learning.learners import Learning
 from apomdp.problem.observation import FactoredObservationModel
 from apomdp.rewards.schemes import RewardFamily
-from apomdp.simulation.scenarios import Scenario
+from apomdp.scenarios import Scenario
 
 
 def agent_setup(

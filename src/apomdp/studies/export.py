@@ -60,13 +60,12 @@ import numpy as np
 
 from apomdp.errors import MissingExtraError, ValidationError
 from apomdp.formats.files import check_output_dir, write_bytes_atomic
-from apomdp.problem.values import ValueTables
+from apomdp.problem.values import ValueTables, top_value_mask
 from apomdp.server.config import SessionConfig
 from apomdp.server.events import OperatorState
 from apomdp.server.setup import scenario_of
 from apomdp.server.store import Store, StoredSession
 from apomdp.server.study_store import StoredAnswers, StoredStudy, load_answers, load_studies
-from apomdp.simulation.episode import top_value_mask
 from apomdp.studies.instruments import score
 from apomdp.studies.length import SessionLength
 from apomdp.studies.spec import StudySpec, study_from_json

@@ -51,9 +51,9 @@ from apomdp.config import registry
 from apomdp.config.kinds import shown
 from apomdp.errors import ParseError, ValidationError, did_you_mean
 from apomdp.formats.toml_file import parse_toml, read_toml_text
+from apomdp.scenarios import BUILTIN
 from apomdp.server.config import SessionConfig
 from apomdp.server.setup import resolve
-from apomdp.simulation.scenarios import BUILTIN
 from apomdp.studies.design import block_assignment, latin_assignment
 from apomdp.studies.instruments import Instrument, instrument_from_mapping
 from apomdp.studies.length import SessionLength

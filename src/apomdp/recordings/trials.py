@@ -1,7 +1,7 @@
-"""One simulated trial of an experiment run as a recording (:mod:`apomdp.storage.recordings`).
+"""One simulated trial of an experiment run as a recording (:mod:`apomdp.recordings.mcap`).
 
 The source is the trial's rows of ``data/steps/<condition id>.parquet`` (see
-:mod:`apomdp.storage.results`): per iteration the state's levels, the action, the model reward
+:mod:`apomdp.experiments.results`): per iteration the state's levels, the action, the model reward
 and the mean entropy at acting time. Iteration ``i`` (0-based) becomes the decision of step
 ``i + 1`` (the session convention: the step counts the observations accepted, so step ``k``
 acts after ``k - 1`` learned transitions), logged at ``i`` seconds of a synthetic clock that
@@ -45,12 +45,12 @@ from numpy.typing import NDArray
 from apomdp.agent.schedule import Growing, ReplanSchedule, from_period
 from apomdp.config import registry
 from apomdp.errors import ValidationError
+from apomdp.experiments.results import StoredCondition, StoredRun, _read_table, load_run
 from apomdp.learning.counts import TransitionCounts
 from apomdp.learning.forgetting import ForgettingMode
 from apomdp.learning.learners import Learning
+from apomdp.recordings.mcap import Decision, ModelSummary, Recording
 from apomdp.rewards.schemes import ModelShaping
-from apomdp.storage.recordings import Decision, ModelSummary, Recording
-from apomdp.storage.results import StoredCondition, StoredRun, _read_table, load_run
 
 IntArray = NDArray[np.int64]
 

@@ -7,7 +7,7 @@ from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
 from apomdp.errors import MissingExtraError, ValidationError
-from apomdp.storage.recordings import (
+from apomdp.recordings.mcap import (
     DECISION_MSG,
     FORMAT,
     MODEL_MSG,
@@ -132,8 +132,8 @@ def test_importing_the_writer_loads_no_mcap():
     import subprocess
 
     code = (
-        "import sys, apomdp.storage.recordings, apomdp.storage.trial_recording\n"
-        "import apomdp.server.recording, apomdp.cli.export_cmds\n"
+        "import sys, apomdp.recordings.mcap, apomdp.recordings.trials\n"
+        "import apomdp.recordings.sessions, apomdp.cli.export_cmds\n"
         "assert not any(m.split('.')[0] in ('mcap', 'mcap_ros2') for m in sys.modules)\n"
     )
     subprocess.run([sys.executable, "-c", code], check=True)

@@ -16,7 +16,7 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import NDArray
 
-from apomdp.simulation.scenarios import Scenario
+from apomdp.scenarios import Scenario
 
 FloatArray = NDArray[np.float64]
 

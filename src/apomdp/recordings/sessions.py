@@ -1,4 +1,4 @@
-"""A stored session as a recording (:mod:`apomdp.storage.recordings`), for robot tools.
+"""A stored session as a recording (:mod:`apomdp.recordings.mcap`), for robot tools.
 
 The store logs only ``(step, state, action, time)`` per step and the installed background
 plans. Everything else a recording holds is recomputed by replaying that log through a fresh
@@ -28,11 +28,11 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 from apomdp.errors import ApomdpError
+from apomdp.recordings.mcap import Decision, ModelSummary, Recording
 from apomdp.server.errors import NotFound
 from apomdp.server.session import ReplayedStep, restore_session
 from apomdp.server.store import Store, StoredSession, StoreError
 from apomdp.server.views import ModelSnapshot, StepResult
-from apomdp.storage.recordings import Decision, ModelSummary, Recording
 
 _T = TypeVar("_T")
 

@@ -15,10 +15,10 @@ from apomdp.agent.schedule import Growing
 from apomdp.config.spec import parse_spec
 from apomdp.errors import ValidationError
 from apomdp.experiments.grid import condition_params, run_grid
+from apomdp.experiments.results import ResultStore, condition_id
 from apomdp.experiments.runner import LocalRunner, run_chunk
-from apomdp.storage.recordings import DECISION_TOPIC, MODEL_TOPIC, write_recording
-from apomdp.storage.results import ResultStore, condition_id
-from apomdp.storage.trial_recording import policy_versions, trial_recording
+from apomdp.recordings.mcap import DECISION_TOPIC, MODEL_TOPIC, write_recording
+from apomdp.recordings.trials import policy_versions, trial_recording
 
 SPEC = """
 name = "rec"

@@ -3,7 +3,7 @@
 A recording is what a robot's αPOMDP did, step by step, in a form Foxglove and the ROS 2 tools
 (``ros2 bag``, the MCAP CLI) open directly. It is written from plain data (a
 :class:`Recording`); where the data comes from is the business of its sources
-(:mod:`apomdp.server.recording` for a stored session, :mod:`apomdp.storage.trial_recording`
+(:mod:`apomdp.recordings.sessions` for a stored session, :mod:`apomdp.recordings.trials`
 for a trial of an experiment run).
 
 The file uses the ``ros2`` profile: schemas in ``ros2msg`` encoding, messages in ``cdr``. Every
@@ -65,8 +65,8 @@ from pathlib import Path
 from typing import Any
 
 from apomdp.errors import MissingExtraError, ValidationError
+from apomdp.experiments.results import atomic_write_bytes
 from apomdp.formats.files import check_output_file
-from apomdp.storage.results import atomic_write_bytes
 
 #: Version tag of the recording layout (in the ``apomdp`` metadata record).
 FORMAT = "apomdp-recording/1"

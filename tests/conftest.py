@@ -1,4 +1,5 @@
-"""Fixtures: real server processes (``python -m apomdp.server``) on free loopback ports."""
+"""Fixtures shared by every test package: real server processes (``python -m apomdp.server``) on
+free loopback ports, and in-process session services on fresh stores."""
 
 from __future__ import annotations
 
@@ -20,7 +21,7 @@ import pytest
 from apomdp.server.service import SessionService
 from apomdp.server.store import Store
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[1]
 _LISTENING = re.compile(r"listening on (http://\S+) ")
 _READY = re.compile(r"apomdp serve: ready: ")
 

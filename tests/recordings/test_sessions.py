@@ -8,11 +8,7 @@ from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
 from apomdp.errors import ValidationError
-from apomdp.server.errors import NotFound
-from apomdp.server.recording import session_recording
-from apomdp.server.store import StoreError
-from apomdp.simulation.scenarios import reduced
-from apomdp.storage.recordings import (
+from apomdp.recordings.mcap import (
     DECISION_MSG,
     DECISION_TOPIC,
     DECISION_TYPE,
@@ -21,6 +17,10 @@ from apomdp.storage.recordings import (
     MODEL_TYPE,
     write_recording,
 )
+from apomdp.recordings.sessions import session_recording
+from apomdp.scenarios import reduced
+from apomdp.server.errors import NotFound
+from apomdp.server.store import StoreError
 
 LEVELS = (3, 3)  # the reduced scenario: satisfaction, volume
 

@@ -10,13 +10,13 @@ from apomdp.config.spec import parse_spec
 from apomdp.errors import ValidationError
 from apomdp.experiments.grid import GridEntry, condition_params, run_grid
 from apomdp.experiments.metrics import METRICS
-from apomdp.experiments.runner import LocalRunner
-from apomdp.storage.results import (
+from apomdp.experiments.results import (
     ResultStore,
     condition_id,
     load_run,
     read_manifest,
 )
+from apomdp.experiments.runner import LocalRunner
 
 SPEC = """
 name = "tiny"
