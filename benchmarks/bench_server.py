@@ -46,8 +46,8 @@ ROOT = Path(__file__).resolve().parents[1]
 def run_in_process(config: dict[str, object], clients: int, steps: int) -> tuple[float, float]:
     """The same load without HTTP: ``clients`` threads stepping a :class:`SessionService`
     directly. Returns (steps/s, CPU ms per step)."""
-    from apomdp.server.service import SessionService
-    from apomdp.server.store import Store
+    from apomdp.service.sessions import SessionService
+    from apomdp.service.store import Store
 
     with tempfile.TemporaryDirectory() as tmp:
         svc = SessionService(Store(Path(tmp) / "in-process.sqlite3"))

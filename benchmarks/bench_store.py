@@ -1,5 +1,5 @@
 """How long a step's commit takes in the session database, with and without background WAL
-checkpoints (``apomdp.server.checkpointer``; issue 12, the service's p99 at 16 clients).
+checkpoints (``apomdp.service.checkpointer``; issue 12, the service's p99 at 16 clients).
 
 16 sessions, ``--steps`` steps appended round-robin through :meth:`Store.append_step` (one
 committed transaction each, as the service does before it replies), on a real SQLite file in
@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from apomdp.server.store import Store
+from apomdp.service.store import Store
 
 SESSIONS = 16
 

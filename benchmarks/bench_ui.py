@@ -100,7 +100,7 @@ def one_run(url: str, config: dict[str, object], clients: int, steps: int, poll:
 
 def append_cost(n: int = 200_000) -> float:
     """Nanoseconds per :meth:`StepHistory.append` (what the history adds to a step)."""
-    from apomdp.server.history import StepHistory
+    from apomdp.service.history import StepHistory
 
     h = StepHistory(limit=n)
     t0 = time.perf_counter()

@@ -18,8 +18,8 @@ from typing import Any
 
 import pytest
 
-from apomdp.server.service import SessionService
-from apomdp.server.store import Store
+from apomdp.service.sessions import SessionService
+from apomdp.service.store import Store
 
 ROOT = Path(__file__).resolve().parents[1]
 _LISTENING = re.compile(r"listening on (http://\S+) ")

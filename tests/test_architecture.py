@@ -25,8 +25,13 @@ LAYERS = (
     ("apomdp.simulation",),
     ("apomdp.experiments",),
     ("apomdp.config", "apomdp.report", "apomdp.specs"),
-    ("apomdp.server", "apomdp.client", "apomdp.studies", "apomdp.recordings"),
-    ("apomdp.cli",),
+    # a study's definition (its file, design, instruments, statistics) is below the service;
+    # its data (answers, export, analysis, report) above it
+    tuple(f"apomdp.studies.{m}" for m in ("spec", "design", "instruments", "length", "statistics")),
+    ("apomdp.service",),
+    ("apomdp.client", "apomdp.studies", "apomdp.recordings"),
+    ("apomdp.http", "apomdp.frontends"),
+    ("apomdp.cli", "apomdp.server"),  # server: the entry point python -m apomdp.server
 )
 
 

@@ -64,9 +64,9 @@ def _versions() -> str:
 
 
 def test_the_openapi_schema_is_its_snapshot(tmp_path: Path) -> None:
-    from apomdp.server.app import create_app
-    from apomdp.server.service import SessionService
-    from apomdp.server.store import Store
+    from apomdp.http.app import create_app
+    from apomdp.service.sessions import SessionService
+    from apomdp.service.store import Store
 
     versions = SNAPSHOTS / "openapi-versions.txt"
     if UPDATE:

@@ -14,8 +14,8 @@ from apomdp.config.spec import parse_spec
 from apomdp.experiments.grid import run_grid
 from apomdp.experiments.results import ResultStore, condition_id
 from apomdp.experiments.runner import LocalRunner
-from apomdp.server.service import SessionService
-from apomdp.server.store import Store
+from apomdp.service.sessions import SessionService
+from apomdp.service.store import Store
 
 ROOT = Path(__file__).resolve().parents[2]
 #: A place nobody may create files in, even root (sysfs).
@@ -112,7 +112,7 @@ def test_export_a_session(capsys, tmp_path, session_db):
 
 def test_export_a_session_from_the_default_db_as_json(capsys, tmp_path, session_db, monkeypatch):
     db, sid, _ = session_db
-    monkeypatch.setattr("apomdp.server.store.default_db_path", lambda: db)
+    monkeypatch.setattr("apomdp.service.store.default_db_path", lambda: db)
     out = tmp_path / "s.mcap"
     code, stdout, _ = run(capsys, sid, "--out", out, "--json")
     assert code == 0

@@ -336,7 +336,7 @@ def test_solve_loads_no_simulator_and_a_mistyped_verb_still_gets_a_suggestion(tm
         f"main(['info', {str(tiger_file(tmp_path))!r}])\n"
         "assert 'apomdp.simulation.episode' not in sys.modules\n"
         "assert 'apomdp.experiments.runner' not in sys.modules\n"
-        "assert 'apomdp.server.service' not in sys.modules\n"
+        "assert 'apomdp.service.sessions' not in sys.modules\n"
     )
     subprocess.run([sys.executable, "-c", probe], check=True, capture_output=True)
     exe = shutil.which("apomdp") or f"{sys.prefix}/bin/apomdp"

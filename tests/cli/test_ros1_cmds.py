@@ -9,7 +9,7 @@ import pytest
 
 from apomdp.cli.front_ends import disagreements
 from apomdp.cli.main import main
-from apomdp.server.ros1 import ROSPY_HINT, NodeNames
+from apomdp.frontends.ros1 import ROSPY_HINT, NodeNames
 
 HAVE_ROSPY = importlib.util.find_spec("rospy") is not None
 

@@ -14,10 +14,10 @@ from apomdp.config.kinds import Choice, Flag, Integer, Params, Real
 from apomdp.config.options import check_options, cli_name
 from apomdp.config.spec import SpecError, parse_spec
 from apomdp.errors import ValidationError
-from apomdp.server.app import create_app
-from apomdp.server.models import session_request_model
-from apomdp.server.service import SessionService
-from apomdp.server.store import Store
+from apomdp.http.app import create_app
+from apomdp.http.models import session_request_model
+from apomdp.service.sessions import SessionService
+from apomdp.service.store import Store
 
 
 def test_every_default_passes_its_own_check_and_names_are_unique():
@@ -159,9 +159,9 @@ def test_switches_and_repeatable_knobs_on_the_command_line():
 def test_a_solver_knob_reaches_the_solver_from_every_surface(tmp_path):
     """``max_alpha_vectors`` was added as one table entry plus its SARSOP field in build.py."""
     from apomdp.cli.options import condition_from_args
-    from apomdp.server.conductor import planner_fields
-    from apomdp.server.config import SessionConfig
-    from apomdp.server.setup import resolve
+    from apomdp.client.conductor import planner_fields
+    from apomdp.config.session import SessionConfig
+    from apomdp.config.session_setup import resolve
 
     args = build_parser().parse_args(
         ["simulate", "--solver", "sarsop", "--max-alpha-vectors", "40"]

@@ -19,8 +19,8 @@ from apomdp.recordings.mcap import (
 )
 from apomdp.recordings.sessions import session_recording
 from apomdp.scenarios import reduced
-from apomdp.server.errors import NotFound
-from apomdp.server.store import StoreError
+from apomdp.service.errors import NotFound
+from apomdp.service.store import StoreError
 
 LEVELS = (3, 3)  # the reduced scenario: satisfaction, volume
 

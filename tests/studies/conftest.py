@@ -10,8 +10,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from apomdp.server.service import SessionService
-from apomdp.server.store import Store
+from apomdp.service.sessions import SessionService
+from apomdp.service.store import Store
 from apomdp.studies.export import StudyData, study_data
 from apomdp.studies.instruments import GODSPEED
 

@@ -50,7 +50,7 @@ def _recording(args: argparse.Namespace) -> Any:
                 option, f"applies to a results directory; {args.source!r} is a session id"
             )
     from apomdp.recordings.sessions import session_recording
-    from apomdp.server.store import default_db_path
+    from apomdp.service.store import default_db_path
 
     db = Path(args.db) if args.db is not None else default_db_path()
     return session_recording(db, args.source)

@@ -57,7 +57,7 @@ def _session_config(args: argparse.Namespace) -> tuple[dict[str, Any], set[str]]
 
 
 def _names(args: argparse.Namespace) -> Any:
-    from apomdp.server.ros1 import NodeNames
+    from apomdp.frontends.ros1 import NodeNames
 
     namespace = args.namespace
     if namespace is None and os.environ.get("ROS_NAMESPACE"):  # set by roslaunch's ns=
@@ -73,7 +73,7 @@ def _names(args: argparse.Namespace) -> Any:
 
 def _serve(port: Any, args: argparse.Namespace, names: Any, how: str, where: str) -> None:
     """Register the node and answer calls until it is shut down."""
-    from apomdp.server.ros1 import PolicyNode, start_node
+    from apomdp.frontends.ros1 import PolicyNode, start_node
 
     master = args.master_uri or os.environ.get("ROS_MASTER_URI", "http://localhost:11311")
     print(f"apomdp ros1: registering with the ROS master at {master}", file=sys.stderr)
@@ -90,8 +90,8 @@ def _serve(port: Any, args: argparse.Namespace, names: Any, how: str, where: str
 
 def cmd_ros1(args: argparse.Namespace) -> int:
     """Serve ``<namespace>/get_action`` until the node is shut down."""
-    from apomdp.server.ros1 import rospy_available
-    from apomdp.server.service import check_session_id
+    from apomdp.config.session import check_name
+    from apomdp.frontends.ros1 import rospy_available
 
     names = _names(args)
     config, given = _session_config(args)
@@ -101,14 +101,14 @@ def cmd_ros1(args: argparse.Namespace) -> int:
     if args.study is not None and args.background:
         raise ValidationError("--background", "a study session re-plans as its study says")
     if args.session is not None:
-        check_session_id(args.session, "--session")
+        check_name(args.session, "--session")
     rospy_available()
     if args.url is not None:
         _ros1_remote(args, names, config, given)
         return 0
-    from apomdp.server.ports import LocalPort
-    from apomdp.server.service import SessionService
-    from apomdp.server.store import Store, StoreError, default_db_path
+    from apomdp.frontends.ports import LocalPort
+    from apomdp.service.sessions import SessionService
+    from apomdp.service.store import Store, StoreError, default_db_path
 
     db = Path(args.db) if args.db else default_db_path()
     service = SessionService(
@@ -152,7 +152,7 @@ def _ros1_remote(
     """``ros1 --url``: the session lives on a running service."""
     from apomdp.cli.front_ends import remote_session, token_of
     from apomdp.client import Client
-    from apomdp.server.ports import RemotePort
+    from apomdp.frontends.ports import RemotePort
 
     with Client(args.url, token_of(args)) as client:
         if args.study is not None:
@@ -170,7 +170,7 @@ def _ros1_remote(
 def add_ros1_options(p: argparse.ArgumentParser) -> None:
     """Options of ``ros1``: every session knob, plus the node's own.
 
-    The node's names default to :class:`~apomdp.server.ros1.NodeNames`' (not imported here:
+    The node's names default to :class:`~apomdp.frontends.ros1.NodeNames`' (not imported here:
     ``--help`` stays light).
     """
     add_options(p, Surface.SESSION, ROS1_FIXED, ROS1_DEFAULTS)

@@ -71,7 +71,7 @@ def scenario_spec(text: str) -> str | dict[str, Any]:
 # ----------------------------------------------------------------------- serve
 def add_session_bytes_option(p: argparse.ArgumentParser) -> None:
     """``--max-session-bytes`` of the verbs that run a session service."""
-    from apomdp.server.setup import DEFAULT_MAX_SESSION_BYTES
+    from apomdp.config.session_setup import DEFAULT_MAX_SESSION_BYTES
 
     p.add_argument(
         "--max-session-bytes",
@@ -160,9 +160,9 @@ def add_serve_options(p: argparse.ArgumentParser) -> None:
 
 def cmd_serve(args: argparse.Namespace) -> int:
     """Run the policy service until interrupted."""
-    from apomdp.server.app import bind, check_exposure, create_app, serve
-    from apomdp.server.service import SessionService
-    from apomdp.server.store import Store, default_db_path
+    from apomdp.http.app import bind, check_exposure, create_app, serve
+    from apomdp.service.sessions import SessionService
+    from apomdp.service.store import Store, default_db_path
 
     token = token_of(args)
     check_exposure(args.host, token)
@@ -214,7 +214,7 @@ def cmd_conduct(args: argparse.Namespace) -> int:
     )
     from apomdp.cli.progress import progress_bars
     from apomdp.client import Client
-    from apomdp.server.conductor import conduct, replan_period
+    from apomdp.client.conductor import conduct, replan_period
 
     options = options_from_args(args, Surface.CLI)
     cond = condition_of(options)
@@ -266,14 +266,15 @@ def cmd_interact(args: argparse.Namespace) -> int:
     if args.url is not None:
         return _interact_remote(args)
     from apomdp.cli.options import options_from_args
-    from apomdp.server import interact
-    from apomdp.server.service import SessionService, check_session_id
-    from apomdp.server.store import Store, StoreError, default_db_path
+    from apomdp.config.session import check_name
+    from apomdp.frontends import interact
+    from apomdp.service.sessions import SessionService
+    from apomdp.service.store import Store, StoreError, default_db_path
 
     db = Path(args.db) if args.db else default_db_path()
     options = options_from_args(args, Surface.SESSION, INTERACT_FIXED, INTERACT_DEFAULTS)
     if args.session:
-        check_session_id(args.session, "--session")
+        check_name(args.session, "--session")
     service = SessionService(Store(db), planner_threads=1, max_session_bytes=args.max_session_bytes)
     try:
         if args.session and args.session in service.store.session_ids():
@@ -305,8 +306,8 @@ def _interact_remote(args: argparse.Namespace) -> int:
     """``interact --url``: the session lives on a running service."""
     from apomdp.cli.options import options_from_args
     from apomdp.client import Client
-    from apomdp.server import interact
-    from apomdp.server.ports import RemotePort
+    from apomdp.frontends import interact
+    from apomdp.frontends.ports import RemotePort
 
     waited: list[str] = []
 

@@ -43,7 +43,7 @@ def _client(args: argparse.Namespace) -> Any:
 
 @contextmanager
 def _store(args: argparse.Namespace) -> Iterator[Any]:
-    from apomdp.server.store import Store
+    from apomdp.service.store import Store
 
     store = Store.existing(args.db)
     try:

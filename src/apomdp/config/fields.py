@@ -7,8 +7,8 @@ a help text, the surfaces that show it, and when it applies. From this table com
 - the command-line options of ``simulate``, ``table1``, ``conduct`` and ``interact``
   (:mod:`apomdp.cli.options`),
 - the checks of experiment-spec keys (:mod:`apomdp.config.spec`),
-- the service's request model, its OpenAPI schema and its checks (:mod:`apomdp.server.models`,
-  :mod:`apomdp.server.config`),
+- the service's request model, its OpenAPI schema and its checks (:mod:`apomdp.http.models`,
+  :mod:`apomdp.config.session`),
 
 and every error message names the knob the way its surface spells it. :func:`check_options`
 (:mod:`apomdp.config.options`) checks values against it and refuses an option given where it

@@ -143,7 +143,7 @@ class Decision:
     time_ns
         Log (and publish) time in nanoseconds.
     override, suggested_action, value_impact, info_bonus, top_actions, top_values
-        Why the action won (see :class:`~apomdp.server.views.Explanation`); where it is not
+        Why the action won (see :class:`~apomdp.service.views.Explanation`); where it is not
         recorded (a simulated trial): no override, the action itself, zeros and no actions.
     complete
         Whether the session is complete after this step.

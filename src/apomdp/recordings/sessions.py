@@ -29,10 +29,10 @@ from typing import Any, TypeVar
 
 from apomdp.errors import ApomdpError
 from apomdp.recordings.mcap import Decision, ModelSummary, Recording
-from apomdp.server.errors import NotFound
-from apomdp.server.session import ReplayedStep, restore_session
-from apomdp.server.store import Store, StoredSession, StoreError
-from apomdp.server.views import ModelSnapshot, StepResult
+from apomdp.service.errors import NotFound
+from apomdp.service.session import ReplayedStep, restore_session
+from apomdp.service.store import Store, StoredSession, StoreError
+from apomdp.service.views import ModelSnapshot, StepResult
 
 _T = TypeVar("_T")
 

@@ -31,8 +31,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from apomdp.server.config import SessionConfig
-from apomdp.server.setup import resolve
+from apomdp.config.session import SessionConfig
+from apomdp.config.session_setup import resolve
 from apomdp.studies.export import StudyData, Table, dense_ranks
 from apomdp.studies.instruments import cronbach_alpha, recode
 from apomdp.studies.spec import StudySpec

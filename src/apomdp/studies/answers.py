@@ -1,6 +1,6 @@
 """Questionnaire answers: checked against the study and its instrument, then stored.
 
-:func:`checked_answers` turns the rows read from a CSV file
+:func:`~apomdp.service.studies.checked_answers` turns the rows read from a CSV file
 (:func:`~apomdp.studies.instruments.read_answers_csv`: every answer in the instrument's range,
 no item missing) into stored rows, refusing a participant who is not enrolled or a session
 position the participant does not have. The service's registry and ``study answers --db`` both
@@ -9,54 +9,14 @@ go through it; nothing is stored unless every row passes.
 
 from __future__ import annotations
 
-import time
-from collections.abc import Mapping, Sequence
 from typing import Any
 
 from apomdp.errors import ValidationError
-from apomdp.server.store import Store
-from apomdp.server.study_store import StoredAnswers, load_studies, save_answers
-from apomdp.studies.instruments import AnswerRow, read_answers_csv
-from apomdp.studies.spec import Questionnaire, study_from_json
-
-
-def checked_answers(
-    study: str,
-    questionnaire: Questionnaire,
-    rows: Sequence[AnswerRow],
-    sessions: Mapping[str, int],
-    at: float | None = None,
-) -> list[StoredAnswers]:
-    """The rows to store (recorded at wall time ``at``, default now).
-
-    Parameters
-    ----------
-    study
-        The study's name (in messages).
-    questionnaire
-        The study's questionnaire the rows answer.
-    rows
-        The answer sheets, checked against the instrument already.
-    sessions
-        Every enrolled participant and how many sessions it has.
-
-    Raises
-    ------
-    ValidationError
-        Naming ``participant`` (not enrolled) or ``order`` (no such session).
-    """
-    now = time.time() if at is None else at
-    out = []
-    for r in rows:
-        n = sessions.get(r.participant)
-        if n is None:
-            raise ValidationError("participant", f"{r.participant} is not enrolled in {study}")
-        if questionnaire.per == "session" and not 1 <= r.position <= n:
-            raise ValidationError("order", f"{r.participant} has sessions 1..{n}, got {r.position}")
-        out.append(
-            StoredAnswers(questionnaire.name, r.participant, r.position, dict(r.answers), now)
-        )
-    return out
+from apomdp.service.store import Store
+from apomdp.service.studies import checked_answers
+from apomdp.service.study_store import load_studies, save_answers
+from apomdp.studies.instruments import read_answers_csv
+from apomdp.studies.spec import study_from_json
 
 
 def import_answers(

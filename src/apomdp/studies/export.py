@@ -58,14 +58,14 @@ from typing import Any
 
 import numpy as np
 
+from apomdp.config.session import SessionConfig
+from apomdp.config.session_setup import scenario_of
 from apomdp.errors import MissingExtraError, ValidationError
 from apomdp.formats.files import check_output_dir, write_bytes_atomic
 from apomdp.problem.values import ValueTables, top_value_mask
-from apomdp.server.config import SessionConfig
-from apomdp.server.events import OperatorState
-from apomdp.server.setup import scenario_of
-from apomdp.server.store import Store, StoredSession
-from apomdp.server.study_store import StoredAnswers, StoredStudy, load_answers, load_studies
+from apomdp.service.events import OperatorState
+from apomdp.service.store import Store, StoredSession
+from apomdp.service.study_store import StoredAnswers, StoredStudy, load_answers, load_studies
 from apomdp.studies.instruments import score
 from apomdp.studies.length import SessionLength
 from apomdp.studies.spec import StudySpec, study_from_json

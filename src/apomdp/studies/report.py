@@ -34,6 +34,7 @@ from typing import Any
 
 import numpy as np
 
+from apomdp.config.session import SessionConfig
 from apomdp.formats.files import check_output_dir, write_bytes_atomic
 from apomdp.report.figures import (
     BAND_COLOR,
@@ -48,7 +49,6 @@ from apomdp.report.figures import (
 )
 from apomdp.report.html import _CSS, _dl, _e, _table
 from apomdp.rewards.state_value import StateValueFamily
-from apomdp.server.config import SessionConfig
 from apomdp.studies.analysis import (
     ComparisonRow,
     ConditionSeries,

@@ -19,10 +19,10 @@ import numpy as np
 from apomdp.config import build
 from apomdp.config.fields import Surface
 from apomdp.config.options import check_options
+from apomdp.config.session import SessionConfig
+from apomdp.config.session_setup import resolve
 from apomdp.experiments.runner import run_condition
 from apomdp.problem.values import ValueFunction
-from apomdp.server.config import SessionConfig
-from apomdp.server.setup import resolve
 from apomdp.studies.analysis import ConditionSeries, condition_values, rank_count, series_of
 from apomdp.studies.export import dense_ranks
 from apomdp.studies.spec import StudySpec

@@ -49,11 +49,11 @@ from typing import Any, Literal
 
 from apomdp.config import registry
 from apomdp.config.kinds import shown
+from apomdp.config.session import SessionConfig
+from apomdp.config.session_setup import resolve
 from apomdp.errors import ParseError, ValidationError, did_you_mean
 from apomdp.formats.toml_file import parse_toml, read_toml_text
 from apomdp.scenarios import BUILTIN
-from apomdp.server.config import SessionConfig
-from apomdp.server.setup import resolve
 from apomdp.studies.design import block_assignment, latin_assignment
 from apomdp.studies.instruments import Instrument, instrument_from_mapping
 from apomdp.studies.length import SessionLength
