@@ -6,7 +6,9 @@ import pytest
 from fastapi.testclient import TestClient
 
 from apomdp.cli.server_cmds import serve_main
-from apomdp.http.app import check_exposure, create_app, describe_validation, is_loopback
+from apomdp.http.app import create_app
+from apomdp.http.serving import check_exposure, is_loopback
+from apomdp.http.validation import describe_validation
 from apomdp.service.sessions import SessionService
 from apomdp.service.store import Store, StoreError
 from tests.conftest import ROOT

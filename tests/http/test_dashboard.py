@@ -9,8 +9,9 @@ from urllib.parse import urljoin, urlsplit
 import pytest
 from fastapi.testclient import TestClient
 
-from apomdp.http.app import RequestGuard, create_app
+from apomdp.http.app import create_app
 from apomdp.http.dashboard import ASSETS, PUBLIC_PATHS, read_file
+from apomdp.http.guard import RequestGuard
 
 TOKEN = "ui-t0ken"
 BASE = "http://testserver"

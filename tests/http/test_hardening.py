@@ -17,7 +17,8 @@ import pytest
 from fastapi.testclient import TestClient
 
 from apomdp.errors import ValidationError
-from apomdp.http.app import create_app, serve
+from apomdp.http.app import create_app
+from apomdp.http.serving import serve
 from apomdp.service import sessions as service_module
 from apomdp.service.errors import Unavailable
 from apomdp.service.session import Session

@@ -160,7 +160,8 @@ def add_serve_options(p: argparse.ArgumentParser) -> None:
 
 def cmd_serve(args: argparse.Namespace) -> int:
     """Run the policy service until interrupted."""
-    from apomdp.http.app import bind, check_exposure, create_app, serve
+    from apomdp.http.app import create_app
+    from apomdp.http.serving import bind, check_exposure, serve
     from apomdp.service.sessions import SessionService
     from apomdp.service.store import Store, default_db_path
 

@@ -3,7 +3,8 @@ request and reply models (the OpenAPI schema), the step's fast path, the offline
 the live dashboard with the operator's console.
 
 :func:`~apomdp.http.app.create_app` builds the application over a
-:class:`~apomdp.service.sessions.SessionService`; :func:`~apomdp.http.app.serve` runs it.
+:class:`~apomdp.service.sessions.SessionService`; :func:`~apomdp.http.serving.serve` runs it;
+the routes are in :mod:`apomdp.http.routes`, one router per resource.
 """
 
 from __future__ import annotations
@@ -12,17 +13,9 @@ from importlib import import_module
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:  # the names, for type checkers; at run time they load on first use
-    from apomdp.http.app import (
-        RequestGuard,
-        bind,
-        check_exposure,
-        create_app,
-        declares_json,
-        describe_validation,
-        is_loopback,
-        serve,
-    )
+    from apomdp.http.app import create_app
     from apomdp.http.errors import error_response, internal_error_response, library_error_response
+    from apomdp.http.guard import RequestGuard, declares_json
     from apomdp.http.payloads import (
         event_json,
         explanation_json,
@@ -31,24 +24,26 @@ if TYPE_CHECKING:  # the names, for type checkers; at run time they load on firs
         step_json,
         step_payload,
     )
+    from apomdp.http.serving import bind, check_exposure, is_loopback, serve
+    from apomdp.http.validation import describe_validation
 
 #: Where each public name lives (imported on first use).
 _NAMES = {
-    "RequestGuard": "apomdp.http.app",
-    "bind": "apomdp.http.app",
-    "check_exposure": "apomdp.http.app",
+    "RequestGuard": "apomdp.http.guard",
+    "bind": "apomdp.http.serving",
+    "check_exposure": "apomdp.http.serving",
     "create_app": "apomdp.http.app",
-    "declares_json": "apomdp.http.app",
-    "describe_validation": "apomdp.http.app",
+    "declares_json": "apomdp.http.guard",
+    "describe_validation": "apomdp.http.validation",
     "error_response": "apomdp.http.errors",
     "event_json": "apomdp.http.payloads",
     "explanation_json": "apomdp.http.payloads",
     "internal_error_response": "apomdp.http.errors",
-    "is_loopback": "apomdp.http.app",
+    "is_loopback": "apomdp.http.serving",
     "library_error_response": "apomdp.http.errors",
     "link_json": "apomdp.http.payloads",
     "operator_json": "apomdp.http.payloads",
-    "serve": "apomdp.http.app",
+    "serve": "apomdp.http.serving",
     "step_json": "apomdp.http.payloads",
     "step_payload": "apomdp.http.payloads",
 }

@@ -1,6 +1,6 @@
 """The few ASGI pieces the service's middleware share: types, the app-relative path, a replay.
 
-:class:`~apomdp.http.app.RequestGuard` and :class:`~apomdp.http.fast_step.FastStep` work
+:class:`~apomdp.http.guard.RequestGuard` and :class:`~apomdp.http.fast_step.FastStep` work
 on raw ASGI messages; both need a request's path below the mount point, and both may read a
 body before handing the request on.
 """

@@ -3,7 +3,7 @@
 ``POST /v1/sessions/{id}/step`` is the request a robot sends many times a second. Its body is
 small and almost always well formed: ``{"observation": [levels...]}`` or ``{"observation":
 {variable: level}}``, levels being integers or labels. :class:`FastStep`, an ASGI middleware
-inside the token and size checks of :class:`~apomdp.http.app.RequestGuard`, recognises such a
+inside the token and size checks of :class:`~apomdp.http.guard.RequestGuard`, recognises such a
 body with a few type checks, calls :meth:`SessionService.step` and answers with the same JSON.
 The step runs on the event loop when it is quick (:meth:`SessionService.quick_step`: it only
 hands its re-plan to a worker process and commits without waiting for the disk), else on a

@@ -30,7 +30,8 @@ from typing import Any, TypeVar
 from apomdp.errors import ApomdpError
 from apomdp.recordings.mcap import Decision, ModelSummary, Recording
 from apomdp.service.errors import NotFound
-from apomdp.service.session import ReplayedStep, restore_session
+from apomdp.service.session_replay import ReplayedStep
+from apomdp.service.session_restore import restore_session
 from apomdp.service.store import Store, StoredSession, StoreError
 from apomdp.service.views import ModelSnapshot, StepResult
 

@@ -19,14 +19,9 @@ from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:  # the names, for type checkers; at run time they load on first use
     from apomdp.service.errors import Conflict, LimitExceeded, NotFound, Unavailable
-    from apomdp.service.session import (
-        Decision,
-        NewLiveSession,
-        ReplayedStep,
-        Session,
-        StudyBinding,
-        restore_session,
-    )
+    from apomdp.service.session import Decision, NewLiveSession, Session, StudyBinding
+    from apomdp.service.session_replay import ReplayedStep
+    from apomdp.service.session_restore import restore_session
     from apomdp.service.sessions import (
         SessionService,
         default_planners,
@@ -89,7 +84,7 @@ _NAMES = {
     "ParticipantView": "apomdp.service.studies",
     "PlanRow": "apomdp.service.store",
     "PopulationSummary": "apomdp.service.views",
-    "ReplayedStep": "apomdp.service.session",
+    "ReplayedStep": "apomdp.service.session_replay",
     "Session": "apomdp.service.session",
     "SessionHistory": "apomdp.service.views",
     "SessionPopulation": "apomdp.service.views",
@@ -114,7 +109,7 @@ _NAMES = {
     "default_threads": "apomdp.service.sessions",
     "insert_session": "apomdp.service.store",
     "planner_pools": "apomdp.service.sessions",
-    "restore_session": "apomdp.service.session",
+    "restore_session": "apomdp.service.session_restore",
     "session_id_of": "apomdp.service.studies",
 }
 

@@ -40,13 +40,8 @@ from apomdp.service.populations import (
     layout_of,
     prior_bytes,
 )
-from apomdp.service.session import (
-    RESTORE_MAX_STATES,
-    NewLiveSession,
-    Session,
-    StudyBinding,
-    restore_session,
-)
+from apomdp.service.session import NewLiveSession, Session, StudyBinding
+from apomdp.service.session_restore import RESTORE_MAX_STATES, restore_session
 from apomdp.service.store import NewSession, Store, StoreError, insert_session
 from apomdp.service.studies import StudyRegistry
 from apomdp.service.views import (

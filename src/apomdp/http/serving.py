@@ -1,0 +1,96 @@
+"""Serving the app: the exposure check, the listening socket, uvicorn until a signal.
+
+``apomdp serve`` refuses a non-loopback address without a token (:func:`check_exposure`), binds
+before it restores sessions (:func:`bind`, so a taken port fails at once) and runs uvicorn on
+that socket (:func:`serve`), returning normally on SIGINT/SIGTERM so that the caller can close
+the service.
+"""
+
+from __future__ import annotations
+
+import ipaddress
+import signal
+import socket
+import threading
+
+from fastapi import FastAPI
+
+from apomdp.errors import ValidationError
+
+
+def is_loopback(host: str) -> bool:
+    """Whether ``host`` is a loopback address (``localhost``, ``127.0.0.0/8``, ``::1``)."""
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
+
+
+def check_exposure(host: str, token: str | None) -> None:
+    """Refuse to serve on a non-loopback address without a token.
+
+    Raises
+    ------
+    ValidationError
+        Naming ``host``.
+    """
+    if not token and not is_loopback(host):
+        raise ValidationError(
+            "host",
+            f"refusing to serve on {host} (not a loopback address) without a token; "
+            "pass --token or set APOMDP_TOKEN",
+        )
+
+
+def bind(host: str, port: int) -> socket.socket:
+    """A listening TCP socket on ``host:port`` (``port`` 0 picks a free one).
+
+    Raises
+    ------
+    ValidationError
+        If the address cannot be bound.
+    """
+    family = socket.AF_INET6 if ":" in host else socket.AF_INET
+    # proto=IPPROTO_TCP matters: asyncio only sets TCP_NODELAY on accepted sockets whose proto
+    # says TCP, and without it Nagle's algorithm adds ~40 ms to every reply.
+    sock = socket.socket(family, socket.SOCK_STREAM, socket.IPPROTO_TCP)
+    try:
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        sock.bind((host, port))
+        sock.listen(512)
+    except OSError as e:
+        sock.close()
+        raise ValidationError(
+            "port", f"cannot listen on {host}:{port}: {e.strerror or e}"
+        ) from None
+    return sock
+
+
+def serve(app: FastAPI, sock: socket.socket, log_level: str = "warning") -> None:
+    """Run ``app`` with uvicorn on a bound socket until SIGINT/SIGTERM, then return.
+
+    uvicorn re-raises the signal that stopped it once it has shut down; a no-op handler is
+    installed meanwhile so that this returns normally and the caller can close the service
+    (drain background re-plans, checkpoint the store) and exit with status 0.
+    """
+    import uvicorn
+
+    config = uvicorn.Config(
+        app, log_level=log_level, access_log=False, lifespan="off", timeout_graceful_shutdown=10
+    )
+    server = uvicorn.Server(config)
+    if threading.current_thread() is not threading.main_thread():
+        server.run(sockets=[sock])
+        return
+    saved = {sig: signal.signal(sig, _ignore) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        server.run(sockets=[sock])
+    finally:
+        for sig, handler in saved.items():
+            signal.signal(sig, handler)
+
+
+def _ignore(signum: int, frame: object) -> None:
+    """A signal handler that does nothing (see :func:`serve`)."""
