@@ -27,7 +27,10 @@ LAYERS = (
     ("apomdp.config", "apomdp.report", "apomdp.specs"),
     # a study's definition (its file, design, instruments, statistics) is below the service;
     # its data (answers, export, analysis, report) above it
-    tuple(f"apomdp.studies.{m}" for m in ("spec", "design", "instruments", "length", "statistics")),
+    tuple(
+        f"apomdp.studies.{m}"
+        for m in ("spec", "design", "instruments", "instrument_defs", "length", "statistics")
+    ),
     ("apomdp.service",),
     ("apomdp.client", "apomdp.studies", "apomdp.recordings"),
     ("apomdp.http", "apomdp.frontends"),

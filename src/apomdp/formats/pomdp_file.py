@@ -30,9 +30,11 @@ they are; rows within :data:`RENORMALISE_TOLERANCE` are renormalised with a warn
 :attr:`PomdpFile.warnings` and logged); anything else is a :class:`~apomdp.errors.ParseError` naming
 the line of the entry that last set the row.
 
-The code is in three modules: :mod:`~apomdp.formats.pomdp_syntax` (entries, fields, numbers),
-:mod:`~apomdp.formats.pomdp_reader` (declarations, size limits, the arrays and their checks) and
-:mod:`~apomdp.formats.pomdp_writer`; this module is the public face of all three.
+The code is in modules by job: :mod:`~apomdp.formats.pomdp_syntax` (entries, fields, numbers),
+:mod:`~apomdp.formats.pomdp_limits` (the size limits), :mod:`~apomdp.formats.pomdp_declarations`
+(the preamble and the named spaces), :mod:`~apomdp.formats.pomdp_tables` (the arrays and their
+checks), :mod:`~apomdp.formats.pomdp_reader` (parsing a file) and
+:mod:`~apomdp.formats.pomdp_writer`; this module is the public face of them all.
 """
 
 from __future__ import annotations

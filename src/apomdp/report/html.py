@@ -198,11 +198,6 @@ def render_index(
         The run's population-prior groups: a section "Learning across users" with one
         by-wave table and learning figure each.
     """
-    m = run.manifest
-    spec = m.get("spec", {})
-    runinfo = m.get("run", {})
-    title = f"apomdp — {spec.get('name', 'results')}"
-    columns, cells = main_table(run, table_rows)
     by_grid: dict[str, list[FigureFile]] = {}
     labels = {c.id: c for c in run.conditions}
     for f in figures:
@@ -211,7 +206,34 @@ def render_index(
     compare = [f for f in figures if f.kind.startswith("compare")]
     regret = {f.ids[0]: f for f in figures if f.kind == "regret"}
     learning = {f.ids: f for f in figures if f.kind == "learning"}
-    parts = [
+    parts = _head_and_main_table(run, table_rows)
+    if groups:
+        parts += _oracle_section(groups, regret)
+    if population:
+        parts += _learning_section(population, learning)
+    parts += [
+        "<h2>Timings</h2>",
+        '<p class="note">Ours: seconds per trial amortised over a vectorised batch; the '
+        "paper's: seconds per trial of the original implementation.</p>",
+        _table(TIMING_COLUMNS, [timing_cells(t) for t in timings], left=1),
+    ]
+    for grid, figs in by_grid.items():
+        parts.append(f"<h2>Figures: {_e(grid)}</h2>")
+        parts += [_figure(f) for f in figs]
+    if compare:
+        parts.append("<h2>Comparisons</h2>")
+        parts += [_figure(f) for f in compare]
+    parts += _run_section(run, report_versions)
+    return "\n".join(parts) + "\n"
+
+
+def _head_and_main_table(run: StoredRun, table_rows: Sequence[Table1Row]) -> list[str]:
+    """The page's head, title, description and summary line, the main table and its notes."""
+    m = run.manifest
+    spec = m.get("spec", {})
+    title = f"apomdp — {spec.get('name', 'results')}"
+    columns, cells = main_table(run, table_rows)
+    return [
         "<!DOCTYPE html>",
         '<html lang="en"><head><meta charset="utf-8">',
         '<meta name="viewport" content="width=device-width, initial-scale=1">',
@@ -231,44 +253,51 @@ def render_index(
         _main_table(columns, cells, [_row_class(r) for r in table_rows]),
         *(f'<p class="note">{_e(note)}</p>' for note in table_notes(run, columns)),
     ]
-    if groups:
-        parts += ["<h2>Against the oracle</h2>", f'<p class="note">{_e(ORACLE_TABLE_NOTE)}</p>']
-        for g in groups:
-            parts += [
-                f"<h3>{_e(group_heading(g))}</h3>",
-                _table(ORACLE_COLUMNS, [oracle_cells(m) for m in g.ranked()], left=1),
-            ]
-            if g.oracle.id in regret:
-                parts.append(_figure(regret[g.oracle.id]))
-    if population:
-        parts += ["<h2>Learning across users</h2>", f'<p class="note">{_e(LEARNING_NOTE)}</p>']
-        for pg in population:
-            parts += [
-                f"<h3>{_e(population_heading(pg))}</h3>",
-                '<div class="wide">',
-                _table(wave_columns(pg), wave_table(pg), left=2),
-                "</div>",
-            ]
-            if pg.ids in learning:
-                parts.append(_figure(learning[pg.ids]))
-    parts += [
-        "<h2>Timings</h2>",
-        '<p class="note">Ours: seconds per trial amortised over a vectorised batch; the '
-        "paper's: seconds per trial of the original implementation.</p>",
-        _table(TIMING_COLUMNS, [timing_cells(t) for t in timings], left=1),
-    ]
-    for grid, figs in by_grid.items():
-        parts.append(f"<h2>Figures: {_e(grid)}</h2>")
-        parts += [_figure(f) for f in figs]
-    if compare:
-        parts.append("<h2>Comparisons</h2>")
-        parts += [_figure(f) for f in compare]
+
+
+def _oracle_section(groups: Sequence[OracleGroup], regret: dict[str, FigureFile]) -> list[str]:
+    """The section "Against the oracle": a table per group, and its regret figure (by oracle id)."""
+    parts = ["<h2>Against the oracle</h2>", f'<p class="note">{_e(ORACLE_TABLE_NOTE)}</p>']
+    for g in groups:
+        parts += [
+            f"<h3>{_e(group_heading(g))}</h3>",
+            _table(ORACLE_COLUMNS, [oracle_cells(m) for m in g.ranked()], left=1),
+        ]
+        if g.oracle.id in regret:
+            parts.append(_figure(regret[g.oracle.id]))
+    return parts
+
+
+def _learning_section(
+    population: Sequence[PopulationGroup], learning: dict[tuple[str, ...], FigureFile]
+) -> list[str]:
+    """The section "Learning across users": one by-wave table per group, and its learning figure
+    (by the group's ids)."""
+    parts = ["<h2>Learning across users</h2>", f'<p class="note">{_e(LEARNING_NOTE)}</p>']
+    for pg in population:
+        parts += [
+            f"<h3>{_e(population_heading(pg))}</h3>",
+            '<div class="wide">',
+            _table(wave_columns(pg), wave_table(pg), left=2),
+            "</div>",
+        ]
+        if pg.ids in learning:
+            parts.append(_figure(learning[pg.ids]))
+    return parts
+
+
+def _run_section(run: StoredRun, report_versions: dict[str, str] | None) -> list[str]:
+    """The section "Run" (the spec, seed, backend and times, the versions, the machine, the
+    conditions and the spec's text), then the page's end."""
+    m = run.manifest
+    spec = m.get("spec", {})
+    runinfo = m.get("run", {})
     versions = dict(m.get("versions", {}))
     for k, v in (report_versions or {}).items():
         if versions.get(k) != v:
             versions[f"{k} (report)"] = v
     machine = m.get("machine", {})
-    parts += [
+    return [
         "<h2>Run</h2>",
         _dl(
             {
@@ -296,4 +325,3 @@ def render_index(
         f"<pre>{_e(spec.get('text', ''))}</pre>",
         "</body></html>",
     ]
-    return "\n".join(parts) + "\n"

@@ -3,6 +3,7 @@ or path (see docs/scenarios.md for the format)."""
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -41,6 +42,16 @@ def _shown(value: object) -> str:
 def _require(cond: bool, field: str, message: str) -> None:
     if not cond:
         raise ParseError(field, message)
+
+
+def _weight_ok(w: object) -> bool:
+    """Whether ``w`` is a finite number >= 0 (an integer too large for a float is not)."""
+    if not isinstance(w, int | float) or isinstance(w, bool):
+        return False
+    try:
+        return math.isfinite(float(w)) and w >= 0
+    except OverflowError:
+        return False
 
 
 def scenario_from_mapping(data: Mapping[str, Any], source: str = "scenario") -> Scenario:
@@ -203,11 +214,7 @@ def scenario_from_mapping(data: Mapping[str, Any], source: str = "scenario") -> 
         except ValidationError as e:
             raise ParseError(f"{where}.{e.field}", e.message) from None
         w = item.get("weight", 1.0)
-        _require(
-            isinstance(w, int | float) and not isinstance(w, bool) and np.isfinite(w) and w >= 0,
-            f"{where}.weight",
-            f"must be a number >= 0, got {w!r}",
-        )
+        _require(_weight_ok(w), f"{where}.weight", f"must be a number >= 0, got {w!r}")
         weights.append(float(w))
     if functions:
         _require(sum(weights) > 0, f"{source}.values", "weights must not all be zero")

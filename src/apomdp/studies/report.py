@@ -289,6 +289,27 @@ def write_report(
     return ReportFiles(index, tuple(figures), comparisons)
 
 
+def _questionnaires_html(data: StudyData) -> list[str]:
+    """The page's questionnaires section: each scale's Cronbach's α and its answer sheets."""
+    alphas = reliability(data)
+    sheets = {
+        q.name: sum(a.questionnaire == q.name for a in data.answers)
+        for q in data.spec.questionnaires
+    }
+    cells = [
+        [q, scale, str(sheets[q]), _num(a, 3)]
+        for q, scales in alphas.items()
+        for scale, a in scales.items()
+    ]
+    header = ("questionnaire", "scale", "sheets", "Cronbach's α")
+    return [
+        "<h2>Questionnaires</h2>",
+        '<p class="note">Cronbach\'s α of each scale over every answer sheet '
+        "(reverse-coded items recoded).</p>",
+        _table(header, cells, left=2),
+    ]
+
+
 def render(
     data: StudyData,
     source: str,
@@ -353,23 +374,7 @@ def render(
                                          left=2), "</div>",
         ]  # fmt: skip
     if spec.questionnaires:
-        alphas = reliability(data)
-        sheets = {
-            q.name: sum(a.questionnaire == q.name for a in data.answers)
-            for q in spec.questionnaires
-        }
-        cells = [
-            [q, scale, str(sheets[q]), _num(a, 3)]
-            for q, scales in alphas.items()
-            for scale, a in scales.items()
-        ]
-        header = ("questionnaire", "scale", "sheets", "Cronbach's α")
-        parts += [
-            "<h2>Questionnaires</h2>",
-            '<p class="note">Cronbach\'s α of each scale over every answer sheet '
-            "(reverse-coded items recoded).</p>",
-            _table(header, cells, left=2),
-        ]
+        parts += _questionnaires_html(data)
     parts.append("</body></html>")
     return "\n".join(parts)
 
