@@ -19,9 +19,10 @@ from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:  # the names, for type checkers; at run time they load on first use
     from apomdp.service.errors import Conflict, LimitExceeded, NotFound, Unavailable
-    from apomdp.service.session import Decision, NewLiveSession, Session, StudyBinding
+    from apomdp.service.session import NewLiveSession, Session
     from apomdp.service.session_replay import ReplayedStep
     from apomdp.service.session_restore import restore_session
+    from apomdp.service.session_types import Decision, StudyBinding
     from apomdp.service.sessions import (
         SessionService,
         default_planners,
@@ -68,7 +69,7 @@ if TYPE_CHECKING:  # the names, for type checkers; at run time they load on firs
 #: Where each public name lives (imported on first use).
 _NAMES = {
     "Conflict": "apomdp.service.errors",
-    "Decision": "apomdp.service.session",
+    "Decision": "apomdp.service.session_types",
     "EventRow": "apomdp.service.store",
     "Explanation": "apomdp.service.views",
     "FactorTable": "apomdp.service.views",
@@ -97,7 +98,7 @@ _NAMES = {
     "Store": "apomdp.service.store",
     "StoreError": "apomdp.service.store",
     "StoredSession": "apomdp.service.store",
-    "StudyBinding": "apomdp.service.session",
+    "StudyBinding": "apomdp.service.session_types",
     "StudyLink": "apomdp.service.store",
     "StudyRegistry": "apomdp.service.studies",
     "StudySessionView": "apomdp.service.studies",

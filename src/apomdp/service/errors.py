@@ -46,3 +46,7 @@ class Unavailable(ApomdpError):
 
 class LimitExceeded(ApomdpError):
     """Too many sessions (HTTP 429)."""
+
+
+class StoreError(ApomdpError):
+    """The database could not be opened, read or written (the operation did not happen)."""

@@ -56,10 +56,9 @@ import logging
 import math
 import threading
 import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from concurrent.futures import Executor
 from dataclasses import dataclass
-from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -82,19 +81,18 @@ from apomdp.service.plan_workers import PlanWorkers
 from apomdp.service.populations import check_learner, prior_digest
 from apomdp.service.session_plans import BackgroundPlanning
 from apomdp.service.session_replay import SessionReplay
+from apomdp.service.session_types import Decision, StudyBinding
 from apomdp.service.session_views import SessionViews
 from apomdp.service.store import (
     Membership,
     NewSession,
     StepDetail,
     Store,
-    StudyLink,
 )
 from apomdp.service.views import (
     Explanation,
     StepResult,
 )
-from apomdp.studies.length import SessionLength
 
 FloatArray = NDArray[np.float64]
 
@@ -114,36 +112,6 @@ def _agent(setup: SessionSetup, prior: PopulationPrior | None) -> AlphaPOMDPAgen
 
 #: How many of the best actions a decision's explanation lists.
 EXPLAINED_ACTIONS = 3
-
-
-@dataclass(frozen=True)
-class StudyBinding:
-    """A session's place in a user study, as the live session needs it.
-
-    Attributes
-    ----------
-    link
-        Study, participant, condition and position.
-    length
-        When the session is complete.
-    gate
-        Raises :class:`~apomdp.service.errors.Conflict` when the session may not step now (its
-        study is closed, or an earlier session of the participant is not complete).
-    """
-
-    link: StudyLink
-    length: SessionLength
-    gate: Callable[[], None]
-
-
-class Decision(NamedTuple):
-    """What :meth:`Session._advance` decided for one step (a named tuple: made every step)."""
-
-    action: int
-    reward: float
-    entropy: float
-    due: bool
-    explanation: Explanation
 
 
 class Session(OperatorActions, BackgroundPlanning, SessionReplay, SessionViews):

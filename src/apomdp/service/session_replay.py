@@ -18,11 +18,9 @@ from typing import TYPE_CHECKING
 from apomdp.agent.agent import AlphaPOMDPAgent, PlanResult
 from apomdp.scenarios import Scenario
 from apomdp.service.history import StepHistory
+from apomdp.service.session_types import Decision
 from apomdp.service.store import PlanRow, StepRow, StoreError
 from apomdp.service.views import Explanation, ModelSnapshot, StepResult
-
-if TYPE_CHECKING:
-    from apomdp.service.session import Decision
 
 logger = logging.getLogger("apomdp.service.session")
 
@@ -184,7 +182,7 @@ class SessionReplay:
         reward = float(self.agent.reward_of(action))
         impact = self._impact(state, action, reward)
         why = d.explanation
-        return type(d)(
+        return Decision(
             action, reward, d.entropy, d.due,
             Explanation(
                 why.top, why.suggested, why.override, impact, reward - impact, why.actions

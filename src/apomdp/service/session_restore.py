@@ -14,8 +14,9 @@ from apomdp.problem.values import ValueTables
 from apomdp.service.events import OperatorState
 from apomdp.service.plan_workers import PlanWorkers
 from apomdp.service.populations import layout_of, restored_prior
-from apomdp.service.session import Session, StudyBinding
+from apomdp.service.session import Session
 from apomdp.service.session_replay import ReplayedStep
+from apomdp.service.session_types import StudyBinding
 from apomdp.service.store import Store, StoredSession, StoreError
 
 #: Largest scenario a stored session is rebuilt with: it was accepted when it was created, so

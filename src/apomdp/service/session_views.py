@@ -25,6 +25,7 @@ from apomdp.priors.prior_counts import MixtureCounts
 from apomdp.scenarios import Scenario
 from apomdp.service.events import OperatorState
 from apomdp.service.history import HISTORY_PAGE, HistorySlice, StepHistory
+from apomdp.service.session_types import StudyBinding
 from apomdp.service.store import Membership
 from apomdp.service.views import (
     Explanation,
@@ -37,9 +38,6 @@ from apomdp.service.views import (
     StepRecord,
     VariableInfo,
 )
-
-if TYPE_CHECKING:
-    from apomdp.service.session import StudyBinding
 
 FloatArray = NDArray[np.float64]
 

@@ -40,8 +40,9 @@ from apomdp.service.populations import (
     layout_of,
     prior_bytes,
 )
-from apomdp.service.session import NewLiveSession, Session, StudyBinding
+from apomdp.service.session import NewLiveSession, Session
 from apomdp.service.session_restore import RESTORE_MAX_STATES, restore_session
+from apomdp.service.session_types import StudyBinding
 from apomdp.service.store import NewSession, Store, StoreError, insert_session
 from apomdp.service.studies import StudyRegistry
 from apomdp.service.views import (
@@ -148,6 +149,7 @@ class SessionService:
             raise ValidationError(
                 "planner_inline_ms", f"must be a number >= 0, got {shown(planner_inline_ms)}"
             )
+        store.claim()  # the database's one writer (a second service on it is refused)
         self.store = store
         #: The worker processes solving background re-plans (``None``: threads do).
         self.workers = PlanWorkers(processes, planner_inline_ms / 1e3) if processes else None

@@ -46,308 +46,63 @@ import sqlite3
 import threading
 from collections.abc import Iterator
 from contextlib import contextmanager, suppress
-from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, NamedTuple
+from typing import Any
 
-from apomdp.errors import ApomdpError
+from filelock import FileLock, Timeout
+
 from apomdp.service.checkpointer import WalCheckpointer
+from apomdp.service.errors import StoreError
+from apomdp.service.store_rows import (
+    EventRow,
+    Membership,
+    MemberSteps,
+    NewSession,
+    PlanRow,
+    StepDetail,
+    StepRow,
+    StoredSession,
+    StudyLink,
+    detail_from_columns,
+)
+from apomdp.service.store_schema import (
+    SCHEMA_VERSION,
+    STEP_DETAIL_COLUMNS,
+    STEP_INSERT,
+    STEP_SELECT,
+    TABLES,
+    check_schema,
+    upgrade_schema,
+)
 
-#: Version of the schema below (``PRAGMA user_version``).
-SCHEMA_VERSION = 3
-
-#: The tables of a session database.
-TABLES = (
-    "sessions", "steps", "plans", "memberships", "prior_members", "session_events", "studies",
-    "study_participants", "study_sessions", "study_answers",
-)  # fmt: skip
-
-#: The tables every schema version has (a database without one of them is damaged).
-TABLES_BY_VERSION = {1: TABLES[:3], 2: TABLES[:5], 3: TABLES}
-
-#: The columns schema 3 adds to ``steps`` (with their SQL types), in order.
-STEP_DETAIL_COLUMNS = (
-    ("reward", "REAL"), ("impact", "REAL"), ("bonus", "REAL"), ("entropy", "REAL"),
-    ("version", "INTEGER"), ("latency", "REAL"), ("suggested", "INTEGER"), ("override", "INTEGER"),
-    ("explanation", "TEXT"),
-)  # fmt: skip
+__all__ = [
+    "DEFAULT_DB_NAME",
+    "SCHEMA_VERSION",
+    "STEP_DETAIL_COLUMNS",
+    "TABLES",
+    "EventRow",
+    "MemberSteps",
+    "Membership",
+    "NewSession",
+    "PlanRow",
+    "StepDetail",
+    "StepRow",
+    "Store",
+    "StoreError",
+    "StoredSession",
+    "StudyLink",
+    "default_db_path",
+    "insert_session",
+]
 
 #: File name of the default database inside the user data directory.
 DEFAULT_DB_NAME = "sessions.sqlite3"
-
-_SCHEMA = """
-CREATE TABLE IF NOT EXISTS sessions (
-    id      TEXT PRIMARY KEY,
-    config  TEXT NOT NULL,
-    vals    TEXT NOT NULL,
-    created REAL NOT NULL
-);
-CREATE TABLE IF NOT EXISTS steps (
-    session TEXT NOT NULL REFERENCES sessions(id) ON DELETE CASCADE,
-    step    INTEGER NOT NULL,
-    state   INTEGER NOT NULL,
-    action  INTEGER NOT NULL,
-    at      REAL NOT NULL,
-    PRIMARY KEY (session, step)
-) WITHOUT ROWID;
-CREATE TABLE IF NOT EXISTS plans (
-    session   TEXT NOT NULL REFERENCES sessions(id) ON DELETE CASCADE,
-    seq       INTEGER NOT NULL,
-    snapshot  INTEGER NOT NULL,
-    installed INTEGER NOT NULL,
-    PRIMARY KEY (session, seq)
-) WITHOUT ROWID;
-CREATE TABLE IF NOT EXISTS memberships (
-    session    TEXT PRIMARY KEY REFERENCES sessions(id) ON DELETE CASCADE,
-    population TEXT NOT NULL,
-    kind       TEXT NOT NULL,
-    n_states   INTEGER NOT NULL,
-    n_actions  INTEGER NOT NULL,
-    seed       INTEGER,
-    prior      TEXT
-) WITHOUT ROWID;
-CREATE INDEX IF NOT EXISTS memberships_population ON memberships (population);
-CREATE TABLE IF NOT EXISTS prior_members (
-    session TEXT NOT NULL REFERENCES sessions(id) ON DELETE CASCADE,
-    seq     INTEGER NOT NULL,
-    member  TEXT NOT NULL,
-    steps   INTEGER NOT NULL,
-    PRIMARY KEY (session, seq)
-) WITHOUT ROWID;
-CREATE TABLE IF NOT EXISTS session_events (
-    session TEXT NOT NULL REFERENCES sessions(id) ON DELETE CASCADE,
-    seq     INTEGER NOT NULL,
-    at      REAL NOT NULL,
-    step    INTEGER NOT NULL,
-    kind    TEXT NOT NULL,
-    detail  TEXT NOT NULL,
-    PRIMARY KEY (session, seq)
-) WITHOUT ROWID;
-CREATE TABLE IF NOT EXISTS studies (
-    name    TEXT PRIMARY KEY,
-    spec    TEXT NOT NULL,
-    created REAL NOT NULL,
-    closed  REAL
-) WITHOUT ROWID;
-CREATE TABLE IF NOT EXISTS study_participants (
-    study       TEXT NOT NULL REFERENCES studies(name),
-    participant TEXT NOT NULL,
-    seq         INTEGER NOT NULL,
-    slot        INTEGER NOT NULL,
-    enrolled    REAL NOT NULL,
-    replaces    TEXT,
-    PRIMARY KEY (study, participant)
-) WITHOUT ROWID;
-CREATE TABLE IF NOT EXISTS study_sessions (
-    session     TEXT PRIMARY KEY REFERENCES sessions(id),
-    study       TEXT NOT NULL,
-    participant TEXT NOT NULL,
-    condition   TEXT NOT NULL,
-    position    INTEGER NOT NULL
-) WITHOUT ROWID;
-CREATE INDEX IF NOT EXISTS study_sessions_study ON study_sessions (study, participant, position);
-CREATE TABLE IF NOT EXISTS study_answers (
-    study         TEXT NOT NULL REFERENCES studies(name),
-    questionnaire TEXT NOT NULL,
-    participant   TEXT NOT NULL,
-    position      INTEGER NOT NULL,
-    answers       TEXT NOT NULL,
-    at            REAL NOT NULL,
-    PRIMARY KEY (study, questionnaire, participant, position)
-) WITHOUT ROWID;
-"""
-
-
-_STEP_INSERT = (
-    "INSERT INTO steps (session, step, state, action, at, "
-    + ", ".join(c for c, _ in STEP_DETAIL_COLUMNS)
-    + ") VALUES (?, ?, ?, ?, ?, "
-    + ", ".join("?" for _ in STEP_DETAIL_COLUMNS)
-    + ")"
-)
-_STEP_SELECT = (
-    "SELECT step, state, action, at, "
-    + ", ".join(c for c, _ in STEP_DETAIL_COLUMNS)
-    + " FROM steps WHERE session = ? ORDER BY step"
-)
-
-
-class StoreError(ApomdpError):
-    """The database could not be opened, read or written (the operation did not happen)."""
-
 
 def default_db_path() -> Path:
     """``<user data dir>/apomdp/sessions.sqlite3`` (via :func:`platformdirs.user_data_dir`)."""
     import platformdirs
 
     return Path(platformdirs.user_data_dir("apomdp")) / DEFAULT_DB_NAME
-
-
-class StepDetail(NamedTuple):
-    """A step's figures as it answered them (schema 3; a named tuple: one is made every step).
-
-    Attributes
-    ----------
-    reward
-        The model reward ``R(s, a)`` of the action taken, at acting time.
-    impact, bonus
-        Its parts: the expected value impact ``sum_s' P(s'|s,a) V(s') - V(s)`` under the learned
-        model, and what the reward adds to it (ISVR's entropy term, a count bonus, ...).
-    entropy
-        The mean transition entropy ``H(T)`` at acting time.
-    version
-        The version of the policy that chose the action.
-    latency
-        Seconds the decision took (learning, re-planning when due and choosing; not the
-        commit).
-    suggested
-        The policy's own action (the action taken unless ``override``).
-    override
-        Whether an operator chose the action taken instead.
-    top
-        The best actions at the belief, ``(action, value)`` best first (the explanation).
-    """
-
-    reward: float
-    impact: float
-    bonus: float
-    entropy: float
-    version: int
-    latency: float
-    suggested: int
-    override: bool = False
-    top: tuple[tuple[int, float], ...] = ()
-
-    def columns(self) -> tuple[Any, ...]:
-        """The values of :data:`STEP_DETAIL_COLUMNS`, in order."""
-        top = str([list(t) for t in self.top])  # ints and finite floats: valid JSON
-        return (self.reward, self.impact, self.bonus, self.entropy, self.version, self.latency,
-                self.suggested, int(self.override), top)  # fmt: skip
-
-
-def _detail(row: tuple[Any, ...]) -> StepDetail | None:
-    """A :class:`StepDetail` from its columns (``None``: a step stored before schema 3)."""
-    if row[0] is None:
-        return None
-    top = tuple((int(a), float(v)) for a, v in json.loads(row[8] or "[]"))
-    return StepDetail(
-        float(row[0]), float(row[1]), float(row[2]), float(row[3]), int(row[4]), float(row[5]),
-        int(row[6]), bool(row[7]), top,
-    )  # fmt: skip
-
-
-@dataclass(frozen=True)
-class StepRow:
-    """One accepted step: observed flat ``state``, the ``action`` taken, wall time ``at``, and
-    (schema 3) the figures it answered with."""
-
-    step: int
-    state: int
-    action: int
-    at: float
-    detail: StepDetail | None = None
-
-
-@dataclass(frozen=True)
-class EventRow:
-    """Something an operator did to a session, in order (``seq``), at wall time ``at``, after
-    step ``step``: its ``kind`` (see :mod:`apomdp.service.events`) and its details."""
-
-    seq: int
-    at: float
-    step: int
-    kind: str
-    detail: dict[str, Any]
-
-
-@dataclass(frozen=True)
-class StudyLink:
-    """A session's place in a user study: the participant's ``position``-th session (1-based),
-    run under ``condition``."""
-
-    study: str
-    participant: str
-    condition: str
-    position: int
-
-
-@dataclass(frozen=True)
-class PlanRow:
-    """An installed background plan: snapshot taken after step ``snapshot``, installed after
-    step ``installed`` (``snapshot <= installed``); ``seq`` orders the plans of a session."""
-
-    seq: int
-    snapshot: int
-    installed: int
-
-
-@dataclass(frozen=True)
-class Membership:
-    """A session's population and the prior it starts from.
-
-    Attributes
-    ----------
-    population
-        The population's name.
-    kind
-        The prior the session uses: ``none`` (it only joined), ``pooled`` or ``mixture``.
-    n_states, n_actions
-        The shape of the session's model (every session of a population has the same).
-    seed
-        Root seed of the prior fit's stream (``None``: nothing was fitted).
-    prior
-        The fitted prior as plain data (``None``: the flat prior, e.g. the population's first
-        session, or kind ``none``).
-    members
-        ``(session id, steps)`` of the sessions the prior was fit from, in fit order: each
-        one's first ``steps`` steps (the members may have gone on, or been deleted, since).
-    """
-
-    population: str
-    kind: str
-    n_states: int
-    n_actions: int
-    seed: int | None = None
-    prior: dict[str, Any] | None = None
-    members: tuple[tuple[str, int], ...] = ()
-
-
-@dataclass(frozen=True)
-class MemberSteps:
-    """A population's session as the store holds it: its id and its steps' states and
-    actions, in step order."""
-
-    id: str
-    states: tuple[int, ...]
-    actions: tuple[int, ...]
-
-
-@dataclass(frozen=True)
-class StoredSession:
-    """Everything stored about one session, steps and plans in order (and its population)."""
-
-    id: str
-    config: dict[str, Any]
-    values: dict[str, Any]
-    created: float
-    steps: tuple[StepRow, ...]
-    plans: tuple[PlanRow, ...]
-    membership: Membership | None = None
-    events: tuple[EventRow, ...] = ()
-    study: StudyLink | None = None
-
-
-@dataclass(frozen=True)
-class NewSession:
-    """A session to record: its id, configuration, value functions, creation time, population
-    membership and place in a study (see :meth:`Store.create_sessions`)."""
-
-    id: str
-    config: dict[str, Any]
-    values: dict[str, Any]
-    created: float
-    membership: Membership | None = None
-    study: StudyLink | None = None
 
 
 def _insert_event(db: sqlite3.Connection, session_id: str, event: EventRow) -> None:
@@ -423,6 +178,7 @@ class Store:
         self.durable = bool(durable)
         self._lock = threading.Lock()
         self._closed = False
+        self._writer: FileLock | None = None  # (see claim)
         try:
             if self.path != ":memory:":
                 Path(self.path).parent.mkdir(parents=True, exist_ok=True)
@@ -432,34 +188,12 @@ class Store:
         except (OSError, sqlite3.Error) as e:
             raise StoreError(f"db: cannot open {self.path}: {e}") from None
         try:
-            version = int(self._db.execute("PRAGMA user_version").fetchone()[0])
-            if version > SCHEMA_VERSION:
-                raise StoreError(
-                    f"db: {self.path} has schema version {version}; this apomdp reads "
-                    f"up to {SCHEMA_VERSION}"
-                )
-            tables = {
-                str(r[0])
-                for r in self._db.execute("SELECT name FROM sqlite_master WHERE type = 'table'")
-            }
-            if version >= 1 or tables & set(TABLES):  # an existing session database
-                need = TABLES_BY_VERSION.get(version, TABLES_BY_VERSION[1])
-                missing = [t for t in need if t not in tables]
-                if missing:
-                    raise StoreError(
-                        f"db: {self.path} has no table {missing[0]!r} (damaged?); refusing to "
-                        "start on it: restore it from a backup, or use a new --db"
-                    )
+            check_schema(self._db, self.path)
             mode = str(self._db.execute("PRAGMA journal_mode=WAL").fetchone()[0])
             synchronous = "FULL" if durable else "NORMAL"
             self._db.execute(f"PRAGMA synchronous={synchronous}")
             self._db.execute("PRAGMA foreign_keys=ON")
-            self._db.executescript(_SCHEMA)
-            have = {str(r[1]) for r in self._db.execute("PRAGMA table_info(steps)")}
-            for column, sql_type in STEP_DETAIL_COLUMNS:
-                if column not in have:
-                    self._db.execute(f"ALTER TABLE steps ADD COLUMN {column} {sql_type}")
-            self._db.execute(f"PRAGMA user_version={SCHEMA_VERSION}")
+            upgrade_schema(self._db)
         except sqlite3.Error as e:
             self._db.close()
             raise StoreError(f"db: {self.path} is not a usable session database: {e}") from None
@@ -469,6 +203,34 @@ class Store:
         self._checkpointer: WalCheckpointer | None = None
         if background_checkpoints and mode == "wal":
             self._checkpointer = WalCheckpointer(self.path, synchronous)
+
+    def claim(self) -> None:
+        """Become the database's one writer until :meth:`close`: a lock on ``<db>.lock``.
+
+        A second service on the same database (``apomdp serve``, ``interact`` or ``ros1``, in
+        this process or another) would interleave its steps with this one's and replay
+        neither's; it is refused. The lock is the operating system's (``flock``), so it dies
+        with the process that held it: a crashed service leaves nothing to clean up. An
+        in-memory database needs none. Idempotent.
+
+        Raises
+        ------
+        StoreError
+            If another store holds the lock, or the lock file cannot be opened.
+        """
+        if self.path == ":memory:" or self._writer is not None:
+            return
+        lock = FileLock(f"{self.path}.lock", timeout=0, thread_local=False)
+        try:
+            lock.acquire()
+        except Timeout:
+            raise StoreError(
+                f"db: {self.path} is in use by another apomdp service; stop it first, or "
+                "give this one another --db"
+            ) from None
+        except OSError as e:
+            raise StoreError(f"db: cannot lock {self.path}.lock: {e.strerror or e}") from None
+        self._writer = lock
 
     @classmethod
     def existing(cls, path: str | Path) -> Store:
@@ -560,7 +322,7 @@ class Store:
                 (session_id, step, state, action, at),
             )
             return
-        self._insert("record the step", _STEP_INSERT, (session_id, step, state, action, at,
+        self._insert("record the step", STEP_INSERT, (session_id, step, state, action, at,
                                                         *detail.columns()))  # fmt: skip
 
     def append_event(self, session_id: str, event: EventRow) -> None:
@@ -617,8 +379,8 @@ class Store:
             if row is None:
                 return None
             steps = tuple(
-                StepRow(int(r[0]), int(r[1]), int(r[2]), float(r[3]), _detail(r[4:]))
-                for r in db.execute(_STEP_SELECT, (session_id,))
+                StepRow(int(r[0]), int(r[1]), int(r[2]), float(r[3]), detail_from_columns(r[4:]))
+                for r in db.execute(STEP_SELECT, (session_id,))
             )
             event_rows = db.execute(
                 "SELECT seq, at, step, kind, detail FROM session_events WHERE session = ? "
@@ -745,3 +507,6 @@ class Store:
             with suppress(sqlite3.Error):
                 self._db.execute("PRAGMA wal_checkpoint(TRUNCATE)")
             self._db.close()
+            if self._writer is not None:
+                self._writer.release()
+                self._writer = None

@@ -5,7 +5,8 @@ participant assigns the condition(s) and their order by the study's design
 (:meth:`~apomdp.studies.spec.StudySpec.assignment`) and creates all of the participant's sessions
 at once, in one transaction with the participant's record, under the ids
 ``<study>.<participant>.<position>``. Every session carries its study, participant, condition and
-position, and its study decides when it may step (:class:`~apomdp.service.session.StudyBinding`):
+position, and its study decides when it may step
+(:class:`~apomdp.service.session_types.StudyBinding`):
 
 - never once the study is closed (409);
 - the participant's sessions in their order: a session waits until the earlier ones are complete
@@ -27,7 +28,8 @@ from typing import Any, Protocol
 
 from apomdp.errors import ValidationError
 from apomdp.service.errors import Conflict, NotFound
-from apomdp.service.session import NewLiveSession, Session, StudyBinding
+from apomdp.service.session import NewLiveSession, Session
+from apomdp.service.session_types import StudyBinding
 from apomdp.service.store import Store, StudyLink, insert_session
 from apomdp.service.study_store import (
     StoredAnswers,
