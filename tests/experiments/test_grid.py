@@ -15,8 +15,9 @@ from apomdp.experiments.grid import (
     run_grid,
 )
 from apomdp.experiments.metrics import METRICS
-from apomdp.experiments.results import ResultStore, condition_id, read_manifest
+from apomdp.experiments.results import ResultStore, condition_id
 from apomdp.experiments.runner import LocalRunner
+from apomdp.experiments.stored import read_manifest
 from apomdp.report import build_report
 
 SPEC = """
@@ -159,7 +160,7 @@ def test_interruption_inside_a_condition_leaves_no_partial_files(tmp_path, spec)
     assert done == sorted(condition_id(c) for c in spec.conditions[:2])
     steps = sorted(p.stem for p in (tmp_path / "data/steps").glob("*.parquet"))
     assert steps == done
-    assert [p for p in tmp_path.rglob("*") if ".tmp-" in p.name] == []
+    assert [p for p in tmp_path.rglob("*") if p.name.endswith(".tmp")] == []
     outcomes = run_into(tmp_path, spec)
     assert [o.kind for o in outcomes] == ["stored"] * 2 + ["computed"] * 5
 

@@ -6,14 +6,9 @@ import pytest
 
 from apomdp.config.spec import parse_spec
 from apomdp.experiments.grid import condition_params, run_grid
-from apomdp.experiments.results import (
-    ResultStore,
-    condition_id,
-    labelled,
-    load_run,
-    population_prior_label,
-)
+from apomdp.experiments.results import ResultStore, condition_id, labelled, population_prior_label
 from apomdp.experiments.runner import LocalRunner
+from apomdp.experiments.stored import load_run
 
 SPEC = """
 name = "waves-tiny"

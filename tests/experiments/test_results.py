@@ -1,5 +1,6 @@
 import json
 import os
+import subprocess
 import sys
 
 import numpy as np
@@ -10,13 +11,9 @@ from apomdp.config.spec import parse_spec
 from apomdp.errors import ValidationError
 from apomdp.experiments.grid import GridEntry, condition_params, run_grid
 from apomdp.experiments.metrics import METRICS
-from apomdp.experiments.results import (
-    ResultStore,
-    condition_id,
-    load_run,
-    read_manifest,
-)
+from apomdp.experiments.results import ResultStore, condition_id
 from apomdp.experiments.runner import LocalRunner
+from apomdp.experiments.stored import load_run, read_manifest
 
 SPEC = """
 name = "tiny"
@@ -97,7 +94,7 @@ def test_save_writes_parquet_with_the_documented_schema(tmp_path, spec, results)
     assert meta["id"] == cid and meta["params"] == condition_params(entry.condition)
     assert meta["files"]["steps"]["rows"] == 60
     assert meta["scenario"]["variables"] == {"satisfaction": 3, "volume": 3, "distance": 3}
-    leftovers = [p for p in tmp_path.rglob("*") if ".tmp-" in p.name]
+    leftovers = [p for p in tmp_path.rglob("*") if p.name.endswith(".tmp")]
     assert leftovers == []
 
 
@@ -148,20 +145,42 @@ def test_manifest_and_loading_round_trip(tmp_path, spec, results):
         assert np.array_equal(s.rewards, res.rewards)
         assert np.array_equal(s.entropy, res.entropy)
         assert np.array_equal(s.ranks, res.ranks)
-    assert not (tmp_path / ".lock").exists()
+    with ResultStore(tmp_path):  # the run released its lock
+        pass
+
+
+_HOLD = """
+import sys, time
+from apomdp.experiments.results import ResultStore
+with ResultStore(sys.argv[1]):
+    print("held", flush=True)
+    time.sleep(60)
+"""
 
 
 def test_a_locked_directory_refuses_a_second_run(tmp_path):
     with ResultStore(tmp_path):
         assert (tmp_path / ".lock").read_text() == str(os.getpid())
-        other = ResultStore(tmp_path)
-        (tmp_path / ".lock").write_text("1")  # pid 1 is alive
-        with pytest.raises(ValidationError, match="is in use by another run"):
-            other.__enter__()
-        (tmp_path / ".lock").write_text(str(os.getpid()))
-    (tmp_path / ".lock").write_text("999999999")  # stale lock: taken over
+        with pytest.raises(
+            ValidationError, match=rf"is in use by another run \(pid {os.getpid()}\)"
+        ):
+            ResultStore(tmp_path).__enter__()
+    holder = subprocess.Popen(
+        [sys.executable, "-c", _HOLD, str(tmp_path)], stdout=subprocess.PIPE, text=True
+    )
+    try:
+        assert holder.stdout is not None and holder.stdout.readline() == "held\n"
+        with pytest.raises(ValidationError, match=rf"another run \(pid {holder.pid}\)"):
+            ResultStore(tmp_path).__enter__()
+    finally:
+        holder.kill()
+        holder.wait()
+    # a killed run leaves its lock file, with its pid, but no lock: the next run goes ahead
+    assert (tmp_path / ".lock").read_text() == str(holder.pid)
+    (tmp_path / ".x.parquet.123-abcd.tmp").write_bytes(b"half")  # a killed write's leftover
     with ResultStore(tmp_path):
         assert (tmp_path / ".lock").read_text() == str(os.getpid())
+    assert not (tmp_path / ".x.parquet.123-abcd.tmp").exists()
 
 
 def test_reading_a_directory_without_manifest_is_a_clear_error(tmp_path):

@@ -12,8 +12,9 @@ import pytest
 
 from apomdp.config.spec import packaged_spec_text, parse_spec
 from apomdp.experiments.grid import condition_params, run_grid
-from apomdp.experiments.results import ResultStore, load_run
+from apomdp.experiments.results import ResultStore
 from apomdp.experiments.runner import LocalRunner
+from apomdp.experiments.stored import load_run
 from apomdp.report import build_report
 from apomdp.report.population import population_groups, wave_columns, wave_table
 from apomdp.report.tables import main_table

@@ -16,8 +16,9 @@ from apomdp.config.spec import parse_spec
 from apomdp.experiments.grid import display_label, run_grid
 from apomdp.experiments.metrics import Summary
 from apomdp.experiments.oracle import Interval
-from apomdp.experiments.results import ResultStore, StepSeries, StoredCondition, load_run
+from apomdp.experiments.results import ResultStore
 from apomdp.experiments.runner import LocalRunner
+from apomdp.experiments.stored import StepSeries, StoredCondition, load_run
 from apomdp.report import build_report
 from apomdp.report.figures import _same_as, comparison_groups, series_stats
 from apomdp.report.tables import (

@@ -14,8 +14,9 @@ from apomdp.experiments import grid as grid_mod
 from apomdp.experiments import runner as runner_mod
 from apomdp.experiments.grid import run_grid
 from apomdp.experiments.oracle import Z95
-from apomdp.experiments.results import ResultStore, load_run
+from apomdp.experiments.results import ResultStore
 from apomdp.experiments.runner import LocalRunner
+from apomdp.experiments.stored import load_run
 from apomdp.report import build_report
 from apomdp.report.oracle import oracle_groups, short_names, true_values
 from apomdp.report.tables import ORACLE_COLUMNS

@@ -12,8 +12,9 @@ from apomdp.config.spec import parse_spec
 from apomdp.experiments import grid as grid_mod
 from apomdp.experiments import runner as runner_mod
 from apomdp.experiments.grid import run_grid
-from apomdp.experiments.results import ResultStore, condition_id, load_run
+from apomdp.experiments.results import ResultStore, condition_id
 from apomdp.experiments.runner import LocalRunner
+from apomdp.experiments.stored import load_run
 from apomdp.report import build_report
 from apomdp.report.figures import comparison_groups, paper_figure
 from apomdp.report.tables import Diff, _verdict, published_row

@@ -46,18 +46,17 @@ import json
 import os
 import platform
 import time
-from collections.abc import Iterator, Mapping, Sequence
-from dataclasses import dataclass, field
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from filelock import FileLock, Timeout
 from numpy.typing import NDArray
 
 from apomdp.errors import MissingExtraError, ValidationError
 from apomdp.experiments.condition import Condition
 from apomdp.experiments.grid import (
-    DONE,
     EntryStatus,
     GridEntry,
     canonical_json,
@@ -65,6 +64,7 @@ from apomdp.experiments.grid import (
 )
 from apomdp.experiments.metrics import METRICS
 from apomdp.experiments.runner import ConditionResult
+from apomdp.formats.files import TEMPORARY_GLOB, replace_atomically
 
 FloatArray = NDArray[np.float64]
 
@@ -77,7 +77,7 @@ META_DIR = "data/conditions"
 LOCK = ".lock"
 
 
-def _arrow() -> tuple[Any, Any]:
+def pyarrow_modules() -> tuple[Any, Any]:
     try:
         import pyarrow as pa  # type: ignore[import-untyped,unused-ignore]
         import pyarrow.parquet as pq  # type: ignore[import-untyped,unused-ignore]
@@ -163,24 +163,15 @@ def _now() -> str:
     return time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
 
 
-def atomic_write_bytes(path: Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` via a temporary file in the same folder and a rename."""
+def _write(path: Path, data: bytes) -> None:
+    """Write one file of the folder atomically (its sub-folder created if needed)."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    try:
-        with open(tmp, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    finally:
-        with contextlib.suppress(FileNotFoundError):
-            tmp.unlink()
+    replace_atomically(path, data)
 
 
-def atomic_write_json(path: Path, obj: Any) -> None:
+def _write_json(path: Path, obj: Any) -> None:
     """Atomically write ``obj`` as indented JSON."""
-    atomic_write_bytes(path, (json.dumps(obj, indent=2) + "\n").encode("utf-8"))
+    _write(path, (json.dumps(obj, indent=2) + "\n").encode("utf-8"))
 
 
 def _sha256(data: bytes) -> str:
@@ -208,7 +199,7 @@ def scenario_info(condition: Condition) -> dict[str, Any]:
 
 def steps_table(cid: str, condition: Condition, result: ConditionResult) -> Any:
     """The per-trial-iteration ``pyarrow.Table`` of a result (schema in the module docstring)."""
-    pa, _ = _arrow()
+    pa, _ = pyarrow_modules()
     n_trials, n_iter = result.actions.shape
     rows = n_trials * n_iter
     state = np.ascontiguousarray(result.states[:, :-1]).reshape(-1)
@@ -236,7 +227,7 @@ def steps_table(cid: str, condition: Condition, result: ConditionResult) -> Any:
 
 def trials_table(cid: str, result: ConditionResult) -> Any:
     """The per-trial ``pyarrow.Table``: ``condition_id``, ``trial`` and every metric."""
-    pa, _ = _arrow()
+    pa, _ = pyarrow_modules()
     n = int(result.actions.shape[0])
     cols: dict[str, Any] = {
         "condition_id": pa.repeat(pa.scalar(cid, pa.string()), n),
@@ -248,20 +239,17 @@ def trials_table(cid: str, result: ConditionResult) -> Any:
 
 
 def _parquet_bytes(table: Any) -> bytes:
-    pa, pq = _arrow()
+    pa, pq = pyarrow_modules()
     sink = pa.BufferOutputStream()
     pq.write_table(table, sink, compression="zstd")
     return bytes(sink.getvalue().to_pybytes())
 
 
-def _pid_alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:  # pragma: no cover - someone else's process
-        return True
-    return True
+def _holder(lock: Path) -> str:
+    """`` (pid N)``: the process holding the folder's lock, as it wrote it (``""``: unknown)."""
+    with contextlib.suppress(OSError, ValueError):
+        return f" (pid {int(lock.read_text().strip())})"
+    return ""
 
 
 class ResultStore:
@@ -283,7 +271,7 @@ class ResultStore:
         self.root = Path(root)
         self.run_info = dict(run_info or {})
         self._started = _now()
-        self._locked = False
+        self._lock: FileLock | None = None
 
     # ---------------------------------------------------------------- layout
     def steps_path(self, cid: str) -> Path:
@@ -301,40 +289,31 @@ class ResultStore:
     # ------------------------------------------------------------------ lock
     def __enter__(self) -> ResultStore:
         self.root.mkdir(parents=True, exist_ok=True)
-        lock = self.root / LOCK
-        for _ in range(2):
-            try:
-                fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
-            except FileExistsError:
-                try:
-                    pid = int(lock.read_text().strip() or "0")
-                except (OSError, ValueError):
-                    pid = 0
-                if pid and pid != os.getpid() and _pid_alive(pid):
-                    raise ValidationError(
-                        "out", f"{self.root} is in use by another run (pid {pid})"
-                    ) from None
-                with contextlib.suppress(FileNotFoundError):
-                    lock.unlink()
-                continue
-            with os.fdopen(fd, "w") as f:
-                f.write(str(os.getpid()))
-            self._locked = True
-            self._clean_temporaries()
-            return self
-        raise ValidationError("out", f"cannot lock {self.root}")  # pragma: no cover
+        path = self.root / LOCK
+        lock = FileLock(path, timeout=0, thread_local=False)
+        try:
+            lock.acquire()
+        except Timeout:
+            why = f"{self.root} is in use by another run{_holder(path)}"
+            raise ValidationError("out", why) from None
+        except OSError as e:
+            raise ValidationError("out", f"cannot lock {self.root}: {e.strerror or e}") from None
+        with contextlib.suppress(OSError):  # who holds it, for the message of a second run
+            path.write_text(str(os.getpid()))
+        self._lock = lock
+        self._clean_temporaries()
+        return self
 
     def __exit__(self, *exc: object) -> None:
-        if self._locked:
-            with contextlib.suppress(FileNotFoundError):
-                (self.root / LOCK).unlink()
-            self._locked = False
+        if self._lock is not None:
+            self._lock.release()
+            self._lock = None
 
     def _clean_temporaries(self) -> None:
         for sub in (STEPS_DIR, TRIALS_DIR, META_DIR, "."):
             d = self.root / sub
             if d.is_dir():
-                for p in d.glob(".*.tmp-*"):
+                for p in d.glob(TEMPORARY_GLOB):
                     with contextlib.suppress(OSError):
                         p.unlink()
 
@@ -379,7 +358,7 @@ class ResultStore:
             ("trials", trials_table(cid, result), self.trials_path(cid)),
         ):
             data = _parquet_bytes(table)
-            atomic_write_bytes(path, data)
+            _write(path, data)
             files[kind] = {
                 "path": path.relative_to(self.root).as_posix(),
                 "rows": int(table.num_rows),
@@ -401,7 +380,7 @@ class ResultStore:
         }
         if result.waves:
             meta["waves"] = _plain(list(result.waves))
-        atomic_write_json(self.meta_path(cid), meta)
+        _write_json(self.meta_path(cid), meta)
 
     def record(self, statuses: Sequence[EntryStatus], complete: bool) -> None:
         """(Re)write ``manifest.json`` with the status of every entry."""
@@ -436,192 +415,4 @@ class ResultStore:
         manifest["versions"] = versions()
         manifest["machine"] = machine()
         manifest["conditions"] = conditions
-        atomic_write_json(self.root / MANIFEST, manifest)
-
-
-# ---------------------------------------------------------------- reading
-def read_manifest(root: str | os.PathLike[str]) -> dict[str, Any]:
-    """The manifest of a results directory.
-
-    Raises
-    ------
-    ValidationError
-        If the directory has no (readable) manifest.
-    """
-    path = Path(root) / MANIFEST
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise ValidationError(
-            "results", f"{root} has no {MANIFEST}: not a results directory (run 'apomdp run')"
-        ) from None
-    except (OSError, ValueError) as e:
-        raise ValidationError("results", f"cannot read {path}: {e}") from None
-    if not isinstance(data, dict) or data.get("format") != FORMAT:
-        raise ValidationError("results", f"{path} is not an {FORMAT} manifest")
-    return data
-
-
-def _read_table(path: Path, columns: Sequence[str] | None = None) -> Any:
-    _, pq = _arrow()
-    try:
-        return pq.read_table(path, columns=list(columns) if columns is not None else None)
-    except FileNotFoundError:
-        raise ValidationError("results", f"missing file {path}") from None
-    except OSError as e:
-        raise ValidationError("results", f"cannot read {path}: {e}") from None
-
-
-@dataclass(frozen=True)
-class StepSeries:
-    """Per-iteration series of one condition, each ``(trials, iterations)``.
-
-    Attributes
-    ----------
-    rewards
-        Model reward at each step.
-    entropy
-        Mean ``H(T)`` before each sample is integrated.
-    ranks
-        Rank (0 = most valuable) of the state before each action.
-    """
-
-    rewards: FloatArray
-    entropy: FloatArray
-    ranks: NDArray[np.int64]
-
-
-@dataclass(frozen=True)
-class StoredCondition:
-    """One condition of a results directory, as the manifest and its JSON describe it.
-
-    Attributes
-    ----------
-    root
-        The results directory.
-    id, label, grid, status, params, scenario
-        From the manifest (the label with its population prior, :func:`labelled`).
-    meta
-        The per-condition JSON (``None`` unless the condition is complete).
-    """
-
-    root: Path
-    id: str
-    label: str
-    grid: str
-    status: str
-    params: dict[str, Any]
-    scenario: dict[str, Any]
-    meta: dict[str, Any] | None = field(default=None, compare=False)
-
-    @property
-    def complete(self) -> bool:
-        """True if results are stored."""
-        return self.status == DONE and self.meta is not None
-
-    @property
-    def wall_seconds(self) -> float | None:
-        """Wall time of the run that produced the results."""
-        return None if self.meta is None else float(self.meta["wall_seconds"])
-
-    @property
-    def waves(self) -> tuple[dict[str, Any], ...]:
-        """Each wave's description (``{"wave", "first_trial", "prior"}``), in order.
-
-        Empty without a population prior, for incomplete conditions and for results stored
-        before waves were recorded.
-        """
-        if self.meta is None:
-            return ()
-        return tuple(dict(w) for w in self.meta.get("waves") or ())
-
-    def trials_path(self) -> Path:
-        """Path of the per-trial Parquet file."""
-        return self.root / TRIALS_DIR / f"{self.id}.parquet"
-
-    def steps_path(self) -> Path:
-        """Path of the per-step Parquet file."""
-        return self.root / STEPS_DIR / f"{self.id}.parquet"
-
-    def metrics(self) -> dict[str, FloatArray]:
-        """Per-trial metric arrays (trial order), read from ``data/trials``.
-
-        Results stored before a metric existed lack its column; that metric is then absent
-        from the mapping (every metric of :data:`~apomdp.experiments.metrics.METRICS` is
-        present for results stored by this version).
-        """
-        table = _read_table(self.trials_path())
-        order = np.argsort(table.column("trial").to_numpy(), kind="stable")
-        names = set(table.column_names)
-        return {
-            m: np.asarray(table.column(m).to_numpy(), dtype=np.float64)[order]
-            for m in METRICS
-            if m in names
-        }
-
-    def series(self) -> StepSeries:
-        """Reward, entropy and rank series, read from ``data/steps``."""
-        table = _read_table(self.steps_path(), ["trial", "iteration", "reward", "entropy", "rank"])
-        n = int(self.params["iterations"])
-        trials = int(self.params["trials"])
-        if table.num_rows != n * trials:
-            raise ValidationError(
-                "results",
-                f"{self.steps_path()} has {table.num_rows} rows, expected {trials} x {n}",
-            )
-        trial = table.column("trial").to_numpy().astype(np.int64)
-        it = table.column("iteration").to_numpy().astype(np.int64)
-        order = np.argsort(trial * n + it, kind="stable")
-
-        def grid(name: str, dtype: Any) -> Any:
-            arr = np.asarray(table.column(name).to_numpy(), dtype=dtype)[order]
-            return arr.reshape(trials, n)
-
-        return StepSeries(
-            grid("reward", np.float64), grid("entropy", np.float64), grid("rank", np.int64)
-        )
-
-
-@dataclass(frozen=True)
-class StoredRun:
-    """A results directory: its manifest and its conditions (in spec order)."""
-
-    root: Path
-    manifest: dict[str, Any]
-    conditions: tuple[StoredCondition, ...]
-
-    def __iter__(self) -> Iterator[StoredCondition]:
-        return iter(self.conditions)
-
-
-def load_run(root: str | os.PathLike[str]) -> StoredRun:
-    """Read a results directory's manifest and per-condition JSON files (no Parquet yet).
-
-    A condition recorded as done whose JSON is missing gets the status
-    ``"missing: <file>"``.
-    """
-    base = Path(root)
-    manifest = read_manifest(base)
-    out = []
-    for c in manifest.get("conditions", []):
-        status = str(c["status"])
-        meta: dict[str, Any] | None = None
-        if status == DONE:
-            mpath = base / META_DIR / f"{c['id']}.json"
-            try:
-                meta = json.loads(mpath.read_text(encoding="utf-8"))
-            except (OSError, ValueError):
-                status = f"missing: {mpath.relative_to(base).as_posix()}"
-        out.append(
-            StoredCondition(
-                base,
-                str(c["id"]),
-                labelled(str(c["label"]), dict(c["params"])),
-                str(c.get("grid", "")),
-                status,
-                dict(c["params"]),
-                dict(c.get("scenario", {})),
-                meta,
-            )
-        )
-    return StoredRun(base, manifest, tuple(out))
+        _write_json(self.root / MANIFEST, manifest)

@@ -23,9 +23,11 @@ from typing import Any, BinaryIO
 from apomdp.errors import ValidationError
 
 __all__ = [
+    "TEMPORARY_GLOB",
     "check_output_dir",
     "check_output_file",
     "read_text_file",
+    "replace_atomically",
     "write_bytes_atomic",
     "write_text_atomic",
 ]
@@ -37,6 +39,10 @@ def _reason(exc: OSError) -> str:
 
 def _folder_of(path: Path) -> Path:
     return path.parent if str(path.parent) else Path(".")
+
+
+#: The names of the temporary files of :func:`replace_atomically` (a glob, in the same folder).
+TEMPORARY_GLOB = ".*.*-*.tmp"
 
 
 def _temporary(path: Path) -> tuple[Path, int]:
@@ -250,17 +256,34 @@ def write_bytes_atomic(path: str | os.PathLike[str], data: bytes, field: str) ->
     p = check_output_file(path, field)
     if p.is_symlink():  # write through the link (replacing the link itself would break it)
         p = check_output_file(p.resolve(), field)
+    try:
+        replace_atomically(p, data)
+    except OSError as exc:
+        raise ValidationError(field, f"cannot write {p}: {_reason(exc)}") from None
+
+
+def replace_atomically(path: Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` through a temporary file next to it, synced, then renamed over
+    ``path``: a reader sees the old content or the new one, never a part; a crash leaves at most
+    a temporary file (``.<name>.<pid>-<hex>.tmp``, see :data:`TEMPORARY_GLOB`).
+
+    The one atomic write of the package (:func:`write_bytes_atomic` adds the checks and the
+    one-line error of a user's output file).
+
+    Raises
+    ------
+    OSError
+        If the folder refuses the temporary file, the disk is full, ... (nothing is left behind).
+    """
     tmp: Path | None = None
     try:
-        tmp, fd = _temporary(p)
+        tmp, fd = _temporary(path)
         with os.fdopen(fd, "wb") as f:
             f.write(data)
             f.flush()
             os.fsync(f.fileno())
-        os.replace(tmp, p)
+        os.replace(tmp, path)
         tmp = None
-    except OSError as exc:
-        raise ValidationError(field, f"cannot write {p}: {_reason(exc)}") from None
     finally:
         if tmp is not None:
             with contextlib.suppress(OSError):

@@ -65,8 +65,7 @@ from pathlib import Path
 from typing import Any
 
 from apomdp.errors import MissingExtraError, ValidationError
-from apomdp.experiments.results import atomic_write_bytes
-from apomdp.formats.files import check_output_file
+from apomdp.formats.files import check_output_file, replace_atomically
 
 #: Version tag of the recording layout (in the ``apomdp`` metadata record).
 FORMAT = "apomdp-recording/1"
@@ -442,7 +441,7 @@ def write_recording(recording: Recording, path: str | Path, field: str = "out") 
     target = check_recording_path(path, field)
     data = encode_recording(recording)
     try:
-        atomic_write_bytes(target, data)
+        replace_atomically(target, data)
     except OSError as e:
         raise ValidationError(field, f"cannot write {target}: {e.strerror or e}") from None
     models = recording.models

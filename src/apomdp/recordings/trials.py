@@ -45,7 +45,7 @@ from numpy.typing import NDArray
 from apomdp.agent.schedule import Growing, ReplanSchedule, from_period
 from apomdp.config import registry
 from apomdp.errors import ValidationError
-from apomdp.experiments.results import StoredCondition, StoredRun, _read_table, load_run
+from apomdp.experiments.stored import StoredCondition, StoredRun, load_run, read_table
 from apomdp.learning.counts import TransitionCounts
 from apomdp.learning.forgetting import ForgettingMode
 from apomdp.learning.learners import Learning
@@ -193,7 +193,7 @@ def _trial_rows(cond: StoredCondition, trial: int, variables: list[str]) -> dict
     """The trial's columns as arrays, in iteration order (checked complete)."""
     names = ["trial", "iteration", "state", *(f"state_{v}" for v in variables)]
     names += ["action", "next_state", "reward", "entropy"]
-    table = _read_table(cond.steps_path(), names)
+    table = read_table(cond.steps_path(), names)
     mask = table.column("trial").to_numpy() == trial
     it = table.column("iteration").to_numpy()[mask]
     order = np.argsort(it, kind="stable")

@@ -30,7 +30,8 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
-from apomdp.experiments.results import StoredRun, atomic_write_bytes, load_run
+from apomdp.experiments.stored import StoredRun, load_run
+from apomdp.formats.files import replace_atomically
 from apomdp.report.figures import FigureFile, write_figures
 from apomdp.report.html import render_index
 from apomdp.report.oracle import OracleGroup, oracle_groups
@@ -73,7 +74,8 @@ class ReportFiles:
 
 
 def _write_text(path: Path, text: str) -> None:
-    atomic_write_bytes(path, text.encode("utf-8"))
+    path.parent.mkdir(parents=True, exist_ok=True)
+    replace_atomically(path, text.encode("utf-8"))
 
 
 def build_report(root: str | os.PathLike[str], figures: bool = True) -> ReportFiles:

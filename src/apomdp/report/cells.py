@@ -15,7 +15,7 @@ from dataclasses import dataclass, replace
 from apomdp.experiments.grid import reward_label
 from apomdp.experiments.metrics import Summary
 from apomdp.experiments.oracle import Interval
-from apomdp.experiments.results import StoredRun
+from apomdp.experiments.stored import StoredRun
 from apomdp.report.oracle import GroupMember
 from apomdp.report.table1 import SHORT, Diff, Table1Row, _outside, _paper_summary
 

@@ -44,7 +44,7 @@ from pathlib import Path
 from typing import Any
 
 from apomdp.experiments.grid import display_label, reward_label
-from apomdp.experiments.results import StoredCondition, StoredRun
+from apomdp.experiments.stored import StoredCondition, StoredRun
 from apomdp.report.oracle import OracleGroup, oracle_groups
 from apomdp.report.plots import (
     MEAN_BAND_LABEL,

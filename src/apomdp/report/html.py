@@ -13,7 +13,7 @@ from collections.abc import Sequence
 from typing import Any
 
 from apomdp.experiments.grid import display_label
-from apomdp.experiments.results import StoredRun
+from apomdp.experiments.stored import StoredRun
 from apomdp.report.figures import FigureFile
 from apomdp.report.oracle import OracleGroup
 from apomdp.report.population import (

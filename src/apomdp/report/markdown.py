@@ -12,7 +12,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 from apomdp.experiments.grid import display_label
-from apomdp.experiments.results import StoredRun
+from apomdp.experiments.stored import StoredRun
 from apomdp.report.cells import (
     Column,
     _pm,

@@ -39,7 +39,7 @@ from apomdp.experiments.oracle import (
     regret_band,
     regret_curves,
 )
-from apomdp.experiments.results import StoredCondition, StoredRun
+from apomdp.experiments.stored import StoredCondition, StoredRun
 
 FloatArray = NDArray[np.float64]
 

@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from apomdp.experiments.results import StepSeries
+from apomdp.experiments.stored import StepSeries
 from apomdp.report.oracle import GroupMember
 from apomdp.report.population import FLAT, PopulationGroup
 from apomdp.report.style import (

@@ -36,7 +36,7 @@ from numpy.typing import NDArray
 
 from apomdp.experiments.grid import display_label
 from apomdp.experiments.oracle import Interval, mean_interval, ratio_interval
-from apomdp.experiments.results import StoredCondition, StoredRun
+from apomdp.experiments.stored import StoredCondition, StoredRun
 from apomdp.experiments.waves import wave_bounds
 from apomdp.priors.population import PRIOR_KINDS
 from apomdp.report.oracle import OracleGroup, is_oracle, member_of

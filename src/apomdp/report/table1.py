@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 from apomdp.experiments.metrics import Summary, summarize
 from apomdp.experiments.paper import PaperRow, paper_row
-from apomdp.experiments.results import StoredCondition, StoredRun
+from apomdp.experiments.stored import StoredCondition, StoredRun
 from apomdp.report.oracle import GroupMember, OracleGroup, member_of, oracle_groups
 
 #: Rows within this many standard errors of the difference (t_3 and H) "match".

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 from apomdp.experiments.grid import display_label
 from apomdp.experiments.metrics import Summary, summarize
-from apomdp.experiments.results import StoredCondition, StoredRun
+from apomdp.experiments.stored import StoredCondition, StoredRun
 from apomdp.report.markdown import markdown_table
 from apomdp.report.table1 import _num, published_row
 
