@@ -29,11 +29,13 @@ from concurrent.futures import FIRST_EXCEPTION, ThreadPoolExecutor, wait
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from apomdp.agent.agent import Planner
 from apomdp.agent.schedule import Every, Never
 from apomdp.beliefs.bayes import PointBeliefSmoothing
 from apomdp.client import Client, ClientError
+from apomdp.client.api import StepReply
 from apomdp.config import build, registry
 from apomdp.config.fields import Surface
 from apomdp.config.options import check_options
@@ -46,6 +48,9 @@ from apomdp.scenarios.draws import draw_values
 from apomdp.simulation.episode import EpisodeBatch
 from apomdp.solvers.mdp import PolicyIteration, ValueIteration
 from apomdp.solvers.qmdp import QMDPSolver
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
 
 
 def reward_fields(condition: Condition) -> dict[str, Any]:
@@ -233,41 +238,17 @@ def run_trial(
     """
     t0 = time.perf_counter()
     sc = condition.scenario
-    n_s, n = sc.n_states, condition.iterations
-    gens = [
-        np.random.Generator(
-            np.random.PCG64(np.random.SeedSequence(condition.seed, spawn_key=(trial,)))
-        )
-    ]
-    user = condition.users.build(gens, n_s, sc.n_actions, n)
-    state = np.array([g.integers(0, n_s) for g in gens], dtype=np.int64)
-    values, weights = draw_values(gens, sc, condition.reward.n_functions)
-    rank_of = state_ranks(values.sum(axis=1))[0]
-    objective = (weights[:, :, None] * values).sum(axis=1)[0]
+    user, state, values, weights = _trial_user(condition, trial)
     sid = client.create_session(
         **session_config(condition, scenario, values[0], weights[0], background, trial)
     )
-    states = np.zeros((1, n + 1), dtype=np.int64)
-    actions = np.zeros((1, n), dtype=np.int64)
-    rewards = np.zeros((1, n))
-    entropy = np.zeros((1, n))
-    ranks = np.zeros((1, n), dtype=np.int64)
-    true_values = np.zeros((1, n))
-    impacts = np.zeros((1, n))
-    version = 1
+    log = _TrialLog(condition.iterations, values, weights)
     try:
-        for i in range(n):
+        for i in range(condition.iterations):
             s = int(state[0])
-            states[0, i] = s
             reply = client.step(sid, sc.space.state(s))
-            actions[0, i] = reply.action
-            rewards[0, i] = reply.reward
-            entropy[0, i] = reply.mean_entropy
-            version = reply.policy_version
-            nxt = user.step(state, actions[:, i])
-            ranks[0, i] = rank_of[s]
-            true_values[0, i] = objective[s]
-            impacts[0, i] = objective[int(nxt[0])] - objective[s]
+            nxt = user.step(state, np.array([reply.action], dtype=np.int64))
+            log.record(i, s, reply, int(nxt[0]))
             state = nxt
             if on_step is not None:
                 on_step(1)
@@ -275,20 +256,67 @@ def run_trial(
         if not keep:
             with contextlib.suppress(ClientError):
                 client.delete(sid)
-    states[0, n] = state[0]
-    return EpisodeBatch(
-        states,
-        actions,
-        rewards,
-        entropy,
-        ranks,
-        true_values,
-        impacts,
-        values,
-        weights,
-        version - 1,
-        time.perf_counter() - t0,
-    )
+    return log.batch(int(state[0]), time.perf_counter() - t0)
+
+
+def _trial_user(condition: Condition, trial: int) -> tuple[Any, IntArray, FloatArray, FloatArray]:
+    """Trial ``trial``'s simulated user, its first state and its value functions and weights,
+    drawn exactly as the simulator draws them (one stream: ``SeedSequence(seed, (trial,))``)."""
+    sc = condition.scenario
+    gens = [
+        np.random.Generator(
+            np.random.PCG64(np.random.SeedSequence(condition.seed, spawn_key=(trial,)))
+        )
+    ]
+    user = condition.users.build(gens, sc.n_states, sc.n_actions, condition.iterations)
+    state = np.array([g.integers(0, sc.n_states) for g in gens], dtype=np.int64)
+    values, weights = draw_values(gens, sc, condition.reward.n_functions)
+    return user, state, values, weights
+
+
+class _TrialLog:
+    """One trial's arrays, filled a step at a time, as an :class:`EpisodeBatch` of one."""
+
+    def __init__(self, n: int, values: FloatArray, weights: FloatArray) -> None:
+        self.values, self.weights = values, weights
+        self.rank_of = state_ranks(values.sum(axis=1))[0]
+        self.objective = (weights[:, :, None] * values).sum(axis=1)[0]
+        self.states = np.zeros((1, n + 1), dtype=np.int64)
+        self.actions = np.zeros((1, n), dtype=np.int64)
+        self.rewards = np.zeros((1, n))
+        self.entropy = np.zeros((1, n))
+        self.ranks = np.zeros((1, n), dtype=np.int64)
+        self.true_values = np.zeros((1, n))
+        self.impacts = np.zeros((1, n))
+        self.version = 1
+
+    def record(self, i: int, s: int, reply: StepReply, nxt: int) -> None:
+        """Step ``i``: the user was in ``s``, the service answered ``reply``, the user moved."""
+        self.states[0, i] = s
+        self.actions[0, i] = reply.action
+        self.rewards[0, i] = reply.reward
+        self.entropy[0, i] = reply.mean_entropy
+        self.version = reply.policy_version
+        self.ranks[0, i] = self.rank_of[s]
+        self.true_values[0, i] = self.objective[s]
+        self.impacts[0, i] = self.objective[nxt] - self.objective[s]
+
+    def batch(self, last_state: int, seconds: float) -> EpisodeBatch:
+        """The trial as the simulator reports one (``last_state``: the state after it)."""
+        self.states[0, -1] = last_state
+        return EpisodeBatch(
+            self.states,
+            self.actions,
+            self.rewards,
+            self.entropy,
+            self.ranks,
+            self.true_values,
+            self.impacts,
+            self.values,
+            self.weights,
+            self.version - 1,
+            seconds,
+        )
 
 
 def conduct(

@@ -25,7 +25,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from apomdp.errors import ValidationError
-from apomdp.frontends.ports import LocalPort, SessionPort
+from apomdp.frontends.ports import LocalPort, PortStatus, SessionPort
 from apomdp.problem.spaces import StateSpace
 from apomdp.service.errors import Conflict
 from apomdp.service.sessions import SessionService
@@ -186,99 +186,138 @@ def run(
     study's length reached) ends the run; one the operator paused waits (over HTTP) until it is
     resumed.
     """
-    if isinstance(target, SessionService):
-        if session_id is None:
-            raise ValidationError("session", "required with a session service")
-        port: SessionPort = LocalPort(target, session_id)
-    else:
-        port = target
-    status = port.status()
-    space = status.space
-    actions = status.actions
-    write(
-        f"session {port.session_id} - scenario {status.scenario} "
-        f"({', '.join(space.variables)}; actions: {', '.join(actions)})"
-    )
-    if status.study is not None:
-        write(f"study {status.study}")
-    if status.population is not None:
-        write(population_line(status.population))
-    pending = None if status.last_action is None else actions[status.last_action]
-    last = status.last_observation
-    if status.steps:
-        at = f" at {space.format_state(last)}" if last is not None else ""
-        did = f"the robot's pending action is {pending}" if pending else "no action pending"
-        write(f"resuming after {status.steps} steps{at}; {did}")
-    write("Describe the user's state, one variable at a time; u undoes the last report, q quits.")
+    port = _port_of(target, session_id)
+    loop = _Loop(port, port.status(), write)
+    loop.greet()
     samples_before = port.model().samples
-    steps = status.steps
-    reports = done = 0
     while True:
-        final = iterations is not None and done >= iterations
+        final = iterations is not None and loop.done >= iterations
         write("")
-        after = f" after {pending}" if pending else ""
-        write(f"step {steps + 1}: how is the user{after}?")
-        obs = ask_state(space, read, write)
+        after = f" after {loop.pending}" if loop.pending else ""
+        write(f"step {loop.steps + 1}: how is the user{after}?")
+        obs = ask_state(loop.space, read, write)
         if obs is None:
             break
         if obs == UNDO:
-            if steps == 0:
-                write("  nothing to undo yet")
-                continue
-            port.undo()
-            now = port.status()
-            write(f"  undone: step {steps} is removed (the model is as before it)")
-            steps, last = now.steps, now.last_observation
-            pending = None if now.last_action is None else actions[now.last_action]
-            reports, done = max(0, reports - 1), max(0, done - 1)
+            loop.undo()
             continue
+        if not loop.report(obs, final):
+            break
+    return loop.finish(samples_before)
+
+
+def _port_of(target: SessionService | SessionPort, session_id: str | None) -> SessionPort:
+    if not isinstance(target, SessionService):
+        return target
+    if session_id is None:
+        raise ValidationError("session", "required with a session service")
+    return LocalPort(target, session_id)
+
+
+class _Loop:
+    """Where one terminal run stands: the session's steps, the last state and pending action."""
+
+    def __init__(self, port: SessionPort, status: PortStatus, write: Writer) -> None:
+        self.port, self.write = port, write
+        self.space, self.actions = status.space, status.actions
+        self.status = status
+        self.steps = status.steps
+        self.last = status.last_observation
+        self.pending = self._action(status.last_action)
+        self.reports = self.done = 0
+
+    def _action(self, action: int | None) -> str | None:
+        return None if action is None else self.actions[action]
+
+    def greet(self) -> None:
+        """The opening lines: the session, its study and population, where it resumes."""
+        status, space, write = self.status, self.space, self.write
+        write(
+            f"session {self.port.session_id} - scenario {status.scenario} "
+            f"({', '.join(space.variables)}; actions: {', '.join(self.actions)})"
+        )
+        if status.study is not None:
+            write(f"study {status.study}")
+        if status.population is not None:
+            write(population_line(status.population))
+        if status.steps:
+            at = f" at {space.format_state(self.last)}" if self.last is not None else ""
+            did = (
+                f"the robot's pending action is {self.pending}"
+                if self.pending
+                else "no action pending"
+            )
+            write(f"resuming after {status.steps} steps{at}; {did}")
+        write(
+            "Describe the user's state, one variable at a time; u undoes the last report, q quits."
+        )
+
+    def undo(self) -> None:
+        """Take back the last report (the model rolls back exactly)."""
+        if self.steps == 0:
+            self.write("  nothing to undo yet")
+            return
+        self.port.undo()
+        now = self.port.status()
+        self.write(f"  undone: step {self.steps} is removed (the model is as before it)")
+        self.steps, self.last = now.steps, now.last_observation
+        self.pending = self._action(now.last_action)
+        self.reports, self.done = max(0, self.reports - 1), max(0, self.done - 1)
+
+    def report(self, obs: tuple[int, ...], final: bool) -> bool:
+        """Report one state and show the robot's answer; ``False`` when the run ends here."""
+        write, space = self.write, self.space
         try:
-            reply = port.step(list(obs))
+            reply = self.port.step(list(obs))
         except Conflict as e:
             write(f"  {e.message}")
-            break
-        steps, reports = reply.step, reports + 1
+            return False
+        self.steps, self.reports = reply.step, self.reports + 1
         here = space.format_state(obs)
-        if pending is not None and last is not None:
-            write(f"  learned: {space.format_state(last)} --{pending}--> {here}")
-        last, pending = obs, reply.action_name
+        if self.pending is not None and self.last is not None:
+            write(f"  learned: {space.format_state(self.last)} --{self.pending}--> {here}")
+        self.last, self.pending = obs, reply.action_name
         if reply.complete:
             write(f"the session is complete after {reply.step} steps (the robot's "
                   f"{reply.action_name} is not carried out); thank you")  # fmt: skip
-            break
+            return False
         if final:
             write(f"robot's next action: {reply.action_name} (not done: the run ends here)")
-            break
+            return False
         why = reply.explanation
         if why is not None and why.override:
             write(f"robot: {reply.action_name}  (the operator's choice; the policy suggested "
-                  f"{actions[why.suggested]}; user at {here})")  # fmt: skip
+                  f"{self.actions[why.suggested]}; user at {here})")  # fmt: skip
         else:
             write(f"robot: {reply.action_name}  (user at {here})")
         write(
             f"  (policy v{reply.policy_version}, model reward {reply.reward:.3f}, "
             f"mean entropy {reply.mean_entropy:.3f} bits)"
         )
-        done += 1
-    end = port.status()
-    model = port.model()
-    summary = InteractSummary(
-        port.session_id,
-        reports,
-        end.steps,
-        end.top3_share,
-        end.mean_entropy,
-        end.samples,
-        len(model.cells),
-        actions_this_run=done,
-        learned_this_run=model.samples - samples_before,
-        last_state=None if last is None else space.format_state(last),
-        pending_action=pending,
-        top_value_share=end.top_value_share,
-    )
-    write("")
-    write(format_summary(summary))
-    return summary
+        self.done += 1
+        return True
+
+    def finish(self, samples_before: int) -> InteractSummary:
+        """The run's summary, written out."""
+        end = self.port.status()
+        model = self.port.model()
+        summary = InteractSummary(
+            self.port.session_id,
+            self.reports,
+            end.steps,
+            end.top3_share,
+            end.mean_entropy,
+            end.samples,
+            len(model.cells),
+            actions_this_run=self.done,
+            learned_this_run=model.samples - samples_before,
+            last_state=None if self.last is None else self.space.format_state(self.last),
+            pending_action=self.pending,
+            top_value_share=end.top_value_share,
+        )
+        self.write("")
+        self.write(format_summary(summary))
+        return summary
 
 
 def population_line(p: SessionPopulation) -> str:
