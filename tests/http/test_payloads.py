@@ -27,7 +27,7 @@ def results(draw: st.DrawFn) -> StepResult:
                           actions)  # fmt: skip
     a = draw(index)
     return StepResult(a, actions[a], draw(st.integers(1, 10**9)), draw(st.integers(1, 10**6)),
-                      draw(numbers), draw(numbers), why, draw(st.booleans()))  # fmt: skip
+                      draw(numbers), draw(numbers), draw(st.booleans()), why)  # fmt: skip
 
 
 @given(results())

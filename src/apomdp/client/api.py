@@ -20,7 +20,7 @@ import builtins
 import os
 import socket
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from types import TracebackType
 from typing import Any
 
@@ -68,11 +68,13 @@ class ConnectionFailed(ClientError):
 
 @dataclass(frozen=True)
 class StepReply:
-    """The server's answer to a step (see the ``StepResponse`` schema).
+    """The server's answer to a step (the ``StepResponse`` schema).
 
-    ``complete``: the session takes no more steps (its study length is reached);
-    ``explanation``: why the action won (the best actions with their values, the value impact
-    and information bonus, the policy's own action and whether an operator overrode it).
+    The fields of the service's :class:`~apomdp.service.views.StepResult`, in its order (a test
+    holds them to it), as they come over the wire: ``complete``: the session takes no more
+    steps (its study length is reached); ``explanation``: why the action won, as its JSON
+    object (the best actions with their values, the value impact and information bonus, the
+    policy's own action and whether an operator overrode it).
     """
 
     action: int
@@ -83,6 +85,20 @@ class StepReply:
     mean_entropy: float
     complete: bool = False
     explanation: dict[str, Any] | None = None
+
+    @classmethod
+    def from_json(cls, d: Mapping[str, Any]) -> StepReply:
+        """The reply in a step's JSON body (each field converted to its type; an absent field
+        with a default takes it)."""
+        values: dict[str, Any] = {}
+        for f in fields(cls):
+            if f.name in d:
+                convert = _WIRE_TYPES.get(str(f.type))
+                values[f.name] = d[f.name] if convert is None else convert(d[f.name])
+        return cls(**values)
+
+
+_WIRE_TYPES: dict[str, type] = {"int": int, "str": str, "float": float, "bool": bool}
 
 
 class Client:
@@ -215,16 +231,7 @@ class Client:
         """
         levels = dict(observation) if isinstance(observation, Mapping) else list(observation)
         d = self._request("POST", f"/v1/sessions/{session_id}/step", {"observation": levels})
-        return StepReply(
-            int(d["action"]),
-            str(d["action_name"]),
-            int(d["step"]),
-            int(d["policy_version"]),
-            float(d["reward"]),
-            float(d["mean_entropy"]),
-            bool(d.get("complete", False)),
-            d.get("explanation"),
-        )
+        return StepReply.from_json(d)
 
     def get(self, session_id: str) -> dict[str, Any]:
         """The session's status (steps, mean_entropy, top3_share, policy_version, config,

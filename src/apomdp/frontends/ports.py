@@ -227,7 +227,7 @@ class RemotePort:
                 raise
             return StepResult(
                 r.action, r.action_name, r.step, r.policy_version, r.reward, r.mean_entropy,
-                _explanation(r.explanation, self._actions), r.complete,
+                r.complete, _explanation(r.explanation, self._actions),
             )  # fmt: skip
 
     def model(self) -> ModelSnapshot:

@@ -10,6 +10,8 @@ line.
 
 from __future__ import annotations
 
+import dataclasses
+import typing
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Annotated, Any
@@ -29,6 +31,7 @@ from apomdp.config.kinds import (
     Text,
     ValuesSpec,
 )
+from apomdp.service.views import StepResult
 
 
 class _Strict(BaseModel):
@@ -254,19 +257,25 @@ class FinishRequest(_Strict):
     reason: str | None = Field(None, description="why (default: ended by the operator)")
 
 
-class StepResponse(BaseModel):
-    """The robot's next action."""
-
-    action: int = Field(description="action index")
-    action_name: str
-    step: int = Field(description="accepted steps so far, this one included")
-    policy_version: int = Field(description="version of the policy that chose the action")
-    reward: float = Field(description="model reward R(s, a) of the action, at acting time")
-    mean_entropy: float = Field(description="mean transition entropy H(T), at acting time")
-    complete: bool = Field(
-        False, description="the session is complete after this step (its study length reached)"
+def _reply_model() -> type[BaseModel]:
+    """``StepResponse``: the fields of :class:`~apomdp.service.views.StepResult`, in its order,
+    with its defaults and its wire descriptions (the explanation as :class:`ExplanationModel`)."""
+    hints = typing.get_type_hints(StepResult)
+    wire_types: dict[str, Any] = {"explanation": ExplanationModel | None}
+    fields: dict[str, Any] = {}
+    for f in dataclasses.fields(StepResult):
+        default = ... if f.default is dataclasses.MISSING else f.default
+        fields[f.name] = (
+            wire_types.get(f.name, hints[f.name]),
+            Field(default, description=f.metadata["wire"]),
+        )
+    return create_model(
+        "StepResponse", __doc__="The robot's next action.", __module__=__name__, **fields
     )
-    explanation: ExplanationModel | None = Field(None, description="why the action won")
+
+
+#: The robot's next action: generated from :class:`~apomdp.service.views.StepResult`.
+StepResponse = _reply_model()
 
 
 class SessionSummary(BaseModel):

@@ -2,11 +2,13 @@
 
 Every adapter that answers with these objects — the HTTP routes and the step's fast path, the
 dashboard's history, the ROS node's decisions — builds them here, so a field is declared once
-(the schema's pydantic models in :mod:`apomdp.http.models` document the same fields).
+(the schema's pydantic models in :mod:`apomdp.http.models` document the same fields; the step's
+reply and its schema are both generated from :class:`~apomdp.service.views.StepResult`).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import json
 import math
@@ -62,18 +64,16 @@ def operator_json(op: OperatorView, actions: Sequence[str]) -> dict[str, Any]:
     }
 
 
+#: The reply's fields, in wire order: :class:`~apomdp.service.views.StepResult`'s.
+REPLY_FIELDS = tuple(f.name for f in dataclasses.fields(StepResult))
+
+
 def step_payload(r: StepResult) -> dict[str, Any]:
-    """The reply to a step (the ``StepResponse`` schema)."""
-    return {
-        "action": r.action,
-        "action_name": r.action_name,
-        "step": r.step,
-        "policy_version": r.policy_version,
-        "reward": r.reward,
-        "mean_entropy": r.mean_entropy,
-        "complete": r.complete,
-        "explanation": explanation_json(r.explanation),
-    }
+    """The reply to a step (the ``StepResponse`` schema): every field of the result, the
+    explanation as its JSON object."""
+    payload = {name: getattr(r, name) for name in REPLY_FIELDS}
+    payload["explanation"] = explanation_json(r.explanation)
+    return payload
 
 
 @functools.lru_cache(maxsize=4096)

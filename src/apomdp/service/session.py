@@ -365,8 +365,8 @@ class Session(OperatorActions, BackgroundPlanning, SessionReplay, SessionViews):
             version,
             d.reward,
             d.entropy,
-            d.explanation,
             self.complete,
+            d.explanation,
         )
 
 @dataclass(frozen=True)

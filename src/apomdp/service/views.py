@@ -47,7 +47,14 @@ class Explanation:
 
 @dataclass(frozen=True)
 class StepResult:
-    """The reply to one step.
+    """The reply to one step: the one declaration of it.
+
+    Its fields, in order, are the reply of every adapter: the HTTP ``StepResponse`` schema is
+    generated from them (each field's ``metadata["wire"]`` is its description there, ``None``
+    for none) and the JSON reply is written from them (:mod:`apomdp.http.payloads`); the HTTP
+    client reads them back (:class:`~apomdp.client.api.StepReply`), and the ROS 1 and MCAP
+    decision messages carry them with the observation (:func:`decision_fields
+    <apomdp.frontends.ros1.decision_fields>`).
 
     Attributes
     ----------
@@ -61,21 +68,24 @@ class StepResult:
         Model reward ``R(s, a)`` of the action at this state, at the time of acting.
     mean_entropy
         Mean transition entropy ``H(T)`` of the model at the time of acting.
-    explanation
-        Why the action won (``None`` only for results built by hand).
     complete
         Whether the session is complete after this step (a study session's length reached):
         further steps are refused.
+    explanation
+        Why the action won (``None`` only for results built by hand).
     """
 
-    action: int
-    action_name: str
-    step: int
-    policy_version: int
-    reward: float
-    mean_entropy: float
-    explanation: Explanation | None = None
-    complete: bool = False
+    action: int = field(metadata={"wire": "action index"})
+    action_name: str = field(metadata={"wire": None})
+    step: int = field(metadata={"wire": "accepted steps so far, this one included"})
+    policy_version: int = field(metadata={"wire": "version of the policy that chose the action"})
+    reward: float = field(metadata={"wire": "model reward R(s, a) of the action, at acting time"})
+    mean_entropy: float = field(metadata={"wire": "mean transition entropy H(T), at acting time"})
+    complete: bool = field(
+        default=False,
+        metadata={"wire": "the session is complete after this step (its study length reached)"},
+    )
+    explanation: Explanation | None = field(default=None, metadata={"wire": "why the action won"})
 
 
 @dataclass(frozen=True)
