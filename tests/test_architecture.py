@@ -7,6 +7,9 @@ Every ``import`` in ``src/apomdp`` counts, including those inside functions and 
 from __future__ import annotations
 
 import ast
+import functools
+import importlib
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -44,6 +47,7 @@ def module_name(path: Path) -> str:
     return ".".join(parts)
 
 
+@functools.cache
 def imports() -> dict[str, set[str]]:
     """Module -> the apomdp modules it imports (anywhere in its body)."""
     modules = {module_name(p): p for p in SRC.rglob("*.py")}
@@ -168,3 +172,111 @@ def test_import_apomdp_loads_no_numba_and_the_help_no_solver():
         "assert 'numba' not in sys.modules, 'the CLI parser imported numba'\n"
     )
     subprocess.run([sys.executable, "-c", help_code], check=True)
+
+
+def _depends_on(package: str) -> set[str]:
+    """The top-level apomdp packages that ``package``'s modules import (itself excluded)."""
+    found: set[str] = set()
+    for module, targets in imports().items():
+        if module == package or module.startswith(package + "."):
+            found |= {".".join(t.split(".")[:2]) for t in targets}
+    return found - {package}
+
+
+def _third_party(package: str) -> set[str]:
+    """The top-level names of everything ``package``'s modules import."""
+    names: set[str] = set()
+    for path in (SRC / package.split(".", 1)[1].replace(".", "/")).rglob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.Import):
+                names |= {a.name.split(".")[0] for a in node.names}
+            elif isinstance(node, ast.ImportFrom) and node.module and not node.level:
+                names.add(node.module.split(".")[0])
+    return names
+
+
+def test_the_service_knows_neither_the_simulator_the_experiments_nor_http():
+    deps = _depends_on("apomdp.service")
+    assert not deps & {"apomdp.simulation", "apomdp.experiments", "apomdp.http"}, deps
+    assert "apomdp.problem" in deps and "apomdp.scenarios" in deps  # the check sees its imports
+    web = {"fastapi", "starlette", "uvicorn", "pydantic", "httpx"}
+    assert not _third_party("apomdp.service") & web
+
+
+def test_the_solvers_depend_on_the_problem_model_only():
+    assert _depends_on("apomdp.solvers") <= {"apomdp.problem", "apomdp.policies", "apomdp.errors"}
+    assert _depends_on("apomdp.policies") <= {"apomdp.problem", "apomdp.formats", "apomdp.errors"}
+
+
+#: Packages that are generated (ROS 1 messages) or package data, not code with a public API.
+NOT_API = {"msg", "srv", "specs"}
+
+
+def test_every_sub_package_says_its_job_and_exports_its_names():
+    packages = sorted(
+        p.parent
+        for p in SRC.rglob("__init__.py")
+        if p.parent != SRC and p.parent.name not in NOT_API
+    )
+    assert len(packages) >= 25
+    for path in packages:
+        name = module_name(path / "__init__.py")
+        tree = ast.parse((path / "__init__.py").read_text(encoding="utf-8"))
+        doc = ast.get_docstring(tree)
+        assert doc and len(doc.split()) >= 8, f"{name}: no docstring saying its job"
+        package = importlib.import_module(name)
+        exported = getattr(package, "__all__", None)
+        assert exported, f"{name}: no __all__"
+        assert len(set(exported)) == len(exported), name
+        for item in exported:
+            assert getattr(package, item) is not None, f"{name}.{item}"
+
+
+def test_import_apomdp_keeps_its_names_and_gains_the_buried_ones():
+    import apomdp
+
+    for name in apomdp.__all__:
+        assert getattr(apomdp, name) is not None, name
+    before = {  # the public names of import apomdp before the layout by jobs (issue 32)
+        "ISVR", "MSVR", "SVR", "ActionSpace", "AgentSetup", "AlphaPOMDPAgent",
+        "AlphaVectorPolicy", "ApomdpError", "Condition", "ConditionResult", "DenseTransitions",
+        "Every", "ExactObservation", "FixedReward", "Growing", "Learning", "Never",
+        "NoisyObservation", "PBVISolver", "ParseError", "PointBeliefSmoothing", "PolicyIteration",
+        "QMDPSolver", "SARSOPSolver", "Scenario", "StateSpace", "StateValueFamily",
+        "StateValueReward", "TabularPOMDP", "TransitionCounts", "TransitionOperator",
+        "ValidationError", "ValueFunction", "ValueIteration", "ValueTables", "__version__",
+        "build_agent", "from_period", "load_scenario", "read_pomdp", "run_condition",
+        "write_pomdp",
+    }  # fmt: skip
+    assert before <= set(apomdp.__all__)
+
+
+_REFERENCE = re.compile(
+    r":(?:mod|class|func|data|meth|attr|exc):`(?:[^`<]*<)?~?(apomdp\.[A-Za-z0-9_.]+)>?`"
+)
+
+
+def _resolves(ref: str) -> bool:
+    parts = ref.split(".")
+    for i in range(len(parts), 0, -1):
+        try:
+            obj: object = importlib.import_module(".".join(parts[:i]))
+        except ImportError:
+            continue
+        try:
+            for attribute in parts[i:]:
+                obj = getattr(obj, attribute)
+        except AttributeError:
+            return False
+        return True
+    return False
+
+
+def test_every_cross_reference_in_a_docstring_names_a_real_object():
+    refs = {
+        (m.group(1), path.relative_to(SRC).as_posix())
+        for path in SRC.rglob("*.py")
+        for m in _REFERENCE.finditer(path.read_text(encoding="utf-8"))
+    }
+    assert len(refs) > 300
+    assert sorted(r for r in refs if not _resolves(r[0])) == []

@@ -1,6 +1,6 @@
 """The oracle baseline and the honest metrics measured against it.
 
-The oracle (:class:`~apomdp.exploration.schemes.OracleFamily`) plans on the simulated user's true
+The oracle (:class:`~apomdp.exploration.strategies.OracleFamily`) plans on the simulated user's true
 dynamics. Run on the same seeds as a strategy, trial ``i`` meets the same user, start state and
 value functions (the strategy's own random draws come from a separate stream), so per-trial
 differences are paired:

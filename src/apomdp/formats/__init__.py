@@ -1,5 +1,59 @@
-"""Reading and writing POMDP model files (Cassandra's ``.pomdp`` format)."""
+"""Files in and out: Cassandra's ``.pomdp`` format (read, written, checked against its limits)
+and the package's one way of reading user files and writing outputs atomically
+(:mod:`~apomdp.formats.files`), TOML with line numbers in its errors
+(:mod:`~apomdp.formats.toml_file`).
+"""
 
-from apomdp.formats.pomdp_file import PomdpFile, parse_pomdp, read_pomdp, write_pomdp
+from __future__ import annotations
 
-__all__ = ["PomdpFile", "parse_pomdp", "read_pomdp", "write_pomdp"]
+from importlib import import_module
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:  # the names, for type checkers; at run time they load on first use
+    from apomdp.formats.files import (
+        check_output_dir,
+        check_output_file,
+        read_text_file,
+        replace_atomically,
+        write_bytes_atomic,
+        write_text_atomic,
+    )
+    from apomdp.formats.pomdp_file import PomdpFile, parse_pomdp, read_pomdp, write_pomdp
+    from apomdp.formats.toml_file import parse_toml
+
+#: Where each public name lives (imported on first use).
+_NAMES = {
+    "PomdpFile": "apomdp.formats.pomdp_file",
+    "check_output_dir": "apomdp.formats.files",
+    "check_output_file": "apomdp.formats.files",
+    "parse_pomdp": "apomdp.formats.pomdp_file",
+    "parse_toml": "apomdp.formats.toml_file",
+    "read_pomdp": "apomdp.formats.pomdp_file",
+    "read_text_file": "apomdp.formats.files",
+    "replace_atomically": "apomdp.formats.files",
+    "write_bytes_atomic": "apomdp.formats.files",
+    "write_pomdp": "apomdp.formats.pomdp_file",
+    "write_text_atomic": "apomdp.formats.files",
+}
+
+__all__ = [
+    "PomdpFile",
+    "check_output_dir",
+    "check_output_file",
+    "parse_pomdp",
+    "parse_toml",
+    "read_pomdp",
+    "read_text_file",
+    "replace_atomically",
+    "write_bytes_atomic",
+    "write_pomdp",
+    "write_text_atomic",
+]
+
+
+def __getattr__(name: str) -> Any:
+    if name not in _NAMES:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(import_module(_NAMES[name]), name)
+    globals()[name] = value
+    return value

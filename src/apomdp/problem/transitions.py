@@ -3,7 +3,7 @@
 Solvers, rewards and belief updates never index a transition tensor directly; they ask a
 :class:`TransitionOperator` for the few products they need. This lets a dense ``T[a, s, s']``
 and the learned count model (a uniform prior plus sparse counts, see
-:mod:`apomdp.core.learning`) share every algorithm, while the learned model answers in time
+:mod:`apomdp.learning`) share every algorithm, while the learned model answers in time
 proportional to the number of observed transitions instead of ``S**2 * A``.
 
 Axis conventions (checked on construction):

@@ -1,15 +1,18 @@
 """The session service: robot sessions that learn and plan, stored so they survive restarts.
 
-No HTTP here (the adapters are :mod:`apomdp.http`, :mod:`apomdp.frontends`): a session's
-configuration and what it resolves to (:mod:`~apomdp.service.config`,
-:mod:`~apomdp.service.setup`), one live session (:mod:`~apomdp.service.session`, with the
-operator's actions of :mod:`~apomdp.service.operator` and :mod:`~apomdp.service.events`), the
-service of many (:mod:`~apomdp.service.sessions`), what it reports (:mod:`~apomdp.service.views`,
-:mod:`~apomdp.service.history`) and how it fails (:mod:`~apomdp.service.errors`), the SQLite
-store (:mod:`~apomdp.service.store`, :mod:`~apomdp.service.checkpointer`,
-:mod:`~apomdp.service.study_store`), user studies (:mod:`~apomdp.service.studies`), populations
-(:mod:`~apomdp.service.populations`) and background planning in worker processes
-(:mod:`~apomdp.service.plan_workers`, :mod:`~apomdp.service.plan_mirror`).
+No HTTP here (the adapters are :mod:`apomdp.http`, :mod:`apomdp.frontends`; a session's
+configuration is :mod:`apomdp.config.session`). One live session (:mod:`~apomdp.service.session`,
+with its background planning :mod:`~apomdp.service.session_plans`, its replay
+:mod:`~apomdp.service.session_replay`, its views :mod:`~apomdp.service.session_views`, its
+restore :mod:`~apomdp.service.session_restore` and the operator's actions of
+:mod:`~apomdp.service.operator` and :mod:`~apomdp.service.events`), the service of many
+(:mod:`~apomdp.service.sessions`), what it reports (:mod:`~apomdp.service.views`, the one
+declaration of the step reply; :mod:`~apomdp.service.history`) and how it fails
+(:mod:`~apomdp.service.errors`); the SQLite store (:mod:`~apomdp.service.store`, its schema
+:mod:`~apomdp.service.store_schema` and rows :mod:`~apomdp.service.store_rows`,
+:mod:`~apomdp.service.checkpointer`, :mod:`~apomdp.service.study_store`), user studies
+(:mod:`~apomdp.service.studies`), populations (:mod:`~apomdp.service.populations`) and planning
+in worker processes (:mod:`~apomdp.service.plan_workers`, :mod:`~apomdp.service.plan_mirror`).
 """
 
 from __future__ import annotations
