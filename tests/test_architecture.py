@@ -16,7 +16,7 @@ from pathlib import Path
 
 SRC = Path(__file__).resolve().parents[1] / "src" / "apomdp"
 
-#: Layers, lowest first (DESIGN.md §2). A module may import its own layer and those below.
+#: Layers, lowest first (docs/design.md §2). A module may import its own layer and those below.
 LAYERS = (
     ("apomdp.errors", "apomdp.srv", "apomdp.msg"),  # srv, msg: generated ROS 1 messages
     ("apomdp.problem",),

@@ -1,6 +1,6 @@
 """Evaluation metrics of the paper (Sec. 4.2) plus the honest ones it lacks.
 
-Definitions (DESIGN.md §4):
+Definitions (docs/design.md §4):
 
 - ``R_c`` (Eq. 14): sum over iterations of the model reward ``R(s, a)`` at the time of acting,
   bonus included;
