@@ -60,7 +60,9 @@ def test_kinds_parse_text_and_check_values_with_the_same_words(kind, good, bad, 
 
 
 def test_a_bad_value_reads_the_same_on_the_command_line_in_a_spec_and_over_http(tmp_path, capsys):
-    http = TestClient(create_app(SessionService(Store(tmp_path / "s.db"))))
+    http = TestClient(
+        create_app(SessionService(Store(tmp_path / "s.db"))), base_url="http://localhost"
+    )
     cases = [("prior", "0", 0), ("window", "0", 0), ("forgetting", "2", 2)]
     for name, text, value in cases:
         with pytest.raises(SystemExit) as exit_:
@@ -82,7 +84,9 @@ def test_an_option_that_cannot_apply_is_refused_everywhere(tmp_path, capsys):
     assert f"--vi-tolerance: {words}" in capsys.readouterr().err
     with pytest.raises(SpecError, match=f"grid\\[0\\].vi_tolerance: {words}"):
         parse_spec("[[grid]]\nsolver = 'sarsop'\nvi_tolerance = 0.01\n")
-    http = TestClient(create_app(SessionService(Store(tmp_path / "s.db"))))
+    http = TestClient(
+        create_app(SessionService(Store(tmp_path / "s.db"))), base_url="http://localhost"
+    )
     r = http.post("/v1/sessions", json={"scenario": "real", "vi_tolerance": 0.01})
     assert r.status_code == 422 and r.json()["detail"] == f"vi_tolerance: {words}"
     # Also: vi knobs without value iteration (auto would ignore them), users' knobs.

@@ -33,7 +33,6 @@ class Terminal:
         return "\n".join(self.lines)
 
 
-
 def test_loop_validates_answers_learns_and_summarises(service):
     sid = service.create({"scenario": "real", "replan": "sync"})
     term = Terminal(["2", "9", "one", "1", "3", "1", "1", "1", "3", "q"])

@@ -16,10 +16,9 @@ from tests.conftest import ROOT
 TOKEN = "s3cret-token"
 
 
-
 @pytest.fixture
 def http(service):
-    return TestClient(create_app(service, max_body=4096))
+    return TestClient(create_app(service, max_body=4096), base_url="http://localhost")
 
 
 def new_session(http, **body):
@@ -173,7 +172,7 @@ def test_unknown_sessions_are_404(http):
 )
 def test_bad_session_requests_name_the_field(tmp_path, body, detail):
     svc = SessionService(Store(tmp_path / "s.db"), max_states=100)
-    http = TestClient(create_app(svc))
+    http = TestClient(create_app(svc), base_url="http://localhost")
     r = http.post("/v1/sessions", json=body)
     assert r.status_code == 422 and r.json()["detail"].startswith(detail), r.json()
     assert svc.store.session_ids() == []
@@ -181,7 +180,7 @@ def test_bad_session_requests_name_the_field(tmp_path, body, detail):
 
 
 def test_bearer_token(service):
-    http = TestClient(create_app(service, token=TOKEN))
+    http = TestClient(create_app(service, token=TOKEN), base_url="http://localhost")
     ok = {"Authorization": f"Bearer {TOKEN}"}
     for headers in ({}, {"Authorization": "Bearer nope"}, {"Authorization": f"Basic {TOKEN}"}):
         r = http.get("/v1/sessions", headers=headers)
@@ -195,7 +194,7 @@ def test_bearer_token(service):
     assert http.get("/v1/sessions", headers=ok).status_code == 200
     r = http.post("/v1/sessions", json={"scenario": "real"}, headers=ok)
     assert r.status_code == 201
-    no_auth = TestClient(create_app(service))
+    no_auth = TestClient(create_app(service), base_url="http://localhost")
     assert no_auth.get("/v1/sessions").status_code == 200
 
 
@@ -408,7 +407,7 @@ def test_the_documented_error_examples_are_what_the_service_answers(http, servic
     assert http.post(url, content=b"volume=2", headers={"content-type": "text/plain"}).json() == {
         "detail": next(iter(examples["415"]))
     }
-    guarded = TestClient(create_app(service, token=TOKEN))
+    guarded = TestClient(create_app(service, token=TOKEN), base_url="http://localhost")
     assert guarded.post(url, json={"observation": [1, 1, 1]}).json()["detail"] in examples["401"]
 
 
@@ -567,7 +566,7 @@ def test_health_is_ok_and_says_nothing_about_sessions(http):
 
 def test_health_while_shutting_down_is_503(tmp_path):
     svc = SessionService(Store(tmp_path / "s.db"))
-    http = TestClient(create_app(svc))
+    http = TestClient(create_app(svc), base_url="http://localhost")
     svc.close(timeout=5)
     r = http.get("/v1/health")
     assert r.status_code == 503 and r.json() == {"detail": "service: shutting down"}

@@ -14,11 +14,10 @@ from apomdp.http.dashboard import ASSETS, PUBLIC_PATHS, read_file
 from apomdp.http.guard import RequestGuard
 
 TOKEN = "ui-t0ken"
-BASE = "http://testserver"
+BASE = "http://localhost"
 AUTH = {"Authorization": f"Bearer {TOKEN}"}
 UNAUTHORIZED = {"detail": "authorization: missing or invalid bearer token"}
 _REFS = re.compile(r"""\b(?:src|href)\s*=\s*["']([^"']*)["']""")
-
 
 
 @pytest.fixture
@@ -51,7 +50,7 @@ def test_the_pages_load_only_files_of_this_server(http, page):
         if ref.startswith("data:"):
             continue
         target = urlsplit(urljoin(f"{BASE}{page}", ref))
-        assert (target.scheme, target.netloc) == ("http", "testserver"), ref
+        assert (target.scheme, target.netloc) == ("http", "localhost"), ref
         assert http.get(target.path).status_code == 200, ref
 
 
@@ -86,7 +85,10 @@ def test_the_page_shell_is_the_same_for_any_session_and_holds_no_data(guarded, s
     unknown = guarded.get("/ui/sessions/nope")
     assert known.status_code == unknown.status_code == 200
     assert known.text == unknown.text and sid not in known.text
-    assert guarded.get("/ui").text == TestClient(create_app(service)).get("/ui").text
+    assert (
+        guarded.get("/ui").text
+        == TestClient(create_app(service), base_url="http://localhost").get("/ui").text
+    )
 
 
 def test_the_root_path_prefixes_every_address(service):
@@ -224,7 +226,7 @@ def test_history_needs_the_token(guarded):
         r = guarded.get(f"/v1/sessions/{sid}/history", headers=headers)
         assert r.status_code == 401 and r.json() == UNAUTHORIZED
     # a browser's request (with an Origin) is a GET: no body, so nothing else is asked of it
-    r = guarded.get(f"/v1/sessions/{sid}/history", headers={**AUTH, "Origin": "http://testserver"})
+    r = guarded.get(f"/v1/sessions/{sid}/history", headers={**AUTH, "Origin": "http://localhost"})
     assert r.status_code == 200 and r.json()["steps"] == 1
 
 

@@ -12,7 +12,7 @@ from apomdp.service.sessions import SessionService
 from apomdp.service.store import Store
 
 TOKEN = "d0cs-token"
-BASE = "http://testserver"
+BASE = "http://localhost"
 
 # src="..", href="..", spec-url="..", url(..) and the Swagger UI's `url: '...'` option
 _REFS = re.compile(
@@ -61,7 +61,7 @@ def test_the_docs_pages_load_nothing_from_another_host(http, page, expected):
     for ref in refs:
         assert not ref.startswith("//"), ref
         target = urlsplit(urljoin(f"{BASE}{page}", ref))
-        assert (target.scheme, target.netloc) == ("http", "testserver"), ref
+        assert (target.scheme, target.netloc) == ("http", "localhost"), ref
         asset = http.get(target.path)
         assert asset.status_code == 200, ref
         if ref == "/openapi.json":
@@ -90,7 +90,7 @@ def test_the_swagger_page_uses_no_online_validator(http):
 
 def test_only_the_docs_the_schema_health_and_the_dashboard_shell_skip_the_token(tmp_path):
     svc = SessionService(Store(tmp_path / "s.db"))
-    http = TestClient(create_app(svc, token=TOKEN))
+    http = TestClient(create_app(svc, token=TOKEN), base_url="http://localhost")
     assert set(PUBLIC_PATHS) == {
         "/v1/health", "/openapi.json", "/docs", "/redoc", "/static/docs/swagger-ui-bundle.js",
         "/static/docs/swagger-ui.css", "/static/docs/redoc.standalone.js",
@@ -113,8 +113,12 @@ def test_only_the_docs_the_schema_health_and_the_dashboard_shell_skip_the_token(
 
 def test_the_schema_declares_the_token_only_when_there_is_one(tmp_path):
     svc = SessionService(Store(tmp_path / "s.db"))
-    with_token = TestClient(create_app(svc, token=TOKEN)).get("/openapi.json").json()
-    without = TestClient(create_app(svc)).get("/openapi.json").json()
+    with_token = (
+        TestClient(create_app(svc, token=TOKEN), base_url="http://localhost")
+        .get("/openapi.json")
+        .json()
+    )
+    without = TestClient(create_app(svc), base_url="http://localhost").get("/openapi.json").json()
     assert with_token["components"]["securitySchemes"] == {
         "bearer": {
             "type": "http",

@@ -25,7 +25,7 @@ from apomdp.service.store import Store
         (b'{"observation": [1, 2, 3], "mood": 1}', None),  # an unknown field
         (b'{"observation": "1 2 3"}', None),
         (b'{"observation": [1, [2], 3]}', None),
-        (b'[1, 2, 3]', None),
+        (b"[1, 2, 3]", None),
         (b'{"observation": [1, 2, 3]', None),  # malformed JSON: the route's 400
         (b'{"observation": [NaN]}', None),
         (b"", None),
@@ -53,7 +53,9 @@ BODIES = [
 def replies(tmp_path, fast: bool) -> list[tuple[int, object]]:
     service = SessionService(Store(tmp_path / f"fast-{fast}.sqlite3"))
     try:
-        http = TestClient(create_app(service, max_body=4096, fast_step=fast))
+        http = TestClient(
+            create_app(service, max_body=4096, fast_step=fast), base_url="http://localhost"
+        )
         r = http.post("/v1/sessions", json={"scenario": "real", "replan": "sync", "seed": 3})
         sid = r.json()["id"]
         out = []

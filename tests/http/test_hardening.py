@@ -65,7 +65,7 @@ def test_an_oversized_session_is_refused_before_anything_is_allocated(make):
     assert peak < 64 << 20, f"allocated {peak / 2**20:.0f} MiB before refusing"
     assert svc.store.session_ids() == []
     # the same over HTTP, one-line 422s; a service with a larger limit accepts smaller ones
-    http = TestClient(create_app(svc))
+    http = TestClient(create_app(svc), base_url="http://localhost")
     r = http.post("/v1/sessions", json={"scenario": HUGE})
     assert r.status_code == 422 and r.json()["detail"].startswith("scenario.variables: the")
     r = http.post("/v1/sessions", json={"scenario": WIDE})
@@ -147,7 +147,7 @@ def test_requests_during_a_restore_get_503_not_a_hang(tmp_path, monkeypatch):
     worker = threading.Thread(target=svc.restore)
     worker.start()
     assert started.wait(10)
-    http = TestClient(create_app(svc))
+    http = TestClient(create_app(svc), base_url="http://localhost")
     for method, path, body in [
         ("GET", "/v1/health", None),
         ("GET", "/v1/sessions", None),
@@ -228,7 +228,9 @@ def test_one_heavy_session_does_not_stall_the_others(tmp_path, monkeypatch):
 
 
 def test_the_service_error_bodies_are_strict_json(tmp_path):
-    http = TestClient(create_app(SessionService(Store(tmp_path / "s.db"))))
+    http = TestClient(
+        create_app(SessionService(Store(tmp_path / "s.db"))), base_url="http://localhost"
+    )
     r = http.post("/v1/sessions", json={"scenario": "real", "discount": 1.5})
     json.loads(r.text, parse_constant=lambda c: pytest.fail(f"non-standard JSON {c}"))
     assert r.status_code == 422

@@ -207,6 +207,7 @@ def test_xml_declared_sizes_are_checked(tmp_path):
 
 def test_read_policy_is_capped(monkeypatch):
     from apomdp.policies import files as policy_file
+
     monkeypatch.setattr(policy_file, "MAX_POLICY_BYTES", 1 << 20)
     with pytest.raises(
         ParseError, match=r"/dev/zero: larger than the 1,048,576 bytes a policy may have"

@@ -53,7 +53,6 @@ def test_the_oldest_steps_are_dropped_beyond_the_limit():
         StepHistory(limit=0)
 
 
-
 def test_every_step_is_recorded_as_it_answered(service):
     sid = service.create({"scenario": "real", "replan": "sync", "seed": 4})
     empty = service.history(sid)

@@ -11,10 +11,9 @@ from apomdp.http.app import create_app
 COMPANION = Path(__file__).resolve().parents[2] / "examples" / "companion.toml"
 
 
-
 @pytest.fixture
 def http(service):
-    return TestClient(create_app(service, max_body=8192))
+    return TestClient(create_app(service, max_body=8192), base_url="http://localhost")
 
 
 def companion(http, **body):

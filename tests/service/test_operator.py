@@ -164,7 +164,7 @@ def test_exclude_include_finish_and_annotations_are_recorded(service):
 
 
 def test_operator_routes_validate_and_answer_the_state(service):
-    http = TestClient(create_app(service))
+    http = TestClient(create_app(service), base_url="http://localhost")
     sid = service.create(REAL)
     http.post(f"/v1/sessions/{sid}/step", json={"observation": STATES[0]})
     r = http.post(f"/v1/sessions/{sid}/annotations", json={"text": "robot fell silent"})

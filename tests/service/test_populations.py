@@ -217,7 +217,7 @@ def test_a_factored_session_gets_a_prior_on_its_factor_cells_and_restores_it(mak
 
 @pytest.fixture
 def http(service):
-    return TestClient(create_app(service))
+    return TestClient(create_app(service), base_url="http://localhost")
 
 
 @pytest.mark.parametrize(
@@ -391,6 +391,7 @@ def test_the_prior_counts_towards_the_session_memory_limit(make, tmp_path):
 
 def test_a_fit_too_large_for_a_creation_is_refused_naming_the_option(make, monkeypatch):
     from apomdp.service import populations
+
     svc = make()
     rng = np.random.default_rng(6)
     for _ in range(2):

@@ -93,7 +93,7 @@ BAD = [
 @pytest.mark.parametrize(("body", "detail"), BAD)
 def test_bad_strategy_requests_are_422_and_store_nothing(tmp_path, body, detail):
     svc = SessionService(Store(tmp_path / "s.db"))
-    http = TestClient(create_app(svc))
+    http = TestClient(create_app(svc), base_url="http://localhost")
     r = http.post("/v1/sessions", json={"scenario": "real", **body})
     assert r.status_code == 422 and r.json()["detail"].startswith(detail), r.json()
     assert svc.store.session_ids() == [] and svc.list() == []
@@ -102,7 +102,7 @@ def test_bad_strategy_requests_are_422_and_store_nothing(tmp_path, body, detail)
 
 def test_get_and_model_over_http_report_the_learner(tmp_path):
     svc = SessionService(Store(tmp_path / "s.db"))
-    http = TestClient(create_app(svc))
+    http = TestClient(create_app(svc), base_url="http://localhost")
     body = {"scenario": "real", "replan": "sync", "reward": "beb", "params": {"beta_v": 10}}
     ids = {
         name: http.post("/v1/sessions", json={**body, **extra}).json()["id"]

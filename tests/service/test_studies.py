@@ -154,7 +154,7 @@ def test_studies_and_their_sessions_come_back_after_a_restart(tmp_path: Path):
 
 
 def test_the_http_routes_create_enrol_follow_and_close(service):
-    http = TestClient(create_app(service))
+    http = TestClient(create_app(service), base_url="http://localhost")
     r = http.post("/v1/studies", json={"source": BETWEEN})
     assert r.status_code == 201 and r.json()["planned"] == 4 and r.json()["enrolled"] == 0
     r = http.post("/v1/studies/ward/participants", json={"participant": "P01"})
@@ -183,7 +183,7 @@ def test_the_http_routes_create_enrol_follow_and_close(service):
 
 
 def test_any_session_can_be_created_under_a_name_of_the_callers_choosing(service):
-    http = TestClient(create_app(service))
+    http = TestClient(create_app(service), base_url="http://localhost")
     r = http.post("/v1/sessions", json={"scenario": "real", "id": "alice"})
     assert r.status_code == 201 and r.json() == {"id": "alice"}
     taken = http.post("/v1/sessions", json={"scenario": "real", "id": "alice"})

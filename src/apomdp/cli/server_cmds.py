@@ -116,6 +116,15 @@ def add_serve_options(p: argparse.ArgumentParser) -> None:
         "mandatory on a non-loopback host",
     )
     p.add_argument(
+        "--allowed-host",
+        action="append",
+        default=[],
+        metavar="NAME",
+        help="also answer requests whose Host is NAME (repeatable). Without a token the service "
+        "answers only localhost and loopback addresses, against DNS rebinding; with a token, any "
+        "name unless some are given (default: none)",
+    )
+    p.add_argument(
         "--max-body",
         type=_positive,
         default=1 << 20,
@@ -161,12 +170,14 @@ def add_serve_options(p: argparse.ArgumentParser) -> None:
 def cmd_serve(args: argparse.Namespace) -> int:
     """Run the policy service until interrupted."""
     from apomdp.http.app import create_app
+    from apomdp.http.hosts import allowed_hosts
     from apomdp.http.serving import bind, check_exposure, serve
     from apomdp.service.sessions import SessionService
     from apomdp.service.store import Store, default_db_path
 
     token = token_of(args)
     check_exposure(args.host, token)
+    allowed_hosts(token, args.allowed_host)  # checked before anything starts
     db = Path(args.db) if args.db else default_db_path()
     sock = bind(args.host, args.port)
     store = Store(db, durable=args.durable)
@@ -195,7 +206,8 @@ def cmd_serve(args: argparse.Namespace) -> int:
             print(f"apomdp serve: ready: {restored} sessions restored", file=sys.stderr, flush=True)
 
         threading.Thread(target=restore, name="apomdp-restore", daemon=True).start()
-        serve(create_app(service, token, args.max_body), sock, args.log_level)
+        app = create_app(service, token, args.max_body, allowed_hosts=args.allowed_host)
+        serve(app, sock, args.log_level)
     finally:
         sock.close()
         service.close()

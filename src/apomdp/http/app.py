@@ -32,6 +32,8 @@ sessions).
 
 from __future__ import annotations
 
+from collections.abc import Iterable
+
 from fastapi import Depends, FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse, Response
@@ -40,6 +42,7 @@ from starlette.exceptions import HTTPException
 
 from apomdp import __version__
 from apomdp.errors import ApomdpError
+from apomdp.http import hosts
 from apomdp.http.dashboard import PUBLIC_PATHS as UI_PATHS
 from apomdp.http.dashboard import PUBLIC_PREFIXES as UI_PREFIXES
 from apomdp.http.dashboard import install_dashboard
@@ -99,6 +102,7 @@ def create_app(
     token: str | None = None,
     max_body: int = DEFAULT_MAX_BODY,
     fast_step: bool = True,
+    allowed_hosts: Iterable[str] = (),
 ) -> FastAPI:
     """The FastAPI application serving ``service``.
 
@@ -115,7 +119,17 @@ def create_app(
     fast_step
         Answer well-formed steps without FastAPI's routing and validation
         (:mod:`apomdp.http.fast_step`; the same replies, faster).
+    allowed_hosts
+        ``Host`` names answered besides ``localhost`` and the loopback addresses; without a
+        token only those are answered, with one only if names are given
+        (:mod:`apomdp.http.hosts`: DNS rebinding).
+
+    Raises
+    ------
+    ValidationError
+        Naming ``--allowed-host``, for a name that is neither a host name nor an IP address.
     """
+    answered = hosts.allowed_hosts(token, allowed_hosts)
     app = DocumentedApp(
         title="apomdp policy service",
         version=__version__,
@@ -133,6 +147,7 @@ def create_app(
         max_body=max_body,
         public=PUBLIC_PATHS,
         public_prefixes=PUBLIC_PREFIXES,
+        hosts=answered,
     )
     _install_handlers(app)
     install_docs(app)

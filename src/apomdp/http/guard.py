@@ -12,6 +12,7 @@ import json
 from starlette.exceptions import HTTPException
 
 from apomdp.http.asgi import ASGIApp, Message, Receive, Scope, Send, app_path, replay_body
+from apomdp.http.hosts import host_name, is_allowed
 
 #: Methods whose request body the app reads (the size limit and the JSON check apply to them).
 BODY_METHODS = frozenset({"POST", "PUT", "PATCH"})
@@ -29,7 +30,12 @@ def declares_json(content_type: bytes) -> bool:
 
 
 class RequestGuard:
-    """ASGI middleware: bearer-token check, request-body size limit and JSON bodies.
+    """ASGI middleware: the ``Host`` check, bearer-token check, request-body size limit and JSON
+    bodies.
+
+    A request whose ``Host`` header names another server is refused (400) when ``hosts`` is
+    given (:mod:`apomdp.http.hosts`: the defence against DNS rebinding); a request without a
+    ``Host`` header (HTTP/1.0; no browser sends one) goes on.
 
     A body (of a ``POST``) that is not declared as JSON, sent with another ``Content-Type``
     (``curl -d`` declares ``application/x-www-form-urlencoded``) or with none, is read here: if
@@ -54,6 +60,9 @@ class RequestGuard:
     public_prefixes
         Prefixes of such paths: a prefix followed by one non-empty path segment (no ``/``) is
         served without the token.
+    hosts
+        The ``Host`` names answered (any loopback address too), or ``None`` for any
+        (:func:`~apomdp.http.hosts.allowed_hosts`).
     """
 
     def __init__(
@@ -63,8 +72,10 @@ class RequestGuard:
         max_body: int,
         public: frozenset[str] = frozenset(),
         public_prefixes: tuple[str, ...] = (),
+        hosts: frozenset[str] | None = None,
     ) -> None:
         self.app = app
+        self.hosts = hosts
         self.token = token.encode() if token else None
         self.max_body = int(max_body)
         self.public = public
@@ -77,6 +88,20 @@ class RequestGuard:
             headers.append((b"www-authenticate", b"Bearer"))
         await send({"type": "http.response.start", "status": status, "headers": headers})
         await send({"type": "http.response.body", "body": body})
+
+    def _answers(self, host: bytes) -> bool:
+        """Whether a request for ``host`` (its ``Host`` header) is for this server."""
+        return self.hosts is None or is_allowed(host_name(host), self.hosts)
+
+    def _foreign(self, host: bytes) -> str:
+        """The answer to a request for another server."""
+        shown = host.decode("ascii", "replace")
+        shown = repr(shown) if len(shown) <= 60 else repr(shown[:57]) + "..."
+        names = sorted(f"[{n}]" if ":" in n else n for n in self.hosts or ())
+        return (
+            f"host: {shown} is not a name of this server (it answers {', '.join(names)}; "
+            "more with --allowed-host)"
+        )
 
     def _is_public(self, scope: Scope) -> bool:
         path = app_path(scope)
@@ -96,8 +121,11 @@ class RequestGuard:
         length = None
         content_type = None
         origin = False
+        host = None
         for name, value in scope.get("headers", ()):
-            if name == b"authorization":
+            if name == b"host":
+                host = value
+            elif name == b"authorization":
                 auth = value
             elif name == b"content-length":
                 length = value
@@ -105,6 +133,9 @@ class RequestGuard:
                 content_type = value
             elif name == b"origin":
                 origin = True
+        if host is not None and not self._answers(host):
+            await self._reject(send, 400, self._foreign(host))
+            return
         if self.token is not None and not self._is_public(scope):
             scheme, _, given = auth.partition(b" ")
             if scheme.lower() != b"bearer" or not hmac.compare_digest(given.strip(), self.token):
