@@ -159,10 +159,13 @@ with ResultStore(sys.argv[1]):
 
 
 def test_a_locked_directory_refuses_a_second_run(tmp_path):
+    def pid_in_lock() -> int:
+        return int((tmp_path / ".lock").read_text().split()[0])
+
     with ResultStore(tmp_path):
-        assert (tmp_path / ".lock").read_text() == str(os.getpid())
+        assert pid_in_lock() == os.getpid()
         with pytest.raises(
-            ValidationError, match=rf"is in use by another run \(pid {os.getpid()}\)"
+            ValidationError, match=rf"is in use by another run \(pid {os.getpid()}: "
         ):
             ResultStore(tmp_path).__enter__()
     holder = subprocess.Popen(
@@ -170,16 +173,19 @@ def test_a_locked_directory_refuses_a_second_run(tmp_path):
     )
     try:
         assert holder.stdout is not None and holder.stdout.readline() == "held\n"
-        with pytest.raises(ValidationError, match=rf"another run \(pid {holder.pid}\)"):
+        with pytest.raises(ValidationError) as e:
             ResultStore(tmp_path).__enter__()
+        assert e.value.message == (
+            f"{tmp_path} is in use by another run (pid {holder.pid}: python {tmp_path})"
+        )
     finally:
         holder.kill()
         holder.wait()
     # a killed run leaves its lock file, with its pid, but no lock: the next run goes ahead
-    assert (tmp_path / ".lock").read_text() == str(holder.pid)
+    assert pid_in_lock() == holder.pid
     (tmp_path / ".x.parquet.123-abcd.tmp").write_bytes(b"half")  # a killed write's leftover
     with ResultStore(tmp_path):
-        assert (tmp_path / ".lock").read_text() == str(os.getpid())
+        assert pid_in_lock() == os.getpid()
     assert not (tmp_path / ".x.parquet.123-abcd.tmp").exists()
 
 

@@ -2,21 +2,23 @@
 
 from __future__ import annotations
 
+import os
 import signal
 import subprocess
 import sys
 
 import pytest
 
+from apomdp.formats.locks import command_line
 from apomdp.service.sessions import SessionService
 from apomdp.service.store import Store, StoreError
 from tests.conftest import ROOT
 
 
-def _in_use(db) -> str:
+def _in_use(db, holder: str) -> str:
     return (
-        f"db: {db} is in use by another apomdp service; stop it first, or give this one "
-        "another --db"
+        f"db: {db} is in use by another apomdp service ({holder}); stop it first, or give "
+        "this one another --db"
     )
 
 
@@ -28,7 +30,7 @@ def test_a_second_service_on_the_same_database_is_refused_and_changes_nothing(tm
     other = Store(db)
     with pytest.raises(StoreError) as e:
         SessionService(other)
-    assert str(e.value) == _in_use(db)
+    assert str(e.value) == _in_use(db, f"pid {os.getpid()}: {command_line()}")
     assert [r.state for r in other.load(sid).steps] == [0]  # still readable, nothing written
     other.close()
     first.close()
@@ -57,6 +59,7 @@ def test_a_second_serve_on_a_database_exits_2_with_one_line(tmp_path, launch):
     server = launch(db)
     second = _serve(db)
     assert second.returncode == 2
-    assert second.stderr == f"apomdp serve: error: {_in_use(db)}\n"
+    holder = f"pid {server.proc.pid}: python -m apomdp.server --port 0 --db {db}"
+    assert second.stderr == f"apomdp serve: error: {_in_use(db, holder)}\n"
     server.stop(signal.SIGKILL)  # a crashed server leaves no stale lock behind
     launch(db)

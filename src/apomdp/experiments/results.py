@@ -51,7 +51,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from filelock import FileLock, Timeout
+from filelock import FileLock
 from numpy.typing import NDArray
 
 from apomdp.errors import MissingExtraError, ValidationError
@@ -65,6 +65,7 @@ from apomdp.experiments.grid import (
 from apomdp.experiments.metrics import METRICS
 from apomdp.experiments.runner import ConditionResult
 from apomdp.formats.files import TEMPORARY_GLOB, replace_atomically
+from apomdp.formats.locks import LockHeld, hold
 
 FloatArray = NDArray[np.float64]
 
@@ -245,13 +246,6 @@ def _parquet_bytes(table: Any) -> bytes:
     return bytes(sink.getvalue().to_pybytes())
 
 
-def _holder(lock: Path) -> str:
-    """`` (pid N)``: the process holding the folder's lock, as it wrote it (``""``: unknown)."""
-    with contextlib.suppress(OSError, ValueError):
-        return f" (pid {int(lock.read_text().strip())})"
-    return ""
-
-
 class ResultStore:
     """A results directory (see the module docstring), implementing the grid's result sink.
 
@@ -289,18 +283,13 @@ class ResultStore:
     # ------------------------------------------------------------------ lock
     def __enter__(self) -> ResultStore:
         self.root.mkdir(parents=True, exist_ok=True)
-        path = self.root / LOCK
-        lock = FileLock(path, timeout=0, thread_local=False)
         try:
-            lock.acquire()
-        except Timeout:
-            why = f"{self.root} is in use by another run{_holder(path)}"
+            self._lock = hold(self.root / LOCK)
+        except LockHeld as e:
+            why = f"{self.root} is in use by another run{e.suffix()}"
             raise ValidationError("out", why) from None
         except OSError as e:
             raise ValidationError("out", f"cannot lock {self.root}: {e.strerror or e}") from None
-        with contextlib.suppress(OSError):  # who holds it, for the message of a second run
-            path.write_text(str(os.getpid()))
-        self._lock = lock
         self._clean_temporaries()
         return self
 

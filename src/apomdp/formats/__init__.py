@@ -1,7 +1,8 @@
 """Files in and out: Cassandra's ``.pomdp`` format (read, written, checked against its limits)
 and the package's one way of reading user files and writing outputs atomically
 (:mod:`~apomdp.formats.files`), TOML with line numbers in its errors
-(:mod:`~apomdp.formats.toml_file`).
+(:mod:`~apomdp.formats.toml_file`), and the exclusive file locks of a results folder and a
+session database (:mod:`~apomdp.formats.locks`).
 """
 
 from __future__ import annotations
@@ -18,11 +19,14 @@ if TYPE_CHECKING:  # the names, for type checkers; at run time they load on firs
         write_bytes_atomic,
         write_text_atomic,
     )
+    from apomdp.formats.locks import LockHeld, hold
     from apomdp.formats.pomdp_file import PomdpFile, parse_pomdp, read_pomdp, write_pomdp
     from apomdp.formats.toml_file import parse_toml
 
 #: Where each public name lives (imported on first use).
 _NAMES = {
+    "LockHeld": "apomdp.formats.locks",
+    "hold": "apomdp.formats.locks",
     "PomdpFile": "apomdp.formats.pomdp_file",
     "check_output_dir": "apomdp.formats.files",
     "check_output_file": "apomdp.formats.files",
@@ -37,9 +41,11 @@ _NAMES = {
 }
 
 __all__ = [
+    "LockHeld",
     "PomdpFile",
     "check_output_dir",
     "check_output_file",
+    "hold",
     "parse_pomdp",
     "parse_toml",
     "read_pomdp",

@@ -115,9 +115,7 @@ def open_input(path: str | os.PathLike[str], wait: float | None = None) -> Binar
             if first:
                 break
             if time.monotonic() >= deadline:
-                raise OSError(
-                    errno.EPIPE, f"a named pipe no writer connected to within {wait:g} s"
-                )
+                raise OSError(errno.EPIPE, f"a named pipe no writer connected to within {wait:g} s")
             time.sleep(0.02)
         os.set_blocking(fd, True)
         return io.BufferedReader(_Prefixed(first, fd))

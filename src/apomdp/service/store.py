@@ -49,8 +49,9 @@ from contextlib import contextmanager, suppress
 from pathlib import Path
 from typing import Any
 
-from filelock import FileLock, Timeout
+from filelock import FileLock
 
+from apomdp.formats.locks import LockHeld, hold
 from apomdp.service.checkpointer import WalCheckpointer
 from apomdp.service.errors import StoreError
 from apomdp.service.store_rows import (
@@ -97,6 +98,7 @@ __all__ = [
 
 #: File name of the default database inside the user data directory.
 DEFAULT_DB_NAME = "sessions.sqlite3"
+
 
 def default_db_path() -> Path:
     """``<user data dir>/apomdp/sessions.sqlite3`` (via :func:`platformdirs.user_data_dir`)."""
@@ -220,17 +222,15 @@ class Store:
         """
         if self.path == ":memory:" or self._writer is not None:
             return
-        lock = FileLock(f"{self.path}.lock", timeout=0, thread_local=False)
         try:
-            lock.acquire()
-        except Timeout:
+            self._writer = hold(f"{self.path}.lock")
+        except LockHeld as e:
             raise StoreError(
-                f"db: {self.path} is in use by another apomdp service; stop it first, or "
-                "give this one another --db"
+                f"db: {self.path} is in use by another apomdp service{e.suffix()}; stop it "
+                "first, or give this one another --db"
             ) from None
         except OSError as e:
             raise StoreError(f"db: cannot lock {self.path}.lock: {e.strerror or e}") from None
-        self._writer = lock
 
     @classmethod
     def existing(cls, path: str | Path) -> Store:
