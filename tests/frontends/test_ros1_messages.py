@@ -14,6 +14,7 @@ import pytest
 from apomdp.errors import ValidationError
 from apomdp.frontends.ros1 import NodeNames, decision_fields, model_fields
 from apomdp.recordings.mcap import DECISION_MSG, MODEL_MSG
+from apomdp.service.errors import Conflict
 from apomdp.service.sessions import SessionService
 from apomdp.service.store import Store
 
@@ -149,7 +150,7 @@ def test_caller_chosen_session_ids_are_checked_and_unique(tmp_path: Path) -> Non
     service = SessionService(Store(tmp_path / "db.sqlite3"))
     try:
         service.create({"scenario": "real"}, session_id="robot.1")
-        with pytest.raises(ValidationError, match=r"^session: 'robot\.1' exists already$"):
+        with pytest.raises(Conflict, match=r"^session: 'robot\.1' exists already$"):
             service.create({"scenario": "real"}, session_id="robot.1")
         with pytest.raises(ValidationError, match="must be 1 to 64 letters"):
             service.create({"scenario": "real"}, session_id="no spaces")

@@ -1,6 +1,7 @@
 import os
 import subprocess
 import sys
+import threading
 
 import pytest
 from fastapi.testclient import TestClient
@@ -301,7 +302,7 @@ _BARE = {"401", "404", "409", "413", "415", "503"}
 #: (path, method) -> operation id, tag, and the statuses it documents (each it can answer).
 OPERATIONS = {
     ("/v1/sessions", "post"): (
-        "createSession", "sessions", {"201", "400", "401", "413", "415", "422", "429", "503"}
+        "createSession", "sessions", {"201", "400", "401", "409", "413", "415", "422", "429", "503"}
     ),
     ("/v1/sessions", "get"): ("listSessions", "sessions", {"200", "401", "503"}),
     ("/v1/sessions/{session_id}/step", "post"): (
@@ -571,3 +572,29 @@ def test_health_while_shutting_down_is_503(tmp_path):
     r = http.get("/v1/health")
     assert r.status_code == 503 and r.json() == {"detail": "service: shutting down"}
     assert r.headers["retry-after"] == "1"
+
+
+def _race(http: TestClient, sid: str, n: int = 4) -> list[tuple[int, str | None]]:
+    """``n`` creates of session ``sid`` let go at once; their statuses and details."""
+    replies: list[tuple[int, str | None]] = []
+    start = threading.Barrier(n)
+
+    def create() -> None:
+        start.wait()
+        r = http.post("/v1/sessions", json={"scenario": "reduced", "id": sid})
+        replies.append((r.status_code, r.json().get("detail")))
+
+    threads = [threading.Thread(target=create) for _ in range(n)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    return sorted(replies, key=str)
+
+
+def test_racing_creates_of_one_id_give_one_session_and_409s(service):
+    http = TestClient(create_app(service), base_url="http://localhost")
+    for k in range(10):
+        taken = (409, f"session: 'alice{k}' exists already")
+        assert _race(http, f"alice{k}") == sorted([(201, None), taken, taken, taken], key=str)
+    assert sorted(service.store.session_ids()) == sorted(f"alice{k}" for k in range(10))

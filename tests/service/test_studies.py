@@ -187,7 +187,7 @@ def test_any_session_can_be_created_under_a_name_of_the_callers_choosing(service
     r = http.post("/v1/sessions", json={"scenario": "real", "id": "alice"})
     assert r.status_code == 201 and r.json() == {"id": "alice"}
     taken = http.post("/v1/sessions", json={"scenario": "real", "id": "alice"})
-    assert taken.status_code == 422
+    assert taken.status_code == 409
     assert taken.json() == {"detail": "session: 'alice' exists already"}
     bad = http.post("/v1/sessions", json={"scenario": "real", "id": "a b"})
     assert bad.status_code == 422 and bad.json()["detail"].startswith("session: must be 1 to 64")

@@ -9,12 +9,13 @@ A session may join a population, whose sessions its prior is fit from when it is
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import os
 import threading
 import time
 import uuid
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
@@ -167,6 +168,7 @@ class SessionService:
         self._executor = ThreadPoolExecutor(threads, thread_name_prefix="apomdp-plan")
         self._sessions: dict[str, Session] = {}
         self._lock = threading.Lock()
+        self._creating = threading.Lock()  # (see creating)
         self._closed = False
         self._restoring: tuple[int, int] | None = None
         self.restore_errors: dict[str, str] = {}
@@ -263,8 +265,9 @@ class SessionService:
         Raises
         ------
         ValidationError
-            Naming the offending field, or ``session`` if ``session_id`` is taken (nothing
-            is recorded then).
+            Naming the offending field (nothing is recorded then).
+        Conflict
+            Naming ``session``, if ``session_id`` is taken (also by a create racing this one).
 
         Notes
         -----
@@ -273,10 +276,33 @@ class SessionService:
         one transaction; the kind left out is recorded as ``mixture``.
         """
         new = self.prepare(config, session_id)
-        with self.store.transaction("create the session") as db:
-            insert_session(db, new.row)
-        self.add([new])
+        with self.creating([new.session.id]):
+            with self.store.transaction("create the session") as db:
+                insert_session(db, new.row)
+            self.add([new])
         return new.session.id
+
+    @contextlib.contextmanager
+    def creating(self, ids: Iterable[str]) -> Iterator[None]:
+        """Record and :meth:`add` prepared sessions ``ids`` inside this: one creation at a
+        time, with the ids checked free first, so two racing creates of one id give one
+        session and one :class:`~apomdp.service.errors.Conflict`, never a storage error.
+
+        Raises
+        ------
+        Conflict
+            Naming ``session``, if one of ``ids`` is taken.
+        """
+        with self._creating:
+            with self._lock:
+                for sid in ids:
+                    self._check_free(sid)
+            yield
+
+    def _check_free(self, session_id: str) -> None:
+        """(lock held) Refuse an id that a served or stored session has."""
+        if session_id in self._sessions or session_id in self.store.session_ids():
+            raise Conflict("session", f"{session_id!r} exists already")
 
     def prepare(
         self,
@@ -304,10 +330,8 @@ class SessionService:
             self._check_ready()
             if len(self._sessions) >= self.max_sessions:
                 raise LimitExceeded(f"sessions: at most {self.max_sessions} sessions at once")
-            if session_id is not None and (
-                session_id in self._sessions or session_id in self.store.session_ids()
-            ):
-                raise ValidationError("session", f"{session_id!r} exists already")
+            if session_id is not None:
+                self._check_free(session_id)
         sid = session_id if session_id is not None else uuid.uuid4().hex
         membership, prior = None, None
         if cfg.population is not None:

@@ -22,7 +22,8 @@ from __future__ import annotations
 
 import threading
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
+from contextlib import AbstractContextManager
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
@@ -78,6 +79,10 @@ class SessionHost(Protocol):
 
     def add(self, sessions: Sequence[NewLiveSession]) -> None:
         """Serve sessions whose rows are recorded."""
+        ...
+
+    def creating(self, ids: Iterable[str]) -> AbstractContextManager[None]:
+        """One creation at a time, ``ids`` checked free (:class:`Conflict` if one is taken)."""
         ...
 
 
@@ -372,11 +377,12 @@ class StudyRegistry:
                 sid = session_id_of(name, participant, k)
                 prepared.append(self._service.prepare(config, sid, self.binding(link)))
             record = StoredParticipant(participant, seq, slot, time.time(), replaces)
-            with self._service.store.transaction("enrol the participant") as db:
-                for new in prepared:
-                    insert_session(db, new.row)
-                insert_participant(db, name, record)
-            self._service.add(prepared)
+            with self._service.creating(p.session.id for p in prepared):
+                with self._service.store.transaction("enrol the participant") as db:
+                    for new in prepared:
+                        insert_session(db, new.row)
+                    insert_participant(db, name, record)
+                self._service.add(prepared)
             study.participants[participant] = _Participant(
                 record, conditions, tuple(p.session.id for p in prepared)
             )

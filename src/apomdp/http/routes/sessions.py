@@ -68,9 +68,9 @@ _CREATE_ERRORS = {
             "(starting with a letter or digit), got 'ward 3'",
             "population_prior": "population_prior: only applies to sessions in a population "
             "(give population)",
-            "id": "session: 'alice' exists already",
         },
     ),
+    409: ErrorDoc("A session of that id exists", {"id": "session: 'alice' exists already"}),
     503: ErrorDoc(
         ERROR_DOCS[503].description,
         {**not_ready(), "storage": "db: cannot create the session: disk full"},
@@ -125,7 +125,7 @@ router = APIRouter()
     status_code=201,
     response_model=CreatedResponse,
     responses={
-        **error_responses((400, 401, 413, 415, 422, 429, 503), _CREATE_ERRORS),
+        **error_responses((400, 401, 409, 413, 415, 422, 429, 503), _CREATE_ERRORS),
         201: {"links": SESSION_LINKS},
     },
     operation_id="createSession",
