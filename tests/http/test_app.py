@@ -280,14 +280,14 @@ def test_serve_option_errors_are_one_line(tmp_path, capsys):
     err = capsys.readouterr().err
     assert err == (
         "apomdp serve: error: host: refusing to serve on 10.1.2.3 (not a loopback address) "
-        "without a token; pass --token or set APOMDP_TOKEN\n"
+        "without a token; pass --token or --token-file, or set APOMDP_TOKEN\n"
     )
 
 
 def test_the_token_can_come_from_the_environment(monkeypatch):
     import argparse
 
-    from apomdp.cli.front_ends import token_of
+    from apomdp.cli.tokens import token_of
 
     monkeypatch.setenv("APOMDP_TOKEN", "from-env")
     assert token_of(argparse.Namespace(token=None)) == "from-env"

@@ -6,20 +6,12 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 from collections.abc import Mapping
 from typing import Any
 
 from apomdp.cli.options import renamed
+from apomdp.cli.tokens import add_token_options
 from apomdp.errors import ValidationError
-
-#: Environment variable holding the bearer token (when ``--token`` is not given).
-TOKEN_ENV = "APOMDP_TOKEN"
-
-
-def token_of(args: argparse.Namespace) -> str | None:
-    """The bearer token: ``--token``, else ``$APOMDP_TOKEN`` (``None``: none)."""
-    return args.token or os.environ.get(TOKEN_ENV) or None
 
 
 def _normal(value: Any) -> Any:
@@ -108,7 +100,8 @@ def remote_session(
 
 
 def add_front_end_options(p: argparse.ArgumentParser) -> None:
-    """``--url``, ``--token``, ``--study`` and ``--participant`` of ``interact`` and ``ros1``."""
+    """``--url``, ``--token`` (or ``--token-file``), ``--study`` and ``--participant`` of
+    ``interact`` and ``ros1``."""
     p.add_argument(
         "--url",
         default=None,
@@ -116,9 +109,7 @@ def add_front_end_options(p: argparse.ArgumentParser) -> None:
         "owns the store (the operator's console then sees it) (default: a store of this "
         "process, --db)",
     )
-    p.add_argument(
-        "--token", default=None, help=f"the service's bearer token (default: ${TOKEN_ENV})"
-    )
+    add_token_options(p, "the service's bearer token")
     p.add_argument(
         "--study",
         default=None,

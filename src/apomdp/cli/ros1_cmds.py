@@ -150,7 +150,8 @@ def _ros1_remote(
     args: argparse.Namespace, names: Any, config: dict[str, Any], given: set[str]
 ) -> None:
     """``ros1 --url``: the session lives on a running service."""
-    from apomdp.cli.front_ends import remote_session, token_of
+    from apomdp.cli.front_ends import remote_session
+    from apomdp.cli.tokens import token_of
     from apomdp.client import Client
     from apomdp.frontends.ports import RemotePort
 

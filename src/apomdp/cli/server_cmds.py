@@ -17,15 +17,10 @@ from typing import Any, NoReturn
 
 from apomdp.cli.argtypes import byte_size
 from apomdp.cli.argtypes import int_at_least as _int_at_least
-from apomdp.cli.front_ends import (
-    TOKEN_ENV,
-    add_front_end_options,
-    check_front_end,
-    remote_session,
-    token_of,
-)
+from apomdp.cli.front_ends import add_front_end_options, check_front_end, remote_session
 from apomdp.cli.options import add_options, renamed
 from apomdp.cli.simulate_cmds import add_run_options
+from apomdp.cli.tokens import add_token_options, token_of
 from apomdp.cli.verbs import summary
 from apomdp.config import registry
 from apomdp.config.fields import Surface
@@ -109,11 +104,9 @@ def add_serve_options(p: argparse.ArgumentParser) -> None:
         "--port", type=_port, default=8000, help="TCP port; 0 picks a free one (default: 8000)"
     )
     add_db_option(p)
-    p.add_argument(
-        "--token",
-        default=None,
-        help=f"require 'Authorization: Bearer TOKEN' on every request (default: ${TOKEN_ENV}); "
-        "mandatory on a non-loopback host",
+    add_token_options(
+        p,
+        "require 'Authorization: Bearer TOKEN' on every request; mandatory on a non-loopback host",
     )
     p.add_argument(
         "--allowed-host",
@@ -415,7 +408,7 @@ def register(subparsers: Any) -> None:
     p.add_argument(
         "--url", required=True, help="server base URL, e.g. http://127.0.0.1:8000 (required)"
     )
-    p.add_argument("--token", default=None, help=f"bearer token (default: ${TOKEN_ENV})")
+    add_token_options(p, "bearer token")
     p.add_argument(
         "--background",
         action="store_true",

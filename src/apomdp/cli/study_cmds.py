@@ -27,7 +27,7 @@ from pathlib import Path
 from typing import Any
 
 from apomdp.cli.argtypes import int_at_least, int_in
-from apomdp.cli.front_ends import TOKEN_ENV, token_of
+from apomdp.cli.tokens import add_token_options, token_of
 from apomdp.cli.verbs import summary
 from apomdp.errors import ValidationError
 
@@ -282,7 +282,7 @@ def _url(p: argparse.ArgumentParser, required: bool) -> None:
         help="the running service, e.g. http://127.0.0.1:8000"
         + (" (required)" if required else ""),
     )
-    p.add_argument("--token", default=None, help=f"its bearer token (default: ${TOKEN_ENV})")
+    add_token_options(p, "its bearer token")
 
 
 def _read_source(p: argparse.ArgumentParser) -> None:

@@ -40,7 +40,7 @@ def check_exposure(host: str, token: str | None) -> None:
         raise ValidationError(
             "host",
             f"refusing to serve on {host} (not a loopback address) without a token; "
-            "pass --token or set APOMDP_TOKEN",
+            "pass --token or --token-file, or set APOMDP_TOKEN",
         )
 
 
