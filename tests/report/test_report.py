@@ -197,3 +197,29 @@ def test_the_package_imports_without_the_optional_extras():
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout == "ok\n"
+
+
+def test_a_dollar_in_a_grid_or_scenario_name_is_shown_not_parsed_as_a_formula(tmp_path):
+    scenario = tmp_path / "dollars.toml"
+    scenario.write_text(
+        'name = "a $x^$ robot"\nactions = ["up", "down"]\n[variables]\nlevel = 3\n'
+        '[[values]]\nexpression = "level"\n'
+    )
+    spec_text = f"""
+name = "cost $\\frac{{$ study"
+seed = 1
+[[grid]]
+name = "a $x^$ grid"
+scenario = "{scenario}"
+reward = ["svr", "isvr"]
+trials = 2
+iterations = 5
+"""
+    spec = parse_spec(spec_text, str(tmp_path / "spec.toml"))
+    out = tmp_path / "out"
+    with LocalRunner(1) as runner, ResultStore(out, {"spec": spec.info()}) as store:
+        run_grid(spec.entries, runner, store)
+    files = build_report(out)  # mathtext would fail on "$x^$" and "$\frac{$"
+    assert len(files.figures) >= 3 and all(f.path.stat().st_size > 1000 for f in files.figures)
+    assert any("a $x^$ robot" in f.title for f in files.figures)
+    assert "a $x^$ grid" in (out / "index.html").read_text()

@@ -8,9 +8,10 @@ through its object-oriented API with the Agg canvas, so no global backend state 
 
 from __future__ import annotations
 
+import contextlib
 import io
 import textwrap
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
@@ -65,9 +66,25 @@ def _mpl() -> tuple[Any, Any]:
     return Figure, FigureCanvasAgg
 
 
+@contextlib.contextmanager
+def literal_text(fig: Figure) -> Iterator[None]:
+    """Save ``fig`` inside this: every text shows as written, without mathtext, so that a
+    ``$`` in a scenario, grid or condition name is a dollar sign, not a formula that fails to
+    parse and breaks the figure (none of the package's own labels uses mathtext). Texts made
+    while drawing (tick labels) take the setting too."""
+    import matplotlib
+    from matplotlib.text import Text
+
+    for text in fig.findobj(Text):
+        text.set_parse_math(False)
+    with matplotlib.rc_context({"text.parse_math": False}):
+        yield
+
+
 def _png(fig: Figure) -> bytes:
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=100, metadata={"Software": None})
+    with literal_text(fig):
+        fig.savefig(buf, format="png", dpi=100, metadata={"Software": None})
     return buf.getvalue()
 
 

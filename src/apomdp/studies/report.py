@@ -48,6 +48,7 @@ from apomdp.report.figures import (
     slug,
 )
 from apomdp.report.html import _CSS, _dl, _e, _table
+from apomdp.report.style import literal_text
 from apomdp.rewards.state_value import StateValueFamily
 from apomdp.studies.analysis import (
     ComparisonRow,
@@ -89,12 +90,13 @@ def _png_pdf(fig: Any) -> tuple[bytes, bytes]:
     out = []
     for fmt in ("png", "pdf"):
         buf = io.BytesIO()
-        fig.savefig(
-            buf,
-            format=fmt,
-            dpi=100,
-            metadata={"Creator": None} if fmt == "pdf" else {"Software": None},
-        )
+        with literal_text(fig):
+            fig.savefig(
+                buf,
+                format=fmt,
+                dpi=100,
+                metadata={"Creator": None} if fmt == "pdf" else {"Software": None},
+            )
         out.append(buf.getvalue())
     return out[0], out[1]
 
