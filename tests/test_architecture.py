@@ -18,7 +18,7 @@ SRC = Path(__file__).resolve().parents[1] / "src" / "apomdp"
 
 #: Layers, lowest first (docs/design.md §2). A module may import its own layer and those below.
 LAYERS = (
-    ("apomdp.errors", "apomdp.srv", "apomdp.msg"),  # srv, msg: generated ROS 1 messages
+    ("apomdp.errors", "apomdp.text", "apomdp.srv", "apomdp.msg"),  # srv, msg: ROS 1 messages
     ("apomdp.problem",),
     ("apomdp.learning", "apomdp.beliefs"),
     ("apomdp.priors", "apomdp.rewards"),

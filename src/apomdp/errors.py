@@ -18,11 +18,20 @@ from collections.abc import Iterable
 _UNPRINTABLE = re.compile("[\x00-\x08\x0a-\x1f\x7f-\x9f\u2028\u2029]")
 
 
-def one_line(text: str) -> str:
-    """``text`` with line breaks and other control characters escaped (``\\n``, ``\\x00``)."""
+#: Longest message (and field name) an error carries, in characters: a longer one, quoting a
+#: huge input, is cut (the start says what is wrong).
+MAX_MESSAGE = 1000
+
+
+def one_line(text: str, limit: int = MAX_MESSAGE) -> str:
+    """``text`` with line breaks and other control characters escaped (``\\n``, ``\\x00``),
+    at most ``limit`` characters (cut with ``...``)."""
+    if len(text) > limit:
+        text = text[: limit - 3] + "..."
     if text.isprintable():
         return text
-    return _UNPRINTABLE.sub(lambda m: repr(m.group())[1:-1], text)
+    out = _UNPRINTABLE.sub(lambda m: repr(m.group())[1:-1], text)
+    return out if len(out) <= limit else out[: limit - 3] + "..."
 
 
 def did_you_mean(word: object, candidates: Iterable[str]) -> str:
@@ -53,7 +62,7 @@ class ValidationError(ApomdpError, ValueError):
     """
 
     def __init__(self, field: str, message: str) -> None:
-        self.field = one_line(field)
+        self.field = one_line(field, 200)
         self.message = one_line(message)
         super().__init__(f"{self.field}: {self.message}" if self.field else self.message)
 

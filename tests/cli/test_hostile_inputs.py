@@ -387,3 +387,37 @@ def test_a_named_pipe_with_a_writer_is_read(tmp_path, capsys):
     assert code == 0, err
     info = json.loads(out)
     assert (info["states"], info["actions"], info["observations"]) == (2, 1, 1)
+
+
+_ESCAPES = """name = "robot"
+actions = ["up", "down"]
+[variables]
+level = ["low", "mid\\u001b]0;pwned\\u0007", "high"]
+[[values]]
+expression = "level"
+"""
+
+
+@pytest.mark.parametrize("verb", ["scenario", "interact"])
+def test_terminal_escapes_in_a_scenario_file_never_reach_the_terminal(
+    tmp_path, capsys, monkeypatch, verb
+):
+    path = tmp_path / "esc.toml"
+    path.write_text(_ESCAPES)
+    monkeypatch.setattr("sys.stdin", open("/dev/null"))  # noqa: SIM115
+    args = [verb, str(path)] if verb == "scenario" else [verb, "--scenario", str(path)]
+    if verb == "interact":
+        args += ["--db", str(tmp_path / "s.db")]
+    assert main(args) == 2
+    out, err = capsys.readouterr()
+    assert "\x1b" not in out + err and "\x07" not in out + err
+    assert err.count("\n") == 1 and "'mid\\x1b]0;pwned\\x07' is not a valid level label" in err
+
+
+def test_what_interact_prints_is_escaped(capsys):
+    from apomdp.frontends.interact import _stdout
+
+    _stdout("robot: up\x1b]0;pwned\x07 (user at \u202ex)\nsecond line")
+    assert (
+        capsys.readouterr().out == "robot: up\\x1b]0;pwned\\x07 (user at \\u202ex)\nsecond line\n"
+    )

@@ -119,11 +119,12 @@ def test_deep_nesting_is_invalid_toml_naming_the_line(tmp_path, opening):
 
 def test_brackets_in_strings_and_comments_do_not_nest(tmp_path):
     deep = "[" * (MAX_TOML_NESTING + 1)
-    text = f'name = "{deep}"\n# {deep}\ndescription = """\n{deep}\n"""\n' + GOOD
+    name = "[" * 64  # the longest name
+    text = f'name = "{name}"\n# {deep}\ndescription = """\n{deep}\n"""\n' + GOOD
     path = tmp_path / "s.toml"
     path.write_text(text)
     sc = load_scenario(str(path))
-    assert sc.name == deep and sc.n_states == 3
+    assert sc.name == name and sc.description.strip() == deep and sc.n_states == 3
 
 
 def test_a_file_over_the_size_limit_is_refused(tmp_path):

@@ -172,9 +172,9 @@ def test_operator_routes_validate_and_answer_the_state(service):
     assert r.json()["event"]["detail"] == {"text": "robot fell silent"}
     bad = http.post(f"/v1/sessions/{sid}/annotations", json={"text": "x\u0007y"})
     assert bad.status_code == 422
-    assert bad.json() == {"detail": "text: must not hold control characters"}
+    assert bad.json() == {"detail": "text: must not hold control characters; character 2 is U+0007"}
     long = http.post(f"/v1/sessions/{sid}/annotations", json={"text": "x" * 2001})
-    assert long.json() == {"detail": "text: must be at most 2000 characters, got 2001"}
+    assert long.json() == {"detail": "text: must be at most 2,000 characters, got 2,001"}
     unknown = http.post(f"/v1/sessions/{sid}/override", json={"action": "dance"})
     assert unknown.status_code == 422 and unknown.json()["detail"].startswith(
         "action: unknown action 'dance'"

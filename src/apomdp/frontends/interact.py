@@ -30,6 +30,7 @@ from apomdp.problem.spaces import StateSpace
 from apomdp.service.errors import Conflict
 from apomdp.service.sessions import SessionService
 from apomdp.service.views import SessionPopulation
+from apomdp.text import shown
 
 Reader = Callable[[str], str]
 Writer = Callable[[str], None]
@@ -43,7 +44,9 @@ UNDO: tuple[int, ...] = ()
 
 
 def _stdout(line: str) -> None:
-    sys.stdout.write(line + "\n")
+    """Print ``line`` on the terminal, escaping what could drive it (names a remote service sent
+    come through here: :func:`apomdp.text.shown`)."""
+    sys.stdout.write("\n".join(shown(part) for part in line.split("\n")) + "\n")
     sys.stdout.flush()
 
 

@@ -24,12 +24,15 @@ import numpy as np
 from numpy.typing import NDArray
 
 from apomdp.errors import ValidationError
+from apomdp.text import check_text
 
-_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+#: A variable or action name: an identifier of at most 64 characters.
+_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]{0,63}")
 #: A level label: 1 to 40 characters, no surrounding blanks, no quote or control character,
 #: and not a number (a number is a level).
-_LABEL = re.compile(r"^[^\s\"'\x00-\x1f](?:[^\"'\x00-\x1f]{0,38}[^\s\"'\x00-\x1f])?$")
-_NUMBER = re.compile(r"^[+-]?(\d+(\.\d*)?|\.\d+)([eE][+-]?\d+)?$")
+_EDGE = r"[^\s\"'\x00-\x1f\x7f-\x9f]"
+_LABEL = re.compile(rf"{_EDGE}(?:[^\"'\x00-\x1f\x7f-\x9f]{{0,38}}{_EDGE})?")
+_NUMBER = re.compile(r"[+-]?(\d+(\.\d*)?|\.\d+)([eE][+-]?\d+)?")
 
 Labels = tuple[tuple[str, ...] | None, ...]
 
@@ -41,10 +44,12 @@ def _check_names(names: Sequence[str], what: str) -> tuple[str, ...]:
         raise ValidationError(what, "at least one name is required")
     out = tuple(names)
     for n in out:
-        if not isinstance(n, str) or not _NAME.match(n):
+        if not isinstance(n, str) or not _NAME.fullmatch(n):
+            shown = repr(n) if len(repr(n)) <= 70 else repr(n)[:66] + "..."
             raise ValidationError(
                 what,
-                f"{n!r} is not a valid name (letters, digits and '_', not starting with a digit)",
+                f"{shown} is not a valid name (1 to 64 letters, digits and '_', not starting "
+                "with a digit)",
             )
     seen: set[str] = set()
     for n in out:
@@ -52,6 +57,18 @@ def _check_names(names: Sequence[str], what: str) -> tuple[str, ...]:
             raise ValidationError(what, f"duplicate name {n!r}")
         seen.add(n)
     return out
+
+
+def _is_label(x: object) -> bool:
+    """Whether ``x`` can be a level label (see :data:`_LABEL`; no control character or lone
+    surrogate either)."""
+    if not isinstance(x, str) or not _LABEL.fullmatch(x) or _NUMBER.fullmatch(x):
+        return False
+    try:
+        check_text(x, "label", 40)
+    except ValidationError:
+        return False
+    return True
 
 
 @dataclass(frozen=True)
@@ -141,10 +158,11 @@ class StateSpace:
                 raise ValidationError(f"variables.{name}", f"{len(ls)} labels given for {n} levels")
             seen: set[str] = set()
             for x in ls:
-                if not isinstance(x, str) or not _LABEL.match(x) or _NUMBER.match(x):
+                if not _is_label(x):
+                    shown = repr(x) if len(repr(x)) <= 50 else repr(x)[:46] + "..."
                     raise ValidationError(
                         f"variables.{name}",
-                        f"{x!r} is not a valid level label (1 to 40 characters, no quotes, "
+                        f"{shown} is not a valid level label (1 to 40 characters, no quotes, "
                         "no leading or trailing blank, not a number)",
                     )
                 if x in seen:
@@ -298,7 +316,7 @@ class StateSpace:
         known = f"(variables: {', '.join(self.variables)})"
         for key in state:
             if key not in self.variables:
-                if isinstance(key, str) and _NAME.match(key) and len(key) <= 64:
+                if isinstance(key, str) and _NAME.fullmatch(key):
                     raise ValidationError(f"{field_name}.{key}", f"unknown variable {known}")
                 shown = repr(key) if len(repr(key)) <= 40 else repr(key)[:37] + "..."
                 raise ValidationError(field_name, f"unknown variable {shown} {known}")

@@ -16,6 +16,7 @@ from apomdp.problem.spaces import ActionSpace, StateSpace
 from apomdp.problem.values import ValueFunction
 from apomdp.scenarios.catalog import BUILTIN, builtin
 from apomdp.scenarios.scenario import Scenario
+from apomdp.text import MAX_NAME, MAX_TEXT, check_text
 
 #: Most flat states a scenario file may declare (the product of its variables' levels; the
 #: largest built-in has 243): one action's dense model then fits in 2 GiB. What a run or a
@@ -42,6 +43,14 @@ def _shown(value: object) -> str:
 def _require(cond: bool, field: str, message: str) -> None:
     if not cond:
         raise ParseError(field, message)
+
+
+def _text(value: object, field: str, max_chars: int, multiline: bool = False) -> None:
+    """A name or a text the scenario stores (:func:`~apomdp.text.check_text`)."""
+    try:
+        check_text(value, field, max_chars, multiline=multiline)
+    except ValidationError as e:
+        raise ParseError(e.field, e.message) from None
 
 
 def _weight_ok(w: object) -> bool:
@@ -99,8 +108,10 @@ def scenario_from_mapping(data: Mapping[str, Any], source: str = "scenario") -> 
     )
     name = data.get("name", "custom")
     _require(isinstance(name, str) and bool(name), f"{source}.name", "must be a non-empty string")
+    _text(name, f"{source}.name", MAX_NAME)
     desc = data.get("description", "")
     _require(isinstance(desc, str), f"{source}.description", "must be a string")
+    _text(desc, f"{source}.description", MAX_TEXT, multiline=True)
 
     variables = data.get("variables")
     _require(

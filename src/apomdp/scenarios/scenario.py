@@ -18,6 +18,7 @@ from apomdp.errors import ValidationError
 from apomdp.problem.spaces import ActionSpace, StateSpace
 from apomdp.problem.transitions import check_stochastic
 from apomdp.problem.values import ValueFunction
+from apomdp.text import MAX_NAME, MAX_TEXT, check_text
 
 FloatArray = NDArray[np.float64]
 
@@ -69,6 +70,8 @@ class Scenario:
     effects: tuple[tuple[int, ...], ...] | None = None
 
     def __post_init__(self) -> None:
+        check_text(self.name, "name", MAX_NAME)
+        check_text(self.description, "description", MAX_TEXT, multiline=True)
         s, a = self.space.n_states, self.actions.n_actions
         if (self.rewards is None) != (self.dynamics is None):
             raise ValidationError("rewards", "a benchmark MDP needs both rewards and dynamics")

@@ -31,6 +31,8 @@ from dataclasses import dataclass, field
 
 from apomdp.errors import ValidationError
 from apomdp.service.store import EventRow
+from apomdp.text import MAX_TEXT
+from apomdp.text import check_text as checked_text
 
 #: The event kinds, in the order of the table above.
 KINDS = (
@@ -38,13 +40,11 @@ KINDS = (
     "finish",
 )  # fmt: skip
 
-#: Longest annotation, exclusion or finishing reason (characters).
-MAX_TEXT = 2_000
-
 
 def check_text(value: object, field_name: str) -> str:
-    """Free text an operator typed: 1 to :data:`MAX_TEXT` printable characters (line breaks and
-    tabs allowed), valid Unicode.
+    """Free text an operator typed: 1 to :data:`~apomdp.text.MAX_TEXT` characters (line
+    breaks and tabs allowed), valid Unicode, no control character
+    (:func:`apomdp.text.check_text`).
 
     Raises
     ------
@@ -53,17 +53,7 @@ def check_text(value: object, field_name: str) -> str:
     """
     if not isinstance(value, str) or not value.strip():
         raise ValidationError(field_name, "must be non-empty text")
-    if len(value) > MAX_TEXT:
-        raise ValidationError(
-            field_name, f"must be at most {MAX_TEXT} characters, got {len(value)}"
-        )
-    try:
-        value.encode("utf-8")
-    except UnicodeEncodeError:
-        raise ValidationError(field_name, "must be valid Unicode (no lone surrogates)") from None
-    if not value.replace("\n", " ").replace("\t", " ").isprintable():
-        raise ValidationError(field_name, "must not hold control characters")
-    return value
+    return checked_text(value, field_name, MAX_TEXT, multiline=True)
 
 
 @dataclass

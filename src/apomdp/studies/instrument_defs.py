@@ -15,6 +15,7 @@ from dataclasses import dataclass, replace
 from typing import Any
 
 from apomdp.errors import ValidationError, did_you_mean
+from apomdp.text import check_text
 
 #: Item and scale ids (also CSV column names).
 ID_PATTERN = re.compile(r"[A-Za-z][A-Za-z0-9_]{0,63}")
@@ -166,6 +167,7 @@ def _check_anchors(
             raise ValidationError(
                 f"{where}.{item}", f"must be a text of 1 to {MAX_ANCHOR} characters"
             )
+        check_text(text, f"{where}.{item}", MAX_ANCHOR)
         seen.add(item)
 
 

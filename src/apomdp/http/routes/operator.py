@@ -44,7 +44,7 @@ _CONFLICTS = {
     422: ErrorDoc(
         "A field is missing, unknown, of the wrong type or out of range",
         {
-            "text": "text: must be at most 2000 characters, got 2400",
+            "text": "text: must be at most 2,000 characters, got 2,400",
             "action": "action: unknown action 'dance' (known: ask_question, move_forward)",
         },
     ),
