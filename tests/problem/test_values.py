@@ -2,8 +2,15 @@ import numpy as np
 import pytest
 
 from apomdp.errors import ParseError, ValidationError
+from apomdp.problem.expressions import MAX_EXPRESSION_LENGTH
 from apomdp.problem.spaces import StateSpace
-from apomdp.problem.values import ValueFunction, normalized_weights, parse_linear_form
+from apomdp.problem.values import (
+    MAX_VALUE_FUNCTIONS,
+    ValueFunction,
+    ValueTables,
+    normalized_weights,
+    parse_linear_form,
+)
 
 SPACE = StateSpace(("satisfaction", "volume", "health"), (3, 3, 3))
 
@@ -155,3 +162,30 @@ def test_normalized_weights():
         normalized_weights([0, 0])
     with pytest.raises(ValidationError):
         normalized_weights([-1, 2])
+
+
+@pytest.mark.parametrize(
+    "text",
+    ["١٠*satisfaction", "10*satisfaction + ٣", "１０*satisfaction", "10*satisfaction ⁵", "²"],
+)
+def test_numbers_in_expressions_are_ascii_digits_only(text):
+    space = StateSpace.from_mapping({"satisfaction": 3})
+    with pytest.raises(ParseError, match=r"^values: unexpected character"):
+        ValueFunction.from_expression(space, text)
+
+
+def test_the_linear_form_obeys_the_expression_length_limit():
+    space = StateSpace.from_mapping({"satisfaction": 3})
+    at_limit = "+".join(["1"] * (MAX_EXPRESSION_LENGTH // 2 - 1)) + "+00"
+    assert len(at_limit) == MAX_EXPRESSION_LENGTH
+    assert ValueFunction.from_expression(space, at_limit).values.tolist() == [4999.0] * 3
+    with pytest.raises(ParseError, match=r"^values: expression is 10,002 characters long"):
+        parse_linear_form(at_limit + "+1", space.variables)
+    with pytest.raises(ParseError, match=r"^values: expression is 10,002 characters long"):
+        ValueFunction.from_expression(space, at_limit + "+1")
+
+
+def test_at_most_64_value_functions():
+    ValueTables(((1.0, 2.0),) * MAX_VALUE_FUNCTIONS, (1.0,) * MAX_VALUE_FUNCTIONS)
+    with pytest.raises(ValidationError, match=r"^values.functions: at most 64 value functions"):
+        ValueTables(((1.0, 2.0),) * 65, (1.0,) * 65)

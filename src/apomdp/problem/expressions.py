@@ -265,6 +265,20 @@ def parse_expression(text: str, space: StateSpace, field: str = "values") -> Exp
     >>> parse_expression('10*(distance == "ok") + satisfaction', space).evaluate().tolist()
     [1.0, 11.0, 1.0, 2.0, 12.0, 2.0, 3.0, 13.0, 3.0]
     """
+    check_expression_text(text, field)
+    return Expression(text, space, field, _Parser(text, space, field).parse())
+
+
+def check_expression_text(text: object, field: str = "values") -> str:
+    """``text`` if it can be an expression: a non-empty string of at most
+    :data:`MAX_EXPRESSION_LENGTH` characters (the one limit of every expression form, linear
+    or not).
+
+    Raises
+    ------
+    ParseError
+        Naming ``field``.
+    """
     if not isinstance(text, str) or not text.strip():
         raise ParseError(field, "expression is empty")
     if len(text) > MAX_EXPRESSION_LENGTH:
@@ -272,7 +286,7 @@ def parse_expression(text: str, space: StateSpace, field: str = "values") -> Exp
             field,
             f"expression is {len(text):,} characters long (at most {MAX_EXPRESSION_LENGTH:,})",
         )
-    return Expression(text, space, field, _Parser(text, space, field).parse())
+    return text
 
 
 def evaluate_expression(text: str, space: StateSpace, field: str = "values") -> FloatArray:

@@ -18,14 +18,16 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from apomdp.errors import ParseError, ValidationError
-from apomdp.problem.expressions import parse_expression, quoted
+from apomdp.problem.expressions import check_expression_text, parse_expression, quoted
 from apomdp.problem.spaces import StateSpace
 
 FloatArray = NDArray[np.float64]
 
+#: A token of a linear form (ASCII only: ``\\d`` would read ``"١٠"`` as 10).
 _TOKEN = re.compile(
     r"\s*(?:(?P<num>\d+(?:\.\d*)?(?:[eE][+-]?\d+)?|\.\d+(?:[eE][+-]?\d+)?)"
-    r"|(?P<name>[A-Za-z_][A-Za-z0-9_]*)|(?P<op>[-+*]))"
+    r"|(?P<name>[A-Za-z_][A-Za-z0-9_]*)|(?P<op>[-+*]))",
+    re.ASCII,
 )
 
 
@@ -72,8 +74,7 @@ def parse_linear_form(
     ParseError
         On a syntax error or an unknown variable.
     """
-    if not isinstance(expr, str) or not expr.strip():
-        raise ParseError(field, "expression is empty")
+    check_expression_text(expr, field)
     tokens = _tokenize(expr, field)
     known = set(variables)
     const = 0.0
@@ -304,6 +305,10 @@ def _finite(value: Any, name: str) -> float:
     return float(value)
 
 
+#: Most value functions a session or a scenario may weigh (MSVR uses 3 in the paper).
+MAX_VALUE_FUNCTIONS = 64
+
+
 @dataclass(frozen=True)
 class ValueTables:
     """Explicit value functions ``V_k`` (one tuple of ``S`` numbers each) and weights ``w_k``.
@@ -319,6 +324,11 @@ class ValueTables:
         fns = self.functions
         if not isinstance(fns, tuple | list) or len(fns) == 0:
             raise ValidationError("values.functions", "must be a non-empty list of lists")
+        if len(fns) > MAX_VALUE_FUNCTIONS:
+            raise ValidationError(
+                "values.functions",
+                f"at most {MAX_VALUE_FUNCTIONS} value functions, got {len(fns):,}",
+            )
         out = []
         for i, f in enumerate(fns):
             if not isinstance(f, tuple | list) or len(f) == 0:

@@ -13,7 +13,7 @@ import numpy as np
 from apomdp.errors import ParseError, ValidationError, did_you_mean
 from apomdp.formats.toml_file import parse_toml, read_toml_text
 from apomdp.problem.spaces import ActionSpace, StateSpace
-from apomdp.problem.values import ValueFunction
+from apomdp.problem.values import MAX_VALUE_FUNCTIONS, ValueFunction
 from apomdp.scenarios.catalog import BUILTIN, builtin
 from apomdp.scenarios.scenario import Scenario
 from apomdp.text import MAX_NAME, MAX_TEXT, check_text
@@ -181,6 +181,11 @@ def scenario_from_mapping(data: Mapping[str, Any], source: str = "scenario") -> 
         isinstance(raw_values, list),
         f"{source}.values",
         "must be an expression or a list of [[values]] tables",
+    )
+    _require(
+        len(raw_values) <= MAX_VALUE_FUNCTIONS,
+        f"{source}.values",
+        f"at most {MAX_VALUE_FUNCTIONS} value functions, got {len(raw_values):,}",
     )
     functions: list[ValueFunction] = []
     weights: list[float] = []
