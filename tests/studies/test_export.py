@@ -125,3 +125,27 @@ def test_the_files_load_in_pandas_as_they_are(between_study, tmp_path: Path):
     assert (tmp_path / "out" / "study.toml").read_text() == data.spec.source
     answers = pd.read_csv(tmp_path / "out" / "answers_godspeed.csv")
     assert list(answers.columns) == ["participant", "order", *GODSPEED.items]
+
+
+@pytest.mark.parametrize("what", ["export", "report"])
+def test_a_study_export_or_report_replaces_only_its_own_files(between_study, tmp_path, what):
+    from apomdp.studies.export import write_export
+    from apomdp.studies.report import write_report
+
+    data, db = between_study
+    out = tmp_path / "out"
+    mine = out / ("steps.csv" if what == "export" else "index.html")
+    out.mkdir()
+    mine.write_text("the user's own file")
+
+    def write(force=False):
+        if what == "export":
+            return write_export(data, out, str(db), force=force)
+        return write_report(data, out, str(db), seed=1, force=force)
+
+    with pytest.raises(Exception, match="exists and was not written by apomdp"):
+        write()
+    assert sorted(p.name for p in out.iterdir()) == [mine.name]  # all or nothing
+    write(force=True)
+    assert mine.read_text() != "the user's own file"
+    write()  # its own files now: replaced without --force

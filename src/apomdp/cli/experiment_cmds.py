@@ -14,7 +14,6 @@ import argparse
 import os
 import sys
 import time
-from pathlib import Path
 from typing import Any
 
 from apomdp.cli.argtypes import int_at_least, int_in
@@ -27,6 +26,7 @@ from apomdp.errors import ValidationError
 from apomdp.experiments.grid import Outcome, display_label, run_grid
 from apomdp.experiments.runner import MAX_WORKERS
 from apomdp.formats.files import check_output_dir
+from apomdp.formats.owned import OwnedFolder
 
 DEFAULT_OUT = "apomdp-results"
 
@@ -68,15 +68,19 @@ def execute(spec: ExperimentSpec, args: argparse.Namespace, command: str) -> int
     """Run a spec into ``args.out`` (resumable), write the report, print a summary.
 
     ``args.out`` must be a folder, or a new folder in an existing one; it is checked before
-    anything runs (and created by the result store).
+    anything runs (with the report files in it that apomdp did not write: refused unless
+    ``--force``).
     """
     if args.trials is not None:
         spec = spec.with_trials(args.trials)
     if args.solver:
         spec = spec.select_solvers(args.solver)
-    out = check_output_dir(args.out, "--out")  # before any work; creates nothing
+    out = check_output_dir(args.out, "--out")  # before any work
+    from apomdp.report import report_folder
+
+    folder = report_folder(out, args.force, claim=False)  # a file it did not write: refused
     try:
-        return _execute(spec, args, command, out)
+        return _execute(spec, args, command, folder)
     except ConnectionError:  # a closed stdout (| head), a lost Ray cluster: not --out's
         raise
     except OSError as e:  # e.g. the disk filled up or the folder was removed during the run
@@ -84,7 +88,9 @@ def execute(spec: ExperimentSpec, args: argparse.Namespace, command: str) -> int
         raise ValidationError("--out", f"cannot write {where}: {e.strerror or e}") from None
 
 
-def _execute(spec: ExperimentSpec, args: argparse.Namespace, command: str, out: Path) -> int:
+def _execute(
+    spec: ExperimentSpec, args: argparse.Namespace, command: str, folder: OwnedFolder
+) -> int:
     from apomdp.experiments.results import ResultStore
     from apomdp.report import build_report
 
@@ -92,6 +98,8 @@ def _execute(spec: ExperimentSpec, args: argparse.Namespace, command: str, out: 
     outcomes: list[Outcome] = []
     runner = _make_runner(args)
     check_entries(spec, runner, command)
+    out = folder.root
+    folder.claim()  # the checks passed: what is in the folder now is not apomdp's
     with runner:
         run_info = {
             "spec": spec.info(),
@@ -116,7 +124,7 @@ def _execute(spec: ExperimentSpec, args: argparse.Namespace, command: str, out: 
                 )
                 raise
     run_seconds = time.perf_counter() - t0
-    report = build_report(out)
+    report = build_report(out, force=args.force)
     header = ["Condition", "R_c", "t_3 %", "top-value %", "H(T)"]
     versus = bool(report.groups)  # the oracle's columns only for specs with an oracle
     if versus:
@@ -176,7 +184,7 @@ def cmd_plot(args: argparse.Namespace) -> int:
 
     if not os.path.isdir(args.dir):
         raise ValidationError("DIR", f"not a directory: {args.dir}")
-    report = build_report(args.dir)
+    report = build_report(args.dir, force=args.force, field="DIR")
     n_done = sum(c.complete for c in report.run.conditions)
     print(f"{n_done} of {len(report.run.conditions)} conditions have results")
     _print_written(report)
@@ -234,6 +242,16 @@ def _add_run_options(p: argparse.ArgumentParser, out_default: str | None) -> Non
         help="run only the conditions of this solver (repeatable); the others are listed as "
         "skipped (default: all)",
     )
+    _add_force_option(p)
+
+
+def _add_force_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="replace report files in DIR that apomdp did not write (default: refuse, naming "
+        "the first; apomdp never removes a file it did not write)",
+    )
 
 
 def register(subparsers: Any) -> None:
@@ -273,4 +291,5 @@ def register(subparsers: Any) -> None:
         "directory from its stored Parquet files (nothing is recomputed).",
     )
     p.add_argument("dir", metavar="DIR", help="a results directory written by run/reproduce")
+    _add_force_option(p)
     p.set_defaults(func=cmd_plot)

@@ -56,6 +56,19 @@ def _recording(args: argparse.Namespace) -> Any:
     return session_recording(db, args.source)
 
 
+def _inputs(args: argparse.Namespace) -> dict[str, str | Path | None]:
+    """What the export reads: a results directory, or a session database and its side files."""
+    if Path(args.source).is_dir():
+        return {"SOURCE": args.source}
+    from apomdp.service.store import default_db_path
+
+    db = Path(args.db) if args.db is not None else default_db_path()
+    return {
+        "--db": db,
+        **{f"--db ({ext})": Path(f"{db}{ext}") for ext in ("-wal", "-shm", ".lock")},
+    }
+
+
 def _many(n: int, one: str, many: str | None = None) -> str:
     return f"{n} {one if n == 1 else (many or one + 's')}"
 
@@ -63,9 +76,11 @@ def _many(n: int, one: str, many: str | None = None) -> str:
 def cmd_export(args: argparse.Namespace) -> int:
     """Write the recording and print what was written."""
     from apomdp.cli.output import notice, strict_json
+    from apomdp.formats.files import check_not_input
     from apomdp.recordings.mcap import check_recording_path, write_recording
 
     check_recording_path(args.out, "--out")  # before any work
+    check_not_input(args.out, "--out", _inputs(args))
     recording = _recording(args)
     written = write_recording(recording, args.out, "--out")
     if args.json:

@@ -16,7 +16,7 @@ from apomdp.cli.blas import preload_linalg
 from apomdp.cli.output import notice, strict_json
 from apomdp.cli.verbs import summary
 from apomdp.errors import ValidationError
-from apomdp.formats.files import check_output_file, write_text_atomic
+from apomdp.formats.files import check_not_input, check_output_file, write_text_atomic
 from apomdp.formats.pomdp_file import PomdpFile, read_pomdp, write_pomdp
 from apomdp.policies.files import write_policy
 from apomdp.problem.model import TabularPOMDP
@@ -112,6 +112,7 @@ def cmd_solve(args: argparse.Namespace) -> int:
 
     if args.policy_out:  # before the work: a path that cannot be written fails now
         check_output_file(args.policy_out, "--policy-out")
+        check_not_input(args.policy_out, "--policy-out", {"file": args.file})
     pf = read_pomdp(args.file)
     model = pf.model
     if args.simulate and model.discount < 1.0:  # (discount 1: the solver's message below)
@@ -197,6 +198,7 @@ def cmd_solve(args: argparse.Namespace) -> int:
 def cmd_convert(args: argparse.Namespace) -> int:
     """Read a ``.pomdp`` file, validate it and write it in canonical form."""
     check_output_file(args.output, "output")  # before reading: fail fast, write nothing
+    check_not_input(args.output, "output", {"input": args.input})
     pf = read_pomdp(args.input)
     text = write_pomdp(pf.model)
     write_text_atomic(args.output, text, "output")

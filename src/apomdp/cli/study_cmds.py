@@ -231,7 +231,7 @@ def cmd_export(args: argparse.Namespace) -> int:
 
     check_output_dir(args.out, "--out")
     data = _data(args)
-    written = write_export(data, args.out, _source(args))
+    written = write_export(data, args.out, _source(args), force=args.force)
     if args.json:
         _print_json(
             {
@@ -265,7 +265,7 @@ def cmd_report(args: argparse.Namespace) -> int:
             name: simulated_series(data.spec, name, args.simulate, steps, workers=None)
             for name in data.spec.condition_names
         }
-    files = write_report(data, args.out, _source(args), simulated, seed=args.seed)
+    files = write_report(data, args.out, _source(args), simulated, seed=args.seed, force=args.force)
     if args.json:
         _print_json({"index": str(files.index), "figures": [str(p) for p in files.figures]})
         return 0
@@ -360,12 +360,22 @@ def register(subparsers: Any) -> None:
     p = sub.add_parser("export", help="write steps.csv/.parquet, participants.csv/.parquet")
     p.add_argument("study", metavar="STUDY")
     p.add_argument("--out", required=True, metavar="DIR", help="the folder to write (required)")
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="replace files in DIR that apomdp did not write (default: refuse, naming the first)",
+    )
     _read_source(p)
     p.set_defaults(func=cmd_export)
 
     p = sub.add_parser("report", help="write the HTML report: Fig. 8, participants, statistics")
     p.add_argument("study", metavar="STUDY")
     p.add_argument("--out", required=True, metavar="DIR", help="the folder to write (required)")
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="replace files in DIR that apomdp did not write (default: refuse, naming the first)",
+    )
     p.add_argument(
         "--simulate",
         type=int_in(1, MAX_SIMULATED),

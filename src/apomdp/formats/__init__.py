@@ -1,8 +1,9 @@
 """Files in and out: Cassandra's ``.pomdp`` format (read, written, checked against its limits)
 and the package's one way of reading user files and writing outputs atomically
 (:mod:`~apomdp.formats.files`), TOML with line numbers in its errors
-(:mod:`~apomdp.formats.toml_file`), and the exclusive file locks of a results folder and a
-session database (:mod:`~apomdp.formats.locks`).
+(:mod:`~apomdp.formats.toml_file`), the exclusive file locks of a results folder and a
+session database (:mod:`~apomdp.formats.locks`), and output folders in which apomdp replaces
+or removes only what it wrote (:mod:`~apomdp.formats.owned`).
 """
 
 from __future__ import annotations
@@ -20,12 +21,15 @@ if TYPE_CHECKING:  # the names, for type checkers; at run time they load on firs
         write_text_atomic,
     )
     from apomdp.formats.locks import LockHeld, hold
+    from apomdp.formats.owned import OwnedFolder
     from apomdp.formats.pomdp_file import PomdpFile, parse_pomdp, read_pomdp, write_pomdp
     from apomdp.formats.toml_file import parse_toml
 
 #: Where each public name lives (imported on first use).
 _NAMES = {
     "LockHeld": "apomdp.formats.locks",
+    "OwnedFolder": "apomdp.formats.owned",
+    "check_not_input": "apomdp.formats.files",
     "hold": "apomdp.formats.locks",
     "PomdpFile": "apomdp.formats.pomdp_file",
     "check_output_dir": "apomdp.formats.files",
@@ -42,7 +46,9 @@ _NAMES = {
 
 __all__ = [
     "LockHeld",
+    "OwnedFolder",
     "PomdpFile",
+    "check_not_input",
     "check_output_dir",
     "check_output_file",
     "hold",

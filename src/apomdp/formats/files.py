@@ -17,6 +17,7 @@ import os
 import secrets
 import stat
 import time
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any, BinaryIO
 
@@ -24,6 +25,7 @@ from apomdp.errors import ValidationError
 
 __all__ = [
     "TEMPORARY_GLOB",
+    "check_not_input",
     "check_output_dir",
     "check_output_file",
     "read_text_file",
@@ -185,6 +187,44 @@ def check_output_file(path: str | os.PathLike[str], field: str) -> Path:
     with contextlib.suppress(OSError):
         tmp.unlink()
     return p
+
+
+def check_not_input(
+    path: str | os.PathLike[str],
+    field: str,
+    inputs: Mapping[str, str | os.PathLike[str] | None],
+) -> None:
+    """Refuse to write ``path`` over one of a command's inputs (a file, or a file inside an
+    input folder), whatever the path says (links and ``..`` resolved).
+
+    Parameters
+    ----------
+    path
+        The output file.
+    field
+        The option named in the error (``"--out"``).
+    inputs
+        The inputs by the option that names them (``{"--db": db}``); ``None`` ones are skipped.
+
+    Raises
+    ------
+    ValidationError
+        Naming ``field`` and the input.
+    """
+    out = Path(path).resolve()
+    for name, given in inputs.items():
+        if given is None:
+            continue
+        src = Path(given).resolve()
+        inside = src.is_dir() and out.is_file() and out.is_relative_to(src)
+        same = out == src
+        with contextlib.suppress(OSError):
+            same = same or (out.exists() and src.exists() and os.path.samefile(out, src))
+        if same or inside:
+            what = f"a file of the input {name}" if inside and not same else f"the input {name}"
+            raise ValidationError(
+                field, f"{Path(path)} is {what}; write the output to another file"
+            )
 
 
 def check_output_dir(path: str | os.PathLike[str], field: str) -> Path:

@@ -31,7 +31,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from apomdp.experiments.stored import StoredRun, load_run
-from apomdp.formats.files import replace_atomically
+from apomdp.formats.owned import RECORD, OwnedFolder
 from apomdp.report.figures import FigureFile, write_figures
 from apomdp.report.html import render_index
 from apomdp.report.oracle import OracleGroup, oracle_groups
@@ -52,7 +52,7 @@ from apomdp.report.tables import (
     timings_markdown,
 )
 
-__all__ = ["ReportFiles", "build_report"]
+__all__ = ["REPORT_FILES", "ReportFiles", "build_report", "report_folder"]
 
 
 @dataclass(frozen=True)
@@ -73,12 +73,45 @@ class ReportFiles:
     learning_csv: Path | None = None
 
 
-def _write_text(path: Path, text: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    replace_atomically(path, text.encode("utf-8"))
+#: The report's files in a results folder, besides ``figures/*.png``.
+REPORT_FILES = (
+    "index.html",
+    "table1.md",
+    "table1.csv",
+    "timings.md",
+    "timings.csv",
+    "learning.csv",
+)
 
 
-def build_report(root: str | os.PathLike[str], figures: bool = True) -> ReportFiles:
+def report_folder(
+    root: str | os.PathLike[str], force: bool = False, field: str = "--out", claim: bool = True
+) -> OwnedFolder:
+    """The results folder ``root`` as the report writes it: refusing, before anything is
+    written, to replace a report file apomdp did not write (:class:`OwnedFolder`; ``force``
+    replaces it). A results folder from before the record (it has a ``manifest.json``) keeps
+    its report files as apomdp's. ``claim``: keep the record now (:meth:`OwnedFolder.claim`,
+    creating the folder); a caller that checks before other checks claims later.
+
+    Raises
+    ------
+    ValidationError
+        Naming ``field``.
+    """
+    base = Path(root)
+    adopt: list[str] = []
+    if (base / "manifest.json").is_file() and not (base / RECORD).exists():
+        adopt = [*REPORT_FILES, *(f"figures/{p.name}" for p in (base / "figures").glob("*.png"))]
+    folder = OwnedFolder(base, field, force, adopt)
+    folder.check([base / name for name in REPORT_FILES])
+    if claim:
+        folder.claim()
+    return folder
+
+
+def build_report(
+    root: str | os.PathLike[str], figures: bool = True, force: bool = False, field: str = "--out"
+) -> ReportFiles:
     """Rebuild tables, figures and ``index.html`` of a results directory from stored data.
 
     Parameters
@@ -87,16 +120,26 @@ def build_report(root: str | os.PathLike[str], figures: bool = True) -> ReportFi
         The results directory (with ``manifest.json``).
     figures
         Draw the PNG figures (the slow part); without them ``index.html`` has tables only.
+    force
+        Replace report files that apomdp did not write (see :func:`report_folder`).
+    field
+        The option named when a file is in the way.
 
     Raises
     ------
     ValidationError
-        If ``root`` is not a results directory or a listed file is missing.
+        If ``root`` is not a results directory or a listed file is missing; naming ``--out``,
+        for a report file in the way that apomdp did not write.
     MissingExtraError
         If pyarrow or matplotlib is not installed.
     """
     base = Path(root)
     run = load_run(base)
+    folder = report_folder(base, force, field)
+
+    def _write_text(path: Path, text: str) -> None:
+        folder.write(path, text.encode("utf-8"))
+
     groups = oracle_groups(run)
     population = population_groups(run, groups)
     rows = table1_rows(run, groups)
@@ -116,11 +159,11 @@ def build_report(root: str | os.PathLike[str], figures: bool = True) -> ReportFi
     if population:
         _write_text(learning_path, learning_csv(population))
     else:
-        learning_path.unlink(missing_ok=True)
+        folder.remove(learning_path)
     _write_text(paths["table1_csv"], table1_csv(rows))
     _write_text(paths["timings_md"], timings_markdown(run, times))
     _write_text(paths["timings_csv"], timings_csv(times))
-    figs = write_figures(run, base / "figures", groups, population) if figures else []
+    figs = write_figures(run, base / "figures", groups, population, folder) if figures else []
     report_versions: dict[str, str] = {}
     for dist in ("matplotlib", "pyarrow"):
         with contextlib.suppress(importlib.metadata.PackageNotFoundError):

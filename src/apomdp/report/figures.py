@@ -38,13 +38,14 @@ the first two are importable from here too.
 from __future__ import annotations
 
 import re
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from apomdp.experiments.grid import display_label, reward_label
 from apomdp.experiments.stored import StoredCondition, StoredRun
+from apomdp.formats.owned import OwnedFolder
 from apomdp.report.oracle import OracleGroup, oracle_groups
 from apomdp.report.plots import (
     MEAN_BAND_LABEL,
@@ -274,10 +275,13 @@ def write_figures(
     out_dir: Path,
     groups: Sequence[OracleGroup] | None = None,
     population: Sequence[PopulationGroup] | None = None,
+    owned: OwnedFolder | None = None,
 ) -> list[FigureFile]:
     """Write every condition, comparison, regret and learning figure of a run into ``out_dir``.
 
-    Only conditions with stored results are drawn; stale PNGs in ``out_dir`` are removed.
+    Only conditions with stored results are drawn; stale PNGs in ``out_dir`` that apomdp wrote
+    are removed (any other file is left alone, and one in the way of a figure is refused:
+    :class:`~apomdp.formats.owned.OwnedFolder`).
 
     Parameters
     ----------
@@ -291,7 +295,16 @@ def write_figures(
     population
         The run's population-prior groups (default: computed with
         :func:`~apomdp.report.population.population_groups`); one learning PNG each.
+    owned
+        The output folder the figures are written through (default: ``out_dir`` itself).
+
+    Raises
+    ------
+    ValidationError
+        Naming ``--out``, for a file in the way that apomdp did not write.
     """
+    if owned is None:
+        owned = OwnedFolder(out_dir, "--out")
     if groups is None:
         groups = oracle_groups(run)
     if population is None:
@@ -305,20 +318,23 @@ def write_figures(
         for c in done
     }
     files = [
-        *_condition_files(done, stats, out_dir),
-        *_comparison_files(done, stats, out_dir),
-        *_regret_files(groups, out_dir),
-        *_learning_files(population, out_dir),
+        *_condition_files(done, stats, out_dir, owned.write),
+        *_comparison_files(done, stats, out_dir, owned.write),
+        *_regret_files(groups, out_dir, owned.write),
+        *_learning_files(population, out_dir, owned.write),
     ]
     keep = {f.path.name for f in files}
     for old in out_dir.glob("*.png"):
         if old.name not in keep:
-            old.unlink()
+            owned.remove(old)
     return files
 
 
 def _condition_files(
-    done: Sequence[StoredCondition], stats: Mapping[str, SeriesStats], out_dir: Path
+    done: Sequence[StoredCondition],
+    stats: Mapping[str, SeriesStats],
+    out_dir: Path,
+    write: Callable[[Path, bytes], None],
 ) -> list[FigureFile]:
     """One three-panel PNG per condition with results (named as the paper's figure, if any)."""
     files: list[FigureFile] = []
@@ -328,27 +344,32 @@ def _condition_files(
         label = display_label(c.label)
         title = f"{label} — {s.n_trials} trials" + (f" (paper {ref})" if ref else "")
         path = out_dir / f"{slug(c.label)}-{c.id}.png"
-        path.write_bytes(condition_figure(title, s))
+        write(path, condition_figure(title, s))
         caption = f"{label}: {s.n_trials} trials" + (f"; the paper's {ref}" if ref else "")
         files.append(FigureFile(path, title, caption, "condition", (c.id,)))
     return files
 
 
 def _comparison_files(
-    done: Sequence[StoredCondition], stats: Mapping[str, SeriesStats], out_dir: Path
+    done: Sequence[StoredCondition],
+    stats: Mapping[str, SeriesStats],
+    out_dir: Path,
+    write: Callable[[Path, bytes], None],
 ) -> list[FigureFile]:
     """One PNG per :func:`comparison_groups` group of the conditions with results."""
     files: list[FigureFile] = []
     for cg in comparison_groups(done):
         path = out_dir / f"{cg.stem}.png"
         named = [(_member_name(cg.factor, m), stats[m.id]) for m in cg.members]
-        path.write_bytes(comparison_figure(cg.short_title, named))
+        write(path, comparison_figure(cg.short_title, named))
         ids = tuple(m.id for m in cg.members)
         files.append(FigureFile(path, cg.short_title, cg.title, f"compare-{cg.factor}", ids))
     return files
 
 
-def _regret_files(groups: Sequence[OracleGroup], out_dir: Path) -> list[FigureFile]:
+def _regret_files(
+    groups: Sequence[OracleGroup], out_dir: Path, write: Callable[[Path, bytes], None]
+) -> list[FigureFile]:
     """One regret PNG per oracle group that has a strategy besides the oracle."""
     files: list[FigureFile] = []
     for g in groups:
@@ -357,7 +378,7 @@ def _regret_files(groups: Sequence[OracleGroup], out_dir: Path) -> list[FigureFi
             continue
         title = f"Regret vs oracle: {display_label(g.title)}"
         path = out_dir / f"regret-{slug(g.title)}-{g.oracle.id}.png"
-        path.write_bytes(regret_figure(title, g.members))
+        write(path, regret_figure(title, g.members))
         caption = (
             f"{title}; {g.oracle.params.get('trials')} oracle trials; mean cumulative regret "
             "with its 95 % band over the paired trials"
@@ -370,14 +391,16 @@ def _regret_files(groups: Sequence[OracleGroup], out_dir: Path) -> list[FigureFi
     return files
 
 
-def _learning_files(population: Sequence[PopulationGroup], out_dir: Path) -> list[FigureFile]:
+def _learning_files(
+    population: Sequence[PopulationGroup], out_dir: Path, write: Callable[[Path, bytes], None]
+) -> list[FigureFile]:
     """One learning-across-users PNG per population-prior group."""
     files: list[FigureFile] = []
     for pg in population:
         title = f"Learning across users: {display_label(pg.title)}"
         ids = pg.ids
         path = out_dir / f"learning-{slug(pg.title)}-{ids[0]}.png"
-        path.write_bytes(learning_figure(title, pg))
+        write(path, learning_figure(title, pg))
         what = (
             "mean t_3 / t_3(oracle) over each wave's users (delta-method 95 % band), and t_3"
             if pg.oracle is not None

@@ -61,7 +61,7 @@ import numpy as np
 from apomdp.config.session import SessionConfig
 from apomdp.config.session_setup import scenario_of
 from apomdp.errors import MissingExtraError, ValidationError
-from apomdp.formats.files import check_output_dir, write_bytes_atomic
+from apomdp.formats.owned import OwnedFolder
 from apomdp.problem.values import ValueTables, top_value_mask
 from apomdp.service.events import OperatorState
 from apomdp.service.store import Store, StoredSession
@@ -391,23 +391,29 @@ def _parquet(table: Table) -> bytes:
     return out.getvalue()
 
 
-def write_export(data: StudyData, out: str | os.PathLike[str], where: str) -> list[Path]:
+def write_export(
+    data: StudyData, out: str | os.PathLike[str], where: str, force: bool = False
+) -> list[Path]:
     """Write a study's export folder (created if needed); returns the files written.
 
     Every file is written atomically; ``where`` (the service's URL or the database) is noted in
     the README.
 
+    A file of the folder that apomdp did not write is not replaced: the export is refused,
+    naming it, before any file is written, unless ``force``
+    (:class:`~apomdp.formats.owned.OwnedFolder`).
+
     Raises
     ------
     ValidationError
-        Naming ``--out`` if the folder cannot be written.
+        Naming ``--out`` if the folder cannot be written, or a file is in the way.
     MissingExtraError
         Without pyarrow (``pip install 'apomdp[report]'``).
     """
     from apomdp import __version__
 
-    folder = check_output_dir(out, "--out")
-    folder.mkdir(exist_ok=True)
+    owned = OwnedFolder(out, "--out", force)
+    folder = owned.root
     blobs = {
         "steps.parquet": _parquet(data.steps),
         "participants.parquet": _parquet(data.participants),
@@ -426,8 +432,8 @@ def write_export(data: StudyData, out: str | os.PathLike[str], where: str) -> li
             seed=data.spec.seed,
         ).encode(),
     }
-    written = []
-    for name, blob in blobs.items():
-        write_bytes_atomic(folder / name, blob, "--out")
-        written.append(folder / name)
+    written = [folder / name for name in blobs]
+    owned.check(written)  # all or nothing: a file in the way is refused before any is written
+    for path, blob in zip(written, blobs.values(), strict=True):
+        owned.write(path, blob)
     return written

@@ -35,7 +35,7 @@ from typing import Any
 import numpy as np
 
 from apomdp.config.session import SessionConfig
-from apomdp.formats.files import check_output_dir, write_bytes_atomic
+from apomdp.formats.owned import OwnedFolder
 from apomdp.report.figures import (
     BAND_COLOR,
     ENTROPY_BAND,
@@ -248,8 +248,13 @@ def write_report(
     source: str,
     simulated: dict[str, tuple[ConditionSeries, list[str]]] | None = None,
     seed: int = 0,
+    force: bool = False,
 ) -> ReportFiles:
     """Write the report folder (``index.html``, ``figures/``, ``comparisons.csv``).
+
+    A file of the folder that apomdp did not write is not replaced: the report is refused,
+    naming it, before any file is written, unless ``force``
+    (:class:`~apomdp.formats.owned.OwnedFolder`).
 
     Parameters
     ----------
@@ -264,10 +269,20 @@ def write_report(
         (:func:`~apomdp.studies.simulated.simulated_series`).
     seed
         The bootstrap's seed (effect-size intervals).
+    force
+        Replace files that apomdp did not write.
     """
-    folder = check_output_dir(out, "--out")
-    (folder / "figures").mkdir(parents=True, exist_ok=True)
+    owned = OwnedFolder(out, "--out", force)
+    folder = owned.root
     spec = data.spec
+    stems = [f"fig8-{slug(name)}" for name in spec.condition_names]
+    owned.check(  # all or nothing: a file in the way is refused before any is written
+        [
+            *(folder / "figures" / f"{stem}.{ext}" for stem in stems for ext in ("png", "pdf")),
+            folder / "comparisons.csv",
+            folder / "index.html",
+        ]
+    )
     figures: list[Path] = []
     parts: list[str] = []
     for name in spec.condition_names:
@@ -277,17 +292,17 @@ def write_report(
         png, pdf = fig8(title, people, sim, reward_bounds(data, name))
         stem = f"fig8-{slug(name)}"
         for ext, blob in (("png", png), ("pdf", pdf)):
-            write_bytes_atomic(folder / "figures" / f"{stem}.{ext}", blob, "--out")
+            owned.write(folder / "figures" / f"{stem}.{ext}", blob)
             figures.append(folder / "figures" / f"{stem}.{ext}")
         parts.append(_img(png, title, f"{stem}.pdf"))
     rows = compare_conditions(data, seed) if len(spec.conditions) > 1 else []
     comparisons = None
     if rows:
         comparisons = folder / "comparisons.csv"
-        write_bytes_atomic(comparisons, comparisons_table(rows).to_csv().encode(), "--out")
+        owned.write(comparisons, comparisons_table(rows).to_csv().encode())
     html = render(data, source, parts, rows, simulated)
     index = folder / "index.html"
-    write_bytes_atomic(index, html.encode(), "--out")
+    owned.write(index, html.encode())
     return ReportFiles(index, tuple(figures), comparisons)
 
 
