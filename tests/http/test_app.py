@@ -598,3 +598,19 @@ def test_racing_creates_of_one_id_give_one_session_and_409s(service):
         taken = (409, f"session: 'alice{k}' exists already")
         assert _race(http, f"alice{k}") == sorted([(201, None), taken, taken, taken], key=str)
     assert sorted(service.store.session_ids()) == sorted(f"alice{k}" for k in range(10))
+
+
+def test_a_body_of_many_unknown_keys_names_the_first_and_costs_little(service):
+    import json as _json
+    import tracemalloc
+
+    http = TestClient(create_app(service), base_url="http://localhost")
+    body = _json.dumps({"scenario": "real", **{f"k{i}": 1 for i in range(50_000)}}).encode()
+    tracemalloc.start()
+    r = http.post("/v1/sessions", content=body, headers={"Content-Type": "application/json"})
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    assert (r.status_code, r.json()) == (422, {"detail": "k0: unknown field"})
+    assert peak < 25 * len(body), peak / len(body)  # one pydantic error per key was ~90 x
+    r = http.post("/v1/sessions", json={"scenario": "real", "sped": 1, "replan_evry": 2})
+    assert r.json() == {"detail": "sped: unknown field"}

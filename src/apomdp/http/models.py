@@ -16,7 +16,15 @@ from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Annotated, Any
 
-from pydantic import BaseModel, ConfigDict, Field, PlainValidator, WithJsonSchema, create_model
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    PlainValidator,
+    WithJsonSchema,
+    create_model,
+    model_validator,
+)
 from pydantic_core import PydanticCustomError
 
 from apomdp.config.fields import Knob, Surface, knobs
@@ -36,6 +44,21 @@ from apomdp.service.views import StepResult
 
 class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", strict=True)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _first_unknown_only(cls, data: Any) -> Any:
+        """Keep the first unknown key of a body and drop the others before validation: the
+        reply names only the first anyway, and one error per key cost ~90 bytes of memory
+        per byte of a body of 87,000 unknown keys."""
+        if isinstance(data, dict) and len(data) > len(cls.model_fields):
+            known = set(cls.model_fields) | {
+                f.alias for f in cls.model_fields.values() if f.alias is not None
+            }
+            first = next((k for k in data if k not in known), None)
+            if first is not None:
+                return {k: v for k, v in data.items() if k in known or k == first}
+        return data
 
 
 class ValueTablesModel(_Strict):
