@@ -59,7 +59,7 @@ def bind(host: str, port: int) -> socket.socket:
     try:
         sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         sock.bind((host, port))
-        sock.listen(512)
+        sock.listen(2048)  # a burst of connections queues rather than being refused
     except OSError as e:
         sock.close()
         raise ValidationError(
@@ -71,14 +71,27 @@ def bind(host: str, port: int) -> socket.socket:
 def serve(app: FastAPI, sock: socket.socket, log_level: str = "warning") -> None:
     """Run ``app`` with uvicorn on a bound socket until SIGINT/SIGTERM, then return.
 
+    Slow and idle clients are bounded (:mod:`apomdp.http.slow_clients`): a request has 10 s for
+    its headers and 30 s for its body, an idle kept-alive connection 5 s, and the connections
+    at once stay below the file-descriptor limit (raised to what the system allows).
+
     uvicorn re-raises the signal that stopped it once it has shut down; a no-op handler is
     installed meanwhile so that this returns normally and the caller can close the service
     (drain background re-plans, checkpoint the store) and exit with status 0.
     """
     import uvicorn
 
+    from apomdp.http.slow_clients import DeadlineProtocol, connection_limit
+
     config = uvicorn.Config(
-        app, log_level=log_level, access_log=False, lifespan="off", timeout_graceful_shutdown=10
+        app,
+        log_level=log_level,
+        access_log=False,
+        lifespan="off",
+        timeout_graceful_shutdown=10,
+        http=DeadlineProtocol,  # a request that trickles in is closed (slow_clients)
+        timeout_keep_alive=5,
+        limit_concurrency=connection_limit(),
     )
     server = uvicorn.Server(config)
     if threading.current_thread() is not threading.main_thread():
