@@ -164,7 +164,7 @@ def cmd_serve(args: argparse.Namespace) -> int:
     """Run the policy service until interrupted."""
     from apomdp.http.app import create_app
     from apomdp.http.hosts import allowed_hosts
-    from apomdp.http.serving import bind, check_exposure, serve
+    from apomdp.http.serving import bind, check_exposure, close_within, end_process, serve
     from apomdp.service.sessions import SessionService
     from apomdp.service.store import Store, default_db_path
 
@@ -181,6 +181,7 @@ def cmd_serve(args: argparse.Namespace) -> int:
         planner_processes=args.planner_processes,
         **({} if args.planner_inline_ms is None else {"planner_inline_ms": args.planner_inline_ms}),
     )
+    served = False
     try:
         stored = len(store.session_ids())
         host, port = sock.getsockname()[:2]
@@ -201,9 +202,16 @@ def cmd_serve(args: argparse.Namespace) -> int:
         threading.Thread(target=restore, name="apomdp-restore", daemon=True).start()
         app = create_app(service, token, args.max_body, allowed_hosts=args.allowed_host)
         serve(app, sock, args.log_level)
+        served = True
     finally:
         sock.close()
-        service.close()
+        if not served:
+            service.close()
+    # Stopped by SIGTERM or Ctrl-C: wind down for a bounded time, then end at once, even with
+    # a thread still inside a solve (every acknowledged step is committed already).
+    close_within(service)
+    if threading.current_thread() is threading.main_thread():
+        end_process(0)
     return 0
 
 

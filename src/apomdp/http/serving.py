@@ -3,19 +3,26 @@
 ``apomdp serve`` refuses a non-loopback address without a token (:func:`check_exposure`), binds
 before it restores sessions (:func:`bind`, so a taken port fails at once) and runs uvicorn on
 that socket (:func:`serve`), returning normally on SIGINT/SIGTERM so that the caller can close
-the service.
+the service (:func:`close_within`, bounded) and end the process (:func:`end_process`): within
+about :data:`GRACE_SECONDS` + :data:`CLOSE_SECONDS` of the signal, whatever runs.
 """
 
 from __future__ import annotations
 
+import contextlib
 import ipaddress
+import logging
+import os
 import signal
 import socket
+import sys
 import threading
+from typing import NoReturn
 
 from fastapi import FastAPI
 
 from apomdp.errors import ValidationError
+from apomdp.service.sessions import SessionService
 
 
 def is_loopback(host: str) -> bool:
@@ -68,6 +75,40 @@ def bind(host: str, port: int) -> socket.socket:
     return sock
 
 
+#: Seconds requests in flight get to finish once a stop is asked for (SIGTERM, Ctrl-C).
+GRACE_SECONDS = 2
+#: Seconds the service then gets to wind down (re-plans, the store) before the process ends.
+CLOSE_SECONDS = 2.0
+
+
+def close_within(service: SessionService, seconds: float = CLOSE_SECONDS) -> bool:
+    """Close ``service`` (:meth:`SessionService.close`), waiting at most ``seconds``: a solve
+    still running is abandoned, not waited for. Whether it closed in time.
+
+    Nothing acknowledged is lost by not waiting: every step is committed before its reply, and
+    a re-plan not installed is solved again after a restart.
+    """
+    done = threading.Event()
+
+    def close() -> None:
+        service.close(timeout=seconds / 2)
+        done.set()
+
+    threading.Thread(target=close, name="apomdp-close", daemon=True).start()
+    return done.wait(seconds)
+
+
+def end_process(code: int) -> NoReturn:
+    """End this process now with ``code`` (streams and logs flushed), even if a thread is
+    still inside a solve that cannot be interrupted: the way ``serve`` stops within seconds of
+    SIGTERM whatever it is doing."""
+    logging.shutdown()
+    for stream in (sys.stdout, sys.stderr):
+        with contextlib.suppress(OSError, ValueError):
+            stream.flush()
+    os._exit(code)
+
+
 def serve(app: FastAPI, sock: socket.socket, log_level: str = "warning") -> None:
     """Run ``app`` with uvicorn on a bound socket until SIGINT/SIGTERM, then return.
 
@@ -88,7 +129,7 @@ def serve(app: FastAPI, sock: socket.socket, log_level: str = "warning") -> None
         log_level=log_level,
         access_log=False,
         lifespan="off",
-        timeout_graceful_shutdown=10,
+        timeout_graceful_shutdown=GRACE_SECONDS,
         http=DeadlineProtocol,  # a request that trickles in is closed (slow_clients)
         timeout_keep_alive=5,
         limit_concurrency=connection_limit(),
