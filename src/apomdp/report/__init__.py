@@ -73,15 +73,18 @@ class ReportFiles:
     learning_csv: Path | None = None
 
 
+#: The report's files always written, by their :class:`ReportFiles` field.
+_PATHS = {
+    "index_html": "index.html",
+    "table1_md": "table1.md",
+    "table1_csv": "table1.csv",
+    "timings_md": "timings.md",
+    "timings_csv": "timings.csv",
+}
+#: The learning-across-users table (written when the run has population priors).
+LEARNING_CSV = "learning.csv"
 #: The report's files in a results folder, besides ``figures/*.png``.
-REPORT_FILES = (
-    "index.html",
-    "table1.md",
-    "table1.csv",
-    "timings.md",
-    "timings.csv",
-    "learning.csv",
-)
+REPORT_FILES = (*_PATHS.values(), LEARNING_CSV)
 
 
 def report_folder(
@@ -144,18 +147,12 @@ def build_report(
     population = population_groups(run, groups)
     rows = table1_rows(run, groups)
     times = timing_rows(run)
-    paths = {
-        "table1_md": base / "table1.md",
-        "table1_csv": base / "table1.csv",
-        "timings_md": base / "timings.md",
-        "timings_csv": base / "timings.csv",
-        "index_html": base / "index.html",
-    }
+    paths = {field: base / name for field, name in _PATHS.items()}
     table_md = table1_markdown(run, rows, groups)
     if population:
         table_md += "\n" + learning_markdown(population) + "\n"
     _write_text(paths["table1_md"], table_md)
-    learning_path = base / "learning.csv"
+    learning_path = base / LEARNING_CSV
     if population:
         _write_text(learning_path, learning_csv(population))
     else:
