@@ -16,55 +16,20 @@ from __future__ import annotations
 
 import argparse
 import os
-import re
 import resource
 import socket
-import subprocess
-import sys
 import tempfile
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+from serving import ROOT, host_port, percentiles, probe_health, start, stop
+
 HALF = [
     b"",
     b"GET /v1/health HTTP/1.1\r\nHost: loc",
     b"POST /v1/sessions HTTP/1.1\r\nHost: localhost\r\nContent-Type: application/json\r\n"
     b"Content-Length: 1000\r\n\r\n{",
 ]
-
-
-def _start(src: Path, db: Path, fds: int | None) -> tuple[subprocess.Popen[str], str]:
-    env = {**os.environ, "PYTHONPATH": str(src / "src")}
-    env.pop("APOMDP_TOKEN", None)
-
-    def limit() -> None:
-        if fds:
-            resource.setrlimit(resource.RLIMIT_NOFILE, (fds, resource.getrlimit(7)[1]))
-
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "apomdp.server", "--port", "0", "--db", str(db)],
-        env=env, stderr=subprocess.PIPE, text=True, preexec_fn=limit,
-    )  # fmt: skip
-    assert proc.stderr is not None
-    for line in proc.stderr:
-        m = re.search(r"listening on (http://\S+) ", line)
-        if m:
-            url = m.group(1)
-        if "ready:" in line:
-            return proc, url
-    raise RuntimeError("the server did not start")
-
-
-def _probe(host: str, port: int) -> float | None:
-    t0 = time.perf_counter()
-    try:
-        with socket.create_connection((host, port), timeout=2.0) as s:
-            s.sendall(b"GET /v1/health HTTP/1.1\r\nHost: localhost\r\nConnection: close\r\n\r\n")
-            reply = s.recv(256)
-    except OSError:
-        return None
-    return time.perf_counter() - t0 if reply.startswith(b"HTTP/1.1 200") else None
 
 
 def _closed(s: socket.socket) -> bool:
@@ -91,13 +56,13 @@ def main() -> None:
         f"its fd limit {args.server_fds or 'inherited'}"
     )
     with tempfile.TemporaryDirectory() as d:
-        proc, url = _start(args.src, Path(d) / "s.db", args.server_fds)
-        host, port = url.removeprefix("http://").rsplit(":", 1)
+        proc, url = start(args.src, Path(d) / "s.db", fds=args.server_fds)
+        host, port = host_port(url)
         try:
             slow: list[socket.socket] = []
             for i in range(args.sockets):
                 try:
-                    s = socket.create_connection((host, int(port)), timeout=2.0)
+                    s = socket.create_connection((host, port), timeout=2.0)
                 except OSError:
                     break
                 if HALF[i % 3]:
@@ -107,7 +72,7 @@ def main() -> None:
             failed = 0
             end = time.monotonic() + args.seconds
             while time.monotonic() < end:
-                t = _probe(host, int(port))
+                t = probe_health(host, port)
                 if t is None:
                     failed += 1
                 else:
@@ -117,15 +82,11 @@ def main() -> None:
             for s in slow:
                 s.close()
         finally:
-            proc.terminate()
-            proc.wait(30)
+            stop(proc)
     n = failed + len(times)
-    times.sort()
-    p = (lambda q: times[min(len(times) - 1, int(q * len(times)))] * 1e3) if times else None
     print(f"{len(slow)} slow sockets open; {n} health probes over {args.seconds:g} s")
     print(f"failed: {failed} of {n}")
-    if p is not None:
-        print(f"latency: p50 {p(0.5):.1f} ms, p99 {p(0.99):.1f} ms, max {times[-1] * 1e3:.1f} ms")
+    print(f"latency: {percentiles(times)}")
     print(f"slow sockets closed by the server by the end: {closed} of {len(slow)}")
 
 

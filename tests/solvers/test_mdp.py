@@ -1,4 +1,5 @@
 import itertools
+import time
 
 import numpy as np
 import pytest
@@ -118,3 +119,42 @@ def test_invalid_inputs():
         ValueIteration().solve(op, np.zeros((2, 1)), 0.9)
     with pytest.raises(ValidationError, match="tolerance"):
         ValueIteration(tolerance=0)
+
+
+# ------------------------------------------------------------------ deadlines (issue 33)
+def test_a_passed_deadline_stops_value_iteration_after_one_sweep():
+    rng = np.random.default_rng(3)
+    t, r = random_mdp(rng, 6, 3)
+    op = DenseTransitions(t)
+    vi = ValueIteration(tolerance=1e-12, max_iterations=10_000)
+    cut = vi.solve(op, r, 0.99, deadline=time.perf_counter() - 1.0)
+    one = ValueIteration(tolerance=1e-12, max_iterations=1).solve(op, r, 0.99)
+    assert cut.timed_out and int(cut.iterations) == 1 and not vi.converged(cut)
+    np.testing.assert_array_equal(cut.q, one.q)  # the last iterate, exactly
+    np.testing.assert_array_equal(cut.values, r.max(axis=1))  # V_1 = max_a R, by hand
+
+
+def test_a_passed_deadline_stops_policy_iteration_after_one_evaluation():
+    rng = np.random.default_rng(4)
+    t, r = random_mdp(rng, 6, 3)
+    op = DenseTransitions(t)
+    pi = PolicyIteration()
+    cut = pi.solve(op, r, 0.95, deadline=time.perf_counter() - 1.0)
+    assert cut.timed_out and int(cut.iterations) == 1 and not pi.converged(cut)
+    # the greedy policy of R, evaluated exactly (independently: a dense linear solve)
+    greedy = r.argmax(axis=1)
+    p = t[greedy, np.arange(6)]
+    v = np.linalg.solve(np.eye(6) - 0.95 * p, r[np.arange(6), greedy])
+    np.testing.assert_allclose(cut.values, v, atol=1e-12)
+
+
+@pytest.mark.parametrize("solver", [ValueIteration(1e-9, 5000), PolicyIteration()])
+def test_a_distant_deadline_changes_nothing(solver):
+    rng = np.random.default_rng(5)
+    t, r = random_mdp(rng, 7, 3)
+    op = DenseTransitions(t)
+    free = solver.solve(op, r, 0.97)
+    timed = solver.solve(op, r, 0.97, deadline=time.perf_counter() + 3600)
+    assert not free.timed_out and not timed.timed_out
+    np.testing.assert_array_equal(free.q, timed.q)
+    np.testing.assert_array_equal(free.iterations, timed.iterations)

@@ -1,6 +1,9 @@
+import time
+
 import numpy as np
 import pytest
 
+from apomdp.errors import ValidationError
 from apomdp.problem.model import TabularPOMDP
 from apomdp.solvers.mdp import PolicyIteration, ValueIteration
 from apomdp.solvers.qmdp import QMDPSolver
@@ -68,3 +71,24 @@ def test_qmdp_says_why_it_stopped():
     exact = QMDPSolver(PolicyIteration()).solve(m)
     assert exact.stopped == "converged" and exact.info()["residual"] < 1e-9
     assert QMDPSolver(PolicyIteration(max_iterations=1)).solve(m).stopped == "max_iterations"
+
+
+def test_a_time_limit_stops_qmdp_with_its_last_iterate():
+    m = tiger()
+    slow = ValueIteration(tolerance=1e-300, max_iterations=10_000_000)  # hours without a limit
+    t0 = time.perf_counter()
+    res = QMDPSolver(slow, time_limit=0.2).plan(m.operator, m.rewards, 0.9999999999)
+    took = time.perf_counter() - t0
+    assert res.stopped == "timeout" and res.info()["stopped"] == "timeout"
+    assert 0.2 <= took < 5.0 and 1 < res.info()["iterations"] < 10_000_000
+    # within its limit a solve is the same as without one
+    free = QMDPSolver(ValueIteration(1e-3, 1000)).solve(m)
+    limited = QMDPSolver(ValueIteration(1e-3, 1000), time_limit=3600.0).solve(m)
+    np.testing.assert_array_equal(free.policy.alphas, limited.policy.alphas)
+    assert limited.stopped == "converged"
+
+
+@pytest.mark.parametrize("bad", [0, -1.0, float("nan"), "10"])
+def test_a_time_limit_must_be_positive_seconds(bad):
+    with pytest.raises(ValidationError, match=r"^time_limit: must be > 0 seconds"):
+        QMDPSolver(time_limit=bad)

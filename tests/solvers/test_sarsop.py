@@ -451,3 +451,30 @@ def test_a_backup_keeps_its_vector_only_for_a_gain_above_its_share_of_the_gap():
         k = int(ws.cnt[N_VECTORS])
         assert lower_value(ws.nodes.B[root], ws.lower.G, k) == pytest.approx(ws.nodes.lb[root])
         assert ws.nodes.lb[root] > -13.0
+
+
+def test_a_hard_time_limit_stops_sarsop_and_changes_nothing_within_it():
+    m = read_pomdp(BENCH / "Hallway.pomdp").model if BENCH.exists() else tiger()
+    # nothing else can stop this solve (no timeout, a gap below float resolution, no stall rule)
+    res = SARSOPSolver(precision=1e-13, stall_iterations=None, time_limit=0.5).solve(m)
+    assert res.stopped == "timeout" and not res.converged and 0.5 <= res.seconds < 2.5
+    # a solve that ends within the limit is the same as without it (the FIB's share untouched)
+    free = SARSOPSolver(precision=1e-3).solve(tiger())
+    limited = SARSOPSolver(precision=1e-3, time_limit=3600.0).solve(tiger())
+    assert (free.lower, free.upper, free.iterations) == (
+        limited.lower, limited.upper, limited.iterations)  # fmt: skip
+    np.testing.assert_array_equal(free.policy.alphas, limited.policy.alphas)
+    with pytest.raises(ValidationError, match=r"^time_limit: must be > 0 seconds"):
+        SARSOPSolver(time_limit=0.0)
+
+
+def test_the_fully_observable_shortcut_obeys_the_time_limit():
+    rng = np.random.default_rng(2)
+    n_s, n_a = 40, 3
+    t = rng.dirichlet(np.ones(n_s), size=(n_a, n_s))
+    r = rng.normal(size=(n_s, n_a))
+    op = DenseTransitions(t)
+    plan = SARSOPSolver(time_limit=1e-9).plan(op, r, 0.95)  # past before the first check
+    assert plan.info()["stopped"] == "timeout" and plan.info()["exact_mdp"]
+    free = SARSOPSolver().plan(op, r, 0.95)
+    assert free.info()["stopped"] == "converged"

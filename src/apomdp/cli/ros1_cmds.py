@@ -21,7 +21,7 @@ from apomdp.cli.options import add_options, options_from_args, renamed
 from apomdp.cli.server_cmds import (
     add_db_option,
     add_durable_option,
-    add_session_bytes_option,
+    add_session_limit_options,
     scenario_spec,
 )
 from apomdp.cli.verbs import summary
@@ -112,7 +112,10 @@ def cmd_ros1(args: argparse.Namespace) -> int:
 
     db = Path(args.db) if args.db else default_db_path()
     service = SessionService(
-        Store(db, durable=args.durable), planner_threads=1, max_session_bytes=args.max_session_bytes
+        Store(db, durable=args.durable),
+        planner_threads=1,
+        max_session_bytes=args.max_session_bytes,
+        solve_seconds=args.solve_budget,
     )
     try:
         resumed = False
@@ -214,7 +217,7 @@ def add_ros1_options(p: argparse.ArgumentParser) -> None:
         help="ROS remappings, passed to rospy (e.g. __name:=robot_policy, decision:=/log); "
         "roslaunch adds its own",
     )
-    add_session_bytes_option(p)
+    add_session_limit_options(p)
     add_durable_option(p)
 
 

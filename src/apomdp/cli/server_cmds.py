@@ -15,7 +15,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, NoReturn
 
-from apomdp.cli.argtypes import byte_size
+from apomdp.cli.argtypes import byte_size, float_in
 from apomdp.cli.argtypes import int_at_least as _int_at_least
 from apomdp.cli.front_ends import add_front_end_options, check_front_end, remote_session
 from apomdp.cli.options import add_options, renamed
@@ -64,9 +64,9 @@ def scenario_spec(text: str) -> str | dict[str, Any]:
 
 
 # ----------------------------------------------------------------------- serve
-def add_session_bytes_option(p: argparse.ArgumentParser) -> None:
-    """``--max-session-bytes`` of the verbs that run a session service."""
-    from apomdp.config.session_setup import DEFAULT_MAX_SESSION_BYTES
+def add_session_limit_options(p: argparse.ArgumentParser) -> None:
+    """``--max-session-bytes`` and ``--solve-budget`` of the verbs that run a session service."""
+    from apomdp.config.session_setup import DEFAULT_MAX_SESSION_BYTES, DEFAULT_SOLVE_SECONDS
 
     p.add_argument(
         "--max-session-bytes",
@@ -75,6 +75,15 @@ def add_session_bytes_option(p: argparse.ArgumentParser) -> None:
         metavar="BYTES",
         help="refuse a new session whose estimated memory (learner, rewards, solver) is larger, "
         f"e.g. 512M (default: {DEFAULT_MAX_SESSION_BYTES >> 20}M)",
+    )
+    p.add_argument(
+        "--solve-budget",
+        type=float_in(0.0, 1e6, lo_open=True),
+        default=DEFAULT_SOLVE_SECONDS,
+        metavar="SECONDS",
+        help="refuse a new session whose estimated solve takes longer (naming the knobs to "
+        "change), and stop any running solve there, keeping its last iterate "
+        f"(default: {DEFAULT_SOLVE_SECONDS:g})",
     )
 
 
@@ -124,7 +133,7 @@ def add_serve_options(p: argparse.ArgumentParser) -> None:
         metavar="BYTES",
         help="largest request body (default: 1048576)",
     )
-    add_session_bytes_option(p)
+    add_session_limit_options(p)
     planners = p.add_mutually_exclusive_group()
     planners.add_argument(
         "--planner-processes",
@@ -178,6 +187,7 @@ def cmd_serve(args: argparse.Namespace) -> int:
         store,
         planner_threads=args.planner_threads,
         max_session_bytes=args.max_session_bytes,
+        solve_seconds=args.solve_budget,
         planner_processes=args.planner_processes,
         **({} if args.planner_inline_ms is None else {"planner_inline_ms": args.planner_inline_ms}),
     )
@@ -289,7 +299,10 @@ def cmd_interact(args: argparse.Namespace) -> int:
     options = options_from_args(args, Surface.SESSION, INTERACT_FIXED, INTERACT_DEFAULTS)
     if args.session:
         check_name(args.session, "--session")
-    service = SessionService(Store(db), planner_threads=1, max_session_bytes=args.max_session_bytes)
+    service = SessionService(
+        Store(db), planner_threads=1, max_session_bytes=args.max_session_bytes,
+        solve_seconds=args.solve_budget,
+    )  # fmt: skip
     try:
         if args.session and args.session in service.store.session_ids():
             if options.given - {"scenario"}:
@@ -367,7 +380,7 @@ def add_interact_options(p: argparse.ArgumentParser) -> None:
         "--background", action="store_true", help="re-plan in the background (default: sync)"
     )
     add_db_option(p)
-    add_session_bytes_option(p)
+    add_session_limit_options(p)
     p.add_argument(
         "--session",
         default=None,

@@ -14,12 +14,14 @@ Randomness: strategies that draw at random (``psrl``, ``egreedy``) draw from the
 
 from __future__ import annotations
 
+import dataclasses
 import secrets
 from dataclasses import dataclass
 
 import numpy as np
 
 from apomdp.agent.agent import AlphaPOMDPAgent
+from apomdp.agent.cost import SolveCost, limited, solve_cost
 from apomdp.agent.memory import agent_memory, human
 from apomdp.agent.setup import AgentSetup, Draws, build_agent, draws_of
 from apomdp.config import build, registry
@@ -45,6 +47,27 @@ MAX_VALUE = 1e9
 #: :func:`~apomdp.agent.memory.agent_memory`). A 24 GB machine holds about 150 sessions this
 #: large next to everything else, and thousands of the paper's full scenario (~0.2 MiB each).
 DEFAULT_MAX_SESSION_BYTES = 128 << 20
+#: Longest one solve of a session may take, in seconds: a service refuses a session whose
+#: estimated solve is longer (:func:`~apomdp.agent.cost.solve_cost`) and stops a running solve
+#: there. The paper's sessions solve in milliseconds.
+DEFAULT_SOLVE_SECONDS = 30.0
+
+#: A solver's knobs (:class:`~apomdp.agent.cost.SolveCost` ``limits``) as session options.
+_KNOB_OF_LIMIT = {
+    "max_iterations": "vi_max_iterations",
+    "tolerance": "vi_tolerance",
+    "discount": "discount",
+    "mdp_solver": "mdp_solver",
+    "n_states": "scenario",
+    "timeout": "timeout",
+}
+#: What to change, by the most binding knob.
+_ADVICE = {
+    "max_iterations": "lower vi_max_iterations or discount, or raise vi_tolerance",
+    "tolerance": "raise vi_tolerance or lower discount",
+    "mdp_solver": 'use mdp_solver "vi" (value iteration)',
+    "timeout": "lower timeout",
+}
 
 
 @dataclass(frozen=True, eq=False)
@@ -192,6 +215,8 @@ def resolve(
     tables: ValueTables | None = None,
     max_states: int = DEFAULT_MAX_STATES,
     max_bytes: int | None = DEFAULT_MAX_SESSION_BYTES,
+    solve_budget: float | None = None,
+    time_limit: float | None = None,
 ) -> SessionSetup:
     """Build the scenario, agent setup and value functions of a configuration.
 
@@ -207,6 +232,12 @@ def resolve(
     max_bytes
         Refuse sessions whose estimated memory is larger (``None``: no limit), before any of
         it is allocated.
+    solve_budget
+        Refuse sessions whose estimated cold solve (:func:`~apomdp.agent.cost.solve_cost`)
+        takes longer, in seconds (``None``: no estimate).
+    time_limit
+        Stop every solve of the session after this many seconds (``None``: the solve budget;
+        see :func:`~apomdp.agent.cost.limited`).
     """
     sc = scenario_of(config)
     if sc.n_states > max_states:
@@ -239,4 +270,64 @@ def resolve(
             raise ValidationError(f"values.functions[{i}]", f"must have {sc.n_states} numbers")
         if max(abs(x) for x in f) > MAX_VALUE:
             raise ValidationError(f"values.functions[{i}]", "values must be within +-1e9")
-    return SessionSetup(sc, agent, tables, draws, seeds)
+    setup = SessionSetup(sc, agent, tables, draws, seeds)
+    if solve_budget is not None:
+        check_solve_cost(setup, solve_budget)
+    limit = solve_budget if time_limit is None else time_limit
+    if limit is not None:
+        agent = dataclasses.replace(agent, planner=limited(agent.planner, limit))
+        setup = dataclasses.replace(setup, agent=agent)
+    return setup
+
+
+def _seconds(s: float) -> str:
+    """``s`` seconds as ``"13 min"``, ``"42 s"`` or ``"5 ms"``."""
+    if s >= 3600:
+        return f"{s / 3600:.1f} h"
+    if s >= 120:
+        return f"{s / 60:.0f} min"
+    return f"{s:.3g} s" if s >= 1 else f"{s * 1e3:.3g} ms"
+
+
+def check_solve_cost(setup: SessionSetup, budget: float) -> SolveCost:
+    """The estimated cost of the session's cold solve, refused if above ``budget`` seconds.
+
+    Raises
+    ------
+    ValidationError
+        Naming the most binding knob, with the estimate, how it was reached and what to
+        change (nothing is built or solved).
+    """
+    tables = setup.tables
+    span = sum(w * (max(f) - min(f)) for f, w in zip(tables.functions, tables.weights, strict=True))
+    cost = solve_cost(setup.agent, setup.scheme(), span)
+    if cost.seconds is None or cost.seconds <= budget:
+        return cost
+    first = cost.limits[0] if cost.limits else "solver"
+    knobs = [_KNOB_OF_LIMIT[k] for k in cost.limits if k in _KNOB_OF_LIMIT]
+    planner = setup.agent.planner
+    shown_knobs = ", ".join(
+        f"{k} {_knob_value(setup, k, planner)}"
+        for k in knobs
+        if k not in ("scenario", "mdp_solver")
+    )
+    with_knobs = f" with {shown_knobs}" if shown_knobs else ""
+    advice = _ADVICE.get(first, "choose a cheaper solver")
+    raise ValidationError(
+        _KNOB_OF_LIMIT.get(first, "solver"),
+        f"one solve of this session would take about {_seconds(cost.seconds)} ({cost.what} on "
+        f"{setup.scenario.name!r}{with_knobs}); this service allows {_seconds(budget)} per "
+        f"solve (--solve-budget): {advice}",
+    )
+
+
+def _knob_value(setup: SessionSetup, knob: str, planner: object) -> str:
+    """A solver knob's effective value, as shown in :func:`check_solve_cost`'s message."""
+    if knob == "discount":
+        return f"{setup.agent.discount:.12g}"
+    mdp = getattr(planner, "mdp_solver", None)
+    if knob == "vi_tolerance":
+        return f"{getattr(mdp, 'tolerance', '?'):g}"
+    if knob == "vi_max_iterations":
+        return str(getattr(mdp, "max_iterations", "?"))
+    return f"{getattr(planner, knob, '?')}"

@@ -58,6 +58,7 @@ from apomdp.http.guard import RequestGuard
 from apomdp.http.models import TAGS
 from apomdp.http.routes import health, operator, populations, sessions, studies
 from apomdp.http.routes.health import HEALTH_PATH
+from apomdp.http.stopping import StopAnswer
 from apomdp.http.validation import describe_validation
 from apomdp.service.sessions import SessionService
 
@@ -149,6 +150,8 @@ def create_app(
         public_prefixes=PUBLIC_PREFIXES,
         hosts=answered,
     )
+    # outermost: a request cut short by a stop gets a 503 (and is not recorded afterwards)
+    app.add_middleware(StopAnswer, on_stop=service.stop_writes)
     _install_handlers(app)
     install_docs(app)
     install_dashboard(app)

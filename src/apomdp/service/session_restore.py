@@ -32,6 +32,7 @@ def restore_session(
     max_states: int = RESTORE_MAX_STATES,
     workers: PlanWorkers | None = None,
     study: StudyBinding | None = None,
+    time_limit: float | None = None,
 ) -> Session:
     """A stored session rebuilt: a fresh session replaying its logs (see :meth:`Session.replay`),
     its learner starting from the population prior it recorded (if any).
@@ -48,6 +49,9 @@ def restore_session(
         Largest scenario rebuilt (default :data:`RESTORE_MAX_STATES`).
     study
         Its place in a study (the caller resolves ``stored.study``; ``None``: none).
+    time_limit
+        Stop each of its solves after this many seconds (``None``: never; no estimate refuses
+        a stored session).
 
     Raises
     ------
@@ -56,7 +60,7 @@ def restore_session(
     """
     config = SessionConfig.from_mapping(stored.config)
     tables = ValueTables.from_json(stored.values)
-    setup = resolve(config, tables, max_states=max_states, max_bytes=None)
+    setup = resolve(config, tables, max_states=max_states, max_bytes=None, time_limit=time_limit)
     membership = stored.membership
     if (membership is None) != (config.population is None) or (
         membership is not None and membership.population != config.population

@@ -19,12 +19,15 @@ from collections.abc import Iterable, Iterator, Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
+from apomdp.agent.cost import calibrate
 from apomdp.agent.memory import agent_memory, human
 from apomdp.config.kinds import shown
 from apomdp.config.session import SessionConfig, check_name
 from apomdp.config.session_setup import (
     DEFAULT_MAX_SESSION_BYTES,
     DEFAULT_MAX_STATES,
+    DEFAULT_SOLVE_SECONDS,
+    SessionSetup,
     pin_defaults,
     resolve,
     with_seed,
@@ -102,6 +105,18 @@ def planner_pools(processes: int | None, threads: int | None) -> tuple[int, int]
     return default_planners()
 
 
+def check_solve_seconds(seconds: object) -> None:
+    """Refuse a solve budget that is not a number of seconds in ``(0, 1e6]``.
+
+    Raises
+    ------
+    ValidationError
+        Naming ``solve_seconds``.
+    """
+    if isinstance(seconds, bool) or not isinstance(seconds, int | float) or not 0 < seconds <= 1e6:
+        raise ValidationError("solve_seconds", f"must be in (0, 1e6] seconds, got {shown(seconds)}")
+
+
 class SessionService:
     """Creates, steps, reports, deletes and restores sessions.
 
@@ -126,6 +141,11 @@ class SessionService:
     max_session_bytes
         Largest estimated memory of a new session (see
         :data:`~apomdp.config.session_setup.DEFAULT_MAX_SESSION_BYTES`).
+    solve_seconds
+        Longest one solve may take: a new session whose estimated solve is longer is refused
+        (:func:`~apomdp.config.session_setup.check_solve_cost`), and every solve (a create's,
+        a re-plan's, a restore's) is stopped there, keeping its last iterate (see
+        :data:`~apomdp.config.session_setup.DEFAULT_SOLVE_SECONDS`).
 
     Notes
     -----
@@ -144,8 +164,11 @@ class SessionService:
         *,
         planner_processes: int | None = None,
         planner_inline_ms: float = INLINE_SECONDS * 1e3,
+        solve_seconds: float = DEFAULT_SOLVE_SECONDS,
     ) -> None:
         processes, threads = planner_pools(planner_processes, planner_threads)
+        check_solve_seconds(solve_seconds)
+        calibrate()  # the solve estimates' reference, timed while the service is quiet
         if not isinstance(planner_inline_ms, int | float) or not planner_inline_ms >= 0:
             raise ValidationError(
                 "planner_inline_ms", f"must be a number >= 0, got {shown(planner_inline_ms)}"
@@ -157,6 +180,7 @@ class SessionService:
         self.max_states = int(max_states)
         self.max_session_bytes = int(max_session_bytes)
         self.max_sessions = int(max_sessions)
+        self.solve_seconds = float(solve_seconds)
         # With worker processes, these threads carry the re-plans to the workers and wait for
         # them: one per worker (a second one would only wait for the same worker, and wake
         # whenever it is handed back: measured, p99 26 against 13 ms at 600 steps/s). Solving
@@ -243,7 +267,7 @@ class SessionService:
             study = None if stored.study is None else self.studies.binding(stored.study)
             return restore_session(
                 stored, self.store, self._executor, max_states=limit, workers=self.workers,
-                study=study,
+                study=study, time_limit=self.solve_seconds,
             )  # fmt: skip
         except (ApomdpError, TypeError, ValueError, KeyError, OverflowError) as e:  # NotFound too
             logger.error("session %s not restored: %s", sid, e)
@@ -304,6 +328,24 @@ class SessionService:
         if session_id in self._sessions or session_id in self.store.session_ids():
             raise Conflict("session", f"{session_id!r} exists already")
 
+    def check(self, config: SessionConfig | Mapping[str, Any]) -> None:
+        """Check a configuration against this service's limits (states, memory, solve budget)
+        as a create would, without building or recording anything.
+
+        Raises
+        ------
+        ValidationError
+            Naming the offending field.
+        """
+        cfg = config if isinstance(config, SessionConfig) else SessionConfig.from_mapping(config)
+        self._resolve(pin_defaults(with_seed(cfg)))
+
+    def _resolve(self, cfg: SessionConfig) -> SessionSetup:
+        return resolve(
+            cfg, max_states=self.max_states, max_bytes=self.max_session_bytes,
+            solve_budget=self.solve_seconds,
+        )  # fmt: skip
+
     def prepare(
         self,
         config: SessionConfig | Mapping[str, Any],
@@ -324,7 +366,7 @@ class SessionService:
         cfg = pin_defaults(with_seed(cfg))
         if cfg.population is not None and "population_prior" not in cfg.options.given:
             cfg = cfg.replace(population_prior=DEFAULT_KIND)
-        setup = resolve(cfg, max_states=self.max_states, max_bytes=self.max_session_bytes)
+        setup = self._resolve(cfg)
         check_learner(cfg.population_prior, setup.agent.learning)
         with self._lock:
             self._check_ready()
@@ -475,6 +517,13 @@ class SessionService:
         """Raise :class:`~apomdp.service.errors.Unavailable` while shutting down or restoring."""
         with self._lock:
             self._check_ready()
+
+    def stop_writes(self) -> None:
+        """Refuse new requests and every write to the store from now on (what a server that
+        is stopping does before it answers the requests it cuts short)."""
+        with self._lock:
+            self._closed = True
+        self.store.stop_writes()
 
     def close(self, timeout: float = 30.0) -> None:
         """Refuse new requests, let running re-plans finish (and be logged), stop the planner

@@ -180,6 +180,7 @@ class Store:
         self.durable = bool(durable)
         self._lock = threading.Lock()
         self._closed = False
+        self._stopped = False  # (see stop_writes)
         self._writer: FileLock | None = None  # (see claim)
         try:
             if self.path != ":memory:":
@@ -252,10 +253,12 @@ class Store:
 
     # ------------------------------------------------------------------ helpers
     @contextmanager
-    def _guard(self, what: str) -> Iterator[sqlite3.Connection]:
+    def _guard(self, what: str, write: bool = False) -> Iterator[sqlite3.Connection]:
         with self._lock:
             if self._closed:
                 raise StoreError(f"db: cannot {what}: the store is closed")
+            if write and self._stopped:
+                raise StoreError(f"db: cannot {what}: the service is shutting down")
             try:
                 yield self._db
             except sqlite3.Error as e:
@@ -266,7 +269,7 @@ class Store:
     def _insert(self, what: str, sql: str, params: tuple[Any, ...]) -> None:
         """One ``INSERT`` in autocommit, committed when this returns; counted for the
         background checkpoints (the frequent writes: steps and plans)."""
-        with self._guard(what) as db:
+        with self._guard(what, write=True) as db:
             db.execute(sql, params)
             if self._checkpointer is not None:
                 self._checkpointer.wrote()
@@ -275,7 +278,7 @@ class Store:
     def transaction(self, what: str) -> Iterator[sqlite3.Connection]:
         """The connection inside one transaction, committed when the block ends (all of it or
         nothing: rolled back if it raises); ``what`` names the operation in errors."""
-        with self._guard(what) as db:
+        with self._guard(what, write=True) as db:
             db.execute("BEGIN IMMEDIATE")
             try:
                 yield db
@@ -327,7 +330,7 @@ class Store:
 
     def append_event(self, session_id: str, event: EventRow) -> None:
         """Record an operator's event on a session; committed when this returns."""
-        with self._guard("record the event") as db:
+        with self._guard("record the event", write=True) as db:
             _insert_event(db, session_id, event)
 
     def undo_step(self, session_id: str, step: int, event: EventRow) -> None:
@@ -353,7 +356,7 @@ class Store:
 
     def delete_session(self, session_id: str) -> bool:
         """Delete a session with its steps and plans; whether it existed."""
-        with self._guard("delete the session") as db:
+        with self._guard("delete the session", write=True) as db:
             db.execute("BEGIN IMMEDIATE")
             db.execute("DELETE FROM steps WHERE session = ?", (session_id,))
             db.execute("DELETE FROM plans WHERE session = ?", (session_id,))
@@ -494,6 +497,13 @@ class Store:
             if s is not None:
                 out.append(s)
         return out
+
+    def stop_writes(self) -> None:
+        """Refuse every write from now on (reads still work), once a write in progress has
+        committed: a server that is stopping answers the requests it cuts short with "shutting
+        down", and none of them may be recorded after that answer."""
+        with self._lock:
+            self._stopped = True
 
     def close(self) -> None:
         """Checkpoint the WAL and close the connection (idempotent; later calls fail with a

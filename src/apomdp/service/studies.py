@@ -68,6 +68,10 @@ class SessionHost(Protocol):
         """Raise while restoring or shutting down."""
         ...
 
+    def check(self, config: Mapping[str, Any]) -> None:
+        """Refuse a session configuration this service would refuse (its limits)."""
+        ...
+
     def prepare(
         self,
         config: Mapping[str, Any],
@@ -313,6 +317,13 @@ class StudyRegistry:
         if not isinstance(source, str):
             raise ValidationError("source", "must be the study file's text")
         spec = parse_study(source, "study", scenario=scenario)
+        for c in spec.conditions:  # against this service's limits (the file checked the rest)
+            try:
+                self._service.check(spec.session_config(c.name, 0, 1))
+            except ValidationError as e:
+                where = f"conditions.{c.name}"
+                field = f"{where}.{e.field}" if e.field else where
+                raise ValidationError(field, e.message) from None
         with self._lock:
             self._service.check_ready()
             if spec.name in self._studies:

@@ -8,6 +8,7 @@ the batch size or the number of worker processes).
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -37,6 +38,8 @@ class MDPSolution:
         Sweeps (value iteration) or improvement steps (policy iteration) per model.
     residual
         Final max-norm Bellman residual per model.
+    timed_out
+        Whether the solve's ``deadline`` stopped it (the arrays are then its last iterate).
     """
 
     q: FloatArray
@@ -44,6 +47,7 @@ class MDPSolution:
     policy: IntArray
     iterations: IntArray
     residual: FloatArray
+    timed_out: bool = False
 
 
 class MDPSolver(Protocol):
@@ -55,8 +59,10 @@ class MDPSolver(Protocol):
         rewards: ArrayLike,
         discount: float,
         previous: MDPSolution | None = None,
+        deadline: float | None = None,
     ) -> MDPSolution:
-        """Solve, optionally starting from a previous solution of a nearby model."""
+        """Solve, optionally starting from a previous solution of a nearby model; stop at
+        ``deadline`` (a :func:`time.perf_counter` time; ``None``: never)."""
         ...
 
     def converged(self, solution: MDPSolution) -> bool:
@@ -112,12 +118,18 @@ class _ShrinkingBatch:
         return True
 
 
+def _expired(deadline: float | None) -> bool:
+    """Whether ``deadline`` (a :func:`time.perf_counter` time) has passed."""
+    return deadline is not None and time.perf_counter() >= deadline
+
+
 def _finish(
     op: TransitionOperator,
     q: FloatArray,
     v: FloatArray,
     iters: IntArray,
     res: FloatArray,
+    timed_out: bool,
 ) -> MDPSolution:
     bs = op.batch_shape
     s, a = op.n_states, op.n_actions
@@ -127,6 +139,7 @@ def _finish(
         policy=np.asarray(q.argmax(axis=-1), dtype=np.int64).reshape(*bs, s),
         iterations=iters.reshape(bs) if bs else iters.reshape(()),
         residual=res.reshape(bs) if bs else res.reshape(()),
+        timed_out=timed_out,
     )
 
 
@@ -162,8 +175,10 @@ class ValueIteration:
         rewards: ArrayLike,
         discount: float,
         previous: MDPSolution | None = None,
+        deadline: float | None = None,
     ) -> MDPSolution:
-        """Run value iteration; see :class:`MDPSolver`."""
+        """Run value iteration; see :class:`MDPSolver` (the deadline is checked after every
+        sweep)."""
         r, batch = _check(transitions, rewards, discount)
         s = transitions.n_states
         v = (
@@ -175,6 +190,7 @@ class ValueIteration:
         iters = np.zeros(batch, dtype=np.int64)
         res = np.full(batch, np.inf)
         work = _ShrinkingBatch(transitions, batch)
+        timed_out = False
         for _ in range(self.max_iterations):
             m = work.members
             q = r[m] + discount * _expect(work.op, v[m])
@@ -187,7 +203,10 @@ class ValueIteration:
             iters[m[live]] += 1
             if not work.retire(live & (delta < self.tolerance)):
                 break
-        return _finish(transitions, q_out, v, iters, res)
+            if _expired(deadline):
+                timed_out = True
+                break
+        return _finish(transitions, q_out, v, iters, res, timed_out)
 
     def converged(self, solution: MDPSolution) -> bool:
         """Whether every model's last sweep changed its values by less than ``tolerance``."""
@@ -224,8 +243,10 @@ class PolicyIteration:
         rewards: ArrayLike,
         discount: float,
         previous: MDPSolution | None = None,
+        deadline: float | None = None,
     ) -> MDPSolution:
-        """Run policy iteration; see :class:`MDPSolver`."""
+        """Run policy iteration; see :class:`MDPSolver` (the deadline is checked before
+        every evaluation after the first)."""
         r, batch = _check(transitions, rewards, discount)
         s = transitions.n_states
         if previous is None:
@@ -245,6 +266,7 @@ class PolicyIteration:
         v = evaluate(work.op, pi, r)
         q = r + discount * _expect(transitions, v)
         iters = np.ones(batch, dtype=np.int64)
+        timed_out = False
         for _ in range(self.max_iterations - 1):
             m = work.members
             q_m, pi_m = q[m], pi[m]
@@ -256,6 +278,9 @@ class PolicyIteration:
             pi[m] = np.where(better, np.asarray(q_m.argmax(axis=-1), dtype=np.int64), pi_m)
             if not work.retire(~better.any(axis=-1)):
                 break
+            if _expired(deadline):
+                timed_out = True
+                break
             m = work.members
             live = m[work.live]
             v_m = evaluate(work.op, pi[m], r[m])
@@ -264,10 +289,13 @@ class PolicyIteration:
             q[live] = q_m[work.live]
             iters[live] += 1
         res = np.abs(q.max(axis=-1) - v).max(axis=-1)
-        return _finish(transitions, q, v, iters, res)
+        return _finish(transitions, q, v, iters, res, timed_out)
 
     def converged(self, solution: MDPSolution) -> bool:
-        """Whether every model's policy became stable before ``max_iterations`` evaluations."""
+        """Whether every model's policy became stable before ``max_iterations`` evaluations
+        (and before the deadline)."""
+        if solution.timed_out:
+            return False
         return bool(np.all(np.asarray(solution.iterations) < self.max_iterations))
 
 

@@ -7,7 +7,7 @@ ignores the value of information about the state, so it upper-bounds the POMDP's
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -17,7 +17,7 @@ from apomdp.policies.alpha_vectors import AlphaVectorPolicy
 from apomdp.problem.model import TabularPOMDP
 from apomdp.problem.transitions import TransitionOperator
 from apomdp.solvers.mdp import MDPSolution, MDPSolver, PolicyIteration, default_mdp_solver
-from apomdp.solvers.stopping import StopReason
+from apomdp.solvers.stopping import StopReason, check_time_limit
 
 
 @dataclass(frozen=True, eq=False)
@@ -34,7 +34,8 @@ class QMDPResult:
         Wall time of the solve.
     stopped
         ``"converged"`` when the MDP solver met its criterion for every model,
-        ``"max_iterations"`` when its iteration cap stopped it.
+        ``"max_iterations"`` when its iteration cap stopped it, ``"timeout"`` when the time
+        limit did.
     """
 
     policy: AlphaVectorPolicy
@@ -67,10 +68,18 @@ class QMDPSolver:
     warm_start
         Start from the previous solution when one is given (the αPOMDP loop re-solves a model
         that changed by one sample).
+    time_limit
+        Stop a solve after this many seconds (``None``: never), with the MDP solver's last
+        iterate (``stopped == "timeout"``). A service sets it so that no solve outlasts its
+        budget; a solve that ends in time is the same with or without it.
     """
 
     mdp_solver: MDPSolver | None = None
     warm_start: bool = True
+    time_limit: float | None = field(default=None, metadata={"recorded": "non-default"})
+
+    def __post_init__(self) -> None:
+        check_time_limit(self.time_limit)
 
     @property
     def name(self) -> str:
@@ -118,8 +127,14 @@ class QMDPSolver:
         t0 = time.perf_counter()
         warm = previous.mdp if (previous is not None and self.warm_start) else None
         mdp = self._mdp(transitions.n_states)
-        sol = mdp.solve(transitions, rewards, discount, previous=warm)
+        if self.time_limit is None:  # (an MDP solver of one's own need not take a deadline)
+            sol = mdp.solve(transitions, rewards, discount, previous=warm)
+        else:
+            deadline = t0 + self.time_limit
+            sol = mdp.solve(transitions, rewards, discount, previous=warm, deadline=deadline)
         stopped: StopReason = "converged" if mdp.converged(sol) else "max_iterations"
+        if getattr(sol, "timed_out", False):
+            stopped = "timeout"
         return QMDPResult(AlphaVectorPolicy.from_q(sol.q), sol, time.perf_counter() - t0, stopped)
 
     def solve(self, model: TabularPOMDP, previous: QMDPResult | None = None) -> QMDPResult:

@@ -39,3 +39,15 @@ def check_stall_rule(iterations: int | None, tolerance: float) -> None:
         raise ValidationError("stall_iterations", f"must be >= 1, got {iterations}")
     if not 0 <= tolerance < 1:
         raise ValidationError("stall_tolerance", f"must be in [0, 1), got {tolerance}")
+
+
+def check_time_limit(seconds: float | None, name: str = "time_limit") -> None:
+    """Refuse a time limit that is not a positive number of seconds (``None``: none).
+
+    Raises
+    ------
+    ValidationError
+        Naming ``name``.
+    """
+    if seconds is not None and not (isinstance(seconds, int | float) and seconds > 0):
+        raise ValidationError(name, f"must be > 0 seconds, got {seconds!r}")

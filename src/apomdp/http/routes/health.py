@@ -30,9 +30,11 @@ router = APIRouter()
     operation_id="health",
     tags=["health"],
 )
-def health(service: Service) -> HealthResponse:
+async def health(service: Service) -> HealthResponse:
     """Liveness and readiness probe: 200 once stored sessions are restored, 503 while they
     are or while shutting down. Needs no token, and says nothing about sessions."""
+    # On the event loop (it only reads two flags): a pool of threads busy with solves must
+    # not keep a probe waiting for a thread.
     try:
         service.check_ready()
     except Unavailable:

@@ -68,6 +68,11 @@ _CREATE_ERRORS = {
             "(starting with a letter or digit), got 'ward 3'",
             "population_prior": "population_prior: only applies to sessions in a population "
             "(give population)",
+            "solve_cost": "vi_max_iterations: one solve of this session would take about 9 min "
+            "(value iteration: up to 10000000 sweeps of 0.0556 ms on 'full' with "
+            "vi_max_iterations 10000000, vi_tolerance 1e-300, discount 0.9999999999); this "
+            "service allows 30 s per solve (--solve-budget): lower vi_max_iterations or "
+            "discount, or raise vi_tolerance",
         },
     ),
     409: ErrorDoc("A session of that id exists", {"id": "session: 'alice' exists already"}),

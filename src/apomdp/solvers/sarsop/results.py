@@ -141,15 +141,16 @@ class SARSOPPlan:
         """The plan in JSON-ready form (``solver``, ``stopped``, ``seconds``, ...).
 
         On the fully observable shortcut the bounds meet (``lower == upper``, exact policy
-        iteration). Otherwise each key holds the value of :meth:`SARSOPResult.info`; for a
-        batched agent, a list with one value per model (``seconds`` is their sum).
+        iteration; unless its time limit stopped it, ``stopped == "timeout"``). Otherwise each
+        key holds the value of :meth:`SARSOPResult.info`; for a batched agent, a list with one
+        value per model (``seconds`` is their sum).
         """
         if self.mdp is not None:
             value = np.asarray(self.value, dtype=np.float64)
             bound: Any = value.tolist() if self.batched else float(value)
             return {
                 "solver": "sarsop",
-                "stopped": "converged",
+                "stopped": "timeout" if self.mdp.timed_out else "converged",
                 "exact_mdp": True,
                 "lower": bound,
                 "upper": bound,

@@ -66,7 +66,7 @@ from apomdp.solvers.sarsop.state import (
 )
 from apomdp.solvers.sarsop.tree import Workspace
 from apomdp.solvers.sarsop.warm import controller_vectors
-from apomdp.solvers.stopping import check_stall_rule
+from apomdp.solvers.stopping import check_stall_rule, check_time_limit
 
 __all__ = [
     "COMPILE_NOTICE",
@@ -181,6 +181,11 @@ class SARSOPSolver:
     stall_tolerance
         The relative shrinking of the root's gap that counts as progress for
         ``stall_iterations``: ``gap < (1 - stall_tolerance) * reference_gap``.
+    time_limit
+        A hard cap in seconds on a whole solve, on top of ``timeout`` (``None``: none). Unlike
+        ``timeout`` it leaves the fast informed bound its own share untouched, so a solve that
+        ends within it is the same with or without it; a service sets it so that no solve
+        outlasts its budget.
     """
 
     precision: float = 1e-3
@@ -193,6 +198,7 @@ class SARSOPSolver:
     warm_start: bool = field(default=True, metadata={"recorded": "non-default"})
     stall_iterations: int | None = field(default=1000, metadata={"recorded": "non-default"})
     stall_tolerance: float = field(default=1e-3, metadata={"recorded": "non-default"})
+    time_limit: float | None = field(default=None, metadata={"recorded": "non-default"})
 
     @property
     def name(self) -> str:
@@ -229,6 +235,17 @@ class SARSOPSolver:
         if not 0 < self.kappa < 1:
             raise ValidationError("kappa", f"must be in (0, 1), got {self.kappa}")
         check_stall_rule(self.stall_iterations, self.stall_tolerance)
+        check_time_limit(self.time_limit)
+
+    def _deadlines(self, t0: float) -> tuple[float | None, float | None]:
+        """The solve's deadline and the fast informed bound's, for a solve started at ``t0``."""
+        deadline = None if self.timeout is None else t0 + self.timeout
+        fib = None if self.timeout is None else t0 + self.fib_time_fraction * self.timeout
+        if self.time_limit is not None:
+            hard = t0 + self.time_limit
+            deadline = hard if deadline is None else min(deadline, hard)
+            fib = hard if fib is None else min(fib, hard)
+        return deadline, fib
 
     def solve(
         self,
@@ -266,8 +283,7 @@ class SARSOPSolver:
             )
         compile_kernels()
         t0 = time.perf_counter()
-        deadline = None if self.timeout is None else t0 + self.timeout
-        fib_deadline = None if self.timeout is None else t0 + self.fib_time_fraction * self.timeout
+        deadline, fib_deadline = self._deadlines(t0)
         ws = Workspace(model, gain_share=GAIN_SHARE)
         previous = previous if self.warm_start else None
         fib = self._initialise_bounds(ws, model, previous, fib_deadline)
@@ -502,7 +518,8 @@ class SARSOPSolver:
         if observations is None and n_s <= EXACT_MDP_MAX_STATES:
             warm = previous.mdp if previous is not None else None
             t0 = time.perf_counter()
-            sol = PolicyIteration().solve(transitions, r, discount, previous=warm)
+            deadline = None if self.time_limit is None else t0 + self.time_limit
+            sol = PolicyIteration().solve(transitions, r, discount, warm, deadline)
             b = (
                 np.full((*transitions.batch_shape, n_s), 1.0 / n_s)
                 if belief is None
