@@ -20,6 +20,7 @@ import pytest
 
 from apomdp.service.sessions import SessionService
 from apomdp.service.store import Store
+from tests.postgres import PostgresServer, start_postgres
 
 ROOT = Path(__file__).resolve().parents[1]
 _LISTENING = re.compile(r"listening on (http://\S+) ")
@@ -43,10 +44,11 @@ class ServerProcess:
 
 
 def start_server(
-    db: Path, token: str | None = None, extra: tuple[str, ...] = (), timeout: float = 30.0
+    db: Path | str, token: str | None = None, extra: tuple[str, ...] = (), timeout: float = 30.0
 ) -> ServerProcess:
     """Start a server on a free port and wait until it has restored its sessions."""
-    cmd = [sys.executable, "-m", "apomdp.server", "--port", "0", "--db", str(db), *extra]
+    where = ["--store", str(db)] if str(db).startswith("postgresql://") else ["--db", str(db)]
+    cmd = [sys.executable, "-m", "apomdp.server", "--port", "0", *where, *extra]
     if token:
         cmd += ["--token", token]
     env = {k: v for k, v in os.environ.items() if k != "APOMDP_TOKEN"}
@@ -128,3 +130,15 @@ def service(tmp_path: Path) -> Iterator[SessionService]:
     svc = SessionService(Store(tmp_path / "s.db"))
     yield svc
     svc.close(timeout=5)
+
+
+@pytest.fixture(scope="session")
+def postgres() -> Iterator[PostgresServer]:
+    """A real PostgreSQL server for the whole run (see :mod:`tests.postgres`)."""
+    yield from start_postgres()
+
+
+@pytest.fixture
+def pg_url(postgres: PostgresServer) -> str:
+    """The URL of a fresh, empty PostgreSQL database."""
+    return postgres.new_database()

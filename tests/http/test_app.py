@@ -404,6 +404,10 @@ def test_the_documented_error_examples_are_what_the_service_answers(http, servic
             [1, 2],
         )
     }
+    assert http.post(url, json={"observation": [1, 1, 1]}, headers={"Idempotency-Key": "k-1"})
+    for o, key in (([2, 1, 1], "k-1"), ([1, 1, 1], "a b")):  # the request keys' errors
+        answers.add(http.post(url, json={"observation": o}, headers={"Idempotency-Key": key})
+                    .json()["detail"])  # fmt: skip
     assert answers == examples["422"]
     assert http.post(url, content=b"volume=2", headers={"content-type": "text/plain"}).json() == {
         "detail": next(iter(examples["415"]))

@@ -13,7 +13,6 @@ from __future__ import annotations
 import argparse
 import os
 import sys
-from pathlib import Path
 from typing import Any
 
 from apomdp.cli.front_ends import add_front_end_options, check_front_end, disagreements
@@ -23,6 +22,7 @@ from apomdp.cli.server_cmds import (
     add_durable_option,
     add_session_limit_options,
     scenario_spec,
+    store_of,
 )
 from apomdp.cli.verbs import summary
 from apomdp.config.fields import Surface
@@ -108,11 +108,11 @@ def cmd_ros1(args: argparse.Namespace) -> int:
         return 0
     from apomdp.frontends.ports import LocalPort
     from apomdp.service.sessions import SessionService
-    from apomdp.service.store import Store, StoreError, default_db_path
+    from apomdp.service.store import StoreError
 
-    db = Path(args.db) if args.db else default_db_path()
+    db, store = store_of(args)
     service = SessionService(
-        Store(db, durable=args.durable),
+        store,
         planner_threads=1,
         max_session_bytes=args.max_session_bytes,
         solve_seconds=args.solve_budget,
@@ -181,7 +181,7 @@ def add_ros1_options(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--background", action="store_true", help="re-plan in the background (default: sync)"
     )
-    add_db_option(p)
+    add_db_option(p, postgres=True)
     add_front_end_options(p)
     p.add_argument(
         "--session",

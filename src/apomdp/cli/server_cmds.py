@@ -12,7 +12,6 @@ import os
 import sys
 import threading
 from collections.abc import Sequence
-from pathlib import Path
 from typing import Any, NoReturn
 
 from apomdp.cli.argtypes import byte_size, float_in
@@ -87,14 +86,33 @@ def add_session_limit_options(p: argparse.ArgumentParser) -> None:
     )
 
 
-def add_db_option(p: argparse.ArgumentParser) -> None:
-    """``--db`` of the verbs that run a session store."""
+def add_db_option(p: argparse.ArgumentParser, postgres: bool = False) -> None:
+    """``--db`` of the verbs that run a session store (and ``--store`` where PostgreSQL
+    serves too)."""
     p.add_argument(
         "--db",
         default=None,
         metavar="PATH",
         help="SQLite session store (default: sessions.sqlite3 in the user data directory)",
     )
+    if postgres:
+        p.add_argument(
+            "--store",
+            default=None,
+            metavar="TARGET",
+            help="the session store: a PostgreSQL URL (postgresql://user@host:port/db; "
+            "pip install 'apomdp[postgresql]') or an SQLite file; default $APOMDP_STORE, "
+            "else --db's default",
+        )
+
+
+def store_of(args: argparse.Namespace) -> tuple[str, Any]:
+    """The store ``--db`` / ``--store`` / ``$APOMDP_STORE`` name (shown, opened)."""
+    from apomdp.service.store_postgres import redacted
+    from apomdp.service.stores import open_store, store_target
+
+    target = store_target(args.db, getattr(args, "store", None))
+    return redacted(target), open_store(target, durable=getattr(args, "durable", False))
 
 
 def add_durable_option(p: argparse.ArgumentParser) -> None:
@@ -112,7 +130,7 @@ def add_serve_options(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--port", type=_port, default=8000, help="TCP port; 0 picks a free one (default: 8000)"
     )
-    add_db_option(p)
+    add_db_option(p, postgres=True)
     add_token_options(
         p,
         "require 'Authorization: Bearer TOKEN' on every request; mandatory on a non-loopback host",
@@ -175,14 +193,14 @@ def cmd_serve(args: argparse.Namespace) -> int:
     from apomdp.http.hosts import allowed_hosts
     from apomdp.http.serving import bind, check_exposure, close_within, end_process, serve
     from apomdp.service.sessions import SessionService
-    from apomdp.service.store import Store, default_db_path
+    from apomdp.service.stores import store_target
 
     token = token_of(args)
     check_exposure(args.host, token)
     allowed_hosts(token, args.allowed_host)  # checked before anything starts
-    db = Path(args.db) if args.db else default_db_path()
+    store_target(args.db, args.store)  # (the options checked before anything starts)
     sock = bind(args.host, args.port)
-    store = Store(db, durable=args.durable)
+    db, store = store_of(args)
     service = SessionService(
         store,
         planner_threads=args.planner_threads,
@@ -293,14 +311,14 @@ def cmd_interact(args: argparse.Namespace) -> int:
     from apomdp.config.session import check_name
     from apomdp.frontends import interact
     from apomdp.service.sessions import SessionService
-    from apomdp.service.store import Store, StoreError, default_db_path
+    from apomdp.service.store import StoreError
 
-    db = Path(args.db) if args.db else default_db_path()
     options = options_from_args(args, Surface.SESSION, INTERACT_FIXED, INTERACT_DEFAULTS)
     if args.session:
         check_name(args.session, "--session")
+    _, store = store_of(args)
     service = SessionService(
-        Store(db), planner_threads=1, max_session_bytes=args.max_session_bytes,
+        store, planner_threads=1, max_session_bytes=args.max_session_bytes,
         solve_seconds=args.solve_budget,
     )  # fmt: skip
     try:
@@ -379,7 +397,7 @@ def add_interact_options(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--background", action="store_true", help="re-plan in the background (default: sync)"
     )
-    add_db_option(p)
+    add_db_option(p, postgres=True)
     add_session_limit_options(p)
     p.add_argument(
         "--session",

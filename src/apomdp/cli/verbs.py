@@ -38,6 +38,7 @@ VERBS: dict[str, Verb] = {
     ),
     "ros1": Verb("ros1_cmds", "serve a session as a ROS 1 node (apomdp/get_action)"),
     "study": Verb("study_cmds", "run a user study: participants, conditions, answers, report"),
+    "store": Verb("store_cmds", "migrate a session store, or copy it (SQLite <-> PostgreSQL)"),
 }
 
 

@@ -12,6 +12,13 @@ Example
 Every 4xx reply raises :class:`RequestRejected` (or its subclasses :class:`Unauthorized`,
 :class:`SessionNotFound`) carrying the server's one-line message; 5xx replies raise
 :class:`ServerError`, and an unreachable server :class:`ConnectionFailed`.
+
+Exactly-once steps: every step carries an ``Idempotency-Key`` (a random one unless given), and a
+step that got no answer — a timeout, a dropped connection, a 502/503/504 from a server that is
+stopping or a proxy whose server is down — is sent again with the same key, after a growing
+pause, to the next of the client's URLs (several replicas of one service): the service answers
+a repeated key with the first reply and learns the step once. Reads are retried the same way;
+other writes (creates, operator actions) are not.
 """
 
 from __future__ import annotations
@@ -19,6 +26,8 @@ from __future__ import annotations
 import builtins
 import os
 import socket
+import time
+import uuid
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, fields
 from types import TracebackType
@@ -101,13 +110,18 @@ class StepReply:
 _WIRE_TYPES: dict[str, type] = {"int": int, "str": str, "float": float, "bool": bool}
 
 
+#: Statuses after which a request may not have been served, and is sent again (with its key).
+RETRY_STATUSES = frozenset({502, 503, 504})
+
+
 class Client:
-    """Talks to one server.
+    """Talks to a server, or to the replicas of one service.
 
     Parameters
     ----------
     url
-        Base URL, e.g. ``"http://127.0.0.1:8000"``.
+        Base URL, e.g. ``"http://127.0.0.1:8000"``, or several (replicas sharing one store):
+        requests go to the first that answers, and stay there.
     token
         Bearer token, if the server requires one.
     timeout
@@ -116,16 +130,30 @@ class Client:
         Size of the connection pool (the client is thread-safe).
     transport
         A custom httpx transport (tests).
+    retries
+        How many times a step (with its key) or a read that got no answer is sent again.
+    backoff
+        Seconds before the first retry; each later one waits twice as long (at most 2 s).
     """
 
     def __init__(
         self,
-        url: str,
+        url: str | Sequence[str],
         token: str | None = None,
         timeout: float = 30.0,
         max_connections: int = 16,
         transport: httpx.BaseTransport | None = None,
+        *,
+        retries: int = 4,
+        backoff: float = 0.05,
     ) -> None:
+        urls = [url] if isinstance(url, str) else list(url)
+        if not urls or not all(isinstance(u, str) and u for u in urls):
+            raise ClientError(None, f"url: give one URL or a list of URLs, got {url!r}")
+        if isinstance(retries, bool) or not isinstance(retries, int) or retries < 0:
+            raise ClientError(None, f"retries: must be an integer >= 0, got {retries!r}")
+        if not isinstance(backoff, int | float) or not 0 <= backoff <= 60:
+            raise ClientError(None, f"backoff: must be in [0, 60] seconds, got {backoff!r}")
         headers = {"Authorization": f"Bearer {token}"} if token else {}
         if transport is None:
             # Requests go out as headers + body; without TCP_NODELAY, Nagle's algorithm and the
@@ -133,9 +161,14 @@ class Client:
             transport = httpx.HTTPTransport(
                 socket_options=[(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)]
             )
+        self._urls = [u.rstrip("/") for u in urls]
+        for u in self._urls:
+            try:
+                httpx.URL(u)
+            except (httpx.InvalidURL, ValueError) as e:
+                raise ClientError(None, f"url: invalid URL {u!r}: {e}") from None
         try:
             self._http = httpx.Client(
-                base_url=url.rstrip("/"),
                 headers=headers,
                 timeout=timeout,
                 limits=httpx.Limits(
@@ -145,16 +178,57 @@ class Client:
             )
         except (httpx.InvalidURL, ValueError) as e:
             raise ClientError(None, f"url: invalid URL {url!r}: {e}") from None
-        self.url = url
+        self._current = 0
+        self.retries = retries
+        self.backoff = float(backoff)
+        #: How many requests were sent again (after no answer), since the client was made.
+        self.retried = 0
+
+    @property
+    def url(self) -> str:
+        """The URL requests go to now."""
+        return self._urls[self._current]
 
     # ----------------------------------------------------------------- plumbing
-    def _request(self, method: str, path: str, body: Any = None) -> Any:
+    def _send(
+        self, method: str, path: str, body: Any, headers: Mapping[str, str]
+    ) -> httpx.Response:
+        url = self.url
         try:
-            r = self._http.request(method, path, json=body)
+            return self._http.request(method, url + path, json=body, headers=headers)
         except httpx.TimeoutException:
-            raise ConnectionFailed(None, f"server: no answer from {self.url} in time") from None
+            raise ConnectionFailed(None, f"server: no answer from {url} in time") from None
         except httpx.TransportError as e:
-            raise ConnectionFailed(None, f"server: cannot reach {self.url}: {e}") from None
+            raise ConnectionFailed(None, f"server: cannot reach {url}: {e}") from None
+
+    def _request(
+        self,
+        method: str,
+        path: str,
+        body: Any = None,
+        headers: Mapping[str, str] | None = None,
+        retry: bool | None = None,
+    ) -> Any:
+        """Send a request and decode its reply; ``retry`` (default: for reads) sends it again
+        after no answer, to the next URL (see the module docstring)."""
+        again = method == "GET" if retry is None else retry
+        attempt = 0
+        while True:
+            try:
+                r = self._send(method, path, body, headers or {})
+                if not (again and r.status_code in RETRY_STATUSES and attempt < self.retries):
+                    break
+            except ConnectionFailed:
+                if not again or attempt >= self.retries:
+                    raise
+            time.sleep(min(2.0, self.backoff * 2**attempt))
+            attempt += 1
+            self.retried += 1
+            self._current = (self._current + 1) % len(self._urls)
+        return self._reply(r)
+
+    @staticmethod
+    def _reply(r: httpx.Response) -> Any:
         if r.status_code >= 400:
             try:
                 detail = str(r.json().get("detail", r.text))
@@ -216,7 +290,10 @@ class Client:
         return str(self._request("POST", "/v1/sessions", body)["id"])
 
     def step(
-        self, session_id: str, observation: Sequence[int | str] | Mapping[str, int | str]
+        self,
+        session_id: str,
+        observation: Sequence[int | str] | Mapping[str, int | str],
+        key: str | None = None,
     ) -> StepReply:
         """Report the user's observed state; get the next action.
 
@@ -228,9 +305,16 @@ class Client:
             The 1-based level of every state variable (or, for a variable with level labels,
             its label): in the scenario's order, or by name
             (``{"satisfaction": 2, "volume": 1, "distance": "far"}``).
+        key
+            The step's ``Idempotency-Key`` (default: a new random one). The step is sent again
+            with it after no answer (see the module docstring): learned once, answered with
+            the first reply.
         """
         levels = dict(observation) if isinstance(observation, Mapping) else list(observation)
-        d = self._request("POST", f"/v1/sessions/{session_id}/step", {"observation": levels})
+        headers = {"Idempotency-Key": key if key is not None else uuid.uuid4().hex}
+        d = self._request(
+            "POST", f"/v1/sessions/{session_id}/step", {"observation": levels}, headers, True
+        )
         return StepReply.from_json(d)
 
     def get(self, session_id: str) -> dict[str, Any]:

@@ -101,12 +101,16 @@ class FastStep:
             await self.app(scope, replay_body(body, receive), send)
             return
         method, where = "POST", str(scope.get("path", ""))
+        key = None
+        for name, value in scope.get("headers", ()):
+            if name == b"idempotency-key":
+                key = value.decode("latin-1")
         try:
             sid = match["session_id"]
             if self.service.quick_step(sid):
-                r = self.service.step(sid, observation)
+                r = self.service.step(sid, observation, key)
             else:
-                r = await run_in_threadpool(self.service.step, sid, observation)
+                r = await run_in_threadpool(self.service.step, sid, observation, key)
         except ApomdpError as e:
             await library_error_response(e, method, where)(scope, receive, send)
             return

@@ -83,6 +83,7 @@ from apomdp.service.session_plans import BackgroundPlanning
 from apomdp.service.session_replay import SessionReplay
 from apomdp.service.session_types import Decision, StudyBinding
 from apomdp.service.session_views import SessionViews
+from apomdp.service.step_keys import RequestKeys, repeated_result
 from apomdp.service.store import (
     Membership,
     NewSession,
@@ -188,6 +189,7 @@ class Session(OperatorActions, BackgroundPlanning, SessionReplay, SessionViews):
             not self.config.background or self.agent.action_rule is not None
         )
         self._history = StepHistory()
+        self._keys = RequestKeys()  # (the request keys of its last keyed steps; step_keys)
         self.steps = 0
         self._top3 = 0
         self._top_value_steps = 0
@@ -306,16 +308,23 @@ class Session(OperatorActions, BackgroundPlanning, SessionReplay, SessionViews):
         if self.study is not None:
             self.study.gate()
 
-    def step(self, observation: Sequence[int | str] | Mapping[str, int | str]) -> StepResult:
+    def step(
+        self,
+        observation: Sequence[int | str] | Mapping[str, int | str],
+        key: str | None = None,
+    ) -> StepResult:
         """Accept the user's observed state and return the next action.
 
         The state is 1-based levels, in the scenario's variable order or by variable name
         (see :meth:`StateSpace.validate_state <apomdp.problem.spaces.StateSpace.validate_state>`).
+        A step carrying the request ``key`` of an earlier step is answered with that step's
+        reply and not learned again (:mod:`apomdp.service.step_keys`).
 
         Raises
         ------
         ValidationError
-            For a malformed observation (nothing is learned or recorded then).
+            For a malformed observation (nothing is learned or recorded then), or a ``key``
+            used for another observation.
         NotFound
             If the session was deleted meanwhile.
         StoreError
@@ -327,6 +336,10 @@ class Session(OperatorActions, BackgroundPlanning, SessionReplay, SessionViews):
         state = space.index(observation, "observation")
         with self._lock:
             self._check_open()
+            if key is not None:
+                done = self._keys.step_of(key)
+                if done is not None:  # a retry: answered again, before any other check
+                    return self._answer_again(done, state, key)
             self._check_accepting()
             cp = self.agent.checkpoint(streams=self._step_draws)
             plan_samples = self._plan_samples
@@ -339,12 +352,17 @@ class Session(OperatorActions, BackgroundPlanning, SessionReplay, SessionViews):
                     self.agent.policy_version, time.perf_counter() - started, why.suggested,
                     why.override, why.top,
                 )  # fmt: skip
-                self._store.append_step(self.id, self.steps + 1, state, d.action, at, detail)
+                complete = self._complete_after(at)
+                self._store.append_step(
+                    self.id, self.steps + 1, state, d.action, at, detail, key, complete
+                )
             except BaseException:  # a failed solve or commit leaves no trace in the model
                 self.agent.restore(cp)
                 self._plan_samples = plan_samples
                 raise
             self._commit(state, d, at)
+            if key is not None:
+                self._keys.remember(key, self.steps)
             if self.mirror is not None and self.steps > 1:  # the step learned a sample
                 assert self.agent.last_samples is not None
                 self.mirror.learned(self.agent.last_samples)
@@ -355,6 +373,21 @@ class Session(OperatorActions, BackgroundPlanning, SessionReplay, SessionViews):
             if d.due and self.background:
                 self._request_plan()
             return self._result(d, version)
+
+    def _complete_after(self, at: float) -> bool:
+        """(lock held) Whether the step being taken at ``at`` completes the session (what
+        :attr:`complete` will say once it is committed)."""
+        if self.study is None:
+            return False
+        first = self._first_at if self._first_at is not None else at
+        return self.study.length.reached(self.steps + 1, self.operator.active_seconds(first, at))
+
+    def _answer_again(self, step: int, state: int, key: str) -> StepResult:
+        """(lock held) The first reply of the stored step ``step`` that carried ``key``."""
+        row = self._store.step_row(self.id, step)
+        if row is None or row.key != key:  # (undone since: the replay forgot its key)
+            raise NotFound("session", f"{self.id} has no step {step} of key {key!r} any more")
+        return repeated_result(row, state, key, self.scenario.actions.names)
 
     def _result(self, d: Decision, version: int) -> StepResult:
         """(lock held) The reply to the step just committed."""

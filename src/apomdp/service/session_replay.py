@@ -19,6 +19,7 @@ from apomdp.agent.agent import AlphaPOMDPAgent, PlanResult
 from apomdp.scenarios import Scenario
 from apomdp.service.history import StepHistory
 from apomdp.service.session_types import Decision
+from apomdp.service.step_keys import RequestKeys
 from apomdp.service.store import PlanRow, StepRow, StoreError
 from apomdp.service.views import Explanation, ModelSnapshot, StepResult
 
@@ -68,6 +69,7 @@ class SessionReplay:
     replay_mismatches: int
     _lock: threading.Condition
     _history: StepHistory
+    _keys: RequestKeys
     _plans: int
     _plan_samples: int
     _last_snapshot: int
@@ -147,6 +149,8 @@ class SessionReplay:
             if d.action != row.action:  # the logged action is the truth
                 d = self._taken(d, row.state, row.action)
             self._commit(row.state, d, row.at)
+            if row.key is not None:
+                self._keys.remember(row.key, k)
             result = self._result(d, self.agent.policy_version)
             self._history.append(
                 row.at, row.state, row.action, d.reward, d.entropy, result.policy_version,

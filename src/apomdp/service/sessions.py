@@ -47,6 +47,7 @@ from apomdp.service.populations import (
 from apomdp.service.session import NewLiveSession, Session
 from apomdp.service.session_restore import RESTORE_MAX_STATES, restore_session
 from apomdp.service.session_types import StudyBinding
+from apomdp.service.step_keys import check_request_key
 from apomdp.service.store import NewSession, Store, StoreError, insert_session
 from apomdp.service.studies import StudyRegistry
 from apomdp.service.views import (
@@ -408,10 +409,17 @@ class SessionService:
                 self._sessions[new.session.id] = new.session
 
     def step(
-        self, session_id: str, observation: Sequence[int | str] | Mapping[str, int | str]
+        self,
+        session_id: str,
+        observation: Sequence[int | str] | Mapping[str, int | str],
+        key: str | None = None,
     ) -> StepResult:
-        """One step of a session (see :meth:`Session.step`)."""
-        return self._session(session_id).step(observation)
+        """One step of a session (see :meth:`Session.step`); ``key`` is the client's request
+        key (:func:`~apomdp.service.step_keys.check_request_key`): a step repeating the key of
+        an earlier one is answered with its reply, not learned again."""
+        if key is not None:
+            check_request_key(key)
+        return self._session(session_id).step(observation, key)
 
     def quick_step(self, session_id: str) -> bool:
         """Whether a step of session ``session_id`` is quick enough to run on the caller's

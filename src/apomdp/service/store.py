@@ -47,7 +47,7 @@ import threading
 from collections.abc import Iterator
 from contextlib import contextmanager, suppress
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 from filelock import FileLock
 
@@ -64,13 +64,14 @@ from apomdp.service.store_rows import (
     StepRow,
     StoredSession,
     StudyLink,
-    detail_from_columns,
+    step_row,
 )
 from apomdp.service.store_schema import (
     SCHEMA_VERSION,
     STEP_DETAIL_COLUMNS,
     STEP_INSERT,
     STEP_SELECT,
+    STEP_SELECT_ONE,
     TABLES,
     check_schema,
     upgrade_schema,
@@ -107,7 +108,29 @@ def default_db_path() -> Path:
     return Path(platformdirs.user_data_dir("apomdp")) / DEFAULT_DB_NAME
 
 
-def _insert_event(db: sqlite3.Connection, session_id: str, event: EventRow) -> None:
+class Connection(Protocol):
+    """What the store's SQL runs on: a ``sqlite3.Connection``, or a PostgreSQL connection
+    that takes the same ``?``-style SQL (:mod:`apomdp.service.store_postgres`)."""
+
+    def execute(self, sql: str, parameters: Any = ..., /) -> Any:
+        """Run one statement; returns a cursor (iterable, ``fetchone``, ``rowcount``)."""
+        ...
+
+    def executemany(self, sql: str, parameters: Any, /) -> Any:
+        """Run one statement for each parameter tuple."""
+        ...
+
+    @property
+    def in_transaction(self) -> bool:
+        """Whether a transaction is open."""
+        ...
+
+    def rollback(self) -> None:
+        """Roll the open transaction back."""
+        ...
+
+
+def _insert_event(db: Connection, session_id: str, event: EventRow) -> None:
     db.execute(
         "INSERT INTO session_events (session, seq, at, step, kind, detail) "
         "VALUES (?, ?, ?, ?, ?, ?)",
@@ -116,7 +139,7 @@ def _insert_event(db: sqlite3.Connection, session_id: str, event: EventRow) -> N
     )  # fmt: skip
 
 
-def insert_session(db: sqlite3.Connection, new: NewSession) -> None:
+def insert_session(db: Connection, new: NewSession) -> None:
     """(inside a transaction) Insert a new session with its membership and study link."""
     db.execute(
         "INSERT INTO sessions (id, config, vals, created) VALUES (?, ?, ?, ?)",
@@ -253,7 +276,7 @@ class Store:
 
     # ------------------------------------------------------------------ helpers
     @contextmanager
-    def _guard(self, what: str, write: bool = False) -> Iterator[sqlite3.Connection]:
+    def _guard(self, what: str, write: bool = False) -> Iterator[Connection]:
         with self._lock:
             if self._closed:
                 raise StoreError(f"db: cannot {what}: the store is closed")
@@ -275,7 +298,7 @@ class Store:
                 self._checkpointer.wrote()
 
     @contextmanager
-    def transaction(self, what: str) -> Iterator[sqlite3.Connection]:
+    def transaction(self, what: str) -> Iterator[Connection]:
         """The connection inside one transaction, committed when the block ends (all of it or
         nothing: rolled back if it raises); ``what`` names the operation in errors."""
         with self._guard(what, write=True) as db:
@@ -316,17 +339,30 @@ class Store:
         action: int,
         at: float,
         detail: StepDetail | None = None,
+        key: str | None = None,
+        complete: bool = False,
     ) -> None:
-        """Append one accepted step (with its figures); committed when this returns."""
+        """Append one accepted step (with its figures, the client's request ``key`` and the
+        reply's ``complete`` flag); committed when this returns.
+
+        Raises
+        ------
+        StoreError
+            If it cannot be committed, or ``key`` was used for another step of the session.
+        """
         if detail is None:
-            self._insert(
-                "record the step",
-                "INSERT INTO steps (session, step, state, action, at) VALUES (?, ?, ?, ?, ?)",
-                (session_id, step, state, action, at),
-            )
-            return
-        self._insert("record the step", STEP_INSERT, (session_id, step, state, action, at,
-                                                        *detail.columns()))  # fmt: skip
+            detail_columns: tuple[Any, ...] = (None,) * len(STEP_DETAIL_COLUMNS)
+        else:
+            detail_columns = detail.columns()
+        self._insert("record the step", STEP_INSERT,
+                     (session_id, step, state, action, at, *detail_columns, key,
+                      int(complete)))  # fmt: skip
+
+    def step_row(self, session_id: str, step: int) -> StepRow | None:
+        """One stored step of a session (``None``: there is none)."""
+        with self._guard("read the step") as db:
+            row = db.execute(STEP_SELECT_ONE, (session_id, step)).fetchone()
+        return None if row is None else step_row(row)
 
     def append_event(self, session_id: str, event: EventRow) -> None:
         """Record an operator's event on a session; committed when this returns."""
@@ -381,10 +417,7 @@ class Store:
             ).fetchone()
             if row is None:
                 return None
-            steps = tuple(
-                StepRow(int(r[0]), int(r[1]), int(r[2]), float(r[3]), detail_from_columns(r[4:]))
-                for r in db.execute(STEP_SELECT, (session_id,))
-            )
+            steps = tuple(step_row(r) for r in db.execute(STEP_SELECT, (session_id,)))
             event_rows = db.execute(
                 "SELECT seq, at, step, kind, detail FROM session_events WHERE session = ? "
                 "ORDER BY seq",

@@ -8,6 +8,7 @@ tuple for :class:`StepDetail`, made every step).
 from __future__ import annotations
 
 import json
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, NamedTuple
 
@@ -54,7 +55,7 @@ class StepDetail(NamedTuple):
                 self.suggested, int(self.override), top)  # fmt: skip
 
 
-def detail_from_columns(row: tuple[Any, ...]) -> StepDetail | None:
+def detail_from_columns(row: Sequence[Any]) -> StepDetail | None:
     """A :class:`StepDetail` from its columns (``None``: a step stored before schema 3)."""
     if row[0] is None:
         return None
@@ -67,14 +68,27 @@ def detail_from_columns(row: tuple[Any, ...]) -> StepDetail | None:
 
 @dataclass(frozen=True)
 class StepRow:
-    """One accepted step: observed flat ``state``, the ``action`` taken, wall time ``at``, and
-    (schema 3) the figures it answered with."""
+    """One accepted step: observed flat ``state``, the ``action`` taken, wall time ``at``,
+    (schema 3) the figures it answered with, and (schema 4) the client's request ``key`` and
+    whether the reply said the session was ``complete``."""
 
     step: int
     state: int
     action: int
     at: float
     detail: StepDetail | None = None
+    key: str | None = None
+    complete: bool = False
+
+
+def step_row(row: Sequence[Any]) -> StepRow:
+    """A :class:`StepRow` from the columns of
+    :data:`~apomdp.service.store_schema.STEP_SELECT`."""
+    n = len(row)
+    return StepRow(
+        int(row[0]), int(row[1]), int(row[2]), float(row[3]), detail_from_columns(row[4 : n - 2]),
+        None if row[n - 2] is None else str(row[n - 2]), bool(row[n - 1]),
+    )  # fmt: skip
 
 
 @dataclass(frozen=True)

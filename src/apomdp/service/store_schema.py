@@ -2,9 +2,11 @@
 
 Schema versions: 1 had ``sessions``, ``steps`` and ``plans``; 2 adds ``memberships`` and
 ``prior_members``; 3 adds the step figures (:data:`STEP_DETAIL_COLUMNS`), ``session_events`` and
-the study tables. :func:`check_schema` refuses a newer version or a damaged database before
-anything is written; :func:`upgrade_schema` then creates what is missing (the new tables empty,
-the new step columns ``NULL`` for the steps already held) and stamps the version.
+the study tables; 4 adds a step's request key and its reply's ``complete`` flag
+(:data:`STEP_KEY_COLUMNS`: a retried step is answered from them, not learned again).
+:func:`check_schema` refuses a newer version or a damaged database before anything is written;
+:func:`upgrade_schema` then creates what is missing (the new tables empty, the new step columns
+``NULL`` for the steps already held) and stamps the version.
 """
 
 from __future__ import annotations
@@ -14,7 +16,7 @@ import sqlite3
 from apomdp.service.errors import StoreError
 
 #: Version of the schema below (``PRAGMA user_version``).
-SCHEMA_VERSION = 3
+SCHEMA_VERSION = 4
 
 #: The tables of a session database.
 TABLES = (
@@ -23,7 +25,7 @@ TABLES = (
 )  # fmt: skip
 
 #: The tables every schema version has (a database without one of them is damaged).
-TABLES_BY_VERSION = {1: TABLES[:3], 2: TABLES[:5], 3: TABLES}
+TABLES_BY_VERSION = {1: TABLES[:3], 2: TABLES[:5], 3: TABLES, 4: TABLES}
 
 #: The columns schema 3 adds to ``steps`` (with their SQL types), in order.
 STEP_DETAIL_COLUMNS = (
@@ -31,6 +33,16 @@ STEP_DETAIL_COLUMNS = (
     ("version", "INTEGER"), ("latency", "REAL"), ("suggested", "INTEGER"), ("override", "INTEGER"),
     ("explanation", "TEXT"),
 )  # fmt: skip
+#: The columns schema 4 adds to ``steps``: the client's ``Idempotency-Key`` of the step
+#: (``NULL``: none given) and whether its reply said the session was complete.
+STEP_KEY_COLUMNS = (("request_key", "TEXT"), ("complete", "INTEGER"))
+#: Every column a step has beyond ``session, step, state, action, at``, in order.
+STEP_COLUMNS = STEP_DETAIL_COLUMNS + STEP_KEY_COLUMNS
+#: One request key per session (created once its column exists).
+STEP_KEY_INDEX = (
+    "CREATE UNIQUE INDEX IF NOT EXISTS steps_request_key ON steps (session, request_key) "
+    "WHERE request_key IS NOT NULL"
+)
 
 SCHEMA = """
 CREATE TABLE IF NOT EXISTS sessions (
@@ -118,17 +130,16 @@ CREATE TABLE IF NOT EXISTS study_answers (
 #: Insert one step with its figures.
 STEP_INSERT = (
     "INSERT INTO steps (session, step, state, action, at, "
-    + ", ".join(c for c, _ in STEP_DETAIL_COLUMNS)
+    + ", ".join(c for c, _ in STEP_COLUMNS)
     + ") VALUES (?, ?, ?, ?, ?, "
-    + ", ".join("?" for _ in STEP_DETAIL_COLUMNS)
+    + ", ".join("?" for _ in STEP_COLUMNS)
     + ")"
 )
-#: A session's steps with their figures, in order.
-STEP_SELECT = (
-    "SELECT step, state, action, at, "
-    + ", ".join(c for c, _ in STEP_DETAIL_COLUMNS)
-    + " FROM steps WHERE session = ? ORDER BY step"
-)
+_STEP_FIELDS = "SELECT step, state, action, at, " + ", ".join(c for c, _ in STEP_COLUMNS)
+#: A session's steps with their figures and keys, in order.
+STEP_SELECT = _STEP_FIELDS + " FROM steps WHERE session = ? ORDER BY step"
+#: One step of a session, as :data:`STEP_SELECT` reads it.
+STEP_SELECT_ONE = _STEP_FIELDS + " FROM steps WHERE session = ? AND step = ?"
 
 
 def check_schema(db: sqlite3.Connection, path: str) -> None:
@@ -159,7 +170,8 @@ def upgrade_schema(db: sqlite3.Connection) -> None:
     """Create the missing tables and step columns, and stamp :data:`SCHEMA_VERSION`."""
     db.executescript(SCHEMA)
     have = {str(r[1]) for r in db.execute("PRAGMA table_info(steps)")}
-    for column, sql_type in STEP_DETAIL_COLUMNS:
+    for column, sql_type in STEP_COLUMNS:
         if column not in have:
             db.execute(f"ALTER TABLE steps ADD COLUMN {column} {sql_type}")
+    db.execute(STEP_KEY_INDEX)
     db.execute(f"PRAGMA user_version={SCHEMA_VERSION}")

@@ -15,12 +15,11 @@ Writes run inside one transaction each (all or nothing); reads are one consisten
 from __future__ import annotations
 
 import json
-import sqlite3
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from apomdp.service.store import Store, StoreError
+from apomdp.service.store import Connection, Store, StoreError
 
 
 @dataclass(frozen=True)
@@ -68,7 +67,7 @@ class StoredAnswers:
     at: float
 
 
-def insert_study(db: sqlite3.Connection, name: str, spec: dict[str, Any], created: float) -> None:
+def insert_study(db: Connection, name: str, spec: dict[str, Any], created: float) -> None:
     """(inside a transaction) Record a new study."""
     db.execute(
         "INSERT INTO studies (name, spec, created) VALUES (?, ?, ?)",
@@ -76,7 +75,7 @@ def insert_study(db: sqlite3.Connection, name: str, spec: dict[str, Any], create
     )
 
 
-def insert_participant(db: sqlite3.Connection, study: str, p: StoredParticipant) -> None:
+def insert_participant(db: Connection, study: str, p: StoredParticipant) -> None:
     """(inside a transaction) Record an enrolled participant."""
     db.execute(
         "INSERT INTO study_participants (study, participant, seq, slot, enrolled, replaces) "
@@ -145,12 +144,19 @@ def save_answers(
                 "participant = ? AND position = ?",
                 key,
             ).fetchone()
-            replaced += old is not None
-            db.execute(
-                "INSERT OR REPLACE INTO study_answers (study, questionnaire, participant, "
-                "position, answers, at) VALUES (?, ?, ?, ?, ?, ?)",
-                (*key, json.dumps(r.answers), r.at),
-            )
+            if old is None:
+                db.execute(
+                    "INSERT INTO study_answers (study, questionnaire, participant, position, "
+                    "answers, at) VALUES (?, ?, ?, ?, ?, ?)",
+                    (*key, json.dumps(r.answers), r.at),
+                )
+            else:  # (portable SQL: no INSERT OR REPLACE, which PostgreSQL does not have)
+                replaced += 1
+                db.execute(
+                    "UPDATE study_answers SET answers = ?, at = ? WHERE study = ? AND "
+                    "questionnaire = ? AND participant = ? AND position = ?",
+                    (json.dumps(r.answers), r.at, *key),
+                )
     return replaced
 
 

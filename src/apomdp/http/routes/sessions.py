@@ -7,8 +7,9 @@ the route below answers the rest, with FastAPI's validation and its one-line err
 from __future__ import annotations
 
 import json
+from typing import Annotated
 
-from fastapi import APIRouter, Query
+from fastapi import APIRouter, Header, Query
 from fastapi.responses import Response
 from starlette.concurrency import run_in_threadpool
 
@@ -31,6 +32,7 @@ from apomdp.http.payloads import step_json
 from apomdp.http.replies import status_response, summary_fields
 from apomdp.http.routes.deps import Service
 from apomdp.service.history import HISTORY_PAGE, HISTORY_PAGE_MAX
+from apomdp.service.step_keys import KEY_HEADER
 
 #: OpenAPI links from a created session to the operations on it (clients and schema-driven
 #: testers follow them).
@@ -91,6 +93,8 @@ _STEP_ERRORS = {
             "unknown": "observation.colour: unknown variable (variables: satisfaction, "
             "volume, distance)",
             "length": "observation: expected 3 levels (satisfaction, volume, distance), got 2",
+            "key_reused": "Idempotency-Key: 'k-1' was used for step 1 with another observation",
+            "key": "Idempotency-Key: must be 1 to 255 visible ASCII characters, got 'a b'",
         },
     )
 }
@@ -164,7 +168,21 @@ def list_sessions(service: Service) -> SessionListResponse:
     operation_id="step",
     tags=["steps"],
 )
-async def step(session_id: str, body: StepRequest, service: Service) -> Response:
+async def step(
+    session_id: str,
+    body: StepRequest,
+    service: Service,
+    idempotency_key: Annotated[
+        str | None,
+        Header(
+            alias=KEY_HEADER,
+            description="a key of the client's choosing (1 to 255 visible ASCII characters): a "
+            "step repeating the key of an earlier step of the session is answered with that "
+            "step's reply and not learned again (retry a step you got no answer to with the "
+            "same key); the same key with another observation is a 422",
+        ),
+    ] = None,
+) -> Response:
     """Report the observed state, learn the last transition, get the next action.
 
     The observation is a list of levels in the scenario's order, or an object of
@@ -173,7 +191,7 @@ async def step(session_id: str, body: StepRequest, service: Service) -> Response
     # The levels as given, by position or by name: the state space checks and orders them.
     # Off the event loop: a heavy session's step must not stall the other requests.
     # (A well-formed body seldom gets here: FastStep answers it with the same reply.)
-    r = await run_in_threadpool(service.step, session_id, body.observation)
+    r = await run_in_threadpool(service.step, session_id, body.observation, idempotency_key)
     return Response(step_json(r), media_type="application/json")
 
 

@@ -1,0 +1,335 @@
+"""PostgreSQL store of robot sessions: the same tables, rows and promise as the SQLite one.
+
+:class:`PostgresStore` is a :class:`~apomdp.service.store.Store` whose database is a
+PostgreSQL server (``postgresql://user@host:port/database``), reached through a pool of
+psycopg 3 connections in autocommit mode: every step is one ``INSERT`` committed before the
+service replies, as with SQLite; the server's ``synchronous_commit`` (on by default) decides
+whether that commit waits for its disk, so an acknowledged step survives a crash of the service
+and a restart of the database server alike. The schema is the SQLite one in PostgreSQL's types
+(:func:`postgres_schema`), versioned in a table ``apomdp_schema`` and upgraded in place; a
+newer version is refused.
+
+The store's SQL is written once, with ``?`` placeholders; :class:`_Connection` hands it to
+psycopg with ``%s`` ones. Writes run at PostgreSQL's default isolation (read committed); the
+population's consistent read is a repeatable-read transaction.
+"""
+
+from __future__ import annotations
+
+import functools
+import os
+import re
+import socket
+import threading
+import time
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager, suppress
+from typing import Any
+from urllib.parse import urlsplit, urlunsplit
+
+from apomdp.service.errors import StoreError
+from apomdp.service.store import Store
+from apomdp.service.store_schema import (
+    SCHEMA,
+    SCHEMA_VERSION,
+    STEP_COLUMNS,
+    STEP_KEY_INDEX,
+    TABLES,
+)
+
+#: Seconds to wait for a connection (at start and from the pool).
+CONNECT_TIMEOUT = 5.0
+#: Most connections a store opens to its server.
+POOL_SIZE = 8
+#: The advisory lock a service holds on its database while it is its one writer.
+WRITER_LOCK = 0x61706F6D  # "apom"
+
+
+def is_postgres_url(text: str) -> bool:
+    """Whether ``text`` names a PostgreSQL database (``postgresql://`` or ``postgres://``)."""
+    return text.startswith(("postgresql://", "postgres://"))
+
+
+def redacted(url: str) -> str:
+    """``url`` without its password (for messages and logs)."""
+    parts = urlsplit(url)
+    if parts.password is None:
+        return url
+    host = parts.hostname or ""
+    netloc = f"{parts.username}:***@{host}" + (f":{parts.port}" if parts.port else "")
+    return urlunsplit(parts._replace(netloc=netloc))
+
+
+def postgres_schema() -> list[str]:
+    """:data:`~apomdp.service.store_schema.SCHEMA` in PostgreSQL's types and syntax, one
+    statement each."""
+    text = SCHEMA.replace(" WITHOUT ROWID", "")
+    text = re.sub(r"\bREAL\b", "DOUBLE PRECISION", text)
+    text = re.sub(r"\bINTEGER\b", "BIGINT", text)
+    return [s.strip() for s in text.split(";") if s.strip()]
+
+
+def _pg_type(sql_type: str) -> str:
+    return {"REAL": "DOUBLE PRECISION", "INTEGER": "BIGINT"}.get(sql_type, sql_type)
+
+
+@functools.lru_cache(maxsize=256)
+def _psycopg_sql(sql: str) -> str:
+    """The store's SQL for psycopg: ``%s`` placeholders, and its transaction statements."""
+    if sql == "BEGIN IMMEDIATE":  # (SQLite's write transaction)
+        return "BEGIN"
+    if sql == "BEGIN":  # (a consistent read: SQLite's read transaction is a snapshot)
+        return "BEGIN ISOLATION LEVEL REPEATABLE READ"
+    return sql.replace("%", "%%").replace("?", "%s")
+
+
+class _Connection:
+    """A psycopg connection that takes the store's ``?``-style SQL (the subset the
+    :class:`~apomdp.service.store.Store` uses of ``sqlite3.Connection``)."""
+
+    def __init__(self, conn: Any) -> None:
+        self._conn = conn
+
+    def execute(self, sql: str, parameters: Sequence[Any] = (), /) -> Any:
+        return self._conn.execute(_psycopg_sql(sql), tuple(parameters) or None)
+
+    def executemany(self, sql: str, parameters: Any, /) -> Any:
+        with self._conn.cursor() as cur:
+            cur.executemany(_psycopg_sql(sql), [tuple(p) for p in parameters])
+            return cur
+
+    @property
+    def in_transaction(self) -> bool:
+        from psycopg.pq import TransactionStatus
+
+        return bool(self._conn.info.transaction_status != TransactionStatus.IDLE)
+
+    def rollback(self) -> None:
+        self._conn.execute("ROLLBACK")
+
+
+def _one_line(e: BaseException) -> str:
+    """A database error as one line (psycopg's messages span lines, with hints)."""
+    text = " ".join(str(e).split())
+    return text or type(e).__name__
+
+
+class PostgresStore(Store):
+    """The session database on a PostgreSQL server (thread-safe: a pool of connections).
+
+    Parameters
+    ----------
+    url
+        ``postgresql://user[:password]@host[:port]/database`` (libpq's URL; ``?sslmode=...``
+        and the other libpq parameters work).
+    pool_size
+        Most connections open at once.
+    timeout
+        Seconds to wait for the server at start, and for a free connection.
+
+    Raises
+    ------
+    StoreError
+        If the server cannot be reached, the database does not exist, or it holds a newer
+        schema or a damaged one (nothing is written then).
+    """
+
+    def __init__(
+        self, url: str, pool_size: int = POOL_SIZE, timeout: float = CONNECT_TIMEOUT
+    ) -> None:
+        try:
+            import psycopg
+            from psycopg_pool import ConnectionPool
+        except ImportError:
+            raise StoreError(
+                "db: PostgreSQL needs psycopg: pip install 'apomdp[postgresql]'"
+            ) from None
+        self.url = url
+        self.path = redacted(url)
+        #: Every commit waits for the server (its ``synchronous_commit`` decides the disk).
+        self.durable = True
+        self._lock = threading.Lock()
+        self._idle = threading.Condition(self._lock)
+        self._writing = 0
+        self._closed = False
+        self._stopped = False
+        self._writer = None
+        self._checkpointer = None
+        self._holder: Any = None
+        self._timeout = float(timeout)
+        self._errors: tuple[type[BaseException], ...] = (psycopg.Error,)
+        app = f"apomdp pid {os.getpid()} on {socket.gethostname()}"[:63]
+        try:  # the server must answer before a pool is made (a clear error, at once)
+            probe = psycopg.connect(url, connect_timeout=max(1, int(timeout)),
+                                    application_name=app, autocommit=True)  # fmt: skip
+        except psycopg.Error as e:
+            raise StoreError(f"db: cannot connect to {self.path}: {_one_line(e)}") from None
+        except Exception as e:  # a malformed URL (psycopg.ProgrammingError is a psycopg.Error)
+            raise StoreError(f"db: {self.path} is not a PostgreSQL URL: {_one_line(e)}") from None
+        try:
+            with probe:
+                check_postgres_schema(probe, self.path)
+                upgrade_postgres_schema(probe)
+        except psycopg.Error as e:
+            raise StoreError(f"db: {self.path} is not a usable session database: "
+                             f"{_one_line(e)}") from None  # fmt: skip
+        self._pool = ConnectionPool(
+            url, min_size=1, max_size=max(1, int(pool_size)), timeout=timeout, open=False,
+            kwargs={"autocommit": True, "application_name": app}, name="apomdp",
+        )  # fmt: skip
+        self._pool.open(wait=True, timeout=timeout)
+        self._app = app
+
+    # ------------------------------------------------------------------ helpers
+    @contextmanager
+    def _guard(self, what: str, write: bool = False) -> Iterator[Any]:
+        from psycopg_pool import PoolTimeout
+
+        with self._lock:
+            if self._closed:
+                raise StoreError(f"db: cannot {what}: the store is closed")
+            if write and self._stopped:
+                raise StoreError(f"db: cannot {what}: the service is shutting down")
+            if write:
+                self._writing += 1
+        try:
+            with self._pool.connection() as conn:
+                db = _Connection(conn)
+                try:
+                    yield db
+                except self._errors as e:
+                    if db.in_transaction:
+                        with suppress(*self._errors):
+                            db.rollback()
+                    raise StoreError(f"db: cannot {what}: {_one_line(e)}") from None
+        except PoolTimeout:
+            raise StoreError(
+                f"db: cannot {what}: no connection to {self.path} within {self._timeout:g} s"
+            ) from None
+        except self._errors as e:  # the connection itself failed
+            raise StoreError(f"db: cannot {what}: {_one_line(e)}") from None
+        finally:
+            if write:
+                with self._lock:
+                    self._writing -= 1
+                    self._idle.notify_all()
+
+    @property
+    def journal_mode(self) -> str:
+        """``"postgresql"`` (the server's write-ahead log)."""
+        return "postgresql"
+
+    # ------------------------------------------------------------ ownership
+    def claim(self) -> None:
+        """Become the database's one writer until :meth:`close`: a session-level advisory
+        lock held on a connection of its own (released by the server if this process dies).
+
+        Raises
+        ------
+        StoreError
+            If another service holds it (naming it), or the server cannot be reached.
+        """
+        if self._holder is not None:
+            return
+        import psycopg
+
+        try:
+            conn = psycopg.connect(self.url, autocommit=True, application_name=self._app,
+                                   connect_timeout=max(1, int(self._timeout)))  # fmt: skip
+            got = conn.execute("SELECT pg_try_advisory_lock(%s)", (WRITER_LOCK,)).fetchone()
+        except psycopg.Error as e:
+            raise StoreError(f"db: cannot lock {self.path}: {_one_line(e)}") from None
+        if got is None or not got[0]:
+            holder = ""
+            with suppress(psycopg.Error):
+                row = conn.execute(
+                    "SELECT a.application_name FROM pg_locks l JOIN pg_stat_activity a "
+                    "ON a.pid = l.pid WHERE l.locktype = 'advisory' AND l.objid = %s "
+                    "AND l.granted LIMIT 1",
+                    (WRITER_LOCK,),
+                ).fetchone()
+                holder = f" ({row[0]})" if row and row[0] else ""
+            conn.close()
+            raise StoreError(
+                f"db: {self.path} is in use by another apomdp service{holder}; stop it first, "
+                "or give this one another database"
+            )
+        self._holder = conn
+
+    # ------------------------------------------------------------------ life
+    def stop_writes(self, timeout: float = 5.0) -> None:
+        """Refuse every write from now on, once the writes in progress have committed (at
+        most ``timeout`` seconds)."""
+        deadline = time.monotonic() + timeout
+        with self._lock:
+            self._stopped = True
+            while self._writing and time.monotonic() < deadline:
+                self._idle.wait(max(0.0, deadline - time.monotonic()))
+
+    def close(self) -> None:
+        """Close the pool and release the writer's lock (idempotent)."""
+        with self._lock:
+            if self._closed:
+                return
+            self._closed = True
+        with suppress(Exception):
+            self._pool.close(timeout=self._timeout)
+        if self._holder is not None:
+            with suppress(Exception):
+                self._holder.close()
+            self._holder = None
+
+
+def check_postgres_schema(conn: Any, where: str) -> None:
+    """Refuse a database of a newer schema, or one with some of the session tables only.
+
+    Raises
+    ------
+    StoreError
+        Naming ``where`` and what is wrong.
+    """
+    tables = {
+        str(r[0])
+        for r in conn.execute(
+            "SELECT table_name FROM information_schema.tables WHERE table_schema = current_schema()"
+        )
+    }
+    version = 0
+    if "apomdp_schema" in tables:
+        row = conn.execute("SELECT version FROM apomdp_schema").fetchone()
+        version = 0 if row is None else int(row[0])
+    if version > SCHEMA_VERSION:
+        raise StoreError(
+            f"db: {where} has schema version {version}; this apomdp reads up to {SCHEMA_VERSION}"
+        )
+    ours = tables & set(TABLES)
+    if ours and version == 0:
+        raise StoreError(
+            f"db: {where} holds tables named like apomdp's ({', '.join(sorted(ours))}) but no "
+            "apomdp_schema; refusing to start on it: give this service a database of its own"
+        )
+    if version:
+        missing = [t for t in TABLES if t not in tables]
+        if missing:
+            raise StoreError(
+                f"db: {where} has no table {missing[0]!r} (damaged?); refusing to start on it: "
+                "restore it from a backup, or use a new database"
+            )
+
+
+def upgrade_postgres_schema(conn: Any) -> None:
+    """Create what is missing (tables, step columns, the key index) and stamp the version, in
+    one transaction."""
+    with conn.transaction():
+        for statement in postgres_schema():
+            conn.execute(statement)
+        for column, sql_type in STEP_COLUMNS:
+            kind = _pg_type(sql_type)
+            conn.execute(f"ALTER TABLE steps ADD COLUMN IF NOT EXISTS {column} {kind}")
+        conn.execute(STEP_KEY_INDEX)
+        conn.execute("CREATE TABLE IF NOT EXISTS apomdp_schema (version BIGINT NOT NULL)")
+        conn.execute("DELETE FROM apomdp_schema")
+        conn.execute("INSERT INTO apomdp_schema (version) VALUES (%s)", (SCHEMA_VERSION,))
+
+
+__all__ = ["PostgresStore", "is_postgres_url", "postgres_schema", "redacted"]

@@ -1,0 +1,43 @@
+"""``apomdp store migrate`` and ``apomdp store copy`` (issue 30, item 1) as a user runs them:
+a schema 3 file upgraded, SQLite copied into a real PostgreSQL, an occupied one refused in one
+line."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from apomdp.service.sessions import SessionService
+from apomdp.service.store import Store
+from tests.conftest import ROOT
+from tests.store_files import downgrade_to_schema_3
+
+pytest.importorskip("psycopg")
+
+
+def _cli(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, "-m", "apomdp.cli.main", "store", *args], cwd=ROOT,
+                          capture_output=True, text=True, timeout=300, check=False)  # fmt: skip
+
+
+def test_the_cli_copies_and_migrates(tmp_path, pg_url):
+    src = tmp_path / "s.db"
+    live = SessionService(Store(src))
+    live.create({"scenario": "real", "replan": "sync", "seed": 1}, session_id="one")
+    live.step("one", [1, 1, 1])
+    live.close()
+    downgrade_to_schema_3(src)
+    out = _cli("migrate", str(src), "--json")
+    assert out.returncode == 0 and json.loads(out.stdout)["schema_version"] == 4, out.stderr
+    done = _cli("copy", str(src), pg_url, "--json")
+    assert done.returncode == 0, done.stderr
+    report = json.loads(done.stdout)
+    assert report["tables"]["steps"]["rows"] == 1 and report["models_checked"] == 1
+    again = _cli("copy", str(src), pg_url)
+    assert again.returncode == 2
+    assert again.stderr.strip().splitlines() == [again.stderr.strip()]  # one line
+    assert again.stderr.startswith("apomdp store: error: db: postgresql://postgres@")
+    assert "holds 1 sessions" in again.stderr and "Traceback" not in again.stderr
