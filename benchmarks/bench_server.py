@@ -19,6 +19,7 @@ Run:  python benchmarks/bench_server.py [--quick] [--clients 16] [--steps 2000]
       python benchmarks/bench_server.py --clients 64 --rate 600 --steps 300
       python benchmarks/bench_server.py --server-arg=--planner-threads=2   # threads, not processes
       python benchmarks/bench_server.py --clients 16 --steps 500 --compare /tmp/base --pairs 6
+      python benchmarks/bench_server.py --server-arg=--store=postgresql://u@127.0.0.1:5432/db
 """
 
 from __future__ import annotations
@@ -147,7 +148,8 @@ def start_server(
 ) -> tuple[subprocess.Popen[str], str]:
     """``python -m apomdp.server`` on a free port: this checkout's, or the package under
     ``src/`` of the source tree ``src`` (another commit's worktree, for ``--compare``)."""
-    cmd = [sys.executable, "-m", "apomdp.server", "--port", "0", "--db", str(db), *extra]
+    where = [] if any(a.startswith("--store") for a in extra) else ["--db", str(db)]
+    cmd = [sys.executable, "-m", "apomdp.server", "--port", "0", *where, *extra]
     env = None
     if src is not None:
         env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(src / "src"), *sys.path])}

@@ -138,3 +138,14 @@ def test_the_client_retries_a_step_on_the_next_url_with_its_key(tmp_path, launch
         assert client.get(sid)["steps"] == 1
         client.step(sid, [2, 1, 1])  # a key of its own: a new step
         assert client.get(sid)["steps"] == 2
+
+
+def test_an_undone_step_takes_its_key_with_it(service):
+    sid = service.create({"scenario": "real", "replan": "sync", "seed": 1})
+    service.step(sid, [1, 1, 1], key="k1")
+    service.step(sid, [2, 1, 1], key="k2")
+    service.session(sid).undo()  # the operator takes step 2 back
+    again = service.step(sid, [3, 1, 1], key="k2")  # so the key is free: a new step 2
+    assert again.step == 2 and service.get(sid).steps == 2
+    stored = service.store.load(sid)
+    assert stored is not None and [(r.state, r.key) for r in stored.steps][-1][1] == "k2"

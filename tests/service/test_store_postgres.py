@@ -150,3 +150,14 @@ def test_serve_on_postgresql_keeps_every_step_across_a_kill(pg_url, launch):
         assert retry.json() == replies[-1]
         assert http.get(f"/v1/sessions/{sid}").json()["steps"] == len(OBS)
     assert "postgresql://postgres@127.0.0.1" in "".join(again.stderr)
+
+
+def test_sql_reaches_psycopg_with_its_placeholders():
+    from apomdp.service.store_postgres import _psycopg_sql
+
+    assert _psycopg_sql("SELECT a FROM t WHERE b = ? AND c LIKE 'x%'", True) == (
+        "SELECT a FROM t WHERE b = %s AND c LIKE 'x%%'"
+    )
+    assert _psycopg_sql("SELECT 'x%'", False) == "SELECT 'x%'"  # no parameters: as written
+    assert _psycopg_sql("BEGIN IMMEDIATE", False) == "BEGIN"
+    assert _psycopg_sql("BEGIN", False) == "BEGIN ISOLATION LEVEL REPEATABLE READ"

@@ -337,9 +337,9 @@ class Session(OperatorActions, BackgroundPlanning, SessionReplay, SessionViews):
         with self._lock:
             self._check_open()
             if key is not None:
-                done = self._keys.step_of(key)
-                if done is not None:  # a retry: answered again, before any other check
-                    return self._answer_again(done, state, key)
+                again = self._answer_again(key, state)
+                if again is not None:  # a retry: answered again, before any other check
+                    return again
             self._check_accepting()
             cp = self.agent.checkpoint(streams=self._step_draws)
             plan_samples = self._plan_samples
@@ -382,11 +382,15 @@ class Session(OperatorActions, BackgroundPlanning, SessionReplay, SessionViews):
         first = self._first_at if self._first_at is not None else at
         return self.study.length.reached(self.steps + 1, self.operator.active_seconds(first, at))
 
-    def _answer_again(self, step: int, state: int, key: str) -> StepResult:
-        """(lock held) The first reply of the stored step ``step`` that carried ``key``."""
+    def _answer_again(self, key: str, state: int) -> StepResult | None:
+        """(lock held) The first reply of the stored step that carried ``key`` (``None``: no
+        step of this session holds it, or no longer: the step is new)."""
+        step = self._keys.step_of(key)
+        if step is None:
+            return None
         row = self._store.step_row(self.id, step)
-        if row is None or row.key != key:  # (undone since: the replay forgot its key)
-            raise NotFound("session", f"{self.id} has no step {step} of key {key!r} any more")
+        if row is None or row.key != key:  # (an undone step: its key went with it)
+            return None
         return repeated_result(row, state, key, self.scenario.actions.names)
 
     def _result(self, d: Decision, version: int) -> StepResult:

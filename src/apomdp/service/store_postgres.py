@@ -74,12 +74,15 @@ def _pg_type(sql_type: str) -> str:
 
 
 @functools.lru_cache(maxsize=256)
-def _psycopg_sql(sql: str) -> str:
-    """The store's SQL for psycopg: ``%s`` placeholders, and its transaction statements."""
+def _psycopg_sql(sql: str, with_parameters: bool) -> str:
+    """The store's SQL for psycopg: ``%s`` placeholders (a literal ``%`` doubled, as psycopg
+    reads it only in a query with parameters), and its transaction statements."""
     if sql == "BEGIN IMMEDIATE":  # (SQLite's write transaction)
         return "BEGIN"
     if sql == "BEGIN":  # (a consistent read: SQLite's read transaction is a snapshot)
         return "BEGIN ISOLATION LEVEL REPEATABLE READ"
+    if not with_parameters:
+        return sql
     return sql.replace("%", "%%").replace("?", "%s")
 
 
@@ -91,11 +94,12 @@ class _Connection:
         self._conn = conn
 
     def execute(self, sql: str, parameters: Sequence[Any] = (), /) -> Any:
-        return self._conn.execute(_psycopg_sql(sql), tuple(parameters) or None)
+        values = tuple(parameters)
+        return self._conn.execute(_psycopg_sql(sql, bool(values)), values or None)
 
     def executemany(self, sql: str, parameters: Any, /) -> Any:
         with self._conn.cursor() as cur:
-            cur.executemany(_psycopg_sql(sql), [tuple(p) for p in parameters])
+            cur.executemany(_psycopg_sql(sql, True), [tuple(p) for p in parameters])
             return cur
 
     @property
@@ -139,7 +143,7 @@ class PostgresStore(Store):
     ) -> None:
         try:
             import psycopg
-            from psycopg_pool import ConnectionPool
+            from psycopg_pool import ConnectionPool, PoolTimeout
         except ImportError:
             raise StoreError(
                 "db: PostgreSQL needs psycopg: pip install 'apomdp[postgresql]'"
@@ -177,7 +181,11 @@ class PostgresStore(Store):
             url, min_size=1, max_size=max(1, int(pool_size)), timeout=timeout, open=False,
             kwargs={"autocommit": True, "application_name": app}, name="apomdp",
         )  # fmt: skip
-        self._pool.open(wait=True, timeout=timeout)
+        try:
+            self._pool.open(wait=True, timeout=timeout)
+        except PoolTimeout:
+            self._pool.close()
+            raise StoreError(f"db: no connection to {self.path} within {timeout:g} s") from None
         self._app = app
 
     # ------------------------------------------------------------------ helpers
