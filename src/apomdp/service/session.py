@@ -406,6 +406,7 @@ class Session(OperatorActions, BackgroundPlanning, SessionReplay, SessionViews):
             d.explanation,
         )
 
+
 @dataclass(frozen=True)
 class NewLiveSession:
     """A session built but not yet recorded or served: the live object and its store row (see
