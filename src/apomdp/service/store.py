@@ -1,4 +1,4 @@
-"""SQLite store of robot sessions: a write-ahead log that a restarted service replays.
+"""The store of robot sessions (SQLite here): a write-ahead log a restarted service replays.
 
 What is stored per session is the minimum that reproduces it exactly:
 
@@ -24,11 +24,15 @@ What is stored per session is the minimum that reproduces it exactly:
   replay; ``session_events``: what an operator did to a session (annotations, pauses, overrides,
   undone steps, exclusions, an early end); and the user studies (:mod:`apomdp.service.study_store`:
   ``studies``, ``study_participants``, ``study_sessions``, ``study_answers``).
+- schema 4: each step's request key (the client's ``Idempotency-Key``) and whether its reply
+  said the session was complete, so that a retried step is answered from its row
+  (:mod:`apomdp.service.step_keys`).
 
 Schema versions: 1 had the first three tables; 2 adds ``memberships`` and ``prior_members``; 3
-adds the step figures and the events and study tables. An older database is upgraded in place
-when opened (the new tables are created empty, the steps it holds have no figures: a restore
-recomputes them), and stays readable; a newer version is refused.
+adds the step figures and the events and study tables; 4 the step keys. An older database is
+upgraded in place when opened (the new tables are created empty, the steps it holds have no
+figures and no keys: a restore recomputes the figures), and stays readable; a newer version is
+refused. The same schema serves PostgreSQL (:mod:`apomdp.service.store_postgres`).
 
 Durability: the database runs in WAL mode. Each step is one ``INSERT`` in autocommit mode, i.e.
 one committed transaction, before the service replies. With ``synchronous=NORMAL`` (the
