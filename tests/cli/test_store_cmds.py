@@ -41,3 +41,13 @@ def test_the_cli_copies_and_migrates(tmp_path, pg_url):
     assert again.stderr.strip().splitlines() == [again.stderr.strip()]  # one line
     assert again.stderr.startswith("apomdp store: error: db: postgresql://postgres@")
     assert "holds 1 sessions" in again.stderr and "Traceback" not in again.stderr
+
+
+def test_a_missing_source_is_refused_and_nothing_is_created(tmp_path):
+    for args in (("copy", str(tmp_path / "typo.db"), str(tmp_path / "new.db")),
+                 ("migrate", str(tmp_path / "typo.db"))):  # fmt: skip
+        out = _cli(*args)
+        assert out.returncode == 2
+        missing = tmp_path / "typo.db"
+        assert out.stderr.strip() == f"apomdp store: error: db: no session database at {missing}"
+    assert list(tmp_path.iterdir()) == []

@@ -10,11 +10,16 @@ from apomdp.cli.verbs import summary
 from apomdp.errors import ApomdpError
 
 
-def _open(target: str) -> Any:
+def _open(target: str, existing: bool = True) -> Any:
+    """The store ``target`` names, claimed (no service may write it meanwhile); an SQLite file
+    must exist unless ``existing`` is false (a copy's destination may be new)."""
+    from apomdp.service.store import Store
+    from apomdp.service.store_postgres import is_postgres_url
     from apomdp.service.stores import open_store
 
-    store = open_store(target)
-    store.claim()  # no service may write it meanwhile
+    store = Store.existing(target) if existing and not is_postgres_url(target) else open_store(
+        target)  # fmt: skip
+    store.claim()
     return store
 
 
@@ -46,7 +51,7 @@ def cmd_copy(args: argparse.Namespace) -> int:
         raise StoreError("db: SRC and DST are the same store")
     src = _open(args.src)
     try:
-        dst = _open(args.dst)
+        dst = _open(args.dst, existing=False)
     except ApomdpError:
         src.close()
         raise
