@@ -83,8 +83,13 @@ class SolveCost:
     limits: tuple[str, ...] = ()
 
 
-def _ms(seconds: float) -> str:
-    return f"{seconds * 1e3:.3g} ms"
+def duration(s: float) -> str:
+    """``s`` seconds as ``"2.5 h"``, ``"13 min"``, ``"42 s"`` or ``"0.05 ms"``."""
+    if s >= 3600:
+        return f"{s / 3600:.1f} h"
+    if s >= 120:
+        return f"{s / 60:.0f} min"
+    return f"{s:.3g} s" if s >= 1 else f"{s * 1e3:.3g} ms"
 
 
 def vi_sweeps(tolerance: float, max_iterations: int, discount: float, reward_bound: float) -> int:
@@ -133,7 +138,9 @@ def calibrate() -> float:
     return _reference_sweep()
 
 
-def _sweep_seconds(setup: AgentSetup, rewards: FloatArray, discount: float) -> float:
+def _sweep_seconds(
+    setup: AgentSetup, learner: TransitionOperator, rewards: FloatArray, discount: float
+) -> float:
     """CPU seconds of one value-iteration sweep on the setup's prior model on a quiet machine,
     timed once per model shape (learner, states, actions, levels) and remembered.
 
@@ -146,7 +153,6 @@ def _sweep_seconds(setup: AgentSetup, rewards: FloatArray, discount: float) -> f
         known = _SWEEPS.get(key)
         if known is not None:
             return known
-        learner = setup.learning.build(setup.n_states, setup.n_actions, None, setup.space)
         quiet = calibrate()
         measured = _least_sweep(learner, rewards, discount)
         slowdown = max(1.0, _reference_sweep() / quiet) if quiet > 0 else 1.0
@@ -182,25 +188,31 @@ def evaluation_seconds(n_states: int) -> float:
 
 
 def _mdp_cost(
-    mdp: MDPSolver, setup: AgentSetup, rewards: FloatArray, discount: float, bound: float
+    mdp: MDPSolver,
+    setup: AgentSetup,
+    learner: TransitionOperator,
+    rewards: FloatArray,
+    bound: float,
 ) -> SolveCost:
-    """The cost of an MDP solver's cold solve (``bound``: of ``|R|``)."""
+    """The cost of an MDP solver's cold solve of the prior model ``learner`` (``bound``: of
+    ``|R|``)."""
+    discount = setup.discount
     s = setup.n_states
     if isinstance(mdp, PolicyIteration):
         n = min(mdp.max_iterations, EXPECTED_EVALUATIONS)
         each = evaluation_seconds(s)
         return SolveCost(
             n * each,
-            f"exact policy iteration on {s} states: about {n} evaluations of {_ms(each)}",
+            f"exact policy iteration on {s} states: about {n} evaluations of {duration(each)}",
             ("mdp_solver", "n_states"),
         )
     if isinstance(mdp, ValueIteration):
         k = vi_sweeps(mdp.tolerance, mdp.max_iterations, discount, bound)
-        each = _sweep_seconds(setup, rewards, discount)
+        each = _sweep_seconds(setup, learner, rewards, discount)
         capped = k >= mdp.max_iterations
         limits = ("max_iterations", "tolerance", "discount") if capped else (
             "tolerance", "discount", "max_iterations")  # fmt: skip
-        return SolveCost(k * each, f"value iteration: up to {k} sweeps of {_ms(each)}", limits)
+        return SolveCost(k * each, f"value iteration: up to {k} sweeps of {duration(each)}", limits)
     return SolveCost(None, f"{type(mdp).__name__}: not estimated")
 
 
@@ -231,7 +243,6 @@ def solve_cost(setup: AgentSetup, scheme: RewardScheme, value_span: float = 0.0)
         used.
     """
     planner = setup.planner
-    discount = setup.discount
     s = setup.n_states
     sarsop = _sarsop(planner)
     if isinstance(planner, QMDPSolver) or (sarsop and setup.observation is None and s <= sarsop):
@@ -242,7 +253,7 @@ def solve_cost(setup: AgentSetup, scheme: RewardScheme, value_span: float = 0.0)
             mdp = planner.mdp_solver if planner.mdp_solver is not None else default_mdp_solver(s)
         else:
             mdp = PolicyIteration()
-        return _mdp_cost(mdp, setup, rewards, discount, bound)
+        return _mdp_cost(mdp, setup, learner, rewards, bound)
     if sarsop:
         timeout = getattr(planner, "timeout", None)
         if timeout is not None:

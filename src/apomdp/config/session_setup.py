@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from apomdp.agent.agent import AlphaPOMDPAgent
-from apomdp.agent.cost import SolveCost, limited, solve_cost
+from apomdp.agent.cost import SolveCost, duration, limited, solve_cost
 from apomdp.agent.memory import agent_memory, human
 from apomdp.agent.setup import AgentSetup, Draws, build_agent, draws_of
 from apomdp.config import build, registry
@@ -280,15 +280,6 @@ def resolve(
     return setup
 
 
-def _seconds(s: float) -> str:
-    """``s`` seconds as ``"13 min"``, ``"42 s"`` or ``"5 ms"``."""
-    if s >= 3600:
-        return f"{s / 3600:.1f} h"
-    if s >= 120:
-        return f"{s / 60:.0f} min"
-    return f"{s:.3g} s" if s >= 1 else f"{s * 1e3:.3g} ms"
-
-
 def check_solve_cost(setup: SessionSetup, budget: float) -> SolveCost:
     """The estimated cost of the session's cold solve, refused if above ``budget`` seconds.
 
@@ -315,8 +306,8 @@ def check_solve_cost(setup: SessionSetup, budget: float) -> SolveCost:
     advice = _ADVICE.get(first, "choose a cheaper solver")
     raise ValidationError(
         _KNOB_OF_LIMIT.get(first, "solver"),
-        f"one solve of this session would take about {_seconds(cost.seconds)} ({cost.what} on "
-        f"{setup.scenario.name!r}{with_knobs}); this service allows {_seconds(budget)} per "
+        f"one solve of this session would take about {duration(cost.seconds)} ({cost.what} on "
+        f"{setup.scenario.name!r}{with_knobs}); this service allows {duration(budget)} per "
         f"solve (--solve-budget): {advice}",
     )
 

@@ -285,11 +285,14 @@ class Session(OperatorActions, BackgroundPlanning, SessionReplay, SessionViews):
     def complete(self) -> bool:
         """Whether the session takes no more steps: its study length is reached, or an
         operator finished it."""
-        if self.operator.finished is not None:
-            return True
-        return self.study is not None and self.study.length.reached(
-            self.steps, self.active_seconds()
-        )
+        return self.operator.finished is not None or self._length_reached(self.steps, self._last_at)
+
+    def _length_reached(self, steps: int, last_at: float | None) -> bool:
+        """Whether a study session of ``steps`` steps, the last at ``last_at``, has its length."""
+        if self.study is None:
+            return False
+        first = self._first_at if self._first_at is not None else last_at
+        return self.study.length.reached(steps, self.operator.active_seconds(first, last_at))
 
     def active_seconds(self) -> float:
         """Seconds from the first step to the last, pauses excluded (0 before two steps)."""
@@ -352,7 +355,7 @@ class Session(OperatorActions, BackgroundPlanning, SessionReplay, SessionViews):
                     self.agent.policy_version, time.perf_counter() - started, why.suggested,
                     why.override, why.top,
                 )  # fmt: skip
-                complete = self._complete_after(at)
+                complete = self._length_reached(self.steps + 1, at)  # (:attr:`complete` after it)
                 self._store.append_step(
                     self.id, self.steps + 1, state, d.action, at, detail, key, complete
                 )
@@ -373,14 +376,6 @@ class Session(OperatorActions, BackgroundPlanning, SessionReplay, SessionViews):
             if d.due and self.background:
                 self._request_plan()
             return self._result(d, version)
-
-    def _complete_after(self, at: float) -> bool:
-        """(lock held) Whether the step being taken at ``at`` completes the session (what
-        :attr:`complete` will say once it is committed)."""
-        if self.study is None:
-            return False
-        first = self._first_at if self._first_at is not None else at
-        return self.study.length.reached(self.steps + 1, self.operator.active_seconds(first, at))
 
     def _answer_again(self, key: str, state: int) -> StepResult | None:
         """(lock held) The first reply of the stored step that carried ``key`` (``None``: no
