@@ -31,7 +31,7 @@ def test_the_cli_copies_and_migrates(tmp_path, pg_url):
     live.close()
     downgrade_to_schema_3(src)
     out = _cli("migrate", str(src), "--json")
-    assert out.returncode == 0 and json.loads(out.stdout)["schema_version"] == 4, out.stderr
+    assert out.returncode == 0 and json.loads(out.stdout)["schema_version"] == 5, out.stderr
     done = _cli("copy", str(src), pg_url, "--json")
     assert done.returncode == 0, done.stderr
     report = json.loads(done.stdout)

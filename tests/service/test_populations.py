@@ -335,7 +335,7 @@ def test_a_version_1_database_is_upgraded_and_stays_readable(tmp_path):
     assert st.population("anything") == []
     st.close()
     db = sqlite3.connect(path)
-    assert db.execute("PRAGMA user_version").fetchone()[0] == SCHEMA_VERSION == 4
+    assert db.execute("PRAGMA user_version").fetchone()[0] == SCHEMA_VERSION == 5
     db.close()
 
 

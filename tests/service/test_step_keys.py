@@ -14,7 +14,7 @@ from apomdp.errors import ValidationError
 from apomdp.http.app import create_app
 from apomdp.service.sessions import SessionService
 from apomdp.service.step_keys import RequestKeys, check_request_key
-from apomdp.service.store import Store
+from apomdp.service.store import SCHEMA_VERSION, Store
 from tests.store_files import downgrade_to_schema_3, ward_study
 
 STUDY = ward_study(2)
@@ -95,7 +95,7 @@ def test_a_schema_3_database_gains_the_key_columns(tmp_path):
     finally:
         again.close()
     raw = sqlite3.connect(db)
-    assert raw.execute("PRAGMA user_version").fetchone()[0] == 4
+    assert raw.execute("PRAGMA user_version").fetchone()[0] == SCHEMA_VERSION == 5
     raw.close()
 
 

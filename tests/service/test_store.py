@@ -144,7 +144,7 @@ def test_a_session_stored_by_schema_2_restores_exactly_and_gains_the_new_tables(
     finally:
         again.close()
     db = sqlite3.connect(tmp_path / "v2.db")
-    assert db.execute("PRAGMA user_version").fetchone()[0] == SCHEMA_VERSION == 4
+    assert db.execute("PRAGMA user_version").fetchone()[0] == SCHEMA_VERSION == 5
     tables = {r[0] for r in db.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
     assert {"session_events", "studies", "study_participants", "study_sessions"} <= tables
     db.close()

@@ -72,9 +72,10 @@ def test_studies_and_answers_on_postgresql(pg_url):
 def test_the_schema_is_versioned_and_a_newer_one_refused(pg_url):
     PostgresStore(pg_url).close()
     with psycopg.connect(pg_url, autocommit=True) as c:
-        assert c.execute("SELECT version FROM apomdp_schema").fetchone()[0] == 4
+        assert c.execute("SELECT version FROM apomdp_schema").fetchone()[0] == 5
+        assert c.execute("SELECT count(*) FROM session_leases").fetchone()[0] == 0
         c.execute("UPDATE apomdp_schema SET version = 99")
-    with pytest.raises(StoreError, match=r"has schema version 99; this apomdp reads up to 4$"):
+    with pytest.raises(StoreError, match=r"has schema version 99; this apomdp reads up to 5$"):
         PostgresStore(pg_url)
     assert any("CREATE TABLE IF NOT EXISTS steps" in s for s in postgres_schema())
 
@@ -104,14 +105,15 @@ def test_a_missing_database_is_one_line(postgres):
         PostgresStore(postgres.url("nope"))
 
 
-def test_a_second_service_on_one_database_is_refused_naming_the_first(pg_url):
+def test_a_second_service_on_one_database_is_a_replica(pg_url):
     first = SessionService(PostgresStore(pg_url))
     try:
-        with pytest.raises(StoreError, match=r"is in use by another apomdp service \(apomdp pid"):
-            SessionService(PostgresStore(pg_url))
+        second = SessionService(PostgresStore(pg_url))  # (tests/service/test_leases.py)
+        sid = first.create({"scenario": "real"})
+        assert second.step(sid, [1, 1, 1]).step == 1
+        second.close()
     finally:
         first.close()
-    SessionService(PostgresStore(pg_url)).close()  # released with the first
 
 
 def test_stopped_writes_and_redacted_urls(pg_url):

@@ -44,6 +44,31 @@ class Unavailable(ApomdpError):
     """The service is shutting down or a session's storage failed (HTTP 503)."""
 
 
+class LeaseLost(Unavailable):
+    """Another replica writes this session now (HTTP 503 with ``Retry-After``: the client's
+    retry, at the replica that holds it, is answered; see :mod:`apomdp.service.leases`).
+
+    Parameters
+    ----------
+    session_id
+        The session.
+    waited
+        Seconds this replica waited for the holder to hand it over (``None``: it lost the
+        lease while writing).
+    """
+
+    def __init__(self, session_id: str, waited: float | None = None) -> None:
+        self.session_id = session_id
+        if waited is None:
+            text = f"session: {session_id} is served by another replica now; retry"
+        else:
+            text = (
+                f"session: {session_id} is held by another replica, which did not hand it over "
+                f"within {waited:g} s; retry"
+            )
+        super().__init__(text)
+
+
 class LimitExceeded(ApomdpError):
     """Too many sessions (HTTP 429)."""
 

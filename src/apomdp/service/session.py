@@ -72,7 +72,7 @@ from apomdp.priors.population import PopulationPrior
 from apomdp.problem.values import state_ranks, top_value_mask
 from apomdp.rewards.state_value import StateValueReward
 from apomdp.scenarios.draws import strategy_generator
-from apomdp.service.errors import Conflict, NotFound
+from apomdp.service.errors import Conflict, LeaseLost, NotFound
 from apomdp.service.events import OperatorState
 from apomdp.service.history import StepHistory
 from apomdp.service.operator import OperatorActions
@@ -175,6 +175,8 @@ class Session(OperatorActions, BackgroundPlanning, SessionReplay, SessionViews):
         #: Bumped when the model is rebuilt (an undo): a re-plan started before is dropped.
         self._epoch = 0
         self.closed = False
+        #: Whether another replica serves it now (it was closed here to hand it over).
+        self.moved = False
         self._fresh()
 
     def _fresh(self) -> None:
@@ -271,6 +273,8 @@ class Session(OperatorActions, BackgroundPlanning, SessionReplay, SessionViews):
             self._last_due = self.steps
 
     def _check_open(self) -> None:
+        if self.moved:
+            raise LeaseLost(self.id)
         if self.closed:
             raise NotFound("session", f"no session {self.id!r}")
 

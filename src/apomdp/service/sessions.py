@@ -35,6 +35,7 @@ from apomdp.config.session_setup import (
 from apomdp.errors import ApomdpError, ValidationError
 from apomdp.service.errors import Conflict, LimitExceeded, NotFound, Unavailable
 from apomdp.service.history import HISTORY_PAGE
+from apomdp.service.leases import Leases
 from apomdp.service.plan_workers import INLINE_SECONDS, PlanWorkers
 from apomdp.service.populations import (
     DEFAULT_KIND,
@@ -174,8 +175,12 @@ class SessionService:
             raise ValidationError(
                 "planner_inline_ms", f"must be a number >= 0, got {shown(planner_inline_ms)}"
             )
-        store.claim()  # the database's one writer (a second service on it is refused)
+        store.serve()  # SQLite: its one writer; PostgreSQL: one of its replicas
         self.store = store
+        #: The sessions' leases when the store is shared by replicas (``None``: one writer).
+        self.leases: Leases | None = getattr(store, "leases", None)
+        if self.leases is not None:
+            self.leases.on_release = self._let_go
         #: The worker processes solving background re-plans (``None``: threads do).
         self.workers = PlanWorkers(processes, planner_inline_ms / 1e3) if processes else None
         self.max_states = int(max_states)
@@ -192,6 +197,8 @@ class SessionService:
                 threads = max(processes, default_threads(os.cpu_count()))
         self._executor = ThreadPoolExecutor(threads, thread_name_prefix="apomdp-plan")
         self._sessions: dict[str, Session] = {}
+        self._taking: dict[str, threading.Lock] = {}  # (see _take)
+        self._rebuilding: set[str] = set()
         self._lock = threading.Lock()
         self._creating = threading.Lock()  # (see creating)
         self._closed = False
@@ -219,9 +226,78 @@ class SessionService:
         with self._lock:
             self._check_ready()
             s = self._sessions.get(session_id)
+        if self.leases is not None:
+            if s is not None and self.leases.generation(session_id) is None:  # lost
+                self._let_go(session_id, False)
+                s = None
+            if s is None:
+                return self._take(session_id)
         if s is None:
             raise NotFound("session", f"no session {shown(session_id)}")
         return s
+
+    def _take(self, session_id: str) -> Session:
+        """(a replica) Serve a stored session another replica held, or none did since this
+        one started: take its lease (:meth:`Leases.acquire`) and rebuild it from the store.
+
+        Raises
+        ------
+        NotFound
+            If no such session is stored.
+        LeaseLost
+            If its holder keeps it.
+        StoreError
+            If it cannot be rebuilt (the reason is logged and kept in :attr:`restore_errors`).
+        """
+        assert self.leases is not None
+        # One lock per session id, kept (one rebuild at a time, ever: two would each serve a
+        # session object of their own under one lease, and the older one would write stale).
+        with self._lock:
+            lock = self._taking.setdefault(session_id, threading.Lock())
+        with lock:
+            with self._lock:
+                self._check_ready()
+                s = self._sessions.get(session_id)
+            if s is not None:  # (taken by a request that came first)
+                return s
+            try:
+                self.leases.acquire(session_id)
+            except NotFound:  # (no such session: its lock guards nothing)
+                with self._lock:
+                    self._taking.pop(session_id, None)
+                raise
+            self._rebuilding.add(session_id)
+            try:
+                s = self._restore_one(session_id)
+            finally:
+                self._rebuilding.discard(session_id)
+            if s is None:
+                self.leases.release(session_id)
+                why = self.restore_errors.get(session_id)
+                if why is None:
+                    raise NotFound("session", f"no session {shown(session_id)}")
+                raise StoreError(f"db: session {session_id} cannot be rebuilt: {why}")
+            with self._lock:
+                self._sessions[session_id] = s
+            return s
+
+    def _let_go(self, session_id: str, wanted: bool) -> None:
+        """(a replica) Stop serving a session whose lease is lost, or (``wanted``) that another
+        replica asks for: once the step it may be writing is done, hand its lease over."""
+        assert self.leases is not None
+        with self._lock:
+            if wanted and session_id in self._rebuilding:  # being rebuilt: asked again soon
+                return
+            s = self._sessions.pop(session_id, None)
+        if s is not None:
+            with s._lock:
+                s.closed = True
+                s.moved = True
+                s._lock.notify_all()
+        if wanted:
+            self.leases.release(session_id)
+        else:
+            self.leases.forget(session_id)
 
     # ------------------------------------------------------------------- API
     def restore(self, ids: Iterable[str] | None = None) -> int:
@@ -245,6 +321,8 @@ class SessionService:
                     self._restoring = (k, len(wanted))
                     if sid in self._sessions:
                         continue
+                if self.leases is not None and not self._lease_free(sid):
+                    continue  # another replica serves it (or it was deleted meanwhile)
                 session = self._restore_one(sid)
                 if session is not None:
                     with self._lock:
@@ -254,6 +332,14 @@ class SessionService:
             with self._lock:
                 self._restoring = None
         return done
+
+    def _lease_free(self, sid: str) -> bool:
+        """(a replica, restoring) Take ``sid``'s lease if no live replica holds it."""
+        assert self.leases is not None
+        try:
+            return self.leases.try_acquire(sid) is not None
+        except NotFound:
+            return False
 
     def _restore_one(self, sid: str) -> Session | None:
         """One stored session rebuilt, or ``None`` (missing, or skipped with its reason)."""
@@ -304,6 +390,7 @@ class SessionService:
         with self.creating([new.session.id]):
             with self.store.transaction("create the session") as db:
                 insert_session(db, new.row)
+                self.store.own(db, [new.session.id])
             self.add([new])
         return new.session.id
 
@@ -496,9 +583,11 @@ class SessionService:
             s._lock.notify_all()
         with self._lock:
             self._sessions.pop(session_id, None)
+        if self.leases is not None:
+            self.leases.forget(session_id)  # (its lease row went with it)
 
     def list(self) -> list[SessionStatus]:
-        """Every live session's status, oldest first."""
+        """Every live session's status, oldest first (a replica: the sessions it serves)."""
         with self._lock:
             self._check_ready()
             sessions = sorted(self._sessions.values(), key=lambda s: (s.created, s.id))

@@ -260,6 +260,19 @@ class Store:
         except OSError as e:
             raise StoreError(f"db: cannot lock {self.path}.lock: {e.strerror or e}") from None
 
+    def serve(self) -> None:
+        """Become a writer of the database as a session service: for an SQLite file, its one
+        writer (:meth:`claim`); a PostgreSQL store makes this service one of its replicas."""
+        self.claim()
+
+    def own(self, db: Connection, session_ids: list[str]) -> None:
+        """Make this service the writer of sessions just inserted in transaction ``db`` (one
+        SQLite database has one writer: nothing to record)."""
+
+    def _fence(self, db: Connection, session_id: str) -> None:
+        """Refuse, inside transaction ``db``, a write of a session another writer owns (one
+        SQLite database has one writer: never)."""
+
     @classmethod
     def existing(cls, path: str | Path) -> Store:
         """The session database at ``path``, which must exist (never created empty).
@@ -293,9 +306,10 @@ class Store:
                     self._db.rollback()
                 raise StoreError(f"db: cannot {what}: {e}") from None
 
-    def _insert(self, what: str, sql: str, params: tuple[Any, ...]) -> None:
-        """One ``INSERT`` in autocommit, committed when this returns; counted for the
-        background checkpoints (the frequent writes: steps and plans)."""
+    def _insert(self, what: str, sql: str, params: tuple[Any, ...], session_id: str) -> None:
+        """One ``INSERT`` of a row of session ``session_id`` in autocommit, committed when
+        this returns; counted for the background checkpoints (the frequent writes: steps and
+        plans)."""
         with self._guard(what, write=True) as db:
             db.execute(sql, params)
             if self._checkpointer is not None:
@@ -360,7 +374,7 @@ class Store:
             detail_columns = detail.columns()
         self._insert("record the step", STEP_INSERT,
                      (session_id, step, state, action, at, *detail_columns, key,
-                      int(complete)))  # fmt: skip
+                      int(complete)), session_id)  # fmt: skip
 
     def step_row(self, session_id: str, step: int) -> StepRow | None:
         """One stored step of a session (``None``: there is none)."""
@@ -370,13 +384,15 @@ class Store:
 
     def append_event(self, session_id: str, event: EventRow) -> None:
         """Record an operator's event on a session; committed when this returns."""
-        with self._guard("record the event", write=True) as db:
+        with self.transaction("record the event") as db:
+            self._fence(db, session_id)
             _insert_event(db, session_id, event)
 
     def undo_step(self, session_id: str, step: int, event: EventRow) -> None:
         """Delete a session's last step ``step`` with the plans installed after it, and record
         ``event`` (the undo), in one committed transaction."""
         with self.transaction("undo the step") as db:
+            self._fence(db, session_id)
             last = db.execute(
                 "SELECT MAX(step) FROM steps WHERE session = ?", (session_id,)
             ).fetchone()[0]
@@ -392,20 +408,20 @@ class Store:
             "record the plan",
             "INSERT INTO plans (session, seq, snapshot, installed) VALUES (?, ?, ?, ?)",
             (session_id, seq, snapshot, installed),
+            session_id,
         )
 
     def delete_session(self, session_id: str) -> bool:
         """Delete a session with its steps and plans; whether it existed."""
-        with self._guard("delete the session", write=True) as db:
-            db.execute("BEGIN IMMEDIATE")
+        with self.transaction("delete the session") as db:
+            self._fence(db, session_id)
             db.execute("DELETE FROM steps WHERE session = ?", (session_id,))
             db.execute("DELETE FROM plans WHERE session = ?", (session_id,))
             db.execute("DELETE FROM prior_members WHERE session = ?", (session_id,))
             db.execute("DELETE FROM memberships WHERE session = ?", (session_id,))
             db.execute("DELETE FROM session_events WHERE session = ?", (session_id,))
             gone = db.execute("DELETE FROM sessions WHERE id = ?", (session_id,)).rowcount
-            db.execute("COMMIT")
-            return bool(gone)
+        return bool(gone)
 
     # ------------------------------------------------------------------- reads
     def session_ids(self) -> list[str]:

@@ -27,7 +27,8 @@ from contextlib import contextmanager, suppress
 from typing import Any
 from urllib.parse import urlsplit, urlunsplit
 
-from apomdp.service.errors import StoreError
+from apomdp.service.errors import LeaseLost, StoreError
+from apomdp.service.leases import FENCE, LEASE_SECONDS, LEASE_TABLE, Leases, fenced_insert
 from apomdp.service.store import Store
 from apomdp.service.store_schema import (
     SCHEMA,
@@ -41,7 +42,8 @@ from apomdp.service.store_schema import (
 CONNECT_TIMEOUT = 5.0
 #: Most connections a store opens to its server.
 POOL_SIZE = 8
-#: The advisory lock a service holds on its database while it is its one writer.
+#: The advisory lock on a database: held shared by each replica serving it, exclusive by a
+#: tool that must be its one writer (``apomdp store copy``, ``migrate``).
 WRITER_LOCK = 0x61706F6D  # "apom"
 
 
@@ -130,6 +132,9 @@ class PostgresStore(Store):
         Most connections open at once.
     timeout
         Seconds to wait for the server at start, and for a free connection.
+    lease_seconds
+        How long a replica's lease on a session lasts unless renewed (see
+        :mod:`apomdp.service.leases`): a replica that dies loses its sessions this long.
 
     Raises
     ------
@@ -139,7 +144,11 @@ class PostgresStore(Store):
     """
 
     def __init__(
-        self, url: str, pool_size: int = POOL_SIZE, timeout: float = CONNECT_TIMEOUT
+        self,
+        url: str,
+        pool_size: int = POOL_SIZE,
+        timeout: float = CONNECT_TIMEOUT,
+        lease_seconds: float = LEASE_SECONDS,
     ) -> None:
         try:
             import psycopg
@@ -161,6 +170,9 @@ class PostgresStore(Store):
         self._checkpointer = None
         self._holder: Any = None
         self._timeout = float(timeout)
+        self._lease_seconds = float(lease_seconds)
+        #: The sessions this replica writes (``None`` until :meth:`serve`).
+        self.leases: Leases | None = None
         self._errors: tuple[type[BaseException], ...] = (psycopg.Error,)
         app = f"apomdp pid {os.getpid()} on {socket.gethostname()}"[:63]
         try:  # the server must answer before a pool is made (a clear error, at once)
@@ -228,23 +240,50 @@ class PostgresStore(Store):
         return "postgresql"
 
     # ------------------------------------------------------------ ownership
+    def _connect(self) -> Any:
+        """A new autocommit connection of this store's own (not from the pool)."""
+        import psycopg
+
+        return psycopg.connect(self.url, autocommit=True, application_name=self._app,
+                               connect_timeout=max(1, int(self._timeout)))  # fmt: skip
+
     def claim(self) -> None:
-        """Become the database's one writer until :meth:`close`: a session-level advisory
-        lock held on a connection of its own (released by the server if this process dies).
+        """Become the database's one writer until :meth:`close` (for a tool such as ``apomdp
+        store copy``): the advisory lock :data:`WRITER_LOCK`, exclusive, held on a connection
+        of its own (released by the server if this process dies).
 
         Raises
         ------
         StoreError
-            If another service holds it (naming it), or the server cannot be reached.
+            If a service or another tool holds it (naming one), or the server cannot be
+            reached.
         """
+        self._lock_database(shared=False)
+
+    def serve(self) -> None:
+        """Become one of the database's replicas until :meth:`close`: the advisory lock
+        shared (so a tool that must be the one writer is refused meanwhile), and the sessions'
+        leases (:mod:`apomdp.service.leases`) renewed by a thread of their own.
+
+        Raises
+        ------
+        StoreError
+            If a tool holds the database, or the server cannot be reached.
+        """
+        self._lock_database(shared=True)
+        if self.leases is None:
+            self.leases = Leases(self._connect, self._pool.connection, self._lease_seconds)
+            self.leases.start()
+
+    def _lock_database(self, shared: bool) -> None:
         if self._holder is not None:
             return
         import psycopg
 
+        how = "pg_try_advisory_lock_shared" if shared else "pg_try_advisory_lock"
         try:
-            conn = psycopg.connect(self.url, autocommit=True, application_name=self._app,
-                                   connect_timeout=max(1, int(self._timeout)))  # fmt: skip
-            got = conn.execute("SELECT pg_try_advisory_lock(%s)", (WRITER_LOCK,)).fetchone()
+            conn = self._connect()
+            got = conn.execute(f"SELECT {how}(%s)", (WRITER_LOCK,)).fetchone()
         except psycopg.Error as e:
             raise StoreError(f"db: cannot lock {self.path}: {_one_line(e)}") from None
         if got is None or not got[0]:
@@ -258,11 +297,42 @@ class PostgresStore(Store):
                 ).fetchone()
                 holder = f" ({row[0]})" if row and row[0] else ""
             conn.close()
+            what = "a tool that must be its one writer" if shared else "another apomdp service"
             raise StoreError(
-                f"db: {self.path} is in use by another apomdp service{holder}; stop it first, "
-                "or give this one another database"
+                f"db: {self.path} is in use by {what}{holder}; stop it first, or give this "
+                "one another database"
             )
         self._holder = conn
+
+    # ------------------------------------------------------------ fencing
+    def own(self, db: Any, session_ids: list[str]) -> None:
+        """Lease sessions just inserted in transaction ``db`` to this replica."""
+        if self.leases is not None:
+            self.leases.adopt(db, session_ids)
+
+    def _fence(self, db: Any, session_id: str) -> None:
+        """(in a transaction) Lock the lease row of ``session_id`` shared, or raise
+        :class:`~apomdp.service.errors.LeaseLost` if it no longer names this replica."""
+        if self.leases is None:
+            return
+        if db.execute(FENCE, self.leases.fence(session_id)).fetchone() is None:
+            self.leases.forget(session_id)
+            raise LeaseLost(session_id)
+
+    def _insert(self, what: str, sql: str, params: tuple[Any, ...], session_id: str) -> None:
+        """One ``INSERT`` of a row of session ``session_id``, committed when this returns;
+        for a replica, only while it holds the session's lease (one statement that locks
+        the lease row; :class:`~apomdp.service.errors.LeaseLost` if it wrote nothing)."""
+        if self.leases is None:
+            with self._guard(what, write=True) as db:
+                db.execute(sql, params)
+            return
+        fence = self.leases.fence(session_id)
+        with self._guard(what, write=True) as db:
+            written = db.execute(_fenced(sql), (*params, *fence)).rowcount
+        if written != 1:
+            self.leases.forget(session_id)
+            raise LeaseLost(session_id)
 
     # ------------------------------------------------------------------ life
     def stop_writes(self, timeout: float = 5.0) -> None:
@@ -275,10 +345,14 @@ class PostgresStore(Store):
                 self._idle.wait(max(0.0, deadline - time.monotonic()))
 
     def close(self) -> None:
-        """Close the pool and release the writer's lock (idempotent)."""
+        """Give the leases up (other replicas take the sessions over at once), close the
+        pool and release the database's lock (idempotent)."""
         with self._lock:
             if self._closed:
                 return
+        if self.leases is not None:
+            self.leases.close()
+        with self._lock:
             self._closed = True
         with suppress(Exception):
             self._pool.close(timeout=self._timeout)
@@ -286,6 +360,11 @@ class PostgresStore(Store):
             with suppress(Exception):
                 self._holder.close()
             self._holder = None
+
+
+@functools.lru_cache(maxsize=16)
+def _fenced(sql: str) -> str:
+    return fenced_insert(sql)
 
 
 def check_postgres_schema(conn: Any, where: str) -> None:
@@ -335,6 +414,7 @@ def upgrade_postgres_schema(conn: Any) -> None:
             kind = _pg_type(sql_type)
             conn.execute(f"ALTER TABLE steps ADD COLUMN IF NOT EXISTS {column} {kind}")
         conn.execute(STEP_KEY_INDEX)
+        conn.execute(LEASE_TABLE)
         conn.execute("CREATE TABLE IF NOT EXISTS apomdp_schema (version BIGINT NOT NULL)")
         conn.execute("DELETE FROM apomdp_schema")
         conn.execute("INSERT INTO apomdp_schema (version) VALUES (%s)", (SCHEMA_VERSION,))

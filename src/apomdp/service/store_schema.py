@@ -3,7 +3,9 @@
 Schema versions: 1 had ``sessions``, ``steps`` and ``plans``; 2 adds ``memberships`` and
 ``prior_members``; 3 adds the step figures (:data:`STEP_DETAIL_COLUMNS`), ``session_events`` and
 the study tables; 4 adds a step's request key and its reply's ``complete`` flag
-(:data:`STEP_KEY_COLUMNS`: a retried step is answered from them, not learned again).
+(:data:`STEP_KEY_COLUMNS`: a retried step is answered from them, not learned again); 5 adds,
+on PostgreSQL, the sessions' leases of several replicas (:mod:`apomdp.service.leases`; nothing
+in an SQLite file, which has one writer).
 :func:`check_schema` refuses a newer version or a damaged database before anything is written;
 :func:`upgrade_schema` then creates what is missing (the new tables empty, the new step columns
 ``NULL`` for the steps already held) and stamps the version.
@@ -16,7 +18,7 @@ import sqlite3
 from apomdp.service.errors import StoreError
 
 #: Version of the schema below (``PRAGMA user_version``).
-SCHEMA_VERSION = 4
+SCHEMA_VERSION = 5
 
 #: The tables of a session database.
 TABLES = (
@@ -25,7 +27,7 @@ TABLES = (
 )  # fmt: skip
 
 #: The tables every schema version has (a database without one of them is damaged).
-TABLES_BY_VERSION = {1: TABLES[:3], 2: TABLES[:5], 3: TABLES, 4: TABLES}
+TABLES_BY_VERSION = {1: TABLES[:3], 2: TABLES[:5], 3: TABLES, 4: TABLES, 5: TABLES}
 
 #: The columns schema 3 adds to ``steps`` (with their SQL types), in order.
 STEP_DETAIL_COLUMNS = (

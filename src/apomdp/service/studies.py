@@ -393,6 +393,7 @@ class StudyRegistry:
                     for new in prepared:
                         insert_session(db, new.row)
                     insert_participant(db, name, record)
+                    self._service.store.own(db, [p.session.id for p in prepared])
                 self._service.add(prepared)
             study.participants[participant] = _Participant(
                 record, conditions, tuple(p.session.id for p in prepared)
