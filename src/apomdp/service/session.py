@@ -177,6 +177,8 @@ class Session(OperatorActions, BackgroundPlanning, SessionReplay, SessionViews):
         self.closed = False
         #: Whether another replica serves it now (it was closed here to hand it over).
         self.moved = False
+        self._plan_kept = 0  # (the number of the last plan stored: see keep_plan)
+        self._plan_kept_at = -float("inf")
         self._fresh()
 
     def _fresh(self) -> None:

@@ -13,12 +13,16 @@ from __future__ import annotations
 
 import logging
 import threading
+import time
 from concurrent.futures import Executor
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
 
 from apomdp.agent.agent import AlphaPOMDPAgent, PlanResult, PlanTask
+from apomdp.agent.plan_codec import encode_plan
+from apomdp.errors import ApomdpError
 from apomdp.learning.learners import TransitionLearner
 from apomdp.learning.streams import StreamState
 from apomdp.service.plan_mirror import KeyedTask, MirrorLink, PlanDelta
@@ -32,6 +36,9 @@ FloatArray = NDArray[np.float64]
 PlanJob = tuple[TransitionLearner, FloatArray, PlanResult] | PlanTask | KeyedTask | PlanDelta
 
 logger = logging.getLogger("apomdp.service.session")
+
+#: Seconds between two stores of a session's last plan (see :meth:`BackgroundPlanning.keep_plan`).
+LAST_PLAN_SECONDS = 1.0
 
 
 class BackgroundPlanning:
@@ -57,6 +64,13 @@ class BackgroundPlanning:
     _last_snapshot: int
     _solve_seconds: float | None
     _step_draws: bool
+    _plan_kept: int
+    _plan_kept_at: float
+
+    if TYPE_CHECKING:  # provided by Session
+
+        @property
+        def background(self) -> bool: ...
 
     def _request_plan(self) -> None:
         """(lock held) Start a re-plan now, or once more after the running one."""
@@ -150,12 +164,35 @@ class BackgroundPlanning:
                 self._plans = seq
                 self._last_snapshot = snapshot_step
                 self._plan_samples = max(0, snapshot_step - 1)
+                self.keep_plan(force=False)
                 if self._dirty:
                     self._start_plan()
                 else:
                     self._planning = False
             finally:
                 self._lock.notify_all()
+
+    def keep_plan(self, force: bool = True) -> None:
+        """(lock held) Store the acting plan as the session's last (``force``: now; else at most
+        every :data:`LAST_PLAN_SECONDS`), so that a restore or a takeover installs it instead
+        of solving the session's plans again (see :meth:`SessionReplay.replay`).
+
+        Only a session that re-plans in the background and draws nothing at random keeps one
+        (its plans are then a function of the logs alone). A failure is logged, not raised:
+        the stored plan is a cache.
+        """
+        if not self.background or self.agent.rng is not None or self._plans == 0:
+            return
+        now = time.monotonic()
+        recent = now - self._plan_kept_at < LAST_PLAN_SECONDS
+        if self._plan_kept == self._plans or (recent and not force):
+            return
+        try:
+            self._store.save_last_plan(self.id, self._plans, encode_plan(self.agent.plan_result))
+        except ApomdpError as e:
+            logger.warning("session %s: last plan not stored: %s", self.id, e)
+            return
+        self._plan_kept, self._plan_kept_at = self._plans, now
 
     def _not_installed(self) -> None:
         """(lock held) A re-plan ended without a plan to install."""

@@ -16,6 +16,8 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 from apomdp.agent.agent import AlphaPOMDPAgent, PlanResult
+from apomdp.agent.plan_codec import decode_plan
+from apomdp.errors import ValidationError
 from apomdp.scenarios import Scenario
 from apomdp.service.history import StepHistory
 from apomdp.service.session_types import Decision
@@ -74,6 +76,7 @@ class SessionReplay:
     _plan_samples: int
     _last_snapshot: int
     _last_due: int
+    _plan_kept: int
 
     if TYPE_CHECKING:  # provided by Session and its other parts
 
@@ -91,6 +94,7 @@ class SessionReplay:
         steps: Sequence[StepRow],
         plans: Sequence[PlanRow],
         on_step: Callable[[ReplayedStep], None] | None = None,
+        last_plan: tuple[int, bytes] | None = None,
     ) -> None:
         """Rebuild the state from the step log (and plan log) of a fresh session.
 
@@ -105,6 +109,13 @@ class SessionReplay:
             Optional callback, called (under the session's lock: it must not call the
             session's public methods) after each replayed step, before the plans installed
             after that step, with a :class:`ReplayedStep`.
+        last_plan
+            The session's last stored plan (``(seq, bytes)``, see
+            :meth:`~apomdp.service.session_plans.BackgroundPlanning.keep_plan`): installed at
+            its point instead of solving it and the plans before it, which are then not
+            solved at all (their steps' suggested actions are not compared with the log).
+            Ignored with ``on_step`` (whose steps must carry what the live ones did), or if
+            it does not fit the logs or the scenario (logged): every plan is solved then.
 
         Every replayed step is appended to the history (:meth:`history`) as the live step
         was: the logged action and wall time, its reward, the entropy and the policy version
@@ -116,19 +127,44 @@ class SessionReplay:
             If the logs are inconsistent.
         """
         with self._lock:
-            self._replay(steps, plans, on_step)
+            kept = None if on_step is not None else self._stored_plan(plans, last_plan)
+            self._replay(steps, plans, on_step, kept)
+
+    def _stored_plan(
+        self, plans: Sequence[PlanRow], last_plan: tuple[int, bytes] | None
+    ) -> tuple[int, PlanResult] | None:
+        """(lock held) ``last_plan`` decoded, if it fits the logs and this session."""
+        if last_plan is None or not self.background or self.agent.rng is not None:
+            return None
+        seq, data = last_plan
+        try:
+            if not 1 <= seq <= len(plans):
+                raise ValidationError("plan", f"is plan {seq}, but {len(plans)} are logged")
+            plan = decode_plan(data)
+            want = (self.scenario.n_states,)
+            if plan.policy.alphas.shape[-1:] != want or plan.policy.alphas.ndim != 2:
+                raise ValidationError("plan", "does not fit the scenario")
+            if int(plan.policy.actions.max()) >= self.scenario.n_actions:
+                raise ValidationError("plan", "does not fit the scenario's actions")
+        except ValidationError as e:
+            logger.warning("session %s: stored last plan not used (%s)", self.id, e.message)
+            return None
+        return seq, plan
 
     def _replay(
         self,
         steps: Sequence[StepRow],
         plans: Sequence[PlanRow],
         on_step: Callable[[ReplayedStep], None] | None = None,
+        kept: tuple[int, PlanResult] | None = None,
     ) -> None:
         """(lock held) :meth:`replay`'s work."""
-        events: list[tuple[int, bool]] = []  # (after step, is_install), in the true order
-        for p in plans:
-            events.append((p.snapshot, False))
-            events.append((p.installed, True))
+        events: list[tuple[int, bool, int]] = []  # (after step, is_install, plan), in order
+        for j, p in enumerate(plans, start=1):
+            events.append((p.snapshot, False, j))
+            events.append((p.installed, True, j))
+        kept_seq = 0 if kept is None else kept[0]
+        trusted = 0 if kept is None else plans[kept_seq - 1].installed  # (see last_plan)
         if plans and not self.background:
             raise StoreError(f"db: session {self.id} is sync but has background plans logged")
         if any(b[0] < a[0] for a, b in itertools.pairwise(events)):
@@ -144,7 +180,7 @@ class SessionReplay:
             overridden = row.detail is not None and row.detail.override
             d = self._advance(row.state, row.action if overridden else None)
             logged = row.detail.suggested if row.detail is not None else row.action
-            if d.explanation.suggested != logged:
+            if d.explanation.suggested != logged and k > trusted:
                 self.replay_mismatches += 1
             if d.action != row.action:  # the logged action is the truth
                 d = self._taken(d, row.state, row.action)
@@ -159,14 +195,23 @@ class SessionReplay:
             if on_step is not None:
                 on_step(ReplayedStep(row, result, self))
             while ei < len(events) and events[ei][0] == k:
-                if events[ei][1]:
-                    assert pending is not None
-                    self.agent.install(pending)
+                _, install, j = events[ei]
+                if install:
+                    if j < kept_seq:  # (not solved: the stored plan stands for it)
+                        self.agent.install(self.agent.plan_result)
+                    elif j == kept_seq:
+                        assert kept is not None
+                        self.agent.install(kept[1])
+                        self._plan_kept = kept_seq
+                    else:
+                        assert pending is not None
+                        self.agent.install(pending)
                     self._plans += 1
                     self._plan_samples = max(0, self._last_snapshot - 1)
                     pending = None
                 else:
-                    pending = self.agent.plan_from(self.agent.snapshot())
+                    if j > kept_seq:
+                        pending = self.agent.plan_from(self.agent.snapshot())
                     self._last_snapshot = k
                 ei += 1
         if ei < len(events):

@@ -76,5 +76,5 @@ def restore_session(
         stored.id, config, setup, stored.created, store, executor, membership, prior, workers,
         study, operator,
     )  # fmt: skip
-    session.replay(stored.steps, stored.plans, on_step)
+    session.replay(stored.steps, stored.plans, on_step, stored.last_plan)
     return session

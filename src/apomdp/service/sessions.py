@@ -291,6 +291,8 @@ class SessionService:
             s = self._sessions.pop(session_id, None)
         if s is not None:
             with s._lock:
+                if wanted:
+                    s.keep_plan()  # so that the next holder need not solve it again
                 s.closed = True
                 s.moved = True
                 s._lock.notify_all()

@@ -400,6 +400,7 @@ class Store:
                 raise StoreError(f"db: session {session_id}'s last step is {last}, not {step}")
             db.execute("DELETE FROM steps WHERE session = ? AND step = ?", (session_id, step))
             db.execute("DELETE FROM plans WHERE session = ? AND installed >= ?", (session_id, step))
+            db.execute("DELETE FROM last_plans WHERE session = ?", (session_id,))
             _insert_event(db, session_id, event)
 
     def log_plan(self, session_id: str, seq: int, snapshot: int, installed: int) -> None:
@@ -411,12 +412,24 @@ class Store:
             session_id,
         )
 
+    def save_last_plan(self, session_id: str, seq: int, plan: bytes) -> None:
+        """Keep ``plan`` (:func:`~apomdp.agent.plan_codec.encode_plan`), the session's plan
+        number ``seq`` (installed and logged), as its last; committed when this returns."""
+        with self.transaction("record the last plan") as db:
+            self._fence(db, session_id)
+            db.execute("DELETE FROM last_plans WHERE session = ?", (session_id,))
+            db.execute(
+                "INSERT INTO last_plans (session, seq, plan) VALUES (?, ?, ?)",
+                (session_id, seq, plan),
+            )
+
     def delete_session(self, session_id: str) -> bool:
         """Delete a session with its steps and plans; whether it existed."""
         with self.transaction("delete the session") as db:
             self._fence(db, session_id)
             db.execute("DELETE FROM steps WHERE session = ?", (session_id,))
             db.execute("DELETE FROM plans WHERE session = ?", (session_id,))
+            db.execute("DELETE FROM last_plans WHERE session = ?", (session_id,))
             db.execute("DELETE FROM prior_members WHERE session = ?", (session_id,))
             db.execute("DELETE FROM memberships WHERE session = ?", (session_id,))
             db.execute("DELETE FROM session_events WHERE session = ?", (session_id,))
@@ -455,6 +468,9 @@ class Store:
                     (session_id,),
                 )
             )
+            plan_row = db.execute(
+                "SELECT seq, plan FROM last_plans WHERE session = ?", (session_id,)
+            ).fetchone()
             member_row = db.execute(
                 "SELECT population, kind, n_states, n_actions, seed, prior FROM memberships "
                 "WHERE session = ?",
@@ -486,8 +502,9 @@ class Store:
         link = None
         if link_row is not None:
             link = StudyLink(str(link_row[0]), str(link_row[1]), str(link_row[2]), int(link_row[3]))
+        last = None if plan_row is None else (int(plan_row[0]), bytes(plan_row[1]))
         return StoredSession(
-            row[0], config, values, float(row[3]), steps, plans, membership, events, link
+            row[0], config, values, float(row[3]), steps, plans, membership, events, link, last
         )
 
     def population(self, name: str) -> list[tuple[str, int]]:

@@ -68,6 +68,7 @@ def postgres_schema() -> list[str]:
     text = SCHEMA.replace(" WITHOUT ROWID", "")
     text = re.sub(r"\bREAL\b", "DOUBLE PRECISION", text)
     text = re.sub(r"\bINTEGER\b", "BIGINT", text)
+    text = re.sub(r"\bBLOB\b", "BYTEA", text)
     return [s.strip() for s in text.split(";") if s.strip()]
 
 

@@ -178,6 +178,8 @@ class StoredSession:
     membership: Membership | None = None
     events: tuple[EventRow, ...] = ()
     study: StudyLink | None = None
+    #: Its last installed plan as stored (``(seq, bytes)``; ``None``: none stored).
+    last_plan: tuple[int, bytes] | None = None
 
 
 @dataclass(frozen=True)

@@ -3,9 +3,10 @@
 Schema versions: 1 had ``sessions``, ``steps`` and ``plans``; 2 adds ``memberships`` and
 ``prior_members``; 3 adds the step figures (:data:`STEP_DETAIL_COLUMNS`), ``session_events`` and
 the study tables; 4 adds a step's request key and its reply's ``complete`` flag
-(:data:`STEP_KEY_COLUMNS`: a retried step is answered from them, not learned again); 5 adds,
-on PostgreSQL, the sessions' leases of several replicas (:mod:`apomdp.service.leases`; nothing
-in an SQLite file, which has one writer).
+(:data:`STEP_KEY_COLUMNS`: a retried step is answered from them, not learned again); 5 adds
+``last_plans``, each session's last installed plan (a restore or a takeover installs it instead
+of solving every plan again; a cache, not data: never copied, dropped by an undo) and, on
+PostgreSQL, the sessions' leases of several replicas (:mod:`apomdp.service.leases`).
 :func:`check_schema` refuses a newer version or a damaged database before anything is written;
 :func:`upgrade_schema` then creates what is missing (the new tables empty, the new step columns
 ``NULL`` for the steps already held) and stamps the version.
@@ -125,6 +126,11 @@ CREATE TABLE IF NOT EXISTS study_answers (
     answers       TEXT NOT NULL,
     at            REAL NOT NULL,
     PRIMARY KEY (study, questionnaire, participant, position)
+) WITHOUT ROWID;
+CREATE TABLE IF NOT EXISTS last_plans (
+    session TEXT PRIMARY KEY REFERENCES sessions(id) ON DELETE CASCADE,
+    seq     INTEGER NOT NULL,
+    plan    BLOB NOT NULL
 ) WITHOUT ROWID;
 """
 
