@@ -224,3 +224,50 @@ def test_unknown_sessions_and_tools_on_a_served_database(pg_url):
             _replica(pg_url)
     finally:
         tool.close()
+
+
+def test_a_study_runs_across_replicas(pg_url):
+    from apomdp.service.errors import Conflict
+    from tests.service.test_studies import BETWEEN
+
+    a, b = _replica(pg_url), _replica(pg_url)
+    try:
+        a.studies.create(BETWEEN)
+        (s1,) = a.studies.enrol("ward", "P01").sessions
+        a.step(s1.id, [1, 1, 1])
+        p2 = b.studies.enrol("ward", "P02")  # B reads A's study back: the next slot
+        assert (p2.slot, p2.seq) == (1, 1)
+        with pytest.raises(Conflict, match="P01 is enrolled in ward already"):
+            b.studies.enrol("ward", "P01")
+        view = b.studies.get("ward")  # B shows A's session from the store, leaving it at A
+        assert [p.participant for p in view.participants] == ["P01", "P02"]
+        assert view.participants[0].sessions[0].steps == 1
+        assert view.participants[0].sessions[0].state == "running"
+        assert b.served(s1.id) is None and a.served(s1.id) is not None
+        b.studies.close("ward")
+        time.sleep(1.1)  # (A reads the studies back at most once a second)
+        with pytest.raises(Conflict, match="ward is closed"):
+            a.step(s1.id, [2, 1, 1])
+        with pytest.raises(Conflict, match="ward is closed: no more participants"):
+            a.studies.enrol("ward", "P03")
+    finally:
+        a.close()
+        b.close()
+
+
+def test_an_enrolment_racing_another_replicas_is_refused_whole(pg_url):
+    from apomdp.service.errors import Conflict
+    from apomdp.service.studies import _check_unchanged
+    from tests.service.test_studies import BETWEEN
+
+    a = _replica(pg_url)
+    try:
+        a.studies.create(BETWEEN)
+        a.studies.enrol("ward", "P01")
+        refused = pytest.raises(Conflict, match="another replica enrolled a participant in ward")
+        with refused, a.store.transaction("enrol") as db:  # (prepared when P01 was not in)
+            _check_unchanged(db, "ward", "P02", 0)
+            db.execute("DELETE FROM study_participants")  # (never reached)
+        assert [p.participant for p in a.studies.get("ward").participants] == ["P01"]
+    finally:
+        a.close()

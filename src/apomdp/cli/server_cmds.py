@@ -24,6 +24,7 @@ from apomdp.cli.verbs import summary
 from apomdp.config import registry
 from apomdp.config.fields import Surface
 from apomdp.errors import ApomdpError, ValidationError
+from apomdp.service.leases import LEASE_SECONDS, MAX_LEASE_SECONDS, MIN_LEASE_SECONDS
 
 EXIT_USAGE = 2
 
@@ -104,6 +105,14 @@ def add_db_option(p: argparse.ArgumentParser, postgres: bool = False) -> None:
             "pip install 'apomdp[postgresql]') or an SQLite file; default $APOMDP_STORE, "
             "else --db's default",
         )
+        p.add_argument(
+            "--lease-seconds",
+            type=float_in(MIN_LEASE_SECONDS, MAX_LEASE_SECONDS),
+            default=None,
+            metavar="S",
+            help="PostgreSQL: how long a replica's hold on a session lasts unless renewed; a "
+            f"replica that dies gives its sessions up after it (default {LEASE_SECONDS:g})",
+        )
 
 
 def store_of(args: argparse.Namespace) -> tuple[str, Any]:
@@ -112,7 +121,9 @@ def store_of(args: argparse.Namespace) -> tuple[str, Any]:
     from apomdp.service.stores import open_store, store_target
 
     target = store_target(args.db, getattr(args, "store", None))
-    return redacted(target), open_store(target, durable=getattr(args, "durable", False))
+    lease = getattr(args, "lease_seconds", None)
+    store = open_store(target, durable=getattr(args, "durable", False), lease_seconds=lease)
+    return redacted(target), store
 
 
 def add_durable_option(p: argparse.ArgumentParser) -> None:

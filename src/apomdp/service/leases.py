@@ -37,12 +37,15 @@ from collections.abc import Callable
 from contextlib import suppress
 from typing import Any
 
+from apomdp.errors import ValidationError
 from apomdp.service.errors import LeaseLost, NotFound
 
 logger = logging.getLogger(__name__)
 
 #: Seconds a lease lasts unless renewed (renewed every third of it).
 LEASE_SECONDS = 3.0
+#: The shortest and longest lease a store may be given.
+MIN_LEASE_SECONDS, MAX_LEASE_SECONDS = 0.3, 3600.0
 #: The channel a replica that wants a session notifies its holder on.
 CHANNEL = "apomdp_leases"
 #: Seconds between two attempts to take a lease held by another replica.
@@ -77,6 +80,22 @@ _RELEASE = (
 )
 #: The fence of a session's writes, in the store's ``?`` style (run inside their transaction).
 FENCE = "SELECT 1 FROM session_leases WHERE session = ? AND owner = ? AND generation = ? FOR SHARE"
+
+
+def check_lease_seconds(seconds: object) -> None:
+    """Refuse a lease length outside ``[MIN_LEASE_SECONDS, MAX_LEASE_SECONDS]``.
+
+    Raises
+    ------
+    ValidationError
+        Naming ``lease_seconds``.
+    """
+    ok = isinstance(seconds, int | float) and not isinstance(seconds, bool)
+    if not ok or not MIN_LEASE_SECONDS <= seconds <= MAX_LEASE_SECONDS:  # type: ignore[operator]
+        raise ValidationError(
+            "lease_seconds",
+            f"must be in [{MIN_LEASE_SECONDS:g}, {MAX_LEASE_SECONDS:g}] seconds, got {seconds!r}",
+        )
 
 
 def replica_name() -> str:
@@ -119,8 +138,7 @@ class Leases:
         pooled: Callable[[], Any],
         seconds: float = LEASE_SECONDS,
     ) -> None:
-        if not isinstance(seconds, int | float) or not 0.3 <= seconds <= 3600:
-            raise ValueError(f"lease seconds must be in [0.3, 3600], got {seconds!r}")
+        check_lease_seconds(seconds)
         self.owner = replica_name()
         self.seconds = float(seconds)
         self._connect = connect
@@ -319,4 +337,14 @@ class Leases:
                 )
 
 
-__all__ = ["CHANNEL", "FENCE", "LEASE_SECONDS", "LEASE_TABLE", "Leases", "fenced_insert"]
+__all__ = [
+    "CHANNEL",
+    "FENCE",
+    "LEASE_SECONDS",
+    "LEASE_TABLE",
+    "MAX_LEASE_SECONDS",
+    "MIN_LEASE_SECONDS",
+    "Leases",
+    "check_lease_seconds",
+    "fenced_insert",
+]

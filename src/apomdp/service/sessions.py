@@ -563,6 +563,20 @@ class SessionService:
         """The live session object (for in-process users such as ``interact``)."""
         return self._session(session_id)
 
+    def served(self, session_id: str) -> Session | None:
+        """The live session if this service writes it now (``None``: another replica does,
+        or there is none); unlike :meth:`session`, never takes it over."""
+        with self._lock:
+            s = self._sessions.get(session_id)
+        if s is not None and self.leases is not None and self.leases.generation(session_id) is None:
+            return None
+        return s
+
+    @property
+    def shared(self) -> bool:
+        """Whether the store is shared with other replicas (PostgreSQL)."""
+        return self.leases is not None
+
     def delete(self, session_id: str) -> None:
         """End a session and delete it from the store (it stays deleted after a restart).
 

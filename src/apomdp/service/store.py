@@ -442,6 +442,32 @@ class Store:
         with self._guard("list the sessions") as db:
             return [r[0] for r in db.execute("SELECT id FROM sessions ORDER BY created, id")]
 
+    def progress(
+        self, session_id: str
+    ) -> tuple[int, float | None, float | None, tuple[EventRow, ...]] | None:
+        """How far a session is, without loading its steps: ``(steps, first step's wall time,
+        last step's, operator events)``; ``None`` if it is not stored."""
+        with self._guard("read the session's progress") as db:
+            if db.execute("SELECT 1 FROM sessions WHERE id = ?", (session_id,)).fetchone() is None:
+                return None
+            n, first, last = db.execute(
+                "SELECT COUNT(*), MIN(at), MAX(at) FROM steps WHERE session = ?", (session_id,)
+            ).fetchone()
+            event_rows = db.execute(
+                "SELECT seq, at, step, kind, detail FROM session_events WHERE session = ? "
+                "ORDER BY seq",
+                (session_id,),
+            ).fetchall()
+        try:
+            events = tuple(
+                EventRow(int(q), float(t), int(k), str(kind), json.loads(d))
+                for q, t, k, kind, d in event_rows
+            )
+        except json.JSONDecodeError as e:
+            raise StoreError(f"db: session {session_id} has a corrupt event: {e}") from None
+        at = (None if first is None else float(first), None if last is None else float(last))
+        return int(n), at[0], at[1], events
+
     def load(self, session_id: str) -> StoredSession | None:
         """One session with its steps and plans, or ``None`` if it is not stored."""
         with self._guard("load the session") as db:

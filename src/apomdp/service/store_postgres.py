@@ -28,7 +28,14 @@ from typing import Any
 from urllib.parse import urlsplit, urlunsplit
 
 from apomdp.service.errors import LeaseLost, StoreError
-from apomdp.service.leases import FENCE, LEASE_SECONDS, LEASE_TABLE, Leases, fenced_insert
+from apomdp.service.leases import (
+    FENCE,
+    LEASE_SECONDS,
+    LEASE_TABLE,
+    Leases,
+    check_lease_seconds,
+    fenced_insert,
+)
 from apomdp.service.store import Store
 from apomdp.service.store_schema import (
     SCHEMA,
@@ -171,6 +178,7 @@ class PostgresStore(Store):
         self._checkpointer = None
         self._holder: Any = None
         self._timeout = float(timeout)
+        check_lease_seconds(lease_seconds)
         self._lease_seconds = float(lease_seconds)
         #: The sessions this replica writes (``None`` until :meth:`serve`).
         self.leases: Leases | None = None

@@ -12,6 +12,7 @@ import os
 from pathlib import Path
 
 from apomdp.errors import ValidationError
+from apomdp.service.leases import LEASE_SECONDS
 from apomdp.service.store import Store, default_db_path
 from apomdp.service.store_postgres import PostgresStore, is_postgres_url
 
@@ -35,16 +36,31 @@ def store_target(db: str | None, store: str | None) -> str:
     return target if target else str(default_db_path())
 
 
-def open_store(target: str | Path, durable: bool = False) -> Store:
+def open_store(
+    target: str | Path, durable: bool = False, lease_seconds: float | None = None
+) -> Store:
     """The store ``target`` names: a :class:`PostgresStore` for a PostgreSQL URL (``durable``
     does not apply: the server's ``synchronous_commit`` decides), else the SQLite file.
+
+    Parameters
+    ----------
+    lease_seconds
+        PostgreSQL: the length of a replica's lease on a session (default
+        :data:`~apomdp.service.leases.LEASE_SECONDS`).
 
     Raises
     ------
     StoreError
         If it cannot be opened (one line, never a password).
+    ValidationError
+        Naming ``--lease-seconds``, given for an SQLite file (its one writer holds no leases).
     """
     text = str(target)
     if is_postgres_url(text):
-        return PostgresStore(text)
+        return PostgresStore(text, lease_seconds=LEASE_SECONDS if lease_seconds is None
+                             else lease_seconds)  # fmt: skip
+    if lease_seconds is not None:
+        raise ValidationError(
+            "--lease-seconds", "applies to a PostgreSQL store (an SQLite file has one writer)"
+        )
     return Store(Path(text), durable=durable)

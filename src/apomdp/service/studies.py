@@ -29,6 +29,7 @@ from typing import Any, Protocol
 
 from apomdp.errors import ValidationError
 from apomdp.service.errors import Conflict, NotFound
+from apomdp.service.events import OperatorState
 from apomdp.service.session import NewLiveSession, Session
 from apomdp.service.session_types import StudyBinding
 from apomdp.service.store import Store, StudyLink, insert_session
@@ -62,6 +63,16 @@ class SessionHost(Protocol):
 
     def session(self, session_id: str) -> Session:
         """A live session (:class:`NotFound` if there is none)."""
+        ...
+
+    def served(self, session_id: str) -> Session | None:
+        """The session if this service writes it now (``None``: another replica does, or
+        none), never moved here to be looked at."""
+        ...
+
+    @property
+    def shared(self) -> bool:
+        """Whether other replicas serve the same store (their studies change under this one)."""
         ...
 
     def check_ready(self) -> None:
@@ -207,6 +218,42 @@ class StudyView:
 
 
 # -------------------------------------------------------------------- runtime
+#: Seconds a replica keeps the studies it read back before reading them again (see
+#: :meth:`StudyRegistry._refresh`): another replica's close is honoured within this.
+REREAD_SECONDS = 1.0
+
+
+@dataclass(frozen=True)
+class _Progress:
+    """Where one study session stands (for views and the order of a participant's sessions)."""
+
+    steps: int
+    complete: bool
+    paused: bool
+    excluded: str | None
+    finished: str | None
+
+
+def _check_unchanged(db: Any, study: str, participant: str, seq: int) -> None:
+    """(in the enrolment's transaction) Lock the study's row and refuse the enrolment if the
+    study was closed or gained a participant since it was prepared (by another replica)."""
+    db.execute("UPDATE studies SET name = name WHERE name = ?", (study,))
+    row = db.execute("SELECT closed FROM studies WHERE name = ?", (study,)).fetchone()
+    if row is None or row[0] is not None:
+        raise Conflict("study", f"{study} is closed: no more participants")
+    taken = db.execute(
+        "SELECT participant FROM study_participants WHERE study = ?", (study,)
+    ).fetchall()
+    if participant in {str(r[0]) for r in taken}:
+        raise Conflict("participant", f"{participant} is enrolled in {study} already")
+    if len(taken) != seq:
+        raise Conflict(
+            "participant",
+            f"another replica enrolled a participant in {study} meanwhile; enrol {participant} "
+            "again",
+        )
+
+
 @dataclass
 class _Participant:
     record: StoredParticipant
@@ -242,6 +289,7 @@ class StudyRegistry:
         self._service = service
         self._studies: dict[str, _Study] = {}
         self._lock = threading.Lock()
+        self._read_at = -float("inf")  # (a replica: when the studies were last read back)
         #: Studies that could not be read back (name -> why).
         self.restore_errors: dict[str, str] = {}
 
@@ -258,11 +306,47 @@ class StudyRegistry:
         except NotFound:
             return None
 
+    def _progress(self, sid: str, spec: StudySpec) -> _Progress | None:
+        """Where session ``sid`` stands: from the live session if this service writes it, else
+        (another replica does) from the store, without moving it here; ``None``: none."""
+        live = self._service.served(sid) if self._service.shared else self._session(sid)
+        if live is not None:
+            op = live.operator
+            return _Progress(live.steps, live.complete, op.paused, op.excluded, op.finished)
+        if not self._service.shared:
+            return None
+        got = self._service.store.progress(sid)
+        if got is None:
+            return None
+        steps, first, last, events = got
+        op_state = OperatorState.replay(events)
+        done = op_state.finished is not None or spec.length.reached(
+            steps, op_state.active_seconds(first, last)
+        )
+        return _Progress(steps, done, op_state.paused, op_state.excluded, op_state.finished)
+
+    def _refresh(self, force: bool = False) -> None:
+        """(a replica) Read the studies back from the store, at most once a second unless
+        ``force``: other replicas enrol participants and close studies too."""
+        if not self._service.shared:
+            return
+        now = time.monotonic()
+        with self._lock:
+            if not force and now - self._read_at < REREAD_SECONDS:
+                return
+            self._read_at = now
+            fresh = StudyRegistry(self._service)
+            fresh.restore()
+            self._studies = fresh._studies
+            self.restore_errors = fresh.restore_errors
+
     def binding(self, link: StudyLink) -> StudyBinding:
         """What a study session needs of its study (length and gate)."""
-        study = self._study(link.study)
+        first = self._study(link.study)
 
         def gate() -> None:
+            self._refresh()
+            study = self._studies.get(link.study, first)
             if study.closed is not None:
                 raise Conflict("study", f"{link.study} is closed: its sessions take no more steps")
             if link.participant in study.replaced():
@@ -272,15 +356,15 @@ class StudyRegistry:
                 )  # fmt: skip
             p = study.participants.get(link.participant)
             for sid in () if p is None else p.sessions[: link.position - 1]:
-                s = self._session(sid)
-                if s is not None and not s.complete and s.operator.excluded is None:
+                s = self._progress(sid, study.spec)
+                if s is not None and not s.complete and s.excluded is None:
                     raise Conflict(
                         "session",
                         f"{session_id_of(link.study, link.participant, link.position)} waits for "
                         f"{sid}, the participant's earlier session, to be complete",
                     )
 
-        return StudyBinding(link, study.spec.length, gate)
+        return StudyBinding(link, first.spec.length, gate)
 
     # ------------------------------------------------------------------- API
     def restore(self) -> None:
@@ -314,6 +398,7 @@ class StudyRegistry:
         ValidationError
             Naming the file's key, or ``name`` if a study of that name exists.
         """
+        self._refresh(force=True)
         if not isinstance(source, str):
             raise ValidationError("source", "must be the study file's text")
         spec = parse_study(source, "study", scenario=scenario)
@@ -338,11 +423,13 @@ class StudyRegistry:
 
     def names(self) -> list[str]:
         """The studies' names, oldest first."""
+        self._refresh()
         with self._lock:
             return list(self._studies)
 
     def spec(self, name: str) -> StudySpec:
         """A study's checked file."""
+        self._refresh()
         with self._lock:
             return self._study(name).spec
 
@@ -359,6 +446,7 @@ class StudyRegistry:
         ValidationError
             A malformed participant id.
         """
+        self._refresh(force=True)
         check_name(PARTICIPANT_ID, participant, "participant", "a participant id")
         with self._lock:
             self._service.check_ready()
@@ -390,6 +478,7 @@ class StudyRegistry:
             record = StoredParticipant(participant, seq, slot, time.time(), replaces)
             with self._service.creating(p.session.id for p in prepared):
                 with self._service.store.transaction("enrol the participant") as db:
+                    _check_unchanged(db, name, participant, seq)
                     for new in prepared:
                         insert_session(db, new.row)
                     insert_participant(db, name, record)
@@ -408,6 +497,7 @@ class StudyRegistry:
         Conflict
             If it is closed already.
         """
+        self._refresh(force=True)
         with self._lock:
             study = self._study(name)
             if study.closed is not None:
@@ -426,6 +516,7 @@ class StudyRegistry:
         ValidationError
             A participant not enrolled, or a position the participant has no session at.
         """
+        self._refresh(force=True)
         with self._lock:
             study = self._study(name)
             q = study.spec.questionnaire(questionnaire)
@@ -434,25 +525,25 @@ class StudyRegistry:
             return save_answers(self._service.store, name, q.name, stored)
 
     # ----------------------------------------------------------------- views
-    def _session_view(self, sid: str, condition: str, position: int) -> StudySessionView:
-        s = self._session(sid)
+    def _session_view(
+        self, sid: str, condition: str, position: int, spec: StudySpec
+    ) -> StudySessionView:
+        s = self._progress(sid, spec)
         if s is None:  # not restored (its record could not be read): shown as pending
             return StudySessionView(sid, condition, position, 0, "pending", None, None)
-        status = s.status()
-        op = status.operator
-        if op.complete:
+        if s.complete:
             state = "complete"
-        elif op.paused:
+        elif s.paused:
             state = "paused"
         else:
-            state = "running" if status.steps else "pending"
-        return StudySessionView(
-            sid, condition, position, status.steps, state, op.excluded, op.finished
-        )
+            state = "running" if s.steps else "pending"
+        return StudySessionView(sid, condition, position, s.steps, state, s.excluded, s.finished)
 
-    def _participant_view(self, p: _Participant, replaced: bool = False) -> ParticipantView:
+    def _participant_view(
+        self, p: _Participant, spec: StudySpec, replaced: bool = False
+    ) -> ParticipantView:
         sessions = tuple(
-            self._session_view(sid, c, k)
+            self._session_view(sid, c, k, spec)
             for k, (sid, c) in enumerate(zip(p.sessions, p.conditions, strict=True), start=1)
         )
         left = [s for s in sessions if s.state != "complete" and s.excluded is None]
@@ -468,16 +559,18 @@ class StudyRegistry:
 
     def participant(self, name: str, participant: str) -> ParticipantView:
         """One participant's assignment and progress."""
+        self._refresh()
         with self._lock:
             study = self._study(name)
             p = study.participants.get(participant)
             if p is None:
                 raise NotFound("participant", f"no participant {participant!r} in {name}")
             replaced = participant in study.replaced()
-        return self._participant_view(p, replaced)
+        return self._participant_view(p, study.spec, replaced)
 
     def get(self, name: str) -> StudyView:
         """A study's status."""
+        self._refresh()
         with self._lock:
             study = self._study(name)
             participants = list(study.participants.values())
@@ -485,7 +578,7 @@ class StudyRegistry:
             slot = study.next_slot()
         spec = study.spec
         views = tuple(
-            self._participant_view(p, p.record.participant in replaced) for p in participants
+            self._participant_view(p, spec, p.record.participant in replaced) for p in participants
         )
         waiting = [p.participant for p in views if p.state == "waiting"]
         scenario = (
