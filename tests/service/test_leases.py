@@ -271,3 +271,23 @@ def test_an_enrolment_racing_another_replicas_is_refused_whole(pg_url):
         assert [p.participant for p in a.studies.get("ward").participants] == ["P01"]
     finally:
         a.close()
+
+
+def test_replicas_starting_together_on_a_new_database_all_start(pg_url):
+    stores: list[object] = []
+    errors: list[BaseException] = []
+
+    def start() -> None:
+        try:
+            stores.append(PostgresStore(pg_url))
+        except BaseException as e:
+            errors.append(e)
+
+    threads = [threading.Thread(target=start) for _ in range(4)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert errors == [] and len(stores) == 4  # (they raced in CREATE TABLE before)
+    for s in stores:
+        s.close()  # type: ignore[attr-defined]

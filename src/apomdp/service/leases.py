@@ -121,7 +121,8 @@ class Leases:
     connect
         Opens a new autocommit psycopg connection to the database (for the listener).
     pooled
-        A context manager factory lending a pooled psycopg connection.
+        ``pooled(what)``: a context manager lending a pooled psycopg connection, its errors
+        raised as :class:`~apomdp.service.errors.StoreError` naming ``what``.
     seconds
         How long a lease lasts unless renewed (:data:`LEASE_SECONDS`).
 
@@ -135,7 +136,7 @@ class Leases:
     def __init__(
         self,
         connect: Callable[[], Any],
-        pooled: Callable[[], Any],
+        pooled: Callable[[str], Any],
         seconds: float = LEASE_SECONDS,
     ) -> None:
         check_lease_seconds(seconds)
@@ -199,7 +200,7 @@ class Leases:
         """
         import psycopg
 
-        with self._pooled() as conn:
+        with self._pooled("take the session's lease") as conn:
             try:
                 row = conn.execute(_ACQUIRE, (session_id, self.owner, self.seconds)).fetchone()
             except psycopg.errors.ForeignKeyViolation:
@@ -239,7 +240,7 @@ class Leases:
             time.sleep(POLL_SECONDS)
 
     def _want(self, session_id: str) -> None:
-        with self._pooled() as conn:
+        with self._pooled("ask for the session") as conn:
             holder = conn.execute(_WANT, (self.owner, session_id, self.owner)).fetchone()
             if holder is not None:
                 conn.execute("SELECT pg_notify(%s, %s)", (CHANNEL, session_id))
@@ -250,7 +251,7 @@ class Leases:
             g = self._held.pop(session_id, None)
         if g is None:
             return
-        with self._pooled() as conn:
+        with self._pooled("give the session's lease up") as conn:
             conn.execute(_RELEASE, (session_id, self.owner, g))
 
     def forget(self, session_id: str) -> None:
@@ -271,7 +272,7 @@ class Leases:
             mine = dict(self._held)
         if not mine:
             return
-        with self._pooled() as conn:
+        with self._pooled("renew the leases") as conn:
             rows = conn.execute(_RENEW, (self.seconds, self.owner)).fetchall()
         found = {str(r[0]): (int(r[1]), r[2]) for r in rows}
         for sid, g in mine.items():
@@ -330,7 +331,7 @@ class Leases:
         with self._lock:
             held, self._held = dict(self._held), {}
         if release and held:
-            with suppress(Exception), self._pooled() as conn:
+            with suppress(Exception), self._pooled("give the leases up") as conn:
                 conn.execute(
                     "UPDATE session_leases SET expires = 0, wanted = NULL WHERE owner = %s",
                     (self.owner,),

@@ -27,7 +27,7 @@ from apomdp.learning.learners import TransitionLearner
 from apomdp.learning.streams import StreamState
 from apomdp.service.plan_mirror import KeyedTask, MirrorLink, PlanDelta
 from apomdp.service.plan_workers import SHIP_SMOOTHING, PlanWorkers, PlanWorkersClosed, solved
-from apomdp.service.store import Store, StoreError
+from apomdp.service.store import Store
 
 FloatArray = NDArray[np.float64]
 
@@ -151,8 +151,8 @@ class BackgroundPlanning:
                 seq = self._plans + 1
                 try:
                     self._store.log_plan(self.id, seq, snapshot_step, self.steps)
-                except StoreError:
-                    logger.exception("session %s: plan not installed", self.id)
+                except ApomdpError as e:  # (the store failed, or another replica has it now)
+                    logger.warning("session %s: plan not installed: %s", self.id, e)
                     self._not_installed()
                     return
                 self.agent.install(result)

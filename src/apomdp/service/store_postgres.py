@@ -54,6 +54,10 @@ POOL_SIZE = 8
 WRITER_LOCK = 0x61706F6D  # "apom"
 
 
+#: The advisory lock an upgrade of the schema holds for its transaction.
+SCHEMA_LOCK = WRITER_LOCK + 1
+
+
 def is_postgres_url(text: str) -> bool:
     """Whether ``text`` names a PostgreSQL database (``postgresql://`` or ``postgres://``)."""
     return text.startswith(("postgresql://", "postgres://"))
@@ -211,7 +215,14 @@ class PostgresStore(Store):
 
     # ------------------------------------------------------------------ helpers
     @contextmanager
-    def _guard(self, what: str, write: bool = False) -> Iterator[Any]:
+    def _raw(self, what: str) -> Iterator[Any]:
+        """A pooled psycopg connection itself (``%s`` placeholders), its errors raised as
+        :class:`~apomdp.service.errors.StoreError` naming ``what``."""
+        with self._guard(what, raw=True) as conn:
+            yield conn
+
+    @contextmanager
+    def _guard(self, what: str, write: bool = False, raw: bool = False) -> Iterator[Any]:
         from psycopg_pool import PoolTimeout
 
         with self._lock:
@@ -225,7 +236,7 @@ class PostgresStore(Store):
             with self._pool.connection() as conn:
                 db = _Connection(conn)
                 try:
-                    yield db
+                    yield conn if raw else db
                 except self._errors as e:
                     if db.in_transaction:
                         with suppress(*self._errors):
@@ -281,7 +292,7 @@ class PostgresStore(Store):
         """
         self._lock_database(shared=True)
         if self.leases is None:
-            self.leases = Leases(self._connect, self._pool.connection, self._lease_seconds)
+            self.leases = Leases(self._connect, self._raw, self._lease_seconds)
             self.leases.start()
 
     def _lock_database(self, shared: bool) -> None:
@@ -417,6 +428,8 @@ def upgrade_postgres_schema(conn: Any) -> None:
     """Create what is missing (tables, step columns, the key index) and stamp the version, in
     one transaction."""
     with conn.transaction():
+        # one upgrade at a time (replicas starting together would race in CREATE TABLE)
+        conn.execute("SELECT pg_advisory_xact_lock(%s)", (SCHEMA_LOCK,))
         for statement in postgres_schema():
             conn.execute(statement)
         for column, sql_type in STEP_COLUMNS:
