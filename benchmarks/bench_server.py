@@ -20,12 +20,14 @@ Run:  python benchmarks/bench_server.py [--quick] [--clients 16] [--steps 2000]
       python benchmarks/bench_server.py --server-arg=--planner-threads=2   # threads, not processes
       python benchmarks/bench_server.py --clients 16 --steps 500 --compare /tmp/base --pairs 6
       python benchmarks/bench_server.py --server-arg=--store=postgresql://u@127.0.0.1:5432/db
+      python benchmarks/bench_server.py --postgres --replicas 2 --clients 64 --rate 600
 """
 
 from __future__ import annotations
 
 import argparse
 import asyncio
+import contextlib
 import json
 import math
 import os
@@ -208,7 +210,11 @@ class Connection:
 
 
 async def run_async(
-    url: str, config: dict[str, object], clients: int, steps: int, rate: float | None = None
+    url: str | list[str],
+    config: dict[str, object],
+    clients: int,
+    steps: int,
+    rate: float | None = None,
 ) -> dict:
     """Every client steps its session; back to back, or (``rate``) at Poisson arrival times.
 
@@ -221,8 +227,10 @@ async def run_async(
     ready: list[int] = []
     spans: list[float] = []
 
+    urls = [url] if isinstance(url, str) else url
+
     async def client(i: int) -> tuple[str, list[float]]:
-        conn = await Connection.open(url)
+        conn = await Connection.open(urls[i % len(urls)])  # (replicas: clients spread)
         status, created = await conn.request("POST", "/v1/sessions", config)
         assert status == 201, created
         sid = created["id"]  # type: ignore[index]
@@ -298,22 +306,32 @@ def measure(args: argparse.Namespace, config: dict[str, object], src: Path | Non
     against ``--url``; its figures (steps/s, latency percentiles in ms, CPU ms per step)."""
     tmp = tempfile.TemporaryDirectory()
     proc = None
+    procs: list[subprocess.Popen[str]] = []
     url = args.url
+    urls = [url]
     if url is None:
-        proc, url = start_server(Path(tmp.name) / "bench.sqlite3", args.server_arg, src)
+        extra = list(args.server_arg)
+        if args.postgres:
+            extra.append(f"--store={args.postgres.new_database()}")
+        for _ in range(args.replicas):
+            p, u = start_server(Path(tmp.name) / "bench.sqlite3", extra, src)
+            procs.append(p)
+            urls.append(u)
+        urls = urls[1:]
+        proc, url = procs[0], urls[0]
     spy = None
     try:
-        cpu0 = process_cpu(proc.pid) if proc is not None else None
-        kids0 = children_cpu(proc.pid) if proc is not None else 0.0
+        cpu0 = sum(process_cpu(p.pid) for p in procs) if procs else None
+        kids0 = sum(children_cpu(p.pid) for p in procs)
         own0 = os.times()
         if args.profile and proc is not None:
             spy = start_profile(proc.pid, Path(tmp.name) / "profile.txt")
         if args.client == "asyncio":
-            res = asyncio.run(run_async(url, config, args.clients, args.steps, args.rate))
+            res = asyncio.run(run_async(urls, config, args.clients, args.steps, args.rate))
         else:
             res = run_httpx(url, config, args.clients, args.steps)
-        cpu1 = process_cpu(proc.pid) if proc is not None else None
-        kids1 = children_cpu(proc.pid) if proc is not None else 0.0
+        cpu1 = sum(process_cpu(p.pid) for p in procs) if procs else None
+        kids1 = sum(children_cpu(p.pid) for p in procs)
         own1 = os.times()
         profile = None
         if spy is not None:
@@ -328,9 +346,10 @@ def measure(args: argparse.Namespace, config: dict[str, object], src: Path | Non
             for sid in res["sessions"]:
                 c.delete(sid)
     finally:
-        if proc is not None:
-            proc.terminate()
-            proc.wait(30)
+        for p in procs:
+            p.terminate()
+        for p in procs:
+            p.wait(30)
         tmp.cleanup()
     lat = np.concatenate([np.asarray(x) for x in res["lat"]]) * 1e3
     total = lat.size
@@ -485,7 +504,29 @@ def main() -> None:
         "in interleaved pairs, and print the median paired differences",
     )
     ap.add_argument("--pairs", type=int, default=6, help="pairs of runs for --compare (6)")
+    ap.add_argument(
+        "--postgres",
+        action="store_true",
+        help="store the sessions on a throwaway PostgreSQL cluster (tests/postgres.py: initdb, "
+        "a free port), a fresh database per run, instead of SQLite",
+    )
+    ap.add_argument(
+        "--replicas",
+        type=int,
+        default=1,
+        help="start this many servers on one PostgreSQL database (with --postgres), the "
+        "clients spread over them (default 1)",
+    )
     args = ap.parse_args()
+    if args.replicas < 1 or (args.replicas > 1 and not args.postgres):
+        ap.error("--replicas: at least 1; more than one needs --postgres (a shared database)")
+    cluster = None
+    if args.postgres:
+        sys.path.insert(0, str(ROOT))
+        from tests.postgres import start_postgres
+
+        cluster = start_postgres()
+        args.postgres = next(cluster)
     if args.compare is not None:
         if args.url is not None:
             ap.error("--compare starts both servers itself: leave out --url")
@@ -518,7 +559,18 @@ def main() -> None:
         f"t_c = {args.replan_every}, {config['replan']} re-planning, {args.client} client"
         + (f", {args.rate:g} steps/s offered (Poisson)" if args.rate else ", back to back")
         + (f"; server options {' '.join(args.server_arg)}" if args.server_arg else "")
+        + (f"; PostgreSQL, {args.replicas} replica(s)" if args.postgres else "; SQLite")
     )
+    try:
+        run(args, config)
+    finally:
+        if cluster is not None:
+            with contextlib.suppress(StopIteration):
+                next(cluster)
+
+
+def run(args: argparse.Namespace, config: dict[str, object]) -> None:
+    """The runs :func:`main` asked for, and their report."""
     if args.compare is not None:
         compare(args, config, Path(args.compare))
         return

@@ -155,7 +155,11 @@ def test_a_background_session_recording_equals_the_live_replies(make, tmp_path):
     assert [m.step for m in models[: len(changes)]] == [r.step for r in changes]
     final = models[-1]
     assert (final.step, final.policy_version) == (24, status.policy_version)
-    assert status.policy_version > max(versions) or final is models[len(changes) - 1]
+    # the last message is the session's end: a plan that landed after the last step, or none
+    last_change = models[len(changes) - 1]
+    assert (
+        status.policy_version > max(versions) or final.policy_version == last_change.policy_version
+    )
     assert cells_of(final) == [(a, s, s2, float(n)) for a, s, s2, n in live_model.cells]
     # the export wrote nothing into the database (no plan logged, nothing re-planned)
     with sqlite3.connect(tmp_path / "s.db") as c:

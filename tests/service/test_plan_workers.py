@@ -17,7 +17,8 @@ import pytest
 
 from apomdp.errors import ValidationError
 from apomdp.service.plan_workers import PlanWorkers
-from apomdp.service.sessions import SessionService, default_planners, planner_pools
+from apomdp.service.planner_defaults import default_planners
+from apomdp.service.sessions import SessionService, planner_pools
 from apomdp.service.store import Store
 from tests.conftest import ROOT, copy_db
 
@@ -312,8 +313,11 @@ def test_close_stops_the_workers(make):
 
 def test_pool_options_are_checked():
     assert planner_pools(3, None) == (3, 0) and planner_pools(None, 2) == (0, 2)
-    assert default_planners(1) == (0, 1)
-    assert default_planners(2) == (0, 2) and default_planners(16) == (0, 4)
+    assert default_planners(1) == (0, 1)  # (apomdp serve's: a worker process per core but one)
+    assert default_planners(2) == (1, 0) and default_planners(3) == (2, 0)
+    assert default_planners(16) == (4, 0)
+    n = os.cpu_count() or 1
+    assert planner_pools(None, None) == (0, min(4, n))  # (the library's: threads)
     for bad in (0, -1, True, 1.5):
         with pytest.raises(ValidationError, match=r"planner_processes: must be an integer >= 1"):
             planner_pools(bad, None)  # type: ignore[arg-type]

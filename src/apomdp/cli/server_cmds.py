@@ -25,6 +25,7 @@ from apomdp.config import registry
 from apomdp.config.fields import Surface
 from apomdp.errors import ApomdpError, ValidationError
 from apomdp.service.leases import LEASE_SECONDS, MAX_LEASE_SECONDS, MIN_LEASE_SECONDS
+from apomdp.service.planner_defaults import DEFAULT_PLAN_WAIT_MS, default_planners
 
 EXIT_USAGE = 2
 
@@ -169,15 +170,16 @@ def add_serve_options(p: argparse.ArgumentParser) -> None:
         type=_positive,
         default=None,
         metavar="N",
-        help="solve background re-plans in N worker processes, off the server's GIL (lower step "
-        "latency under load; each re-plan arrives a little later; default: threads)",
+        help="solve background re-plans in N worker processes, off the server's GIL (default: "
+        "min(4, cores - 1) with 2 cores or more, else one thread)",
     )
     planners.add_argument(
         "--planner-threads",
         type=_positive,
         default=None,
         metavar="N",
-        help="threads of the server process for background re-planning (default: min(4, cores))",
+        help="solve background re-plans on N threads of the server process instead (default: "
+        "worker processes, as --planner-processes says; one thread on one core)",
     )
     p.add_argument(
         "--planner-inline-ms",
@@ -185,9 +187,17 @@ def add_serve_options(p: argparse.ArgumentParser) -> None:
         default=None,
         metavar="MS",
         help="with planner processes, a session's re-plans expected (from its previous ones) to "
-        "take less CPU than this stay in the server's planner threads: shipping them would cost "
-        "about as much and make the policy staler (default: 0, ship every one; 2 keeps small "
-        "scenarios' policies as fresh as with threads)",
+        "take less CPU than this stay in the server's planner threads (default: 0, ship every "
+        "one: measured, solving in the server's process holds the GIL its steps wait for)",
+    )
+    p.add_argument(
+        "--plan-wait-ms",
+        type=_non_negative_ms,
+        default=DEFAULT_PLAN_WAIT_MS,
+        metavar="MS",
+        help="longest a step of a background session waits for its re-plan still running, so "
+        "that steps back to back act on the newest policy (0: never; a robot stepping every "
+        f"100 ms never waits; default: {DEFAULT_PLAN_WAIT_MS:g})",
     )
     add_durable_option(p)
     p.add_argument(
@@ -212,13 +222,17 @@ def cmd_serve(args: argparse.Namespace) -> int:
     store_target(args.db, args.store)  # (the options checked before anything starts)
     sock = bind(args.host, args.port)
     db, store = store_of(args)
+    processes, threads = args.planner_processes, args.planner_threads
+    if processes is None and threads is None:  # measured: worker processes with 2+ cores
+        processes, threads = (n or None for n in default_planners())
     service = SessionService(
         store,
-        planner_threads=args.planner_threads,
+        planner_threads=threads,
         max_session_bytes=args.max_session_bytes,
         solve_seconds=args.solve_budget,
-        planner_processes=args.planner_processes,
+        planner_processes=processes,
         **({} if args.planner_inline_ms is None else {"planner_inline_ms": args.planner_inline_ms}),
+        plan_wait_ms=args.plan_wait_ms,
     )
     served = False
     try:

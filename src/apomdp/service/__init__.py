@@ -22,16 +22,12 @@ from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:  # the names, for type checkers; at run time they load on first use
     from apomdp.service.errors import Conflict, LimitExceeded, NotFound, Unavailable
+    from apomdp.service.planner_defaults import default_planners, default_threads
     from apomdp.service.session import NewLiveSession, Session
     from apomdp.service.session_replay import ReplayedStep
     from apomdp.service.session_restore import restore_session
     from apomdp.service.session_types import Decision, StudyBinding
-    from apomdp.service.sessions import (
-        SessionService,
-        default_planners,
-        default_threads,
-        planner_pools,
-    )
+    from apomdp.service.sessions import SessionService, planner_pools
     from apomdp.service.store import (
         EventRow,
         Membership,
@@ -109,8 +105,8 @@ _NAMES = {
     "Unavailable": "apomdp.service.errors",
     "VariableInfo": "apomdp.service.views",
     "default_db_path": "apomdp.service.store",
-    "default_planners": "apomdp.service.sessions",
-    "default_threads": "apomdp.service.sessions",
+    "default_planners": "apomdp.service.planner_defaults",
+    "default_threads": "apomdp.service.planner_defaults",
     "insert_session": "apomdp.service.store",
     "planner_pools": "apomdp.service.sessions",
     "restore_session": "apomdp.service.session_restore",

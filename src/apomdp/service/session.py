@@ -179,6 +179,9 @@ class Session(OperatorActions, BackgroundPlanning, SessionReplay, SessionViews):
         self.moved = False
         self._plan_kept = 0  # (the number of the last plan stored: see keep_plan)
         self._plan_kept_at = -float("inf")
+        #: Seconds a step waits for a background re-plan still running (see :meth:`step`).
+        self.plan_wait = 0.0
+        self._step_ended = -float("inf")  # (monotonic: see stepping_fast)
         self._fresh()
 
     def _fresh(self) -> None:
@@ -349,6 +352,9 @@ class Session(OperatorActions, BackgroundPlanning, SessionReplay, SessionViews):
                 again = self._answer_again(key, state)
                 if again is not None:  # a retry: answered again, before any other check
                     return again
+            if self.stepping_fast:
+                self._await_plan()
+                self._check_open()
             self._check_accepting()
             cp = self.agent.checkpoint(streams=self._step_draws)
             plan_samples = self._plan_samples
@@ -381,7 +387,31 @@ class Session(OperatorActions, BackgroundPlanning, SessionReplay, SessionViews):
             )
             if d.due and self.background:
                 self._request_plan()
+            self._step_ended = time.monotonic()
             return self._result(d, version)
+
+    def _await_plan(self) -> None:
+        """(lock held) Wait at most :attr:`plan_wait` seconds for the background re-plan that
+        is running to be installed, so that a step that comes right after the one that asked
+        for it acts on it, as in the offline loop (a robot stepping every 100 ms never waits;
+        a conductor or a replay stepping back to back would otherwise act on a policy one or
+        two samples old, and learn worse). The lock is free meanwhile: the re-plan installs
+        under it, logged after the previous step, as a replay installs it."""
+        plans = self._plans
+        self._lock.wait_for(
+            lambda: self._plans != plans or not self._planning or self.closed, self.plan_wait
+        )
+
+    @property
+    def stepping_fast(self) -> bool:
+        """Whether a step now would wait for a re-plan (:meth:`_await_plan`): one is running,
+        and the previous step ended less than :attr:`plan_wait` ago (a client stepping back to
+        back; a robot stepping every 100 ms never waits)."""
+        return (
+            self._planning
+            and self.plan_wait > 0
+            and time.monotonic() - self._step_ended < self.plan_wait
+        )
 
     def _answer_again(self, key: str, state: int) -> StepResult | None:
         """(lock held) The first reply of the stored step that carried ``key`` (``None``: no

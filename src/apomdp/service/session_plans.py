@@ -37,8 +37,11 @@ PlanJob = tuple[TransitionLearner, FloatArray, PlanResult] | PlanTask | KeyedTas
 
 logger = logging.getLogger("apomdp.service.session")
 
-#: Seconds between two stores of a session's last plan (see :meth:`BackgroundPlanning.keep_plan`).
-LAST_PLAN_SECONDS = 1.0
+#: A session's last plan is stored again once this many seconds or :data:`LAST_PLAN_PLANS`
+#: plans have passed (see :meth:`BackgroundPlanning.keep_plan`): storing one costs the service
+#: about 0.45 ms (``full``), a takeover solves the plans since the last one stored.
+LAST_PLAN_SECONDS = 5.0
+LAST_PLAN_PLANS = 100
 
 
 class BackgroundPlanning:
@@ -173,9 +176,10 @@ class BackgroundPlanning:
                 self._lock.notify_all()
 
     def keep_plan(self, force: bool = True) -> None:
-        """(lock held) Store the acting plan as the session's last (``force``: now; else at most
-        every :data:`LAST_PLAN_SECONDS`), so that a restore or a takeover installs it instead
-        of solving the session's plans again (see :meth:`SessionReplay.replay`).
+        """(lock held) Store the acting plan as the session's last (``force``: now; else once
+        :data:`LAST_PLAN_SECONDS` or :data:`LAST_PLAN_PLANS` have passed), so that a restore
+        or a takeover installs it instead of solving the session's plans again (see
+        :meth:`SessionReplay.replay`).
 
         Only a session that re-plans in the background and draws nothing at random keeps one
         (its plans are then a function of the logs alone). A failure is logged, not raised:
@@ -185,7 +189,8 @@ class BackgroundPlanning:
             return
         now = time.monotonic()
         recent = now - self._plan_kept_at < LAST_PLAN_SECONDS
-        if self._plan_kept == self._plans or (recent and not force):
+        few = self._plans - self._plan_kept < LAST_PLAN_PLANS
+        if self._plan_kept == self._plans or (recent and few and not force):
             return
         try:
             self._store.save_last_plan(self.id, self._plans, encode_plan(self.agent.plan_result))

@@ -37,6 +37,7 @@ from apomdp.service.errors import Conflict, LimitExceeded, NotFound, Unavailable
 from apomdp.service.history import HISTORY_PAGE
 from apomdp.service.leases import Leases
 from apomdp.service.plan_workers import INLINE_SECONDS, PlanWorkers
+from apomdp.service.planner_defaults import DEFAULT_PLAN_WAIT_MS, default_threads
 from apomdp.service.populations import (
     DEFAULT_KIND,
     PopulationPreviews,
@@ -66,25 +67,6 @@ logger = logging.getLogger(__name__)
 DEFAULT_MAX_SESSIONS = 10_000
 
 
-def default_threads(cores: int | None) -> int:
-    """The planner threads of a pool of threads by default: ``min(4, cores)``."""
-    return min(4, cores or 1)
-
-
-def default_planners(cores: int | None = None) -> tuple[int, int]:
-    """The planner pool used when neither size is given: ``(processes, threads)``.
-
-    ``min(4, cores)`` threads. Measured on 2 cores (``benchmarks/bench_server.py``, ``full``,
-    t_c = 1): one worker process instead gave 15 % more steps/s back to back and a p99 lower
-    by a fifth to a third at 600 steps/s (Poisson), but re-plans that come back 1 to 3 ms later,
-    which made the background policies of 100-step ``reduced`` trials clearly worse
-    (``apomdp conduct``: top-3 share 56-62 % instead of 75 %, offline 78 %). Worker processes
-    are therefore asked for (``planner_processes``), not the default.
-    """
-    n = cores if cores is not None else (os.cpu_count() or 1)
-    return 0, default_threads(n)
-
-
 def planner_pools(processes: int | None, threads: int | None) -> tuple[int, int]:
     """``(processes, threads)`` of the planner pool, checked (one of them is 0).
 
@@ -104,7 +86,7 @@ def planner_pools(processes: int | None, threads: int | None) -> tuple[int, int]
         return processes, 0
     if threads is not None:
         return 0, threads
-    return default_planners()
+    return 0, default_threads(os.cpu_count())
 
 
 def check_solve_seconds(seconds: object) -> None:
@@ -131,7 +113,9 @@ class SessionService:
         :mod:`apomdp.service.plan_workers`), off the service's GIL.
     planner_threads
         Solve them instead on a pool of this many threads (``>= 1``) of the service's process.
-        Give at most one of the two; by default (neither) :func:`default_planners` decides.
+        Give at most one of the two; by default (neither) ``min(4, cores)`` threads, which
+        start nothing (``apomdp serve`` asks for :func:`default_planners` instead: worker
+        processes, measured faster under load).
     planner_inline_ms
         With worker processes, a session's re-plans expected to take less CPU than this
         (milliseconds, from its previous ones) stay in the planner thread (0: ship all; see
@@ -167,6 +151,7 @@ class SessionService:
         planner_processes: int | None = None,
         planner_inline_ms: float = INLINE_SECONDS * 1e3,
         solve_seconds: float = DEFAULT_SOLVE_SECONDS,
+        plan_wait_ms: float = DEFAULT_PLAN_WAIT_MS,
     ) -> None:
         processes, threads = planner_pools(planner_processes, planner_threads)
         check_solve_seconds(solve_seconds)
@@ -175,6 +160,16 @@ class SessionService:
             raise ValidationError(
                 "planner_inline_ms", f"must be a number >= 0, got {shown(planner_inline_ms)}"
             )
+        if (
+            isinstance(plan_wait_ms, bool)
+            or not isinstance(plan_wait_ms, int | float)
+            or not (0 <= plan_wait_ms <= 10_000)
+        ):
+            raise ValidationError(
+                "plan_wait_ms", f"must be in [0, 10000] ms, got {shown(plan_wait_ms)}"
+            )
+        #: Seconds a step waits for its session's re-plan still running.
+        self.plan_wait = float(plan_wait_ms) / 1e3
         store.serve()  # SQLite: its one writer; PostgreSQL: one of its replicas
         self.store = store
         #: The sessions' leases when the store is shared by replicas (``None``: one writer).
@@ -354,10 +349,12 @@ class SessionService:
             # A stored session was accepted when it was created: restore it whatever the limits.
             limit = max(self.max_states, RESTORE_MAX_STATES)
             study = None if stored.study is None else self.studies.binding(stored.study)
-            return restore_session(
+            session = restore_session(
                 stored, self.store, self._executor, max_states=limit, workers=self.workers,
                 study=study, time_limit=self.solve_seconds,
             )  # fmt: skip
+            session.plan_wait = self.plan_wait
+            return session
         except (ApomdpError, TypeError, ValueError, KeyError, OverflowError) as e:  # NotFound too
             logger.error("session %s not restored: %s", sid, e)
             self.restore_errors[sid] = str(e)
@@ -487,6 +484,7 @@ class SessionService:
             sid, cfg, setup, created, self.store, self._executor, membership, prior, self.workers,
             study,
         )  # fmt: skip
+        session.plan_wait = self.plan_wait
         link = None if study is None else study.link
         row = NewSession(sid, cfg.to_json(), setup.tables.to_json(), created, membership, link)
         return NewLiveSession(session, row)
@@ -527,7 +525,8 @@ class SessionService:
             As :meth:`step` does.
         """
         s = self._session(session_id)
-        return s.background and self.workers is not None and not self.store.durable
+        quick = s.background and self.workers is not None and not self.store.durable
+        return quick and not s.stepping_fast  # (which may wait for the re-plan running)
 
     def get(self, session_id: str) -> SessionStatus:
         """A session's status."""

@@ -1,0 +1,147 @@
+"""The fleet of ``docs/deployment.md``: two real replicas on a real PostgreSQL server behind a
+real nginx running ``docs/fleet/nginx.conf`` (issue 30). Robots know one URL, nginx's; one
+replica is killed with SIGKILL mid-load: nothing lost, nothing learned twice, and its sessions
+are served again within 5 s."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import threading
+import time
+from pathlib import Path
+
+import httpx
+import pytest
+
+from apomdp.client import Client
+
+psycopg = pytest.importorskip("psycopg")
+
+ROOT = Path(__file__).resolve().parents[2]
+CONF = ROOT / "docs" / "fleet" / "nginx.conf"
+
+
+def _nginx() -> str:
+    found = shutil.which("nginx") or ("/usr/sbin/nginx" if os.path.exists("/usr/sbin/nginx")
+                                      else None)  # fmt: skip
+    if found is None:
+        if os.environ.get("APOMDP_REQUIRE_NGINX") == "1":
+            pytest.fail("nginx is not installed")
+        pytest.skip("nginx is not installed")
+    return found
+
+
+def _port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def start_nginx(tmp: Path, upstreams: list[str], port: int) -> subprocess.Popen[bytes]:
+    """nginx in the foreground on ``port``, with the documented configuration pointed at the
+    replicas ``upstreams`` (``host:port``)."""
+    text = CONF.read_text()
+    for example, real in zip(("10.0.0.11:8000", "10.0.0.12:8000"), upstreams, strict=True):
+        assert example in text
+        text = text.replace(example, real)
+    assert "listen 8080;" in text
+    text = text.replace("listen 8080;", f"listen 127.0.0.1:{port};")
+    (tmp / "apomdp.conf").write_text(text)
+    for d in ("body", "proxy", "fastcgi", "uwsgi", "scgi"):
+        (tmp / d).mkdir(exist_ok=True)
+    (tmp / "nginx.conf").write_text(f"""
+daemon off;
+worker_processes 1;
+pid {tmp}/nginx.pid;
+error_log {tmp}/error.log warn;
+{"user root;" if os.geteuid() == 0 else ""}
+events {{ worker_connections 1024; }}
+http {{
+    access_log off;
+    client_body_temp_path {tmp}/body;
+    proxy_temp_path {tmp}/proxy;
+    fastcgi_temp_path {tmp}/fastcgi;
+    uwsgi_temp_path {tmp}/uwsgi;
+    scgi_temp_path {tmp}/scgi;
+    include {tmp}/apomdp.conf;
+}}
+""")
+    proc = subprocess.Popen([_nginx(), "-c", str(tmp / "nginx.conf"), "-p", str(tmp)])
+    deadline = time.monotonic() + 10
+    while time.monotonic() < deadline:
+        try:
+            if httpx.get(f"http://127.0.0.1:{port}/v1/health", timeout=1).status_code == 200:
+                return proc
+        except httpx.HTTPError:
+            time.sleep(0.1)
+    proc.kill()
+    raise RuntimeError("nginx did not start: " + (tmp / "error.log").read_text())
+
+
+def test_the_deployment_page_shows_the_tested_configuration():
+    page = (ROOT / "docs" / "deployment.md").read_text()
+    assert CONF.read_text().strip() in page
+
+
+def test_robots_behind_nginx_lose_nothing_when_a_replica_dies(pg_url, launch, tmp_path):
+    _nginx()
+    a = launch(pg_url, extra=("--lease-seconds", "1"))
+    b = launch(pg_url, extra=("--lease-seconds", "1"))
+    port = _port()
+    proxy = start_nginx(tmp_path, [a.url.split("//")[1], b.url.split("//")[1]], port)
+    url = f"http://127.0.0.1:{port}"
+    acked: dict[str, list[int]] = {}
+    waits: list[float] = []
+    errors: list[BaseException] = []
+    done = threading.Event()
+    created = threading.Barrier(7)
+
+    def robot(i: int) -> None:
+        try:
+            with Client(url, retries=100, backoff=0.05, timeout=10) as c:
+                sid = c.create_session("full", seed=i, id=f"robot{i}")
+                acked[sid] = []
+                created.wait()
+                k = 0
+                while not done.is_set():
+                    t0 = time.monotonic()
+                    r = c.step(sid, [1 + k % 3, 1 + (k // 3) % 3, 1, 1, 1])
+                    waits.append(time.monotonic() - t0)
+                    acked[sid].append(r.step)
+                    k += 1
+                    time.sleep(0.02)
+        except BaseException as e:
+            errors.append(e)
+
+    try:
+        threads = [threading.Thread(target=robot, args=(i,)) for i in range(6)]
+        for t in threads:
+            t.start()
+        created.wait()
+        with psycopg.connect(pg_url) as conn:  # nginx spread the sessions over both replicas
+            owners = conn.execute("SELECT COUNT(DISTINCT owner) FROM session_leases").fetchone()
+        assert owners[0] == 2
+        time.sleep(2.0)
+        a.stop(signal.SIGKILL)
+        time.sleep(4.0)
+        done.set()
+        for t in threads:
+            t.join(30)
+    finally:
+        proxy.send_signal(signal.SIGQUIT)
+        proxy.wait(10)
+    assert errors == []
+    with psycopg.connect(pg_url) as conn:
+        stored = {
+            sid: [int(s) for (s,) in conn.execute(
+                "SELECT step FROM steps WHERE session = %s ORDER BY step", (sid,))]
+            for sid in acked
+        }  # fmt: skip
+    for sid, steps in acked.items():
+        assert steps == list(range(1, len(steps) + 1)) and stored[sid] == steps
+        assert len(steps) > 20
+    assert max(waits) < 5.0
