@@ -122,10 +122,12 @@ def test_robots_behind_nginx_lose_nothing_when_a_replica_dies(pg_url, launch, tm
         for t in threads:
             t.start()
         created.wait()
-        with psycopg.connect(pg_url) as conn:  # nginx spread the sessions over both replicas
-            owners = conn.execute("SELECT COUNT(DISTINCT owner) FROM session_leases").fetchone()
-        assert owners[0] == 2
         time.sleep(2.0)
+        with psycopg.connect(pg_url) as conn:  # each session moved to the replica nginx hashes
+            owners = conn.execute(  # its id to (the create went to either)
+                "SELECT COUNT(DISTINCT owner) FROM session_leases"
+            ).fetchone()
+        assert owners[0] == 2
         a.stop(signal.SIGKILL)
         time.sleep(4.0)
         done.set()

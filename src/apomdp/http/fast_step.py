@@ -17,6 +17,8 @@ fast path changes no reply, only how long it takes (``benchmarks/bench_server.py
 
 from __future__ import annotations
 
+import asyncio
+import contextlib
 import json
 import re
 from typing import Any
@@ -29,6 +31,7 @@ from apomdp.errors import ApomdpError
 from apomdp.http.asgi import ASGIApp, Receive, Scope, Send, app_path, replay_body
 from apomdp.http.errors import internal_error_response, library_error_response
 from apomdp.http.payloads import step_json
+from apomdp.service.session import Session
 from apomdp.service.sessions import SessionService
 
 #: The step's path (the session id is one non-empty path segment).
@@ -58,6 +61,21 @@ def simple_observation(body: bytes) -> list[Any] | dict[str, Any] | None:
     if type(obs) is dict and all(_level(v) for v in obs.values()):
         return obs
     return None
+
+
+async def plan_installed(session: Session) -> None:
+    """Wait, on the event loop, at most ``session.plan_wait`` seconds for the re-plan it is
+    running (what :meth:`Session._await_plan <apomdp.service.session.Session._await_plan>`
+    does on a thread, without the thread)."""
+    loop = asyncio.get_running_loop()
+    done = asyncio.Event()
+
+    def wake() -> None:  # (from the planner thread)
+        loop.call_soon_threadsafe(done.set)
+
+    if session.when_planned(wake):
+        with contextlib.suppress(TimeoutError):
+            await asyncio.wait_for(done.wait(), session.plan_wait)
 
 
 class FastStep:
@@ -107,7 +125,11 @@ class FastStep:
                 key = value.decode("latin-1")
         try:
             sid = match["session_id"]
-            if self.service.quick_step(sid):
+            waiting = self.service.waiting_session(sid)
+            if waiting is not None:  # wait for its re-plan here, then step it in place
+                await plan_installed(waiting)
+                r = self.service.step(sid, observation, key, wait=False)
+            elif self.service.quick_step(sid):
                 r = self.service.step(sid, observation, key)
             else:
                 r = await run_in_threadpool(self.service.step, sid, observation, key)

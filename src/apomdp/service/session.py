@@ -56,7 +56,7 @@ import logging
 import math
 import threading
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import Executor
 from dataclasses import dataclass
 
@@ -182,6 +182,7 @@ class Session(OperatorActions, BackgroundPlanning, SessionReplay, SessionViews):
         #: Seconds a step waits for a background re-plan still running (see :meth:`step`).
         self.plan_wait = 0.0
         self._step_ended = -float("inf")  # (monotonic: see stepping_fast)
+        self._plan_waiters: list[Callable[[], None]] = []  # (see when_planned)
         self._fresh()
 
     def _fresh(self) -> None:
@@ -324,13 +325,16 @@ class Session(OperatorActions, BackgroundPlanning, SessionReplay, SessionViews):
         self,
         observation: Sequence[int | str] | Mapping[str, int | str],
         key: str | None = None,
+        wait: bool = True,
     ) -> StepResult:
         """Accept the user's observed state and return the next action.
 
         The state is 1-based levels, in the scenario's variable order or by variable name
         (see :meth:`StateSpace.validate_state <apomdp.problem.spaces.StateSpace.validate_state>`).
         A step carrying the request ``key`` of an earlier step is answered with that step's
-        reply and not learned again (:mod:`apomdp.service.step_keys`).
+        reply and not learned again (:mod:`apomdp.service.step_keys`). A step right after the
+        previous one waits for the re-plan that one asked for (:meth:`_await_plan`) unless
+        ``wait`` is false (its caller waited already, e.g. on an event loop).
 
         Raises
         ------
@@ -352,7 +356,7 @@ class Session(OperatorActions, BackgroundPlanning, SessionReplay, SessionViews):
                 again = self._answer_again(key, state)
                 if again is not None:  # a retry: answered again, before any other check
                     return again
-            if self.stepping_fast:
+            if wait and self.stepping_fast:
                 self._await_plan()
                 self._check_open()
             self._check_accepting()

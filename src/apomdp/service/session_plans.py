@@ -14,6 +14,7 @@ from __future__ import annotations
 import logging
 import threading
 import time
+from collections.abc import Callable
 from concurrent.futures import Executor
 from typing import TYPE_CHECKING
 
@@ -69,6 +70,7 @@ class BackgroundPlanning:
     _step_draws: bool
     _plan_kept: int
     _plan_kept_at: float
+    _plan_waiters: list[Callable[[], None]]
 
     if TYPE_CHECKING:  # provided by Session
 
@@ -101,7 +103,7 @@ class BackgroundPlanning:
             self._executor.submit(self._plan_job, job, self.steps, self._epoch)
         except RuntimeError:  # the executor is shutting down
             self._planning = False
-            self._lock.notify_all()
+            self._planned()
 
     def _solve(
         self, job: PlanJob, snapshot_step: int
@@ -142,7 +144,7 @@ class BackgroundPlanning:
                 logger.exception("session %s: background re-plan failed", self.id)
             with self._lock:
                 self._not_installed()
-                self._lock.notify_all()
+                self._planned()
             return
         with self._lock:
             try:
@@ -173,7 +175,24 @@ class BackgroundPlanning:
                 else:
                     self._planning = False
             finally:
-                self._lock.notify_all()
+                self._planned()
+
+    def _planned(self) -> None:
+        """(lock held) A re-plan ended (installed or not): wake the steps waiting for it, and
+        call the callbacks :meth:`when_planned` registered."""
+        self._lock.notify_all()
+        waiters, self._plan_waiters = self._plan_waiters, []
+        for callback in waiters:
+            callback()
+
+    def when_planned(self, callback: Callable[[], None]) -> bool:
+        """Call ``callback`` (cheap, from the planner thread) once the re-plan running now
+        ends; ``False`` if none is running (it is then not called)."""
+        with self._lock:
+            if not self._planning:
+                return False
+            self._plan_waiters.append(callback)
+            return True
 
     def keep_plan(self, force: bool = True) -> None:
         """(lock held) Store the acting plan as the session's last (``force``: now; else once

@@ -500,13 +500,15 @@ class SessionService:
         session_id: str,
         observation: Sequence[int | str] | Mapping[str, int | str],
         key: str | None = None,
+        wait: bool = True,
     ) -> StepResult:
         """One step of a session (see :meth:`Session.step`); ``key`` is the client's request
         key (:func:`~apomdp.service.step_keys.check_request_key`): a step repeating the key of
-        an earlier one is answered with its reply, not learned again."""
+        an earlier one is answered with its reply, not learned again; ``wait=False``: the
+        caller waited for the session's running re-plan already (:meth:`waiting_session`)."""
         if key is not None:
             check_request_key(key)
-        return self._session(session_id).step(observation, key)
+        return self._session(session_id).step(observation, key, wait)
 
     def quick_step(self, session_id: str) -> bool:
         """Whether a step of session ``session_id`` is quick enough to run on the caller's
@@ -525,8 +527,23 @@ class SessionService:
             As :meth:`step` does.
         """
         s = self._session(session_id)
-        quick = s.background and self.workers is not None and not self.store.durable
-        return quick and not s.stepping_fast  # (which may wait for the re-plan running)
+        return self._quick(s) and not s.stepping_fast  # (which may wait for the re-plan)
+
+    def _quick(self, s: Session) -> bool:
+        return s.background and self.workers is not None and not self.store.durable
+
+    def waiting_session(self, session_id: str) -> Session | None:
+        """The session if a quick step of it (:meth:`quick_step`) would first wait for its
+        running re-plan (:attr:`Session.stepping_fast`): the caller may wait on its event loop
+        (:meth:`Session.when_planned`), then step it in place with ``wait=False``.
+
+        Raises
+        ------
+        NotFound, Unavailable
+            As :meth:`step` does.
+        """
+        s = self._session(session_id)
+        return s if self._quick(s) and s.stepping_fast else None
 
     def get(self, session_id: str) -> SessionStatus:
         """A session's status."""
