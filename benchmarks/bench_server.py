@@ -341,9 +341,10 @@ def measure(args: argparse.Namespace, config: dict[str, object], src: Path | Non
             profile = out.read_text() if out.exists() else ""
         from apomdp.client import Client
 
-        with Client(url) as c:
-            versions = [c.get(sid)["policy_version"] for sid in res["sessions"]]
-            for sid in res["sessions"]:
+        versions = []
+        for i, sid in enumerate(res["sessions"]):  # (at the replica that served it)
+            with Client(urls[i % len(urls)]) as c:
+                versions.append(c.get(sid)["policy_version"])
                 c.delete(sid)
     finally:
         for p in procs:

@@ -615,6 +615,7 @@ class SessionService:
             s._lock.notify_all()
         with self._lock:
             self._sessions.pop(session_id, None)
+            self._taking.pop(session_id, None)  # (nothing left to rebuild)
         if self.leases is not None:
             self.leases.forget(session_id)  # (its lease row went with it)
 
