@@ -186,10 +186,10 @@ def test_one_heavy_session_does_not_stall_the_others(tmp_path, monkeypatch):
     light = svc.create({"scenario": "real"})
     step = Session.step
 
-    def slow_step(self, observation, key=None):
+    def slow_step(self, observation, key=None, wait=True):
         if self.id == heavy:
             time.sleep(0.4)  # a big model's step (CPU-bound work would block the same way)
-        return step(self, observation, key)
+        return step(self, observation, key, wait)
 
     monkeypatch.setattr(Session, "step", slow_step)
     sock = socket.socket()

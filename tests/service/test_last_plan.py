@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import logging
 import sqlite3
+import threading
 
 import numpy as np
 import pytest
@@ -100,9 +101,11 @@ def test_a_restore_from_the_last_plan_is_the_full_replay(tmp_path, monkeypatch, 
 
     solves = []
     real = session_plans.AlphaPOMDPAgent.plan_from
+    here = threading.current_thread()
 
     def counting(self, snapshot):
-        solves.append(1)
+        if threading.current_thread() is here:  # (the replay's: not a planner thread's)
+            solves.append(1)
         return real(self, snapshot)
 
     monkeypatch.setattr(session_plans.AlphaPOMDPAgent, "plan_from", counting)
