@@ -255,17 +255,19 @@ class SessionService:
                 s = self._sessions.get(session_id)
             if s is not None:  # (taken by a request that came first)
                 return s
+            with self._lock:
+                self._rebuilding.add(session_id)  # (a hand-over asked meanwhile waits)
             try:
-                self.leases.acquire(session_id)
-            except NotFound:  # (no such session: its lock guards nothing)
-                with self._lock:
-                    self._taking.pop(session_id, None)
-                raise
-            self._rebuilding.add(session_id)
-            try:
+                try:
+                    self.leases.acquire(session_id)
+                except NotFound:  # (no such session: its lock guards nothing)
+                    with self._lock:
+                        self._taking.pop(session_id, None)
+                    raise
                 s = self._restore_one(session_id)
             finally:
-                self._rebuilding.discard(session_id)
+                with self._lock:
+                    self._rebuilding.discard(session_id)
             if s is None:
                 self.leases.release(session_id)
                 why = self.restore_errors.get(session_id)
@@ -283,18 +285,25 @@ class SessionService:
         with self._lock:
             if wanted and session_id in self._rebuilding:  # being rebuilt: asked again soon
                 return
-            s = self._sessions.pop(session_id, None)
+            s = self._sessions.get(session_id)
         if s is not None:
+            # Closed before it leaves the table: until then a request finds it (and is told
+            # it moved), so no rebuild can start beside it, and none sees it valid under a
+            # lease taken again meanwhile (the race test caught a stale twin writing).
             with s._lock:
                 if wanted:
                     s.keep_plan()  # so that the next holder need not solve it again
                 s.closed = True
                 s.moved = True
                 s._lock.notify_all()
-        if wanted:
-            self.leases.release(session_id)
-        else:
-            self.leases.forget(session_id)
+        try:
+            if wanted:  # (a lost lease is forgotten already: by the fence or the renewal)
+                self.leases.release(session_id)
+        finally:
+            if s is not None:
+                with self._lock:
+                    if self._sessions.get(session_id) is s:
+                        del self._sessions[session_id]
 
     # ------------------------------------------------------------------- API
     def restore(self, ids: Iterable[str] | None = None) -> int:
