@@ -192,7 +192,7 @@ def add_serve_options(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--plan-wait-ms",
-        type=_non_negative_ms,
+        type=float_in(0, 10_000),
         default=DEFAULT_PLAN_WAIT_MS,
         metavar="MS",
         help="longest a step of a background session waits for its re-plan still running, so "
