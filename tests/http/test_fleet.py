@@ -10,14 +10,13 @@ import shutil
 import signal
 import socket
 import subprocess
-import threading
 import time
 from pathlib import Path
 
 import httpx
 import pytest
 
-from apomdp.client import Client
+from tests.robots import Robots
 
 psycopg = pytest.importorskip("psycopg")
 
@@ -93,35 +92,9 @@ def test_robots_behind_nginx_lose_nothing_when_a_replica_dies(pg_url, launch, tm
     b = launch(pg_url, extra=("--lease-seconds", "1"))
     port = _port()
     proxy = start_nginx(tmp_path, [a.url.split("//")[1], b.url.split("//")[1]], port)
-    url = f"http://127.0.0.1:{port}"
-    acked: dict[str, list[int]] = {}
-    waits: list[float] = []
-    errors: list[BaseException] = []
-    done = threading.Event()
-    created = threading.Barrier(7)
-
-    def robot(i: int) -> None:
-        try:
-            with Client(url, retries=100, backoff=0.05, timeout=10) as c:
-                sid = c.create_session("full", seed=i, id=f"robot{i}")
-                acked[sid] = []
-                created.wait()
-                k = 0
-                while not done.is_set():
-                    t0 = time.monotonic()
-                    r = c.step(sid, [1 + k % 3, 1 + (k // 3) % 3, 1, 1, 1])
-                    waits.append(time.monotonic() - t0)
-                    acked[sid].append(r.step)
-                    k += 1
-                    time.sleep(0.02)
-        except BaseException as e:
-            errors.append(e)
-
+    robots = Robots(lambda i: f"http://127.0.0.1:{port}")  # nginx's URL only
     try:
-        threads = [threading.Thread(target=robot, args=(i,)) for i in range(6)]
-        for t in threads:
-            t.start()
-        created.wait()
+        robots.start()
         time.sleep(2.0)
         with psycopg.connect(pg_url) as conn:  # each session moved to the replica nginx hashes
             owners = conn.execute(  # its id to (the create went to either)
@@ -130,20 +103,8 @@ def test_robots_behind_nginx_lose_nothing_when_a_replica_dies(pg_url, launch, tm
         assert owners[0] == 2
         a.stop(signal.SIGKILL)
         time.sleep(4.0)
-        done.set()
-        for t in threads:
-            t.join(30)
+        robots.stop()
     finally:
         proxy.send_signal(signal.SIGQUIT)
         proxy.wait(10)
-    assert errors == []
-    with psycopg.connect(pg_url) as conn:
-        stored = {
-            sid: [int(s) for (s,) in conn.execute(
-                "SELECT step FROM steps WHERE session = %s ORDER BY step", (sid,))]
-            for sid in acked
-        }  # fmt: skip
-    for sid, steps in acked.items():
-        assert steps == list(range(1, len(steps) + 1)) and stored[sid] == steps
-        assert len(steps) > 20
-    assert max(waits) < 5.0
+    robots.check_stored(pg_url)

@@ -149,7 +149,7 @@ class Leases:
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self.on_release: Callable[[str, bool], None] = lambda sid, wanted: None
-        #: Leases renewed, taken over from an expired holder, handed over, lost (counters).
+        #: Leases acquired (new, or taken over), handed over on request, and lost (counters).
         self.counts = {"acquired": 0, "handed_over": 0, "lost": 0}
 
     # ------------------------------------------------------------------ lookup

@@ -134,6 +134,19 @@ class Connection(Protocol):
         ...
 
 
+#: A session's operator events, in order.
+_EVENT_SELECT = (
+    "SELECT seq, at, step, kind, detail FROM session_events WHERE session = ? ORDER BY seq"
+)
+
+
+def _event_rows(rows: Any) -> tuple[EventRow, ...]:
+    """Events as :data:`_EVENT_SELECT` reads them (``json.JSONDecodeError`` for a bad one)."""
+    return tuple(
+        EventRow(int(q), float(t), int(k), str(kind), json.loads(d)) for q, t, k, kind, d in rows
+    )
+
+
 def _insert_event(db: Connection, session_id: str, event: EventRow) -> None:
     db.execute(
         "INSERT INTO session_events (session, seq, at, step, kind, detail) "
@@ -453,16 +466,9 @@ class Store:
             n, first, last = db.execute(
                 "SELECT COUNT(*), MIN(at), MAX(at) FROM steps WHERE session = ?", (session_id,)
             ).fetchone()
-            event_rows = db.execute(
-                "SELECT seq, at, step, kind, detail FROM session_events WHERE session = ? "
-                "ORDER BY seq",
-                (session_id,),
-            ).fetchall()
+            event_rows = db.execute(_EVENT_SELECT, (session_id,)).fetchall()
         try:
-            events = tuple(
-                EventRow(int(q), float(t), int(k), str(kind), json.loads(d))
-                for q, t, k, kind, d in event_rows
-            )
+            events = _event_rows(event_rows)
         except json.JSONDecodeError as e:
             raise StoreError(f"db: session {session_id} has a corrupt event: {e}") from None
         at = (None if first is None else float(first), None if last is None else float(last))
@@ -477,11 +483,7 @@ class Store:
             if row is None:
                 return None
             steps = tuple(step_row(r) for r in db.execute(STEP_SELECT, (session_id,)))
-            event_rows = db.execute(
-                "SELECT seq, at, step, kind, detail FROM session_events WHERE session = ? "
-                "ORDER BY seq",
-                (session_id,),
-            ).fetchall()
+            event_rows = db.execute(_EVENT_SELECT, (session_id,)).fetchall()
             link_row = db.execute(
                 "SELECT study, participant, condition, position FROM study_sessions "
                 "WHERE session = ?",
@@ -519,10 +521,7 @@ class Store:
                     None if seed is None else int(seed),
                     None if prior is None else json.loads(prior), members,
                 )  # fmt: skip
-            events = tuple(
-                EventRow(int(q), float(t), int(k), str(kind), json.loads(d))
-                for q, t, k, kind, d in event_rows
-            )
+            events = _event_rows(event_rows)
         except json.JSONDecodeError as e:
             raise StoreError(f"db: session {session_id} has a corrupt record: {e}") from None
         link = None
