@@ -17,6 +17,14 @@ from apomdp.errors import ValidationError
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
+#: Most bytes of the elementwise products the exact scores of many beliefs form at once.
+SCORE_BLOCK_BYTES = 64 * 2**20
+#: Fewest ``beliefs x vectors`` for which :meth:`AlphaVectorPolicy.best_vector` scores by a
+#: matrix product first (below, the elementwise scores cost less than the product's checks).
+FAST_SCORES_MIN = 4096
+_UNIT = 2.0**-53  # the unit roundoff of float64
+_TINY = 2.0**-1000  # (underflowing products: a lead of exactly 0 is never certain)
+
 
 @dataclass(frozen=True, eq=False)
 class AlphaVectorPolicy:
@@ -76,17 +84,60 @@ class AlphaVectorPolicy:
         """Number ``K`` of vectors (per policy in a batch)."""
         return int(self.alphas.shape[-2])
 
-    def _scores(self, belief: ArrayLike) -> FloatArray:
+    def _belief(self, belief: ArrayLike) -> FloatArray:
         b = np.asarray(belief, dtype=np.float64)
         if b.shape[-1] != self.n_states:
             raise ValidationError("belief", f"must have {self.n_states} entries, got {b.shape[-1]}")
-        # Elementwise product and a last-axis sum (not BLAS) so that every policy of a batch
-        # gets bit-identical scores whatever the batch size.
-        return np.asarray((self.alphas * b[..., None, :]).sum(axis=-1), dtype=np.float64)
+        return b
+
+    def _scores(self, belief: ArrayLike) -> FloatArray:
+        return self._exact_scores(self._belief(belief))
+
+    def _exact_scores(self, b: FloatArray) -> FloatArray:
+        """``alpha_k . b`` by an elementwise product and a last-axis sum (not BLAS), so that
+        every policy of a batch gets bit-identical scores whatever the batch size; formed in
+        blocks of beliefs of at most :data:`SCORE_BLOCK_BYTES` (the product has ``K x S``
+        entries per belief: 1,000 beliefs of a 2,000-vector policy on 800 states would be
+        13 GB at once)."""
+        al = self.alphas
+        per_belief = al.shape[-2] * al.shape[-1] * 8
+        if al.ndim == 2 and b.ndim >= 2 and b[..., 0].size * per_belief > SCORE_BLOCK_BYTES:
+            flat = b.reshape(-1, b.shape[-1])
+            out = np.empty((flat.shape[0], al.shape[0]))
+            step = max(1, SCORE_BLOCK_BYTES // per_belief)
+            for i in range(0, flat.shape[0], step):
+                out[i : i + step] = (al * flat[i : i + step, None, :]).sum(axis=-1)
+            return out.reshape(*b.shape[:-1], al.shape[0])
+        return np.asarray((al * b[..., None, :]).sum(axis=-1), dtype=np.float64)
 
     def best_vector(self, belief: ArrayLike) -> IntArray:
-        """Index of the maximising vector at ``belief`` (lowest index on ties)."""
-        return np.asarray(np.argmax(self._scores(belief), axis=-1), dtype=np.int64)
+        """Index of the maximising vector at ``belief`` (lowest index on ties).
+
+        Many beliefs of one policy are scored by a matrix product (BLAS), and a belief's
+        choice is kept only where it is certain: where the best vector leads the others by
+        more than twice the bound on both computations' rounding errors (``gamma_S max|alpha|
+        sum|b|`` each, ``gamma_S = S u / (1 - S u)``). The other beliefs — near-ties, exact
+        ties — are scored again exactly as :meth:`value` scores them. The choice is therefore
+        the same, bit for bit, as the elementwise scores', at the cost of a product.
+        """
+        b = self._belief(belief)
+        al = self.alphas
+        if al.ndim != 2 or b.ndim < 2 or b[..., 0].size * al.shape[0] < FAST_SCORES_MIN:
+            return np.asarray(np.argmax(self._exact_scores(b), axis=-1), dtype=np.int64)
+        flat = b.reshape(-1, b.shape[-1])
+        scores = flat @ al.T
+        best = np.argmax(scores, axis=-1)
+        rows = np.arange(flat.shape[0])
+        lead = scores[rows, best].copy()
+        scores[rows, best] = -np.inf
+        second = scores.max(axis=-1) if al.shape[0] > 1 else np.full(flat.shape[0], -np.inf)
+        n = al.shape[1]
+        gamma = n * _UNIT / (1.0 - n * _UNIT)
+        bound = gamma * float(np.abs(al).max()) * np.abs(flat).sum(axis=-1)
+        unsure = np.flatnonzero(~(lead - second > 4.0 * bound + _TINY))
+        if unsure.size:
+            best[unsure] = np.argmax(self._exact_scores(flat[unsure]), axis=-1)
+        return np.asarray(best.reshape(b.shape[:-1]), dtype=np.int64)
 
     def action(self, belief: ArrayLike) -> IntArray:
         """Action of the maximising vector at ``belief`` (``batch + ()``)."""
