@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 
@@ -19,6 +20,7 @@ from apomdp.agent.cost import (
 )
 from apomdp.config.session import SessionConfig
 from apomdp.config.session_setup import pin_defaults, resolve, with_seed
+from apomdp.problem.observation import FactoredObservationModel
 from apomdp.problem.transitions import DenseTransitions
 from apomdp.solvers.mdp import ValueIteration
 from apomdp.solvers.qmdp import QMDPSolver
@@ -79,17 +81,33 @@ def test_policy_iteration_is_estimated_from_timed_evaluations():
     assert evaluation_seconds(3072) == pytest.approx(evaluation_seconds(384) * 8**3)
 
 
-#: 343 states: above SARSOP's exact-MDP size, so it runs its belief tree even observed exactly.
+#: 343 states: above SARSOP's exact-MDP size (observed exactly: value iteration).
 BIG = {"variables": {"a": 7, "b": 7, "c": 7}, "actions": ["x", "y"], "values": "a + b - c"}
+
+
+def noisy(setup):
+    """``setup``'s agent with a sensor that misreads each variable 10 % of the time."""
+    space = setup.agent.space
+    mats = tuple(
+        np.full((n, n), 0.1 / (n - 1)) + np.eye(n) * (0.9 - 0.1 / (n - 1)) for n in space.levels
+    )
+    return dataclasses.replace(setup.agent, observation=FactoredObservationModel(space, mats))
 
 
 def test_sarsop_is_bounded_by_its_timeout_or_not_at_all():
     timed = setup_of({"scenario": BIG, "solver": "sarsop", "timeout": 60})
-    cost = solve_cost(timed.agent, timed.scheme(), 19.0)
+    cost = solve_cost(noisy(timed), timed.scheme(), 19.0)
     assert (cost.seconds, cost.limits) == (60, ("timeout",))
     free = setup_of({"scenario": BIG, "solver": "sarsop"})
-    assert solve_cost(free.agent, free.scheme(), 19.0).seconds is None
-    # observed exactly, the full scenario (243 states) is exact policy iteration, timeout or not
+    assert solve_cost(noisy(free), free.scheme(), 19.0).seconds is None
+    # observed exactly above the exact size: value iteration to SARSOP's precision, timed
+    observed = solve_cost(timed.agent, timed.scheme(), 19.0)
+    assert observed.seconds is not None and observed.seconds < 1.0
+    assert observed.limits == ("precision", "discount", "timeout")
+    assert observed.what.startswith("SARSOP observed exactly: value iteration: up to ")
+    # a timeout below that estimate bounds it instead
+    short = setup_of({"scenario": BIG, "solver": "sarsop", "timeout": 1e-6})
+    assert solve_cost(short.agent, short.scheme(), 19.0).seconds == 1e-6
     exact = setup_of({"scenario": "full", "solver": "sarsop", "timeout": 60})
     assert solve_cost(exact.agent, exact.scheme(), 99.0).limits[0] == "mdp_solver"
 

@@ -46,10 +46,17 @@ def test_the_budget_is_the_services_to_choose(make):
     with pytest.raises(ValidationError, match=r'^mdp_solver: .*\(exact policy iteration on 243 '
                        r'states: about 8 evaluations .* use mdp_solver "vi"'):  # fmt: skip
         tight.check({"scenario": "full", "mdp_solver": "pi"})
-    with pytest.raises(ValidationError, match=r"^timeout: .*SARSOP: its timeout of 60 s.*lower "
+    # SARSOP observed exactly above 256 states: value iteration to its precision (milliseconds
+    # here), stopped by its timeout too; a budget below both names SARSOP's knobs
+    make("c.db", solve_seconds=30).check({"scenario": BIG, "solver": "sarsop", "timeout": 60})
+    with pytest.raises(ValidationError, match=r"^precision: .*\(SARSOP observed exactly: value "
+                       r"iteration: up to \d+ sweeps .* with precision 0.001, discount .*raise "
+                       r"precision or lower discount, or set a timeout$"):  # fmt: skip
+        make("d.db", solve_seconds=1e-6).check({"scenario": BIG, "solver": "sarsop"})
+    with pytest.raises(ValidationError, match=r"^timeout: .*or its timeout of 1e-05 s.*lower "
                        r"timeout$"):  # fmt: skip
-        make("c.db", solve_seconds=30).check({"scenario": BIG, "solver": "sarsop", "timeout": 60})
-    make("d.db", solve_seconds=30).check({"scenario": BIG, "solver": "sarsop", "timeout": 20})
+        make("e.db", solve_seconds=1e-6).check(
+            {"scenario": BIG, "solver": "sarsop", "timeout": 1e-5})
     for bad in (0, -1, 1e7, float("nan"), True, "30"):
         with pytest.raises(ValidationError, match=r"^solve_seconds: must be in"):
             check_solve_seconds(bad)

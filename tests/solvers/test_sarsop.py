@@ -478,3 +478,46 @@ def test_the_fully_observable_shortcut_obeys_the_time_limit():
     assert plan.info()["stopped"] == "timeout" and plan.info()["exact_mdp"]
     free = SARSOPSolver().plan(op, r, 0.95)
     assert free.info()["stopped"] == "converged"
+
+
+def test_a_fully_observed_plan_above_the_exact_limit_runs_value_iteration_on_the_counts(
+    monkeypatch,
+):
+    """Above EXACT_MDP_MAX_STATES states the observed plan is value iteration on the learned
+    model (no dense A x S x S, no belief tree), its bounds within precision of the exact MDP's
+    value and bracketing it."""
+    from apomdp.learning.counts import TransitionCounts
+    from apomdp.solvers.sarsop.bounds import EXACT_MDP_MAX_STATES
+
+    n_s, n_a, gamma = EXACT_MDP_MAX_STATES + 44, 3, 0.95
+    rng = np.random.default_rng(7)
+    counts = TransitionCounts(n_s, n_a, prior=0.01)
+    counts.record(
+        rng.integers(0, n_s, 20_000), rng.integers(0, n_a, 20_000), rng.integers(0, 40, 20_000)
+    )
+    r = rng.normal(size=(n_s, n_a))
+    exact = PolicyIteration().solve(DenseTransitions(counts.dense()), r, gamma)
+    b0 = np.full(n_s, 1.0 / n_s)
+    v_star = float((np.asarray(exact.q) * b0[:, None]).sum(axis=0).max())
+
+    def no_dense(self):
+        raise AssertionError("the plan formed the dense transitions")
+
+    monkeypatch.setattr(TransitionCounts, "dense", no_dense)
+    monkeypatch.setattr(TransitionCounts, "probabilities", no_dense)
+    solver = SARSOPSolver(precision=1e-3)
+    plan = solver.plan(counts, r, gamma)
+    info = plan.info()
+    assert info["exact_mdp"] and info["mdp_solver"] == "value_iteration"
+    assert info["stopped"] == "converged"
+    assert 0 < info["upper"] - info["lower"] <= 1e-3
+    assert info["lower"] - 1e-12 <= v_star <= info["upper"] + 1e-12
+    np.testing.assert_allclose(plan.policy.alphas, np.asarray(exact.q).T, atol=1e-3)
+    # warm-started from itself: a few sweeps, the same bounds
+    again = solver.plan(counts, r, gamma, previous=plan)
+    assert int(np.max(again.mdp.iterations)) < int(np.max(plan.mdp.iterations)) // 10
+    assert again.info()["lower"] - 1e-12 <= v_star <= again.info()["upper"] + 1e-12
+    # the memory the service reserves for it: S x A arrays, not A x S x S
+    assert solver.memory_bytes(n_s, n_a, None, 1) <= 8 * n_s * n_a * 8  # 8 arrays of S x A
+    with pytest.raises(ValidationError, match=r"^discount: is 1.0"):
+        solver.plan(counts, r, 1.0)

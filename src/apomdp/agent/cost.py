@@ -216,16 +216,18 @@ def _mdp_cost(
     return SolveCost(None, f"{type(mdp).__name__}: not estimated")
 
 
-def _sarsop(planner: Planner) -> int:
-    """For a :class:`~apomdp.solvers.sarsop.SARSOPSolver`, the largest model it solves by
-    exact policy iteration when the state is observed; 0 for other planners. (Its module,
+def _observed_mdp(setup: AgentSetup) -> MDPSolver | None:
+    """For a :class:`~apomdp.solvers.sarsop.SARSOPSolver` when the state is observed exactly,
+    the MDP solver its plans run instead of a belief tree; ``None`` otherwise. (Its module,
     and the compiler it loads, are imported already if the planner is one.)"""
-    if type(planner).__name__ != "SARSOPSolver":
-        return 0
+    planner = setup.planner
+    if type(planner).__name__ != "SARSOPSolver" or setup.observation is not None:
+        return None
     from apomdp.solvers.sarsop import SARSOPSolver
-    from apomdp.solvers.sarsop.bounds import EXACT_MDP_MAX_STATES
 
-    return EXACT_MDP_MAX_STATES if isinstance(planner, SARSOPSolver) else 0
+    if not isinstance(planner, SARSOPSolver):
+        return None
+    return planner.observed_mdp_solver(setup.n_states, setup.discount)
 
 
 def solve_cost(setup: AgentSetup, scheme: RewardScheme, value_span: float = 0.0) -> SolveCost:
@@ -244,17 +246,26 @@ def solve_cost(setup: AgentSetup, scheme: RewardScheme, value_span: float = 0.0)
     """
     planner = setup.planner
     s = setup.n_states
-    sarsop = _sarsop(planner)
-    if isinstance(planner, QMDPSolver) or (sarsop and setup.observation is None and s <= sarsop):
+    observed = _observed_mdp(setup)
+    if isinstance(planner, QMDPSolver) or observed is not None:
         learner = setup.learning.build(s, setup.n_actions, None, setup.space)
         rewards = np.asarray(scheme.matrix(learner), dtype=np.float64).reshape(s, setup.n_actions)
         bound = max(float(np.max(np.abs(rewards))), float(value_span))
         if isinstance(planner, QMDPSolver):
             mdp = planner.mdp_solver if planner.mdp_solver is not None else default_mdp_solver(s)
-        else:
-            mdp = PolicyIteration()
-        return _mdp_cost(mdp, setup, learner, rewards, bound)
-    if sarsop:
+            return _mdp_cost(mdp, setup, learner, rewards, bound)
+        assert observed is not None
+        cost = _mdp_cost(observed, setup, learner, rewards, bound)
+        if not isinstance(observed, ValueIteration):
+            return cost
+        # SARSOP's knobs: its precision sets the tolerance, its timeout stops the sweeps
+        timeout = getattr(planner, "timeout", None)
+        if timeout is not None and (cost.seconds is None or timeout < cost.seconds):
+            return SolveCost(timeout, f"SARSOP observed exactly: {cost.what}, or its timeout "
+                             f"of {timeout:g} s", ("timeout",))  # fmt: skip
+        return SolveCost(cost.seconds, f"SARSOP observed exactly: {cost.what}",
+                         ("precision", "discount", "timeout"))  # fmt: skip
+    if type(planner).__name__ == "SARSOPSolver":
         timeout = getattr(planner, "timeout", None)
         if timeout is not None:
             return SolveCost(timeout, f"SARSOP: its timeout of {timeout:g} s", ("timeout",))

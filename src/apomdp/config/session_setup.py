@@ -60,6 +60,7 @@ _KNOB_OF_LIMIT = {
     "mdp_solver": "mdp_solver",
     "n_states": "scenario",
     "timeout": "timeout",
+    "precision": "precision",
 }
 #: What to change, by the most binding knob.
 _ADVICE = {
@@ -67,6 +68,7 @@ _ADVICE = {
     "tolerance": "raise vi_tolerance or lower discount",
     "mdp_solver": 'use mdp_solver "vi" (value iteration)',
     "timeout": "lower timeout",
+    "precision": "raise precision or lower discount, or set a timeout",
 }
 
 

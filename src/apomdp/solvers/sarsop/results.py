@@ -110,9 +110,15 @@ class SARSOPPlan:
         On the fully observable shortcut: the exact MDP solution whose ``Q`` columns are the
         vectors.
     value
-        On the shortcut: the optimal value at the root belief(s) (lower = upper bound).
+        On the shortcut: the optimal value at the root belief(s) (lower = upper bound after
+        policy iteration; their midpoint after value iteration).
     seconds
         Wall time of the shortcut.
+    gap
+        On the shortcut by value iteration (above
+        :data:`~apomdp.solvers.sarsop.bounds.EXACT_MDP_MAX_STATES` states): the width of the
+        bounds around ``value``, ``2 gamma residual / (1 - gamma)`` of its last sweep
+        (``None``: exact policy iteration, a width of 0).
     """
 
     results: tuple[SARSOPResult, ...]
@@ -120,6 +126,7 @@ class SARSOPPlan:
     mdp: MDPSolution | None = None
     value: FloatArray | None = None
     seconds: float = 0.0
+    gap: FloatArray | None = None
 
     @cached_property
     def policy(self) -> AlphaVectorPolicy:
@@ -140,20 +147,26 @@ class SARSOPPlan:
     def info(self) -> dict[str, Any]:
         """The plan in JSON-ready form (``solver``, ``stopped``, ``seconds``, ...).
 
-        On the fully observable shortcut the bounds meet (``lower == upper``, exact policy
-        iteration; unless its time limit stopped it, ``stopped == "timeout"``). Otherwise each
+        On the fully observable shortcut the bounds meet (``lower == upper``) after exact
+        policy iteration, and are ``gap`` apart after value iteration (``mdp_solver`` says
+        which; ``stopped == "timeout"`` if the time limit stopped it). Otherwise each
         key holds the value of :meth:`SARSOPResult.info`; for a batched agent, a list with one
         value per model (``seconds`` is their sum).
         """
         if self.mdp is not None:
             value = np.asarray(self.value, dtype=np.float64)
-            bound: Any = value.tolist() if self.batched else float(value)
+            half = 0.0 if self.gap is None else np.asarray(self.gap, dtype=np.float64) / 2
+
+            def bound(x: FloatArray) -> Any:
+                return x.tolist() if self.batched else float(x)
+
             return {
                 "solver": "sarsop",
                 "stopped": "timeout" if self.mdp.timed_out else "converged",
                 "exact_mdp": True,
-                "lower": bound,
-                "upper": bound,
+                "mdp_solver": "policy_iteration" if self.gap is None else "value_iteration",
+                "lower": bound(value - half),
+                "upper": bound(value + half),
                 "seconds": self.seconds,
             }
         infos = [r.info() for r in self.results]

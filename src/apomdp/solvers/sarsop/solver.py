@@ -39,7 +39,7 @@ from apomdp.errors import ValidationError
 from apomdp.policies.alpha_vectors import AlphaVectorPolicy
 from apomdp.problem.model import TabularPOMDP, identity_observations
 from apomdp.problem.transitions import TransitionOperator
-from apomdp.solvers.mdp import PolicyIteration
+from apomdp.solvers.mdp import MDPSolver, PolicyIteration, ValueIteration
 from apomdp.solvers.sarsop._compiling import COMPILE_NOTICE, announce_compiles
 from apomdp.solvers.sarsop._warmup import KERNELS, compile_kernels_named, tiny_pomdp
 from apomdp.solvers.sarsop.backup import backup_node, root_bounds
@@ -94,6 +94,11 @@ GRAPH_GAIN = 0.01
 #: The lower bound's plan is valued after 1 trial, then each time the trials have grown this
 #: many times (1, 4, 16, ...: a few steps in a short re-plan, a handful in a long solve).
 GRAPH_EVERY = 4
+
+#: Most value-iteration sweeps of a fully observed plan above
+#: :data:`~apomdp.solvers.sarsop.bounds.EXACT_MDP_MAX_STATES` states (from zero at gamma = 0.95
+#: it takes about 300 to ``precision`` 1e-3; a warm start a few; the time limit still applies).
+OBSERVED_MAX_SWEEPS = 100_000
 
 #: The solvers whose kernels this process has compiled or loaded (see :func:`compile_kernels`).
 _ready: set[str] = set()
@@ -208,18 +213,41 @@ class SARSOPSolver:
     def memory_bytes(
         self, n_states: int, n_actions: int, n_observations: int | None, batch: int
     ) -> int:
-        """Bytes :meth:`plan` needs for ``batch`` models: the policy-iteration shortcut with
-        exact observations up to :data:`EXACT_MDP_MAX_STATES` states; otherwise the models' dense
-        ``A x S x S`` transitions, the observation tensor, and one solve's belief tree (its
-        initial capacity, grown about fourfold)."""
+        """Bytes :meth:`plan` needs for ``batch`` models: with exact observations, policy
+        iteration's dense systems up to :data:`EXACT_MDP_MAX_STATES` states and value
+        iteration's ``S x A`` arrays above (:meth:`observed_mdp_solver`); otherwise the
+        models' dense ``A x S x S`` transitions, the observation tensor, and one solve's belief
+        tree (its initial capacity, grown about fourfold)."""
         s, a = n_states, n_actions
         if n_observations is None and s <= EXACT_MDP_MAX_STATES:
             return batch * (6 * s * a + 3 * s * s) * 8
+        if n_observations is None:  # value iteration on the learned model
+            return batch * 8 * s * a * 8
         o = s if n_observations is None else n_observations
         dense = batch * a * s * s
         csr = 2 * a * s * s
         tree = 4 * 256 * (2 * s + 10 * a * o)
         return (dense + a * s * o + csr + tree + batch * 6 * s * a) * 8
+
+    def observed_mdp_solver(self, n_states: int, discount: float) -> MDPSolver:
+        """The MDP solver :meth:`plan` uses when the state is observed exactly: exact policy
+        iteration up to :data:`EXACT_MDP_MAX_STATES` states; above, value iteration run until
+        its values are within ``precision / 2`` of the optimum (a sweep changing them by less
+        than ``precision (1 - gamma) / (2 gamma)``), each sweep a pass over the learned
+        model's cells, and stopped by ``timeout`` as well as ``time_limit``.
+
+        Raises
+        ------
+        ValidationError
+            If ``discount`` is not in ``[0, 1)``.
+        """
+        if not 0.0 <= discount < 1.0:
+            raise ValidationError("discount", f"is {discount}; SARSOP needs 0 <= discount < 1")
+        if n_states <= EXACT_MDP_MAX_STATES:
+            return PolicyIteration()
+        tolerance = self.precision if discount == 0 else self.precision * (1 - discount) / (
+            2 * discount)  # fmt: skip
+        return ValueIteration(tolerance=tolerance, max_iterations=OBSERVED_MAX_SWEEPS)
 
     def __post_init__(self) -> None:
         if not self.precision > 0:
@@ -491,8 +519,9 @@ class SARSOPSolver:
         the first root backup: the MDP's ``Q`` columns are exact lower-bound vectors (the value
         of "take ``a``, then act optimally on the observed state") and the fast informed bound
         equals the MDP bound. :meth:`solve` finds this on its own; here, for the agent's
-        batches, the same result is computed for all models at once (exact policy iteration,
-        warm-started from the previous plan) instead of model by model.
+        batches, the same result is computed for all models at once by
+        :meth:`observed_mdp_solver` (warm-started from the previous plan) instead of model by
+        model, on the learned model itself (no dense ``A x S x S`` array, no belief tree).
 
         Parameters
         ----------
@@ -515,18 +544,27 @@ class SARSOPSolver:
         n_a, n_s = transitions.n_actions, transitions.n_states
         if not self.warm_start:
             previous = None
-        if observations is None and n_s <= EXACT_MDP_MAX_STATES:
+        if observations is None:
             warm = previous.mdp if previous is not None else None
             t0 = time.perf_counter()
-            deadline = None if self.time_limit is None else t0 + self.time_limit
-            sol = PolicyIteration().solve(transitions, r, discount, warm, deadline)
+            mdp_solver = self.observed_mdp_solver(n_s, discount)
+            limit = self.time_limit
+            if isinstance(mdp_solver, ValueIteration) and self.timeout is not None:
+                limit = self.timeout if limit is None else min(limit, self.timeout)
+            deadline = None if limit is None else t0 + limit
+            sol = mdp_solver.solve(transitions, r, discount, warm, deadline)
             b = (
                 np.full((*transitions.batch_shape, n_s), 1.0 / n_s)
                 if belief is None
                 else np.asarray(belief, dtype=np.float64)
             )
             value = (np.asarray(sol.q) * b[..., :, None]).sum(axis=-2).max(axis=-1)
-            return SARSOPPlan((), batched, sol, np.asarray(value), time.perf_counter() - t0)
+            gap = None
+            if isinstance(mdp_solver, ValueIteration):  # |Q - Q*| <= gamma |V_prev - V*|
+                residual = np.asarray(sol.residual, dtype=np.float64).reshape(value.shape)
+                gap = 2 * discount * residual / (1 - discount)
+            secs = time.perf_counter() - t0
+            return SARSOPPlan((), batched, sol, np.asarray(value), secs, gap)
         t_all = transitions.dense().reshape(n_models, n_a, n_s, n_s)
         z = (
             identity_observations(n_s, n_a)
