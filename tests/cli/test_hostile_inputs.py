@@ -65,8 +65,9 @@ def left_behind(folder: Path, keep: set[str]) -> list[str]:
 @pytest.mark.parametrize(
     ("declarations", "line", "needle"),
     [
-        ("states: 1000000\nactions: 1\nobservations: 1", 2, "over the reader's memory limit"),
-        ("states: 30000\nactions: 2\nobservations: 1", 2, "41.9 GiB"),
+        # (T alone would be read sparse: the observations' dense O is what does not fit)
+        ("states: 1000000\nactions: 1\nobservations: 1000", 2, "over the reader's memory limit"),
+        ("states: 30000\nactions: 2\nobservations: 30000", 2, "28.5 GiB"),
         ("states: 1" + "0" * 5000 + "\nactions: 1\nobservations: 1", 2, "more than 18 digits"),
     ],
     ids=["a million states", "30000 states x 2 actions", "5001 digits"],

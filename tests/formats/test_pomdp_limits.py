@@ -28,13 +28,13 @@ R: 0 : * : * : * 1
 """
 
 
-def refused(text: str, **kw: int) -> ParseError:
+def refused(text: str, **kw: int | bool) -> ParseError:
     """The error of parsing ``text``, which must come fast and without a large allocation."""
     tracemalloc.start()
     t0 = time.perf_counter()
     try:
         with pytest.raises(ParseError) as info:
-            parse_pomdp(text, "big.pomdp", **kw)
+            parse_pomdp(text, "big.pomdp", **kw)  # type: ignore[arg-type]
     finally:
         peak = tracemalloc.get_traced_memory()[1]
         tracemalloc.stop()
@@ -51,7 +51,7 @@ def test_the_default_limit_is_2_gib():
 
 # ------------------------------------------------------------------ declared sizes
 def test_a_million_states_is_refused_at_the_states_line():
-    e = refused(HEAD.format(s=1_000_000, a=1, o=1))
+    e = refused(HEAD.format(s=1_000_000, a=1, o=1), sparse=False)
     assert e.line == 2
     assert str(e).startswith("big.pomdp:2: states: 1000000 states x 1 actions x 1 observations")
     assert "over the reader's memory limit of 2 GiB" in str(e)
@@ -59,8 +59,17 @@ def test_a_million_states_is_refused_at_the_states_line():
 
 
 def test_30000_states_with_2_actions_is_refused():
-    e = refused(HEAD.format(s=30_000, a=2, o=1))
+    e = refused(HEAD.format(s=30_000, a=2, o=1), sparse=False)
     assert e.line == 2 and "1,800,000,000 numbers" in str(e) and "2 GiB" in str(e)
+
+
+def test_declarations_whose_dense_t_does_not_fit_are_read_sparse():
+    """By default the dense T's size refuses nothing: T is then read sparse, its cells counted
+    as they come (the rest of the declarations must fit as before)."""
+    e = refused(HEAD.format(s=30_000, a=2, o=1))
+    assert str(e) == "big.pomdp: T: no transition probabilities given (no 'T:' entry)"
+    e = refused(HEAD.format(s=30_000, a=2, o=30_000))  # O: 2 x 30000 x 30000 still dense
+    assert e.line == 2 and "(O 1,800,000,000)" in str(e) and "T has" not in str(e)
 
 
 def test_the_largest_declaration_is_the_one_named():
@@ -71,13 +80,13 @@ def test_the_largest_declaration_is_the_one_named():
 
 def test_declarations_are_checked_whatever_their_order():
     text = "states: 100000\nobservations: 2\ndiscount: 0.9\nactions: 1\n"
-    assert refused(text).line == 1
+    assert refused(text, sparse=False).line == 1
 
 
 def test_max_bytes_overrides_the_limit():
     need = read_cost(2, 1, 1) + TEXT_BYTES_PER_CHAR * len(TIGERISH)
     assert parse_pomdp(TIGERISH, max_bytes=need).model.n_states == 2
-    e = refused(TIGERISH, max_bytes=need - 1)
+    e = refused(TIGERISH, max_bytes=need - 1, sparse=False)
     assert e.line == 2 and "limit of" in str(e)
 
 

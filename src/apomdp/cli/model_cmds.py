@@ -20,6 +20,7 @@ from apomdp.formats.files import check_not_input, check_output_file, write_text_
 from apomdp.formats.pomdp_file import PomdpFile, read_pomdp, write_pomdp
 from apomdp.policies.files import write_policy
 from apomdp.problem.model import TabularPOMDP
+from apomdp.problem.sparse_model import SparsePOMDP
 from apomdp.simulation.pomdp_rollout import (
     MAX_SEED,
     MAX_SIMULATION_CELLS,
@@ -69,7 +70,27 @@ class _ProgressLine:
             sys.stderr.write("\n")
 
 
-def _qmdp(model: TabularPOMDP, precision: float) -> SARSOPResult:
+def _blind_values(model: TabularPOMDP | SparsePOMDP) -> np.ndarray:
+    """The always-``a`` policies' values ``(A, S)``: ``(I - gamma T_a)^-1 R_a`` (a sparse LU
+    for a sparse model)."""
+    r = model.rewards.T
+    if isinstance(model, TabularPOMDP):
+        eye = np.eye(model.n_states)
+        return np.stack([np.linalg.solve(eye - model.discount * model.transitions[a], r[a])
+                         for a in range(model.n_actions)])  # fmt: skip
+    from scipy.sparse import csc_matrix, identity
+    from scipy.sparse.linalg import spsolve
+
+    n = model.n_states
+    out = []
+    for a in range(model.n_actions):
+        ptr, idx, val = model.action_rows(a)
+        t_a = csc_matrix((val, (np.repeat(np.arange(n), np.diff(ptr)), idx)), shape=(n, n))
+        out.append(spsolve(csc_matrix(identity(n) - model.discount * t_a), r[a]))
+    return np.stack(out)
+
+
+def _qmdp(model: TabularPOMDP | SparsePOMDP, precision: float) -> SARSOPResult:
     """QMDP as a bounds result: its value at b0 is an upper bound; the blind bound is below.
 
     It is one computation whose bounds cannot improve: it stops ``"converged"`` if they meet
@@ -87,13 +108,7 @@ def _qmdp(model: TabularPOMDP, precision: float) -> SARSOPResult:
     res = QMDPSolver().solve(model)
     upper = float(res.policy.value(model.b0))
     # blind policy (always one action) values: a valid lower bound
-    r = model.rewards.T
-    blind = np.stack(
-        [
-            np.linalg.solve(np.eye(model.n_states) - model.discount * model.transitions[a], r[a])
-            for a in range(model.n_actions)
-        ]
-    )
+    blind = _blind_values(model)
     lower = float((blind @ model.b0).max())
     secs = time.perf_counter() - t0
     rec = BoundsRecord(secs, lower, upper, res.policy.n_vectors, 1, int(res.mdp.iterations))
@@ -212,10 +227,17 @@ def cmd_convert(args: argparse.Namespace) -> int:
 def model_info(pf: PomdpFile) -> dict[str, Any]:
     """Sizes, discount and checks of a parsed file."""
     m = pf.model
-    t = m.transitions
-    absorbing = int(sum(
-        1 for s in range(m.n_states) if np.all(t[:, s, s] == 1.0)
-    ))  # fmt: skip
+    n_s, n_a = m.n_states, m.n_actions
+    if isinstance(m, TabularPOMDP):
+        t = m.transitions
+        absorbing = int(sum(1 for s in range(n_s) if np.all(t[:, s, s] == 1.0)))
+        density = float(np.count_nonzero(t) / t.size)
+    else:  # a state is absorbing if every action's row is that state with probability 1
+        rows = np.repeat(np.arange(n_a * n_s), np.diff(m.t_ptr))
+        stays = np.zeros(n_a * n_s, dtype=bool)
+        stays[rows[(m.t_idx == rows % n_s) & (m.t_val == 1.0)]] = True
+        absorbing = int(stays.reshape(n_a, n_s).all(axis=0).sum())
+        density = m.nnz / (n_a * n_s * n_s)
     return {
         "states": m.n_states,
         "actions": m.n_actions,
@@ -229,7 +251,8 @@ def model_info(pf: PomdpFile) -> dict[str, Any]:
         },
         "start_support": int(np.count_nonzero(m.b0)),
         "reward_range": [float(m.rewards.min()), float(m.rewards.max())],
-        "transition_density": float(np.count_nonzero(t) / t.size),
+        "transition_density": density,
+        "sparse": not isinstance(m, TabularPOMDP),
         "observation_density": float(np.count_nonzero(m.Z) / m.Z.size),
         "absorbing_states": absorbing,
         "discounted": m.discount < 1.0,

@@ -30,10 +30,19 @@ they are; rows within :data:`RENORMALISE_TOLERANCE` are renormalised with a warn
 :attr:`PomdpFile.warnings` and logged); anything else is a :class:`~apomdp.errors.ParseError` naming
 the line of the entry that last set the row.
 
+A file whose dense ``T`` (``A x S x S`` numbers) would not fit in the read's memory limit is
+read with ``T`` sparse (or any file, with ``sparse=True``): the model is then a
+:class:`~apomdp.problem.sparse_model.SparsePOMDP` holding only the probabilities that are not
+zero (RockSample(7,8)'s 12,545 states: about 160,000 of them instead of 2 billion), and the
+cells the entries set count against the limit instead (:mod:`~apomdp.formats.pomdp_sparse`).
+It is the dense reader's model, bit for bit: the same rows renormalised, the same errors. SARSOP,
+QMDP, the policy evaluation, the writer and ``apomdp solve`` / ``info`` / ``convert`` take either.
+
 The code is in modules by job: :mod:`~apomdp.formats.pomdp_syntax` (entries, fields, numbers),
 :mod:`~apomdp.formats.pomdp_limits` (the size limits), :mod:`~apomdp.formats.pomdp_declarations`
 (the preamble and the named spaces), :mod:`~apomdp.formats.pomdp_tables` (the arrays and their
-checks), :mod:`~apomdp.formats.pomdp_reader` (parsing a file) and
+checks; :mod:`~apomdp.formats.pomdp_sparse` a sparse ``T``), :mod:`~apomdp.formats.pomdp_reader`
+(parsing a file) and
 :mod:`~apomdp.formats.pomdp_writer`; this module is the public face of them all.
 """
 

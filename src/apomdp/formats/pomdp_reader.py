@@ -27,8 +27,10 @@ from apomdp.formats.pomdp_tables import (
     _check_rows,
     _check_start,
     _expected_rewards,
+    check_sparse_rows,
 )
 from apomdp.problem.model import TabularPOMDP
+from apomdp.problem.sparse_model import SparsePOMDP
 from apomdp.problem.transitions import ROW_SUM_TOLERANCE
 
 __all__ = [
@@ -56,7 +58,9 @@ class PomdpFile:
     Parameters
     ----------
     model
-        The POMDP; its rewards are rewards (costs are negated) reduced to ``R[s, a]``.
+        The POMDP; its rewards are rewards (costs are negated) reduced to ``R[s, a]``. A
+        :class:`~apomdp.problem.model.TabularPOMDP`, or a
+        :class:`~apomdp.problem.sparse_model.SparsePOMDP` when ``T`` was read sparse.
     warnings
         Human-readable notes about repairs made while reading (e.g. renormalised rows).
     values_kind
@@ -65,7 +69,7 @@ class PomdpFile:
         The name the text was read from (file name, or ``"<string>"``).
     """
 
-    model: TabularPOMDP
+    model: TabularPOMDP | SparsePOMDP
     warnings: tuple[str, ...] = ()
     values_kind: str = "reward"
     source: str = "<string>"
@@ -76,7 +80,9 @@ class PomdpFile:
 # --------------------------------------------------------------------------------------------
 
 
-def parse_pomdp(text: str, source: str = "<string>", max_bytes: int = MAX_BYTES) -> PomdpFile:
+def parse_pomdp(
+    text: str, source: str = "<string>", max_bytes: int = MAX_BYTES, *, sparse: bool | None = None
+) -> PomdpFile:
     """Parse the text of a ``.pomdp`` file.
 
     Parameters
@@ -91,6 +97,12 @@ def parse_pomdp(text: str, source: str = "<string>", max_bytes: int = MAX_BYTES)
         its declarations imply (:func:`read_cost`, plus a dense ``S x S x O`` reward table per
         action whose rewards depend on the end state or observation) must fit in what is left.
         Both are checked before anything is allocated.
+    sparse
+        Hold ``T`` sparse (:class:`~apomdp.problem.sparse_model.SparsePOMDP`; the cells set
+        count against ``max_bytes``, 64 bytes each, instead of the dense ``A x S x S``):
+        ``True``, ``False``, or ``None`` (default) for sparse exactly when the dense ``T``
+        would not fit. Both give the same probabilities; a reward that depends on the end
+        state or the observation is summed in another order (the last bits may differ).
 
     Returns
     -------
@@ -130,31 +142,34 @@ def parse_pomdp(text: str, source: str = "<string>", max_bytes: int = MAX_BYTES)
     pre.read(entries)
     if pre.discount is None:
         raise ParseError(source, "missing 'discount:' declaration")
-    builder = _Builder(pre, max_bytes - text_cost, max_bytes)
+    builder = _Builder(pre, max_bytes - text_cost, max_bytes, sparse)
     builder.run(entries)
+    del entries
     notes: list[str] = []
     start = _check_start(builder, notes)
-    _check_rows(builder, builder.t, builder.t_line, _T_KIND, notes)
+    rows = builder.t_table.rows() if builder.sparse else None
+    if rows is None:
+        _check_rows(builder, builder.t, builder.t_line, _T_KIND, notes)
+    else:
+        check_sparse_rows(builder, rows, _T_KIND, notes)
     _check_rows(builder, builder.z, builder.z_line, _O_KIND, notes)
-    rewards = _expected_rewards(builder)
+    rewards = _expected_rewards(builder, rows)
     if pre.values_kind == "cost":
         rewards = -rewards
-    model = TabularPOMDP(
-        builder.t,
-        rewards,
-        builder.z,
-        pre.discount,
-        start,
-        builder.states.names,
-        builder.actions.names,
-        builder.obs.names,
-    )
+    names = (builder.states.names, builder.actions.names, builder.obs.names)
+    model: TabularPOMDP | SparsePOMDP
+    if rows is None:
+        model = TabularPOMDP(builder.t, rewards, builder.z, pre.discount, start, *names)
+    else:
+        model = SparsePOMDP(*rows, rewards, builder.z, pre.discount, start, *names)
     for note in notes:
         logger.warning("%s", note)
     return PomdpFile(model, tuple(notes), pre.values_kind, source)
 
 
-def read_pomdp(path: str | os.PathLike[str], max_bytes: int = MAX_BYTES) -> PomdpFile:
+def read_pomdp(
+    path: str | os.PathLike[str], max_bytes: int = MAX_BYTES, *, sparse: bool | None = None
+) -> PomdpFile:
     """Read and parse a ``.pomdp`` file (UTF-8, falling back to Latin-1).
 
     Parameters
@@ -164,6 +179,8 @@ def read_pomdp(path: str | os.PathLike[str], max_bytes: int = MAX_BYTES) -> Pomd
     max_bytes
         Memory limit of the read, as for :func:`parse_pomdp`: a file of more than
         ``max_bytes / 32`` bytes (64 MiB by default) is refused before it is read whole.
+    sparse
+        Hold ``T`` sparse, as for :func:`parse_pomdp`.
 
     Returns
     -------
@@ -184,4 +201,4 @@ def read_pomdp(path: str | os.PathLike[str], max_bytes: int = MAX_BYTES) -> Pomd
     except UnicodeDecodeError:
         text = raw.decode("latin-1")
     del raw
-    return parse_pomdp(text, source, max_bytes)
+    return parse_pomdp(text, source, max_bytes, sparse=sparse)

@@ -17,7 +17,14 @@ from numpy.typing import NDArray
 
 from apomdp.errors import ParseError
 from apomdp.formats.pomdp_declarations import Index, _Preamble, _resolve, _Space
-from apomdp.formats.pomdp_limits import _R_ENTRY_BYTES, _R_TEMP_BYTES, _size, read_cost
+from apomdp.formats.pomdp_limits import (
+    _R_ENTRY_BYTES,
+    _R_TEMP_BYTES,
+    _T_ENTRY_BYTES,
+    _size,
+    read_cost,
+)
+from apomdp.formats.pomdp_sparse import SparseTransitionTable
 from apomdp.formats.pomdp_syntax import (
     ALL,
     TOKEN_RE,
@@ -35,6 +42,8 @@ from apomdp.problem.transitions import ROW_SUM_TOLERANCE
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 Value = float | FloatArray
+#: ``T`` as CSR rows ``(a, s)``: ``(t_ptr, t_idx, t_val)``.
+SparseRows = tuple[IntArray, IntArray, FloatArray]
 
 #: A row whose sum is off by more than :data:`ROW_SUM_TOLERANCE` but at most this is renormalised.
 RENORMALISE_TOLERANCE = 1e-4
@@ -96,13 +105,21 @@ class _RewardTable:
                 self.full[act] = np.broadcast_to(self.base[act][:, None, None], self.shape).copy()
             self.full[act][s, sp, o] = value
 
-    def expected(self, t: FloatArray, z: FloatArray) -> FloatArray:
-        """``R[s, a] = sum_{s', o} T[a, s, s'] Z[a, s', o] R(a, s, s', o)``."""
+    def expected(self, t: FloatArray | SparseRows, z: FloatArray) -> FloatArray:
+        """``R[s, a] = sum_{s', o} T[a, s, s'] Z[a, s', o] R(a, s, s', o)`` (``t`` dense, or
+        its CSR rows ``(t_ptr, t_idx, t_val)``)."""
         r = self.base.T.copy()
+        n_s = r.shape[0]
         for a, table in self.full.items():
             constant = np.all(table == table[:, :1, :1], axis=(1, 2))
             inner = (table * z[a][None, :, :]).sum(axis=2)
-            r[:, a] = np.where(constant, table[:, 0, 0], (t[a] * inner).sum(axis=1))
+            # a sparse T's rows of this action made dense: no larger than the table, and
+            # summed as the dense reader sums them (the same bits)
+            t_a = (
+                t[a] if not isinstance(t, tuple) else _dense_rows(t, np.arange(n_s) + a * n_s, n_s)
+            )
+            value = (t_a * inner).sum(axis=1)
+            r[:, a] = np.where(constant, table[:, 0, 0], value)
         return r
 
 
@@ -122,28 +139,36 @@ def _identity(n: int) -> Callable[[], FloatArray]:
 class _Builder:
     """Fills the arrays from the entries, in file order."""
 
-    def __init__(self, pre: _Preamble, budget: int, limit: int) -> None:
+    def __init__(self, pre: _Preamble, budget: int, limit: int, sparse: bool | None) -> None:
         self.source = pre.source
         declared = (pre.space("states"), pre.space("actions"), pre.space("observations"))
         n_s, n_a, n_o = (d.size for d in declared)
         need = read_cost(n_s, n_a, n_o)
+        #: T is kept sparse (:mod:`~apomdp.formats.pomdp_sparse`): if asked, or by default
+        #: when the dense one would not fit.
+        self.sparse = need > budget if sparse is None else bool(sparse)
+        if self.sparse:
+            need -= _T_ENTRY_BYTES * n_a * n_s * n_s  # its cells are counted as they are read
         if need > budget:
             biggest = max(declared, key=lambda d: d.size)  # ties: states
+            t_part = "" if self.sparse else f"T has {n_a * n_s * n_s:,} numbers, "
             raise ParseError(
                 self.source,
                 f"{biggest.kind}s: {n_s} states x {n_a} actions x {n_o} observations need about "
-                f"{_size(need)} to read (T has {n_a * n_s * n_s:,} numbers, O "
-                f"{n_a * n_s * n_o:,}), over the reader's memory limit of {_size(limit)}",
+                f"{_size(need)} to read ({t_part}O {n_a * n_s * n_o:,}), over the reader's "
+                f"memory limit of {_size(limit)}",
                 biggest.line,
             )
         self.states, self.actions, self.obs = (
             _Space.create(d.kind, d.size, d.names) for d in declared
         )
-        self.t = np.zeros((n_a, n_s, n_s))
+        left = budget - need
+        self.t = np.zeros((0, n_s, n_s) if self.sparse else (n_a, n_s, n_s))
+        self.t_table = SparseTransitionTable(n_a, n_s, left // 2, limit)
         self.t_line = np.zeros((n_a, n_s), dtype=np.int64)
         self.z = np.zeros((n_a, n_s, n_o))
         self.z_line = np.zeros((n_a, n_s), dtype=np.int64)
-        self.rewards = _RewardTable(n_a, n_s, n_o, budget - need, limit)
+        self.rewards = _RewardTable(n_a, n_s, n_o, left - left // 2 if self.sparse else left, limit)
         gamma = pre.discount if pre.discount is not None else 0.0
         self.discount = gamma
         self.r_line: int | None = None  # the last R: entry
@@ -212,7 +237,25 @@ class _Builder:
 
     def on_transition(self, e: Entry) -> None:
         """``T: a [: s [: s']] data``."""
-        self._distribution(e, self.t, self.t_line, self.t_spaces, _T_FIELDS)
+        if not self.sparse:
+            self._distribution(e, self.t, self.t_line, self.t_spaces, _T_FIELDS)
+            return
+        fields, data = split_fields(e, _T_FIELDS)
+        n = len(fields)
+        idx = _resolve(e, self.t_spaces, self.lookups["T"], fields)
+        a = idx[0]
+        s = idx[1] if n > 1 else ALL
+        table, n_s = self.t_table, self.states.size
+        if n == 3:
+            table.assign_cell(a, s, idx[2], scalar(e, data, 3, "probability"), e)
+        elif n == 2:
+            table.assign_rows(a, s, block(e, data, 2, (n_s,), self.row_specials["T"]), e)
+        elif len(data) == 1 and data[0] in ("identity", "uniform"):
+            table.assign_matrix(a, data[0], e)
+        else:
+            table.assign_matrix(a, block(e, data, 1, (n_s, n_s), self.matrix_specials["T"]), e)
+        self.t_line[a, s] = e.line
+        self.last_line["T"] = e.line
 
     def on_observation(self, e: Entry) -> None:
         """``O: a [: s' [: o]] data``."""
@@ -330,7 +373,72 @@ _O_KIND = _RowKind("O", "end state", "observation probabilities")
 def _check_rows(
     b: _Builder, arr: FloatArray, lines: IntArray, kind: _RowKind, notes: list[str]
 ) -> None:
-    """Raise on negative, missing or badly summed rows; renormalise the slightly-off ones.
+    """Raise on negative, missing or badly summed rows of a dense table; renormalise the
+    slightly-off ones (see :func:`_rows_to_fix`)."""
+    negative = np.asarray((arr < 0).any(axis=-1)) if arr.size and arr.min() < 0 else None
+    sums = arr.sum(axis=-1)
+    fix = _rows_to_fix(b, negative, sums, lines, kind, notes)
+    if fix is not None:
+        arr[fix] /= sums[fix][:, None]
+
+
+def _dense_rows(rows: SparseRows, which: IntArray, n_s: int) -> FloatArray:
+    """Rows ``which`` of the CSR ``rows`` as a dense ``(len(which), S)`` array."""
+    ptr, idx, val = rows
+    out = np.zeros((which.size, n_s))
+    lengths = ptr[which + 1] - ptr[which]
+    at = np.repeat(np.arange(which.size), lengths)
+    pos = np.repeat(ptr[which], lengths) + (
+        np.arange(at.size) - np.repeat(np.cumsum(lengths) - lengths, lengths)
+    )
+    out[at, idx[pos]] = val[pos]
+    return out
+
+
+def check_sparse_rows(b: _Builder, rows: SparseRows, kind: _RowKind, notes: list[str]) -> None:
+    """:func:`_check_rows` of the CSR rows ``(a, s)`` of ``T`` (values renormalised in place).
+
+    A row's sum is the dense reader's (its entries summed in place among the zeros, in
+    chunks) wherever the order of the sum could matter: for every row off by more than half
+    :data:`ROW_SUM_TOLERANCE` and less than twice :data:`RENORMALISE_TOLERANCE` in a first,
+    sequential sum (the orders differ by a few units in the last place, far below both). The
+    same rows are then kept, renormalised or refused, to the same bits.
+    """
+    ptr, _, val = rows
+    shape = b.t_line.shape
+    n_s = shape[1]
+    row = np.repeat(np.arange(ptr.size - 1), np.diff(ptr))
+    negative: NDArray[np.bool_] | None = None
+    if val.size and val.min() < 0:
+        flags = np.zeros(ptr.size - 1, dtype=bool)
+        flags[row[val < 0]] = True
+        negative = flags.reshape(shape)
+    total = np.asarray(np.bincount(row, weights=val, minlength=ptr.size - 1), dtype=np.float64)
+    off = np.abs(total - 1.0)
+    near = np.flatnonzero((off > ROW_SUM_TOLERANCE / 2) & (off < 2 * RENORMALISE_TOLERANCE))
+    chunk = max(1, 2**22 // max(1, n_s))  # 32 MB of dense rows at a time
+    for i in range(0, near.size, chunk):
+        part = near[i : i + chunk]
+        total[part] = _dense_rows(rows, part, n_s).sum(axis=1)
+    sums = total.reshape(shape)
+    fix = _rows_to_fix(b, negative, sums, b.t_line, kind, notes)
+    if fix is not None:
+        flat_fix, flat_sums = fix.reshape(-1), sums.reshape(-1)
+        chosen = flat_fix[row]
+        val[chosen] /= flat_sums[row[chosen]]
+
+
+def _rows_to_fix(
+    b: _Builder,
+    negative: NDArray[np.bool_] | None,
+    sums: FloatArray,
+    lines: IntArray,
+    kind: _RowKind,
+    notes: list[str],
+) -> NDArray[np.bool_] | None:
+    """Raise on a row with a negative entry (``negative``), a missing row or one whose sum is
+    off by more than :data:`RENORMALISE_TOLERANCE`; return the rows to renormalise (with a
+    note), or ``None``.
 
     An error names the offending row that comes first in the file (rows never set: first by
     index), at the line of the entry that last set it.
@@ -349,10 +457,9 @@ def _check_rows(
         rows = np.argwhere(mask)
         return tuple(int(x) for x in rows[np.argmin(lines[mask])])  # argmin: first of ties
 
-    if arr.min() < 0:
-        i = first(np.asarray((arr < 0).any(axis=-1)))
+    if negative is not None and negative.any():
+        i = first(negative)
         raise ParseError(src, f"{kind.keyword}: negative probability for {where(i)}", line_of(i))
-    sums = arr.sum(axis=-1)
     zero = sums == 0
     if zero.any():
         i = first(zero)
@@ -368,14 +475,15 @@ def _check_rows(
         msg = f"the {kind.what} of {where(i)} sum to {sums[i]:.9g}, expected 1"
         raise ParseError(src, f"{kind.keyword}: {msg}", line_of(i))
     fix = off > ROW_SUM_TOLERANCE
-    if fix.any():
-        worst = tuple(int(x) for x in np.unravel_index(np.argmax(off), off.shape))
-        arr[fix] /= sums[fix][:, None]
-        notes.append(
-            f"{src}:{line_of(worst)}: {kind.keyword}: {int(fix.sum())} row(s) summed to within "
-            f"{RENORMALISE_TOLERANCE:g} of 1 and were renormalised (worst: {where(worst)}, "
-            f"sum {sums[worst]:.9g})"
-        )
+    if not fix.any():
+        return None
+    worst = tuple(int(x) for x in np.unravel_index(np.argmax(off), off.shape))
+    notes.append(
+        f"{src}:{line_of(worst)}: {kind.keyword}: {int(fix.sum())} row(s) summed to within "
+        f"{RENORMALISE_TOLERANCE:g} of 1 and were renormalised (worst: {where(worst)}, "
+        f"sum {sums[worst]:.9g})"
+    )
+    return np.asarray(fix)
 
 
 def _check_start(b: _Builder, notes: list[str]) -> FloatArray:
@@ -392,10 +500,11 @@ def _check_start(b: _Builder, notes: list[str]) -> FloatArray:
     return start
 
 
-def _expected_rewards(b: _Builder) -> FloatArray:
-    """The model's ``R[s, a]`` (:meth:`_RewardTable.expected`), refusing one that overflows."""
+def _expected_rewards(b: _Builder, sparse_t: SparseRows | None = None) -> FloatArray:
+    """The model's ``R[s, a]`` (:meth:`_RewardTable.expected`; on the CSR rows ``sparse_t``
+    of a sparse read), refusing one that overflows."""
     with np.errstate(over="ignore", invalid="ignore"):
-        rewards = b.rewards.expected(b.t, b.z)
+        rewards = b.rewards.expected(b.t if sparse_t is None else sparse_t, b.z)
     if not np.all(np.isfinite(rewards)):
         s, a = (int(i) for i in np.argwhere(~np.isfinite(rewards))[0])
         where = f"action {b.actions.label(a)}, state {b.states.label(s)}"

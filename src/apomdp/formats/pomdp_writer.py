@@ -8,6 +8,7 @@ from __future__ import annotations
 from apomdp.errors import ValidationError
 from apomdp.formats.pomdp_syntax import RESERVED, TOKEN_RE
 from apomdp.problem.model import TabularPOMDP
+from apomdp.problem.sparse_model import SparsePOMDP
 
 __all__ = ["write_pomdp"]
 
@@ -37,12 +38,13 @@ def _row(values: list[float]) -> str:
     return " ".join(map(repr, values))
 
 
-def write_pomdp(model: TabularPOMDP) -> str:
+def write_pomdp(model: TabularPOMDP | SparsePOMDP) -> str:
     """Write a model as canonical ``.pomdp`` text.
 
     The text has ``discount``, ``values: reward``, the ``states`` / ``actions`` /
     ``observations`` declarations (names if the model has them, else counts), the ``start``
-    vector, one ``T: <a>`` and one ``O: <a>`` matrix per action and one
+    vector, one ``T: <a>`` matrix per action (for a sparse model, one ``T: <a> : <s> : <s'>
+    <p>`` line per probability that is not zero instead), one ``O: <a>`` matrix per action and one
     ``R: <a> : <s> : * : *`` line per state and action. Numbers use the shortest repr that
     round-trips, so :func:`parse_pomdp` gives back bitwise-identical arrays.
 
@@ -73,9 +75,16 @@ def write_pomdp(model: TabularPOMDP) -> str:
         f"start: {_row(model.b0.tolist())}",
         "",
     ]
-    for a, label in enumerate(a_lab):
-        out.append(f"T: {label}")
-        out.extend(_row(r) for r in model.transitions[a].tolist())
+    if isinstance(model, TabularPOMDP):
+        for a, label in enumerate(a_lab):
+            out.append(f"T: {label}")
+            out.extend(_row(r) for r in model.transitions[a].tolist())
+    else:
+        ptr, idx, val = model.t_ptr, model.t_idx.tolist(), model.t_val.tolist()
+        n_s = model.n_states
+        for row in range(n_s * model.n_actions):
+            head = f"T: {a_lab[row // n_s]} : {s_lab[row % n_s]} : "
+            out.extend(f"{head}{s_lab[idx[j]]} {val[j]!r}" for j in range(ptr[row], ptr[row + 1]))
     out.append("")
     for a, label in enumerate(a_lab):
         out.append(f"O: {label}")

@@ -4,7 +4,8 @@ State spaces of named variables with level labels and the flat state order
 (:mod:`~apomdp.problem.spaces`), the value language and value functions ``V(s)``
 (:mod:`~apomdp.problem.expressions`, :mod:`~apomdp.problem.values`), transition models as
 operators ``T[a, s, s']`` (:mod:`~apomdp.problem.transitions`), tabular POMDPs
-(:mod:`~apomdp.problem.model`) and observation models ``Z[a, s', o]``
+(:mod:`~apomdp.problem.model`; with sparse transitions :mod:`~apomdp.problem.sparse_model`)
+and observation models ``Z[a, s', o]``
 (:mod:`~apomdp.problem.observation`). Pure numpy; nothing here learns or plans.
 """
 
@@ -18,6 +19,7 @@ if TYPE_CHECKING:  # the names, for type checkers; at run time they load on firs
     from apomdp.problem.model import TabularPOMDP, identity_observations
     from apomdp.problem.observation import FactoredObservationModel, accuracy_matrix
     from apomdp.problem.spaces import ActionSpace, StateSpace
+    from apomdp.problem.sparse_model import SparsePOMDP
     from apomdp.problem.transitions import (
         DenseTransitions,
         SparseTransitions,
@@ -40,6 +42,7 @@ _NAMES = {
     "DenseTransitions": "apomdp.problem.transitions",
     "Expression": "apomdp.problem.expressions",
     "FactoredObservationModel": "apomdp.problem.observation",
+    "SparsePOMDP": "apomdp.problem.sparse_model",
     "SparseTransitions": "apomdp.problem.transitions",
     "StateSpace": "apomdp.problem.spaces",
     "TabularPOMDP": "apomdp.problem.model",
@@ -64,6 +67,7 @@ __all__ = [
     "DenseTransitions",
     "Expression",
     "FactoredObservationModel",
+    "SparsePOMDP",
     "SparseTransitions",
     "StateSpace",
     "TabularPOMDP",

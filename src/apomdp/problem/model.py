@@ -11,11 +11,64 @@ from apomdp.errors import ValidationError
 from apomdp.problem.transitions import DenseTransitions, check_stochastic
 
 FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
 
 
 def identity_observations(n_states: int, n_actions: int) -> FloatArray:
     """``Z[a, s', o] = 1`` iff ``o == s'``: the fully observable case."""
     return np.broadcast_to(np.eye(n_states), (n_actions, n_states, n_states)).copy()
+
+
+def csr_rows(t: FloatArray) -> tuple[IntArray, IntArray, FloatArray]:
+    """The CSR rows ``(a, s)`` of a dense ``T[a, s, s']``: ``(t_ptr, t_idx, t_val)``, the
+    successors of ``s`` under ``a`` being ``t_idx[t_ptr[row]:t_ptr[row + 1]]``, ``row = a * S +
+    s`` (see :class:`~apomdp.problem.sparse_model.SparsePOMDP`)."""
+    n_a, n_s, _ = t.shape
+    flat = t.reshape(n_a * n_s, n_s)
+    rows, cols = np.nonzero(flat)
+    ptr = np.zeros(n_a * n_s + 1, dtype=np.int64)
+    np.add.at(ptr, rows + 1, 1)
+    return np.cumsum(ptr), cols.astype(np.int64), flat[rows, cols].astype(np.float64)
+
+
+def checked_parts(
+    observations: ArrayLike | None,
+    discount: float,
+    initial_belief: ArrayLike | None,
+    n_states: int,
+    n_actions: int,
+) -> tuple[FloatArray, float, FloatArray]:
+    """``Z`` (identity if ``None``), ``gamma`` and ``b0`` (uniform if ``None``) of a POMDP of
+    these sizes, checked (shapes, distributions, ``0 <= gamma <= 1``).
+
+    Raises
+    ------
+    ValidationError
+        Naming ``Z``, ``discount`` or ``initial_belief``.
+    """
+    n_s, n_a = n_states, n_actions
+    z = (
+        identity_observations(n_s, n_a)
+        if observations is None
+        else np.array(observations, dtype=np.float64)
+    )
+    if z.ndim != 3 or z.shape[:2] != (n_a, n_s):
+        raise ValidationError(
+            "Z", f"must have shape (A, S, O) with A={n_a}, S={n_s}, got {z.shape}"
+        )
+    check_stochastic(z, "Z")
+    gamma = float(discount)
+    if not 0.0 <= gamma <= 1.0:
+        raise ValidationError("discount", f"must be in [0, 1], got {gamma}")
+    b0 = (
+        np.full(n_s, 1.0 / n_s)
+        if initial_belief is None
+        else np.array(initial_belief, dtype=np.float64)
+    )
+    if b0.shape != (n_s,):
+        raise ValidationError("initial_belief", f"must have {n_s} entries, got {b0.shape}")
+    check_stochastic(b0, "initial_belief")
+    return z, gamma, b0
 
 
 def _names(names: tuple[str, ...] | None, n: int, what: str) -> tuple[str, ...] | None:
@@ -29,8 +82,35 @@ def _names(names: tuple[str, ...] | None, n: int, what: str) -> tuple[str, ...] 
     return out
 
 
+class ObservedParts:
+    """What both POMDP types share: ``Z``, ``b0`` and their sizes (a mixin; the dataclasses
+    hold the fields)."""
+
+    observations: FloatArray | None
+    initial_belief: FloatArray | None
+
+    @property
+    def n_observations(self) -> int:
+        """Number of observations ``O``."""
+        return int(self.Z.shape[2])
+
+    @property
+    def Z(self) -> FloatArray:
+        """The observation tensor ``Z[a, s', o]``."""
+        z = self.observations
+        assert z is not None
+        return z
+
+    @property
+    def b0(self) -> FloatArray:
+        """The initial belief."""
+        b = self.initial_belief
+        assert b is not None
+        return b
+
+
 @dataclass(frozen=True, eq=False)
-class TabularPOMDP:
+class TabularPOMDP(ObservedParts):
     """A finite POMDP with dense arrays.
 
     Parameters
@@ -76,27 +156,9 @@ class TabularPOMDP:
             raise ValidationError("R", f"must have shape (S, A) = {(n_s, n_a)}, got {r.shape}")
         if not np.all(np.isfinite(r)):
             raise ValidationError("R", "contains NaN or infinite entries")
-        z = (
-            identity_observations(n_s, n_a)
-            if self.observations is None
-            else np.array(self.observations, dtype=np.float64)
+        z, gamma, b0 = checked_parts(
+            self.observations, self.discount, self.initial_belief, n_s, n_a
         )
-        if z.ndim != 3 or z.shape[:2] != (n_a, n_s):
-            raise ValidationError(
-                "Z", f"must have shape (A, S, O) with A={n_a}, S={n_s}, got {z.shape}"
-            )
-        check_stochastic(z, "Z")
-        gamma = float(self.discount)
-        if not 0.0 <= gamma <= 1.0:
-            raise ValidationError("discount", f"must be in [0, 1], got {gamma}")
-        b0 = (
-            np.full(n_s, 1.0 / n_s)
-            if self.initial_belief is None
-            else np.array(self.initial_belief, dtype=np.float64)
-        )
-        if b0.shape != (n_s,):
-            raise ValidationError("initial_belief", f"must have {n_s} entries, got {b0.shape}")
-        check_stochastic(b0, "initial_belief")
         for arr in (t, r, z, b0):
             arr.setflags(write=False)
         object.__setattr__(self, "transitions", t)
@@ -152,26 +214,10 @@ class TabularPOMDP:
         """Number of actions ``A``."""
         return int(self.transitions.shape[0])
 
-    @property
-    def n_observations(self) -> int:
-        """Number of observations ``O``."""
-        z = self.observations
-        assert z is not None
-        return int(z.shape[2])
 
-    @property
-    def Z(self) -> FloatArray:
-        """The observation tensor ``Z[a, s', o]``."""
-        z = self.observations
-        assert z is not None
-        return z
-
-    @property
-    def b0(self) -> FloatArray:
-        """The initial belief."""
-        b = self.initial_belief
-        assert b is not None
-        return b
+    def csr(self) -> tuple[IntArray, IntArray, FloatArray]:
+        """``(t_ptr, t_idx, t_val)``: the CSR rows ``(a, s)`` of ``T`` (:func:`csr_rows`)."""
+        return csr_rows(np.asarray(self.transitions))
 
     @property
     def operator(self) -> DenseTransitions:

@@ -8,6 +8,7 @@ Eq. 1. Runs are vectorised; beliefs of runs that took the same action are update
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -16,8 +17,10 @@ from numpy.typing import NDArray
 from apomdp.errors import ValidationError
 from apomdp.policies.alpha_vectors import AlphaVectorPolicy
 from apomdp.problem.model import TabularPOMDP
+from apomdp.problem.sparse_model import SparsePOMDP
 
 FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
 
 #: Most ``runs x horizon x states`` one evaluation may cost (a few minutes at the ~10^7 belief
 #: entries per second the vectorised update reaches on one core).
@@ -52,7 +55,7 @@ class RolloutResult:
     horizon: int
 
 
-def default_horizon(model: TabularPOMDP, tolerance: float = 1e-3) -> int:
+def default_horizon(model: TabularPOMDP | SparsePOMDP, tolerance: float = 1e-3) -> int:
     """Steps after which the discounted tail is strictly below ``tolerance`` (at most 10,000).
 
     The tail after ``H`` steps is at most ``gamma^H max|R| / (1 - gamma)``.
@@ -70,7 +73,7 @@ def default_horizon(model: TabularPOMDP, tolerance: float = 1e-3) -> int:
 
 
 def check_simulation(
-    model: TabularPOMDP, runs: int, seed: int = 0, horizon: int | None = None
+    model: TabularPOMDP | SparsePOMDP, runs: int, seed: int = 0, horizon: int | None = None
 ) -> int:
     """Check an evaluation's size before it starts; return its horizon.
 
@@ -129,8 +132,26 @@ def _sample_rows(cdf: FloatArray, u: FloatArray) -> NDArray[np.int64]:
     return np.asarray((cdf <= u[:, None]).sum(axis=1), dtype=np.int64).clip(0, cdf.shape[1] - 1)
 
 
+def _sparse_sampler(model: SparsePOMDP) -> Callable[[IntArray, IntArray, FloatArray], IntArray]:
+    """Next states of rows ``(a, s)`` from uniforms ``u``: the first successor whose
+    cumulative probability within its row exceeds ``u`` (as :func:`_sample_rows` on a dense
+    row), found in the model's CSR rows."""
+    ptr, idx, val = model.csr()
+    cum = np.cumsum(val)
+    n_s = model.n_states
+
+    def sample(action: IntArray, state: IntArray, u: FloatArray) -> IntArray:
+        row = action * n_s + state
+        lo, hi = ptr[row], ptr[row + 1]
+        base = np.where(lo > 0, cum[np.maximum(lo - 1, 0)], 0.0)
+        pos = np.clip(np.searchsorted(cum, base + u, side="right"), lo, hi - 1)
+        return np.asarray(idx[pos], dtype=np.int64)
+
+    return sample
+
+
 def evaluate_policy(
-    model: TabularPOMDP,
+    model: TabularPOMDP | SparsePOMDP,
     policy: AlphaVectorPolicy,
     runs: int,
     seed: int = 0,
@@ -141,7 +162,9 @@ def evaluate_policy(
     Parameters
     ----------
     model
-        The POMDP (``discount < 1``).
+        The POMDP (``discount < 1``); with sparse transitions each run's next state is drawn
+        from its row's CSR entries and the beliefs are predicted through them (the same
+        distributions, other draws than the dense model's).
     policy
         An alpha-vector policy over the model's states.
     runs
@@ -166,8 +189,17 @@ def evaluate_policy(
     if policy.n_states != model.n_states:
         raise ValidationError("policy", f"has {policy.n_states} states, the model {model.n_states}")
     rng = np.random.default_rng(seed)
-    t, z, r = model.transitions, model.Z, model.rewards
-    t_cdf = np.cumsum(t, axis=2)
+    z, r = model.Z, model.rewards
+    successors: Callable[[IntArray, IntArray, FloatArray], IntArray]
+    predict: Callable[[FloatArray, int], FloatArray]
+    if isinstance(model, TabularPOMDP):
+        t = model.transitions
+        t_cdf = np.cumsum(t, axis=2)
+        successors = lambda action, state, u: _sample_rows(t_cdf[action, state], u)  # noqa: E731
+        predict = lambda beliefs, a: np.asarray(beliefs @ t[a], dtype=np.float64)  # noqa: E731
+    else:
+        successors = _sparse_sampler(model)
+        predict = model.predict
     z_cdf = np.cumsum(z, axis=2)
     start_cdf = np.broadcast_to(np.cumsum(model.b0), (runs, model.n_states))
     state = _sample_rows(start_cdf, rng.random(runs))
@@ -177,11 +209,11 @@ def evaluate_policy(
     for _ in range(h):
         action = np.asarray(policy.action(belief), dtype=np.int64)
         total += disc * r[state, action]
-        nxt = _sample_rows(t_cdf[action, state], rng.random(runs))
+        nxt = successors(action, state, rng.random(runs))
         obs = _sample_rows(z_cdf[action, nxt], rng.random(runs))
         for a in np.unique(action):
             idx = np.flatnonzero(action == a)
-            pred = belief[idx] @ t[a]
+            pred = predict(belief[idx], int(a))
             post = pred * z[a][:, obs[idx]].T
             norm = post.sum(axis=1, keepdims=True)
             belief[idx] = post / np.where(norm > 0, norm, 1.0)

@@ -21,6 +21,7 @@ import numpy as np
 from apomdp.errors import ValidationError
 from apomdp.policies.alpha_vectors import AlphaVectorPolicy
 from apomdp.problem.model import TabularPOMDP
+from apomdp.problem.sparse_model import SparsePOMDP
 from apomdp.solvers.sarsop.backup import backup_node, refresh_node, root_bounds
 from apomdp.solvers.sarsop.bounds import blind_policy_vectors, initial_upper_bound
 from apomdp.solvers.sarsop.prune import prune_vectors
@@ -79,7 +80,7 @@ class PBVISolver:
 
     def solve(
         self,
-        model: TabularPOMDP,
+        model: TabularPOMDP | SparsePOMDP,
         progress: Callable[[BoundsRecord], None] | None = None,
     ) -> SARSOPResult:
         """Solve ``model``; the result has the same type as SARSOP's."""

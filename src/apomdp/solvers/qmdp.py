@@ -15,6 +15,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from apomdp.policies.alpha_vectors import AlphaVectorPolicy
 from apomdp.problem.model import TabularPOMDP
+from apomdp.problem.sparse_model import SparsePOMDP
 from apomdp.problem.transitions import TransitionOperator
 from apomdp.solvers.mdp import MDPSolution, MDPSolver, PolicyIteration, default_mdp_solver
 from apomdp.solvers.stopping import StopReason, check_time_limit
@@ -137,6 +138,9 @@ class QMDPSolver:
             stopped = "timeout"
         return QMDPResult(AlphaVectorPolicy.from_q(sol.q), sol, time.perf_counter() - t0, stopped)
 
-    def solve(self, model: TabularPOMDP, previous: QMDPResult | None = None) -> QMDPResult:
-        """Solve a :class:`~apomdp.problem.model.TabularPOMDP` (its observations are ignored)."""
+    def solve(
+        self, model: TabularPOMDP | SparsePOMDP, previous: QMDPResult | None = None
+    ) -> QMDPResult:
+        """Solve a :class:`~apomdp.problem.model.TabularPOMDP` or a
+        :class:`~apomdp.problem.sparse_model.SparsePOMDP` (its observations are ignored)."""
         return self.plan(model.operator, model.rewards, model.discount, previous)

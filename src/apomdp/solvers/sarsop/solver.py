@@ -38,6 +38,7 @@ from numpy.typing import ArrayLike
 from apomdp.errors import ValidationError
 from apomdp.policies.alpha_vectors import AlphaVectorPolicy
 from apomdp.problem.model import TabularPOMDP, identity_observations
+from apomdp.problem.sparse_model import SparsePOMDP
 from apomdp.problem.transitions import TransitionOperator
 from apomdp.solvers.mdp import MDPSolver, PolicyIteration, ValueIteration
 from apomdp.solvers.sarsop._compiling import COMPILE_NOTICE, announce_compiles
@@ -148,7 +149,15 @@ def _next_batch(batch: int, elapsed: float) -> int:
     return batch
 
 
-def _fully_observable(model: TabularPOMDP) -> bool:
+def _dense_if_small(model: TabularPOMDP | SparsePOMDP) -> TabularPOMDP | SparsePOMDP:
+    """A sparse model of at most :data:`GRAPH_MAX_STATES` states as a dense one (for the
+    policy graph and the warm start, which work on dense transitions); else ``model``."""
+    if isinstance(model, SparsePOMDP) and model.n_states <= GRAPH_MAX_STATES:
+        return model.to_dense()
+    return model
+
+
+def _fully_observable(model: TabularPOMDP | SparsePOMDP) -> bool:
     """True if every ``Z[a]`` is the identity (the observation is the next state)."""
     z = model.Z
     return z.shape[1] == z.shape[2] and bool(np.all(z == np.eye(z.shape[1])[None, :, :]))
@@ -277,7 +286,7 @@ class SARSOPSolver:
 
     def solve(
         self,
-        model: TabularPOMDP,
+        model: TabularPOMDP | SparsePOMDP,
         previous: SARSOPResult | None = None,
         progress: Callable[[BoundsRecord], None] | None = None,
     ) -> SARSOPResult:
@@ -286,7 +295,9 @@ class SARSOPSolver:
         Parameters
         ----------
         model
-            The POMDP (``discount < 1``).
+            The POMDP (``discount < 1``), with dense or sparse transitions (the belief tree
+            works on their CSR rows either way; a sparse model's warm start re-values the
+            previous plan only up to :data:`GRAPH_MAX_STATES` states).
         previous
             A previous result on a nearby model (same sizes; ignored without ``warm_start``).
             Its fast informed bound is made valid for the new model (shifted by its Bellman
@@ -313,6 +324,7 @@ class SARSOPSolver:
         t0 = time.perf_counter()
         deadline, fib_deadline = self._deadlines(t0)
         ws = Workspace(model, gain_share=GAIN_SHARE)
+        model = _dense_if_small(model)
         previous = previous if self.warm_start else None
         fib = self._initialise_bounds(ws, model, previous, fib_deadline)
         history: list[BoundsRecord] = []
@@ -376,7 +388,7 @@ class SARSOPSolver:
     def _initialise_bounds(
         self,
         ws: Workspace,
-        model: TabularPOMDP,
+        model: TabularPOMDP | SparsePOMDP,
         previous: SARSOPResult | None,
         fib_deadline: float | None,
     ) -> FloatArray:
@@ -409,13 +421,14 @@ class SARSOPSolver:
         return fib
 
     def _warm_vectors(
-        self, ws: Workspace, model: TabularPOMDP, previous: SARSOPResult | None
+        self, ws: Workspace, model: TabularPOMDP | SparsePOMDP, previous: SARSOPResult | None
     ) -> FloatArray:
         """Add the previous plan's certified values under ``model`` as lower-bound vectors
         (:mod:`~apomdp.solvers.sarsop.warm`); returns their witness beliefs (none without a
         usable ``previous``)."""
         if (
             previous is None
+            or not isinstance(model, TabularPOMDP)
             or previous.policy.n_states != ws.n_s
             or previous.beliefs.shape[0] == 0
             or int(previous.policy.actions.max()) >= ws.n_a
@@ -432,10 +445,12 @@ class SARSOPSolver:
             ws.add_vector(alpha, int(a))
         return witnesses
 
-    def _value_policy_graph(self, ws: Workspace, model: TabularPOMDP) -> bool:
+    def _value_policy_graph(self, ws: Workspace, model: TabularPOMDP | SparsePOMDP) -> bool:
         """Add the certified value of the plan the lower bound executes from the root
         (:func:`~apomdp.solvers.sarsop.controller.policy_graph_vectors`) if it raises the
         root's lower bound; returns whether it did."""
+        if not isinstance(model, TabularPOMDP):
+            return False
         k = int(ws.cnt[N_VECTORS])
         root = ws.nodes.B[0]
         vectors, actions = policy_graph_vectors(model, ws.lower.G[:k], ws.lower.G_act[:k], root)

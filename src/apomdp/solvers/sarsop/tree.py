@@ -28,6 +28,7 @@ from numba import types
 from numba.typed import Dict
 
 from apomdp.problem.model import TabularPOMDP
+from apomdp.problem.sparse_model import SparsePOMDP
 from apomdp.solvers.sarsop.state import (
     BELIEF_FLOOR,
     LINK_ACTION,
@@ -42,7 +43,6 @@ from apomdp.solvers.sarsop.state import (
     BoolArray,
     Caches,
     FloatArray,
-    IntArray,
     Lower,
     Model,
     Nodes,
@@ -189,16 +189,6 @@ def corner_node(s, nodes, table, caches, cnt):  # pragma: no cover
 
 
 # ---------------------------------------------------------------------- workspace
-def _csr(t: FloatArray) -> tuple[IntArray, IntArray, FloatArray]:
-    """CSR rows ``(a, s)`` of ``T[a, s, s']``."""
-    n_a, n_s, _ = t.shape
-    flat = t.reshape(n_a * n_s, n_s)
-    rows, cols = np.nonzero(flat)
-    ptr = np.zeros(n_a * n_s + 1, dtype=np.int64)
-    np.add.at(ptr, rows + 1, 1)
-    return np.cumsum(ptr), cols.astype(np.int64), flat[rows, cols].astype(np.float64)
-
-
 def _grow(arr: Any, size: int, fill: float = 0) -> Any:
     """``arr`` with its first axis enlarged to ``size``, the new rows set to ``fill``."""
     new = np.full((size, *arr.shape[1:]), fill, dtype=arr.dtype)
@@ -246,11 +236,13 @@ class Workspace:
         (``inf`` before the first trial; see :func:`~apomdp.solvers.sarsop.sample.stalled`).
     """
 
-    def __init__(self, model: TabularPOMDP, capacity: int = 256, gain_share: float = 0.0) -> None:
+    def __init__(
+        self, model: TabularPOMDP | SparsePOMDP, capacity: int = 256, gain_share: float = 0.0
+    ) -> None:
         self.n_s, self.n_a, self.n_o = model.n_states, model.n_actions, model.n_observations
         self.gamma = float(model.discount)
         s, a, o = self.n_s, self.n_a, self.n_o
-        t_ptr, t_idx, t_val = _csr(np.asarray(model.transitions))
+        t_ptr, t_idx, t_val = model.csr()
         self.model = Model(
             r=np.ascontiguousarray(model.rewards),
             z=np.ascontiguousarray(model.Z),
