@@ -8,8 +8,11 @@ from apomdp.errors import ValidationError
 from apomdp.formats import parse_pomdp, read_pomdp
 from apomdp.formats.standard_problems import (
     ROCKSAMPLE_ROCKS,
+    TAG_CELLS,
     rocksample,
+    tag,
     write_rocksample,
+    write_tag,
 )
 from apomdp.problem.model import TabularPOMDP
 from tests.paths import BENCHMARKS
@@ -211,5 +214,118 @@ def test_write_refuses_a_folder(tmp_path: Path):
         write_rocksample(tmp_path, 2, 0)
     assert err.value.field == "path"
     with pytest.raises(ValidationError) as err:
-        write_rocksample(tmp_path / "missing" / "rs.pomdp", 2, 0)
+        write_tag(tmp_path / "missing" / "tag.pomdp")
     assert err.value.field == "path"
+
+
+# --------------------------------------------------------------------------------------------
+# Tag
+# --------------------------------------------------------------------------------------------
+
+
+def cell(x: int, y: int) -> int:
+    return TAG_CELLS.index((x, y))
+
+
+@pytest.fixture(scope="module")
+def tag_model() -> TabularPOMDP:
+    f = parse_pomdp(tag())
+    assert f.warnings == ()
+    return f.model
+
+
+def test_tag_map_has_29_cells():
+    assert len(TAG_CELLS) == len(set(TAG_CELLS)) == 29
+    assert cell(0, 0) == 0 and cell(9, 0) == 9 and cell(0, 1) == 10 and cell(9, 1) == 19
+    assert cell(5, 2) == 20 and cell(7, 2) == 22 and cell(5, 4) == 26 and cell(7, 4) == 28
+
+
+def test_tag_sizes_names_and_start(tag_model: TabularPOMDP):
+    m = tag_model
+    assert (m.n_states, m.n_actions, m.n_observations) == (870, 5, 30)
+    assert m.discount == 0.95
+    assert m.action_names == ("north", "south", "east", "west", "tag")
+    assert m.observation_names == (*(f"o{c:02d}" for c in range(29)), "seen")
+    assert m.state_names is not None
+    assert m.state_names[:3] == ("r00o00", "r00o01", "r00o02")
+    assert m.state_names[29] == "r00tagged" and m.state_names[-1] == "r28tagged"
+    tagged = np.array(["tagged" in s for s in m.state_names])
+    assert np.all(m.b0[tagged] == 0) and np.allclose(m.b0[~tagged], 1 / 841)
+    assert np.allclose(m.transitions.sum(axis=2), 1) and np.allclose(m.Z.sum(axis=2), 1)
+
+
+def tag_row(m: TabularPOMDP, action: str, robot: int, opponent: int) -> dict[str, float]:
+    assert m.state_names is not None and m.action_names is not None
+    s = m.state_names.index(f"r{robot:02d}o{opponent:02d}")
+    row = m.transitions[m.action_names.index(action), s]
+    return {m.state_names[j]: round(float(row[j]), 12) for j in np.flatnonzero(row)}
+
+
+def test_tag_transitions_by_hand(tag_model: TabularPOMDP):
+    m = tag_model
+    # robot (0,0) goes north to (0,1); the opponent at (5,1) is east and north of the robot:
+    # east to (6,1) 0.4, north to (5,2) 0.4, stays 0.2
+    assert tag_row(m, "north", 0, cell(5, 1)) == {
+        f"r{cell(0, 1):02d}o{cell(5, 1):02d}": 0.2,
+        f"r{cell(0, 1):02d}o{cell(6, 1):02d}": 0.4,
+        f"r{cell(0, 1):02d}o{cell(5, 2):02d}": 0.4,
+    }
+    # robot (0,1) bumps the west wall; the opponent in the corner (9,0) cannot move away
+    assert tag_row(m, "west", cell(0, 1), cell(9, 0)) == {"r10o09": 1.0}
+    # a failed tag: robot stays at (6,0); the opponent at (6,3) is level along x (east and
+    # west 0.2 each) and north of it (north 0.4), stays 0.2
+    assert tag_row(m, "tag", cell(6, 0), cell(6, 3)) == {
+        "r06o23": 0.2,
+        "r06o24": 0.2,
+        "r06o25": 0.2,
+        "r06o27": 0.4,
+    }
+    # co-located at (2,1), the robot moves east to (3,1); the opponent, level on both axes,
+    # goes east 0.2, west 0.2, south 0.2, and north is a wall (stays 0.2 + 0.2)
+    assert tag_row(m, "east", 12, 12) == {
+        "r13o02": 0.2,
+        "r13o11": 0.2,
+        "r13o12": 0.4,
+        "r13o13": 0.2,
+    }
+    # a tag in the opponent's cell ends the chase
+    assert tag_row(m, "tag", 12, 12) == {"r12tagged": 1.0}
+
+
+def test_tag_rewards_and_observations(tag_model: TabularPOMDP):
+    m = tag_model
+    assert m.state_names is not None
+    s = {name: i for i, name in enumerate(m.state_names)}
+    R = m.rewards
+    assert R[s["r12o12"], 4] == 10 and R[s["r12o13"], 4] == -10
+    assert np.all(R[s["r12o13"], :4] == -1) and np.all(R[s["r12o12"], :4] == -1)
+    assert int((R == 10).sum()) == 29 and int((R == -10).sum()) == 29 * 28
+    tagged = [i for name, i in s.items() if name.endswith("tagged")]
+    assert np.all(R[tagged] == 0)
+    assert all(np.all(m.transitions[:, i, i] == 1) for i in tagged)
+    # the robot sees its own cell, or "seen" when the opponent shares it
+    assert np.all(m.Z[:, s["r07o07"], 29] == 1)
+    assert np.all(m.Z[:, s["r07o03"], 7] == 1)
+    assert np.all(m.Z[:, s["r07tagged"], 7] == 1)
+
+
+def test_tag_opponent_that_never_moves_away(tmp_path: Path):
+    path = write_tag(tmp_path / "tag.pomdp", discount=0.9, away_probability=0.0)
+    assert path.read_text(encoding="utf-8") == tag(discount=0.9, away_probability=0.0)
+    m = parse_pomdp(path.read_text(encoding="utf-8")).model
+    assert m.discount == 0.9
+    assert tag_row(m, "north", 0, cell(5, 1)) == {"r10o15": 1.0}
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "field"),
+    [
+        ({"discount": -0.1}, "discount"),
+        ({"away_probability": 1.2}, "away_probability"),
+        ({"away_probability": "0.8"}, "away_probability"),
+    ],
+)
+def test_tag_refuses_bad_arguments(kwargs, field):
+    with pytest.raises(ValidationError) as err:
+        tag(**kwargs)
+    assert err.value.field == field

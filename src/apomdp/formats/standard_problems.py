@@ -1,7 +1,7 @@
-"""Standard benchmark POMDPs written as ``.pomdp`` text: RockSample.
+"""Standard benchmark POMDPs written as ``.pomdp`` text: RockSample and Tag.
 
-Each problem has a function that returns the whole text (:func:`rocksample`) and one that
-streams it to a file (:func:`write_rocksample`). Both build the text
+Each problem has a function that returns the whole text (:func:`rocksample`, :func:`tag`) and
+one that streams it to a file (:func:`write_rocksample`, :func:`write_tag`). Both build the text
 from the same generator of chunks (at most one state's entries at a time), so the streaming
 writers never hold the file, nor any ``S x S`` structure, in memory: RockSample(11,11), with
 247,809 states, is written in constant memory.
@@ -14,6 +14,10 @@ RockSample
     Smith & Simmons, "Heuristic Search Value Iteration for POMDPs", UAI 2004: a rover on an
     ``n x n`` grid with ``k`` rocks of unknown value; see :func:`rocksample` for the exact
     rules, names and order.
+Tag
+    Pineau, Gordon & Thrun, "Point-based value iteration: an anytime algorithm for POMDPs",
+    IJCAI 2003: a robot chasing an opponent that moves away from it on a 29-cell map; see
+    :func:`tag` and :data:`TAG_CELLS`.
 """
 
 from __future__ import annotations
@@ -33,8 +37,11 @@ from apomdp.formats.files import check_output_file
 
 __all__ = [
     "ROCKSAMPLE_ROCKS",
+    "TAG_CELLS",
     "rocksample",
+    "tag",
     "write_rocksample",
+    "write_tag",
 ]
 
 Cell = tuple[int, int]
@@ -53,6 +60,22 @@ ROCKSAMPLE_ROCKS: dict[tuple[int, int], tuple[Cell, ...]] = {
         (0, 3), (0, 7), (1, 8), (2, 4), (3, 3), (3, 8), (4, 3), (5, 8), (6, 1), (9, 3), (9, 9),
     ),
 }  # fmt: skip
+
+#: The 29 cells ``(x, y)`` of the Tag map, in the order of their indices: two rows of ten
+#: (``y = 0``: cells 0-9, ``y = 1``: cells 10-19) and above columns ``x = 5..7`` three rows of
+#: three (``y = 2``: 20-22, ``y = 3``: 23-25, ``y = 4``: 26-28)::
+#:
+#:     y=4                  26 27 28
+#:     y=3                  23 24 25
+#:     y=2                  20 21 22
+#:     y=1   10 11 12 13 14 15 16 17 18 19
+#:     y=0    0  1  2  3  4  5  6  7  8  9
+#:       x:   0  1  2  3  4  5  6  7  8  9
+TAG_CELLS: tuple[Cell, ...] = (
+    *((x, 0) for x in range(10)),
+    *((x, 1) for x in range(10)),
+    *((x, y) for y in (2, 3, 4) for x in (5, 6, 7)),
+)
 
 # The four moves as (dx, dy): north is +y, east +x.
 _NORTH, _EAST, _SOUTH, _WEST = (0, 1), (1, 0), (0, -1), (-1, 0)
@@ -404,3 +427,184 @@ def write_rocksample(
     """
     rs = _rocksample_instance(n, k, rocks, start, sensor_half_distance, discount, seed)
     return _write_chunks(path, _rocksample_chunks(rs))
+
+
+# --------------------------------------------------------------------------------------------
+# Tag
+# --------------------------------------------------------------------------------------------
+
+_TAG_ACTIONS = ("north", "south", "east", "west", "tag")
+_TAG_MOVES = (_NORTH, _SOUTH, _EAST, _WEST)
+_TAGGED = len(TAG_CELLS)  # the opponent "index" of the tagged states
+
+
+def _tag_state(robot: int, opponent: int) -> str:
+    return f"r{robot:02d}tagged" if opponent == _TAGGED else f"r{robot:02d}o{opponent:02d}"
+
+
+def _tag_step(cell: int, move: Cell, index: dict[Cell, int]) -> int:
+    """The cell reached by ``move`` from ``cell`` (the same cell if it would leave the map)."""
+    x, y = TAG_CELLS[cell]
+    return index.get((x + move[0], y + move[1]), cell)
+
+
+def _opponent_moves(
+    robot: int, opponent: int, away: float, index: dict[Cell, int]
+) -> dict[int, float]:
+    """The opponent's next cell: its distribution given the robot's cell (before the step)."""
+    rx, ry = TAG_CELLS[robot]
+    ox, oy = TAG_CELLS[opponent]
+    half = away / 2.0
+    # Half of ``away`` for the move away along x, half for y; along an axis where the two are
+    # level, both directions are away (a quarter each).
+    options: list[tuple[Cell, float]] = []
+    for d, plus, minus in ((ox - rx, _EAST, _WEST), (oy - ry, _NORTH, _SOUTH)):
+        if d > 0:
+            options.append((plus, half))
+        elif d < 0:
+            options.append((minus, half))
+        else:
+            options += [(plus, half / 2.0), (minus, half / 2.0)]
+    out = {opponent: 1.0 - away}
+    for move, p in options:
+        c = _tag_step(opponent, move, index)
+        out[c] = out.get(c, 0.0) + p
+    return {c: p for c, p in out.items() if p > 0.0}
+
+
+def _number(p: float) -> str:
+    return f"{p:.12g}"
+
+
+def _tag_chunks(discount: float, away: float) -> Iterator[str]:
+    index = {c: i for i, c in enumerate(TAG_CELLS)}
+    n_cells = len(TAG_CELLS)
+    states = [_tag_state(r, o) for r in range(n_cells) for o in range(n_cells + 1)]
+    obs = [*(f"o{c:02d}" for c in range(n_cells)), "seen"]
+    a_w = max(len(a) for a in _TAG_ACTIONS)
+    s_w = max(len(s) for s in states)
+    yield (
+        "# Tag (Pineau, Gordon & Thrun 2003), written by apomdp.formats.standard_problems.\n"
+        "# map: cells 0-9 at y=0 (x=0..9), 10-19 at y=1, 20-22 / 23-25 / 26-28 at y=2 / 3 / 4\n"
+        "#      (x=5..7); north is +y, east +x.\n"
+        "# states: r<robot cell>o<opponent cell>, and r<robot cell>tagged once tagged.\n"
+        "# observations: o<robot cell> (opponent not in the robot's cell), seen (it is).\n"
+        f"# the opponent moves away from the robot with probability {away:g}, else stays.\n"
+        "\n"
+        f"discount: {discount!r}\n"
+        "values: reward\n"
+        f"states: {' '.join(states)}\n"
+        f"actions: {' '.join(_TAG_ACTIONS)}\n"
+        f"observations: {' '.join(obs)}\n"
+        f"start exclude: {' '.join(_tag_state(r, _TAGGED) for r in range(n_cells))}\n\n"
+    )
+    for r in range(n_cells):
+        for o in range(n_cells + 1):
+            s = _tag_state(r, o).ljust(s_w)
+            out = []
+            for a, name in enumerate(_TAG_ACTIONS):
+                label = name.ljust(a_w)
+                if o == _TAGGED:  # absorbing, nothing more to gain or lose
+                    reward, nxt = 0.0, {(r, _TAGGED): 1.0}
+                elif a == 4 and o == r:
+                    reward, nxt = 10.0, {(r, _TAGGED): 1.0}
+                else:
+                    r2 = r if a == 4 else _tag_step(r, _TAG_MOVES[a], index)
+                    reward = -10.0 if a == 4 else -1.0
+                    nxt = {(r2, o2): p for o2, p in _opponent_moves(r, o, away, index).items()}
+                out.append(f"R: {label} : {s} : * : * {_number(reward)}\n")
+                out.extend(
+                    f"T: {label} : {s} : {_tag_state(*s2).ljust(s_w)} {_number(p)}\n"
+                    for s2, p in sorted(nxt.items())
+                )
+            seen = obs[-1] if o == r else obs[r]
+            out.append(f"O: * : {s} : {seen} 1\n\n")
+            yield "".join(out)
+
+
+def _tag_arguments(discount: float, away_probability: float) -> tuple[float, float]:
+    return (
+        _real(discount, "discount", 0.0, 1.0, open_low=False),
+        _real(away_probability, "away_probability", 0.0, 1.0, open_low=False),
+    )
+
+
+def tag(*, discount: float = 0.95, away_probability: float = 0.8) -> str:
+    """Tag (Pineau, Gordon & Thrun 2003) as ``.pomdp`` text: 870 states, 5 actions, 30
+    observations.
+
+    A robot and an opponent move on the 29 cells of :data:`TAG_CELLS`; the robot knows its own
+    cell but sees the opponent only when they share a cell, and must tag it.
+
+    States
+        ``r<R>o<O>`` (robot in cell ``R``, opponent in cell ``O``, two digits each) and
+        ``r<R>tagged`` (the opponent tagged, robot in ``R``), in the order robot cell, then
+        opponent cell ``0..28`` then ``tagged``: ``29 * 30 = 870`` states.
+    Actions
+        ``north south east west tag`` (north is ``y + 1``, east ``x + 1``).
+    Observations
+        ``o00 .. o28``: the robot's cell, the opponent not in it; ``seen``: the opponent is in
+        the robot's cell. In a tagged state the observation is the robot's cell. Observations
+        depend on the state reached only (the same for every action).
+    Transitions and rewards (immediate, ``R[s, a]``)
+        A move: -1; the robot moves to the neighbouring cell, or stays if there is none (a
+        wall). ``tag`` in the opponent's cell: +10, to ``r<R>tagged``; elsewhere: -10, the
+        robot stays. Unless tagged, the opponent moves at the same time, away from the
+        robot's cell at the start of the step: with probability ``away_probability / 2`` one
+        step along ``x`` away from the robot and ``away_probability / 2`` one step along
+        ``y`` away from it (when level with the robot along an axis, each direction of that
+        axis has ``away_probability / 4``), staying put with ``1 - away_probability``; a
+        step into a wall leaves it where it is. The tagged states are absorbing, every
+        action 0 there.
+    Start
+        Uniform over the 841 untagged states (``start exclude:`` the tagged ones).
+
+    The published problem gives the map, the sizes, the rewards and "moves away with
+    probability 0.8"; the axis split of that probability, the simultaneous moves and the
+    observation of the tagged states are the rules of the usual implementations, written
+    here from that description.
+
+    Parameters
+    ----------
+    discount
+        ``gamma`` in ``[0, 1]``.
+    away_probability
+        The opponent's probability of moving away, in ``[0, 1]`` (0.8 in the paper).
+
+    Returns
+    -------
+    str
+        The ``.pomdp`` text (about 1 MB).
+
+    Raises
+    ------
+    ValidationError
+        If ``discount`` or ``away_probability`` is outside ``[0, 1]`` (naming it).
+    """
+    return "".join(_tag_chunks(*_tag_arguments(discount, away_probability)))
+
+
+def write_tag(
+    path: str | os.PathLike[str], *, discount: float = 0.95, away_probability: float = 0.8
+) -> Path:
+    """Write Tag to ``path``, one state's entries at a time (see :func:`tag`).
+
+    Parameters
+    ----------
+    path
+        The destination file (replaced if it exists; written in place, removed if the write
+        fails).
+    discount, away_probability
+        As for :func:`tag`.
+
+    Returns
+    -------
+    Path
+        ``path``.
+
+    Raises
+    ------
+    ValidationError
+        For an argument :func:`tag` refuses, or if the file cannot be written (field ``path``).
+    """
+    return _write_chunks(path, _tag_chunks(*_tag_arguments(discount, away_probability)))
