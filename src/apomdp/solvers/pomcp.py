@@ -31,6 +31,7 @@ a batch boundary that depends on the machine's speed, so it is not reproducible.
 
 from __future__ import annotations
 
+import logging
 import time
 from dataclasses import dataclass
 from typing import Literal
@@ -46,6 +47,8 @@ from apomdp.solvers.pomcp_tree import CompiledSearch, PythonSearch, SearchTree
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
+
+logger = logging.getLogger(__name__)
 
 #: How :meth:`POMCP.update` rebuilt the belief.
 UpdateKind = Literal["search", "rejection", "exact"]
@@ -437,6 +440,10 @@ class POMCP:
             more, tries = self.search.reinvigorate(
                 self._particles, a, o, self.min_particles - new.size, self.max_tries, self.rng
             )
+            logger.debug(
+                "POMCP: %d states after (a=%d, o=%d), %d added by rejection in %d draws",
+                new.size, a, o, more.size, tries,
+            )  # fmt: skip
             new = np.concatenate((new, more))
             counts = BeliefUpdateCounts(
                 counts.from_search, counts.rejection + 1, counts.exact,
@@ -444,6 +451,7 @@ class POMCP:
             )  # fmt: skip
         if new.size == 0:
             new = self._exact(a, o)
+            logger.debug("POMCP: rejection found none; belief from the exact update")
             kind = "exact"
             counts = BeliefUpdateCounts(counts.from_search, counts.rejection, counts.exact + 1,
                                         counts.particles_added, counts.tries)  # fmt: skip
