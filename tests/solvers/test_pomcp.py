@@ -412,3 +412,24 @@ def test_bad_input_names_the_field_and_the_range():
         p.reset([0.5, 0.5])
     with pytest.raises(ValidationError, match=r"^c: must be given for a model without a reward"):
         POMCP(PythonTiger())
+
+
+def test_a_sparse_model_is_searched_as_its_dense_twin():
+    """A SparsePOMDP (read sparse) becomes the same generative model, rows in the same order:
+    the same decisions, visits and values for the same seed."""
+    path = BENCHMARKS / "RockSample_4_4.pomdp"
+    if not path.exists():
+        pytest.skip("benchmark folder missing")
+    dense, sparse = read_pomdp(path).model, read_pomdp(path, sparse=True).model
+    a, b = TabularGenerative.from_model(dense), TabularGenerative.from_model(sparse)
+    for name in ("t_indptr", "t_states", "t_probs", "t_cumulative", "z_indptr", "z_obs",
+                 "z_probs", "z_cumulative", "rewards", "initial_belief"):  # fmt: skip
+        assert getattr(a, name).tobytes() == getattr(b, name).tobytes(), name
+    runs = []
+    for model in (dense, sparse):
+        planner = POMCP(model, simulations=500, seed=11, c=20)
+        d = planner.plan()
+        planner.update(d.action, 0)
+        again = planner.plan().visits.tolist()
+        runs.append((d.action, d.visits.tolist(), d.values.tolist(), again))
+    assert runs[0] == runs[1]

@@ -4,9 +4,10 @@ State spaces of named variables with level labels and the flat state order
 (:mod:`~apomdp.problem.spaces`), the value language and value functions ``V(s)``
 (:mod:`~apomdp.problem.expressions`, :mod:`~apomdp.problem.values`), transition models as
 operators ``T[a, s, s']`` (:mod:`~apomdp.problem.transitions`), tabular POMDPs
-(:mod:`~apomdp.problem.model`; with sparse transitions :mod:`~apomdp.problem.sparse_model`)
-and observation models ``Z[a, s', o]``
-(:mod:`~apomdp.problem.observation`). Pure numpy; nothing here learns or plans.
+(:mod:`~apomdp.problem.model`; with sparse transitions :mod:`~apomdp.problem.sparse_model`),
+generative models for online planning (:mod:`~apomdp.problem.generative`) and observation
+models ``Z[a, s', o]`` (:mod:`~apomdp.problem.observation`). Pure numpy; nothing here learns or
+plans.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:  # the names, for type checkers; at run time they load on first use
     from apomdp.problem.expressions import Expression, evaluate_expression, parse_expression, quoted
+    from apomdp.problem.generative import GenerativeModel, TabularGenerative
     from apomdp.problem.model import TabularPOMDP, identity_observations
     from apomdp.problem.observation import FactoredObservationModel, accuracy_matrix
     from apomdp.problem.spaces import ActionSpace, StateSpace
@@ -42,9 +44,11 @@ _NAMES = {
     "DenseTransitions": "apomdp.problem.transitions",
     "Expression": "apomdp.problem.expressions",
     "FactoredObservationModel": "apomdp.problem.observation",
+    "GenerativeModel": "apomdp.problem.generative",
     "SparsePOMDP": "apomdp.problem.sparse_model",
     "SparseTransitions": "apomdp.problem.transitions",
     "StateSpace": "apomdp.problem.spaces",
+    "TabularGenerative": "apomdp.problem.generative",
     "TabularPOMDP": "apomdp.problem.model",
     "TransitionOperator": "apomdp.problem.transitions",
     "ValueFunction": "apomdp.problem.values",
@@ -67,9 +71,11 @@ __all__ = [
     "DenseTransitions",
     "Expression",
     "FactoredObservationModel",
+    "GenerativeModel",
     "SparsePOMDP",
     "SparseTransitions",
     "StateSpace",
+    "TabularGenerative",
     "TabularPOMDP",
     "TransitionOperator",
     "ValueFunction",

@@ -29,6 +29,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from apomdp.errors import ValidationError
 from apomdp.problem.model import TabularPOMDP
+from apomdp.problem.sparse_model import SparsePOMDP
 from apomdp.problem.transitions import ROW_SUM_TOLERANCE, check_stochastic
 
 FloatArray = NDArray[np.float64]
@@ -297,15 +298,22 @@ class TabularGenerative:
                           action_names, observation_names)  # fmt: skip
 
     @classmethod
-    def from_model(cls, model: TabularPOMDP) -> TabularGenerative:
-        """The sparse form of a (dense) :class:`~apomdp.problem.model.TabularPOMDP`."""
+    def from_model(cls, model: TabularPOMDP | SparsePOMDP) -> TabularGenerative:
+        """The generative form of a :class:`~apomdp.problem.model.TabularPOMDP` or of a
+        :class:`~apomdp.problem.sparse_model.SparsePOMDP` (its CSR rows as they are: no
+        ``S x S`` array)."""
         n_a, n_s, n_o = model.n_actions, model.n_states, model.n_observations
-        a, s, s2 = np.nonzero(model.transitions)
+        if isinstance(model, TabularPOMDP):
+            a, s, s2 = np.nonzero(model.transitions)
+            t = (a * n_s + s, s2, model.transitions[a, s, s2])
+        else:
+            rows = np.repeat(np.arange(n_a * n_s), np.diff(model.t_ptr))
+            t = (rows, model.t_idx, model.t_val)
         za, zs, zo = np.nonzero(model.Z)
         return cls._build(
             n_s,
             n_o,
-            (a * n_s + s, s2, model.transitions[a, s, s2]),
+            t,
             (za * n_s + zs, zo, model.Z[za, zs, zo]),
             np.array(model.rewards, dtype=np.float64).reshape(n_s, n_a),
             model.discount,

@@ -43,6 +43,7 @@ from apomdp.errors import ValidationError
 from apomdp.policies.alpha_vectors import AlphaVectorPolicy
 from apomdp.problem.generative import GenerativeModel, TabularGenerative
 from apomdp.problem.model import TabularPOMDP
+from apomdp.problem.sparse_model import SparsePOMDP
 from apomdp.solvers.pomcp_tree import CompiledSearch, PythonSearch, SearchTree
 
 FloatArray = NDArray[np.float64]
@@ -163,7 +164,8 @@ class POMCP:
     Parameters
     ----------
     model
-        A :class:`~apomdp.problem.model.TabularPOMDP` (made sparse), a
+        A :class:`~apomdp.problem.model.TabularPOMDP` (made sparse) or
+        :class:`~apomdp.problem.sparse_model.SparsePOMDP`, a
         :class:`~apomdp.problem.generative.TabularGenerative` (both searched by the compiled
         kernels), or any :class:`~apomdp.problem.generative.GenerativeModel` (the pure-Python
         slow path).
@@ -225,7 +227,7 @@ class POMCP:
 
     def __init__(
         self,
-        model: TabularPOMDP | TabularGenerative | GenerativeModel,
+        model: TabularPOMDP | SparsePOMDP | TabularGenerative | GenerativeModel,
         *,
         c: float | None = None,
         simulations: int | None = None,
@@ -241,7 +243,7 @@ class POMCP:
         initial_nodes: int = 4096,
         reuse_tree: bool = True,
     ) -> None:
-        if isinstance(model, TabularPOMDP):
+        if isinstance(model, TabularPOMDP | SparsePOMDP):
             model = TabularGenerative.from_model(model)
         self.model = model
         self.tabular = model if isinstance(model, TabularGenerative) else None
