@@ -40,7 +40,7 @@ import numpy as np  # noqa: E402
 from apomdp.formats.pomdp_file import read_pomdp  # noqa: E402
 from apomdp.policies.alpha_vectors import AlphaVectorPolicy  # noqa: E402
 from apomdp.problem.generative import TabularGenerative  # noqa: E402
-from apomdp.problem.model import TabularPOMDP  # noqa: E402
+from apomdp.simulation.online_rollout import evaluate_online  # noqa: E402
 from apomdp.solvers.pomcp import POMCP  # noqa: E402
 from apomdp.solvers.qmdp import QMDPSolver  # noqa: E402
 from problems import BENCH, references  # noqa: E402
@@ -70,42 +70,16 @@ def sims_per_second(
     return best
 
 
-def absorbing(m: TabularPOMDP) -> np.ndarray:
-    """States that every action keeps, with reward 0: an episode is over there."""
-    t = m.transitions
-    stay = np.all(np.diagonal(t, axis1=1, axis2=2) == 1.0, axis=0)
-    return np.asarray(stay & np.all(m.rewards == 0.0, axis=1))
-
-
 def episodes(
-    model: TabularGenerative, m: TabularPOMDP, rollout: Any, c: float | None, sims: int, n: int,
-    seed: int,
-) -> tuple[float, float, float, dict[str, int]]:  # fmt: skip
-    """Mean discounted return, its 95 % half-width, seconds per decision, belief counters."""
+    model: TabularGenerative, rollout: Any, c: float | None, sims: int, n: int, seed: int
+) -> tuple[float, float, float, dict[str, int]]:
+    """Mean discounted return, its 95 % half-width, seconds per decision, belief counters
+    (:func:`apomdp.simulation.online_rollout.evaluate_online`)."""
     p = POMCP(model, c=c, simulations=sims, rollout=rollout, seed=seed, batch=1024)
-    env = np.random.default_rng(seed + 1)
-    done = absorbing(m)
-    returns = np.empty(n)
-    decisions, t0 = 0, time.perf_counter()
-    for e in range(n):
-        p.reset()
-        s = model.sample_initial(env)
-        total, weight = 0.0, 1.0
-        for _ in range(p.horizon):
-            a = p.plan().action
-            s, o, r = model.step(s, a, env)
-            total += weight * r
-            weight *= model.discount
-            decisions += 1
-            if done[s]:
-                break
-            p.update(a, o)
-        returns[e] = total
-    seconds = (time.perf_counter() - t0) / max(decisions, 1)
-    half = 1.96 * returns.std(ddof=1) / np.sqrt(n) if n > 1 else float("nan")
-    u = p.belief_updates
+    ev = evaluate_online(p, n, seed=seed + 1)
+    u = ev.beliefs
     counts = {"search": u.from_search, "rejection": u.rejection, "exact": u.exact}
-    return float(returns.mean()), float(half), seconds, counts
+    return ev.returns.mean, ev.returns.ci95, ev.seconds_per_decision, counts
 
 
 def main() -> None:
@@ -156,7 +130,7 @@ def main() -> None:
                     f"{shallow[1] * POMDP_PY[name] / 1000:.0f}x pomdp-py's)"
                 )
             mean, half, per, counts = episodes(
-                g, m, rollout, c, args.simulations, n_episodes, args.seed
+                g, rollout, c, args.simulations, n_episodes, args.seed
             )
             print(
                 f"  {label:15s} return over {n_episodes} episodes at {args.simulations:,} "

@@ -27,6 +27,7 @@ VERBS: dict[str, Verb] = {
     "solve": Verb("model_cmds", "solve a .pomdp file (SARSOP, QMDP or PBVI)"),
     "convert": Verb("model_cmds", "read, validate and rewrite a .pomdp file canonically"),
     "info": Verb("model_cmds", "sizes, discount and checks of a .pomdp file"),
+    "plan": Verb("online_cmds", "plan online on a .pomdp file (POMCP): a decision, returns"),
     "run": Verb("experiment_cmds", "run an experiment spec (TOML grid) into a results directory"),
     "reproduce": Verb("experiment_cmds", "reproduce the paper's simulations: Table 1 and Fig. 7"),
     "plot": Verb("experiment_cmds", "rebuild tables, figures and index.html from stored results"),
