@@ -65,3 +65,14 @@ def test_bad_arguments_are_refused_naming_the_field():
             evaluate_online(planner, bad)  # type: ignore[arg-type]
     with pytest.raises(ValidationError, match=r"^seed: must be an integer in 0\.\."):
         evaluate_online(planner, 2, seed=-1)
+
+
+def test_an_episode_whose_particles_cannot_explain_an_observation_ends_counted():
+    """Two states that stay and are observed exactly; one particle: whenever it is the wrong
+    state, the first observation cannot be explained (probability 0 from the belief)."""
+    t = np.broadcast_to(np.eye(2), (2, 2, 2)).copy()
+    m = TabularPOMDP(t, np.array([[1.0, 0.0], [0.0, 1.0]]), discount=0.9)
+    planner = POMCP(m, c=1.0, simulations=20, max_depth=5, particles=1, seed=4)
+    ev = evaluate_online(planner, 40, seed=5)
+    assert 5 <= ev.deprived <= 35  # about half the episodes start on the wrong particle
+    assert ev.decisions == 5 * (40 - ev.deprived) + ev.deprived  # deprived: one decision each

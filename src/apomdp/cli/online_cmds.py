@@ -76,6 +76,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
         b = ev.beliefs
         out["belief_updates"] = {"search": b.from_search, "rejection": b.rejection,
                                  "exact": b.exact}  # fmt: skip
+        out["deprived_episodes"] = ev.deprived
     if args.json:
         print(strict_json(out))
         return 0
@@ -96,7 +97,8 @@ def cmd_plan(args: argparse.Namespace) -> int:
             f"{out['seconds_per_decision'] * 1e3:.2f} ms and "
             f"{out['simulations_per_second']:,.0f} simulations/s per decision)"
         )
-        print(f"beliefs    {out['belief_updates']}")
+        print(f"beliefs    {out['belief_updates']}; episodes whose particles could not explain "
+              f"an observation (ended there): {ev.deprived}")  # fmt: skip
     sys.stdout.flush()
     return 0
 

@@ -4,7 +4,10 @@ Each episode samples a start state from ``b0``; at every step the planner decide
 belief, the true next state and observation are drawn from the model (from another random
 stream than the planner's), the discounted reward is collected and the planner is told the
 action and the observation. An episode ends after ``horizon`` steps or in a state that every
-action keeps with reward 0 (RockSample's exit, Tag's tagged states): nothing more can be earned.
+action keeps with reward 0 (RockSample's exit, Tag's tagged states): nothing more can be earned
+— or when the planner's particles cannot explain the observation (its belief lost the true
+state: :class:`~apomdp.solvers.pomcp.BeliefDepletedError`), an episode then counted as
+*deprived*, its return the sum so far.
 """
 
 from __future__ import annotations
@@ -19,7 +22,7 @@ from numpy.typing import NDArray
 from apomdp.errors import ValidationError
 from apomdp.problem.generative import TabularGenerative
 from apomdp.simulation.pomdp_rollout import MAX_SEED, RolloutResult
-from apomdp.solvers.pomcp import POMCP, BeliefUpdateCounts
+from apomdp.solvers.pomcp import POMCP, BeliefDepletedError, BeliefUpdateCounts
 
 
 @dataclass(frozen=True)
@@ -38,6 +41,8 @@ class OnlineResult:
         The search's simulations per second of planning.
     beliefs
         How the planner rebuilt its beliefs (from the search, by rejection, exactly).
+    deprived
+        Episodes ended early because the planner's belief could not explain an observation.
     """
 
     returns: RolloutResult
@@ -45,6 +50,7 @@ class OnlineResult:
     seconds_per_decision: float
     simulations_per_second: float
     beliefs: BeliefUpdateCounts
+    deprived: int = 0
 
 
 def terminal_states(model: TabularGenerative) -> NDArray[np.bool_]:
@@ -84,7 +90,7 @@ def evaluate_online(planner: POMCP, episodes: int, seed: int = 0) -> OnlineResul
     env = np.random.default_rng(seed)
     done = terminal_states(model)
     returns = np.empty(episodes)
-    decisions, sims, planning, longest = 0, 0, 0.0, 0
+    decisions, sims, planning, longest, deprived = 0, 0, 0.0, 0, 0
     t0 = time.perf_counter()
     for e in range(episodes):
         planner.reset()
@@ -101,7 +107,11 @@ def evaluate_online(planner: POMCP, episodes: int, seed: int = 0) -> OnlineResul
             steps += 1
             if done[state]:
                 break
-            planner.update(decision.action, obs)
+            try:
+                planner.update(decision.action, obs)
+            except BeliefDepletedError:
+                deprived += 1
+                break
         returns[e] = total
         longest = max(longest, steps)
     wall = time.perf_counter() - t0
@@ -110,7 +120,7 @@ def evaluate_online(planner: POMCP, episodes: int, seed: int = 0) -> OnlineResul
         float(returns.mean()), 1.959964 * std / math.sqrt(episodes), std, episodes, longest
     )
     rate = sims / planning if planning > 0 else float("nan")
-    return OnlineResult(result, decisions, wall / decisions, rate, planner.belief_updates)
+    return OnlineResult(result, decisions, wall / decisions, rate, planner.belief_updates, deprived)
 
 
 __all__ = ["OnlineResult", "evaluate_online", "terminal_states"]
