@@ -95,12 +95,16 @@ def test_robots_behind_nginx_lose_nothing_when_a_replica_dies(pg_url, launch, tm
     robots = Robots(lambda i: f"http://127.0.0.1:{port}")  # nginx's URL only
     try:
         robots.start()
-        time.sleep(2.0)
-        with psycopg.connect(pg_url) as conn:  # each session moved to the replica nginx hashes
-            owners = conn.execute(  # its id to (the create went to either)
-                "SELECT COUNT(DISTINCT owner) FROM session_leases"
-            ).fetchone()
-        assert owners[0] == 2
+        # each session moves to the replica nginx hashes its id to (the create went to
+        # either); under load a replica may be skipped for a while (fail_timeout), so wait
+        deadline = time.monotonic() + 20.0
+        owners = 0
+        while owners < 2 and time.monotonic() < deadline:
+            time.sleep(0.5)
+            with psycopg.connect(pg_url) as conn:
+                row = conn.execute("SELECT COUNT(DISTINCT owner) FROM session_leases").fetchone()
+            owners = int(row[0]) if row else 0
+        assert owners == 2  # both replicas serve sessions: the kill below hits live ones
         a.stop(signal.SIGKILL)
         time.sleep(4.0)
         robots.stop()
