@@ -96,16 +96,17 @@ def test_robots_behind_nginx_lose_nothing_when_a_replica_dies(pg_url, launch, tm
     try:
         robots.start()
         # each session moves to the replica nginx hashes its id to (the create went to
-        # either); under load a replica may be skipped for a while (fail_timeout), so wait
+        # either); the six ids may all hash to one replica: kill one that serves sessions
         deadline = time.monotonic() + 20.0
-        owners = 0
-        while owners < 2 and time.monotonic() < deadline:
+        owners: list[str] = []
+        while len(owners) < 6 and time.monotonic() < deadline:
             time.sleep(0.5)
             with psycopg.connect(pg_url) as conn:
-                row = conn.execute("SELECT COUNT(DISTINCT owner) FROM session_leases").fetchone()
-            owners = int(row[0]) if row else 0
-        assert owners == 2  # both replicas serve sessions: the kill below hits live ones
-        a.stop(signal.SIGKILL)
+                owners = [r[0] for r in conn.execute("SELECT owner FROM session_leases")]
+        assert len(owners) == 6
+        serving = [s for s in (a, b) if any(f" pid {s.proc.pid} " in o for o in owners)]
+        assert serving  # the leases are held by the replicas behind nginx
+        serving[0].stop(signal.SIGKILL)
         time.sleep(4.0)
         robots.stop()
     finally:
