@@ -44,52 +44,25 @@ from apomdp.solvers.pomcp import POMCP, BeliefDepletedError
 from problems import BENCH, references
 
 
-class Id(pomdp_py.State):  # type: ignore[misc]
-    """A state of a tabular model: its index."""
+def _indexed(base: type, name: str) -> Any:
+    """A class of ``base`` (a pomdp-py State, Action or Observation) holding an index ``i``.
+    (pomdp-py's Cython bases do not take a shared Python mixin: deepcopy then fails.)"""
 
-    def __init__(self, i: int) -> None:
+    def __init__(self: Any, i: int) -> None:
         self.i = int(i)
 
-    def __hash__(self) -> int:
-        return self.i
-
-    def __eq__(self, other: object) -> bool:
+    def __eq__(self: Any, other: object) -> bool:
         return type(other) is type(self) and other.i == self.i  # type: ignore[attr-defined]
 
-    def __deepcopy__(self, memo: dict[int, Any]) -> Any:
-        return self  # immutable
+    return type(name, (base,), {
+        "__init__": __init__, "__eq__": __eq__, "__hash__": lambda self: self.i,
+        "__deepcopy__": lambda self, memo: self,  # immutable
+    })  # fmt: skip
 
 
-class Act(pomdp_py.Action):  # type: ignore[misc]
-    """An action of a tabular model: its index."""
-
-    def __init__(self, i: int) -> None:
-        self.i = int(i)
-
-    def __hash__(self) -> int:
-        return self.i
-
-    def __eq__(self, other: object) -> bool:
-        return type(other) is type(self) and other.i == self.i  # type: ignore[attr-defined]
-
-    def __deepcopy__(self, memo: dict[int, Any]) -> Any:
-        return self  # immutable
-
-
-class Obs(pomdp_py.Observation):  # type: ignore[misc]
-    """An observation of a tabular model: its index."""
-
-    def __init__(self, i: int) -> None:
-        self.i = int(i)
-
-    def __hash__(self) -> int:
-        return self.i
-
-    def __eq__(self, other: object) -> bool:
-        return type(other) is type(self) and other.i == self.i  # type: ignore[attr-defined]
-
-    def __deepcopy__(self, memo: dict[int, Any]) -> Any:
-        return self  # immutable
+Id = _indexed(pomdp_py.State, "Id")
+Act = _indexed(pomdp_py.Action, "Act")
+Obs = _indexed(pomdp_py.Observation, "Obs")
 
 
 def _rows(ptr: np.ndarray, idx: np.ndarray, cum: np.ndarray) -> list[tuple[list[float], list[int]]]:

@@ -28,9 +28,9 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from apomdp.errors import ValidationError
-from apomdp.problem.model import TabularPOMDP
+from apomdp.problem.model import TabularPOMDP, checked_discount_and_start
 from apomdp.problem.sparse_model import SparsePOMDP
-from apomdp.problem.transitions import ROW_SUM_TOLERANCE, check_stochastic
+from apomdp.problem.transitions import ROW_SUM_TOLERANCE
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -340,17 +340,7 @@ class TabularGenerative:
         n_actions = int(r.shape[1])
         if not np.all(np.isfinite(r)):
             raise ValidationError("R", "contains NaN or infinite entries")
-        gamma = float(discount)
-        if not 0.0 <= gamma <= 1.0:
-            raise ValidationError("discount", f"must be in [0, 1], got {gamma}")
-        b0 = (
-            np.full(n_states, 1.0 / n_states)
-            if initial_belief is None
-            else np.array(initial_belief, dtype=np.float64)
-        )
-        if b0.shape != (n_states,):
-            raise ValidationError("initial_belief", f"must have {n_states} entries, got {b0.shape}")
-        check_stochastic(b0, "initial_belief")
+        gamma, b0 = checked_discount_and_start(discount, initial_belief, n_states)
         b0 = b0 / b0.sum()
         n_rows = n_actions * n_states
         tp = _compress(*t, n_rows, n_states, "T")

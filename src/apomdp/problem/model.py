@@ -57,6 +57,22 @@ def checked_parts(
             "Z", f"must have shape (A, S, O) with A={n_a}, S={n_s}, got {z.shape}"
         )
     check_stochastic(z, "Z")
+    gamma, b0 = checked_discount_and_start(discount, initial_belief, n_s)
+    return z, gamma, b0
+
+
+def checked_discount_and_start(
+    discount: float, initial_belief: ArrayLike | None, n_states: int
+) -> tuple[float, FloatArray]:
+    """``gamma`` (in ``[0, 1]``) and ``b0`` (uniform if ``None``; a distribution on
+    ``n_states`` states), checked.
+
+    Raises
+    ------
+    ValidationError
+        Naming ``discount`` or ``initial_belief``.
+    """
+    n_s = n_states
     gamma = float(discount)
     if not 0.0 <= gamma <= 1.0:
         raise ValidationError("discount", f"must be in [0, 1], got {gamma}")
@@ -68,7 +84,7 @@ def checked_parts(
     if b0.shape != (n_s,):
         raise ValidationError("initial_belief", f"must have {n_s} entries, got {b0.shape}")
     check_stochastic(b0, "initial_belief")
-    return z, gamma, b0
+    return gamma, b0
 
 
 def _names(names: tuple[str, ...] | None, n: int, what: str) -> tuple[str, ...] | None:
@@ -213,7 +229,6 @@ class TabularPOMDP(ObservedParts):
     def n_actions(self) -> int:
         """Number of actions ``A``."""
         return int(self.transitions.shape[0])
-
 
     def csr(self) -> tuple[IntArray, IntArray, FloatArray]:
         """``(t_ptr, t_idx, t_val)``: the CSR rows ``(a, s)`` of ``T`` (:func:`csr_rows`)."""
